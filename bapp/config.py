@@ -1,0 +1,339 @@
+"""Typed, validated parameters of one mission (one Monte Carlo trial).
+
+These plain dataclasses are the contract between the experiment layer (Hydra, in
+``bapp.cli``) and the simulation core. They know nothing of Hydra or files: the CLI
+registers them as structured-config schemas and turns the composed config into a
+:class:`MissionConfig`; the core only ever sees a validated ``MissionConfig``.
+
+Every default here is the default of ``SPEC.md`` (section numbers in the comments).
+:func:`MissionConfig.validate` raises :class:`ConfigError` naming the key, the value and what
+is allowed, so a bad value is refused before any trial starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, List, Optional
+
+OBJECTIVES = ("shannon", "be_prior", "be_literal")
+PLANNERS = ("random", "std_itp", "sig", "tid")
+HAZARD_MODELS = ("bernoulli", "clusters", "file")
+SELECTIONS = ("shannon", "own")
+PARTITIONS = ("none", "radial", "entropy_balanced")
+ALPHA_SCHEDULES = ("loss", "fixed")
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range; the message names key, value and what is allowed."""
+
+
+@dataclass
+class GridConfig:
+    rows: int = 10  # grid height in cells (SPEC 1)
+    cols: int = 10  # grid width in cells (SPEC 1)
+    base: Optional[List[int]] = None  # initial base cell [row, col]; None = centre (rows//2, cols//2)
+    allow_stay: bool = False  # add the stay move to the 8 neighbour moves (SPEC 1)
+    allow_revisit: bool = False  # paths may revisit cells (SPEC 5); off = self-avoiding
+
+
+@dataclass
+class WorldConfig:
+    hazard: str = "bernoulli"  # ground-truth model: bernoulli | clusters | file (SPEC 1)
+    density: float = 0.2  # bernoulli: P(cell is a hazard) (SPEC 1; unstated in the paper)
+    count: int = 3  # clusters: number of disc-shaped blobs
+    radius: float = 1.5  # clusters: blob radius in cells
+    file: Optional[str] = None  # file: path of a CSV/NPY 0/1 map (read by the CLI, not the core)
+    # per-cell lethality drawn uniformly from [lethality_low, lethality_high] when both are set;
+    # otherwise every hazard has the scalar `lethality` of the mission (SPEC 1)
+    lethality_low: Optional[float] = None
+    lethality_high: Optional[float] = None
+
+
+@dataclass
+class RobotsConfig:
+    explorer_malfunction: float = 0.10  # per-step failure rate gamma of a disposable explorer (SPEC 1)
+    hifi_malfunction: float = 0.01  # per-step failure rate gamma of a high-fidelity robot (SPEC 1)
+
+
+@dataclass
+class BeliefConfig:
+    prior: float = 0.5  # initial P(hazard) of every cell but the base (SPEC 2)
+
+
+@dataclass
+class PlannerConfig:
+    name: str = "sig"  # random | std_itp | sig | tid (SPEC 6)
+    beam_width: int = 64  # partial paths kept per step of the forward search (SPEC 5)
+    objective: str = "be_prior"  # behavioural objective of sig/tid: be_prior | be_literal | shannon (SPEC 4)
+    selection: str = "shannon"  # how sig/tid pick among the per-alpha paths: shannon | own (SPEC 6)
+    # BAPP-SIG (paper Alg. 1, SPEC 6)
+    alpha_min: float = 0.3  # alpha-hat with no robot lost
+    alpha_max: float = 1.5  # alpha-hat when every robot of the pool is lost
+    epsilon: float = 0.2  # half-width of the sweep around alpha-hat
+    delta: float = 0.1  # step of the sweep
+    alpha_floor: float = 0.05  # sweep values are clipped to >= alpha_floor
+    alpha_schedule: str = "loss"  # loss = alpha-hat follows losses; fixed = alpha-hat stays alpha_min (ablation)
+    # BAPP-TID (SPEC 6): broad sweep plus entropy-triggered high-fidelity deployments
+    alphas: List[float] = field(default_factory=lambda: [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])
+    tau: int = 3  # sliding window (deployments) of the entropy-progress test
+    d_T: int = 20  # last deployment of the early phase
+    theta_early: float = 0.01  # early-phase trigger threshold on the entropy drop
+    eps_max: float = 0.01  # late-phase threshold max(eps_min, eps_max - kappa * d)
+    eps_min: float = 0.002
+    kappa: float = 1e-4
+    trigger: bool = True  # tid only: entropy-triggered high-fidelity deployments on/off
+
+
+@dataclass
+class TeamConfig:
+    explorers: int = 1  # robots deployed per round (SPEC 7)
+    hifi_pool: int = 20  # high-fidelity deployments available to the TID trigger (SPEC 6)
+    pool: Optional[int] = None  # r_total for SIG; None = explorers * rounds (SPEC 7)
+    partition: str = "radial"  # none | radial | entropy_balanced (SPEC 7)
+    partition_offset: float = 0.0  # angle (radians) where the first sector starts
+    relocate: bool = False  # mobile base relocation (paper Alg. 2, SPEC 7)
+    relocate_every: int = 5  # rounds between relocations
+    search_radius: int = 3  # r_s: Chebyshev radius of candidate base cells
+    explore_radius: float = 8.0  # r_e: Euclidean radius of the entropy score
+    tau_safe: float = 0.3  # candidate base cells need belief < tau_safe
+
+
+@dataclass
+class BudgetConfig:
+    # total steps per round (n * T); when set, path_length = energy // team.explorers (fig5b)
+    energy: Optional[int] = None
+
+
+@dataclass
+class MissionConfig:
+    experiment: str = "default"  # name written into every record
+    lethality: float = 0.9  # P(robot fails | steps on a hazard) (SPEC 1)
+    path_length: int = 15  # T, cells per path after leaving the base (SPEC 1)
+    rounds: int = 100  # rounds (deployments of the whole team) per trial (SPEC 7)
+    grid: GridConfig = field(default_factory=GridConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    robots: RobotsConfig = field(default_factory=RobotsConfig)
+    belief: BeliefConfig = field(default_factory=BeliefConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    team: TeamConfig = field(default_factory=TeamConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def effective_path_length(self) -> int:
+        """T actually used: the energy budget split over the team when a budget is set."""
+        if self.budget.energy is not None:
+            return self.budget.energy // self.team.explorers
+        return self.path_length
+
+    @property
+    def base_cell(self) -> tuple[int, int]:
+        if self.grid.base is None:
+            return (self.grid.rows // 2, self.grid.cols // 2)
+        return (int(self.grid.base[0]), int(self.grid.base[1]))
+
+    @property
+    def robot_pool(self) -> int:
+        """r_total of BAPP-SIG."""
+        return self.team.pool if self.team.pool is not None else self.team.explorers * self.rounds
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "MissionConfig":
+        """Build from a nested dict (unknown keys are an error), then validate."""
+        sub = {
+            "grid": GridConfig,
+            "world": WorldConfig,
+            "robots": RobotsConfig,
+            "belief": BeliefConfig,
+            "planner": PlannerConfig,
+            "team": TeamConfig,
+            "budget": BudgetConfig,
+        }
+        kwargs: dict[str, Any] = {}
+        names = {f.name for f in dataclasses.fields(cls)}
+        for key, value in data.items():
+            if key not in names:
+                raise ConfigError(f"{key}: unknown key; allowed: {', '.join(sorted(names))}")
+            if key in sub:
+                kwargs[key] = _build(sub[key], value, key)
+            else:
+                kwargs[key] = value
+        cfg = cls(**kwargs)
+        cfg.validate()
+        return cfg
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> "MissionConfig":
+        """Raise ConfigError on the first out-of-range value; return self when all is well."""
+        _str(self.experiment, "experiment")
+        _prob(self.lethality, "lethality")
+        _int(self.path_length, "path_length", 1)
+        _int(self.rounds, "rounds", 1)
+
+        g = self.grid
+        _int(g.rows, "grid.rows", 1)
+        _int(g.cols, "grid.cols", 1)
+        if g.rows * g.cols < 2:
+            raise ConfigError(
+                f"grid.rows x grid.cols={g.rows}x{g.cols}: the grid needs at least 2 cells (one is the base)"
+            )
+        if g.base is not None:
+            if len(g.base) != 2:
+                raise ConfigError(f"grid.base={list(g.base)}: must be [row, col] or null")
+            r, c = g.base
+            _int(r, "grid.base[0]", 0, g.rows - 1)
+            _int(c, "grid.base[1]", 0, g.cols - 1)
+        _bool(g.allow_stay, "grid.allow_stay")
+        _bool(g.allow_revisit, "grid.allow_revisit")
+
+        w = self.world
+        _choice(w.hazard, "world.hazard", HAZARD_MODELS)
+        _prob(w.density, "world.density")
+        _int(w.count, "world.count", 0)
+        _num(w.radius, "world.radius", 0.0, None)
+        if w.hazard == "file" and not w.file:
+            raise ConfigError("world.file=null: world.hazard=file needs the path of a CSV/NPY 0/1 map")
+        if (w.lethality_low is None) != (w.lethality_high is None):
+            raise ConfigError(
+                f"world.lethality_low={w.lethality_low}, world.lethality_high={w.lethality_high}: "
+                "set both (per-cell lethality) or neither (scalar lethality)"
+            )
+        if w.lethality_low is not None:
+            _prob(w.lethality_low, "world.lethality_low")
+            _prob(w.lethality_high, "world.lethality_high")
+            if w.lethality_low > w.lethality_high:
+                raise ConfigError(
+                    f"world.lethality_low={w.lethality_low}: must be <= world.lethality_high={w.lethality_high}"
+                )
+
+        _prob(self.robots.explorer_malfunction, "robots.explorer_malfunction", open_right=True)
+        _prob(self.robots.hifi_malfunction, "robots.hifi_malfunction", open_right=True)
+        _prob(self.belief.prior, "belief.prior")
+
+        p = self.planner
+        _choice(p.name, "planner.name", PLANNERS)
+        _int(p.beam_width, "planner.beam_width", 1)
+        _choice(p.objective, "planner.objective", OBJECTIVES)
+        _choice(p.selection, "planner.selection", SELECTIONS)
+        for key in ("alpha_min", "alpha_max", "alpha_floor"):
+            _num(getattr(p, key), f"planner.{key}", 0.0, None, open_left=True)
+        if p.alpha_min > p.alpha_max:
+            raise ConfigError(f"planner.alpha_min={p.alpha_min}: must be <= planner.alpha_max={p.alpha_max}")
+        _num(p.epsilon, "planner.epsilon", 0.0, None)
+        _num(p.delta, "planner.delta", 0.0, None, open_left=True)
+        if p.epsilon / p.delta > 1000:
+            raise ConfigError(
+                f"planner.delta={p.delta}: the sweep 2*epsilon/delta would have over 2000 values; "
+                "allowed: delta >= epsilon/1000"
+            )
+        _choice(p.alpha_schedule, "planner.alpha_schedule", ALPHA_SCHEDULES)
+        if len(p.alphas) == 0:
+            raise ConfigError("planner.alphas=[]: needs at least one alpha > 0")
+        for i, a in enumerate(p.alphas):
+            _num(a, f"planner.alphas[{i}]", 0.0, None, open_left=True)
+        _int(p.tau, "planner.tau", 1)
+        _int(p.d_T, "planner.d_T", 0)
+        for key in ("theta_early", "eps_max", "eps_min", "kappa"):
+            _num(getattr(p, key), f"planner.{key}", 0.0, None)
+        _bool(p.trigger, "planner.trigger")
+
+        t = self.team
+        _int(t.explorers, "team.explorers", 1, g.rows * g.cols - 1)
+        _int(t.hifi_pool, "team.hifi_pool", 0)
+        if t.pool is not None:
+            _int(t.pool, "team.pool", 1)
+        _choice(t.partition, "team.partition", PARTITIONS)
+        _num(t.partition_offset, "team.partition_offset", None, None)
+        _bool(t.relocate, "team.relocate")
+        _int(t.relocate_every, "team.relocate_every", 1)
+        _int(t.search_radius, "team.search_radius", 0)
+        _num(t.explore_radius, "team.explore_radius", 0.0, None)
+        _prob(t.tau_safe, "team.tau_safe")
+
+        if self.budget.energy is not None:
+            _int(self.budget.energy, "budget.energy", 1)
+            if self.budget.energy < t.explorers:
+                raise ConfigError(
+                    f"budget.energy={self.budget.energy}: too small for one step per robot with "
+                    f"team.explorers={t.explorers}; allowed: budget.energy >= team.explorers"
+                )
+        return self
+
+
+# ---------------------------------------------------------------------- helpers
+def _build(cls, value, prefix):
+    if isinstance(value, cls):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(f"{prefix}={value!r}: must be a mapping of {cls.__name__} keys")
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in value:
+        if key not in names:
+            raise ConfigError(f"{prefix}.{key}: unknown key; allowed: {', '.join(sorted(names))}")
+    return cls(**value)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v) -> bool:
+    return (isinstance(v, (int, float)) and not isinstance(v, bool)) and math.isfinite(v)
+
+
+def _int(v, key, lo=None, hi=None):
+    if not _is_int(v):
+        raise ConfigError(f"{key}={v!r}: must be an integer{_range(lo, hi)}")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ConfigError(f"{key}={v}: must be an integer{_range(lo, hi)}")
+
+
+def _range(lo, hi) -> str:
+    if lo is not None and hi is not None:
+        return f" in [{lo}, {hi}]"
+    if lo is not None:
+        return f" >= {lo}"
+    if hi is not None:
+        return f" <= {hi}"
+    return ""
+
+
+def _num(v, key, lo, hi, open_left=False):
+    if not _is_num(v):
+        raise ConfigError(f"{key}={v!r}: must be a finite number{_nrange(lo, hi, open_left)}")
+    if lo is not None and (v < lo or (open_left and v == lo)):
+        raise ConfigError(f"{key}={v}: must be a finite number{_nrange(lo, hi, open_left)}")
+    if hi is not None and v > hi:
+        raise ConfigError(f"{key}={v}: must be a finite number{_nrange(lo, hi, open_left)}")
+
+
+def _nrange(lo, hi, open_left) -> str:
+    if lo is not None and hi is None:
+        return f" {'>' if open_left else '>='} {lo}"
+    return _range(lo, hi)
+
+
+def _prob(v, key, open_right=False):
+    if not _is_num(v) or v < 0 or v > 1 or (open_right and v == 1):
+        allowed = "[0, 1)" if open_right else "[0, 1]"
+        raise ConfigError(f"{key}={v!r}: must be a probability in {allowed}")
+
+
+def _choice(v, key, allowed):
+    if v not in allowed:
+        raise ConfigError(f"{key}={v!r}: must be one of {', '.join(allowed)}")
+
+
+def _bool(v, key):
+    if not isinstance(v, bool):
+        raise ConfigError(f"{key}={v!r}: must be true or false")
+
+
+def _str(v, key):
+    if not isinstance(v, str) or not v:
+        raise ConfigError(f"{key}={v!r}: must be a non-empty string")
