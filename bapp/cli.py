@@ -1,0 +1,357 @@
+"""``bapp-run``: the thin Hydra entry point (also ``python -m bapp.cli``).
+
+Hydra composes ``conf/`` (shipped as the package ``bapp.conf``) against the typed schema
+:class:`AppConfig`; the task function turns the composed config into a validated
+:class:`bapp.config.MissionConfig` plus run keys and hands them to :func:`bapp.runner.run`.
+
+Before Hydra starts anything, :func:`preflight` parses the overrides and composes and
+validates the config of *every* job of a sweep, so a bad value ends the program within
+seconds, before any trial, with one line on stderr naming the key, the value and what is
+allowed (exit code 2). Exit codes: 0 all trials done, 1 some trial failed, 2 bad input,
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from hydra.errors import HydraException, MissingConfigException
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from . import results, runner
+from .runner import RunnerOptions
+from .config import ConfigError, MissionConfig
+
+CONFIG_MODULE = "bapp.conf"
+CONFIG_NAME = "config"
+RUN_KEYS = ("trials", "seed", "workers", "results_dir")
+#: columns that may tell summary rows apart, in display order
+SUMMARY_KEYS = ("experiment", "planner", "lethality", "rows", "cols", "n_robots", "path_length")
+PROG = "bapp-run"
+
+
+@dataclass
+class AppConfig(MissionConfig):
+    """Schema of the whole composed config: the mission keys plus the run keys (SPEC section 9)."""
+
+    trials: int = 5  # Monte Carlo trials, numbered from 0
+    seed: int = 0  # root seed; trial i uses SeedSequence(seed, spawn_key=(i,))
+    workers: Optional[int] = None  # worker processes; None = every CPU this process may use
+    results_dir: str = "outputs/results"  # Parquet dataset directory
+    runner: RunnerOptions = field(default_factory=RunnerOptions)
+
+
+ConfigStore.instance().store(name="bapp_app_schema", node=AppConfig)
+
+
+class _State:
+    exit_code = 0
+    reports: list[runner.RunReport] = []
+
+
+# ---------------------------------------------------------------------- config -> run
+@dataclass
+class Job:
+    mission: MissionConfig
+    trials: int
+    seed: int
+    workers: Optional[int]
+    results_dir: Path
+    options: runner.RunnerOptions
+    hazard_map: Any
+    resolved: dict
+
+
+def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
+    """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors."""
+    data = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    assert isinstance(data, dict)
+    data.pop("hydra", None)
+    resolved = dict(data)
+    run = {k: data.pop(k) for k in RUN_KEYS}
+    options = runner.RunnerOptions(**data.pop("runner")).validate()
+    mission = MissionConfig.from_dict(data)
+    runner.validate_run_keys(**run)
+    results_dir = Path(run["results_dir"]).expanduser()
+    if not results_dir.is_absolute():
+        results_dir = Path.cwd() / results_dir
+    hazard_map = None
+    if mission.world.hazard == "file":
+        from .io import load_hazard_map
+
+        hazard_map = load_hazard_map(mission.world.file, mission.grid.rows, mission.grid.cols)
+    if check_files:
+        runner.check_writable(results_dir)
+        runner.resolve_trial_fn(options.trial_fn)
+    return Job(mission, run["trials"], run["seed"], run["workers"], results_dir, options, hazard_map, resolved)
+
+
+# ---------------------------------------------------------------------- error lines
+def _known_keys() -> list[str]:
+    keys: list[str] = []
+
+    def walk(cls, prefix):
+        for f in dataclasses.fields(cls):
+            t = f.default_factory() if f.default_factory is not dataclasses.MISSING else None  # type: ignore[misc]
+            if dataclasses.is_dataclass(t):
+                walk(type(t), f"{prefix}{f.name}.")
+            else:
+                keys.append(prefix + f.name)
+
+    walk(AppConfig, "")
+    return keys
+
+
+def _allowed(key: str) -> str:
+    """What the schema allows for a dotted key, in words."""
+    import typing
+
+    cls: Any = AppConfig
+    hint: Any = None
+    element = key.endswith("]")
+    for part in key.split("."):
+        part = part.split("[", 1)[0]
+        hints = typing.get_type_hints(cls) if dataclasses.is_dataclass(cls) else {}
+        if part not in hints:
+            return "a value of the schema's type"
+        hint = hints[part]
+        cls = hint
+    text = str(hint).replace("typing.", "")
+    if element and text.startswith("List["):
+        text = text[5:-1]
+    optional = "Optional" in text or "None" in text
+    for name, words in (("List[float]", "a list of numbers"), ("List[int]", "a list of integers"),
+                        ("bool", "true or false"), ("int", "an integer"), ("float", "a number"),
+                        ("str", "a string")):
+        if name in text or text == f"<class '{name}'>":
+            return words + (" or null" if optional else "")
+    return text
+
+
+def _first_line(text: str) -> str:
+    for line in str(text).splitlines():
+        if line.strip():
+            return line.strip()
+    return str(text).strip()
+
+
+def error_line(exc: BaseException, override: str | None = None) -> str:
+    """One line naming the key, the value and what is allowed, for any config error."""
+    if isinstance(exc, ConfigError):
+        return str(exc)
+    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and exc.options is not None:
+        group, _, name = exc.missing_cfg_file.rpartition("/")
+        allowed = ", ".join(sorted(exc.options))
+        return f"{group}={name}: no such {group} option; allowed: {allowed}"
+    cause = exc if isinstance(exc, OmegaConfBaseException) else exc.__cause__
+    if isinstance(cause, OmegaConfBaseException):
+        okey = override.split("=", 1)[0].lstrip("+~") if override else None
+        key = okey or cause.full_key or "?"
+        msg = _first_line(cause.msg or str(cause))
+        if "not in struct" in msg or "not in '" in msg or type(cause).__name__ == "ConfigKeyError":
+            near = difflib.get_close_matches(key, _known_keys(), n=3)
+            hint = f"; did you mean {', '.join(near)}?" if near else "; see `bapp-run --cfg job` for every key"
+            return f"{key}: unknown config key{hint}"
+        value = override.split("=", 1)[1] if override and "=" in override else cause.value
+        return f"{key}={value}: {msg}; allowed: {_allowed(key)}"
+    text = _first_line(str(exc))
+    if override and override not in text:
+        text = f"{override}: {text}"
+    return text
+
+
+# ---------------------------------------------------------------------- preflight
+def preflight(argv: list[str]) -> Optional[str]:
+    """Compose and validate every job of this command line; return an error line or None."""
+    from hydra import compose, initialize_config_module
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra._internal.utils import get_args_parser
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        args = get_args_parser().parse_args(argv)
+    except SystemExit:  # argparse already printed its usage line
+        return None
+    if any(getattr(args, a, None) for a in ("help", "hydra_help", "info", "cfg", "shell_completion",
+                                            "config_path", "config_dir", "experimental_rerun")):
+        return None  # Hydra's own modes, or a user-supplied config tree: let Hydra handle them
+    config_name = args.config_name or CONFIG_NAME
+    parser = OverridesParser.create()
+    overrides = []
+    for line in args.overrides:
+        try:
+            overrides.append(parser.parse_override(line))
+        except HydraException as exc:
+            return f"{line}: cannot parse this override ({_first_line(str(exc))})"
+    sweeps = [o for o in overrides if o.is_sweep_override()]
+    if sweeps and not args.multirun:
+        return (f"{sweeps[0].input_line}: several values need --multirun (-m); "
+                "for a list value write key=[a,b]")
+
+    if GlobalHydra.instance().is_initialized():
+        GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3", job_name="bapp"):
+            plain = [o.input_line for o in overrides if not o.is_sweep_override()]
+            first = plain + [f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"
+                             for o in sweeps if o.is_discrete_sweep()]
+            try:
+                base = compose(config_name=config_name, overrides=first, return_hydra_config=True)
+            except Exception as exc:  # noqa: BLE001
+                return error_line(exc, _guess_override(exc, first))
+            params = OmegaConf.select(base, "hydra.sweeper.params", default=None)
+            preset_sweeps = dict(OmegaConf.to_container(params)) if params else {}
+            if not args.multirun:
+                jobs = [first]
+                if preset_sweeps:
+                    print(f"{PROG}: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
+                          "running one job; add -m to run the whole sweep", file=sys.stderr)
+            else:
+                lines = [f"{k}={v}" for k, v in preset_sweeps.items()] + list(args.overrides)
+                try:
+                    parsed = parser.parse_overrides(lines)
+                    jobs = BasicSweeper.split_arguments(parsed, None)[0]
+                except Exception as exc:  # noqa: BLE001
+                    return error_line(exc)
+            checked_dirs: set[Path] = set()
+            for job in jobs:
+                try:
+                    cfg = compose(config_name=config_name, overrides=list(job))
+                except Exception as exc:  # noqa: BLE001
+                    return error_line(exc, _guess_override(exc, job))
+                try:
+                    j = build_job(cfg, check_files=False)
+                    if j.results_dir not in checked_dirs:
+                        runner.check_writable(j.results_dir)
+                        checked_dirs.add(j.results_dir)
+                except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
+                    return error_line(exc)
+            try:
+                runner.resolve_trial_fn(j.options.trial_fn)
+            except ConfigError as exc:
+                return str(exc)
+    finally:
+        if GlobalHydra.instance().is_initialized():
+            GlobalHydra.instance().clear()
+    return None
+
+
+def _guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:
+    """The override an error is about, when the error names its key."""
+    cause = exc.__cause__ if not isinstance(exc, OmegaConfBaseException) else exc
+    key = getattr(cause, "full_key", None)
+    text = str(exc)
+    for line in overrides:
+        k = line.split("=", 1)[0].lstrip("+~")
+        if (key and k == key) or f"'{line}'" in text or f"'{k}'" in text:
+            return line
+    return None
+
+
+# ---------------------------------------------------------------------- the task
+@hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name=CONFIG_NAME, version_base="1.3")
+def _hydra_main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        job = build_job(cfg)
+    except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
+        print(f"{PROG}: error: {error_line(exc)}", file=sys.stderr)
+        _State.exit_code = max(_State.exit_code, 2)
+        return
+    try:
+        error_log = Path(HydraConfig.get().runtime.output_dir) / "failed-trials.log"
+    except Exception:  # noqa: BLE001
+        error_log = None
+    try:
+        report = runner.run(
+            job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
+            results_dir=job.results_dir, options=job.options, hazard_map=job.hazard_map,
+            resolved_config=job.resolved, error_log=error_log,
+        )
+    except ConfigError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        _State.exit_code = max(_State.exit_code, 2)
+        return
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; finished trials are saved in {job.results_dir}; "
+              "re-run the same command to resume", file=sys.stderr)
+        _State.exit_code = 130
+        raise SystemExit(130)
+    _State.reports.append(report)
+    print_report([report], out=sys.stdout)
+    if report.failed:
+        print(f"{PROG}: {len(report.failed)} of {report.trials} trials of config {report.config_hash} failed "
+              f"(trials {', '.join(str(t) for t, _ in report.failed)})"
+              + (f"; tracebacks in {error_log}" if error_log else ""), file=sys.stderr)
+        _State.exit_code = max(_State.exit_code, 1)
+
+
+def print_report(reports: list[runner.RunReport], out=sys.stdout) -> None:
+    """Where the results are, and final entropy / robots lost per config (mean ± 95 % CI)."""
+    frames = []
+    for r in reports:
+        df = results.load(r.results_dir, config_hash=r.config_hash,
+                          columns=["entropy", "robots_lost", *SUMMARY_KEYS])
+        frames.append(df)
+        if len(reports) == 1:
+            print(f"results: {r.results_dir}  (config {r.config_hash}: {r.trials} trials, "
+                  f"{r.completed} computed now, {r.skipped} already there"
+                  + (f", {len(r.failed)} failed" if r.failed else "") + ")", file=out)
+    if not frames:
+        return
+    import pandas as pd
+
+    df = pd.concat(frames, ignore_index=True)
+    if df.empty:
+        print("no completed trials to summarise", file=out)
+        return
+    if len(reports) > 1:
+        dirs = sorted({str(r.results_dir) for r in reports})
+        print(f"results of {len(reports)} jobs: {', '.join(dirs)}", file=out)
+    by = [k for k in SUMMARY_KEYS if k == "planner" or df[k].nunique() > 1]
+    if len(reports) == 1:
+        by = ["planner", "lethality"]
+    print(results.format_summary(results.summarize(df, by=by), by), file=out)
+    print(f"load with: bapp.results.load({str(reports[0].results_dir)!r}, planner=..., lethality=...)", file=out)
+
+
+# ---------------------------------------------------------------------- entry point
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point of ``bapp-run`` (and ``python -m bapp.cli``)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    _State.exit_code = 0
+    _State.reports = []
+    problem = preflight(argv)
+    if problem is not None:
+        print(f"{PROG}: error: {problem}", file=sys.stderr)
+        return 2
+    saved = sys.argv
+    sys.argv = [saved[0] if saved else PROG, *argv]
+    try:
+        _hydra_main()
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if code:
+            return max(code, _State.exit_code)
+    finally:
+        sys.argv = saved
+    if len(_State.reports) > 1:
+        print("\nsummary of the sweep:", file=sys.stdout)
+        print_report(_State.reports, out=sys.stdout)
+    return _State.exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

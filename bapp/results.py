@@ -1,0 +1,369 @@
+"""The results dataset: Parquet schema, atomic chunk writes, manifests, resume state, load().
+
+Layout of ``results_dir`` (one Parquet dataset; any Parquet reader can read the part files)::
+
+    results_dir/
+      manifest.json                  index: config hash -> experiment, planner, trials, ...
+      <config_hash>/
+        manifest.json                full resolved config, bapp version, git commit, ...
+        part-<hash>-t00000-t00004-<pid>-<uuid>.parquet
+
+Only the parent process writes. Each part file holds a set of *complete* trials (all rows of
+each trial), is written under a hidden temporary name and moved into place with
+``os.replace``, so a file either fully exists or does not: a trial is done exactly when a part
+file holding it exists. Names carry the pid and a random suffix, so concurrent jobs never
+clobber each other. The schema metadata of every part file (key ``bapp``) holds the config
+hash, bapp version, git commit and resolved config, as the manifest does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import math
+import os
+import uuid
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+#: Columns of every row (SPEC section 9 plus the extra keys of bapp.mission.simulate),
+#: with their Parquet types. Keys a trial function adds beyond these are stored with an
+#: inferred type.
+COLUMNS: dict[str, pa.DataType] = {
+    "config_hash": pa.string(),
+    "experiment": pa.string(),
+    "planner": pa.string(),
+    "lethality": pa.float64(),
+    "rows": pa.int64(),
+    "cols": pa.int64(),
+    "path_length": pa.int64(),
+    "n_robots": pa.int64(),
+    "trial": pa.int64(),
+    "round": pa.int64(),
+    "robot": pa.int64(),
+    "kind": pa.string(),
+    "alpha": pa.float64(),
+    "hifi_triggered": pa.bool_(),
+    "path_cells": pa.list_(pa.int32()),
+    "path_len": pa.int64(),
+    "failed": pa.bool_(),
+    "entropy": pa.float64(),
+    "robots_lost": pa.int64(),
+    "brier": pa.float64(),
+    "seed": pa.int64(),
+    "base_row": pa.int64(),
+    "base_col": pa.int64(),
+    "malfunction": pa.float64(),
+    "gain": pa.float64(),
+    "bapp_version": pa.string(),
+}
+
+#: Columns SPEC section 9 requires in every row (the runner refuses a trial without them).
+REQUIRED = (
+    "config_hash", "experiment", "planner", "lethality", "rows", "cols", "path_length",
+    "n_robots", "trial", "round", "robot", "kind", "alpha", "hifi_triggered", "path_cells",
+    "failed", "entropy", "robots_lost", "brier", "seed",
+)
+
+#: One row per (config, trial, round, robot): the order rows are sorted in.
+ROW_KEY = ("config_hash", "trial", "round", "robot")
+
+METADATA_KEY = b"bapp"
+PART_GLOB = "part-*.parquet"
+MANIFEST = "manifest.json"
+
+
+# ---------------------------------------------------------------------- writing
+def records_to_table(records: Sequence[Mapping[str, Any]], metadata: Mapping[str, Any] | None = None) -> pa.Table:
+    """Rows (dicts) -> a pyarrow Table with the :data:`COLUMNS` types, sorted by :data:`ROW_KEY`."""
+    if not records:
+        raise ValueError("no records to write")
+    missing = [k for k in REQUIRED if k not in records[0]]
+    if missing:
+        raise ValueError(f"records lack the required columns {missing}")
+    names = list(records[0].keys())
+    order = sorted(
+        range(len(records)),
+        key=lambda i: tuple(records[i].get(k, "") for k in ROW_KEY),
+    )
+    rows = [records[i] for i in order]
+    arrays, fields = [], []
+    for name in names:
+        values = [r.get(name) for r in rows]
+        if name == "path_cells":
+            values = [None if v is None else [int(x) for x in np.asarray(v).ravel()] for v in values]
+        typ = COLUMNS.get(name)
+        arr = pa.array(values, type=typ) if typ is not None else pa.array(_plain(values))
+        arrays.append(arr)
+        fields.append(pa.field(name, arr.type))
+    schema = pa.schema(fields)
+    if metadata is not None:
+        schema = schema.with_metadata({METADATA_KEY: json.dumps(metadata, default=str).encode()})
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def _plain(values: list) -> list:
+    """numpy scalars -> Python scalars so pyarrow infers a clean type."""
+    return [v.item() if isinstance(v, np.generic) else v for v in values]
+
+
+def write_chunk(results_dir: str | Path, config_hash: str, records: Sequence[Mapping[str, Any]],
+                metadata: Mapping[str, Any]) -> Path:
+    """Write complete trials atomically as one part file; return its path.
+
+    ``metadata`` (JSON-able) goes into the Parquet schema metadata under ``bapp``, with the
+    list of trials the file holds added as ``trials``.
+    """
+    trials = sorted({int(r["trial"]) for r in records})
+    meta = dict(metadata)
+    meta["trials"] = trials
+    table = records_to_table(records, meta)
+    d = Path(results_dir) / config_hash
+    d.mkdir(parents=True, exist_ok=True)
+    name = f"part-{config_hash}-t{trials[0]:05d}-t{trials[-1]:05d}-{os.getpid()}-{uuid.uuid4().hex[:8]}.parquet"
+    final = d / name
+    tmp = d / f".{name}.tmp"
+    try:
+        with open(tmp, "wb") as fh:
+            pq.write_table(table, fh, compression="zstd")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, final)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+    _fsync_dir(d)
+    return final
+
+
+def _fsync_dir(d: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(d, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def write_json_atomic(path: str | Path, data: Any) -> None:
+    """Write JSON under a temporary name in the same directory, then ``os.replace`` it."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(data, fh, indent=2, sort_keys=True, default=str)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def _locked(results_dir: Path):
+    """An exclusive advisory lock on results_dir (for the read-modify-write of the index)."""
+    with open(results_dir / ".lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def write_manifest(results_dir: str | Path, config_hash: str, manifest: Mapping[str, Any],
+                   summary: Mapping[str, Any] | None = None) -> None:
+    """Write ``<hash>/manifest.json`` and update the top-level index entry, both atomically."""
+    root = Path(results_dir)
+    d = root / config_hash
+    d.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(d / MANIFEST, dict(manifest))
+    with _locked(root):
+        index_path = root / MANIFEST
+        index: dict[str, Any] = {}
+        if index_path.exists():
+            with contextlib.suppress(ValueError, OSError):
+                index = json.loads(index_path.read_text())
+        entry = dict(index.get(config_hash, {}))
+        entry.update(summary or {})
+        index[config_hash] = entry
+        write_json_atomic(index_path, index)
+
+
+def read_manifest(results_dir: str | Path, config_hash: str | None = None) -> dict[str, Any]:
+    """The manifest of one config hash, or the top-level index when ``config_hash`` is None."""
+    root = Path(results_dir)
+    path = root / MANIFEST if config_hash is None else root / config_hash / MANIFEST
+    return json.loads(path.read_text())
+
+
+# ---------------------------------------------------------------------- resume state
+def part_files(results_dir: str | Path, config_hash: str | None = None) -> list[Path]:
+    """Every complete part file (temporary files are hidden and never match)."""
+    root = Path(results_dir)
+    pattern = f"{config_hash}/{PART_GLOB}" if config_hash else f"*/{PART_GLOB}"
+    return sorted(root.glob(pattern))
+
+
+def file_metadata(path: str | Path) -> dict[str, Any]:
+    meta = pq.read_schema(path).metadata or {}
+    raw = meta.get(METADATA_KEY)
+    return json.loads(raw) if raw else {}
+
+
+def done_trials(results_dir: str | Path, config_hash: str) -> set[int]:
+    """Trials of ``config_hash`` already stored in ``results_dir`` (complete by construction)."""
+    done: set[int] = set()
+    for path in part_files(results_dir, config_hash):
+        try:
+            trials = file_metadata(path).get("trials")
+            if trials is None:
+                trials = pq.read_table(path, columns=["trial"]).column("trial").to_pylist()
+        except Exception:  # noqa: BLE001 - an unreadable file is as good as absent: recompute
+            continue
+        done.update(int(t) for t in trials)
+    return done
+
+
+# ---------------------------------------------------------------------- reading
+def load(results_dir: str | Path, columns: Sequence[str] | None = None, **filters: Any) -> pd.DataFrame:
+    """All rows under ``results_dir`` as a pandas DataFrame, optionally filtered.
+
+    ``filters`` are column=value pairs; a value may be a scalar or a list (any of). Float
+    columns match with a tolerance of 1e-9, so ``lethality=0.7`` finds the rows of a
+    ``range(0.5,1.0,0.1)`` sweep. Numbers come back as int64 / float64 / bool, strings as
+    strings, ``path_cells`` as integer arrays. Rows are sorted by (config_hash, trial, round,
+    robot), with duplicates (the same trial stored twice by concurrent identical runs) dropped.
+    ``columns`` restricts the columns read (the filter and key columns are always read).
+
+    >>> df = load("outputs/results", planner="sig", lethality=[0.7, 0.9])  # doctest: +SKIP
+    """
+    files = part_files(results_dir)
+    read_cols = None
+    if columns is not None:
+        read_cols = list(dict.fromkeys([*columns, *filters, *ROW_KEY]))
+    tables = []
+    for path in files:
+        try:
+            t = pq.read_table(path, columns=read_cols)
+        except Exception:  # noqa: BLE001 - skip a foreign or damaged file rather than fail the plot
+            continue
+        tables.append(t.replace_schema_metadata(None))
+    if not tables:
+        df = pd.DataFrame({c: pd.Series(dtype=_pandas_dtype(COLUMNS[c])) for c in (read_cols or COLUMNS)
+                           if c in COLUMNS})
+    else:
+        table = pa.concat_tables(tables, promote_options="default")
+        df = table.to_pandas()
+    for key, value in filters.items():
+        if key not in df.columns:
+            raise ValueError(f"load(): unknown column {key!r}; allowed: {', '.join(df.columns)}")
+        df = df[_match(df[key], value)]
+    df = df.drop_duplicates(subset=[c for c in ROW_KEY if c in df.columns])
+    df = df.sort_values([c for c in ROW_KEY if c in df.columns], kind="stable").reset_index(drop=True)
+    return df
+
+
+def _pandas_dtype(t: pa.DataType):
+    if pa.types.is_integer(t):
+        return "int64"
+    if pa.types.is_floating(t):
+        return "float64"
+    if pa.types.is_boolean(t):
+        return "bool"
+    return "object"
+
+
+def _match(col: pd.Series, value: Any) -> pd.Series:
+    values = list(value) if isinstance(value, (list, tuple, set, np.ndarray)) else [value]
+    if pd.api.types.is_float_dtype(col):
+        arr = col.to_numpy()
+        mask = np.zeros(len(col), dtype=bool)
+        for v in values:
+            mask |= np.isclose(arr, float(v), rtol=0.0, atol=1e-9)
+        return pd.Series(mask, index=col.index)
+    return col.isin(values)
+
+
+# ---------------------------------------------------------------------- summaries
+# two-sided 95 % Student-t quantiles t_{0.975, df}
+_T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+         9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131, 16: 2.120,
+         17: 2.110, 18: 2.101, 19: 2.093, 20: 2.086, 21: 2.080, 22: 2.074, 23: 2.069, 24: 2.064,
+         25: 2.060, 26: 2.056, 27: 2.052, 28: 2.048, 29: 2.045, 30: 2.042, 40: 2.021, 60: 2.000,
+         120: 1.980}
+
+
+def t975(df: int) -> float:
+    """Two-sided 95 % Student-t quantile with ``df`` degrees of freedom (table, conservative)."""
+    if df < 1:
+        return math.nan
+    if df > 120:
+        return 1.960
+    # the nearest tabulated df below: a slightly larger (conservative) quantile
+    return _T975[max(k for k in _T975 if k <= df)]
+
+
+def final_rows(df: pd.DataFrame) -> pd.DataFrame:
+    """The last row (last round, last robot) of every (config_hash, trial)."""
+    if df.empty:
+        return df
+    last = df.sort_values(list(ROW_KEY), kind="stable").groupby(["config_hash", "trial"], sort=True).tail(1)
+    return last.reset_index(drop=True)
+
+
+def summarize(df: pd.DataFrame, by: Sequence[str] = ("planner",)) -> pd.DataFrame:
+    """Final normalised entropy and final robots lost per group: mean, 95 % CI half-width, n.
+
+    The CI is Student-t over trials: ``t_{0.975, n-1} * sd / sqrt(n)`` (NaN for one trial).
+    """
+    last = final_rows(df)
+    out = []
+    for key, g in last.groupby(list(by), sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        row = dict(zip(by, key))
+        n = len(g)
+        row["trials"] = n
+        for col in ("entropy", "robots_lost"):
+            x = g[col].to_numpy(dtype=float)
+            row[f"{col}_mean"] = float(x.mean())
+            row[f"{col}_ci95"] = float(t975(n - 1) * x.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def format_summary(summary: pd.DataFrame, by: Sequence[str]) -> str:
+    """A plain-text table of :func:`summarize` output."""
+    def pm(m, h):
+        return f"{m:.3f} ± {h:.3f}" if not math.isnan(h) else f"{m:.3f} ± n/a"
+
+    header = [*by, "trials", "final entropy (95% CI)", "robots lost (95% CI)"]
+    rows = [[_fmt(r[k]) for k in by] + [str(r["trials"]), pm(r["entropy_mean"], r["entropy_ci95"]),
+            pm(r["robots_lost_mean"], r["robots_lost_ci95"])] for _, r in summary.iterrows()]
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths)),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def iter_configs(results_dir: str | Path) -> Iterable[tuple[str, dict[str, Any]]]:
+    """(config_hash, manifest) of every config stored under ``results_dir``."""
+    for d in sorted(Path(results_dir).iterdir()):
+        m = d / MANIFEST
+        if d.is_dir() and m.exists():
+            with contextlib.suppress(ValueError, OSError):
+                yield d.name, json.loads(m.read_text())

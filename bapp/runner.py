@@ -1,0 +1,380 @@
+"""Monte Carlo trials -> worker processes -> Parquet chunks, with resume.
+
+``run()`` takes a validated :class:`bapp.config.MissionConfig` and plain run options (no
+Hydra here), works out which trials of this config hash are still missing in
+``results_dir``, runs them in a process pool, and writes complete trials in chunks from the
+parent process only (see :mod:`bapp.results`). Workers receive plain dicts and numpy arrays,
+never a DictConfig; BLAS/OpenMP/numba threads are pinned to 1 in them. A trial is fully
+determined by (config, seed, trial index): the trial function seeds itself from
+``SeedSequence(seed, spawn_key=(trial,))``, so the results do not depend on the number of
+workers or on the order trials finish.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import importlib
+import json
+import multiprocessing
+import os
+import subprocess
+import sys
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional, TextIO
+
+import numpy as np
+
+from . import __version__, results
+from .config import ConfigError, MissionConfig
+
+DEFAULT_TRIAL_FN = "bapp.mission:simulate"
+START_METHODS = ("spawn", "forkserver", "fork")
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+@dataclass
+class RunnerOptions:
+    """How trials are executed; none of these changes a result (they are not hashed)."""
+
+    start_method: str = "spawn"  # multiprocessing start method of the pool
+    chunk_trials: int = 5  # completed trials per Parquet part file
+    chunk_seconds: float = 60.0  # also flush when this long has passed since the last write
+    resume: bool = True  # skip trials already stored for this config hash
+    progress: bool = True  # tqdm bar on stderr (tqdm hides it when stderr is not a terminal)
+    trial_fn: str = DEFAULT_TRIAL_FN  # "module:function" run per trial
+
+    def validate(self) -> "RunnerOptions":
+        if self.start_method not in START_METHODS:
+            raise ConfigError(
+                f"runner.start_method={self.start_method!r}: must be one of {', '.join(START_METHODS)}"
+            )
+        if not _is_int(self.chunk_trials) or self.chunk_trials < 1:
+            raise ConfigError(f"runner.chunk_trials={self.chunk_trials!r}: must be an integer >= 1")
+        if not isinstance(self.chunk_seconds, (int, float)) or not self.chunk_seconds > 0:
+            raise ConfigError(f"runner.chunk_seconds={self.chunk_seconds!r}: must be a number > 0")
+        if ":" not in self.trial_fn:
+            raise ConfigError(f"runner.trial_fn={self.trial_fn!r}: must be 'module:function'")
+        return self
+
+
+@dataclass
+class RunReport:
+    config_hash: str
+    results_dir: Path
+    trials: int  # trials requested
+    skipped: int  # already stored, not recomputed
+    completed: int  # computed and written by this run
+    failed: list[tuple[int, str]] = field(default_factory=list)  # (trial, "Type: message")
+    interrupted: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed and not self.interrupted
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+# ---------------------------------------------------------------------- validation
+def validate_run_keys(trials, seed, workers, results_dir) -> None:
+    """Check the run keys of SPEC section 9; raise ConfigError naming key, value, allowed."""
+    if not _is_int(trials) or trials < 1:
+        raise ConfigError(f"trials={trials!r}: must be an integer >= 1")
+    if not _is_int(seed) or seed < 0:
+        raise ConfigError(f"seed={seed!r}: must be an integer >= 0")
+    if workers is not None and (not _is_int(workers) or workers < 1):
+        raise ConfigError(
+            f"workers={workers!r}: must be an integer >= 1, or null for every CPU this process may use "
+            f"({default_workers()} here)"
+        )
+    if not isinstance(results_dir, (str, Path)) or not str(results_dir):
+        raise ConfigError(f"results_dir={results_dir!r}: must be a directory path")
+
+
+def check_writable(results_dir: str | Path) -> Path:
+    """Create ``results_dir`` if needed and prove a file can be written there."""
+    d = Path(results_dir).expanduser()
+    try:
+        if d.exists() and not d.is_dir():
+            raise ConfigError(f"results_dir={str(results_dir)!r}: exists and is not a directory; "
+                              "allowed: a writable directory")
+        d.mkdir(parents=True, exist_ok=True)
+        probe = d / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except ConfigError:
+        raise
+    except OSError as exc:
+        raise ConfigError(
+            f"results_dir={str(results_dir)!r}: cannot write there ({exc.strerror or type(exc).__name__}); "
+            "allowed: a writable directory"
+        ) from None
+    return d
+
+
+def resolve_trial_fn(spec: str) -> Callable[..., list[dict]]:
+    """Import ``"module:function"``; raise ConfigError when that fails."""
+    module, _, attr = spec.partition(":")
+    try:
+        fn = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(
+            f"runner.trial_fn={spec!r}: cannot import it ({type(exc).__name__}: {exc}); "
+            "allowed: an importable 'module:function'"
+        ) from None
+    if not callable(fn):
+        raise ConfigError(f"runner.trial_fn={spec!r}: is not callable")
+    return fn
+
+
+def default_workers() -> int:
+    """The number of CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+# ---------------------------------------------------------------------- identity
+def config_hash(mission: MissionConfig, seed: int, hazard_map: np.ndarray | None = None,
+                trial_fn: str = DEFAULT_TRIAL_FN) -> str:
+    """16 hex digits identifying what a trial computes: mission config, seed, map, trial fn.
+
+    The trial count, workers, results_dir and the other runner options are left out, so a
+    run with more trials extends (resumes) the same dataset. The bapp version is left out
+    too (it is recorded in the metadata); a model change that alters results should change
+    a config key or use a fresh results_dir.
+    """
+    payload: dict[str, Any] = {"mission": mission.to_dict(), "seed": int(seed)}
+    if hazard_map is not None:
+        from .io import array_digest
+
+        payload["hazard_map_sha256"] = array_digest(hazard_map)
+    if trial_fn != DEFAULT_TRIAL_FN:
+        payload["trial_fn"] = trial_fn
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def git_commit() -> Optional[str]:
+    """The git commit of the bapp source tree when it is a git checkout (editable installs)."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                             timeout=5, check=True).stdout.strip()
+        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, capture_output=True,
+                             text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    # only trust it when bapp/ really is part of that checkout
+    if not here.is_relative_to(Path(top).resolve()):
+        return None
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                           capture_output=True, text=True, timeout=5).stdout.strip()
+    return out + ("-dirty" if dirty else "")
+
+
+# ---------------------------------------------------------------------- workers
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(mission: dict, hazard_map: np.ndarray | None, trial_fn: str, extra: dict) -> None:
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
+    _WORKER["cfg"] = MissionConfig.from_dict(mission)
+    _WORKER["hazard_map"] = hazard_map
+    _WORKER["fn"] = resolve_trial_fn(trial_fn)
+    _WORKER["extra"] = extra
+
+
+def _run_one(seed: int, trial: int) -> tuple[int, Optional[list[dict]], Optional[str], Optional[str]]:
+    """Run one trial in a worker: (trial, records, error line, traceback)."""
+    try:
+        kwargs = {}
+        if _WORKER["hazard_map"] is not None:
+            kwargs["hazard_map"] = _WORKER["hazard_map"]
+        records = _WORKER["fn"](_WORKER["cfg"], seed, trial, **kwargs)
+        records = [dict(r, **_WORKER["extra"]) for r in records]
+        if not records:
+            raise ValueError("the trial function returned no records")
+        missing = [k for k in results.REQUIRED if k not in records[0]]
+        if missing:
+            raise ValueError(f"the trial function's records lack the columns {missing}")
+        bad = {int(r["trial"]) for r in records} - {trial}
+        if bad:
+            raise ValueError(f"records of trial {trial} carry trial numbers {sorted(bad)}")
+        return trial, records, None, None
+    except Exception as exc:  # noqa: BLE001 - reported per trial by the parent
+        return trial, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+
+
+@contextlib.contextmanager
+def _single_threaded_env():
+    """Children inherit the environment at spawn: pin BLAS/OpenMP/numba threads to 1 there."""
+    saved = {k: os.environ.get(k) for k in THREAD_ENV}
+    os.environ.update({k: "1" for k in THREAD_ENV})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+# ---------------------------------------------------------------------- the run
+def run(
+    mission: MissionConfig,
+    *,
+    trials: int,
+    seed: int,
+    results_dir: str | Path,
+    workers: Optional[int] = None,
+    options: RunnerOptions | None = None,
+    hazard_map: np.ndarray | None = None,
+    resolved_config: dict | None = None,
+    error_log: str | Path | None = None,
+    err: TextIO | None = None,
+) -> RunReport:
+    """Run trials ``0 .. trials-1`` of ``mission`` that ``results_dir`` does not hold yet.
+
+    Parameters
+    ----------
+    mission : the validated mission config (re-validated here).
+    trials, seed, workers, results_dir : the SPEC section 9 run keys (``workers=None``: every
+        CPU this process may use; ``1`` runs in this process).
+    options : executor, chunking, resume and progress options.
+    hazard_map : the 0/1 ground truth for ``world.hazard == "file"`` (rows x cols).
+    resolved_config : the full resolved app config, stored in the manifest and file metadata.
+    error_log : a file to append the tracebacks of failed trials to.
+    err : where failures are reported, one line each (default ``sys.stderr``).
+
+    Returns a :class:`RunReport`; never raises for a failing trial (see ``report.failed``).
+    A KeyboardInterrupt writes the trials already finished, then propagates.
+    """
+    err = err if err is not None else sys.stderr
+    options = (options or RunnerOptions()).validate()
+    mission.validate()
+    validate_run_keys(trials, seed, workers, results_dir)
+    if mission.world.hazard == "file" and hazard_map is None:
+        raise ConfigError("world.hazard=file: the runner needs the loaded hazard map (bapp.io.load_hazard_map)")
+    root = check_writable(results_dir)
+    resolve_trial_fn(options.trial_fn)  # fail before any work when it cannot be imported
+    workers = default_workers() if workers is None else workers
+
+    chash = config_hash(mission, seed, hazard_map, options.trial_fn)
+    commit = git_commit()
+    mission_dict = mission.to_dict()
+    metadata = {
+        "config_hash": chash,
+        "bapp_version": __version__,
+        "git_commit": commit,
+        "seed": seed,
+        "mission": mission_dict,
+        "config": resolved_config if resolved_config is not None else mission_dict,
+    }
+    if hazard_map is not None:
+        from .io import array_digest
+
+        metadata["hazard_map_sha256"] = array_digest(hazard_map)
+    index_entry = {
+        "experiment": mission.experiment,
+        "planner": mission.planner.name,
+        "lethality": mission.lethality,
+        "trials_requested": trials,
+        "bapp_version": __version__,
+        "git_commit": commit,
+    }
+    results.write_manifest(root, chash, {**metadata, "trials_requested": trials, "updated": _now()}, index_entry)
+
+    done = results.done_trials(root, chash) if options.resume else set()
+    todo = [t for t in range(trials) if t not in done]
+    report = RunReport(chash, root, trials, skipped=trials - len(todo), completed=0)
+    if not todo:
+        return report
+
+    extra = {"config_hash": chash, "bapp_version": __version__}
+    buffer: dict[int, list[dict]] = {}
+    last_flush = time.monotonic()
+
+    def flush() -> None:
+        nonlocal last_flush
+        if buffer:
+            rows = [r for t in sorted(buffer) for r in buffer[t]]
+            results.write_chunk(root, chash, rows, metadata)
+            report.completed += len(buffer)
+            buffer.clear()
+        last_flush = time.monotonic()
+
+    def accept(trial: int, records, line, tb) -> None:
+        if records is None:
+            report.failed.append((trial, line))
+            what = f"experiment={mission.experiment} planner={mission.planner.name} lethality={mission.lethality}"
+            print(f"bapp-run: trial {trial} of config {chash} ({what}) failed: {line}", file=err, flush=True)
+            if error_log is not None and tb:
+                with contextlib.suppress(OSError), open(error_log, "a") as fh:
+                    fh.write(f"--- trial {trial} of config {chash}\n{tb}\n")
+            return
+        buffer[trial] = records
+        if len(buffer) >= options.chunk_trials or time.monotonic() - last_flush >= options.chunk_seconds:
+            flush()
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(todo), desc=f"{mission.experiment}/{mission.planner.name} {chash[:8]}",
+               unit="trial", disable=None if options.progress else True, file=sys.stderr, dynamic_ncols=True)
+    n_workers = max(1, min(workers, len(todo)))
+    try:
+        if n_workers == 1:
+            _init_worker(mission_dict, hazard_map, options.trial_fn, extra)
+            for t in todo:
+                accept(*_run_one(seed, t))
+                bar.update(1)
+        else:
+            ctx = multiprocessing.get_context(options.start_method)
+            with _single_threaded_env():
+                pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_init_worker,
+                                           initargs=(mission_dict, hazard_map, options.trial_fn, extra))
+            try:
+                with _single_threaded_env():  # workers may be spawned lazily on submit
+                    pending: dict[Future, int] = {pool.submit(_run_one, seed, t): t for t in todo}
+                while pending:
+                    finished, _ = wait(pending, timeout=options.chunk_seconds, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        t = pending.pop(fut)
+                        try:
+                            accept(*fut.result())
+                        except BrokenProcessPool as exc:
+                            accept(t, None, f"worker process died ({exc})", None)
+                        bar.update(1)
+                    if not finished and buffer and time.monotonic() - last_flush >= options.chunk_seconds:
+                        flush()
+            except BaseException:
+                # interrupted: do not wait for the running trials; they are recomputed on resume
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
+    except KeyboardInterrupt:
+        report.interrupted = True
+        raise
+    finally:
+        bar.close()
+        flush()
+        index_entry["trials_done"] = len(results.done_trials(root, chash))
+        with contextlib.suppress(OSError):
+            results.write_manifest(root, chash, {**metadata, "trials_requested": trials, "updated": _now()},
+                                   index_entry)
+    return report
+
+
+def _now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())

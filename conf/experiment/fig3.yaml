@@ -1,0 +1,21 @@
+# @package _global_
+# Paper Fig. 3, proof of concept (SPEC §8): one explorer on a 10x10 grid, T = 15, 100 rounds,
+# 25 trials, every planner at lethality 0.7 and 0.9. Run it with `bapp-run -m +experiment=fig3`.
+defaults:
+  - override /team: single
+
+experiment: fig3
+path_length: 15            # T (SPEC §8)
+rounds: 100                # deployments per trial (SPEC §8)
+trials: 25                 # Monte Carlo trials (SPEC §8)
+grid:
+  rows: 10
+  cols: 10
+team:
+  explorers: 1
+
+hydra:
+  sweeper:
+    params:
+      planner: random,std_itp,sig,tid
+      lethality: 0.7,0.9

@@ -1,0 +1,23 @@
+# @package _global_
+# Paper Fig. 5a, scalability (SPEC §8): BAPP-TID teams of n = 3, 5, 7, 15 explorers in radial
+# sectors around a fixed base, 20x20 grid, T = 15, lambda = 0.9, 40 rounds, 25 trials.
+# Run it with `bapp-run -m +experiment=fig5a`.
+defaults:
+  - override /planner: tid
+  - override /team: radial
+
+experiment: fig5a
+lethality: 0.9             # (SPEC §8)
+path_length: 15            # T (SPEC §8)
+rounds: 40                 # rounds per trial (SPEC §8)
+trials: 25                 # Monte Carlo trials (SPEC §8)
+grid:
+  rows: 20
+  cols: 20
+team:
+  relocate: false          # no base relocation in fig5a (SPEC §8)
+
+hydra:
+  sweeper:
+    params:
+      team.explorers: 3,5,7,15

@@ -1,0 +1,22 @@
+# @package _global_
+# A tiny, fast run of all four planners, used by the CLI tests: `bapp-run -m +experiment=smoke`.
+# Without -m it runs one planner (sig).
+defaults:
+  - override /planner: sig
+  - override /team: single
+
+experiment: smoke
+lethality: 0.9             # lambda (SPEC §1)
+path_length: 4             # T, short paths for speed
+rounds: 4                  # rounds per trial
+trials: 2                  # Monte Carlo trials
+grid:
+  rows: 6
+  cols: 6
+planner:
+  beam_width: 8            # small beam for speed (SPEC §5 default: 64)
+
+hydra:
+  sweeper:
+    params:
+      planner: random,std_itp,sig,tid

@@ -1,0 +1,11 @@
+# A team with radial sectors and the mobile base of the paper's Algorithm 2 (SPEC §7, fig5b).
+explorers: 5               # robots deployed per round, one per sector (SPEC §7)
+hifi_pool: 20              # high-fidelity deployments available to the TID trigger (SPEC §6)
+pool: null                 # r_total of BAPP-SIG; null = explorers * rounds (SPEC §7)
+partition: radial          # none | radial | entropy_balanced (SPEC §7)
+partition_offset: 0.0      # angle (radians) where the first sector starts (SPEC §7)
+relocate: true             # move the base every relocate_every rounds (Alg. 2)
+relocate_every: 5          # rounds between relocations (SPEC §7)
+search_radius: 3           # r_s: Chebyshev radius of the candidate base cells (SPEC §7)
+explore_radius: 8.0        # r_e: Euclidean radius of the sector-entropy score (SPEC §7)
+tau_safe: 0.3              # candidate base cells need belief < tau_safe (SPEC §7)

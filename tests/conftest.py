@@ -1,0 +1,81 @@
+"""Shared fixtures: fake trial functions for the runner-mechanics tests.
+
+The fakes have the signature and record keys of ``bapp.mission.simulate`` and are
+deterministic in (cfg, seed, trial) through the same ``SeedSequence(seed, spawn_key=(trial,))``
+seeding, but cost nothing (or sleep, or raise), so resume, chunking, worker invariance and
+failure reporting can be tested without the real planner. They are importable by spawned
+workers and by CLI subprocesses as ``<module>:<name>`` (see ``fake_spec``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+TESTS_DIR = Path(__file__).resolve().parent
+REPO = TESTS_DIR.parent
+
+
+def fake_trial(cfg, seed, trial, hazard_map=None):
+    """Records shaped like bapp.mission.simulate's, values drawn from the trial's own stream."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(trial,)))
+    rows, cols = cfg.grid.rows, cfg.grid.cols
+    n = cfg.team.explorers
+    base = cfg.base_cell
+    entropy, lost, out = 1.0, 0, []
+    for rnd in range(1, cfg.rounds + 1):
+        for robot in range(n):
+            failed = bool(rng.random() < 0.3)
+            lost += failed
+            entropy *= float(rng.uniform(0.9, 1.0))
+            cells = rng.integers(0, rows * cols, size=cfg.effective_path_length).tolist()
+            out.append({
+                "experiment": cfg.experiment, "planner": cfg.planner.name, "lethality": cfg.lethality,
+                "rows": rows, "cols": cols, "path_length": cfg.effective_path_length, "n_robots": n,
+                "trial": trial, "round": rnd, "robot": robot, "kind": "explorer",
+                "alpha": float("nan") if cfg.planner.name == "random" else float(rng.uniform(0.3, 1.5)),
+                "hifi_triggered": False, "path_cells": cells, "path_len": len(cells), "failed": failed,
+                "entropy": entropy, "robots_lost": lost, "brier": float(rng.uniform(0, 0.25)),
+                "seed": seed, "base_row": base[0], "base_col": base[1],
+                "malfunction": cfg.robots.explorer_malfunction, "gain": float(rng.uniform(0, 3)),
+            })
+    if hazard_map is not None:
+        out[0]["gain"] = float(np.asarray(hazard_map).sum())
+    return out
+
+
+def fake_trial_slow(cfg, seed, trial, hazard_map=None):
+    """fake_trial that takes BAPP_FAKE_SLEEP seconds (default 0.25)."""
+    time.sleep(float(os.environ.get("BAPP_FAKE_SLEEP", "0.25")))
+    return fake_trial(cfg, seed, trial, hazard_map)
+
+
+def fake_trial_raising(cfg, seed, trial, hazard_map=None):
+    """fake_trial, except that trial 1 raises."""
+    if trial == 1:
+        raise RuntimeError("boom in trial 1")
+    return fake_trial(cfg, seed, trial, hazard_map)
+
+
+def fake_spec(fn) -> str:
+    """The runner.trial_fn string of a fake."""
+    return f"{fn.__module__}:{fn.__name__}"
+
+
+def subprocess_env(**extra) -> dict:
+    """Environment for CLI subprocesses: the fakes importable, no Hydra full errors, no TTY."""
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    paths = [str(TESTS_DIR), str(REPO), *[p for p in sys.path if p]]
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(paths))
+    env.update(extra)
+    return env
+
+
+@pytest.fixture
+def cli_env():
+    return subprocess_env()
