@@ -213,7 +213,8 @@ class MissionConfig:
 
         _prob(self.robots.explorer_malfunction, "robots.explorer_malfunction", open_right=True)
         _prob(self.robots.hifi_malfunction, "robots.hifi_malfunction", open_right=True)
-        _prob(self.belief.prior, "belief.prior")
+        if not _is_num(self.belief.prior) or not 0.0 < self.belief.prior < 1.0:
+            raise ConfigError(f"belief.prior={self.belief.prior!r}: must be a probability in (0, 1)")
 
         p = self.planner
         _choice(p.name, "planner.name", PLANNERS)

@@ -1,0 +1,156 @@
+"""The Bayes update of the hazard belief map from one path outcome (SPEC section 2).
+
+A robot walks a path and either returns or does not; where it failed is unknown. For each
+distinct cell i of the path, visited n_i times, with lethality lambda_i and per-step
+malfunction gamma::
+
+    a_i = (1 - lambda_i)^n_i        survival of the visits if the cell is a hazard
+    b_i = (1 - gamma)^n_i           survival of the visits if it is safe
+    s_i = p_i a_i + (1 - p_i) b_i   marginal survival of the visits
+    S   = prod_i s_i                P(return)
+
+    returned: p_i <- p_i a_i / s_i
+    failed:   p_i <- p_i (1 - a_i prod_{j != i} s_j) / (1 - S)
+
+Only these marginals are kept (mean-field), cells off the path are untouched. The failure
+branch is evaluated in log space with ``expm1``/``log1p`` so that ``1 - S`` and
+``1 - a_i prod_{j!=i} s_j`` keep full relative precision when S is close to 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class ImpossibleOutcome(ValueError):
+    """The observed outcome has probability zero under the current belief."""
+
+
+def _check_belief(belief) -> np.ndarray:
+    b = np.asarray(belief, dtype=np.float64)
+    if b.ndim != 2 or b.size == 0:
+        raise ValueError(f"belief must be a non-empty 2-D array; got shape {b.shape}")
+    if not np.all((b >= 0.0) & (b <= 1.0)):
+        raise ValueError("belief must hold probabilities in [0, 1] (found a value outside or NaN)")
+    return b
+
+
+def check_cells(cells, shape) -> np.ndarray:
+    """Validate a path given as an int array (k, 2) of (row, col); return flat indices (k,)."""
+    c = np.asarray(cells)
+    if c.ndim != 2 or c.shape[1] != 2:
+        raise ValueError(f"cells must be an int array of shape (k, 2); got shape {c.shape}")
+    if c.shape[0] == 0:
+        raise ValueError("cells must hold at least one cell (the path is empty)")
+    if not np.issubdtype(c.dtype, np.integer):
+        if not np.all(np.isfinite(c)) or not np.all(c == np.round(c)):
+            raise ValueError("cells must be integer (row, col) pairs")
+        c = c.astype(np.int64)
+    rows, cols = shape
+    r, q = c[:, 0], c[:, 1]
+    if r.min() < 0 or r.max() >= rows or q.min() < 0 or q.max() >= cols:
+        raise ValueError(f"cells must lie inside the {rows}x{cols} grid; got a cell outside it")
+    return (r.astype(np.int64) * cols + q.astype(np.int64))
+
+
+def check_lethality(lethality, shape) -> np.ndarray:
+    """Scalar or per-cell lethality in [0, 1]; returned as a float array of `shape`."""
+    lam = np.asarray(lethality, dtype=np.float64)
+    if lam.ndim == 0:
+        lam = np.full(shape, float(lam))
+    elif lam.shape != tuple(shape):
+        raise ValueError(f"lethality must be a scalar or shaped like belief {tuple(shape)}; got {lam.shape}")
+    if not np.all((lam >= 0.0) & (lam <= 1.0)):
+        raise ValueError("lethality must be in [0, 1]")
+    return lam
+
+
+def check_malfunction(malfunction) -> float:
+    g = float(malfunction) if np.ndim(malfunction) == 0 else None
+    if g is None or not (0.0 <= g < 1.0):
+        raise ValueError(f"malfunction must be a per-step probability in [0, 1); got {malfunction!r}")
+    return g
+
+
+def visit_counts(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct cells of a path (first-visit order) and how many steps each one gets."""
+    uniq, first, counts = np.unique(flat, return_index=True, return_counts=True)
+    order = np.argsort(first)
+    return uniq[order], counts[order]
+
+
+def posteriors(p, lam, gamma, n):
+    """Per-cell survival terms and both posteriors for distinct cells (all 1-D arrays).
+
+    Returns ``(log_s, log_S, post_returned, post_failed)``; a posterior is NaN where its
+    outcome is impossible (S = 0 for a return, S = 1 for a failure).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_a = n * np.log1p(-lam)  # -inf when lam == 1
+        log_b = n * np.log1p(-gamma)
+        a = np.exp(log_a)
+        b = np.exp(log_b)
+        one_minus_s = p * (-np.expm1(log_a)) + (1.0 - p) * (-np.expm1(log_b))
+        s = 1.0 - one_minus_s
+        log_s = np.log1p(-one_minus_s)
+        log_S = float(np.sum(log_s))
+        S = np.exp(log_S)
+        post0 = p * a / s
+        # 1 - a_i * prod_{j != i} s_j, computed as -expm1(log a_i + log S - log s_i) when s_i > 0;
+        # when s_i == 0 the product over the others is taken explicitly.
+        log_others = log_S - log_s
+        zero = s == 0.0
+        if np.any(zero):
+            others = np.array([np.sum(np.delete(log_s, i)) for i in range(len(s))])
+            log_others = np.where(zero, others, log_others)
+        not_a_others = -np.expm1(log_a + log_others)
+        one_minus_S = -np.expm1(log_S)
+        post1 = p * not_a_others / one_minus_S
+    if S == 0.0:
+        post0 = np.full_like(p, np.nan)
+    if one_minus_S == 0.0:
+        post1 = np.full_like(p, np.nan)
+    # exact fixed points and clipping against rounding
+    post0 = np.where(p == 0.0, 0.0, np.where(p == 1.0, 1.0, np.clip(post0, 0.0, 1.0)))
+    post1 = np.where(p == 0.0, 0.0, np.where(p == 1.0, 1.0, np.clip(post1, 0.0, 1.0)))
+    if S == 0.0:
+        post0[:] = np.nan
+    if one_minus_S == 0.0:
+        post1[:] = np.nan
+    return log_s, log_S, post0, post1
+
+
+def update(belief, cells, failed, lethality, malfunction) -> np.ndarray:
+    """Exact marginal posterior of the belief map after one path outcome.
+
+    Parameters
+    ----------
+    belief : (rows, cols) array of P(hazard) in [0, 1].
+    cells : (k, 2) int array of (row, col) in path order; a repeated cell is a revisit.
+    failed : bool, True if the robot did not return.
+    lethality : scalar or (rows, cols) array in [0, 1], P(fail | step on a hazard).
+    malfunction : per-step failure probability gamma in [0, 1) on a safe cell.
+
+    Returns a new array; cells off the path keep their value. Raises
+    :class:`ImpossibleOutcome` when the outcome has probability zero (e.g. a return over a
+    cell known to be a lethality-1 hazard).
+    """
+    b = _check_belief(belief)
+    flat = check_cells(cells, b.shape)
+    lam_map = check_lethality(lethality, b.shape)
+    gamma = check_malfunction(malfunction)
+    if not isinstance(failed, (bool, np.bool_)):
+        raise ValueError(f"failed must be a bool; got {failed!r}")
+    uniq, n = visit_counts(flat)
+    p = b.ravel()[uniq]
+    lam = lam_map.ravel()[uniq]
+    _, log_S, post0, post1 = posteriors(p, lam, gamma, n.astype(np.float64))
+    new = b.copy()
+    post = post1 if failed else post0
+    if np.isnan(post).any():
+        what = "failure" if failed else "return"
+        raise ImpossibleOutcome(
+            f"a {what} has probability zero under this belief (P(return) = {np.exp(log_S):.3g})"
+        )
+    new.ravel()[uniq] = post
+    return new

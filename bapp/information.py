@@ -1,0 +1,273 @@
+"""Expected information of a path: the planning objectives of SPEC section 4.
+
+For a path with distinct cells U the outcome (returned / failed) splits every belief p_i into
+the two posteriors of :mod:`bapp.belief`, p_i^0 (returned, probability S) and p_i^1 (failed,
+probability 1 - S). An objective is the expected drop of a per-cell entropy over U:
+
+* ``shannon``   sum_i H(p_i) - S H(p_i^0) - (1 - S) H(p_i^1)            (Std-ITP)
+* ``be_prior``  the same Shannon formula on the Prelec-distorted belief w(p_i; alpha):
+                every p_i is replaced by w(p_i) before S and the posteriors are formed
+* ``be_literal`` sum_i H_B(p_i) - S H_B(p_i^0) - (1 - S) H_B(p_i^1) with the true posteriors
+
+At alpha = 1 both behavioral objectives are ``shannon`` exactly.
+
+The numbers are computed by numba kernels (one implementation of the formula, shared by
+:func:`path_gain`, :func:`path_gains` and the beam search of :mod:`bapp.search`); the tests
+check them against brute-force Bayes over every hazard layout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import entropy as _entropy
+from .belief import _check_belief, check_cells, check_lethality, check_malfunction
+
+OBJECTIVES = ("shannon", "be_prior", "be_literal")
+_ENT_SHANNON = 0
+_ENT_BEHAVIORAL = 1
+
+
+# ---------------------------------------------------------------------------- scalar kernels
+@njit(cache=True, nogil=True)
+def _h(p):
+    if p <= 0.0 or p >= 1.0:
+        return 0.0
+    return -(p * math.log(p) + (1.0 - p) * math.log1p(-p))
+
+
+@njit(cache=True, nogil=True)
+def _neg_w_log_w(q, alpha, beta):
+    # -w ln w with w = exp(-beta (-ln q)^alpha): equals w * beta * (-ln q)^alpha
+    if q <= 0.0 or q >= 1.0:
+        return 0.0
+    t = beta * (-math.log(q)) ** alpha
+    return math.exp(-t) * t
+
+
+@njit(cache=True, nogil=True)
+def _hb(p, alpha, beta):
+    return _neg_w_log_w(p, alpha, beta) + _neg_w_log_w(1.0 - p, alpha, beta)
+
+
+@njit(cache=True, nogil=True)
+def _ent(p, code, alpha, beta):
+    if code == 0:
+        return _h(p)
+    return _hb(p, alpha, beta)
+
+
+@njit(cache=True, nogil=True)
+def _clip01(x):
+    if x < 0.0:
+        return 0.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+# ---------------------------------------------------------------------------- cell tables
+@dataclass(frozen=True)
+class CellTables:
+    """Per-cell quantities of one (belief, lethality, gamma, objective, alpha), flat arrays.
+
+    ``p`` is the belief the formula runs on (the Prelec-distorted one for ``be_prior``);
+    ``log1m_lam`` = ln(1 - lambda); ``log_s1``, ``ent_p``, ``ent_p0`` are ln s_i, the entropy
+    of p_i and of its return posterior for a single visit (the common, self-avoiding case).
+    """
+
+    p: np.ndarray
+    log1m_lam: np.ndarray
+    log1m_gamma: float
+    log_s1: np.ndarray
+    ent_p: np.ndarray
+    ent_p0: np.ndarray
+    ent_code: int
+    alpha: float
+    beta: float
+
+
+@njit(cache=True, nogil=True)
+def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0):
+    n = p.shape[0]
+    omb = -math.expm1(log1m_gamma)
+    for c in range(n):
+        la = log1m_lam[c]
+        pc = p[c]
+        oms = pc * (-math.expm1(la)) + (1.0 - pc) * omb
+        log_s1[c] = math.log1p(-oms)
+        ent_p[c] = _ent(pc, code, alpha, beta)
+        s = 1.0 - oms
+        if s > 0.0:
+            ent_p0[c] = _ent(_clip01(pc * math.exp(la) / s), code, alpha, beta)
+        else:
+            ent_p0[c] = 0.0
+
+
+def cell_tables(belief, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0) -> CellTables:
+    """Validate the inputs of an objective and precompute its per-cell tables."""
+    b = _check_belief(belief)
+    lam = check_lethality(lethality, b.shape)
+    gamma = check_malfunction(malfunction)
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
+    a = float(_entropy.check_alpha(alpha))
+    return _tables_unchecked(b.ravel(), lam.ravel(), gamma, objective, a)
+
+
+def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
+    beta = float(_entropy.prelec_beta(alpha))
+    if objective == "be_prior" and alpha != 1.0:
+        p = np.ascontiguousarray(_entropy.prelec(p_flat, alpha), dtype=np.float64)
+    else:
+        p = np.ascontiguousarray(p_flat, dtype=np.float64)
+    code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
+    with np.errstate(divide="ignore"):
+        log1m_lam = np.log1p(-np.ascontiguousarray(lam_flat, dtype=np.float64))
+    log1m_gamma = math.log1p(-gamma)
+    n = p.shape[0]
+    log_s1, ent_p, ent_p0 = np.empty(n), np.empty(n), np.empty(n)
+    _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0)
+    return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, code, alpha, beta)
+
+
+# ---------------------------------------------------------------------------- path kernel
+@njit(cache=True, nogil=True)
+def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
+                code, alpha, beta, stamp, count, distinct, tag):
+    """Objective of path[:length] (flat cell indices, revisits allowed).
+
+    ``stamp``/``count`` are scratch arrays over cells, ``distinct`` a scratch array of
+    length >= length; ``tag`` must differ from every value already in ``stamp``.
+    """
+    m = 0
+    for j in range(length):
+        c = path[j]
+        if stamp[c] != tag:
+            stamp[c] = tag
+            count[c] = 1
+            distinct[m] = c
+            m += 1
+        else:
+            count[c] += 1
+    # log S and the number of cells whose survival is zero
+    log_S = 0.0
+    n_zero = 0
+    for k in range(m):
+        c = distinct[k]
+        if count[c] == 1:
+            ls = log_s1[c]
+        else:
+            n_i = count[c]
+            oms = p[c] * (-math.expm1(n_i * log1m_lam[c])) + (1.0 - p[c]) * (-math.expm1(n_i * log1m_gamma))
+            ls = math.log1p(-oms)
+        if ls == -math.inf:
+            n_zero += 1
+        else:
+            log_S += ls
+    if n_zero > 0:
+        S = 0.0
+        one_m_S = 1.0
+    else:
+        S = math.exp(log_S)
+        one_m_S = -math.expm1(log_S)
+    gain = 0.0
+    for k in range(m):
+        c = distinct[k]
+        n_i = count[c]
+        pc = p[c]
+        la = n_i * log1m_lam[c]
+        if n_i == 1:
+            ls = log_s1[c]
+            e0 = ent_p0[c]
+        else:
+            oms = pc * (-math.expm1(la)) + (1.0 - pc) * (-math.expm1(n_i * log1m_gamma))
+            ls = math.log1p(-oms)
+            s = 1.0 - oms
+            e0 = _ent(_clip01(pc * math.exp(la) / s), code, alpha, beta) if s > 0.0 else 0.0
+        g = ent_p[c]
+        if S > 0.0:
+            g -= S * e0
+        if one_m_S > 0.0:
+            # log of prod_{j != i} s_j
+            if ls == -math.inf:
+                lo = log_S if n_zero == 1 else -math.inf
+            elif n_zero > 0:
+                lo = -math.inf
+            else:
+                lo = log_S - ls
+            p1 = _clip01(pc * (-math.expm1(la + lo)) / one_m_S)
+            g -= one_m_S * _ent(p1, code, alpha, beta)
+        gain += g
+    return gain
+
+
+@njit(cache=True, nogil=True)
+def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, code, alpha, beta):
+    n_paths = paths.shape[0]
+    n_cells = p.shape[0]
+    out = np.empty(n_paths)
+    stamp = np.full(n_cells, -1, dtype=np.int64)
+    count = np.zeros(n_cells, dtype=np.int64)
+    distinct = np.empty(paths.shape[1], dtype=np.int64)
+    for i in range(n_paths):
+        out[i] = _score_path(paths[i], lengths[i], p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
+                             code, alpha, beta, stamp, count, distinct, i)
+    return out
+
+
+def score_flat(tables: CellTables, paths: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Objective of many paths given as flat cell indices (N, L) with their lengths (N,).
+
+    No validation: the fast entry point for planners that build their own paths.
+    """
+    t = tables
+    return _score_batch(paths, lengths, t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p, t.ent_p0,
+                        t.ent_code, t.alpha, t.beta)
+
+
+# ---------------------------------------------------------------------------- public API
+def path_gain(belief, cells, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0) -> float:
+    """Expected information (nats) of one path under `objective` (SPEC section 4).
+
+    Parameters
+    ----------
+    belief : (rows, cols) array of P(hazard).
+    cells : (k, 2) int array of (row, col) in path order, k >= 1 (repeats are revisits).
+    lethality : scalar or (rows, cols) array in [0, 1].
+    malfunction : per-step failure probability gamma in [0, 1).
+    objective : ``shannon``, ``be_prior`` or ``be_literal``.
+    alpha : Prelec parameter (> 0) of the behavioral objectives.
+    """
+    b = _check_belief(belief)
+    flat = check_cells(cells, b.shape)
+    tables = cell_tables(b, lethality, malfunction, objective, alpha)
+    return float(score_flat(tables, flat[None, :], np.array([flat.shape[0]], dtype=np.int64))[0])
+
+
+def path_gains(belief, paths, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0,
+               lengths=None) -> np.ndarray:
+    """Batched :func:`path_gain`: `paths` is an int array (N, L, 2); `lengths` (N,) optional.
+
+    Cells past a path's length are ignored (they may hold any in-grid value). One call scores
+    every candidate; there is no Python loop over paths.
+    """
+    b = _check_belief(belief)
+    arr = np.asarray(paths)
+    if arr.ndim != 3 or arr.shape[2] != 2 or arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError(f"paths must be an int array of shape (N, L, 2) with N, L >= 1; got {arr.shape}")
+    n, L, _ = arr.shape
+    flat = check_cells(arr.reshape(-1, 2), b.shape).reshape(n, L)
+    if lengths is None:
+        lens = np.full(n, L, dtype=np.int64)
+    else:
+        lens = np.asarray(lengths)
+        if lens.shape != (n,) or not np.issubdtype(lens.dtype, np.integer) or lens.min() < 1 or lens.max() > L:
+            raise ValueError(f"lengths must be N={n} integers in [1, {L}]")
+        lens = lens.astype(np.int64)
+    tables = cell_tables(b, lethality, malfunction, objective, alpha)
+    return score_flat(tables, np.ascontiguousarray(flat, dtype=np.int64), lens)

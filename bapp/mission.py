@@ -1,0 +1,156 @@
+"""One Monte Carlo trial: rounds of team deployments against one hidden hazard map.
+
+A single-robot mission is a team of one: each round is one deployment. In every round each
+robot of the team plans on the round's belief inside its own sector, all paths are executed
+against the ground truth, and then the outcomes update the belief one after another
+(SPEC section 7). The trial is a pure function of (config, seed, trial index): the three
+random streams — the world (hazard map, lethality), the execution (failure draws) and the
+planner (tie-breaks, random walks) — are children of ``SeedSequence(seed, spawn_key=(trial,))``,
+so in trial i every planner faces the same hazard map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import belief as _belief
+from . import team as _team
+from . import world as _world
+from .config import MissionConfig
+from .entropy import shannon
+from .planners import PlanRequest, make_planner
+from .search import Grid, allowed_cells
+
+
+@dataclass(frozen=True)
+class RoundState:
+    """What an observer (animation, Fig. 1) sees after each round's updates."""
+
+    round: int
+    belief: np.ndarray  # (rows, cols) after the round's updates
+    truth: np.ndarray  # (rows, cols) bool
+    base: tuple[int, int]  # base cell during the round
+    sectors: np.ndarray  # (rows, cols) int labels, -1 at the base
+    paths: list  # per robot, (k, 2) int array of (row, col)
+    failed: list  # per robot, bool
+    kinds: list  # per robot, "explorer" | "hifi"
+    alphas: list  # per robot, alpha of the deployed path
+    entropy: float  # normalised map entropy after the round
+
+
+def streams(seed: int, trial: int) -> dict[str, np.random.Generator]:
+    """The trial's independent random generators, derived in one place."""
+    if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+    if not (isinstance(trial, (int, np.integer)) and not isinstance(trial, bool) and trial >= 0):
+        raise ValueError(f"trial must be an integer >= 0; got {trial!r}")
+    ss = np.random.SeedSequence(int(seed), spawn_key=(int(trial),))
+    world_ss, exec_ss, plan_ss = ss.spawn(3)
+    return {
+        "world": np.random.Generator(np.random.PCG64(world_ss)),
+        "execution": np.random.Generator(np.random.PCG64(exec_ss)),
+        "planner": np.random.Generator(np.random.PCG64(plan_ss)),
+    }
+
+
+def initial_belief(cfg: MissionConfig) -> np.ndarray:
+    b = np.full((cfg.grid.rows, cfg.grid.cols), float(cfg.belief.prior))
+    b[cfg.base_cell] = 0.0
+    return b
+
+
+def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
+             observer: Optional[Callable[[RoundState], None]] = None) -> list[dict]:
+    """Run one trial and return one record (dict) per robot deployment.
+
+    Keys: experiment, planner, lethality, rows, cols, path_length, n_robots, trial, round,
+    robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
+    path_len, failed, entropy (normalised, after the round), robots_lost (cumulative, after
+    the round), brier, seed, base_row, base_col, malfunction, gain (planned Shannon gain).
+    """
+    if not isinstance(cfg, MissionConfig):
+        raise ValueError(f"cfg must be a MissionConfig; got {type(cfg).__name__}")
+    cfg.validate()
+    rng = streams(seed, trial)
+    world = _world.generate(cfg, rng["world"], hazard_map)
+    planner = make_planner(cfg.planner, rng["planner"])
+
+    rows, cols = cfg.grid.rows, cfg.grid.cols
+    grid = Grid(rows, cols, cfg.grid.allow_stay)
+    n = cfg.team.explorers
+    T = cfg.effective_path_length
+    r_total = cfg.robot_pool
+    lam = world.lethality
+    lam_flat = np.ascontiguousarray(lam.ravel())
+    truth_f = world.truth.astype(np.float64)
+
+    belief = initial_belief(cfg)
+    h0 = float(np.sum(shannon(belief)))
+    history = [1.0]
+    base = cfg.base_cell
+    lost = 0
+    hifi_left = cfg.team.hifi_pool
+    records: list[dict] = []
+    common = {
+        "experiment": cfg.experiment, "planner": cfg.planner.name, "lethality": float(cfg.lethality),
+        "rows": rows, "cols": cols, "path_length": T, "n_robots": n, "trial": int(trial), "seed": int(seed),
+    }
+
+    for rnd in range(1, cfg.rounds + 1):
+        available = r_total - lost
+        if available <= 0:
+            break  # the robot pool is exhausted: the mission ends
+        if cfg.team.relocate and rnd > 1 and (rnd - 1) % cfg.team.relocate_every == 0:
+            base = _team.relocate(belief, base, n, cfg.team.search_radius, cfg.team.explore_radius,
+                                  cfg.team.tau_safe, cfg.team.partition_offset, _sector_mode(cfg))
+        labels = _team.sectors((rows, cols), base, n, cfg.team.partition_offset, _sector_mode(cfg), belief)
+        n_deploy = min(n, available)
+        kinds = ["explorer"] * n_deploy
+        triggered = -1
+        if hifi_left > 0 and planner.wants_hifi(rnd, history):
+            if _sector_mode(cfg) == "none" or n_deploy == 1:
+                triggered = 0
+            else:
+                triggered = int(np.argmax(_team.sector_entropy(belief, labels, n)[:n_deploy]))
+            kinds[triggered] = "hifi"
+            hifi_left -= 1
+
+        base_flat = base[0] * cols + base[1]
+        belief_flat = belief.ravel().copy()
+        plans, gammas = [], []
+        for j in range(n_deploy):
+            region = labels == (0 if _sector_mode(cfg) == "none" else j)
+            gamma = _world.malfunction_of(kinds[j], cfg)
+            req = PlanRequest(grid=grid, belief=belief_flat, lethality=lam_flat, malfunction=gamma,
+                              allowed=allowed_cells(grid, region, base_flat), base=base_flat, path_length=T,
+                              robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit)
+            plans.append(planner.plan(req))
+            gammas.append(gamma)
+        failed = [_world.execute(world, p.cells, g, rng["execution"]) for p, g in zip(plans, gammas)]
+        for p, g, f in zip(plans, gammas, failed):
+            if p.cells.size:
+                belief = _belief.update(belief, grid.rc(p.cells), f, lam, g)
+        lost += int(sum(failed))
+        ent = float(np.sum(shannon(belief))) / h0
+        history.append(ent)
+        brier = float(np.mean((belief - truth_f) ** 2))
+        for j, (p, g, f) in enumerate(zip(plans, gammas, failed)):
+            records.append({
+                **common, "round": rnd, "robot": j, "kind": kinds[j], "alpha": float(p.alpha),
+                "hifi_triggered": j == triggered, "path_cells": [int(c) for c in p.cells],
+                "path_len": int(p.cells.size), "failed": bool(f), "entropy": ent, "robots_lost": lost,
+                "brier": brier, "base_row": int(base[0]), "base_col": int(base[1]), "malfunction": float(g),
+                "gain": float(p.gain),
+            })
+        if observer is not None:
+            observer(RoundState(round=rnd, belief=belief.copy(), truth=world.truth.copy(), base=base,
+                                sectors=labels, paths=[grid.rc(p.cells) for p in plans], failed=list(failed),
+                                kinds=list(kinds), alphas=[float(p.alpha) for p in plans], entropy=ent))
+    return records
+
+
+def _sector_mode(cfg: MissionConfig) -> str:
+    return cfg.team.partition

@@ -1,0 +1,261 @@
+"""Path generation over a region of the grid: beam search (forward search with belief
+rollout, SPEC section 5) and the uniform random walk.
+
+Cells are flat indices ``row * cols + col``. A region is a boolean mask of the cells a
+robot may enter; the base cell is never enterable. A path starts next to the base; when no
+region cell touches the base (a narrow sector) the robot is carried to the region's entry
+cell (the region cell nearest the base, lowest index on ties), which becomes c_1.
+
+The beam keeps at most ``beam_width`` partial paths per step. Two partial paths with the same
+cells (as a multiset) and the same last cell have the same score and the same futures, so
+only one of them is kept; ties in score are broken by random keys drawn from the planner's
+generator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .information import CellTables, _score_path
+
+_HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
+_SCORE_QUANTUM = 1e12  # scores equal to 1e-12 nats count as ties
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Shape and move set of the grid, with a neighbour table (cells, K) padded with -1."""
+
+    rows: int
+    cols: int
+    allow_stay: bool = False
+
+    @property
+    def n_cells(self) -> int:
+        return self.rows * self.cols
+
+    def flat(self, rc) -> int:
+        return int(rc[0]) * self.cols + int(rc[1])
+
+    def rc(self, flat):
+        flat = np.asarray(flat, dtype=np.int64)
+        return np.stack([flat // self.cols, flat % self.cols], axis=-1)
+
+    @property
+    def neighbours(self) -> np.ndarray:
+        return _neighbour_table(self.rows, self.cols, self.allow_stay)
+
+
+_NBR_CACHE: dict = {}
+
+
+def _neighbour_table(rows, cols, allow_stay):
+    key = (rows, cols, allow_stay)
+    if key not in _NBR_CACHE:
+        moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if allow_stay or (dr, dc) != (0, 0)]
+        table = np.full((rows * cols, len(moves)), -1, dtype=np.int64)
+        for r in range(rows):
+            for c in range(cols):
+                k = 0
+                for dr, dc in moves:
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < rows and 0 <= cc < cols:
+                        table[r * cols + c, k] = rr * cols + cc
+                        k += 1
+        table.setflags(write=False)
+        _NBR_CACHE[key] = table
+    return _NBR_CACHE[key]
+
+
+def start_cells(grid: Grid, allowed: np.ndarray, base: int) -> np.ndarray:
+    """Cells a path may start with: allowed neighbours of the base, else the entry cell."""
+    nb = grid.neighbours[base]
+    nb = nb[nb >= 0]
+    first = nb[allowed[nb] & (nb != base)]
+    if first.size:
+        return np.sort(first)
+    cand = np.flatnonzero(allowed)
+    if cand.size == 0:
+        return cand
+    br, bc = divmod(base, grid.cols)
+    d2 = (cand // grid.cols - br) ** 2 + (cand % grid.cols - bc) ** 2
+    return cand[[int(np.argmin(d2))]]
+
+
+def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarray:
+    """Flat boolean mask of enterable cells: inside the region, never the base."""
+    if region is None:
+        allowed = np.ones(grid.n_cells, dtype=bool)
+    else:
+        region = np.asarray(region, dtype=bool)
+        if region.shape != (grid.rows, grid.cols):
+            raise ValueError(f"region must be a bool mask of shape {(grid.rows, grid.cols)}; got {region.shape}")
+        allowed = region.ravel().copy()
+    allowed[base] = False
+    return allowed
+
+
+# ---------------------------------------------------------------------------- beam search
+@njit(cache=True, nogil=True)
+def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
+                 p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, code, alpha, beta):
+    n_cells = p.shape[0]
+    K = nbrs.shape[1]
+    max_cand = max(W * K, first.shape[0])
+    beam = np.empty((W, T), dtype=np.int64)
+    beam_hash = np.empty(W, dtype=np.int64)
+    beam_score = np.empty(W)
+    nb_beam = np.empty((W, T), dtype=np.int64)
+    nb_hash = np.empty(W, dtype=np.int64)
+    nb_score = np.empty(W)
+    c_parent = np.empty(max_cand, dtype=np.int64)
+    c_cell = np.empty(max_cand, dtype=np.int64)
+    c_hash = np.empty(max_cand, dtype=np.int64)
+    c_score = np.empty(max_cand)
+    c_key = np.empty(max_cand)
+    buf = np.empty(T, dtype=np.int64)
+    stamp = np.full(n_cells, -1, dtype=np.int64)
+    count = np.zeros(n_cells, dtype=np.int64)
+    distinct = np.empty(T, dtype=np.int64)
+    tag = 0
+    n_beam = 0
+    length = 0
+    for t in range(T):
+        n_c = 0
+        if t == 0:
+            for j in range(first.shape[0]):
+                c = first[j]
+                buf[0] = c
+                s = _score_path(buf, 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
+                                code, alpha, beta, stamp, count, distinct, tag)
+                tag += 1
+                c_parent[n_c] = -1
+                c_cell[n_c] = c
+                c_hash[n_c] = hkeys[0, c] + hkeys[1, c]
+                c_score[n_c] = s
+                n_c += 1
+        else:
+            for b in range(n_beam):
+                last = beam[b, t - 1]
+                for k in range(K):
+                    c = nbrs[last, k]
+                    if c < 0 or not allowed[c]:
+                        continue
+                    if not revisit:
+                        on_path = False
+                        for j in range(t):
+                            if beam[b, j] == c:
+                                on_path = True
+                                break
+                        if on_path:
+                            continue
+                    for j in range(t):
+                        buf[j] = beam[b, j]
+                    buf[t] = c
+                    s = _score_path(buf, t + 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
+                                    code, alpha, beta, stamp, count, distinct, tag)
+                    tag += 1
+                    c_parent[n_c] = b
+                    c_cell[n_c] = c
+                    c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
+                    c_score[n_c] = s
+                    n_c += 1
+        if n_c == 0:
+            break
+        for j in range(n_c):
+            c_key[j] = -(math.floor(c_score[j] * 1e12 + 0.5) + noise[t, j % noise.shape[1]] * 0.5)
+        order = np.argsort(c_key[:n_c])
+        n_new = 0
+        for jj in range(n_c):
+            j = order[jj]
+            h = c_hash[j]
+            dup = False
+            for q in range(n_new):
+                if nb_hash[q] == h:
+                    dup = True
+                    break
+            if dup:
+                continue
+            par = c_parent[j]
+            for q in range(t):
+                nb_beam[n_new, q] = beam[par, q]
+            nb_beam[n_new, t] = c_cell[j]
+            nb_hash[n_new] = h
+            nb_score[n_new] = c_score[j]
+            n_new += 1
+            if n_new == W:
+                break
+        for b in range(n_new):
+            for q in range(t + 1):
+                beam[b, q] = nb_beam[b, q]
+            beam_hash[b] = nb_hash[b]
+            beam_score[b] = nb_score[b]
+        n_beam = n_new
+        length = t + 1
+    if n_beam == 0:
+        return np.empty(0, dtype=np.int64), 0.0
+    # the beam is sorted best first
+    return beam[0, :length].copy(), beam_score[0]
+
+
+def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, T: int, beam_width: int,
+                rng: np.random.Generator, allow_revisit: bool = False):
+    """Best path (flat cells, length <= T) under the objective of `tables`, and its score.
+
+    `allowed` is the flat mask from :func:`allowed_cells`. Returns ``(cells, score)``; the path
+    is shorter than T only when the region holds no feasible path of length T, and empty
+    when the region is empty.
+    """
+    if T < 1:
+        raise ValueError(f"path_length must be >= 1; got {T}")
+    if beam_width < 1:
+        raise ValueError(f"beam_width must be >= 1; got {beam_width}")
+    first = start_cells(grid, allowed, base)
+    if first.size == 0:
+        return np.empty(0, dtype=np.int64), 0.0
+    nbrs = grid.neighbours
+    n_keys = max(beam_width * nbrs.shape[1], first.size)
+    noise = rng.random((T, n_keys))
+    hkeys = _hash_keys(grid.n_cells)
+    t = tables
+    path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), first, nbrs, allowed, noise, hkeys,
+                               t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p, t.ent_p0,
+                               t.ent_code, t.alpha, t.beta)
+    return path, float(score)
+
+
+def _hash_keys(n_cells):
+    if n_cells > _HASH_KEYS.shape[1]:
+        return np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, n_cells), dtype=np.int64)
+    return _HASH_KEYS[:, :n_cells]
+
+
+# ---------------------------------------------------------------------------- random walk
+def random_walk(grid: Grid, base: int, allowed: np.ndarray, T: int, rng: np.random.Generator,
+                allow_revisit: bool = False) -> np.ndarray:
+    """A random walk of up to T cells: each step picks uniformly among the feasible moves.
+
+    Self-avoiding unless `allow_revisit`; stops early only when no move is feasible.
+    """
+    if T < 1:
+        raise ValueError(f"path_length must be >= 1; got {T}")
+    first = start_cells(grid, allowed, base)
+    if first.size == 0:
+        return np.empty(0, dtype=np.int64)
+    path = [int(first[rng.integers(first.size)])]
+    visited = {path[0]}
+    nbrs = grid.neighbours
+    while len(path) < T:
+        nb = nbrs[path[-1]]
+        nb = nb[nb >= 0]
+        ok = [int(c) for c in nb if allowed[c] and (allow_revisit or c not in visited)]
+        if not ok:
+            break
+        c = ok[int(rng.integers(len(ok)))]
+        path.append(c)
+        visited.add(c)
+    return np.asarray(path, dtype=np.int64)

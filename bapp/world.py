@@ -1,0 +1,90 @@
+"""Ground truth of one trial and the execution of a path against it (SPEC section 1).
+
+The world is the hidden hazard layout ``truth`` (bool, rows x cols) and the per-cell
+lethality map. Robots are of two kinds that differ only in their per-step malfunction rate.
+A path fails at its first failing step; on a hazard cell a step fails with probability
+lambda(c), on a safe cell with probability gamma. The trip back is not modelled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import MissionConfig
+
+KINDS = ("explorer", "hifi")
+
+
+@dataclass(frozen=True)
+class World:
+    truth: np.ndarray  # (rows, cols) bool, True = hazard
+    lethality: np.ndarray  # (rows, cols) float, P(fail | step on a hazard)
+
+
+def malfunction_of(kind: str, cfg: MissionConfig) -> float:
+    if kind == "explorer":
+        return cfg.robots.explorer_malfunction
+    if kind == "hifi":
+        return cfg.robots.hifi_malfunction
+    raise ValueError(f"robot kind must be one of {', '.join(KINDS)}; got {kind!r}")
+
+
+def hazard_layout(cfg: MissionConfig, rng: np.random.Generator, hazard_map=None) -> np.ndarray:
+    """Draw (or take) the hazard layout; the initial base cell is always safe."""
+    rows, cols = cfg.grid.rows, cfg.grid.cols
+    base = cfg.base_cell
+    w = cfg.world
+    if w.hazard == "bernoulli":
+        truth = rng.random((rows, cols)) < w.density
+    elif w.hazard == "clusters":
+        truth = np.zeros((rows, cols), dtype=bool)
+        rr, cc = np.mgrid[0:rows, 0:cols]
+        for _ in range(w.count):
+            r0, c0 = rng.integers(rows), rng.integers(cols)
+            truth |= (rr - r0) ** 2 + (cc - c0) ** 2 <= w.radius**2
+    elif w.hazard == "file":
+        if hazard_map is None:
+            raise ValueError("world.hazard=file: a hazard_map array must be given")
+        m = np.asarray(hazard_map)
+        if m.shape != (rows, cols):
+            raise ValueError(f"world.file: the map has shape {m.shape}, the grid is {(rows, cols)}")
+        if not np.all((m == 0) | (m == 1)):
+            raise ValueError("world.file: the map must hold only 0 (safe) and 1 (hazard)")
+        truth = m.astype(bool)
+        if truth[base]:
+            raise ValueError(f"world.file: the map marks the base cell {base} as a hazard; the base must be safe")
+        return truth
+    else:
+        raise ValueError(f"world.hazard={w.hazard!r}: must be one of bernoulli, clusters, file")
+    truth[base] = False
+    return truth
+
+
+def lethality_map(cfg: MissionConfig, rng: np.random.Generator) -> np.ndarray:
+    shape = (cfg.grid.rows, cfg.grid.cols)
+    w = cfg.world
+    if w.lethality_low is not None:
+        return rng.uniform(w.lethality_low, w.lethality_high, size=shape)
+    return np.full(shape, float(cfg.lethality))
+
+
+def generate(cfg: MissionConfig, rng: np.random.Generator, hazard_map=None) -> World:
+    truth = hazard_layout(cfg, rng, hazard_map)
+    return World(truth=truth, lethality=lethality_map(cfg, rng))
+
+
+def execute(world: World, cells: np.ndarray, malfunction: float, rng: np.random.Generator) -> bool:
+    """Walk `cells` (flat indices); True if the robot fails somewhere on the path.
+
+    One uniform number is drawn per step whatever happens, so a trial's random stream does not
+    depend on where a robot failed.
+    """
+    cells = np.asarray(cells, dtype=np.int64)
+    u = rng.random(cells.size)
+    if cells.size == 0:
+        return False
+    hazard = world.truth.ravel()[cells]
+    p_fail = np.where(hazard, world.lethality.ravel()[cells], malfunction)
+    return bool(np.any(u < p_fail))
