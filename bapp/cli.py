@@ -74,7 +74,7 @@ class Job:
 
 def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors."""
-    data = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    data = _tidy_floats(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
     assert isinstance(data, dict)
     data.pop("hydra", None)
     resolved = dict(data)
@@ -94,6 +94,21 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
         runner.check_writable(results_dir)
         runner.resolve_trial_fn(options.trial_fn)
     return Job(mission, run["trials"], run["seed"], run["workers"], results_dir, options, hazard_map, resolved)
+
+
+def _tidy_floats(value: Any) -> Any:
+    """Round floats to 12 significant digits, recursively.
+
+    Hydra's float ``range(0.5,1.0,0.1)`` sweep yields 0.7999999999999999; rounding makes it
+    0.8, so the job is the same config (same hash, same rows) as ``lethality=0.8``.
+    """
+    if isinstance(value, float) and math.isfinite(value):
+        return float(f"{value:.12g}")
+    if isinstance(value, dict):
+        return {k: _tidy_floats(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_tidy_floats(v) for v in value]
+    return value
 
 
 # ---------------------------------------------------------------------- error lines

@@ -12,8 +12,8 @@ path_length: 15            # T (SPEC §8)
 rounds: 40                 # rounds per trial (SPEC §8)
 trials: 25                 # Monte Carlo trials (SPEC §8)
 grid:
-  rows: 20
-  cols: 20
+  rows: 20                 # grid height in cells (SPEC §8: 20x20)
+  cols: 20                 # grid width in cells
 team:
   relocate: false          # no base relocation in fig5a (SPEC §8)
 

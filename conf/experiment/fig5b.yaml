@@ -11,8 +11,8 @@ lethality: 0.9             # (SPEC §8)
 rounds: 40                 # rounds per trial (SPEC §8)
 trials: 25                 # Monte Carlo trials (SPEC §8)
 grid:
-  rows: 20
-  cols: 20
+  rows: 20                 # grid height in cells (SPEC §8: 20x20)
+  cols: 20                 # grid width in cells
 team:
   relocate: true           # base relocation on (SPEC §8)
 budget:

@@ -11,8 +11,8 @@ path_length: 4             # T, short paths for speed
 rounds: 4                  # rounds per trial
 trials: 2                  # Monte Carlo trials
 grid:
-  rows: 6
-  cols: 6
+  rows: 6                  # a 6x6 grid for speed
+  cols: 6                  # grid width in cells
 planner:
   beam_width: 8            # small beam for speed (SPEC §5 default: 64)
 

@@ -1,0 +1,115 @@
+"""The results dataset: schema, atomic chunk files, resume state, load() and summaries."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from bapp import results
+from bapp.config import MissionConfig
+
+from conftest import fake_trial
+
+
+def _records(trials, planner="sig", lethality=0.9, chash="h" * 16):
+    cfg = MissionConfig.from_dict({"rounds": 3, "planner": {"name": planner}, "lethality": lethality,
+                                   "grid": {"rows": 5, "cols": 5}, "path_length": 4})
+    out = []
+    for t in trials:
+        out += [dict(r, config_hash=chash, bapp_version="x") for r in fake_trial(cfg, 0, t)]
+    return out
+
+
+def test_chunk_is_atomic_sorted_and_carries_metadata(tmp_path):
+    recs = _records([2, 0])
+    recs.reverse()  # completion order must not matter
+    path = results.write_chunk(tmp_path, "h" * 16, recs, {"config_hash": "h" * 16, "config": {"a": 1}})
+    assert path.parent == tmp_path / ("h" * 16)
+    # no temporary file is left behind, and the name says which trials it holds
+    assert [p.name for p in path.parent.iterdir()] == [path.name]
+    assert "-t00000-t00002-" in path.name
+    meta = results.file_metadata(path)
+    assert meta["trials"] == [0, 2] and meta["config"] == {"a": 1}
+    table = pq.read_table(path)
+    keys = list(zip(*(table.column(c).to_pylist() for c in ("trial", "round", "robot"))))
+    assert keys == sorted(keys) and len(keys) == 6
+    typ = table.schema.field("path_cells").type
+    assert pa.types.is_list(typ) and typ.value_type == pa.int32()
+
+
+def test_two_writers_never_clobber(tmp_path):
+    a = results.write_chunk(tmp_path, "h" * 16, _records([0]), {})
+    b = results.write_chunk(tmp_path, "h" * 16, _records([0]), {})
+    assert a != b and a.exists() and b.exists()
+    # the same trial stored twice (concurrent identical runs) is read once
+    assert len(results.load(tmp_path)) == 3
+
+
+def test_done_trials_ignores_temporary_and_damaged_files(tmp_path):
+    results.write_chunk(tmp_path, "h" * 16, _records([0, 1]), {})
+    d = tmp_path / ("h" * 16)
+    (d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp").write_bytes(b"half a file")
+    (d / "part-hhhh-t00003-t00003-1-abc.parquet").write_bytes(b"not parquet")
+    assert results.done_trials(tmp_path, "h" * 16) == {0, 1}
+    assert results.done_trials(tmp_path, "other") == set()
+
+
+def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
+    results.write_chunk(tmp_path, "a" * 16, _records([0, 1], "sig", 0.7, "a" * 16), {})
+    results.write_chunk(tmp_path, "b" * 16, _records([0], "tid", 0.9, "b" * 16), {})
+    df = results.load(tmp_path)
+    assert len(df) == 9
+    for col in ("lethality", "entropy", "brier", "alpha", "gain", "malfunction"):
+        assert df[col].dtype == np.float64, col
+    for col in ("trial", "round", "robot", "rows", "cols", "path_length", "n_robots", "robots_lost", "seed"):
+        assert df[col].dtype == np.int64, col
+    assert df["failed"].dtype == bool and df["hifi_triggered"].dtype == bool
+    assert not isinstance(df["planner"].dtype, pd.CategoricalDtype)
+    assert list(df["path_cells"].iloc[0]) == list(_records([0], "sig", 0.7)[0]["path_cells"])
+
+    assert set(results.load(tmp_path, planner="tid")["trial"]) == {0}
+    assert len(results.load(tmp_path, planner=["sig", "tid"])) == 9
+    # float filters tolerate sweep arithmetic (0.5 + 2 * 0.1 != 0.7 exactly)
+    assert len(results.load(tmp_path, lethality=0.5 + 2 * 0.1)) == 6
+    assert len(results.load(tmp_path, planner="sig", lethality=0.9)) == 0
+    with pytest.raises(ValueError, match="unknown column 'nope'"):
+        results.load(tmp_path, nope=1)
+
+
+def test_load_of_an_empty_dir_has_the_columns(tmp_path):
+    df = results.load(tmp_path)
+    assert df.empty and "entropy" in df.columns and df["entropy"].dtype == np.float64
+
+
+def test_manifest_per_hash_and_index(tmp_path):
+    results.write_manifest(tmp_path, "a" * 16, {"config": {"x": 1}}, {"planner": "sig"})
+    results.write_manifest(tmp_path, "b" * 16, {"config": {"x": 2}}, {"planner": "tid"})
+    results.write_manifest(tmp_path, "a" * 16, {"config": {"x": 1}}, {"trials_done": 3})
+    assert results.read_manifest(tmp_path, "b" * 16)["config"] == {"x": 2}
+    index = json.loads((tmp_path / "manifest.json").read_text())
+    assert index == {"a" * 16: {"planner": "sig", "trials_done": 3}, "b" * 16: {"planner": "tid"}}
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+
+
+def test_summary_mean_and_student_t_ci():
+    df = pd.DataFrame({
+        "config_hash": ["a"] * 4, "trial": [0, 0, 1, 1], "round": [1, 2, 1, 2], "robot": [0] * 4,
+        "planner": ["sig"] * 4, "entropy": [0.9, 0.5, 0.8, 0.7], "robots_lost": [1, 2, 0, 4],
+    })
+    s = results.summarize(df, by=["planner"]).iloc[0]
+    # final rows are round 2: entropy {0.5, 0.7}, robots lost {2, 4}
+    assert s["trials"] == 2
+    assert s["entropy_mean"] == pytest.approx(0.6)
+    assert s["entropy_ci95"] == pytest.approx(12.706 * np.std([0.5, 0.7], ddof=1) / math.sqrt(2))
+    assert s["robots_lost_mean"] == pytest.approx(3.0)
+    assert results.t975(24) == pytest.approx(2.064) and results.t975(1000) == pytest.approx(1.96)
+    assert results.t975(35) == pytest.approx(2.042)  # conservative: the df=30 value
+    text = results.format_summary(results.summarize(df, by=["planner"]), ["planner"])
+    assert "0.600 ± " in text and "3.000 ± " in text

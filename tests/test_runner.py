@@ -1,0 +1,136 @@
+"""Runner mechanics: resume, chunking, hashing, failures (fake trials); worker invariance (real)."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bapp import results, runner
+from bapp.config import ConfigError, MissionConfig
+
+from conftest import fake_spec, fake_trial, fake_trial_raising
+
+
+def _mission(**kw) -> MissionConfig:
+    base = {"experiment": "t", "rounds": 3, "path_length": 4, "grid": {"rows": 6, "cols": 6}}
+    base.update(kw)
+    return MissionConfig.from_dict(base)
+
+
+FAKE = runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False)
+
+
+def test_run_writes_every_trial_then_resume_computes_nothing(tmp_path):
+    m = _mission()
+    rep = runner.run(m, trials=4, seed=3, results_dir=tmp_path, workers=1, options=FAKE)
+    assert (rep.completed, rep.skipped, rep.failed) == (4, 0, [])
+    df = results.load(tmp_path)
+    assert sorted(df["trial"].unique()) == [0, 1, 2, 3] and len(df) == 4 * 3
+    assert set(df["config_hash"]) == {rep.config_hash}
+    # identical to the fake called directly: the runner adds columns, changes nothing
+    direct = pd.DataFrame(fake_trial(m, 3, 2))
+    got = df[df["trial"] == 2].reset_index(drop=True)
+    assert np.allclose(got["entropy"], direct["entropy"]) and list(got["failed"]) == list(direct["failed"])
+
+    again = runner.run(m, trials=4, seed=3, results_dir=tmp_path, workers=1, options=FAKE)
+    assert (again.completed, again.skipped) == (0, 4)
+    more = runner.run(m, trials=6, seed=3, results_dir=tmp_path, workers=1, options=FAKE)
+    assert (more.completed, more.skipped) == (2, 4)
+    assert len(results.load(tmp_path)) == 6 * 3
+    manifest = results.read_manifest(tmp_path, rep.config_hash)
+    assert manifest["config_hash"] == rep.config_hash and manifest["seed"] == 3
+    assert manifest["mission"]["rounds"] == 3 and manifest["bapp_version"]
+    assert results.read_manifest(tmp_path)[rep.config_hash]["trials_done"] == 6
+
+
+def test_chunks_hold_complete_trials(tmp_path):
+    opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False, chunk_trials=2)
+    rep = runner.run(_mission(), trials=5, seed=0, results_dir=tmp_path, workers=1, options=opts)
+    files = results.part_files(tmp_path, rep.config_hash)
+    assert len(files) == 3  # trials {0,1} {2,3} {4}
+    held = [results.file_metadata(f)["trials"] for f in files]
+    assert sorted(t for h in held for t in h) == [0, 1, 2, 3, 4]
+    for f, trials in zip(files, held):
+        assert sorted(set(pd.read_parquet(f)["trial"])) == trials
+        assert len(pd.read_parquet(f)) == 3 * len(trials)  # every round of each trial
+
+
+def test_hash_keys_results_but_not_execution_options():
+    m = _mission()
+    h = runner.config_hash(m, 0)
+    assert h == runner.config_hash(_mission(), 0)
+    assert h != runner.config_hash(m, 1)
+    assert h != runner.config_hash(_mission(lethality=0.7), 0)
+    assert h != runner.config_hash(_mission(planner={"name": "tid"}), 0)
+    assert h != runner.config_hash(m, 0, hazard_map=np.zeros((6, 6)))
+    assert runner.config_hash(m, 0, hazard_map=np.zeros((6, 6))) != runner.config_hash(
+        m, 0, hazard_map=np.eye(6))
+
+
+def test_a_raising_trial_is_reported_and_the_others_kept(tmp_path):
+    err = io.StringIO()
+    opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial_raising), progress=False, chunk_trials=1)
+    log = tmp_path / "failed.log"
+    rep = runner.run(_mission(), trials=3, seed=0, results_dir=tmp_path / "r", workers=1, options=opts,
+                     err=err, error_log=log)
+    assert [t for t, _ in rep.failed] == [1] and not rep.ok
+    assert "RuntimeError: boom in trial 1" in rep.failed[0][1]
+    line = err.getvalue().strip()
+    assert "trial 1" in line and rep.config_hash in line and "\n" not in line
+    assert "Traceback" in log.read_text()
+    assert sorted(results.load(tmp_path / "r")["trial"].unique()) == [0, 2]
+    # the failed trial is not marked done: a re-run tries it again
+    assert results.done_trials(tmp_path / "r", rep.config_hash) == {0, 2}
+    again = runner.run(_mission(), trials=3, seed=0, results_dir=tmp_path / "r", workers=1, options=opts,
+                       err=io.StringIO())
+    assert (again.skipped, [t for t, _ in again.failed]) == (2, [1])
+
+
+@pytest.mark.parametrize("kw, key", [
+    ({"trials": 0}, "trials=0"),
+    ({"seed": -1}, "seed=-1"),
+    ({"workers": -2}, "workers=-2"),
+    ({"workers": 0}, "workers=0"),
+])
+def test_bad_run_keys_fail_before_anything_is_written(tmp_path, kw, key):
+    args = {"trials": 2, "seed": 0, "workers": 1, **kw}
+    with pytest.raises(ConfigError, match=key):
+        runner.run(_mission(), results_dir=tmp_path / "r", options=FAKE, **args)
+    assert not (tmp_path / "r").exists()
+
+
+def test_unwritable_results_dir_and_bad_trial_fn(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(ConfigError, match="results_dir=.*not a directory"):
+        runner.run(_mission(), trials=1, seed=0, results_dir=blocker, workers=1, options=FAKE)
+    with pytest.raises(ConfigError, match="results_dir=.*cannot write"):
+        runner.run(_mission(), trials=1, seed=0, results_dir=blocker / "sub", workers=1, options=FAKE)
+    with pytest.raises(ConfigError, match="runner.trial_fn='nope:x'"):
+        runner.run(_mission(), trials=1, seed=0, results_dir=tmp_path / "r", workers=1,
+                   options=runner.RunnerOptions(trial_fn="nope:x"))
+
+
+def test_default_workers_is_the_affinity_mask():
+    import os
+
+    assert runner.default_workers() == len(os.sched_getaffinity(0))
+
+
+def test_worker_count_does_not_change_results(tmp_path):
+    """The real simulation, 1 worker in-process vs 2 spawned workers: identical DataFrames."""
+    m = _mission(rounds=3, path_length=3, planner={"name": "sig", "beam_width": 4})
+    opts = runner.RunnerOptions(progress=False, chunk_trials=1)
+    r1 = runner.run(m, trials=3, seed=11, results_dir=tmp_path / "w1", workers=1, options=opts)
+    r2 = runner.run(m, trials=3, seed=11, results_dir=tmp_path / "w2", workers=2, options=opts)
+    assert r1.ok and r2.ok and r1.config_hash == r2.config_hash
+    a, b = results.load(tmp_path / "w1"), results.load(tmp_path / "w2")
+    assert len(a) == 3 * 3
+    pd.testing.assert_frame_equal(a.drop(columns="path_cells"), b.drop(columns="path_cells"))
+    assert all(np.array_equal(x, y) for x, y in zip(a["path_cells"], b["path_cells"]))
+    # trials differ from each other (the seeding really is per trial)
+    t0, t1 = (a[a["trial"] == t]["path_cells"].tolist() for t in (0, 1))
+    assert any(not np.array_equal(x, y) for x, y in zip(t0, t1))
