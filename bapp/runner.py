@@ -186,9 +186,11 @@ def git_commit() -> Optional[str]:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(mission: dict, hazard_map: np.ndarray | None, trial_fn: str, extra: dict) -> None:
-    for name in THREAD_ENV:
-        os.environ[name] = "1"
+def _init_worker(mission: dict, hazard_map: np.ndarray | None, trial_fn: str, extra: dict,
+                 pin_threads: bool = True) -> None:
+    if pin_threads:  # a pool worker; in-process runs (workers=1) leave the caller's environment alone
+        for name in THREAD_ENV:
+            os.environ[name] = "1"
     _WORKER["cfg"] = MissionConfig.from_dict(mission)
     _WORKER["hazard_map"] = hazard_map
     _WORKER["fn"] = resolve_trial_fn(trial_fn)
@@ -335,7 +337,7 @@ def run(
     n_workers = max(1, min(workers, len(todo)))
     try:
         if n_workers == 1:
-            _init_worker(mission_dict, hazard_map, options.trial_fn, extra)
+            _init_worker(mission_dict, hazard_map, options.trial_fn, extra, pin_threads=False)
             for t in todo:
                 accept(*_run_one(seed, t))
                 bar.update(1)
