@@ -85,7 +85,7 @@ def posteriors(p, lam, gamma, n):
     Returns ``(log_s, log_S, post_returned, post_failed)``; a posterior is NaN where its
     outcome is impossible (S = 0 for a return, S = 1 for a failure).
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", under="ignore"):
         log_a = n * np.log1p(-lam)  # -inf when lam == 1
         log_b = n * np.log1p(-gamma)
         a = np.exp(log_a)

@@ -180,7 +180,7 @@ class MissionConfig:
         _int(g.cols, "grid.cols", 1)
         if g.rows * g.cols < 2:
             raise ConfigError(
-                f"grid.rows x grid.cols={g.rows}x{g.cols}: the grid needs at least 2 cells (one is the base)"
+                f"grid.rows x grid.cols={g.rows}x{g.cols}: must hold at least 2 cells (one is the base)"
             )
         if g.base is not None:
             if len(g.base) != 2:
@@ -234,7 +234,7 @@ class MissionConfig:
             )
         _choice(p.alpha_schedule, "planner.alpha_schedule", ALPHA_SCHEDULES)
         if len(p.alphas) == 0:
-            raise ConfigError("planner.alphas=[]: needs at least one alpha > 0")
+            raise ConfigError("planner.alphas=[]: must hold at least one alpha > 0")
         for i, a in enumerate(p.alphas):
             _num(a, f"planner.alphas[{i}]", 0.0, None, open_left=True)
         _int(p.tau, "planner.tau", 1)

@@ -51,8 +51,9 @@ def _neg_log(p: np.ndarray) -> np.ndarray:
 def _xlogx(x: np.ndarray) -> np.ndarray:
     out = np.zeros(x.shape)
     pos = x > 0
-    np.log(x, out=out, where=pos)
-    np.multiply(out, x, out=out, where=pos)
+    with np.errstate(under="ignore"):
+        np.log(x, out=out, where=pos)
+        np.multiply(out, x, out=out, where=pos)
     return out
 
 
@@ -66,7 +67,7 @@ def _prelec_log(p: np.ndarray, alpha: np.ndarray):
     """Return (w(p), -ln w(p)) of the Prelec weighting; -ln w = beta (-ln p)^alpha."""
     beta = prelec_beta(alpha)
     nl = _neg_log(p)
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
         neg_log_w = beta * np.power(nl, alpha)
         neg_log_w = np.where(p >= 1.0, 0.0, np.where(p <= 0.0, np.inf, neg_log_w))
         w = np.exp(-neg_log_w)
@@ -94,7 +95,7 @@ def behavioral(p, alpha):
     total = np.zeros(np.broadcast_shapes(p.shape, a.shape))
     for q in (p, 1.0 - p):
         w, nlw = _prelec_log(q, a)
-        with np.errstate(invalid="ignore"):
+        with np.errstate(invalid="ignore", under="ignore"):
             term = w * nlw  # -w ln w; 0 * inf at q = 0 is handled below
         total = total + np.where(w > 0.0, term, 0.0)
     return _scalar(total)

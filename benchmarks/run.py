@@ -1,0 +1,191 @@
+"""`make bench`: speed of the hot path, printed as a table and written to outputs/bench.json.
+
+Measured on whatever machine runs it; the README quotes the numbers of the 2-core reference
+machine. Timings are medians of repeated runs after a warm-up call (numba compiles on first
+use and caches on disk; the cold and warm first-call costs are reported separately).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bapp.config import MissionConfig, PlannerConfig
+from bapp.information import _tables_unchecked, score_flat
+from bapp.planners import PlanRequest, make_planner
+from bapp.search import Grid, allowed_cells, random_walk
+
+
+def _median_time(fn, repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def candidate_paths(n: int, T: int, rows=10, cols=10, seed=0) -> np.ndarray:
+    """Self-avoiding random walks from the centre: the shape of real beam candidates."""
+    grid = Grid(rows, cols)
+    base = grid.flat((rows // 2, cols // 2))
+    allowed = allowed_cells(grid, None, base)
+    rng = np.random.default_rng(seed)
+    out = np.empty((n, T), dtype=np.int64)
+    k = 0
+    while k < n:
+        w = random_walk(grid, base, allowed, T, rng)
+        if w.size == T:
+            out[k] = w
+            k += 1
+    return out
+
+
+def plain_python_shannon(belief, lam, gamma, path):
+    """Reference: the SPEC section 4 Shannon objective in plain Python (no numpy, no numba)."""
+    def H(p):
+        return 0.0 if p <= 0.0 or p >= 1.0 else -(p * math.log(p) + (1 - p) * math.log(1 - p))
+
+    s = [belief[c] * (1 - lam[c]) + (1 - belief[c]) * (1 - gamma) for c in path]
+    S = 1.0
+    for v in s:
+        S *= v
+    gain = 0.0
+    for c, si in zip(path, s):
+        p, a = belief[c], 1 - lam[c]
+        gain += H(p) - S * H(p * a / si) - (1 - S) * H(p * (1 - a * S / si) / (1 - S))
+    return gain
+
+
+def bench_scoring(T=15, n=200_000):
+    rng = np.random.default_rng(1)
+    belief = rng.uniform(0.05, 0.95, 100)
+    lam = np.full(100, 0.9)
+    paths = candidate_paths(n, T)
+    lengths = np.full(n, T, dtype=np.int64)
+    out = {}
+    for objective, alpha in (("shannon", 1.0), ("be_prior", 0.5), ("be_literal", 0.5)):
+        tables = _tables_unchecked(belief, lam, 0.1, objective, alpha)
+        dt = _median_time(lambda: score_flat(tables, paths, lengths), 5)
+        out[objective] = n / dt
+    # exactness and the plain-Python ratio on a subset
+    tables = _tables_unchecked(belief, lam, 0.1, "shannon", 1.0)
+    m = 3000
+    sub = paths[:m]
+    t = time.perf_counter()
+    ref = [plain_python_shannon(belief.tolist(), lam.tolist(), 0.1, p.tolist()) for p in sub]
+    py_rate = m / (time.perf_counter() - t)
+    fast = score_flat(tables, sub, lengths[:m])
+    out["max_abs_diff_vs_python"] = float(np.max(np.abs(fast - np.array(ref))))
+    out["python_paths_per_s"] = py_rate
+    out["speedup_vs_python"] = out["shannon"] / py_rate
+    return out
+
+
+def _request(rows, cols, seed=0, T=15):
+    grid = Grid(rows, cols)
+    base = grid.flat((rows // 2, cols // 2))
+    rng = np.random.default_rng(seed)
+    belief = rng.uniform(0.05, 0.95, rows * cols)
+    belief[base] = 0.0
+    return PlanRequest(grid, belief, np.full(rows * cols, 0.9), 0.1, allowed_cells(grid, None, base), base, T, 5, 100)
+
+
+def bench_plans():
+    req = _request(10, 10)
+    out = {}
+    for name in ("std_itp", "sig", "tid"):
+        planner = make_planner(PlannerConfig(name=name, beam_width=64), np.random.default_rng(0))
+        out[name] = _median_time(lambda: planner.plan(req), 30)
+    return out
+
+
+def bench_team_round():
+    """One fig5 round: 15 tid robots on 20x20 (each in its sector), T = 15, on a mid-mission belief."""
+    from bapp import team
+    from bapp.mission import initial_belief
+
+    cfg = MissionConfig.from_dict({"grid": {"rows": 20, "cols": 20}, "team": {"explorers": 15},
+                                   "planner": {"name": "tid"}, "rounds": 40})
+    grid = Grid(20, 20)
+    base = cfg.base_cell
+    rng = np.random.default_rng(0)
+    belief = initial_belief(cfg)
+    belief = np.where(belief > 0, rng.uniform(0.05, 0.95, belief.shape), 0.0)
+    planner = make_planner(cfg.planner, np.random.default_rng(0))
+    lam = np.full(400, 0.9)
+    base_flat = grid.flat(base)
+
+    def one_round():
+        labels = team.sectors((20, 20), base, 15, 0.0, "radial", belief)
+        for j in range(15):
+            req = PlanRequest(grid, belief.ravel(), lam, 0.1, allowed_cells(grid, labels == j, base_flat),
+                              base_flat, 15, 0, 600)
+            planner.plan(req)
+
+    return _median_time(one_round, 5)
+
+
+def bench_first_call():
+    """Seconds to import bapp and plan once in a fresh process: cold (empty numba cache) and warm."""
+    code = ("import time; t=time.perf_counter(); import numpy as np; from bapp.config import PlannerConfig;"
+            "from bapp.planners import make_planner; from benchmarks.run import _request;"
+            "make_planner(PlannerConfig(name='tid'), np.random.default_rng(0)).plan(_request(10,10));"
+            "print(time.perf_counter()-t)")
+    root = Path(__file__).resolve().parent.parent
+    res = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label in ("cold", "warm"):
+            env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+            out = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True)
+            res[label] = float(out.stdout.strip().splitlines()[-1]) if out.returncode == 0 else math.nan
+    return res
+
+
+def main() -> int:
+    results = {"machine": {"python": platform.python_version(), "cpus": len(os.sched_getaffinity(0)),
+                           "processor": platform.processor() or platform.machine()}}
+    results["scoring_paths_per_s_T15"] = bench_scoring()
+    results["plan_seconds_10x10_beam64"] = bench_plans()
+    results["team_round_seconds_20x20_15_tid"] = bench_team_round()
+    results["first_call_seconds"] = bench_first_call()
+
+    s = results["scoring_paths_per_s_T15"]
+    p = results["plan_seconds_10x10_beam64"]
+    rows = [
+        ("candidate scoring, shannon (paths/s, T=15, 1 core)", f"{s['shannon']:,.0f}", ">= 1,000,000"),
+        ("candidate scoring, be_prior (paths/s)", f"{s['be_prior']:,.0f}", ">= 1,000,000"),
+        ("candidate scoring, be_literal (paths/s)", f"{s['be_literal']:,.0f}", ""),
+        ("speed-up vs plain Python (shannon)", f"{s['speedup_vs_python']:,.0f}x", ">= 100x"),
+        ("max |fast - plain Python| (nats)", f"{s['max_abs_diff_vs_python']:.1e}", "<= 1e-12"),
+        ("std_itp plan, 10x10, beam 64 (ms)", f"{p['std_itp'] * 1e3:.2f}", "<= 3"),
+        ("sig plan, 5 alphas (ms)", f"{p['sig'] * 1e3:.2f}", ""),
+        ("tid plan, 7 alphas (ms)", f"{p['tid'] * 1e3:.2f}", "<= 20"),
+        ("fig5 round, 15 tid robots, 20x20 (s)", f"{results['team_round_seconds_20x20_15_tid']:.3f}", "<= 0.3"),
+        ("first plan in a new process, cold numba cache (s)", f"{results['first_call_seconds']['cold']:.1f}", ""),
+        ("first plan in a new process, warm cache (s)", f"{results['first_call_seconds']['warm']:.2f}", ""),
+    ]
+    w = max(len(r[0]) for r in rows)
+    print(f"{'measure':<{w}}  {'value':>14}  target")
+    for name, val, target in rows:
+        print(f"{name:<{w}}  {val:>14}  {target}")
+    out = Path("outputs")
+    out.mkdir(exist_ok=True)
+    (out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
+    print("written outputs/bench.json")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

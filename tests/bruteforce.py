@@ -1,0 +1,62 @@
+"""Brute-force references: exact Bayes over every hazard layout of a path's distinct cells.
+
+Written independently of bapp's formulas (enumeration, no closed forms) so that the tests
+check the model, not a copy of the code.
+"""
+
+import itertools
+
+import numpy as np
+
+from bapp.entropy import behavioral, prelec, shannon
+
+
+def layouts_posterior(p, lam, gamma, n):
+    """P(return) and the marginal posteriors after a return / a failure, by enumeration.
+
+    p, lam: per distinct cell; n: visits per distinct cell.
+    """
+    m = len(p)
+    S = 0.0
+    post0 = np.zeros(m)
+    post1 = np.zeros(m)
+    for x in itertools.product((0, 1), repeat=m):
+        x = np.array(x)
+        prior = np.prod(np.where(x == 1, p, 1 - p))
+        # survive each visit: hazard cells with prob 1 - lam, safe cells with 1 - gamma
+        survive = 1.0
+        for i in range(m):
+            for _ in range(int(n[i])):
+                survive *= (1 - lam[i]) if x[i] else (1 - gamma)
+        S += prior * survive
+        post0 += prior * survive * x
+        post1 += prior * (1 - survive) * x
+    return S, post0 / S if S > 0 else post0 * np.nan, post1 / (1 - S) if S < 1 else post1 * np.nan
+
+
+def expected_drop(p, lam, gamma, n, objective, alpha):
+    """Expected drop of the objective's per-cell entropy over the path's distinct cells."""
+    if objective == "be_prior":
+        q = prelec(np.asarray(p, float), alpha)
+        ent = shannon
+    elif objective == "be_literal":
+        q = np.asarray(p, float)
+        ent = lambda v: behavioral(v, alpha)  # noqa: E731
+    else:
+        q = np.asarray(p, float)
+        ent = shannon
+    S, p0, p1 = layouts_posterior(q, lam, gamma, n)
+    drop = np.sum(ent(q))
+    if S > 0:
+        drop -= S * np.sum(ent(p0))
+    if S < 1:
+        drop -= (1 - S) * np.sum(ent(p1))
+    return float(drop)
+
+
+def distinct_counts(flat):
+    seen = {}
+    for c in flat:
+        seen[int(c)] = seen.get(int(c), 0) + 1
+    cells = list(seen)
+    return np.array(cells), np.array([seen[c] for c in cells])
