@@ -77,7 +77,9 @@ class CellTables:
 
     ``p`` is the belief the formula runs on (the Prelec-distorted one for ``be_prior``);
     ``log1m_lam`` = ln(1 - lambda); ``log_s1``, ``ent_p``, ``ent_p0`` are ln s_i, the entropy
-    of p_i and of its return posterior for a single visit (the common, self-avoiding case).
+    of p_i and of its return posterior for a single visit (the common, self-avoiding case);
+    ``r`` = a_i / s_i, ``q`` = b_i / s_i and ``cterm`` = p r ln p + (1 - p) q ln(1 - p) feed the
+    closed form of the Shannon objective for self-avoiding paths (see :func:`_finish_sa`).
     """
 
     p: np.ndarray
@@ -86,15 +88,24 @@ class CellTables:
     log_s1: np.ndarray
     ent_p: np.ndarray
     ent_p0: np.ndarray
+    r: np.ndarray
+    q: np.ndarray
+    cterm: np.ndarray
     ent_code: int
     alpha: float
     beta: float
 
 
 @njit(cache=True, nogil=True)
-def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0):
+def _xlogx(x):
+    return x * math.log(x) if x > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
     n = p.shape[0]
     omb = -math.expm1(log1m_gamma)
+    b = math.exp(log1m_gamma)
     for c in range(n):
         la = log1m_lam[c]
         pc = p[c]
@@ -103,9 +114,17 @@ def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, en
         ent_p[c] = _ent(pc, code, alpha, beta)
         s = 1.0 - oms
         if s > 0.0:
-            ent_p0[c] = _ent(_clip01(pc * math.exp(la) / s), code, alpha, beta)
+            a = math.exp(la)
+            ent_p0[c] = _ent(_clip01(pc * a / s), code, alpha, beta)
+            r[c] = a / s
+            q[c] = b / s
         else:
             ent_p0[c] = 0.0
+            r[c] = 0.0
+            q[c] = 0.0
+        lp = math.log(pc) if pc > 0.0 else 0.0
+        lq = math.log1p(-pc) if pc < 1.0 else 0.0
+        cterm[c] = pc * r[c] * lp + (1.0 - pc) * q[c] * lq
 
 
 def cell_tables(belief, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0) -> CellTables:
@@ -131,13 +150,44 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
     log1m_gamma = math.log1p(-gamma)
     n = p.shape[0]
     log_s1, ent_p, ent_p0 = np.empty(n), np.empty(n), np.empty(n)
-    _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0)
-    return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, code, alpha, beta)
+    r, q, cterm = np.empty(n), np.empty(n), np.empty(n)
+    _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm)
+    return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta)
 
 
-# ---------------------------------------------------------------------------- path kernel
+# ---------------------------------------------------------------------------- path kernels
 @njit(cache=True, nogil=True)
-def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
+def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
+    """Shannon objective of a self-avoiding path from its running sums.
+
+    With u_i = 1 - r_i S and v_i = 1 - q_i S the failure posterior is p_i u_i / (1 - S) and
+    p_i u_i + (1 - p_i) v_i = 1 - S, which turns the objective into
+
+        sum_i [p_i u_i ln u_i + (1 - p_i) v_i ln v_i] - m (1 - S) ln(1 - S)
+            - S (sum_i H(p_i^0) + sum_i cterm_i)
+
+    (the H(p_i) terms cancel): two logarithms per cell, and the sums over cells of
+    H(p_i^0) and cterm_i extend by one term when the beam appends a cell.
+    """
+    if log_S == -math.inf or log_S == 0.0:
+        return 0.0  # a certain failure or a certain return carries no information
+    S = math.exp(log_S)
+    acc = 0.0
+    for j in range(length):
+        c = path[j]
+        x = r[c] * S
+        y = q[c] * S
+        pc = p[c]
+        if x < 1.0:
+            acc += pc * (1.0 - x) * math.log1p(-x)
+        if y < 1.0:
+            acc += (1.0 - pc) * (1.0 - y) * math.log1p(-y)
+    D = -math.expm1(log_S)
+    return acc - length * D * math.log(D) - S * (sum_ent_p0 + sum_cterm)
+
+
+@njit(cache=True, nogil=True)
+def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
                 code, alpha, beta, stamp, count, distinct, tag):
     """Objective of path[:length] (flat cell indices, revisits allowed).
 
@@ -154,6 +204,16 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
             m += 1
         else:
             count[c] += 1
+    if code == 0 and m == length:
+        log_S = 0.0
+        s0 = 0.0
+        sc = 0.0
+        for j in range(length):
+            c = path[j]
+            log_S += log_s1[c]
+            s0 += ent_p0[c]
+            sc += cterm[c]
+        return _finish_sa(path, length, log_S, s0, sc, p, r, q)
     # log S and the number of cells whose survival is zero
     log_S = 0.0
     n_zero = 0
@@ -207,7 +267,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
 
 
 @njit(cache=True, nogil=True)
-def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, code, alpha, beta):
+def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_paths = paths.shape[0]
     n_cells = p.shape[0]
     out = np.empty(n_paths)
@@ -215,7 +275,7 @@ def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p
     count = np.zeros(n_cells, dtype=np.int64)
     distinct = np.empty(paths.shape[1], dtype=np.int64)
     for i in range(n_paths):
-        out[i] = _score_path(paths[i], lengths[i], p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
+        out[i] = _score_path(paths[i], lengths[i], p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
                              code, alpha, beta, stamp, count, distinct, i)
     return out
 
@@ -227,7 +287,7 @@ def score_flat(tables: CellTables, paths: np.ndarray, lengths: np.ndarray) -> np
     """
     t = tables
     return _score_batch(paths, lengths, t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p, t.ent_p0,
-                        t.ent_code, t.alpha, t.beta)
+                        t.r, t.q, t.cterm, t.ent_code, t.alpha, t.beta)
 
 
 # ---------------------------------------------------------------------------- public API

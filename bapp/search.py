@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .information import CellTables, _score_path
+from .information import CellTables, _finish_sa, _score_path
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
 _SCORE_QUANTUM = 1e12  # scores equal to 1e-12 nats count as ties
@@ -102,13 +102,18 @@ def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarra
 # ---------------------------------------------------------------------------- beam search
 @njit(cache=True, nogil=True)
 def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
-                 p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, code, alpha, beta):
+                 p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_cells = p.shape[0]
     K = nbrs.shape[1]
     max_cand = max(W * K, first.shape[0])
     beam = np.empty((W, T), dtype=np.int64)
     beam_hash = np.empty(W, dtype=np.int64)
     beam_score = np.empty(W)
+    # running sums of the self-avoiding Shannon closed form, per beam entry and candidate
+    fast = code == 0 and not revisit
+    beam_sums = np.zeros((W, 3))
+    nb_sums = np.zeros((W, 3))
+    c_sums = np.zeros((max(W * K, first.shape[0]), 3))
     nb_beam = np.empty((W, T), dtype=np.int64)
     nb_hash = np.empty(W, dtype=np.int64)
     nb_score = np.empty(W)
@@ -130,9 +135,15 @@ def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
             for j in range(first.shape[0]):
                 c = first[j]
                 buf[0] = c
-                s = _score_path(buf, 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
-                                code, alpha, beta, stamp, count, distinct, tag)
-                tag += 1
+                if fast:
+                    c_sums[n_c, 0] = log_s1[c]
+                    c_sums[n_c, 1] = ent_p0[c]
+                    c_sums[n_c, 2] = cterm[c]
+                    s = _finish_sa(buf, 1, log_s1[c], ent_p0[c], cterm[c], p, r, q)
+                else:
+                    s = _score_path(buf, 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+                                    code, alpha, beta, stamp, count, distinct, tag)
+                    tag += 1
                 c_parent[n_c] = -1
                 c_cell[n_c] = c
                 c_hash[n_c] = hkeys[0, c] + hkeys[1, c]
@@ -156,9 +167,18 @@ def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
                     for j in range(t):
                         buf[j] = beam[b, j]
                     buf[t] = c
-                    s = _score_path(buf, t + 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0,
-                                    code, alpha, beta, stamp, count, distinct, tag)
-                    tag += 1
+                    if fast:
+                        l_s = beam_sums[b, 0] + log_s1[c]
+                        s0 = beam_sums[b, 1] + ent_p0[c]
+                        sc = beam_sums[b, 2] + cterm[c]
+                        c_sums[n_c, 0] = l_s
+                        c_sums[n_c, 1] = s0
+                        c_sums[n_c, 2] = sc
+                        s = _finish_sa(buf, t + 1, l_s, s0, sc, p, r, q)
+                    else:
+                        s = _score_path(buf, t + 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+                                        code, alpha, beta, stamp, count, distinct, tag)
+                        tag += 1
                     c_parent[n_c] = b
                     c_cell[n_c] = c
                     c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
@@ -174,26 +194,30 @@ def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
             j = order[jj]
             h = c_hash[j]
             dup = False
-            for q in range(n_new):
-                if nb_hash[q] == h:
+            for qq in range(n_new):
+                if nb_hash[qq] == h:
                     dup = True
                     break
             if dup:
                 continue
             par = c_parent[j]
-            for q in range(t):
-                nb_beam[n_new, q] = beam[par, q]
+            for qq in range(t):
+                nb_beam[n_new, qq] = beam[par, qq]
             nb_beam[n_new, t] = c_cell[j]
             nb_hash[n_new] = h
             nb_score[n_new] = c_score[j]
+            for q3 in range(3):
+                nb_sums[n_new, q3] = c_sums[j, q3]
             n_new += 1
             if n_new == W:
                 break
         for b in range(n_new):
-            for q in range(t + 1):
-                beam[b, q] = nb_beam[b, q]
+            for qq in range(t + 1):
+                beam[b, qq] = nb_beam[b, qq]
             beam_hash[b] = nb_hash[b]
             beam_score[b] = nb_score[b]
+            for q3 in range(3):
+                beam_sums[b, q3] = nb_sums[b, q3]
         n_beam = n_new
         length = t + 1
     if n_beam == 0:
@@ -224,7 +248,7 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     t = tables
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), first, nbrs, allowed, noise, hkeys,
                                t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p, t.ent_p0,
-                               t.ent_code, t.alpha, t.beta)
+                               t.r, t.q, t.cterm, t.ent_code, t.alpha, t.beta)
     return path, float(score)
 
 
