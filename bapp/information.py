@@ -183,7 +183,10 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
         if y < 1.0:
             acc += (1.0 - pc) * (1.0 - y) * math.log1p(-y)
     D = -math.expm1(log_S)
-    return acc - length * D * math.log(D) - S * (sum_ent_p0 + sum_cterm)
+    ln_D = math.log1p(-S) if S < 0.5 else math.log(D)  # both keep full relative precision there
+    gain = acc - length * D * ln_D - S * (sum_ent_p0 + sum_cterm)
+    # the expected drop of Shannon entropy is never negative; only rounding can make it so
+    return gain if gain > 0.0 else 0.0
 
 
 @njit(cache=True, nogil=True)
