@@ -49,6 +49,9 @@ class WorldConfig:
     # otherwise every hazard has the scalar `lethality` of the mission (SPEC 1)
     lethality_low: Optional[float] = None
     lethality_high: Optional[float] = None
+    # does the planner (and the belief update) know each cell's lethality? false = it assumes
+    # the mean (lethality_low + lethality_high) / 2 everywhere (bapp's choice; docs/model.md)
+    lethality_known: bool = True
 
 
 @dataclass
@@ -89,7 +92,10 @@ class PlannerConfig:
 @dataclass
 class TeamConfig:
     explorers: int = 1  # robots deployed per round (SPEC 7)
-    hifi_pool: int = 20  # high-fidelity deployments available to the TID trigger (SPEC 6)
+    hifi_pool: int = 20  # high-fidelity robots available to the TID trigger (SPEC 6)
+    # false: every triggered deployment uses up one robot of the pool; true: a high-fidelity
+    # robot that returns goes back to the pool (bapp's choice; docs/model.md)
+    hifi_reusable: bool = False
     pool: Optional[int] = None  # r_total for SIG; None = explorers * rounds (SPEC 7)
     partition: str = "radial"  # none | radial | entropy_balanced (SPEC 7)
     partition_offset: float = 0.0  # angle (radians) where the first sector starts
@@ -211,6 +217,7 @@ class MissionConfig:
                     f"world.lethality_low={w.lethality_low}: must be <= world.lethality_high={w.lethality_high}"
                 )
 
+        _bool(w.lethality_known, "world.lethality_known")
         _prob(self.robots.explorer_malfunction, "robots.explorer_malfunction", open_right=True)
         _prob(self.robots.hifi_malfunction, "robots.hifi_malfunction", open_right=True)
         if not _is_num(self.belief.prior) or not 0.0 < self.belief.prior < 1.0:
@@ -246,6 +253,7 @@ class MissionConfig:
         t = self.team
         _int(t.explorers, "team.explorers", 1, g.rows * g.cols - 1)
         _int(t.hifi_pool, "team.hifi_pool", 0)
+        _bool(t.hifi_reusable, "team.hifi_reusable")
         if t.pool is not None:
             _int(t.pool, "team.pool", 1)
         _choice(t.partition, "team.partition", PARTITIONS)

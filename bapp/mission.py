@@ -83,7 +83,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     n = cfg.team.explorers
     T = cfg.effective_path_length
     r_total = cfg.robot_pool
-    lam = world.lethality
+    lam = model_lethality(cfg, world)
     lam_flat = np.ascontiguousarray(lam.ravel())
     truth_f = world.truth.astype(np.float64)
 
@@ -134,6 +134,8 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
             if p.cells.size:
                 belief = _belief.update(belief, grid.rc(p.cells), f, lam, g)
         lost += int(sum(failed))
+        if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:
+            hifi_left += 1  # the high-fidelity robot came back and can be sent again
         ent = float(np.sum(shannon(belief))) / h0
         history.append(ent)
         brier = float(np.mean((belief - truth_f) ** 2))
@@ -150,6 +152,14 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
                                 sectors=labels, paths=[grid.rc(p.cells) for p in plans], failed=list(failed),
                                 kinds=list(kinds), alphas=[float(p.alpha) for p in plans], entropy=ent))
     return records
+
+
+def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:
+    """The lethality map the planner and the belief update use (the true one when known)."""
+    w = cfg.world
+    if w.lethality_known or w.lethality_low is None:
+        return world.lethality
+    return np.full(world.lethality.shape, 0.5 * (w.lethality_low + w.lethality_high))
 
 
 def _sector_mode(cfg: MissionConfig) -> str:

@@ -128,3 +128,24 @@ def test_bad_seed_and_trial():
         simulate(cfg_of(), -1, 0)
     with pytest.raises(ValueError, match="trial"):
         simulate(cfg_of(), 0, 1.5)
+
+
+def test_reusable_hifi_robots_return_to_the_pool():
+    always = {"name": "tid", "theta_early": 2.0, "eps_max": 2.0, "eps_min": 2.0}  # trigger every round from d = 4
+    cfg = cfg_of(planner=always, rounds=40, team={"hifi_pool": 2, "hifi_reusable": True},
+                 robots={"hifi_malfunction": 0.0}, world={"density": 0.0})
+    recs = simulate(cfg, 2, 0)
+    # no hazard and no malfunction: a high-fidelity robot always returns and can be sent again
+    assert sum(r["kind"] == "hifi" for r in recs) == 40 - 3
+    used = simulate(dataclasses.replace(cfg, team=dataclasses.replace(cfg.team, hifi_reusable=False)), 2, 0)
+    assert sum(r["kind"] == "hifi" for r in used) == 2
+
+
+def test_unknown_lethality_plans_with_the_mean():
+    from bapp.mission import model_lethality
+    from bapp.world import generate
+    cfg = cfg_of(world={"lethality_low": 0.6, "lethality_high": 1.0, "lethality_known": False})
+    world = generate(cfg, np.random.default_rng(0))
+    assert np.all(model_lethality(cfg, world) == 0.8) and world.lethality.std() > 0
+    known = cfg_of(world={"lethality_low": 0.6, "lethality_high": 1.0})
+    assert model_lethality(known, world) is world.lethality
