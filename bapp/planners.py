@@ -27,7 +27,11 @@ from .search import Grid, beam_search, random_walk
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """Everything a planner sees for one robot deployment (arrays are flat, never mutated)."""
+    """Everything a planner sees for one robot deployment.
+
+    Arrays are flat and read-only by contract: planners cache per-belief tables keyed on the
+    array objects, so a caller builds a new array rather than editing one in place.
+    """
 
     grid: Grid
     belief: np.ndarray  # (cells,) P(hazard) the robot leaves with
@@ -99,18 +103,34 @@ class StdItpPlanner(Planner):
 class SweepPlanner(Planner):
     """Plan one path per alpha with the behavioural objective; deploy the best by selection."""
 
+    def __init__(self, cfg: PlannerConfig, rng: np.random.Generator):
+        super().__init__(cfg, rng)
+        # the robots of a team round share one belief: their per-alpha tables are computed once
+        self._cache_key: tuple | None = None
+        self._cache: dict = {}
+
     def alphas(self, req: PlanRequest) -> list[float]:  # pragma: no cover - interface
         raise NotImplementedError
 
+    def _tables(self, req: PlanRequest, objective: str, alpha: float) -> CellTables:
+        key = (id(req.belief), id(req.lethality), req.malfunction)
+        if key != self._cache_key or self._cache.get("belief") is not req.belief:
+            self._cache_key = key
+            self._cache = {"belief": req.belief, "lethality": req.lethality}
+        tkey = (objective, alpha)
+        if tkey not in self._cache:
+            self._cache[tkey] = _tables_unchecked(req.belief, req.lethality, req.malfunction, objective, alpha)
+        return self._cache[tkey]
+
     def plan(self, req: PlanRequest) -> Plan:
         cfg = self.cfg
-        shannon = shannon_tables(req)
+        shannon = self._tables(req, "shannon", 1.0)
         best = None
         for alpha in self.alphas(req):
             if cfg.objective == "shannon" or alpha == 1.0:
                 tables = shannon
             else:
-                tables = _tables_unchecked(req.belief, req.lethality, req.malfunction, cfg.objective, alpha)
+                tables = self._tables(req, cfg.objective, alpha)
             cells, own = beam_search(req.grid, tables, req.base, req.allowed, req.path_length,
                                      cfg.beam_width, self.rng, req.allow_revisit)
             gain = shannon_gain(req, cells, shannon)
