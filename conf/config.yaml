@@ -25,6 +25,12 @@ grid:
   allow_stay: false        # add the "stay" move to the 8 neighbour moves (SPEC §1)
   allow_revisit: false     # let a path revisit cells; false = self-avoiding paths (SPEC §5)
 
+world:                     # the hazard model itself is the `world` group (world/*.yaml)
+  lethality_low: null      # per-cell lethality ~ U[low, high] when both are set; null = the
+  lethality_high: null     #   scalar `lethality` above for every hazard (SPEC §1)
+  lethality_known: true    # the planner and belief update know each cell's lethality; false =
+                           #   they assume the mean (low + high) / 2 everywhere (docs/model.md)
+
 robots:
   explorer_malfunction: 0.10  # gamma: per-step failure rate of a disposable explorer (SPEC §1)
   hifi_malfunction: 0.01      # gamma of a high-fidelity robot, used by the TID trigger (SPEC §1)
