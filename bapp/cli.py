@@ -227,11 +227,12 @@ def preflight(argv: list[str]) -> Optional[str]:
                 return error_line(exc, _guess_override(exc, first))
             params = OmegaConf.select(base, "hydra.sweeper.params", default=None)
             preset_sweeps = dict(OmegaConf.to_container(params)) if params else {}
+            note = None
             if not args.multirun:
                 jobs = [first]
                 if preset_sweeps:
-                    print(f"{PROG}: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
-                          "running one job; add -m to run the whole sweep", file=sys.stderr)
+                    note = (f"{PROG}: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
+                            "running one job; add -m to run the whole sweep")
             else:
                 lines = [f"{k}={v}" for k, v in preset_sweeps.items()] + list(args.overrides)
                 try:
@@ -256,6 +257,8 @@ def preflight(argv: list[str]) -> Optional[str]:
                 runner.resolve_trial_fn(j.options.trial_fn)
             except ConfigError as exc:
                 return str(exc)
+            if note:
+                print(note, file=sys.stderr)
     finally:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
@@ -356,6 +359,9 @@ def main(argv: list[str] | None = None) -> int:
     sys.argv = [saved[0] if saved else PROG, *argv]
     try:
         _hydra_main()
+    except BrokenPipeError:  # `bapp-run --help | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if code:

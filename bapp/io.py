@@ -60,7 +60,7 @@ def load_hazard_map(path: str | Path, rows: int, cols: int, key: str = "world.fi
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise ConfigError(
-            f"{key}={str(path)!r}: cell ({r}, {c}) is {arr[r, c]!r}; allowed: only 0 and 1"
+            f"{key}={str(path)!r}: cell ({r}, {c}) is {arr[r, c].item():g}; allowed: only 0 and 1"
         )
     return arr.astype(np.int8)
 

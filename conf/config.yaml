@@ -50,3 +50,18 @@ hydra:
   sweep:
     dir: outputs/hydra/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
+  help:
+    app_name: bapp-run
+    header: |
+      bapp-run: Monte Carlo experiments of behaviour-adaptive path planning (SPEC §8-§9).
+      Results go to a Parquet dataset under results_dir; re-running a command resumes it.
+
+        bapp-run                                    the default: sig, lethality 0.9, 10x10
+        bapp-run planner=tid lethality=0.7 trials=10
+        bapp-run -m planner=random,std_itp,sig,tid lethality=0.7,0.9
+        bapp-run -m +experiment=fig3                a paper figure's sweep (fig3, fig5a, fig5b, smoke)
+        bapp-run --cfg job +experiment=fig5b        print the composed config, run nothing
+    footer: |
+      Read results with bapp.results.load(results_dir, planner=..., lethality=...).
+      Use --hydra-help to view Hydra specific help.
+

@@ -89,6 +89,7 @@ BAD = [
     (["+experiment=fig9"], "experiment=fig9"),
     (["world=file"], "world.file"),
     (["seed=-1"], "seed=-1"),
+    (["+experiment=smoke", "lethality=2"], "lethality=2"),  # no sweep note before the error line
 ]
 
 
