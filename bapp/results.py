@@ -3,10 +3,15 @@
 Layout of ``results_dir`` (one Parquet dataset; any Parquet reader can read the part files)::
 
     results_dir/
-      manifest.json                  index: config hash -> experiment, planner, trials, ...
       <config_hash>/
-        manifest.json                full resolved config, bapp version, git commit, ...
         part-<hash>-t00000-t00004-<pid>-<uuid>.parquet
+      _manifests/
+        manifest.json                index: config hash -> experiment, planner, trials, ...
+        <config_hash>/manifest.json  full resolved config, bapp version, git commit, ...
+
+Names starting with ``_`` or ``.`` are skipped by Parquet dataset readers, so
+``pandas.read_parquet(results_dir)`` reads exactly the rows (use :func:`load` for sorted,
+deduplicated, filtered rows).
 
 Only the parent process writes. Each part file holds a set of *complete* trials (all rows of
 each trial), is written under a hidden temporary name and moved into place with
@@ -77,6 +82,7 @@ ROW_KEY = ("config_hash", "trial", "round", "robot")
 METADATA_KEY = b"bapp"
 PART_GLOB = "part-*.parquet"
 MANIFEST = "manifest.json"
+MANIFEST_DIR = "_manifests"
 
 
 # ---------------------------------------------------------------------- writing
@@ -180,13 +186,13 @@ def _locked(results_dir: Path):
 
 def write_manifest(results_dir: str | Path, config_hash: str, manifest: Mapping[str, Any],
                    summary: Mapping[str, Any] | None = None) -> None:
-    """Write ``<hash>/manifest.json`` and update the top-level index entry, both atomically."""
+    """Write ``_manifests/<hash>/manifest.json`` and update the index entry, both atomically."""
     root = Path(results_dir)
-    d = root / config_hash
+    d = root / MANIFEST_DIR / config_hash
     d.mkdir(parents=True, exist_ok=True)
     write_json_atomic(d / MANIFEST, dict(manifest))
     with _locked(root):
-        index_path = root / MANIFEST
+        index_path = root / MANIFEST_DIR / MANIFEST
         index: dict[str, Any] = {}
         if index_path.exists():
             with contextlib.suppress(ValueError, OSError):
@@ -199,7 +205,7 @@ def write_manifest(results_dir: str | Path, config_hash: str, manifest: Mapping[
 
 def read_manifest(results_dir: str | Path, config_hash: str | None = None) -> dict[str, Any]:
     """The manifest of one config hash, or the top-level index when ``config_hash`` is None."""
-    root = Path(results_dir)
+    root = Path(results_dir) / MANIFEST_DIR
     path = root / MANIFEST if config_hash is None else root / config_hash / MANIFEST
     return json.loads(path.read_text())
 
@@ -362,7 +368,8 @@ def _fmt(v: Any) -> str:
 
 def iter_configs(results_dir: str | Path) -> Iterable[tuple[str, dict[str, Any]]]:
     """(config_hash, manifest) of every config stored under ``results_dir``."""
-    for d in sorted(Path(results_dir).iterdir()):
+    root = Path(results_dir) / MANIFEST_DIR
+    for d in sorted(root.iterdir()) if root.is_dir() else []:
         m = d / MANIFEST
         if d.is_dir() and m.exists():
             with contextlib.suppress(ValueError, OSError):

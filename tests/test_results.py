@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 
 import numpy as np
 import pandas as pd
@@ -93,9 +92,19 @@ def test_manifest_per_hash_and_index(tmp_path):
     results.write_manifest(tmp_path, "b" * 16, {"config": {"x": 2}}, {"planner": "tid"})
     results.write_manifest(tmp_path, "a" * 16, {"config": {"x": 1}}, {"trials_done": 3})
     assert results.read_manifest(tmp_path, "b" * 16)["config"] == {"x": 2}
-    index = json.loads((tmp_path / "manifest.json").read_text())
+    index = json.loads((tmp_path / "_manifests" / "manifest.json").read_text())
     assert index == {"a" * 16: {"planner": "sig", "trials_done": 3}, "b" * 16: {"planner": "tid"}}
-    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+    assert index == results.read_manifest(tmp_path)
+    assert [h for h, _ in results.iter_configs(tmp_path)] == ["a" * 16, "b" * 16]
+    assert not [p for p in tmp_path.rglob("*.tmp")]
+
+
+def test_results_dir_is_a_plain_parquet_dataset(tmp_path):
+    """Manifests and locks are hidden from Parquet readers: pandas reads exactly the rows."""
+    results.write_chunk(tmp_path, "a" * 16, _records([0, 1], chash="a" * 16), {})
+    results.write_manifest(tmp_path, "a" * 16, {"config": {}}, {})
+    df = pd.read_parquet(tmp_path)
+    assert len(df) == 6 and df["entropy"].dtype == np.float64
 
 
 def test_summary_mean_and_student_t_ci():
