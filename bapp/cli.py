@@ -241,7 +241,7 @@ def preflight(argv: list[str]) -> Optional[str]:
                 except Exception as exc:  # noqa: BLE001
                     return error_line(exc)
             checked_dirs: set[Path] = set()
-            for job in jobs:
+            for job in _covering(jobs):
                 try:
                     cfg = compose(config_name=config_name, overrides=list(job))
                 except Exception as exc:  # noqa: BLE001
@@ -263,6 +263,26 @@ def preflight(argv: list[str]) -> Optional[str]:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
     return None
+
+
+MAX_PREFLIGHT_JOBS = 200
+
+
+def _covering(jobs: list[list[str]]) -> list[list[str]]:
+    """All jobs of a sweep, or for a huge sweep a subset holding every swept value once.
+
+    Type and range errors are per value, so the subset finds them; a bad *combination* in a
+    huge sweep is still caught by the job itself, before its first trial.
+    """
+    if len(jobs) <= MAX_PREFLIGHT_JOBS:
+        return jobs
+    chosen: dict[int, list[str]] = {}
+    seen: set[str] = set()
+    for i, job in enumerate(jobs):
+        if any(line not in seen for line in job):
+            chosen[i] = job
+            seen.update(job)
+    return list(chosen.values())
 
 
 def _guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:

@@ -13,7 +13,6 @@ workers or on the order trials finish.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import importlib
 import json
@@ -357,6 +356,8 @@ def run(
                             accept(*fut.result())
                         except BrokenProcessPool as exc:
                             accept(t, None, f"worker process died ({exc})", None)
+                        except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
+                            accept(t, None, f"{type(exc).__name__}: {exc}", None)
                         bar.update(1)
                     if not finished and buffer and time.monotonic() - last_flush >= options.chunk_seconds:
                         flush()
