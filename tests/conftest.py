@@ -79,3 +79,10 @@ def subprocess_env(**extra) -> dict:
 @pytest.fixture
 def cli_env():
     return subprocess_env()
+
+
+def fake_trial_dying(cfg, seed, trial, hazard_map=None):
+    """fake_trial, except that the worker process running trial 1 dies (as on a segfault or OOM kill)."""
+    if trial == 1:
+        os._exit(3)
+    return fake_trial(cfg, seed, trial, hazard_map)

@@ -134,3 +134,16 @@ def test_worker_count_does_not_change_results(tmp_path):
     # trials differ from each other (the seeding really is per trial)
     t0, t1 = (a[a["trial"] == t]["path_cells"].tolist() for t in (0, 1))
     assert any(not np.array_equal(x, y) for x, y in zip(t0, t1))
+
+
+def test_a_dying_worker_fails_its_trials_and_keeps_the_finished_ones(tmp_path):
+    from conftest import fake_trial_dying
+
+    err = io.StringIO()
+    opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial_dying), progress=False, chunk_trials=1)
+    rep = runner.run(_mission(), trials=4, seed=0, results_dir=tmp_path, workers=2, options=opts, err=err)
+    failed = {t for t, _ in rep.failed}
+    kept = results.done_trials(tmp_path, rep.config_hash)
+    assert 1 in failed and not rep.ok
+    assert kept | failed == {0, 1, 2, 3} and not kept & failed
+    assert "worker process died" in err.getvalue()
