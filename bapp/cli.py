@@ -342,7 +342,7 @@ def print_report(reports: list[runner.RunReport], out=sys.stdout) -> None:
     for r in reports:
         df = results.load(r.results_dir, config_hash=r.config_hash,
                           columns=["entropy", "robots_lost", *SUMMARY_KEYS])
-        frames.append(df)
+        frames.append(df[df["trial"] < r.trials])  # this command's trials, not earlier extra ones
         if len(reports) == 1:
             print(f"results: {r.results_dir}  (config {r.config_hash}: {r.trials} trials, "
                   f"{r.completed} computed now, {r.skipped} already there"

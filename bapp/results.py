@@ -251,7 +251,12 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, **filter
 
     >>> df = load("outputs/results", planner="sig", lethality=[0.7, 0.9])  # doctest: +SKIP
     """
-    files = part_files(results_dir)
+    if "config_hash" in filters:  # read only those configs' directories
+        hashes = filters["config_hash"]
+        hashes = list(hashes) if isinstance(hashes, (list, tuple, set)) else [hashes]
+        files = [f for h in hashes for f in part_files(results_dir, str(h))]
+    else:
+        files = part_files(results_dir)
     read_cols = None
     if columns is not None:
         read_cols = list(dict.fromkeys([*columns, *filters, *ROW_KEY]))

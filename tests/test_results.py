@@ -74,6 +74,8 @@ def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
     assert list(df["path_cells"].iloc[0]) == list(_records([0], "sig", 0.7)[0]["path_cells"])
 
     assert set(results.load(tmp_path, planner="tid")["trial"]) == {0}
+    assert len(results.load(tmp_path, config_hash="b" * 16)) == 3
+    assert len(results.load(tmp_path, config_hash=["a" * 16, "b" * 16])) == 9
     assert len(results.load(tmp_path, planner=["sig", "tid"])) == 9
     # float filters tolerate sweep arithmetic (0.5 + 2 * 0.1 != 0.7 exactly)
     assert len(results.load(tmp_path, lethality=0.5 + 2 * 0.1)) == 6
