@@ -218,6 +218,23 @@ def part_files(results_dir: str | Path, config_hash: str | None = None) -> list[
     return sorted(root.glob(pattern))
 
 
+def remove_stale_temporaries(results_dir: str | Path, config_hash: str, max_age: float = 3600.0) -> int:
+    """Delete temporary part files a killed run left behind (older than ``max_age`` seconds).
+
+    A concurrent writer's temporary file lives for milliseconds, so the age limit keeps this
+    safe to call while other jobs write. Returns the number of files removed.
+    """
+    import time
+
+    removed = 0
+    for tmp in (Path(results_dir) / config_hash).glob(".part-*.tmp"):
+        with contextlib.suppress(OSError):
+            if time.time() - tmp.stat().st_mtime > max_age:
+                tmp.unlink()
+                removed += 1
+    return removed
+
+
 def file_metadata(path: str | Path) -> dict[str, Any]:
     meta = pq.read_schema(path).metadata or {}
     raw = meta.get(METADATA_KEY)

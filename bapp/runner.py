@@ -297,6 +297,7 @@ def run(
     }
     results.write_manifest(root, chash, {**metadata, "trials_requested": trials, "updated": _now()}, index_entry)
 
+    results.remove_stale_temporaries(root, chash)
     done = results.done_trials(root, chash) if options.resume else set()
     todo = [t for t in range(trials) if t not in done]
     report = RunReport(chash, root, trials, skipped=trials - len(todo), completed=0)

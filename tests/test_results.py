@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pandas as pd
@@ -58,6 +59,12 @@ def test_done_trials_ignores_temporary_and_damaged_files(tmp_path):
     (d / "part-hhhh-t00003-t00003-1-abc.parquet").write_bytes(b"not parquet")
     assert results.done_trials(tmp_path, "h" * 16) == {0, 1}
     assert results.done_trials(tmp_path, "other") == set()
+    # a fresh temporary file may belong to a concurrent writer: kept; an hour-old one is debris
+    fresh = d / ".part-hhhh-t00004-t00004-1-new.parquet.tmp"
+    fresh.write_bytes(b"")
+    os.utime(d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp", (0, 0))
+    assert results.remove_stale_temporaries(tmp_path, "h" * 16) == 1
+    assert fresh.exists() and not (d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp").exists()
 
 
 def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
