@@ -164,21 +164,24 @@ def config_hash(mission: MissionConfig, seed: int, hazard_map: np.ndarray | None
 
 
 def git_commit() -> Optional[str]:
-    """The git commit of the bapp source tree when it is a git checkout (editable installs)."""
-    here = Path(__file__).resolve().parent
+    """The git commit of the bapp source tree when it is a git checkout (editable installs).
+
+    None for an installed wheel, even one installed in a venv inside some checkout: the
+    module file itself must be tracked by git. ``-dirty`` is appended when tracked files differ.
+    """
+    here = Path(__file__).resolve()
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=here.parent, capture_output=True, text=True,
+                              timeout=5, check=True).stdout.strip()
+
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
-                             timeout=5, check=True).stdout.strip()
-        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, capture_output=True,
-                             text=True, timeout=5, check=True).stdout.strip()
+        git("ls-files", "--error-unmatch", here.name)
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
         return None
-    # only trust it when bapp/ really is part of that checkout
-    if not here.is_relative_to(Path(top).resolve()):
-        return None
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
-                           capture_output=True, text=True, timeout=5).stdout.strip()
-    return out + ("-dirty" if dirty else "")
+    return commit + ("-dirty" if dirty else "")
 
 
 # ---------------------------------------------------------------------- workers

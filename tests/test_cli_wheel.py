@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -56,6 +57,8 @@ def test_installed_wheel_runs_from_any_directory(tmp_path):
         assert p.returncode == 0, p.stderr
         assert "final entropy" in p.stdout
     assert list((elsewhere / "res").glob("*/part-*.parquet"))
+    manifests = list((elsewhere / "res" / "_manifests").glob("*/manifest.json"))
+    assert manifests and json.loads(manifests[0].read_text())["git_commit"] is None  # not a checkout
     bad = subprocess.run([str(venv / "bin" / "bapp-run"), "planner=foo"], cwd=elsewhere, env=env,
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "planner=foo" in bad.stderr

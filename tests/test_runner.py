@@ -147,3 +147,14 @@ def test_a_dying_worker_fails_its_trials_and_keeps_the_finished_ones(tmp_path):
     assert 1 in failed and not rep.ok
     assert kept | failed == {0, 1, 2, 3} and not kept & failed
     assert "worker process died" in err.getvalue()
+
+
+def test_git_commit_is_recorded_for_a_checkout():
+    import re
+    from pathlib import Path
+
+    repo = Path(runner.__file__).resolve().parent.parent
+    if not (repo / ".git").exists():
+        pytest.skip("not a git checkout")
+    assert re.fullmatch(r"[0-9a-f]{40}(-dirty)?", runner.git_commit())
+
