@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 TESTS_DIR = Path(__file__).resolve().parent
 REPO = TESTS_DIR.parent
@@ -74,11 +73,6 @@ def subprocess_env(**extra) -> dict:
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(paths))
     env.update(extra)
     return env
-
-
-@pytest.fixture
-def cli_env():
-    return subprocess_env()
 
 
 def fake_trial_dying(cfg, seed, trial, hazard_map=None):
