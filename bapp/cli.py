@@ -186,8 +186,18 @@ def error_line(exc: BaseException, override: str | None = None) -> str:
 
 
 # ---------------------------------------------------------------------- preflight
-def preflight(argv: list[str]) -> Optional[str]:
-    """Compose and validate every job of this command line; return an error line or None."""
+class _Refused(Exception):
+    """A command line that cannot run; the message is the one line to print."""
+
+
+def _jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> tuple[list[Job], Optional[str]]:
+    """Compose and validate the job(s) a command line would run.
+
+    Returns the validated jobs (for a huge sweep, unless ``every``, a subset holding every
+    swept value) and an optional note for stderr. Raises :class:`_Refused` with one line
+    naming the key, the value and what is allowed. Hydra's own modes (``--help``, ``--cfg``,
+    ...) and user-supplied config trees give ``([], None)``: Hydra handles them.
+    """
     from hydra import compose, initialize_config_module
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra._internal.utils import get_args_parser
@@ -196,11 +206,11 @@ def preflight(argv: list[str]) -> Optional[str]:
 
     try:
         args = get_args_parser().parse_args(argv)
-    except SystemExit:  # argparse already printed its usage line
-        return None
+    except SystemExit:  # argparse already printed its usage line; Hydra will do the same
+        return [], None
     if any(getattr(args, a, None) for a in ("help", "hydra_help", "info", "cfg", "shell_completion",
                                             "config_path", "config_dir", "experimental_rerun")):
-        return None  # Hydra's own modes, or a user-supplied config tree: let Hydra handle them
+        return [], None
     config_name = args.config_name or CONFIG_NAME
     parser = OverridesParser.create()
     overrides = []
@@ -208,11 +218,11 @@ def preflight(argv: list[str]) -> Optional[str]:
         try:
             overrides.append(parser.parse_override(line))
         except HydraException as exc:
-            return f"{line}: cannot parse this override ({_first_line(str(exc))})"
+            raise _Refused(f"{line}: cannot parse this override ({_first_line(str(exc))})") from None
     sweeps = [o for o in overrides if o.is_sweep_override()]
     if sweeps and not args.multirun:
-        return (f"{sweeps[0].input_line}: several values need --multirun (-m); "
-                "for a list value write key=[a,b]")
+        raise _Refused(f"{sweeps[0].input_line}: several values need --multirun (-m); "
+                       "for a list value write key=[a,b]")
 
     if GlobalHydra.instance().is_initialized():
         GlobalHydra.instance().clear()
@@ -224,45 +234,78 @@ def preflight(argv: list[str]) -> Optional[str]:
             try:
                 base = compose(config_name=config_name, overrides=first, return_hydra_config=True)
             except Exception as exc:  # noqa: BLE001
-                return error_line(exc, _guess_override(exc, first))
+                raise _Refused(error_line(exc, _guess_override(exc, first))) from None
             params = OmegaConf.select(base, "hydra.sweeper.params", default=None)
             preset_sweeps = dict(OmegaConf.to_container(params)) if params else {}
             note = None
             if not args.multirun:
-                jobs = [first]
+                job_lines = [first]
                 if preset_sweeps:
                     note = (f"{PROG}: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
                             "running one job; add -m to run the whole sweep")
             else:
                 lines = [f"{k}={v}" for k, v in preset_sweeps.items()] + list(args.overrides)
                 try:
-                    parsed = parser.parse_overrides(lines)
-                    jobs = BasicSweeper.split_arguments(parsed, None)[0]
+                    job_lines = BasicSweeper.split_arguments(parser.parse_overrides(lines), None)[0]
                 except Exception as exc:  # noqa: BLE001
-                    return error_line(exc)
+                    raise _Refused(error_line(exc)) from None
+            jobs: list[Job] = []
             checked_dirs: set[Path] = set()
-            for job in _covering(jobs):
+            for lines in (job_lines if every else _covering(job_lines)):
                 try:
-                    cfg = compose(config_name=config_name, overrides=list(job))
+                    cfg = compose(config_name=config_name, overrides=list(lines))
                 except Exception as exc:  # noqa: BLE001
-                    return error_line(exc, _guess_override(exc, job))
+                    raise _Refused(error_line(exc, _guess_override(exc, list(lines)))) from None
                 try:
                     j = build_job(cfg, check_files=False)
-                    if j.results_dir not in checked_dirs:
+                    if check_dirs and j.results_dir not in checked_dirs:
                         runner.check_writable(j.results_dir)
                         checked_dirs.add(j.results_dir)
                 except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
-                    return error_line(exc)
-            try:
-                runner.resolve_trial_fn(j.options.trial_fn)
-            except ConfigError as exc:
-                return str(exc)
-            if note:
-                print(note, file=sys.stderr)
+                    raise _Refused(error_line(exc)) from None
+                jobs.append(j)
+            for spec in sorted({j.options.trial_fn for j in jobs}):
+                try:
+                    runner.resolve_trial_fn(spec)
+                except ConfigError as exc:
+                    raise _Refused(str(exc)) from None
+            return jobs, note
     finally:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
+
+
+def preflight(argv: list[str]) -> Optional[str]:
+    """Compose and validate every job of this command line; return an error line or None."""
+    try:
+        _, note = _jobs(argv)
+    except _Refused as exc:
+        return str(exc)
+    if note:
+        print(note, file=sys.stderr)
     return None
+
+
+def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
+    """The config hashes the command line ``argv`` would compute, without running anything.
+
+    For the figure stage: ``expected_hashes(["-m", "+experiment=fig3"])`` maps each hash of
+    the preset's sweep (under the current code and configs) to its job's ``results_dir``,
+    ``trials`` and key values, so ``bapp.results.load(d, config_hash=list(hashes))`` reads
+    exactly the current configs' rows and ``bapp.results.done_trials`` tells what is missing.
+    Raises ValueError with the one-line message when the command line is refused.
+    """
+    try:
+        jobs, _ = _jobs(list(argv), every=True, check_dirs=False)
+    except _Refused as exc:
+        raise ValueError(str(exc)) from None
+    out: dict[str, dict[str, Any]] = {}
+    for j in jobs:
+        h = runner.config_hash(j.mission, j.seed, j.hazard_map, j.options.trial_fn)
+        out[h] = {"results_dir": str(j.results_dir), "trials": j.trials, "experiment": j.mission.experiment,
+                  "planner": j.mission.planner.name, "lethality": j.mission.lethality,
+                  "n_robots": j.mission.team.explorers, "path_length": j.mission.effective_path_length}
+    return out
 
 
 MAX_PREFLIGHT_JOBS = 200

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from bapp import results
-from bapp.cli import main
+from bapp.cli import expected_hashes, main
 
 from conftest import fake_spec, fake_trial_raising, fake_trial_slow, subprocess_env
 
@@ -56,6 +56,10 @@ def test_multirun_module_and_script_agree(tmp_path):
     assert sorted(da["planner"].unique()) == ["random", "sig", "std_itp", "tid"]  # the preset's sweep
     assert da["config_hash"].nunique() == 4 and len(da) == 4 * 2 * 4
     assert "summary of the sweep" in a.stdout
+    # the figure stage can know the hashes of a preset's sweep without running it
+    expected = expected_hashes(["-m", "+experiment=smoke", "workers=1", f"results_dir={tmp_path / 'a'}"])
+    assert set(expected) == set(da["config_hash"])
+    assert {v["planner"] for v in expected.values()} == {"random", "std_itp", "sig", "tid"}
     # a command-line sweep replaces the preset's; range(0.7,1.0,0.2) gives 0.7 and exactly 0.9,
     # so its 0.9 jobs are the very configs of the first run: same hashes, same rows
     args = ["-m", "+experiment=smoke", "planner=sig,tid", "lethality=range(0.7,1.0,0.2)", "workers=1"]
