@@ -359,7 +359,7 @@ def _hydra_main(cfg: DictConfig) -> None:
         report = runner.run(
             job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
             results_dir=job.results_dir, options=job.options, hazard_map=job.hazard_map,
-            resolved_config=job.resolved, error_log=error_log,
+            resolved_config=job.resolved, error_log=error_log, keep_pool=True,
         )
     except ConfigError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
@@ -431,6 +431,7 @@ def main(argv: list[str] | None = None) -> int:
             return max(code, _State.exit_code)
     finally:
         sys.argv = saved
+        runner.shutdown_pool()  # the workers kept across the jobs of a multirun
     if len(_State.reports) > 1:
         print("\nsummary of the sweep:", file=sys.stdout)
         print_report(_State.reports, out=sys.stdout)

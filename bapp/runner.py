@@ -185,28 +185,37 @@ def git_commit() -> Optional[str]:
 
 
 # ---------------------------------------------------------------------- workers
-_WORKER: dict[str, Any] = {}
+#: per worker process: job key -> (MissionConfig, hazard map, trial function, extra columns)
+_JOBS: dict[str, tuple] = {}
 
 
-def _init_worker(mission: dict, hazard_map: np.ndarray | None, trial_fn: str, extra: dict,
-                 pin_threads: bool = True) -> None:
-    if pin_threads:  # a pool worker; in-process runs (workers=1) leave the caller's environment alone
-        for name in THREAD_ENV:
-            os.environ[name] = "1"
-    _WORKER["cfg"] = MissionConfig.from_dict(mission)
-    _WORKER["hazard_map"] = hazard_map
-    _WORKER["fn"] = resolve_trial_fn(trial_fn)
-    _WORKER["extra"] = extra
+def _pin_threads() -> None:
+    """Pool initializer: one BLAS/OpenMP/numba thread per worker (the env is also set at spawn)."""
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
 
 
-def _run_one(seed: int, trial: int) -> tuple[int, Optional[list[dict]], Optional[str], Optional[str]]:
-    """Run one trial in a worker: (trial, records, error line, traceback)."""
+def _job(key: str, payload: tuple) -> tuple:
+    if key not in _JOBS:
+        mission, hazard_map, trial_fn, extra = payload
+        if len(_JOBS) >= 8:  # a long multirun: keep the cache small
+            _JOBS.clear()
+        _JOBS[key] = (MissionConfig.from_dict(mission), hazard_map, resolve_trial_fn(trial_fn), extra)
+    return _JOBS[key]
+
+
+def _run_one(key: str, payload: tuple, seed: int, trial: int
+             ) -> tuple[int, Optional[list[dict]], Optional[str], Optional[str]]:
+    """Run one trial (in a worker or in-process): (trial, records, error line, traceback).
+
+    ``payload`` is plain data, (mission dict, hazard map or None, "module:function", extra
+    columns); ``key`` identifies it, so each worker builds the MissionConfig once per job.
+    """
     try:
-        kwargs = {}
-        if _WORKER["hazard_map"] is not None:
-            kwargs["hazard_map"] = _WORKER["hazard_map"]
-        records = _WORKER["fn"](_WORKER["cfg"], seed, trial, **kwargs)
-        records = [dict(r, **_WORKER["extra"]) for r in records]
+        cfg, hazard_map, fn, extra = _job(key, payload)
+        kwargs = {} if hazard_map is None else {"hazard_map": hazard_map}
+        records = fn(cfg, seed, trial, **kwargs)
+        records = [dict(r, **extra) for r in records]
         if not records:
             raise ValueError("the trial function returned no records")
         missing = [k for k in results.REQUIRED if k not in records[0]]
@@ -218,6 +227,28 @@ def _run_one(seed: int, trial: int) -> tuple[int, Optional[list[dict]], Optional
         return trial, records, None, None
     except Exception as exc:  # noqa: BLE001 - reported per trial by the parent
         return trial, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+
+
+_POOL: dict[str, Any] = {"key": None, "pool": None}
+
+
+def _get_pool(start_method: str, workers: int) -> ProcessPoolExecutor:
+    """The process pool for (start method, size), reused across runs until shut down."""
+    key = (start_method, workers)
+    if _POOL["pool"] is None or _POOL["key"] != key:
+        shutdown_pool()
+        with _single_threaded_env():
+            _POOL["pool"] = ProcessPoolExecutor(max_workers=workers, initializer=_pin_threads,
+                                                mp_context=multiprocessing.get_context(start_method))
+        _POOL["key"] = key
+    return _POOL["pool"]
+
+
+def shutdown_pool(wait: bool = True) -> None:
+    """Stop the worker processes kept by ``run(..., keep_pool=True)`` (a no-op without any)."""
+    pool, _POOL["pool"], _POOL["key"] = _POOL["pool"], None, None
+    if pool is not None:
+        pool.shutdown(wait=wait, cancel_futures=True)
 
 
 @contextlib.contextmanager
@@ -248,6 +279,7 @@ def run(
     resolved_config: dict | None = None,
     error_log: str | Path | None = None,
     err: TextIO | None = None,
+    keep_pool: bool = False,
 ) -> RunReport:
     """Run trials ``0 .. trials-1`` of ``mission`` that ``results_dir`` does not hold yet.
 
@@ -261,6 +293,9 @@ def run(
     resolved_config : the full resolved app config, stored in the manifest and file metadata.
     error_log : a file to append the tracebacks of failed trials to.
     err : where failures are reported, one line each (default ``sys.stderr``).
+    keep_pool : keep the worker processes for the next ``run`` with the same start method
+        and worker count (a multirun saves the spawn and import time of every job); call
+        :func:`shutdown_pool` when done.
 
     Returns a :class:`RunReport`; never raises for a failing trial (see ``report.failed``).
     A KeyboardInterrupt writes the trials already finished, then propagates.
@@ -337,39 +372,42 @@ def run(
 
     bar = tqdm(total=len(todo), desc=f"{mission.experiment}/{mission.planner.name} {chash[:8]}",
                unit="trial", disable=None if options.progress else True, file=sys.stderr, dynamic_ncols=True)
-    n_workers = max(1, min(workers, len(todo)))
+    key = f"{chash}-{os.getpid()}-{time.monotonic_ns()}"
+    payload = (mission_dict, hazard_map, options.trial_fn, extra)
     try:
-        if n_workers == 1:
-            _init_worker(mission_dict, hazard_map, options.trial_fn, extra, pin_threads=False)
+        if workers == 1 or len(todo) == 1:
             for t in todo:
-                accept(*_run_one(seed, t))
+                accept(*_run_one(key, payload, seed, t))
                 bar.update(1)
+            _JOBS.pop(key, None)
         else:
-            ctx = multiprocessing.get_context(options.start_method)
-            with _single_threaded_env():
-                pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_init_worker,
-                                           initargs=(mission_dict, hazard_map, options.trial_fn, extra))
+            pool = _get_pool(options.start_method, workers)
             try:
-                with _single_threaded_env():  # workers may be spawned lazily on submit
-                    pending: dict[Future, int] = {pool.submit(_run_one, seed, t): t for t in todo}
+                with _single_threaded_env():  # workers are spawned lazily, on submit
+                    pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
                 while pending:
                     finished, _ = wait(pending, timeout=options.chunk_seconds, return_when=FIRST_COMPLETED)
+                    broken = False
                     for fut in finished:
                         t = pending.pop(fut)
                         try:
                             accept(*fut.result())
                         except BrokenProcessPool as exc:
+                            broken = True
                             accept(t, None, f"worker process died ({exc})", None)
                         except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
                             accept(t, None, f"{type(exc).__name__}: {exc}", None)
                         bar.update(1)
+                    if broken:
+                        shutdown_pool(wait=False)
                     if not finished and buffer and time.monotonic() - last_flush >= options.chunk_seconds:
                         flush()
             except BaseException:
                 # interrupted: do not wait for the running trials; they are recomputed on resume
-                pool.shutdown(wait=False, cancel_futures=True)
+                shutdown_pool(wait=False)
                 raise
-            pool.shutdown(wait=True)
+            if not keep_pool:
+                shutdown_pool()
     except KeyboardInterrupt:
         report.interrupted = True
         raise

@@ -127,6 +127,7 @@ def test_worker_count_does_not_change_results(tmp_path):
     r1 = runner.run(m, trials=3, seed=11, results_dir=tmp_path / "w1", workers=1, options=opts)
     r2 = runner.run(m, trials=3, seed=11, results_dir=tmp_path / "w2", workers=2, options=opts)
     assert r1.ok and r2.ok and r1.config_hash == r2.config_hash
+    assert runner._POOL["pool"] is None  # run() without keep_pool leaves no processes behind
     a, b = results.load(tmp_path / "w1"), results.load(tmp_path / "w2")
     assert len(a) == 3 * 3
     pd.testing.assert_frame_equal(a.drop(columns="path_cells"), b.drop(columns="path_cells"))
@@ -157,4 +158,21 @@ def test_git_commit_is_recorded_for_a_checkout():
     if not (repo / ".git").exists():
         pytest.skip("not a git checkout")
     assert re.fullmatch(r"[0-9a-f]{40}(-dirty)?", runner.git_commit())
+
+
+def test_a_kept_pool_serves_the_next_run(tmp_path):
+    opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False)
+    try:
+        runner.run(_mission(), trials=3, seed=0, results_dir=tmp_path, workers=2, options=opts, keep_pool=True)
+        pool = runner._POOL["pool"]
+        assert pool is not None
+        rep = runner.run(_mission(lethality=0.7), trials=3, seed=0, results_dir=tmp_path, workers=2,
+                         options=opts, keep_pool=True)
+        assert runner._POOL["pool"] is pool and rep.completed == 3
+        # each job's rows carry its own config, although the workers are shared
+        df = results.load(tmp_path)
+        assert df.groupby("config_hash")["lethality"].first().sort_values().tolist() == [0.7, 0.9]
+    finally:
+        runner.shutdown_pool()
+    assert runner._POOL["pool"] is None
 
