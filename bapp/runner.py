@@ -20,6 +20,7 @@ import multiprocessing
 import os
 import subprocess
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -189,10 +190,20 @@ def git_commit() -> Optional[str]:
 _JOBS: dict[str, tuple] = {}
 
 
-def _pin_threads() -> None:
-    """Pool initializer: one BLAS/OpenMP/numba thread per worker (the env is also set at spawn)."""
+def _init_worker() -> None:
+    """Pool initializer: one BLAS/OpenMP/numba thread per worker (the env is also set at spawn),
+    and exit when the parent dies (a SIGKILLed run must not leave workers behind)."""
     for name in THREAD_ENV:
         os.environ[name] = "1"
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="bapp-parent-watch", daemon=True).start()
 
 
 def _job(key: str, payload: tuple) -> tuple:
@@ -238,7 +249,7 @@ def _get_pool(start_method: str, workers: int) -> ProcessPoolExecutor:
     if _POOL["pool"] is None or _POOL["key"] != key:
         shutdown_pool()
         with _single_threaded_env():
-            _POOL["pool"] = ProcessPoolExecutor(max_workers=workers, initializer=_pin_threads,
+            _POOL["pool"] = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
                                                 mp_context=multiprocessing.get_context(start_method))
         _POOL["key"] = key
     return _POOL["pool"]

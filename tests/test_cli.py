@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -145,9 +146,17 @@ def test_sigkill_midway_then_resume_gives_exactly_the_uninterrupted_rows(tmp_pat
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and len(results.part_files(tmp_path / "killed")) < 2:
             time.sleep(0.05)
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)  # the run and its workers, mid-way
+        workers = _children(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)  # the runner itself, mid-way
         proc.wait()
+        # its workers notice and exit instead of lingering as orphans
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert workers and not any(_alive(w) for w in workers)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # clean up our own process group whatever happened
     partial = results.load(tmp_path / "killed")
     assert 1 <= partial["trial"].nunique() < 8, "the kill did not land mid-way"
 
@@ -158,6 +167,24 @@ def test_sigkill_midway_then_resume_gives_exactly_the_uninterrupted_rows(tmp_pat
     a, b = results.load(tmp_path / "ref"), results.load(tmp_path / "killed")
     assert not b.duplicated(subset=["config_hash", "trial", "round", "robot"]).any()
     pd.testing.assert_frame_equal(a.drop(columns="path_cells"), b.drop(columns="path_cells"))
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid:
+                out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
 
 
 @pytest.mark.slow
