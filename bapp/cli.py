@@ -365,6 +365,11 @@ def _hydra_main(cfg: DictConfig) -> None:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         _State.exit_code = max(_State.exit_code, 2)
         return
+    except OSError as exc:  # e.g. the disk filled up while writing a chunk
+        print(f"{PROG}: error: results_dir={str(job.results_dir)!r}: cannot write results "
+              f"({type(exc).__name__}: {exc}); the trials written so far are kept", file=sys.stderr)
+        _State.exit_code = max(_State.exit_code, 2)
+        return
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; finished trials are saved in {job.results_dir}; "
               "re-run the same command to resume", file=sys.stderr)
