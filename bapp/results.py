@@ -29,6 +29,7 @@ import json
 import math
 import os
 import uuid
+import warnings
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -241,22 +242,120 @@ def file_metadata(path: str | Path) -> dict[str, Any]:
     return json.loads(raw) if raw else {}
 
 
-def done_trials(results_dir: str | Path, config_hash: str) -> set[int]:
-    """Trials of ``config_hash`` already stored in ``results_dir`` (complete by construction)."""
+class ForeignFileWarning(UserWarning):
+    """A file under results_dir that is not a valid part file of its folder's config: skipped."""
+
+
+def _warn_skip(path: Path, reason: str, strict: bool) -> None:
+    msg = f"skipping {path}: {reason}"
+    if strict:
+        raise ValueError(f"bapp.results: {msg}")
+    warnings.warn(msg, ForeignFileWarning, stacklevel=3)
+
+
+def check_part(path: str | Path) -> tuple[set[int], str | None]:
+    """Validate one part file against its folder; return (trials it holds, problem or None).
+
+    A valid part file is a readable Parquet file whose schema has every :data:`REQUIRED`
+    column with its :data:`COLUMNS` type (and the bapp type of any other known column), whose
+    ``config_hash`` column (and metadata, when present) names the folder it sits in, and
+    whose ``trials`` metadata, when present, lists exactly the trials of its rows. A
+    truncated, empty, foreign-schema or misplaced file gets a problem string instead.
+    """
+    table, problem = _read_part(Path(path), ["config_hash", "trial"])
+    if problem:
+        return set(), problem
+    return {int(x) for x in table.column("trial").to_pylist()}, None
+
+
+def _read_part(path: Path, columns: Sequence[str] | None) -> tuple[pa.Table | None, str | None]:
+    """(table of ``columns`` present in the file, None) or (None, problem); see check_part."""
+    folder = path.parent.name
+    try:
+        schema = pq.read_schema(path)
+    except Exception as exc:  # noqa: BLE001 - truncated, empty, not Parquet at all
+        return None, f"not a readable Parquet file ({type(exc).__name__}: {_first(exc)})"
+    missing = [c for c in REQUIRED if c not in schema.names]
+    if missing:
+        return None, f"not a bapp part file (lacks the columns {', '.join(missing)})"
+    wrong = [f"{f.name} is {f.type}, not {COLUMNS[f.name]}" for f in schema
+             if f.name in COLUMNS and not f.type.equals(COLUMNS[f.name])]
+    if wrong:
+        return None, f"not a bapp part file ({'; '.join(wrong)})"
+    try:
+        meta = json.loads((schema.metadata or {}).get(METADATA_KEY, b"{}"))
+    except ValueError:
+        return None, "its bapp metadata is not valid JSON"
+    if not isinstance(meta, dict):
+        return None, "its bapp metadata is not a JSON object"
+    if meta.get("config_hash") not in (None, folder):
+        return None, f"it holds config {meta['config_hash']}, not {folder} (the folder it is in)"
+    cols = None if columns is None else list(dict.fromkeys(c for c in [*columns, "config_hash", "trial"]
+                                                           if c in schema.names))
+    try:
+        table = pq.read_table(path, columns=cols)
+        hashes = set(table.column("config_hash").to_pylist())
+        trials = {int(x) for x in table.column("trial").to_pylist()}
+    except Exception as exc:  # noqa: BLE001 - a damaged data page
+        return None, f"its rows cannot be read ({type(exc).__name__}: {_first(exc)})"
+    if hashes != {folder}:
+        return None, f"its rows belong to config(s) {', '.join(sorted(map(str, hashes)))}, not {folder}"
+    listed = meta.get("trials")
+    if listed is not None and {int(x) for x in listed} != trials:
+        return None, f"its metadata lists trials {sorted(listed)} but its rows hold {sorted(trials)}"
+    return table, None
+
+
+def _first(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else ""
+
+
+def stray_files(results_dir: str | Path, config_hash: str | None = None) -> list[Path]:
+    """Visible files that are not part files: in the folder of ``config_hash``, or (None) in
+    every config folder and at the top of ``results_dir``. Hidden names (``.``, ``_``) are
+    the dataset's own (temporary files, manifests, the lock) and are not listed."""
+    root = Path(results_dir)
+    if not root.is_dir():
+        return []
+    if config_hash is not None:
+        dirs = [root / config_hash]
+        out: list[Path] = []
+    else:
+        dirs = [d for d in sorted(root.iterdir()) if d.is_dir() and not d.name.startswith(("_", "."))]
+        out = [f for f in sorted(root.iterdir()) if not f.is_dir() and not f.name.startswith(("_", "."))]
+    for d in dirs:
+        if d.is_dir():
+            out += [f for f in sorted(d.iterdir()) if not f.name.startswith((".", "_"))
+                    and not (f.is_file() and f.match(PART_GLOB))]
+    return out
+
+
+def _report_strays(results_dir, config_hash, strict: bool) -> None:
+    for f in stray_files(results_dir, config_hash):
+        _warn_skip(f, "not a part file (part-*.parquet) of this dataset; ignored", strict)
+
+
+def done_trials(results_dir: str | Path, config_hash: str, strict: bool = False) -> set[int]:
+    """Trials of ``config_hash`` already stored in ``results_dir`` (complete by construction).
+
+    A file that fails :func:`check_part` is as good as absent (its trials are recomputed) and
+    is reported with a :class:`ForeignFileWarning` naming it (``strict``: a ValueError).
+    """
     done: set[int] = set()
     for path in part_files(results_dir, config_hash):
-        try:
-            trials = file_metadata(path).get("trials")
-            if trials is None:
-                trials = pq.read_table(path, columns=["trial"]).column("trial").to_pylist()
-        except Exception:  # noqa: BLE001 - an unreadable file is as good as absent: recompute
+        trials, problem = check_part(path)
+        if problem:
+            _warn_skip(path, problem + "; its trials count as not done", strict)
             continue
-        done.update(int(t) for t in trials)
+        done.update(trials)
+    _report_strays(results_dir, config_hash, strict)
     return done
 
 
 # ---------------------------------------------------------------------- reading
-def load(results_dir: str | Path, columns: Sequence[str] | None = None, **filters: Any) -> pd.DataFrame:
+def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: bool = False,
+         **filters: Any) -> pd.DataFrame:
     """All rows under ``results_dir`` as a pandas DataFrame, optionally filtered.
 
     ``filters`` are column=value pairs; a value may be a scalar or a list (any of). Float
@@ -265,6 +364,9 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, **filter
     strings, ``path_cells`` as integer arrays. Rows are sorted by (config_hash, trial, round,
     robot), with duplicates (the same trial stored twice by concurrent identical runs) dropped.
     ``columns`` restricts the columns read (the filter and key columns are always read).
+    A file that is not a valid part file of its folder (truncated, empty, another schema,
+    another config's rows, see :func:`check_part`) or a stray file in a config folder is
+    skipped with a :class:`ForeignFileWarning` naming it; ``strict=True`` raises ValueError.
 
     >>> df = load("outputs/results", planner="sig", lethality=[0.7, 0.9])  # doctest: +SKIP
     """
@@ -279,11 +381,16 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, **filter
         read_cols = list(dict.fromkeys([*columns, *filters, *ROW_KEY]))
     tables = []
     for path in files:
-        try:
-            t = pq.read_table(path, columns=read_cols)
-        except Exception:  # noqa: BLE001 - skip a foreign or damaged file rather than fail the plot
+        t, problem = _read_part(Path(path), read_cols)
+        if problem is not None:
+            _warn_skip(path, problem, strict)
             continue
         tables.append(t.replace_schema_metadata(None))
+    if "config_hash" in filters:
+        for h in hashes:
+            _report_strays(results_dir, str(h), strict)
+    else:
+        _report_strays(results_dir, None, strict)
     if not tables:
         df = pd.DataFrame({c: pd.Series(dtype=_pandas_dtype(COLUMNS[c])) for c in (read_cols or COLUMNS)
                            if c in COLUMNS})
