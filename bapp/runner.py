@@ -18,6 +18,7 @@ import importlib
 import json
 import multiprocessing
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -255,11 +256,47 @@ def _get_pool(start_method: str, workers: int) -> ProcessPoolExecutor:
     return _POOL["pool"]
 
 
-def shutdown_pool(wait: bool = True) -> None:
-    """Stop the worker processes kept by ``run(..., keep_pool=True)`` (a no-op without any)."""
+def shutdown_pool(wait: bool = True, terminate: bool = False) -> None:
+    """Stop the worker processes kept by ``run(..., keep_pool=True)`` (a no-op without any).
+
+    ``terminate``: kill the workers now (SIGTERM) instead of letting them finish the trials
+    they are running; an interrupted run uses it, so Ctrl-C stops a long trial at once.
+    """
     pool, _POOL["pool"], _POOL["key"] = _POOL["pool"], None, None
     if pool is not None:
+        if terminate:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                with contextlib.suppress(Exception):
+                    proc.terminate()
         pool.shutdown(wait=wait, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold back SIGINT and SIGTERM while a chunk is written and its trials are booked.
+
+    A Ctrl-C that lands between ``os.replace`` and the bookkeeping would otherwise write the
+    same trials a second time on the way out. The signal is re-raised right after the block,
+    to whatever handler was installed before. No-op outside the main thread (signal handlers
+    can only be set there).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
+    except (ValueError, OSError):  # e.g. an embedding interpreter without signal support
+        pass
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if caught:
+        signal.raise_signal(caught[0])
 
 
 @contextlib.contextmanager
@@ -361,9 +398,10 @@ def run(
         nonlocal last_flush
         if buffer:
             rows = [r for t in sorted(buffer) for r in buffer[t]]
-            results.write_chunk(root, chash, rows, metadata)
-            report.completed += len(buffer)
-            buffer.clear()
+            with _signals_deferred():
+                results.write_chunk(root, chash, rows, metadata)
+                report.completed += len(buffer)
+                buffer.clear()
         last_flush = time.monotonic()
 
     def accept(trial: int, records, line, tb) -> None:
@@ -414,8 +452,9 @@ def run(
                     if not finished and buffer and time.monotonic() - last_flush >= options.chunk_seconds:
                         flush()
             except BaseException:
-                # interrupted: do not wait for the running trials; they are recomputed on resume
-                shutdown_pool(wait=False)
+                # interrupted (or a write failed): stop the running trials now, they are
+                # recomputed on resume; the finished ones are written below
+                shutdown_pool(wait=False, terminate=True)
                 raise
             if not keep_pool:
                 shutdown_pool()
