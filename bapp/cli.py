@@ -13,11 +13,16 @@ allowed (exit code 2). Exit codes: 0 all trials done, 1 some trial failed, 2 bad
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
 import math
 import os
+import shlex
+import signal
 import sys
+import threading
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -57,6 +62,49 @@ ConfigStore.instance().store(name="bapp_app_schema", node=AppConfig)
 class _State:
     exit_code = 0
     reports: list[runner.RunReport] = []
+    argv: list[str] = []
+    interrupted = False
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a batch scheduler's stop, ``kill``): handled like Ctrl-C, exit code 143."""
+
+    signum = signal.SIGTERM
+
+
+def _interrupt_code(exc: BaseException) -> int:
+    return 128 + int(getattr(exc, "signum", signal.SIGINT))
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def resume_command(argv: list[str]) -> str:
+    """The shell command that resumes this run: the same overrides, from the same directory
+    (results_dir and world.file may be relative to it)."""
+    return f"cd {shlex.quote(os.getcwd())} && {shlex.join([PROG, *argv])}"
+
+
+@contextlib.contextmanager
+def _one_line_warnings():
+    """Show a ForeignFileWarning (a damaged or foreign file in results_dir) as one line, once."""
+    seen: set[str] = set()
+    original = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, results.ForeignFileWarning):
+            text = f"{PROG}: warning: {message}"
+            if text not in seen:
+                seen.add(text)
+                print(text, file=sys.stderr, flush=True)
+        else:
+            original(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", results.ForeignFileWarning)
+        warnings.showwarning = show
+        yield
 
 
 # ---------------------------------------------------------------------- config -> run
@@ -370,11 +418,13 @@ def _hydra_main(cfg: DictConfig) -> None:
               f"({type(exc).__name__}: {exc}); the trials written so far are kept", file=sys.stderr)
         _State.exit_code = max(_State.exit_code, 2)
         return
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; finished trials are saved in {job.results_dir}; "
-              "re-run the same command to resume", file=sys.stderr)
-        _State.exit_code = 130
-        raise SystemExit(130)
+    except KeyboardInterrupt as exc:
+        code = _interrupt_code(exc)
+        print(f"{PROG}: interrupted; finished trials are kept in {job.results_dir}; "
+              f"resume with: {resume_command(_State.argv)}", file=sys.stderr)
+        _State.exit_code = code
+        _State.interrupted = True
+        raise SystemExit(code)
     _State.reports.append(report)
     print_report([report], out=sys.stdout)
     if report.failed:
@@ -419,6 +469,22 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     _State.exit_code = 0
     _State.reports = []
+    _State.argv = argv
+    _State.interrupted = False
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
+    try:
+        with _one_line_warnings():
+            return _main(argv)
+    except KeyboardInterrupt as exc:  # before or between jobs, outside any trial
+        print(f"{PROG}: interrupted; nothing is lost; resume with: {resume_command(argv)}", file=sys.stderr)
+        return _interrupt_code(exc)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str]) -> int:
     problem = preflight(argv)
     if problem is not None:
         print(f"{PROG}: error: {problem}", file=sys.stderr)
@@ -432,6 +498,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if _State.interrupted:
+            return _State.exit_code
         if code:
             return max(code, _State.exit_code)
     finally:
