@@ -80,6 +80,12 @@ class RunReport:
         return not self.failed and not self.interrupted
 
 
+#: Upper bounds of the run keys: a seed is stored in an int64 column; a million trials is far
+#: beyond any experiment and keeps the bookkeeping (one future per trial) in memory.
+MAX_SEED = 2**63 - 1
+MAX_TRIALS = 1_000_000
+
+
 def _is_int(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
@@ -87,10 +93,10 @@ def _is_int(v) -> bool:
 # ---------------------------------------------------------------------- validation
 def validate_run_keys(trials, seed, workers, results_dir) -> None:
     """Check the run keys of SPEC section 9; raise ConfigError naming key, value, allowed."""
-    if not _is_int(trials) or trials < 1:
-        raise ConfigError(f"trials={trials!r}: must be an integer >= 1")
-    if not _is_int(seed) or seed < 0:
-        raise ConfigError(f"seed={seed!r}: must be an integer >= 0")
+    if not _is_int(trials) or not 1 <= trials <= MAX_TRIALS:
+        raise ConfigError(f"trials={trials!r}: must be an integer in [1, {MAX_TRIALS}]")
+    if not _is_int(seed) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"seed={seed!r}: must be an integer in [0, 2**63 - 1] (it is stored as int64)")
     if workers is not None and (not _is_int(workers) or workers < 1):
         raise ConfigError(
             f"workers={workers!r}: must be an integer >= 1, or null for every CPU this process may use "
