@@ -18,6 +18,7 @@ import dataclasses
 import difflib
 import math
 import os
+import re
 import shlex
 import signal
 import sys
@@ -125,6 +126,7 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     data = _tidy_floats(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
     assert isinstance(data, dict)
     data.pop("hydra", None)
+    _check_int64(data)
     resolved = dict(data)
     run = {k: data.pop(k) for k in RUN_KEYS}
     options = runner.RunnerOptions(**data.pop("runner")).validate()
@@ -142,6 +144,19 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
         runner.check_writable(results_dir)
         runner.resolve_trial_fn(options.trial_fn)
     return Job(mission, run["trials"], run["seed"], run["workers"], results_dir, options, hazard_map, resolved)
+
+
+def _check_int64(value: Any, key: str = "") -> None:
+    """Refuse integers beyond int64: the results columns and the numba kernels hold int64, so
+    ``grid.rows=10**30`` would otherwise fail deep inside a trial or a Parquet write."""
+    if isinstance(value, int) and not isinstance(value, bool) and not -2**63 <= value < 2**63:
+        raise ConfigError(f"{key}={value}: too large; allowed: an integer in [-2**63, 2**63 - 1]")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_int64(v, f"{key}.{k}" if key else str(k))
+    if isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_int64(v, f"{key}[{i}]")
 
 
 def _tidy_floats(value: Any) -> Any:
@@ -210,6 +225,16 @@ def _first_line(text: str) -> str:
 
 def error_line(exc: BaseException, override: str | None = None) -> str:
     """One line naming the key, the value and what is allowed, for any config error."""
+    return _shorten(_error_line(exc, override))
+
+
+def _shorten(line: str, limit: int = 60) -> str:
+    """Abbreviate very long words (a 300-character value is quoted twice by OmegaConf)."""
+    return re.sub(r"[^\s'\",:=/]{%d,}" % (limit + 1),
+                  lambda m: f"{m.group(0)[:limit // 2]}...({len(m.group(0))} chars)", line)
+
+
+def _error_line(exc: BaseException, override: str | None = None) -> str:
     if isinstance(exc, ConfigError):
         return str(exc)
     if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and exc.options is not None:
@@ -228,6 +253,14 @@ def error_line(exc: BaseException, override: str | None = None) -> str:
         value = override.split("=", 1)[1] if override and "=" in override else cause.value
         return f"{key}={value}: {msg}; allowed: {_allowed(key)}"
     text = _first_line(str(exc))
+    m = re.match(r"Multiple values for (\S+)\. To override a value use 'override \S+: (.*)'", text)
+    if m:  # `+planner=tid`: Hydra's advice is for a YAML defaults list, not a command line
+        group, value = m.groups()
+        return (f"+{group}={value}: {group} already has a value; allowed: {group}={value} "
+                "(without +) to replace it")
+    m = re.match(r"(\S+) appears more than once in the final defaults list", text)
+    if m:
+        return f"{m.group(1)}: chosen more than once (e.g. +{m.group(1)}=... twice); allowed: once"
     if override and override not in text:
         text = f"{override}: {text}"
     return text
@@ -381,7 +414,7 @@ def _guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:
     cause = exc.__cause__ if not isinstance(exc, OmegaConfBaseException) else exc
     key = getattr(cause, "full_key", None)
     text = str(exc)
-    for line in overrides:
+    for line in reversed(overrides):  # the last override of a key is the one that counts
         k = line.split("=", 1)[0].lstrip("+~")
         if (key and k == key) or f"'{line}'" in text or f"'{k}'" in text:
             return line
@@ -418,6 +451,13 @@ def _hydra_main(cfg: DictConfig) -> None:
               f"({type(exc).__name__}: {exc}); the trials written so far are kept", file=sys.stderr)
         _State.exit_code = max(_State.exit_code, 2)
         return
+    except Exception as exc:  # noqa: BLE001 - a bug of ours: one line here, the traceback in the log
+        where = _log_traceback(error_log, f"--- internal error in config {job.resolved.get('experiment')}")
+        print(f"{PROG}: error: internal error ({type(exc).__name__}: {_first_line(str(exc))}); "
+              f"the trials written so far are kept" + (f"; traceback in {where}" if where else ""),
+              file=sys.stderr)
+        _State.exit_code = max(_State.exit_code, 1)
+        return
     except KeyboardInterrupt as exc:
         code = _interrupt_code(exc)
         print(f"{PROG}: interrupted; finished trials are kept in {job.results_dir}; "
@@ -432,6 +472,20 @@ def _hydra_main(cfg: DictConfig) -> None:
               f"(trials {', '.join(str(t) for t, _ in report.failed)})"
               + (f"; tracebacks in {error_log}" if error_log else ""), file=sys.stderr)
         _State.exit_code = max(_State.exit_code, 1)
+
+
+def _log_traceback(path: Optional[Path], header: str) -> Optional[Path]:
+    """Append the current exception's traceback to ``path``; return it, or None if that failed."""
+    import traceback
+
+    if path is None:
+        return None
+    try:
+        with open(path, "a") as fh:
+            fh.write(f"{header}\n{traceback.format_exc()}\n")
+    except OSError:
+        return None
+    return path
 
 
 def print_report(reports: list[runner.RunReport], out=sys.stdout) -> None:
