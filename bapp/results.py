@@ -346,7 +346,7 @@ def done_trials(results_dir: str | Path, config_hash: str, strict: bool = False)
     for path in part_files(results_dir, config_hash):
         trials, problem = check_part(path)
         if problem:
-            _warn_skip(path, problem + "; its trials count as not done", strict)
+            _warn_skip(path, problem, strict)  # the same words as load(): shown once by bapp-run
             continue
         done.update(trials)
     _report_strays(results_dir, config_hash, strict)
