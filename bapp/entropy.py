@@ -32,8 +32,13 @@ def check_alpha(alpha, name: str = "alpha") -> np.ndarray:
 
 
 def prelec_beta(alpha) -> np.ndarray | float:
-    """beta = (ln M)^(1 - alpha) with M = 2, so that w(1/2) = 1/2 for every alpha."""
-    return np.exp((1.0 - np.asarray(alpha, dtype=np.float64)) * math.log(LN2))
+    """beta = (ln M)^(1 - alpha) with M = 2, so that w(1/2) = 1/2 for every alpha.
+
+    +inf for alpha above about 1937 (overflow); users of beta then take the equal form
+    beta (-ln p)^alpha = ln 2 ((-ln p) / ln 2)^alpha, which stays finite or goes to 0 / inf.
+    """
+    with np.errstate(over="ignore"):
+        return np.exp((1.0 - np.asarray(alpha, dtype=np.float64)) * math.log(LN2))
 
 
 def _scalar(out: np.ndarray):
@@ -69,6 +74,8 @@ def _prelec_log(p: np.ndarray, alpha: np.ndarray):
     nl = _neg_log(p)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
         neg_log_w = beta * np.power(nl, alpha)
+        # huge alpha: beta = inf and (-ln p)^alpha = 0 give inf * 0 = NaN; the equal form is exact
+        neg_log_w = np.where(np.isfinite(beta), neg_log_w, LN2 * np.power(nl / LN2, alpha))
         neg_log_w = np.where(p >= 1.0, 0.0, np.where(p <= 0.0, np.inf, neg_log_w))
         w = np.exp(-neg_log_w)
     return w, neg_log_w

@@ -40,13 +40,19 @@ def _h(p):
     return -(p * math.log(p) + (1.0 - p) * math.log1p(-p))
 
 
+_LN2 = math.log(2.0)
+
+
 @njit(cache=True, nogil=True)
 def _neg_w_log_w(q, alpha, beta):
     # -w ln w with w = exp(-beta (-ln q)^alpha): equals w * beta * (-ln q)^alpha
     if q <= 0.0 or q >= 1.0:
         return 0.0
-    t = beta * (-math.log(q)) ** alpha
-    return math.exp(-t) * t
+    if math.isinf(beta):  # alpha above ~1937: beta overflowed; the equal form stays exact
+        t = _LN2 * ((-math.log(q)) / _LN2) ** alpha
+    else:
+        t = beta * (-math.log(q)) ** alpha
+    return math.exp(-t) * t if t < math.inf else 0.0
 
 
 @njit(cache=True, nogil=True)
