@@ -1,0 +1,259 @@
+"""Interrupts and crashes: Ctrl-C, SIGTERM and SIGKILL at random moments, then resume.
+
+Facts tested: Ctrl-C (SIGINT to the process group, as a terminal sends it, or to the runner
+alone) stops the workers within seconds, keeps every finished trial, prints one line with
+the exact command that resumes, and exits 130 without a traceback (SIGTERM: the same, 143);
+the rows on disk are whole trials of an uninterrupted run. SIGKILL at any moment leaves no
+file the loader accepts half-written; resuming after many kills gives exactly the rows of an
+uninterrupted run, each trial stored once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from bapp import cli, results, runner
+from bapp.config import MissionConfig
+
+from conftest import fake_spec, fake_trial, fake_trial_slow, subprocess_env
+
+BIN = Path(sys.executable).parent
+BAPP_RUN = str(BIN / "bapp-run")
+KEY = ["config_hash", "trial", "round", "robot"]
+
+
+def _env(**extra) -> dict:
+    env = subprocess_env(**extra)
+    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"  # the printed resume command says bapp-run
+    return env
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError, IndexError, ValueError):
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _wait_for(cond, timeout: float, step: float = 0.02) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(step)
+    return cond()
+
+
+def _whole_trials_of(partial: pd.DataFrame, ref: pd.DataFrame) -> None:
+    """Every trial in ``partial`` is complete and equal to that trial of ``ref``."""
+    for t in partial["trial"].unique():
+        a = ref[ref["trial"] == t].drop(columns="path_cells").reset_index(drop=True)
+        b = partial[partial["trial"] == t].drop(columns="path_cells").reset_index(drop=True)
+        pd.testing.assert_frame_equal(a, b)
+
+
+# ---------------------------------------------------------------------- Ctrl-C / SIGTERM
+ARGS = ["+experiment=smoke", "trials=12", "workers=2", "runner.chunk_trials=1",
+        f"runner.trial_fn={fake_spec(fake_trial_slow)}"]
+
+
+def test_ctrl_c_keeps_finished_trials_and_prints_the_command_that_resumes(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("BAPP_FAKE_SLEEP", "0")
+    assert cli.main([*ARGS, "workers=1", "results_dir=ref"]) == 0  # the uninterrupted reference
+    capsys.readouterr()
+    ref = results.load(tmp_path / "ref")
+
+    proc = subprocess.Popen([BAPP_RUN, *ARGS, "results_dir=r"], cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.3"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert _wait_for(lambda: len(results.part_files(tmp_path / "r")) >= 2, 60)
+        workers = _children(proc.pid)
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        t0 = time.monotonic()
+        out, err = proc.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and elapsed < 5, (proc.returncode, elapsed, err)
+    assert "Traceback" not in err and "Traceback" not in out
+    lines = [x for x in err.splitlines() if "interrupted" in x]
+    assert len(lines) == 1, err
+    assert workers and _wait_for(lambda: not any(_alive(w) for w in workers), 5)
+    partial = results.load(tmp_path / "r", strict=True)
+    assert 2 <= partial["trial"].nunique() < 12
+    _whole_trials_of(partial, ref)
+
+    # the printed command, run as printed, resumes to exactly the uninterrupted rows
+    command = lines[0].split("resume with: ", 1)[1]
+    assert command == f"cd {tmp_path} && bapp-run {' '.join(ARGS)} results_dir=r"
+    again = subprocess.run(command, shell=True, env=_env(BAPP_FAKE_SLEEP="0"), capture_output=True,
+                           text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    done = partial["trial"].nunique()
+    assert f"12 trials, {12 - done} computed now, {done} already there" in again.stdout
+    final = results.load(tmp_path / "r", strict=True)
+    assert not final.duplicated(subset=KEY).any()
+    pd.testing.assert_frame_equal(ref.drop(columns="path_cells"), final.drop(columns="path_cells"))
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_to_the_runner_alone_stops_long_trials_at_once(tmp_path, sig, code):
+    """The trials sleep 60 s: without stopping the workers the program would hang that long."""
+    proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=4", "results_dir=r"], cwd=tmp_path,
+                            env=_env(BAPP_FAKE_SLEEP="60"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
+        time.sleep(1.0)  # the workers are importing or inside their first trial
+        workers = _children(proc.pid)
+        os.kill(proc.pid, sig)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == code and elapsed < 5, (proc.returncode, elapsed, err)
+    assert "Traceback" not in err and len([x for x in err.splitlines() if "resume with:" in x]) == 1, err
+    assert _wait_for(lambda: not any(_alive(w) for w in workers), 5), "workers outlived the runner"
+    assert results.load(tmp_path / "r", strict=True).empty
+
+
+def _mission() -> MissionConfig:
+    return MissionConfig.from_dict({"experiment": "t", "rounds": 3, "path_length": 4, "grid": {"rows": 6, "cols": 6}})
+
+
+def fake_trial_interrupted_at_2(cfg, seed, trial, hazard_map=None):
+    if trial == 2:
+        raise KeyboardInterrupt
+    return fake_trial(cfg, seed, trial, hazard_map)
+
+
+def test_an_interrupt_in_process_keeps_the_finished_trials(tmp_path):
+    opts = runner.RunnerOptions(trial_fn=f"{__name__}:fake_trial_interrupted_at_2", progress=False, chunk_trials=5)
+    with pytest.raises(KeyboardInterrupt):
+        runner.run(_mission(), trials=5, seed=0, results_dir=tmp_path, workers=1, options=opts)
+    # trials 0 and 1 were only in the buffer (chunks of 5): written on the way out
+    assert sorted(results.load(tmp_path, strict=True)["trial"].unique()) == [0, 1]
+
+
+def test_an_interrupt_during_a_chunk_write_books_the_chunk_once(tmp_path, monkeypatch):
+    """Ctrl-C landing just after the file is in place must not write the same trials again."""
+    real = results.write_chunk
+
+    def write_then_sigint(*a, **kw):
+        path = real(*a, **kw)
+        os.kill(os.getpid(), signal.SIGINT)  # arrives inside the write's critical section
+        return path
+
+    monkeypatch.setattr(results, "write_chunk", write_then_sigint)
+    opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False, chunk_trials=1)
+    with pytest.raises(KeyboardInterrupt):
+        runner.run(_mission(), trials=4, seed=0, results_dir=tmp_path, workers=1, options=opts)
+    files = results.part_files(tmp_path)
+    assert [results.file_metadata(f)["trials"] for f in files] == [[0]]
+
+
+# ---------------------------------------------------------------------- SIGKILL at random moments
+DRIVER = textwrap.dedent("""
+    import sys
+    from bapp import runner
+    from bapp.config import MissionConfig
+
+    if __name__ == "__main__":
+        root, trials, workers, chunk = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+        m = MissionConfig.from_dict({"experiment": "kill", "rounds": 30, "path_length": 4,
+                                     "grid": {"rows": 6, "cols": 6}})
+        runner.run(m, trials=trials, seed=0, results_dir=root, workers=workers,
+                   options=runner.RunnerOptions(trial_fn="conftest:fake_trial", progress=False,
+                                                chunk_trials=chunk))
+""")
+
+
+def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> dict:
+    """Kill a run (runner pid, SIGKILL) at random moments ``kills`` times, resuming each time."""
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER)
+    ref, root = tmp_path / "ref", tmp_path / "r"
+    runner.run(MissionConfig.from_dict({"experiment": "kill", "rounds": 30, "path_length": 4,
+                                        "grid": {"rows": 6, "cols": 6}}),
+               trials=trials, seed=0, results_dir=ref, workers=1,
+               options=runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False, chunk_trials=1))
+    reference = results.load(ref)
+    rng = random.Random(seed)
+    env = _env()
+    stats = {"kills": 0, "mid_run": 0, "finished_before_kill": 0, "temp_debris": 0}
+    for k in range(kills):
+        workers = 2 if k % 4 == 3 else 1
+        chunk = rng.choice([1, 1, 2, 3])
+        proc = subprocess.Popen([sys.executable, str(driver), str(root), str(trials), str(workers), str(chunk)],
+                                cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                start_new_session=True)
+        try:
+            before = len(results.done_trials(root, reference["config_hash"].iloc[0])) if root.exists() else 0
+            # a random moment: sometimes during start-up, mostly while chunks are being written
+            _wait_for(lambda: proc.poll() is not None or len(results.part_files(root)) > before
+                      or (root.exists() and any(root.rglob(".part-*.tmp"))), 30, step=0.005)
+            time.sleep(rng.uniform(0.0, 0.25))
+            children = _children(proc.pid)
+            if proc.poll() is None:
+                os.kill(proc.pid, signal.SIGKILL)
+                stats["kills"] += 1
+            else:
+                stats["finished_before_kill"] += 1
+            proc.wait(timeout=30)
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+        assert _wait_for(lambda: not any(_alive(c) for c in children), 10), "orphan workers"
+        # whatever the moment, every file the loader sees is a complete part file of whole trials
+        for f in results.part_files(root):
+            assert results.check_part(f)[1] is None, f
+        partial = results.load(root, strict=True)
+        _whole_trials_of(partial, reference)
+        stats["mid_run"] += 0 < partial["trial"].nunique() < trials
+        if partial["trial"].nunique() == trials:
+            break
+    stats["temp_debris"] = len(list(root.rglob(".part-*.tmp")))
+    done = subprocess.run([sys.executable, str(driver), str(root), str(trials), "1", "1"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    held = [t for f in results.part_files(root) for t in results.file_metadata(f)["trials"]]
+    assert sorted(held) == list(range(trials)), "a trial is stored twice or missing"
+    final = results.load(root, strict=True)
+    pd.testing.assert_frame_equal(reference.drop(columns="path_cells"), final.drop(columns="path_cells"))
+    return stats
+
+
+def test_sigkill_at_random_moments_a_few_times(tmp_path):
+    stats = kill_and_resume(tmp_path, kills=4, seed=1)
+    assert stats["kills"] >= 3, stats
+
+
+@pytest.mark.slow
+def test_sigkill_at_random_moments_25_times(tmp_path):
+    stats = kill_and_resume(tmp_path, kills=25, seed=2, trials=200)
+    assert stats["kills"] >= 20 and stats["mid_run"] >= 15, stats
+    print(stats)
