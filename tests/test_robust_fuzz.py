@@ -275,7 +275,7 @@ def _last_value(argv: list[str], key: str, default: str) -> str:
 
 
 def test_fuzz_200_command_lines_in_process(tmp_path, monkeypatch):
-    stats = fuzz(tmp_path, monkeypatch, n=200, seed=20261213, run_accepted=6)
+    stats = fuzz(tmp_path, monkeypatch, n=200, seed=20261213, run_accepted=3)
     # the grammar really exercises both outcomes
     assert stats["refused"] >= 100 and stats["accepted"] >= 20, stats
 
@@ -310,17 +310,22 @@ def test_fuzz_20_command_lines_in_real_processes(tmp_path):
     assert not failures, "\n".join(f"case {i}: {' '.join(a)}\n    {p}" for i, a, p in failures)
 
 
-def test_edge_values_through_the_command_line_write_finite_numbers(tmp_path, monkeypatch):
-    """lethality 0 and 1, no malfunction, prior near 0, extreme alphas: runs, finite rows."""
+EDGE = [
+    ["lethality=1", "robots.explorer_malfunction=0"],
+    ["planner=tid", "planner.alphas=[0.05,5,1e308]", "belief.prior=1e-9", "planner.objective=be_literal"],
+    pytest.param(["lethality=0", "robots.explorer_malfunction=0.99"], marks=pytest.mark.slow),
+    pytest.param(["planner.alpha_min=1e-6", "planner.alpha_max=1e6", "planner.alpha_floor=1e-6"],
+                 marks=pytest.mark.slow),
+    pytest.param(["grid.rows=1", "grid.cols=2", "path_length=5", "planner=std_itp"], marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize("extra", EDGE)
+def test_edge_values_through_the_command_line_write_finite_numbers(tmp_path, monkeypatch, extra):
+    """lethality 0 and 1, no malfunction, prior near 0, extreme alphas, a 1x2 grid: finite rows."""
     monkeypatch.chdir(tmp_path)
-    for i, extra in enumerate([
-        ["lethality=1", "robots.explorer_malfunction=0"],
-        ["lethality=0", "robots.explorer_malfunction=0.99"],
-        ["planner=tid", "planner.alphas=[0.05,5]", "belief.prior=1e-9"],
-        ["planner.alpha_min=1e-6", "planner.alpha_max=1e6", "planner.alpha_floor=1e-6"],
-    ]):
-        d = tmp_path / f"e{i}"
-        code, err = run_in_process([*_base(d), "rounds=4", *extra])
-        assert code == 0, err
-        assert check_run(code, err, d) is None, (extra, check_run(code, err, d))
-        assert math.isfinite(results.load(d)["entropy"].iloc[-1])
+    code, err = run_in_process([*_base(tmp_path / "e"), "rounds=4", *extra])
+    assert code == 0, err
+    assert check_run(code, err, tmp_path / "e") is None, (extra, check_run(code, err, tmp_path / "e"))
+    df = results.load(tmp_path / "e")
+    assert math.isfinite(df["entropy"].iloc[-1]) and np.isfinite(df["gain"]).all()

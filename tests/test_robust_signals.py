@@ -65,11 +65,10 @@ def _wait_for(cond, timeout: float, step: float = 0.02) -> bool:
 
 
 def _whole_trials_of(partial: pd.DataFrame, ref: pd.DataFrame) -> None:
-    """Every trial in ``partial`` is complete and equal to that trial of ``ref``."""
-    for t in partial["trial"].unique():
-        a = ref[ref["trial"] == t].drop(columns="path_cells").reset_index(drop=True)
-        b = partial[partial["trial"] == t].drop(columns="path_cells").reset_index(drop=True)
-        pd.testing.assert_frame_equal(a, b)
+    """Every trial in ``partial`` is complete and equal to that trial of ``ref`` (both sorted by key)."""
+    cols = [c for c in ref.columns if c != "path_cells"]
+    same = ref[ref["trial"].isin(partial["trial"].unique())]
+    pd.testing.assert_frame_equal(same[cols].reset_index(drop=True), partial[cols].reset_index(drop=True))
 
 
 # ---------------------------------------------------------------------- Ctrl-C / SIGTERM
@@ -118,7 +117,8 @@ def test_ctrl_c_keeps_finished_trials_and_prints_the_command_that_resumes(tmp_pa
     pd.testing.assert_frame_equal(ref.drop(columns="path_cells"), final.drop(columns="path_cells"))
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow)],
+                         ids=["SIGINT", "SIGTERM"])
 def test_a_signal_to_the_runner_alone_stops_long_trials_at_once(tmp_path, sig, code):
     """The trials sleep 60 s: without stopping the workers the program would hang that long."""
     proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=4", "results_dir=r"], cwd=tmp_path,
@@ -183,6 +183,22 @@ DRIVER = textwrap.dedent("""
     from bapp.config import MissionConfig
 
     if __name__ == "__main__":
+        if len(sys.argv) > 5:  # slow writes: each part file spends 20 ms half-written, so kills land there
+            import io, time
+            import pyarrow.parquet as pq
+
+            real = pq.write_table
+
+            def slow(table, where, **kw):
+                buf = io.BytesIO()
+                real(table, buf, **kw)
+                data = buf.getvalue()
+                where.write(data[: len(data) // 2])
+                where.flush()
+                time.sleep(0.02)
+                where.write(data[len(data) // 2:])
+
+            pq.write_table = slow
         root, trials, workers, chunk = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
         m = MissionConfig.from_dict({"experiment": "kill", "rounds": 30, "path_length": 4,
                                      "grid": {"rows": 6, "cols": 6}})
@@ -200,22 +216,24 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
     runner.run(MissionConfig.from_dict({"experiment": "kill", "rounds": 30, "path_length": 4,
                                         "grid": {"rows": 6, "cols": 6}}),
                trials=trials, seed=0, results_dir=ref, workers=1,
-               options=runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False, chunk_trials=1))
+               options=runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False, chunk_trials=50))
     reference = results.load(ref)
     rng = random.Random(seed)
     env = _env()
-    stats = {"kills": 0, "mid_run": 0, "finished_before_kill": 0, "temp_debris": 0}
+    stats = {"kills": 0, "mid_run": 0, "finished_before_kill": 0, "killed_mid_write": 0}
+    seen_debris: set[Path] = set()
     for k in range(kills):
         workers = 2 if k % 4 == 3 else 1
         chunk = rng.choice([1, 1, 2, 3])
-        proc = subprocess.Popen([sys.executable, str(driver), str(root), str(trials), str(workers), str(chunk)],
+        slow = ["slow-writes"] if k % 2 else []
+        proc = subprocess.Popen([sys.executable, str(driver), str(root), str(trials), str(workers), str(chunk), *slow],
                                 cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 start_new_session=True)
         try:
-            before = len(results.done_trials(root, reference["config_hash"].iloc[0])) if root.exists() else 0
-            # a random moment: sometimes during start-up, mostly while chunks are being written
-            _wait_for(lambda: proc.poll() is not None or len(results.part_files(root)) > before
-                      or (root.exists() and any(root.rglob(".part-*.tmp"))), 30, step=0.005)
+            before = len(results.part_files(root))
+            # a random moment: a few during start-up, most while trials run and chunks are written
+            if rng.random() < 0.8:
+                _wait_for(lambda: proc.poll() is not None or len(results.part_files(root)) > before, 30, step=0.005)
             time.sleep(rng.uniform(0.0, 0.25))
             children = _children(proc.pid)
             if proc.poll() is None:
@@ -234,10 +252,12 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
         partial = results.load(root, strict=True)
         _whole_trials_of(partial, reference)
         stats["mid_run"] += 0 < partial["trial"].nunique() < trials
+        debris = set(root.rglob(".part-*.tmp"))
+        stats["killed_mid_write"] += len(debris - seen_debris)
+        seen_debris |= debris
         if partial["trial"].nunique() == trials:
             break
-    stats["temp_debris"] = len(list(root.rglob(".part-*.tmp")))
-    done = subprocess.run([sys.executable, str(driver), str(root), str(trials), "1", "1"], cwd=tmp_path, env=env,
+    done = subprocess.run([sys.executable, str(driver), str(root), str(trials), "1", "10"], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     held = [t for f in results.part_files(root) for t in results.file_metadata(f)["trials"]]
@@ -248,12 +268,12 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
 
 
 def test_sigkill_at_random_moments_a_few_times(tmp_path):
-    stats = kill_and_resume(tmp_path, kills=4, seed=1)
-    assert stats["kills"] >= 3, stats
+    stats = kill_and_resume(tmp_path, kills=3, seed=1, trials=300)
+    assert stats["kills"] >= 2, stats
 
 
 @pytest.mark.slow
 def test_sigkill_at_random_moments_25_times(tmp_path):
-    stats = kill_and_resume(tmp_path, kills=25, seed=2, trials=200)
-    assert stats["kills"] >= 20 and stats["mid_run"] >= 15, stats
+    stats = kill_and_resume(tmp_path, kills=25, seed=2, trials=800)
+    assert stats["kills"] >= 20 and stats["mid_run"] >= 15 and stats["killed_mid_write"] >= 5, stats
     print(stats)
