@@ -202,6 +202,9 @@ def _init_worker() -> None:
     and exit when the parent dies (a SIGKILLed run must not leave workers behind)."""
     for name in THREAD_ENV:
         os.environ[name] = "1"
+    # Ctrl-C reaches the whole process group; the parent stops the workers itself (terminate),
+    # so a worker must not die of it with a traceback, or half-way through a result
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = os.getppid()
 
     def watch() -> None:
@@ -303,6 +306,22 @@ def _signals_deferred():
             signal.signal(sig, handler)
     if caught:
         signal.raise_signal(caught[0])
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while worker processes are started: an ignored signal stays ignored
+    across exec, so a spawned worker is deaf to Ctrl-C even while it imports (a handler would
+    not be inherited, and a worker killed by SIGINT looks like a crash). The cost: a Ctrl-C
+    during the submit loop itself (milliseconds) is lost."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager
@@ -438,7 +457,9 @@ def run(
         else:
             pool = _get_pool(options.start_method, workers)
             try:
-                with _single_threaded_env():  # workers are spawned lazily, on submit
+                # workers are spawned lazily, on submit: with 1 thread each, and deaf to Ctrl-C
+                # from birth (the parent handles it and terminates them)
+                with _single_threaded_env(), _sigint_ignored():
                     pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
                 while pending:
                     finished, _ = wait(pending, timeout=options.chunk_seconds, return_when=FIRST_COMPLETED)
@@ -459,8 +480,10 @@ def run(
                         flush()
             except BaseException:
                 # interrupted (or a write failed): stop the running trials now, they are
-                # recomputed on resume; the finished ones are written below
-                shutdown_pool(wait=False, terminate=True)
+                # recomputed on resume; the finished ones are written below. A second Ctrl-C
+                # waits until that is done (it used to cut the clean-up short and lose them).
+                with _signals_deferred():
+                    shutdown_pool(wait=False, terminate=True)
                 raise
             if not keep_pool:
                 shutdown_pool()
@@ -468,12 +491,13 @@ def run(
         report.interrupted = True
         raise
     finally:
-        bar.close()
-        flush()
-        index_entry["trials_done"] = len(results.done_trials(root, chash))
-        with contextlib.suppress(OSError):
-            results.write_manifest(root, chash, {**metadata, "trials_requested": trials, "updated": _now()},
-                                   index_entry)
+        with _signals_deferred():  # the finished trials are written even if Ctrl-C is pressed again
+            bar.close()
+            flush()
+            index_entry["trials_done"] = len(results.done_trials(root, chash))
+            with contextlib.suppress(OSError):
+                results.write_manifest(root, chash, {**metadata, "trials_requested": trials, "updated": _now()},
+                                       index_entry)
     return report
 
 
