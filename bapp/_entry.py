@@ -18,7 +18,11 @@ def main() -> int:
     except KeyboardInterrupt as exc:
         print("bapp-run: interrupted before anything ran", file=sys.stderr)
         return 128 + getattr(exc, "signum", signal.SIGINT)
-    return cli_main()
+    code = cli_main()
+    if code >= 128:  # interrupted: stay deaf to further Ctrl-C while the interpreter exits
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return code
 
 
 class _Terminated(KeyboardInterrupt):

@@ -81,6 +81,14 @@ def _raise_terminated(signum, frame):
     raise Terminated()
 
 
+def _ignore_further_interrupts() -> None:
+    """After the first Ctrl-C the program is on its way out (the runner already saved the
+    finished trials): a second one must not turn the exit into a traceback."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def resume_command(argv: list[str]) -> str:
     """The shell command that resumes this run: the same overrides, from the same directory
     (results_dir and world.file may be relative to it)."""
@@ -459,6 +467,7 @@ def _hydra_main(cfg: DictConfig) -> None:
         _State.exit_code = max(_State.exit_code, 1)
         return
     except KeyboardInterrupt as exc:
+        _ignore_further_interrupts()
         code = _interrupt_code(exc)
         print(f"{PROG}: interrupted; finished trials are kept in {job.results_dir}; "
               f"resume with: {resume_command(_State.argv)}", file=sys.stderr)
@@ -526,16 +535,20 @@ def main(argv: list[str] | None = None) -> int:
     _State.argv = argv
     _State.interrupted = False
     in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
+    previous = {}
+    if in_main:
+        previous = {signal.SIGINT: signal.getsignal(signal.SIGINT),
+                    signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated)}
     try:
         with _one_line_warnings():
             return _main(argv)
     except KeyboardInterrupt as exc:  # before or between jobs, outside any trial
+        _ignore_further_interrupts()
         print(f"{PROG}: interrupted; nothing is lost; resume with: {resume_command(argv)}", file=sys.stderr)
         return _interrupt_code(exc)
     finally:
-        if in_main:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _main(argv: list[str]) -> int:
