@@ -141,6 +141,31 @@ def test_a_signal_to_the_runner_alone_stops_long_trials_at_once(tmp_path, sig, c
     assert results.load(tmp_path / "r", strict=True).empty
 
 
+def test_ctrl_c_hammered_still_saves_the_finished_trials_without_a_traceback(tmp_path):
+    """Four SIGINTs 1 ms apart; the finished trials sit in the chunk buffer (chunks of 100).
+
+    Before the fix a second Ctrl-C cut the clean-up short (no trial saved, a traceback) and
+    workers printed KeyboardInterrupt tracebacks."""
+    proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=40", "runner.chunk_trials=100", "results_dir=r"],
+                            cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
+        time.sleep(2.5)  # a dozen trials done by now, none written yet
+        for _ in range(4):
+            os.killpg(proc.pid, signal.SIGINT)
+            time.sleep(0.001)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "SpawnProcess" not in err, err
+    assert len([x for x in err.splitlines() if "resume with:" in x]) == 1, err
+    df = results.load(tmp_path / "r", strict=True)
+    assert df["trial"].nunique() >= 3 and len(df) == 4 * df["trial"].nunique()  # whole trials (4 rounds)
+
+
 def _mission() -> MissionConfig:
     return MissionConfig.from_dict({"experiment": "t", "rounds": 3, "path_length": 4, "grid": {"rows": 6, "cols": 6}})
 
