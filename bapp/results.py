@@ -331,9 +331,18 @@ def stray_files(results_dir: str | Path, config_hash: str | None = None) -> list
     return out
 
 
+MAX_STRAY_WARNINGS = 5
+
+
 def _report_strays(results_dir, config_hash, strict: bool) -> None:
-    for f in stray_files(results_dir, config_hash):
+    """Name the first few stray files; a results_dir pointed at some other tree (``.``,
+    ``$HOME``) gives one summary line for the rest, not thousands of lines."""
+    strays = stray_files(results_dir, config_hash)
+    for f in strays[:MAX_STRAY_WARNINGS]:
         _warn_skip(f, "not a part file (part-*.parquet) of this dataset; ignored", strict)
+    if len(strays) > MAX_STRAY_WARNINGS:
+        _warn_skip(Path(results_dir), f"and {len(strays) - MAX_STRAY_WARNINGS} more files that are not "
+                   "part files of this dataset; is results_dir the right directory?", strict)
 
 
 def done_trials(results_dir: str | Path, config_hash: str, strict: bool = False) -> set[int]:

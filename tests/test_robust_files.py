@@ -292,3 +292,13 @@ def test_a_really_read_only_results_dir(tmp_path):
         os.chmod(root / h, 0o700)
     rep = runner.run(_mission(), trials=3, seed=0, results_dir=root, workers=1, options=FAKE)
     assert (rep.skipped, rep.completed) == (1, 2)
+
+
+def test_a_results_dir_full_of_other_files_gives_a_few_lines_not_a_flood(tmp_path):
+    root = tmp_path / "r"
+    h = _dataset(root, trials=1)
+    for i in range(40):
+        (root / h / f"junk{i}.txt").write_text("x")
+    df, warned = _load_quiet(root)
+    assert df["trial"].nunique() == 1
+    assert len(warned) == results.MAX_STRAY_WARNINGS + 1 and "and 35 more files" in warned[-1]
