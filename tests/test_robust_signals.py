@@ -67,7 +67,8 @@ def _wait_for(cond, timeout: float, step: float = 0.02) -> bool:
 def _whole_trials_of(partial: pd.DataFrame, ref: pd.DataFrame) -> None:
     """Every trial in ``partial`` is complete and equal to that trial of ``ref`` (both sorted by key)."""
     cols = [c for c in ref.columns if c != "path_cells"]
-    same = ref[ref["trial"].isin(partial["trial"].unique())]
+    held = set(zip(partial["config_hash"], partial["trial"]))
+    same = ref[[k in held for k in zip(ref["config_hash"], ref["trial"])]]
     pd.testing.assert_frame_equal(same[cols].reset_index(drop=True), partial[cols].reset_index(drop=True))
 
 
@@ -302,3 +303,33 @@ def test_sigkill_at_random_moments_25_times(tmp_path):
     stats = kill_and_resume(tmp_path, kills=25, seed=2, trials=800)
     assert stats["kills"] >= 20 and stats["mid_run"] >= 15 and stats["killed_mid_write"] >= 5, stats
     print(stats)
+
+
+@pytest.mark.slow
+def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, capsys):
+    args = ["-m", "+experiment=smoke", "trials=6", "workers=2", "runner.chunk_trials=1",
+            f"runner.trial_fn={fake_spec(fake_trial_slow)}"]
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("BAPP_FAKE_SLEEP", "0")
+    assert cli.main([*args, "workers=1", "results_dir=ref"]) == 0
+    capsys.readouterr()
+    ref = results.load(tmp_path / "ref")
+    assert ref["config_hash"].nunique() == 4
+    proc = subprocess.Popen([BAPP_RUN, *args, "results_dir=r"], cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.3"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:  # interrupt inside the second job of the sweep
+        assert _wait_for(lambda: len({f.parent for f in results.part_files(tmp_path / "r")}) >= 2, 90)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    line = [x for x in err.splitlines() if "resume with:" in x]
+    assert len(line) == 1 and " -m " in line[0]
+    _whole_trials_of(results.load(tmp_path / "r", strict=True), ref)
+    again = subprocess.run(line[0].split("resume with: ", 1)[1], shell=True, env=_env(BAPP_FAKE_SLEEP="0"),
+                           capture_output=True, text=True, timeout=240)
+    assert again.returncode == 0, again.stderr
+    final = results.load(tmp_path / "r", strict=True)
+    pd.testing.assert_frame_equal(ref.drop(columns="path_cells"), final.drop(columns="path_cells"))
