@@ -7,6 +7,8 @@ a CSV or ``.npy`` file of 0/1 shaped ``grid.rows x grid.cols``.
 from __future__ import annotations
 
 import hashlib
+import io
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -36,15 +38,21 @@ def load_hazard_map(path: str | Path, rows: int, cols: int, key: str = "world.fi
         message names the key, the value and what is allowed.
     """
     p = Path(path).expanduser()
-    if not p.is_file():
+    if not p.exists():
         raise ConfigError(f"{key}={str(path)!r}: no such file; allowed: a CSV or .npy 0/1 map")
+    if not p.is_file():  # a directory, a device (/dev/zero would never end), a FIFO
+        raise ConfigError(f"{key}={str(path)!r}: not a regular file; allowed: a CSV or .npy 0/1 map")
+    if p.stat().st_size == 0:
+        raise ConfigError(f"{key}={str(path)!r}: the file is empty; allowed: a CSV or .npy 0/1 map")
     try:
-        if p.suffix.lower() == ".npy":
-            arr = np.load(p, allow_pickle=False)
-        else:
-            text = p.read_text()
-            delimiter = "," if "," in text else None
-            arr = np.loadtxt(p, delimiter=delimiter, comments="#", ndmin=2)
+        with warnings.catch_warnings():  # numpy's warnings (e.g. "no data") become the one line below
+            warnings.simplefilter("error")
+            if p.suffix.lower() == ".npy":
+                arr = np.load(p, allow_pickle=False)
+            else:
+                text = p.read_text(encoding="utf-8-sig")  # -sig: a spreadsheet's byte-order mark
+                delimiter = "," if "," in text else None
+                arr = np.loadtxt(io.StringIO(text), delimiter=delimiter, comments="#", ndmin=2)
     except Exception as exc:  # noqa: BLE001 - any reader failure becomes one clear line
         raise ConfigError(
             f"{key}={str(path)!r}: cannot be read as a CSV or .npy 0/1 map ({type(exc).__name__}: {exc})"
