@@ -7,8 +7,14 @@ Hydra composes ``conf/`` (shipped as the package ``bapp.conf``) against the type
 Before Hydra starts anything, :func:`preflight` parses the overrides and composes and
 validates the config of *every* job of a sweep, so a bad value ends the program within
 seconds, before any trial, with one line on stderr naming the key, the value and what is
-allowed (exit code 2). Exit codes: 0 all trials done, 1 some trial failed, 2 bad input,
-130 interrupted.
+allowed (exit code 2). Exit codes: 0 all trials done, 1 some trial failed (or an internal
+error, one line, traceback in the job's log), 2 bad input or results_dir not writable,
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+
+Interrupts: Ctrl-C or SIGTERM stops the workers at once, writes every finished trial, and
+prints one line ending in ``resume with: cd <dir> && bapp-run <the same overrides>``;
+further Ctrl-C presses are ignored while that happens. A damaged or foreign file in
+results_dir is named in a ``bapp-run: warning: skipping <file>: <why>`` line and ignored.
 """
 
 from __future__ import annotations
