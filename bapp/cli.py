@@ -341,7 +341,14 @@ def _jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> tupl
             else:
                 lines = [f"{k}={v}" for k, v in preset_sweeps.items()] + list(args.overrides)
                 try:
-                    job_lines = BasicSweeper.split_arguments(parser.parse_overrides(lines), None)[0]
+                    parsed = parser.parse_overrides(lines)
+                    size = _sweep_size(parsed)
+                    if size > MAX_SWEEP_JOBS:  # enumerating 10**7 jobs alone took minutes and 7 GB
+                        raise _Refused(f"-m: this sweep has {size:,} jobs; allowed: at most {MAX_SWEEP_JOBS:,} "
+                                       "per command (split the sweep into several commands)")
+                    job_lines = BasicSweeper.split_arguments(parsed, None)[0]
+                except _Refused:
+                    raise
                 except Exception as exc:  # noqa: BLE001
                     raise _Refused(error_line(exc)) from None
             jobs: list[Job] = []
@@ -403,24 +410,48 @@ def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
-MAX_PREFLIGHT_JOBS = 200
+MAX_PREFLIGHT_JOBS = 200  # a sweep of up to this many jobs is validated job by job
+PREFLIGHT_SAMPLE = 50  # ... a bigger one on a covering subset, thinned to this many when needed
+MAX_SWEEP_JOBS = 100_000  # jobs of one multirun command
+
+
+def _sweep_size(overrides) -> int:
+    """Jobs of a multirun, from the parsed overrides, without enumerating them."""
+    from hydra.core.override_parser.types import ChoiceSweep, RangeSweep
+
+    size = 1
+    for o in overrides:
+        if not o.is_sweep_override():
+            continue
+        v = o.value()
+        if isinstance(v, RangeSweep) and v.step:
+            size *= max(0, math.ceil((v.stop - v.start) / v.step))
+        elif isinstance(v, ChoiceSweep):
+            size *= max(1, len(v.list))
+    return size
 
 
 def _covering(jobs: list[list[str]]) -> list[list[str]]:
-    """All jobs of a sweep, or for a huge sweep a subset holding every swept value once.
+    """All jobs of a sweep, or for a huge sweep a subset holding every swept value (for a key
+    with more than PREFLIGHT_SAMPLE values: that many of them, evenly spread, first and last
+    included).
 
-    Type and range errors are per value, so the subset finds them; a bad *combination* in a
-    huge sweep is still caught by the job itself, before its first trial.
+    Type and range errors are per value, so the subset finds them; a bad *combination* or a
+    value left out of the sample is still caught by the job itself, before its first trial.
     """
     if len(jobs) <= MAX_PREFLIGHT_JOBS:
         return jobs
-    chosen: dict[int, list[str]] = {}
-    seen: set[str] = set()
+    first: dict[str, dict[str, int]] = {}  # key -> override line -> first job holding it
     for i, job in enumerate(jobs):
-        if any(line not in seen for line in job):
-            chosen[i] = job
-            seen.update(job)
-    return list(chosen.values())
+        for line in job:
+            first.setdefault(line.split("=", 1)[0], {}).setdefault(line, i)
+    keep: set[int] = set()
+    for where in first.values():
+        idx = list(where.values())
+        if len(idx) > PREFLIGHT_SAMPLE:  # seed=range(0,20000): 20000 values, 0.07 s each
+            idx = [idx[round(k * (len(idx) - 1) / (PREFLIGHT_SAMPLE - 1))] for k in range(PREFLIGHT_SAMPLE)]
+        keep.update(idx)
+    return [jobs[i] for i in sorted(keep)]
 
 
 def _guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:

@@ -329,3 +329,22 @@ def test_edge_values_through_the_command_line_write_finite_numbers(tmp_path, mon
     assert check_run(code, err, tmp_path / "e") is None, (extra, check_run(code, err, tmp_path / "e"))
     df = results.load(tmp_path / "e")
     assert math.isfinite(df["entropy"].iloc[-1]) and np.isfinite(df["gain"]).all()
+
+
+@pytest.mark.parametrize("sweep, refused", [
+    ("seed=range(0,10000000)", "this sweep has 40,000,000 jobs"),  # x 4 planners of the smoke preset
+    ("lethality=range(0,1,0.000001)", "this sweep has 4,000,000 jobs"),
+    ("seed=range(0,5000)", None),  # 20,000 jobs: validated on 50 of them, within seconds
+])
+def test_a_huge_sweep_is_refused_or_checked_within_seconds(tmp_path, sweep, refused):
+    import time
+
+    t0 = time.monotonic()
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), _alarm(60):
+        line = cli.preflight(["-m", *_base(tmp_path / "r"), sweep])
+    assert time.monotonic() - t0 < 15
+    if refused:
+        assert line is not None and refused in line and "allowed: at most 100,000" in line
+    else:
+        assert line is None, line
