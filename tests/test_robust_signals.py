@@ -307,7 +307,7 @@ def test_sigkill_at_random_moments_25_times(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, capsys):
-    args = ["-m", "+experiment=smoke", "trials=6", "workers=2", "runner.chunk_trials=1",
+    args = ["-m", "+experiment=smoke", "trials=10", "workers=2", "runner.chunk_trials=1",
             f"runner.trial_fn={fake_spec(fake_trial_slow)}"]
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("BAPP_FAKE_SLEEP", "0")
@@ -319,6 +319,7 @@ def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, cap
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:  # interrupt inside the second job of the sweep
         assert _wait_for(lambda: len({f.parent for f in results.part_files(tmp_path / "r")}) >= 2, 90)
+        assert proc.poll() is None, "the sweep ended before the interrupt (a loaded machine?)"
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:
