@@ -1,0 +1,423 @@
+"""REPORT.md: the paper's claims (SPEC section 8) checked against the measured results.
+
+Everything in the report is computed from the result rows (and the Fig. 4 theory grid);
+nothing is typed by hand. Each claim gets its numbers with 95 % intervals, a verdict from a
+stated rule, the figure it belongs to and the configurations (config hashes) behind it.
+
+Intervals: per-planner means use the Student-t interval over trials; paired differences
+(same trial index = same seed = same hazard map) and ratios use a percentile bootstrap with
+``stats.BOOTSTRAP_RESAMPLES`` resamples drawn from ``numpy.random.default_rng(BOOTSTRAP_SEED)``.
+
+Verdict rule for a comparison "A beats B on metric m": the 95 % bootstrap interval of the
+paired difference lies entirely on A's side of 0 (A significantly better), entirely on B's
+side (significantly worse) or straddles 0 (no detectable difference). A claim made of several
+comparisons **holds** when every comparison is significantly in its favour, **does not hold**
+when at least one is significantly against it, and is **inconclusive** otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+import pandas as pd
+
+from bapp.figures import style
+from bapp.figures.data import MissingDataError, cell_config, curve_matrix, per_trial, select_cell
+from bapp.figures.stats import (
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_SEED,
+    Estimate,
+    crossing_speedup,
+    paired_difference,
+    t_interval,
+)
+
+HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
+CONFIG_KEYS = (
+    "experiment", "planner", "lethality", "rows", "cols", "path_length", "n_robots",
+    "density", "explorer_malfunction", "hifi_pool", "alpha_schedule", "trigger",
+    "budget_energy", "team_relocate", "seed",
+)
+#: tolerance of the "about 68 %" claim: the measured speed-up must be within 10 points
+SPEEDUP_PAPER, SPEEDUP_TOL = 0.68, 0.10
+#: theory claim: I_B > I_BGS on at least this share of the alpha < 1 grid (p = 1/2 excluded)
+THEORY_SHARE = 0.95
+THEORY_TOL = 1e-9
+
+
+@dataclass
+class Claim:
+    title: str
+    verdict: str
+    rule: str
+    body: list[str] = field(default_factory=list)
+    figures: list[str] = field(default_factory=list)
+    configs: list[dict] = field(default_factory=list)
+
+
+def combine(signs: list[int]) -> str:
+    """Verdict from comparison outcomes: +1 significantly for, -1 against, 0 undecided."""
+    if not signs:
+        return INCONCLUSIVE
+    if any(s < 0 for s in signs):
+        return FAILS
+    if all(s > 0 for s in signs):
+        return HOLDS
+    return INCONCLUSIVE
+
+
+def _sign(diff: Estimate, lower_is_better: bool) -> int:
+    """+1 if A is significantly better than B given diff = B - A (lower metric better)."""
+    s = diff.excludes_zero
+    return s if lower_is_better else -s
+
+
+def _summaries(df, what, cells: dict) -> tuple[dict, dict]:
+    """{key: per-trial summary frame}, {key: config dict} of the named cells."""
+    out, cfg = {}, {}
+    for key, values in cells.items():
+        cell = select_cell(df, what, **values)
+        out[key] = per_trial(cell, what).set_index("trial")
+        cfg[key] = cell_config(cell, CONFIG_KEYS)
+        cfg[key]["rounds"] = int(out[key]["rounds"].max())
+    return out, cfg
+
+
+METRICS = {
+    "final_entropy": "final entropy",
+    "auc_entropy": "mean entropy over rounds (AUC)",
+    "rounds_to_half": "rounds to 50 % entropy",
+    "robots_lost": "robots lost",
+}
+
+
+def _table(rows: list[list[str]], header: list[str]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return out
+
+
+def _summary_table(summ: dict, label: Callable[[object], str]) -> list[str]:
+    rows = []
+    for key, s in summ.items():
+        reached = int(np.isfinite(s["rounds_to_half"]).sum())
+        rows.append(
+            [label(key)]
+            + [t_interval(s[m]).fmt() for m in ("final_entropy", "auc_entropy", "robots_lost")]
+            + [f"{t_interval(s['rounds_to_half']).fmt()} ({reached}/{len(s)} reached)"]
+        )
+    return _table(rows, ["", "final entropy", "entropy AUC", "robots lost", "rounds to 50 % entropy"])
+
+
+def _paired(summ, a, b, metric) -> Estimate:
+    """Bootstrap interval of metric[b] - metric[a] over shared trials (a's advantage if > 0)."""
+    return paired_difference(summ[b][metric].to_dict(), summ[a][metric].to_dict())
+
+
+def _diff_rows(summ, a, others, metric, label, lower_is_better=True):
+    rows, signs = [], []
+    for b in others:
+        d = _paired(summ, a, b, metric)
+        s = _sign(d, lower_is_better)
+        signs.append(s)
+        word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: "no detectable difference"}[s]
+        rows.append([f"{label(b)} − {label(a)}", METRICS[metric], d.fmt(), word])
+    return rows, signs
+
+
+DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap CI]", "outcome"]
+
+
+# ---------------------------------------------------------------------- Fig. 3 claims
+def _fig3(df, lethalities, experiment):
+    summ_by_lam, cfgs = {}, []
+    for lam in lethalities:
+        cells = {p: dict(experiment=experiment, planner=p, lethality=lam) for p in style.PLANNERS}
+        summ, cfg = _summaries(df, "Fig. 3 report", cells)
+        summ_by_lam[lam] = summ
+        cfgs += list(cfg.values())
+    return summ_by_lam, cfgs
+
+
+def _planner_label(p):
+    return style.planner_label(p)
+
+
+def claim_tid_fastest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
+    summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
+    body, signs = [], []
+    for lam, summ in summ_by_lam.items():
+        body += [f"**λ = {lam:g}** (mean [95 % t CI] over trials)", ""]
+        body += _summary_table(summ, _planner_label) + [""]
+        rows, s = _diff_rows(summ, "tid", ["random", "std_itp", "sig"], "auc_entropy", _planner_label)
+        body += _table(rows, DIFF_HEADER) + [""]
+        signs += s
+    return Claim(
+        "BAPP-TID reduces entropy fastest",
+        combine(signs),
+        "speed = mean normalised entropy over rounds 0..R (area under the curve, lower = faster); "
+        "holds if TID's AUC is significantly lower than each other planner's at both lethalities.",
+        body,
+        ["fig3.png"],
+        cfgs,
+    )
+
+
+def claim_sig_safest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
+    summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
+    body, signs = [], []
+    for lam, summ in summ_by_lam.items():
+        body += [f"**λ = {lam:g}**", ""]
+        rows, s = _diff_rows(summ, "sig", ["random", "std_itp", "tid"], "robots_lost", _planner_label)
+        body += _table(rows, DIFF_HEADER) + [""]
+        signs += s
+    return Claim(
+        "BAPP-SIG loses the fewest robots",
+        combine(signs),
+        "robots lost after the last deployment; holds if SIG loses significantly fewer than each "
+        "other planner at both lethalities (per-planner numbers in the table of the first claim).",
+        body,
+        ["fig3.png"],
+        cfgs,
+    )
+
+
+def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
+    summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
+    body, signs = [], []
+    rows = []
+    for lam, summ in summ_by_lam.items():
+        for a in ("sig", "tid"):
+            for b in ("std_itp", "random"):
+                per = []
+                cells = []
+                for metric in ("auc_entropy", "robots_lost"):
+                    d = _paired(summ, a, b, metric)
+                    per.append(_sign(d, True))
+                    cells.append(d.fmt())
+                if any(s > 0 for s in per) and not any(s < 0 for s in per):
+                    s, word = 1, "better"
+                elif any(s < 0 for s in per) and not any(s > 0 for s in per):
+                    s, word = -1, "worse"
+                else:
+                    s, word = 0, "mixed / no detectable difference"
+                signs.append(s)
+                rows.append([f"{lam:g}", f"{_planner_label(a)} vs {_planner_label(b)}", *cells, word])
+    body += _table(
+        rows,
+        ["λ", "comparison", "entropy AUC: baseline − BAPP", "robots lost: baseline − BAPP", "outcome"],
+    )
+    return Claim(
+        "BAPP-SIG and BAPP-TID both beat Std-ITP and the random walk",
+        combine(signs),
+        "a BAPP planner beats a baseline when it is significantly better on at least one of "
+        "(entropy AUC, robots lost) and significantly worse on neither; it is worse when the "
+        "reverse holds. The claim holds if all 8 comparisons (2 planners x 2 baselines x 2 λ) "
+        "are 'better', does not hold if any is 'worse'.",
+        [""] + body,
+        ["fig3.png"],
+        cfgs,
+    )
+
+
+# ---------------------------------------------------------------------- Fig. 4 claim
+def claim_theory(grid) -> Claim:
+    if grid is None:
+        raise MissingDataError("Fig. 4 report: no theory grid")
+    low = grid.map_alpha < 1.0 - 1e-12
+    high = grid.map_alpha > 1.0 + 1e-12
+    off_half = np.abs(grid.map_p - 0.5) > 1e-12
+    m = grid.gain_map[np.ix_(low, off_half)]
+    share_avg = float((m > THEORY_TOL).mean())
+    share_pt = float(grid.positive_share[np.ix_(low, off_half)].mean())
+    share_high = float((grid.gain_map[np.ix_(high, off_half)] > THEORY_TOL).mean())
+    ci = np.array(grid.curve_alphas)
+    body = [
+        f"- averaged over the (λ, γ) box: I_B − I_BGS > 0 on **{share_avg:.1%}** of the "
+        f"{m.size} (p, α < 1) grid points (p = 1/2 excluded, where w(p) = p and the gain is 0)",
+        f"- point-wise over every (λ, γ, p, α < 1) grid point: positive on **{share_pt:.1%}**",
+        f"- for α > 1 (averaged): positive on {share_high:.1%}",
+        f"- panel (a), λ = 0.9, γ = 0.1: " + "; ".join(
+            f"α = {a:g}: min {c.min():+.4f}, max {c.max():+.4f} nats" for a, c in zip(ci, grid.curves)
+        ),
+        f"- grid: p = {grid.map_p.size} interior points, α ∈ [{grid.map_alpha.min():g}, "
+        f"{grid.map_alpha.max():g}] ({grid.map_alpha.size} values), λ ∈ {np.round(grid.lambdas, 3).tolist()}, "
+        f"γ ∈ {np.round(grid.gammas, 3).tolist()}; objective `be_prior` minus `shannon` of "
+        "`bapp.information.path_gain` on a one-cell path.",
+    ]
+    if share_pt >= THEORY_SHARE:
+        verdict = HOLDS
+    elif share_pt <= 0.5:
+        verdict = FAILS
+    else:
+        verdict = INCONCLUSIVE
+    return Claim(
+        "I_B > I_BGS for α < 1 (Theorem 1 / Fig. 4)",
+        verdict,
+        f"holds if the gain is positive on at least {THEORY_SHARE:.0%} of the point-wise "
+        "(λ, γ, p, α < 1) grid, does not hold at 50 % or less, inconclusive between.",
+        body,
+        ["fig4.png"],
+        [],
+    )
+
+
+# ---------------------------------------------------------------------- Fig. 5 claims
+def _r(x: float) -> str:
+    return f"{x:.3g}" if math.isfinite(x) else "never (within the rounds run)"
+
+
+def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)) -> Claim:
+    cells = {n: dict(experiment=experiment, n_robots=n) for n in sizes}
+    summ, cfg = _summaries(df, "Fig. 5a report", cells)
+    label = lambda n: f"n = {n}"  # noqa: E731
+    body = _summary_table(summ, label) + [""]
+    r_small, r_large = summ[small]["rounds_to_half"], summ[large]["rounds_to_half"]
+    never = {n: int((~np.isfinite(summ[n]["rounds_to_half"])).sum()) for n in (small, large)}
+    curves = {
+        n: curve_matrix(select_cell(df, "Fig. 5a report", **cells[n]), "entropy", "Fig. 5a report", 1.0)
+        for n in (small, large)
+    }
+    sp, rf, rs, dropped = crossing_speedup(
+        curves[large][0], curves[large][1], curves[small][0], curves[small][1], 0.5
+    )
+    d = paired_difference(r_small.to_dict(), r_large.to_dict())
+    body += [
+        f"- rounds at which the **mean** entropy curve reaches 50 %: n = {large}: {_r(rf)}, "
+        f"n = {small}: {_r(rs)}",
+        f"- relative speed-up 1 − R({large}) / R({small}): **{sp.fmt(pct=True)}** "
+        f"(95 % percentile bootstrap, trials of each team resampled independently"
+        + (f"; {dropped:.0%} of resamples never reached 50 % and were dropped" if dropped and dropped > 0 else "")
+        + f"); paper: {SPEEDUP_PAPER:.0%}",
+        f"- per trial: rounds to 50 % entropy n = {large}: {t_interval(r_large).fmt()}, "
+        f"n = {small}: {t_interval(r_small).fmt()}; paired difference ({small}) − ({large}): {d.fmt()} "
+        f"(trials that never reached 50 % are left out: n = {large}: {never[large]}, n = {small}: {never[small]})",
+    ]
+    if not math.isfinite(rs) and math.isfinite(rf):
+        R = float(curves[small][0][-1])
+        body.append(
+            f"- the mean curve of n = {small} does not reach 50 % within {R:g} rounds, so the "
+            f"speed-up is at least 1 − {rf:.3g}/{R:g} = {1 - rf / R:.0%} (a bound, not an estimate)"
+        )
+    if sp.n == 0 or not math.isfinite(sp.low):
+        verdict = INCONCLUSIVE
+    elif sp.high < SPEEDUP_PAPER - SPEEDUP_TOL or sp.low > SPEEDUP_PAPER + SPEEDUP_TOL or sp.high <= 0:
+        verdict = FAILS
+    elif sp.low > 0 and abs(sp.mean - SPEEDUP_PAPER) <= SPEEDUP_TOL:
+        verdict = HOLDS
+    else:
+        verdict = INCONCLUSIVE
+    return Claim(
+        f"{large} robots reach 50 % entropy about 68 % sooner than {small}",
+        verdict,
+        "speed-up measured on the mean-over-trials entropy curves (rounds interpolated "
+        "linearly between rounds); "
+        f"holds if the speed-up's 95 % CI is above 0 and its estimate is within ±{SPEEDUP_TOL:.0%} "
+        f"(absolute) of {SPEEDUP_PAPER:.0%}; does not hold if the CI lies entirely outside "
+        f"[{SPEEDUP_PAPER - SPEEDUP_TOL:.0%}, {SPEEDUP_PAPER + SPEEDUP_TOL:.0%}] or at or below 0; "
+        "inconclusive otherwise.",
+        body,
+        ["fig5.png"],
+        list(cfg.values()),
+    )
+
+
+def claim_budget(df, experiment="fig5b", best=15, teams=(15, 7, 5, 3)) -> Claim:
+    cells = {n: dict(experiment=experiment, n_robots=n) for n in teams}
+    summ, cfg = _summaries(df, "Fig. 5b report", cells)
+    from bapp.figures.fig5 import path_length_of
+
+    T = {n: path_length_of(select_cell(df, "Fig. 5b report", **cells[n])) for n in teams}
+    label = lambda n: f"{n} x {T[n]}"  # noqa: E731
+    body = _summary_table(summ, label) + [""]
+    rows, signs = [], []
+    for metric in ("auc_entropy", "final_entropy"):
+        r, s = _diff_rows(summ, best, [n for n in teams if n != best], metric, label)
+        rows += r
+        signs += s
+    body += _table(rows, DIFF_HEADER)
+    return Claim(
+        f"{best} x {T[best]} is best under the fixed energy budget n·T = 105",
+        combine(signs),
+        f"holds if {best} x {T[best]} has a significantly lower entropy AUC and final entropy than "
+        "every other split; does not hold if any other split is significantly lower on either.",
+        [""] + body,
+        ["fig5.png"],
+        list(cfg.values()),
+    )
+
+
+# ---------------------------------------------------------------------- render
+def _configs_md(configs: list[dict]) -> list[str]:
+    if not configs:
+        return []
+    keys = [k for k in ("config_hash",) + CONFIG_KEYS + ("trials", "rounds") if any(k in c for c in configs)]
+    rows = [[_fmt_value(c.get(k, "")) for k in keys] for c in configs]
+    return ["<details><summary>configurations</summary>", ""] + _table(rows, keys) + ["", "</details>"]
+
+
+def _fmt_value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    return f"`{v}`" if isinstance(v, str) and v else str(v)
+
+
+def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reproduction report") -> str:
+    lines = [
+        f"# {title}",
+        "",
+        "Generated by `bapp-figures` from the result rows; do not edit by hand.",
+        "",
+        "Intervals: per-configuration means carry a 95 % Student-t interval over trials; paired "
+        "differences (same trial index = same hazard map) and ratios carry a 95 % percentile "
+        f"bootstrap interval ({BOOTSTRAP_RESAMPLES} resamples, `numpy.random.default_rng({BOOTSTRAP_SEED})`). "
+        "A comparison is significant when its interval excludes 0. A claim **holds** when every "
+        "comparison behind it is significantly in its favour, **does not hold** when any is "
+        "significantly against it, and is **inconclusive** otherwise.",
+        "",
+        "## Summary",
+        "",
+    ]
+    lines += _table([[c.title, f"**{c.verdict}**"] for c in claims], ["claim (SPEC §8)", "verdict"])
+    for i, c in enumerate(claims, 1):
+        lines += ["", f"## {i}. {c.title}: **{c.verdict}**", "", f"Rule: {c.rule}", ""]
+        lines += c.body
+        lines += [""] + [f"![{f}]({f})" for f in c.figures]
+        lines += [""] + _configs_md(c.configs)
+    lines += list(extra)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def safe_claim(fn, *args, title: str, **kw) -> Claim:
+    """Run a claim; if its data are missing, report that instead of failing the whole report."""
+    try:
+        return fn(*args, **kw)
+    except MissingDataError as exc:
+        return Claim(title, INCONCLUSIVE, "not measured: the data are missing.", [f"- {exc}"])
+
+
+def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame]) -> list[Claim]:
+    empty = pd.DataFrame({"config_hash": []})
+    df3 = df3 if df3 is not None else empty
+    df5 = df5 if df5 is not None else empty
+    return [
+        safe_claim(claim_tid_fastest, df3, title="BAPP-TID reduces entropy fastest"),
+        safe_claim(claim_sig_safest, df3, title="BAPP-SIG loses the fewest robots"),
+        safe_claim(claim_bapp_beats_baselines, df3, title="BAPP-SIG and BAPP-TID both beat Std-ITP and the random walk"),
+        safe_claim(claim_theory, grid, title="I_B > I_BGS for α < 1 (Theorem 1 / Fig. 4)"),
+        safe_claim(claim_scaling, df5, title="15 robots reach 50 % entropy about 68 % sooner than 3"),
+        safe_claim(claim_budget, df5, title="15 x 7 is best under the fixed energy budget n·T = 105"),
+    ]
+
+
+def write_report(path, claims: list[Claim], extra: list[str] = ()) -> str:
+    from pathlib import Path
+
+    text = render(claims, extra)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(text, encoding="utf-8")
+    return text
