@@ -24,5 +24,13 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m benchmarks.run
 
+# Every paper figure + animation + REPORT.md; runs only the missing trials (resumable).
+figures: $(STAMP)
+	$(VENV)/bin/bapp-figures --out outputs/figures --results outputs/results
+
+# The same at a reduced scale (few trials, short missions) into its own folder, < 3 min.
+figures-quick: $(STAMP)
+	$(VENV)/bin/bapp-figures --quick --out outputs/figures-quick --results outputs/figures-quick/results
+
 clean:
 	rm -rf $(VENV) build dist *.egg-info

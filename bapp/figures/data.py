@@ -48,8 +48,12 @@ def require_columns(df: pd.DataFrame, columns: Iterable[str], what: str) -> None
         )
 
 
+def _plain(v):
+    return v.item() if isinstance(v, np.generic) else v
+
+
 def _describe(values: dict) -> str:
-    return ", ".join(f"{k}={v!r}" for k, v in values.items())
+    return ", ".join(f"{k}={_plain(v)!r}" for k, v in values.items())
 
 
 def _match(series: pd.Series, value) -> pd.Series:
@@ -171,3 +175,74 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
     proc = subprocess.run(cmd, stdout=subprocess.DEVNULL if quiet else None)
     if proc.returncode != 0:
         raise RuntimeError(f"the runner failed (exit {proc.returncode}) on: {' '.join(cmd[2:])}")
+
+
+# ------------------------------------------------------------------ config columns
+#: result column -> dotted mission-config key. When a column is absent from the rows (the
+#: mission writes only some config keys), it is filled from each config hash's manifest.
+CONFIG_COLUMNS = {
+    "density": "world.density",
+    "explorer_malfunction": "robots.explorer_malfunction",
+    "hifi_pool": "team.hifi_pool",
+    "alpha_schedule": "planner.alpha_schedule",
+    "alphas": "planner.alphas",
+    "trigger": "planner.trigger",
+    "budget_energy": "budget.energy",
+    "team_relocate": "team.relocate",
+}
+
+
+def _lookup(tree, dotted: str):
+    """Find a dotted key in a manifest, whether the config sits at the top or under a sub-dict."""
+    parts = dotted.split(".")
+    queue = [tree]
+    while queue:
+        node = queue.pop(0)
+        if not isinstance(node, dict):
+            continue
+        cur, ok = node, True
+        for p in parts:
+            if isinstance(cur, dict) and p in cur:
+                cur = cur[p]
+            else:
+                ok = False
+                break
+        if ok:
+            return True, cur
+        queue.extend(v for v in node.values() if isinstance(v, dict))
+    return False, None
+
+
+def alphas_label(value) -> str:
+    """A short label of an alpha sweep for a results column (lists cannot be grouped on)."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return ",".join(f"{float(a):g}" for a in value)
+    return str(value)
+
+
+def attach_config(df: pd.DataFrame, results_dir, columns: Sequence[str]) -> pd.DataFrame:
+    """Add the requested :data:`CONFIG_COLUMNS` missing from ``df`` from the manifests."""
+    need = [c for c in columns if c not in df.columns]
+    if not need or df.empty:
+        return df
+    import json
+
+    root = Path(results_dir)
+    values: dict[str, dict] = {c: {} for c in need}
+    for h in pd.unique(df["config_hash"]):
+        path = root / str(h) / "manifest.json"
+        if not path.exists():
+            continue
+        try:
+            manifest = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        for c in need:
+            found, v = _lookup(manifest, CONFIG_COLUMNS[c])
+            if found:
+                values[c][h] = alphas_label(v) if c == "alphas" else v
+    out = df.copy()
+    for c in need:
+        if values[c]:
+            out[c] = out["config_hash"].map(values[c])
+    return out

@@ -24,7 +24,7 @@ PLANNER_COLORS = {
 PLANNER_LABELS = {"random": "Random walk", "std_itp": "Std-ITP", "sig": "BAPP-SIG", "tid": "BAPP-TID"}
 
 #: behaviour modes of a deployed path (paper Fig. 1): conservative / neutral / aggressive
-MODE_COLORS = {"conservative": "#1f77b4", "neutral": "#555555", "aggressive": "#ff7f0e"}
+MODE_COLORS = {"conservative": "#1f77b4", "neutral": "#9467bd", "aggressive": "#ff7f0e"}
 
 DPI = 150
 RC = {

@@ -1,0 +1,5 @@
+import sys
+
+from bapp.figures.cli import main
+
+sys.exit(main())

@@ -1,0 +1,34 @@
+# @package _global_
+# Ablation of BAPP's mechanisms (issue 5) on the Fig. 3 world (10x10, one explorer, T = 15,
+# 100 deployments, lambda = 0.9, 25 trials):
+#   - BAPP-TID = broad alpha sweep + entropy-triggered high-fidelity robots. A 2 x 2
+#     factorial: planner.alphas = [1.0] (Shannon only) or the broad sweep (SPEC §6), times
+#     team.hifi_pool = 0 (the trigger has no robot to send) or 20 (SPEC §6 default).
+#   - BAPP-SIG's alpha-hat schedule: planner.alpha_schedule = loss (Alg. 1: alpha-hat follows
+#     the losses) or fixed (alpha-hat stays at alpha_min).
+# The sweep below is the full product (planner x alphas x hifi_pool x alpha_schedule). The
+# keys a planner does not read make duplicate cells (SIG ignores alphas and hifi_pool, TID
+# ignores alpha_schedule); `bapp-figures` therefore runs only the 6 cells it needs:
+#   bapp-run -m +experiment=ablation planner=tid 'planner.alphas=[1.0],[0.25,0.5,0.75,1.0,1.5,2.0,3.0]' team.hifi_pool=0,20
+#   bapp-run -m +experiment=ablation planner=sig planner.alpha_schedule=loss,fixed
+defaults:
+  - override /team: single
+
+experiment: ablation
+lethality: 0.9             # the high-lethality setting of Fig. 3 (SPEC §8)
+path_length: 15            # T (SPEC §8)
+rounds: 100                # deployments per trial (SPEC §8 fig3)
+trials: 25                 # Monte Carlo trials (SPEC §8 fig3)
+grid:
+  rows: 10
+  cols: 10
+team:
+  explorers: 1
+
+hydra:
+  sweeper:
+    params:
+      planner: tid,sig
+      planner.alphas: "[1.0],[0.25,0.5,0.75,1.0,1.5,2.0,3.0]"
+      team.hifi_pool: 0,20
+      planner.alpha_schedule: loss,fixed

@@ -1,0 +1,37 @@
+"""The animation: one frame per round, entropy so far, byte-identical GIFs."""
+
+from __future__ import annotations
+
+import pytest
+from PIL import Image
+
+from bapp.figures import animate
+from bapp.figures.mission_view import Snapshot
+from figures_helpers import fake_state
+
+
+def test_gif_has_one_frame_per_round_and_is_deterministic(tmp_path):
+    snaps = [Snapshot.of(fake_state(r, seed=r)) for r in (1, 2, 3)]
+    (a,) = animate.write_animation(snaps, tmp_path / "a.gif", mp4=False)
+    (b,) = animate.write_animation(snaps, tmp_path / "b.gif", mp4=False)
+    assert a.read_bytes() == b.read_bytes()
+    with Image.open(a) as im:
+        assert im.n_frames == 3
+
+
+@pytest.mark.filterwarnings("ignore:Animation was deleted")
+def test_frame_shows_entropy_so_far():
+    snaps = [Snapshot.of(fake_state(r, seed=r)) for r in (1, 2, 3, 4)]
+    fig, anim = animate.build_animation(snaps)
+    animate._frame(fig, fig.axes[0], fig.axes[1], snaps, 2, "")
+    (line,) = [l for l in fig.axes[1].get_lines() if l.get_gid() == "entropy"]
+    assert list(line.get_xdata()) == [0, 1, 2, 3]
+    assert line.get_ydata()[0] == 1.0 and line.get_ydata()[-1] == pytest.approx(snaps[2].entropy)
+
+
+def test_overrides_parse_to_nested_dict():
+    assert animate.parse_overrides(["team.explorers=5", "planner.name=sig", "rounds=3"]) == {
+        "team": {"explorers": 5}, "planner": {"name": "sig"}, "rounds": 3
+    }
+    with pytest.raises(SystemExit, match="key=value"):
+        animate.parse_overrides(["oops"])

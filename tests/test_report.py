@@ -1,0 +1,97 @@
+"""REPORT.md verdicts on synthetic data whose answer is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bapp.figures import fig4, report, stats
+from figures_helpers import fig3_frame, fig5_frame, make_rows, reference_gain
+
+BASE_RATES = {"random": 0.01, "std_itp": 0.02, "sig": 0.03, "tid": 0.06}
+BASE_LOSS = {"random": 0.8, "std_itp": 0.6, "sig": 0.2, "tid": 0.5}
+
+
+def test_tid_clearly_fastest_holds():
+    c = report.claim_tid_fastest(fig3_frame(BASE_RATES, BASE_LOSS))
+    assert c.verdict == report.HOLDS
+
+
+def test_tid_clearly_slower_does_not_hold():
+    rates = dict(BASE_RATES, tid=0.015)  # slower than std_itp and sig
+    c = report.claim_tid_fastest(fig3_frame(rates, BASE_LOSS))
+    assert c.verdict == report.FAILS
+
+
+def test_tid_tied_with_sig_is_inconclusive():
+    df = fig3_frame(BASE_RATES, BASE_LOSS)
+    # make TID's curves a copy of SIG's: every paired difference is 0
+    for lam in (0.7, 0.9):
+        sig = df[(df.planner == "sig") & (df.lethality == lam)].set_index(["trial", "round"])["entropy"]
+        m = (df.planner == "tid") & (df.lethality == lam)
+        df.loc[m, "entropy"] = [sig[(t, r)] for t, r in zip(df.loc[m, "trial"], df.loc[m, "round"])]
+    c = report.claim_tid_fastest(df)
+    assert c.verdict == report.INCONCLUSIVE
+
+
+def test_sig_fewest_robots_lost():
+    assert report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS)).verdict == report.HOLDS
+    worse = dict(BASE_LOSS, sig=0.9)
+    assert report.claim_sig_safest(fig3_frame(BASE_RATES, worse)).verdict == report.FAILS
+
+
+def test_bapp_beats_baselines():
+    assert report.claim_bapp_beats_baselines(fig3_frame(BASE_RATES, BASE_LOSS)).verdict == report.HOLDS
+    # SIG slower than Std-ITP and losing more robots: significantly worse on both
+    bad_rates, bad_loss = dict(BASE_RATES, sig=0.012), dict(BASE_LOSS, sig=0.95)
+    assert report.claim_bapp_beats_baselines(fig3_frame(bad_rates, bad_loss)).verdict == report.FAILS
+
+
+@pytest.mark.parametrize(
+    "rate15, verdict",
+    [(0.03 / 0.32, report.HOLDS),  # R15/R3 = 0.32 -> 68 % speed-up
+     (0.03 / 0.8, report.FAILS)],  # 20 % speed-up
+)
+def test_scaling_speedup_verdict(rate15, verdict):
+    df = fig5_frame(trials=6, rounds=60, rates_a={3: 0.03, 5: 0.05, 7: 0.07, 15: rate15})
+    c = report.claim_scaling(df)
+    assert c.verdict == verdict, "\n".join(c.body)
+
+
+def test_budget_verdicts():
+    assert report.claim_budget(fig5_frame(trials=5, rounds=20)).verdict == report.HOLDS
+    worse = {15: 0.04, 7: 0.08, 5: 0.06, 3: 0.05}
+    assert report.claim_budget(fig5_frame(trials=5, rounds=20, rates_b=worse)).verdict == report.FAILS
+
+
+def test_theory_claim_from_the_grid():
+    g = fig4.theory_grid(gain=reference_gain, curve_points=9, map_points=9, map_alphas=8, box_points=3)
+    c = report.claim_theory(g)
+    assert c.verdict == report.HOLDS
+    g.positive_share[:] = 0.0
+    assert report.claim_theory(g).verdict == report.FAILS
+
+
+def test_report_renders_every_claim_and_missing_data(tmp_path):
+    g = fig4.theory_grid(gain=reference_gain, curve_points=9, map_points=5, map_alphas=4, box_points=2)
+    df = fig3_frame(trials=3, rounds=10)
+    claims = report.paper_claims(df, g, df)
+    text = report.write_report(tmp_path / "REPORT.md", claims)
+    assert text == (tmp_path / "REPORT.md").read_text()
+    assert text.count("## ") >= 7
+    assert "![fig3.png](fig3.png)" in text and "config_hash" in text
+    assert "not measured" in text and "fig5a" in text  # the Fig. 5 claims name the missing cell
+    again = report.render(report.paper_claims(df, g, df))
+    assert again == text  # fixed bootstrap seed: the same report twice
+
+
+def test_stats_helpers():
+    assert stats.t975(1) == pytest.approx(12.7062)
+    assert stats.t975(60) == pytest.approx(2.0003, abs=1e-3)
+    e = stats.t_interval([1.0, 2.0, 3.0])
+    assert e.mean == 2.0 and e.low == pytest.approx(2 - 4.3027 / np.sqrt(3))
+    a = stats.bootstrap_mean([0.1, 0.2, 0.3, 0.5])
+    assert a == stats.bootstrap_mean([0.1, 0.2, 0.3, 0.5])
+    assert stats.first_crossing([0, 1, 2], [1.0, 0.6, 0.4], 0.5) == pytest.approx(1.5)
+    assert np.isnan(stats.first_crossing([0, 1], [1.0, 0.9], 0.5))
