@@ -163,7 +163,7 @@ def _sens_frame():
                 fast = {"random": 0.01, "std_itp": 0.02, "sig": 0.03, "tid": 0.06}
                 if g == 0.1:
                     fast = {"random": 0.01, "std_itp": 0.02, "sig": 0.06, "tid": 0.03}
-                rows += make_rows("sensitivity", trials=4, rounds=10, rate=fast[p], loss_rate=0.3,
+                rows += make_rows("sensitivity", trials=5, rounds=10, rate=fast[p], loss_rate=0.3,
                                   seed=i, planner=p, lethality=0.9, density=d, explorer_malfunction=g)
     return pd.DataFrame(rows)
 

@@ -14,8 +14,8 @@ from bapp.figures.mission_view import Snapshot, draw_map, legend_handles, record
 FIG1_MISSION = {
     "experiment": "fig1",
     "lethality": 0.9,
-    "path_length": 10,
-    "rounds": 8,
+    "path_length": 8,
+    "rounds": 10,
     "grid": {"rows": 20, "cols": 20},
     "planner": {"name": "tid"},
     "team": {"explorers": 7, "relocate": True},
@@ -23,14 +23,19 @@ FIG1_MISSION = {
 
 
 def pick_round(snaps: list[Snapshot]) -> Snapshot:
-    """The first round with the most distinct behaviour modes (ties: the later of equals)."""
+    """The round that shows the most: most behaviour modes, then both outcomes, then most returns.
+
+    Ties go to the round nearest round 5 (early enough for the map to be mostly unknown).
+    """
     if not snaps:
         raise ValueError("Fig. 1: the mission produced no rounds")
-    best = max(
-        snaps,
-        key=lambda s: (len({style.behaviour_mode(a) for a in s.alphas}), -abs(s.round - 4)),
-    )
-    return best
+
+    def score(s):
+        returned = sum(not f for f in s.failed)
+        both = returned > 0 and returned < len(s.failed)
+        return (len({style.behaviour_mode(a) for a in s.alphas}), both, returned, -abs(s.round - 5))
+
+    return max(snaps, key=score)
 
 
 def build_fig1(snap: Snapshot, title: str | None = None):

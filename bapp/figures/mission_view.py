@@ -120,6 +120,10 @@ def draw_map(ax, snap: Snapshot, *, colorbar: bool = True, fig=None, show_truth:
     ax.plot(bc, br, marker="*", color="#ffd700", markeredgecolor="k", markersize=14, linestyle="none", gid="base")
     ax.set_xlim(-0.5, snap.belief.shape[1] - 0.5)
     ax.set_ylim(snap.belief.shape[0] - 0.5, -0.5)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("column")
     ax.set_ylabel("row")
     ax.grid(False)

@@ -29,6 +29,7 @@ from bapp.figures.data import MissingDataError, cell_config, curve_matrix, per_t
 from bapp.figures.stats import (
     BOOTSTRAP_RESAMPLES,
     BOOTSTRAP_SEED,
+    MIN_SIGNIFICANT_N,
     Estimate,
     crossing_speedup,
     paired_difference,
@@ -360,6 +361,8 @@ def _configs_md(configs: list[dict]) -> list[str]:
 
 
 def _fmt_value(v) -> str:
+    if isinstance(v, float) and math.isnan(v):
+        return ""
     if isinstance(v, float):
         return f"{v:g}"
     return f"`{v}`" if isinstance(v, str) and v else str(v)
@@ -374,7 +377,8 @@ def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reprod
         "Intervals: per-configuration means carry a 95 % Student-t interval over trials; paired "
         "differences (same trial index = same hazard map) and ratios carry a 95 % percentile "
         f"bootstrap interval ({BOOTSTRAP_RESAMPLES} resamples, `numpy.random.default_rng({BOOTSTRAP_SEED})`). "
-        "A comparison is significant when its interval excludes 0. A claim **holds** when every "
+        "A comparison is significant when its interval excludes 0 and it rests on at least "
+        f"{MIN_SIGNIFICANT_N} paired trials (fewer never count). A claim **holds** when every "
         "comparison behind it is significantly in its favour, **does not hold** when any is "
         "significantly against it, and is **inconclusive** otherwise.",
         "",

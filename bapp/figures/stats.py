@@ -23,6 +23,9 @@ _Z975 = 1.959963984540054
 #: resamples of every bootstrap interval and the seed they are drawn with
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 20240531
+#: fewer samples than this never count as a significant difference: percentile-bootstrap
+#: intervals of 2-4 values are far too narrow (a resample can only take a handful of values)
+MIN_SIGNIFICANT_N = 5
 
 
 def t975(df: int) -> float:
@@ -61,8 +64,11 @@ class Estimate:
 
     @property
     def excludes_zero(self) -> int:
-        """+1 if the interval is entirely above 0, -1 if entirely below, 0 otherwise."""
-        if self.n < 2 or not (math.isfinite(self.low) and math.isfinite(self.high)):
+        """+1 if the interval is entirely above 0, -1 if entirely below, 0 otherwise.
+
+        Always 0 with fewer than :data:`MIN_SIGNIFICANT_N` samples.
+        """
+        if self.n < MIN_SIGNIFICANT_N or not (math.isfinite(self.low) and math.isfinite(self.high)):
             return 0
         if self.low > 0:
             return 1
