@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
 import pytest
 from PIL import Image
 
@@ -19,7 +20,6 @@ def test_gif_has_one_frame_per_round_and_is_deterministic(tmp_path):
         assert im.n_frames == 3
 
 
-@pytest.mark.filterwarnings("ignore:Animation was deleted")
 def test_frame_shows_entropy_so_far():
     snaps = [Snapshot.of(fake_state(r, seed=r)) for r in (1, 2, 3, 4)]
     fig, anim = animate.build_animation(snaps)
@@ -27,6 +27,8 @@ def test_frame_shows_entropy_so_far():
     (line,) = [l for l in fig.axes[1].get_lines() if l.get_gid() == "entropy"]
     assert list(line.get_xdata()) == [0, 1, 2, 3]
     assert line.get_ydata()[0] == 1.0 and line.get_ydata()[-1] == pytest.approx(snaps[2].entropy)
+    anim._draw_was_started = True  # never saved on purpose: silence matplotlib's reminder
+    plt.close(fig)
 
 
 def test_overrides_parse_to_nested_dict():

@@ -202,6 +202,7 @@ def _abl_frame(trigger_helps=True):
 def test_ablation_draws_every_variant_and_reports_the_contrasts():
     fig = ablation.build_ablation(_abl_frame())
     assert len(_curves(fig.axes[0])) == len(ablation.VARIANTS)
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == [v.label for v in ablation.VARIANTS]
     text = "\n".join(ablation.report_section(_abl_frame()))
     row = [l for l in text.splitlines() if l.startswith("| TID's high-fidelity trigger (with the α sweep)")][0]
     assert "helps" in row.split("|")[3]

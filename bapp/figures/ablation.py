@@ -64,7 +64,7 @@ def _cells(df, experiment, lethality):
 
 def build_ablation(df, *, experiment: str = "ablation", lethality: float = 0.9):
     cells = _cells(df, experiment, lethality)
-    fig, axes = style.new_figure(1, 2, (9.6, 3.8))
+    fig, axes = style.new_figure(1, 2, (9.6, 4.4))
     for v in VARIANTS:
         x, m, _ = curve_matrix(cells[v.key], "entropy", WHAT, 1.0)
         style.band(axes[0, 0], x, m, color=v.color, label=v.label, linestyle=v.linestyle)
@@ -77,8 +77,9 @@ def build_ablation(df, *, experiment: str = "ablation", lethality: float = 0.9):
     for ax in axes[0]:
         ax.set_xlabel("deployment")
         ax.set_ylim(bottom=0)
-    axes[0, 0].legend(loc="upper right", fontsize=6.5)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     return fig
 
 

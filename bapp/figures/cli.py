@@ -36,11 +36,11 @@ FULL_RUNS = {
 }
 #: the reduced scale of ``--quick`` (make figures-quick, under 3 minutes on 2 cores)
 QUICK = {
-    "fig3": ["trials=3", "rounds=25"],
+    "fig3": ["trials=3", "rounds=20"],
     "fig5a": ["trials=2", "rounds=8"],
     "fig5b": ["trials=2", "rounds=8"],
-    "sensitivity": ["trials=2", "rounds=15", "world.density=0.1,0.3", "robots.explorer_malfunction=0.01,0.1"],
-    "ablation": ["trials=3", "rounds=25"],
+    "sensitivity": ["trials=2", "rounds=12", "world.density=0.1,0.3", "robots.explorer_malfunction=0.01,0.1"],
+    "ablation": ["trials=2", "rounds=20"],
 }
 NEEDS = {
     "fig3": ["fig3"],

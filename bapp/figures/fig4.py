@@ -59,6 +59,8 @@ class TheoryGrid:
     gammas: np.ndarray
     gain_map: np.ndarray  # (A, Pm) averaged over the (lambda, gamma) grid
     positive_share: np.ndarray  # (A, Pm) share of (lambda, gamma) points where Delta I > 0
+    worst: np.ndarray  # (A, Pm) minimum of Delta I over the (lambda, gamma) grid
+    worst_at: np.ndarray  # (A, Pm, 2) the (lambda, gamma) of that minimum
 
 
 def theory_grid(
@@ -84,14 +86,19 @@ def theory_grid(
     shannon = np.array([[[gain(p, l, g, "shannon", 1.0) for p in mp] for g in gams] for l in lams])
     total = np.zeros((ma.size, mp.size))
     pos = np.zeros((ma.size, mp.size))
+    worst = np.full((ma.size, mp.size), np.inf)
+    worst_at = np.zeros((ma.size, mp.size, 2))
     for i, a in enumerate(ma):
         for li, l in enumerate(lams):
             for gi, g in enumerate(gams):
                 d = np.array([gain(p, l, g, "be_prior", a) for p in mp]) - shannon[li, gi]
                 total[i] += d
                 pos[i] += d > 0
+                lower = d < worst[i]
+                worst[i] = np.where(lower, d, worst[i])
+                worst_at[i, lower] = (l, g)
     n = lams.size * gams.size
-    return TheoryGrid(cp, tuple(curve_alphas), curves, mp, ma, lams, gams, total / n, pos / n)
+    return TheoryGrid(cp, tuple(curve_alphas), curves, mp, ma, lams, gams, total / n, pos / n, worst, worst_at)
 
 
 def build_fig4(grid: TheoryGrid):

@@ -225,6 +225,30 @@ def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3") ->
 
 
 # ---------------------------------------------------------------------- Fig. 4 claim
+def _z(x: float) -> float:
+    """Round values within THEORY_TOL of 0 to 0 (no '-0.0000' in the report)."""
+    return 0.0 if abs(x) < THEORY_TOL else float(x)
+
+
+def _theory_exceptions(grid, low, off_half) -> str:
+    """Where the point-wise gain is not positive for alpha < 1 (the counterexamples)."""
+    worst = grid.worst[np.ix_(low, off_half)]
+    bad = worst <= THEORY_TOL
+    if not bad.any():
+        return "- no (λ, γ, p, α < 1) grid point has I_B ≤ I_BGS"
+    ps = grid.map_p[off_half]
+    al = grid.map_alpha[low]
+    i, j = np.unravel_index(np.argmin(worst), worst.shape)
+    lam, gam = grid.worst_at[np.ix_(low, off_half)][i, j]
+    cols = np.nonzero(bad.any(axis=0))[0]
+    rows = np.nonzero(bad.any(axis=1))[0]
+    return (
+        f"- counterexamples (I_B ≤ I_BGS point-wise) occur for p ∈ [{ps[cols].min():.3g}, {ps[cols].max():.3g}], "
+        f"α ∈ [{al[rows].min():.3g}, {al[rows].max():.3g}]; the worst is {worst[i, j]:+.4f} nats at "
+        f"p = {ps[j]:.3g}, α = {al[i]:.3g}, λ = {lam:.3g}, γ = {gam:.3g}"
+    )
+
+
 def claim_theory(grid) -> Claim:
     if grid is None:
         raise MissingDataError("Fig. 4 report: no theory grid")
@@ -240,9 +264,10 @@ def claim_theory(grid) -> Claim:
         f"- averaged over the (λ, γ) box: I_B − I_BGS > 0 on **{share_avg:.1%}** of the "
         f"{m.size} (p, α < 1) grid points (p = 1/2 excluded, where w(p) = p and the gain is 0)",
         f"- point-wise over every (λ, γ, p, α < 1) grid point: positive on **{share_pt:.1%}**",
+        _theory_exceptions(grid, low, off_half),
         f"- for α > 1 (averaged): positive on {share_high:.1%}",
         f"- panel (a), λ = 0.9, γ = 0.1: " + "; ".join(
-            f"α = {a:g}: min {c.min():+.4f}, max {c.max():+.4f} nats" for a, c in zip(ci, grid.curves)
+            f"α = {a:g}: min {_z(c.min()):+.4f}, max {_z(c.max()):+.4f} nats" for a, c in zip(ci, grid.curves)
         ),
         f"- grid: p = {grid.map_p.size} interior points, α ∈ [{grid.map_alpha.min():g}, "
         f"{grid.map_alpha.max():g}] ({grid.map_alpha.size} values), λ ∈ {np.round(grid.lambdas, 3).tolist()}, "
