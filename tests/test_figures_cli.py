@@ -1,0 +1,43 @@
+"""bapp-figures end to end on synthetic Parquet results (no runner, no simulation)."""
+
+from __future__ import annotations
+
+import pytest
+
+from bapp.figures import cli
+from figures_helpers import fig3_frame
+
+
+def _write(df, root):
+    for h, part in df.groupby("config_hash"):
+        d = root / str(h)
+        d.mkdir(parents=True)
+        part.to_parquet(d / "part-000000.parquet", index=False)
+
+
+def test_no_run_draws_from_disk_and_writes_the_report(tmp_path):
+    _write(fig3_frame(trials=5, rounds=10), tmp_path / "results")
+    out = tmp_path / "figs"
+    rc = cli.main(["--no-run", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
+    assert rc == 0
+    assert (out / "fig3.png").exists() and (out / "fig3.pdf").exists()
+    text = (out / "REPORT.md").read_text()
+    assert "BAPP-TID reduces entropy fastest: **holds**" in text
+    first = (out / "fig3.png").read_bytes()
+    cli.main(["--no-run", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
+    assert (out / "fig3.png").read_bytes() == first
+    assert (out / "REPORT.md").read_text() == text
+
+
+def test_missing_cell_is_reported_and_fails_the_command(tmp_path, capsys):
+    df = fig3_frame(trials=3, rounds=5)
+    _write(df[df.planner != "random"], tmp_path / "results")
+    rc = cli.main(["--no-run", "--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "results")])
+    assert rc == 1
+    assert "planner='random'" in capsys.readouterr().err
+    assert "planner='random'" in (tmp_path / "f" / "REPORT.md").read_text()
+
+
+def test_unknown_figure_is_refused(tmp_path):
+    with pytest.raises(SystemExit):
+        cli.main(["--no-run", "--only", "fig9", "--out", str(tmp_path)])
