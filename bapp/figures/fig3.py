@@ -33,7 +33,7 @@ def build_fig3(df, *, experiment: str = "fig3", planners=style.PLANNERS, lethali
         ax_l.set_xlabel("deployment")
         ax_h.set_ylim(bottom=0)
         ax_l.set_ylim(bottom=0)
-        ax_h.legend(loc="upper right")
+        ax_h.legend(loc="best")
     fig.tight_layout()
     return fig
 

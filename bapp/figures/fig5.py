@@ -43,7 +43,7 @@ def _panel(ax, df, experiment, sizes, label_of):
     ax.set_xlabel("round")
     ax.set_ylabel("normalised map entropy")
     ax.set_ylim(bottom=0)
-    ax.legend(loc="upper right")
+    ax.legend(loc="best")
 
 
 def build_fig5(df, *, experiments=("fig5a", "fig5b"), sizes=TEAM_SIZES, budget_teams=BUDGET_TEAMS):
@@ -51,7 +51,7 @@ def build_fig5(df, *, experiments=("fig5a", "fig5b"), sizes=TEAM_SIZES, budget_t
     _panel(axes[0, 0], df, experiments[0], sizes, lambda n, T: f"n = {n}")
     axes[0, 0].set_title("(a) team size, T = 15, fixed base")
     _panel(axes[0, 1], df, experiments[1], budget_teams, lambda n, T: f"{n} x {T}")
-    axes[0, 1].set_title(f"(b) energy budget n$\\cdot$T = {BUDGET}, relocation on")
+    axes[0, 1].set_title(f"(b) budget n$\\cdot$T = {BUDGET}, base relocation")
     fig.tight_layout()
     return fig
 

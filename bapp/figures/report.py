@@ -386,7 +386,7 @@ def _configs_md(configs: list[dict]) -> list[str]:
 
 
 def _fmt_value(v) -> str:
-    if isinstance(v, float) and math.isnan(v):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
         return ""
     if isinstance(v, float):
         return f"{v:g}"
