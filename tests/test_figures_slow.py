@@ -18,7 +18,7 @@ def test_fig1_from_a_real_team_mission(tmp_path):
     for s in snaps:
         assert len(s.paths) == 3 and all(len(p) <= 5 for p in s.paths)
         assert s.sectors[s.base] == -1
-        assert 0.0 <= s.entropy <= 1.5 and np.all((s.belief >= 0) & (s.belief <= 1))
+        assert 0.0 <= s.entropy <= 1.0 + 1e-12 and np.all((s.belief >= 0) & (s.belief <= 1))
     fig = fig1.draw_fig1(fig1.pick_round(snaps), tmp_path / "fig1.png")
     assert len([l for l in fig.axes[0].get_lines() if l.get_gid() == "path"]) == 3
     assert (tmp_path / "fig1.pdf").exists()
