@@ -95,3 +95,10 @@ def test_stats_helpers():
     assert a == stats.bootstrap_mean([0.1, 0.2, 0.3, 0.5])
     assert stats.first_crossing([0, 1, 2], [1.0, 0.6, 0.4], 0.5) == pytest.approx(1.5)
     assert np.isnan(stats.first_crossing([0, 1], [1.0, 0.9], 0.5))
+
+
+def test_failure_context_measures_the_failure_share():
+    df = fig3_frame(trials=2, rounds=4)  # 2 lethalities x 2 trials x 4 rounds
+    df["failed"] = df["round"] <= 3  # 3 of 4 deployments fail
+    text = "\n".join(report.failure_context(df))
+    assert "| fig3 | BAPP-TID | 16 | 75.0% | 0.0% | 79.4% (γ = 0.1, T = 15) |" in text

@@ -139,6 +139,8 @@ def main(argv=None) -> int:
         extra += sensitivity.report_section(sens[1])
     if abl is not None:
         extra += step("ablation report", lambda: ablation.report_section(df)) or []
+    if df is not None:
+        extra += report.failure_context(df)
     if failures:
         extra += ["", "## Missing data", ""] + [f"- {f}" for f in failures]
     if df is not None or grid is not None:

@@ -450,3 +450,35 @@ def write_report(path, claims: list[Claim], extra: list[str] = ()) -> str:
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(text, encoding="utf-8")
     return text
+
+
+def failure_context(df: pd.DataFrame) -> list[str]:
+    """How often deployments fail, measured, next to the hazard-free rate 1 - (1 - γ)^T.
+
+    Context for every verdict: a failed robot returns one bit spread over its whole path, so
+    when nearly every robot fails the map learns little whatever the planner.
+    """
+    need = {"experiment", "planner", "failed", "malfunction", "path_len", "kind"}
+    if df is None or df.empty or not need <= set(df.columns):
+        return []
+    lines = [
+        "",
+        "## Context: how often robots fail",
+        "",
+        "Share of deployments that failed (explorers and high-fidelity robots together), and the "
+        "probability that an explorer fails on a hazard-free path of the same length, "
+        "1 − (1 − γ)^T with the mean path length deployed.",
+        "",
+        "| experiment | planner | deployments | failed | hifi deployments | hazard-free failure of an explorer path |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (exp, planner), g in df.groupby(["experiment", "planner"], sort=True):
+        ex = g[g["kind"] == "explorer"]
+        gamma = float(ex["malfunction"].mean()) if len(ex) else math.nan
+        T = float(ex["path_len"].mean()) if len(ex) else math.nan
+        free = 1 - (1 - gamma) ** T if math.isfinite(gamma) else math.nan
+        lines.append(
+            f"| {exp} | {style.planner_label(planner)} | {len(g)} | {g['failed'].mean():.1%} "
+            f"| {(g['kind'] == 'hifi').mean():.1%} | {free:.1%} (γ = {gamma:.3g}, T = {T:.3g}) |"
+        )
+    return lines
