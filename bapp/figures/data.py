@@ -22,21 +22,13 @@ class MissingDataError(LookupError):
 
 
 def load(results_dir, **filters) -> pd.DataFrame:
-    """All result rows under ``results_dir`` (filters: column=value or column=[values])."""
+    """All result rows under ``results_dir`` (``bapp.results.load``; filters column=value(s))."""
+    from bapp.results import load as _load  # the runner's reader: schema, dtypes, de-duplication
+
     path = Path(results_dir)
     if not path.exists():
         raise MissingDataError(f"results_dir={str(path)!r} does not exist; run the experiments first")
-    try:
-        from bapp.results import load as _load  # the runner's loader (schema, dtypes)
-    except ImportError:  # pragma: no cover - before the runner lands
-        _load = None
-    if _load is not None:
-        return _load(path, **filters)
-    df = pd.read_parquet(path)
-    for key, value in filters.items():
-        values = value if isinstance(value, (list, tuple, set)) else [value]
-        df = df[df[key].isin(list(values))]
-    return df.reset_index(drop=True)
+    return _load(path, **filters)
 
 
 def require_columns(df: pd.DataFrame, columns: Iterable[str], what: str) -> None:
