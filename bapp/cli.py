@@ -74,7 +74,7 @@ class Job:
 
 def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors."""
-    data = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    data = _tidy_floats(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
     assert isinstance(data, dict)
     data.pop("hydra", None)
     resolved = dict(data)
@@ -94,6 +94,21 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
         runner.check_writable(results_dir)
         runner.resolve_trial_fn(options.trial_fn)
     return Job(mission, run["trials"], run["seed"], run["workers"], results_dir, options, hazard_map, resolved)
+
+
+def _tidy_floats(value: Any) -> Any:
+    """Round floats to 12 significant digits, recursively.
+
+    Hydra's float ``range(0.5,1.0,0.1)`` sweep yields 0.7999999999999999; rounding makes it
+    0.8, so the job is the same config (same hash, same rows) as ``lethality=0.8``.
+    """
+    if isinstance(value, float) and math.isfinite(value):
+        return float(f"{value:.12g}")
+    if isinstance(value, dict):
+        return {k: _tidy_floats(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_tidy_floats(v) for v in value]
+    return value
 
 
 # ---------------------------------------------------------------------- error lines
@@ -212,11 +227,12 @@ def preflight(argv: list[str]) -> Optional[str]:
                 return error_line(exc, _guess_override(exc, first))
             params = OmegaConf.select(base, "hydra.sweeper.params", default=None)
             preset_sweeps = dict(OmegaConf.to_container(params)) if params else {}
+            note = None
             if not args.multirun:
                 jobs = [first]
                 if preset_sweeps:
-                    print(f"{PROG}: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
-                          "running one job; add -m to run the whole sweep", file=sys.stderr)
+                    note = (f"{PROG}: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
+                            "running one job; add -m to run the whole sweep")
             else:
                 lines = [f"{k}={v}" for k, v in preset_sweeps.items()] + list(args.overrides)
                 try:
@@ -225,7 +241,7 @@ def preflight(argv: list[str]) -> Optional[str]:
                 except Exception as exc:  # noqa: BLE001
                     return error_line(exc)
             checked_dirs: set[Path] = set()
-            for job in jobs:
+            for job in _covering(jobs):
                 try:
                     cfg = compose(config_name=config_name, overrides=list(job))
                 except Exception as exc:  # noqa: BLE001
@@ -241,10 +257,32 @@ def preflight(argv: list[str]) -> Optional[str]:
                 runner.resolve_trial_fn(j.options.trial_fn)
             except ConfigError as exc:
                 return str(exc)
+            if note:
+                print(note, file=sys.stderr)
     finally:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
     return None
+
+
+MAX_PREFLIGHT_JOBS = 200
+
+
+def _covering(jobs: list[list[str]]) -> list[list[str]]:
+    """All jobs of a sweep, or for a huge sweep a subset holding every swept value once.
+
+    Type and range errors are per value, so the subset finds them; a bad *combination* in a
+    huge sweep is still caught by the job itself, before its first trial.
+    """
+    if len(jobs) <= MAX_PREFLIGHT_JOBS:
+        return jobs
+    chosen: dict[int, list[str]] = {}
+    seen: set[str] = set()
+    for i, job in enumerate(jobs):
+        if any(line not in seen for line in job):
+            chosen[i] = job
+            seen.update(job)
+    return list(chosen.values())
 
 
 def _guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:
@@ -341,6 +379,9 @@ def main(argv: list[str] | None = None) -> int:
     sys.argv = [saved[0] if saved else PROG, *argv]
     try:
         _hydra_main()
+    except BrokenPipeError:  # `bapp-run --help | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if code:

@@ -25,6 +25,12 @@ grid:
   allow_stay: false        # add the "stay" move to the 8 neighbour moves (SPEC §1)
   allow_revisit: false     # let a path revisit cells; false = self-avoiding paths (SPEC §5)
 
+world:                     # the hazard model itself is the `world` group (world/*.yaml)
+  lethality_low: null      # per-cell lethality ~ U[low, high] when both are set; null = the
+  lethality_high: null     #   scalar `lethality` above for every hazard (SPEC §1)
+  lethality_known: true    # the planner and belief update know each cell's lethality; false =
+                           #   they assume the mean (low + high) / 2 everywhere (docs/model.md)
+
 robots:
   explorer_malfunction: 0.10  # gamma: per-step failure rate of a disposable explorer (SPEC §1)
   hifi_malfunction: 0.01      # gamma of a high-fidelity robot, used by the TID trigger (SPEC §1)
@@ -44,3 +50,18 @@ hydra:
   sweep:
     dir: outputs/hydra/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
+  help:
+    app_name: bapp-run
+    header: |
+      bapp-run: Monte Carlo experiments of behaviour-adaptive path planning (SPEC §8-§9).
+      Results go to a Parquet dataset under results_dir; re-running a command resumes it.
+
+        bapp-run                                    the default: sig, lethality 0.9, 10x10
+        bapp-run planner=tid lethality=0.7 trials=10
+        bapp-run -m planner=random,std_itp,sig,tid lethality=0.7,0.9
+        bapp-run -m +experiment=fig3                a paper figure's sweep (fig3, fig5a, fig5b, smoke)
+        bapp-run --cfg job +experiment=fig5b        print the composed config, run nothing
+    footer: |
+      Read results with bapp.results.load(results_dir, planner=..., lethality=...).
+      Use --hydra-help to view Hydra specific help.
+
