@@ -41,3 +41,18 @@ def test_missing_cell_is_reported_and_fails_the_command(tmp_path, capsys):
 def test_unknown_figure_is_refused(tmp_path):
     with pytest.raises(SystemExit):
         cli.main(["--no-run", "--only", "fig9", "--out", str(tmp_path)])
+
+
+def test_config_columns_come_from_the_manifests(tmp_path):
+    from bapp.config import MissionConfig
+    from bapp.figures.data import attach_config
+    from bapp.results import write_manifest
+
+    df = fig3_frame(trials=1, rounds=2)
+    hashes = sorted(df.config_hash.unique())
+    cfg = MissionConfig.from_dict({"world": {"density": 0.3}, "planner": {"alphas": [1.0]}}).to_dict()
+    write_manifest(tmp_path, hashes[0], {"config_hash": hashes[0], "mission": cfg})
+    out = attach_config(df, tmp_path, ["density", "alphas", "hifi_pool"])
+    first = out[out.config_hash == hashes[0]].iloc[0]
+    assert first.density == 0.3 and first.alphas == "1" and first.hifi_pool == 20
+    assert out[out.config_hash == hashes[1]]["density"].isna().all()  # no manifest: NaN

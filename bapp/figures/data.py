@@ -181,6 +181,7 @@ CONFIG_COLUMNS = {
     "trigger": "planner.trigger",
     "budget_energy": "budget.energy",
     "team_relocate": "team.relocate",
+    "hifi_reusable": "team.hifi_reusable",
 }
 
 
@@ -213,20 +214,20 @@ def alphas_label(value) -> str:
 
 
 def attach_config(df: pd.DataFrame, results_dir, columns: Sequence[str]) -> pd.DataFrame:
-    """Add the requested :data:`CONFIG_COLUMNS` missing from ``df`` from the manifests."""
+    """Add the requested :data:`CONFIG_COLUMNS` missing from ``df`` from the runner's manifests.
+
+    A hash without a readable manifest gets NaN in those columns (selecting on them then
+    names the missing cell).
+    """
     need = [c for c in columns if c not in df.columns]
     if not need or df.empty:
         return df
-    import json
+    from bapp.results import read_manifest
 
-    root = Path(results_dir)
     values: dict[str, dict] = {c: {} for c in need}
     for h in pd.unique(df["config_hash"]):
-        path = root / str(h) / "manifest.json"
-        if not path.exists():
-            continue
         try:
-            manifest = json.loads(path.read_text())
+            manifest = read_manifest(results_dir, str(h))
         except (OSError, ValueError):
             continue
         for c in need:
