@@ -322,6 +322,18 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         f"n = {small}: {t_interval(r_small).fmt()}; paired difference ({small}) − ({large}): {d.fmt()} "
         f"(trials that never reached 50 % are left out: n = {large}: {never[large]}, n = {small}: {never[small]})",
     ]
+    if not (math.isfinite(rs) and math.isfinite(rf)):
+        finals = [float(np.nanmean(curves[n][1], axis=0)[-1]) for n in (small, large)]
+        level = round((1.0 + max(finals)) / 2, 4)
+        if level < 1.0:
+            sp2, rf2, rs2, _ = crossing_speedup(
+                curves[large][0], curves[large][1], curves[small][0], curves[small][1], level
+            )
+            body.append(
+                f"- secondary (not the paper's metric): at entropy {level:.3g} (half of the drop the "
+                f"slower team reaches), rounds n = {large}: {_r(rf2)}, n = {small}: {_r(rs2)}; "
+                f"speed-up {sp2.fmt(pct=True)}"
+            )
     if not math.isfinite(rs) and math.isfinite(rf):
         R = float(curves[small][0][-1])
         body.append(
