@@ -50,7 +50,7 @@ class Estimate:
     high: float
     n: int
 
-    def fmt(self, digits: int = 3, pct: bool = False) -> str:
+    def fmt(self, digits: int = 4, pct: bool = False) -> str:
         if self.n == 0 or not math.isfinite(self.mean):
             return "n/a"
         k = 100.0 if pct else 1.0
