@@ -56,3 +56,17 @@ def test_config_columns_come_from_the_manifests(tmp_path):
     first = out[out.config_hash == hashes[0]].iloc[0]
     assert first.density == 0.3 and first.alphas == "1" and first.hifi_pool == 20
     assert out[out.config_hash == hashes[1]]["density"].isna().all()  # no manifest: NaN
+
+
+def test_sensitivity_and_ablation_sections_reach_the_report(tmp_path):
+    import pandas as pd
+
+    from test_figures import _abl_frame, _sens_frame
+
+    _write(pd.concat([_sens_frame(), _abl_frame()], ignore_index=True), tmp_path / "results")
+    out = tmp_path / "figs"
+    rc = cli.main(["--no-run", "--only", "sensitivity,ablation", "--out", str(out), "--results", str(tmp_path / "results")])
+    assert rc == 0
+    text = (out / "REPORT.md").read_text()
+    assert "## Sensitivity" in text and "## Ablation" in text
+    assert (out / "sensitivity.png").exists() and (out / "ablation.png").exists()

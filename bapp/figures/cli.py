@@ -138,7 +138,7 @@ def main(argv=None) -> int:
     if sens is not None:
         extra += sensitivity.report_section(sens[1])
     if abl is not None:
-        extra += step("ablation report", lambda: ablation.report_section(df)) or []
+        extra += ablation.report_section(df)
     if df is not None:
         extra += report.failure_context(df)
     if failures:
