@@ -153,6 +153,57 @@ def bench_first_call():
     return res
 
 
+def _peak_rss_of_children(proc, stop) -> int:
+    """Poll the worker processes of `proc` and return the largest VmHWM (bytes) seen."""
+    peak = 0
+    while not stop.is_set():
+        for pid in os.listdir("/proc"):
+            if not pid.isdigit():
+                continue
+            try:
+                with open(f"/proc/{pid}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                if ppid != proc.pid:
+                    continue
+                with open(f"/proc/{pid}/status") as f:
+                    for line in f:
+                        if line.startswith("VmHWM:"):
+                            peak = max(peak, int(line.split()[1]) * 1024)
+            except (OSError, ValueError, IndexError):
+                continue
+        time.sleep(0.1)
+    return peak
+
+
+def bench_workers(trials=50):
+    """Wall time of the default experiment (sig, 10x10, 100 rounds) with 1 and 2 workers, and
+    the peak resident memory of one worker process (at `trials` and at trials // 5)."""
+    import threading
+
+    root = Path(__file__).resolve().parent.parent
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for workers, n in ((1, trials), (2, trials), (2, max(2, trials // 5))):
+            cmd = [sys.executable, "-m", "bapp.cli", f"trials={n}", f"workers={workers}",
+                   f"results_dir={tmp}/w{workers}n{n}", "runner.progress=false"]
+            t = time.perf_counter()
+            proc = subprocess.Popen(cmd, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            stop = threading.Event()
+            box = {}
+            th = threading.Thread(target=lambda: box.update(peak=_peak_rss_of_children(proc, stop)))
+            th.start()
+            _, err = proc.communicate()
+            stop.set()
+            th.join()
+            if proc.returncode != 0:
+                raise RuntimeError(f"bench run failed: {err.strip()[-500:]}")
+            out[f"workers{workers}_trials{n}"] = {"seconds": time.perf_counter() - t,
+                                                  "peak_worker_rss_mb": box["peak"] / 2**20}
+    w1, w2 = out[f"workers1_trials{trials}"], out[f"workers2_trials{trials}"]
+    out["speedup_2_vs_1"] = w1["seconds"] / w2["seconds"]
+    return out
+
+
 def main() -> int:
     results = {"machine": {"python": platform.python_version(), "cpus": len(os.sched_getaffinity(0)),
                            "processor": platform.processor() or platform.machine()}}
@@ -160,6 +211,7 @@ def main() -> int:
     results["plan_seconds_10x10_beam64"] = bench_plans()
     results["team_round_seconds_20x20_15_tid"] = bench_team_round()
     results["first_call_seconds"] = bench_first_call()
+    results["runner_default_experiment"] = bench_workers()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
@@ -176,6 +228,14 @@ def main() -> int:
         ("first plan in a new process, cold numba cache (s)", f"{results['first_call_seconds']['cold']:.1f}", ""),
         ("first plan in a new process, warm cache (s)", f"{results['first_call_seconds']['warm']:.2f}", ""),
     ]
+    r = results["runner_default_experiment"]
+    keys = [k for k in r if k.startswith("workers")]
+    for k in keys:
+        rows.append((f"default experiment, {k.replace('_', ', ')} (s)", f"{r[k]['seconds']:.1f}", ""))
+    rows.append(("2 workers vs 1 worker, 50 trials", f"{r['speedup_2_vs_1']:.2f}x", ">= 1.8x"))
+    for k in keys[1:]:
+        rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
+                     "<= 300"))
     w = max(len(r[0]) for r in rows)
     print(f"{'measure':<{w}}  {'value':>14}  target")
     for name, val, target in rows:
