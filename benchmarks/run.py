@@ -68,6 +68,24 @@ def plain_python_shannon(belief, lam, gamma, path):
     return gain
 
 
+def numpy_batched_shannon(tables, paths):
+    """The same closed form as the kernel, batched with numpy over (N, T) arrays.
+
+    Only here to measure what numba buys over numpy batching; self-avoiding paths only.
+    """
+    log_S = tables.log_s1[paths].sum(axis=1)
+    S = np.exp(log_S)[:, None]
+    p, r, q = tables.p[paths], tables.r[paths], tables.q[paths]
+    x, y = r * S, q * S
+    with np.errstate(divide="ignore", invalid="ignore"):
+        acc = np.where(x < 1, p * (1 - x) * np.log1p(-x), 0.0) + np.where(y < 1, (1 - p) * (1 - y) * np.log1p(-y), 0.0)
+    D = -np.expm1(log_S)
+    Sv = S[:, 0]
+    ln_D = np.where(Sv < 0.5, np.log1p(-Sv), np.log(D))
+    gain = acc.sum(axis=1) - paths.shape[1] * D * ln_D - Sv * (tables.ent_p0[paths] + tables.cterm[paths]).sum(axis=1)
+    return np.maximum(gain, 0.0)
+
+
 def bench_scoring(T=15, n=200_000):
     rng = np.random.default_rng(1)
     belief = rng.uniform(0.05, 0.95, 100)
@@ -88,6 +106,10 @@ def bench_scoring(T=15, n=200_000):
     py_rate = m / (time.perf_counter() - t)
     fast = score_flat(tables, sub, lengths[:m])
     out["max_abs_diff_vs_python"] = float(np.max(np.abs(fast - np.array(ref))))
+    dt = _median_time(lambda: numpy_batched_shannon(tables, paths), 3)
+    out["numpy_batched_paths_per_s"] = n / dt
+    out["max_abs_diff_numpy_vs_numba"] = float(np.max(np.abs(numpy_batched_shannon(tables, paths)
+                                                              - score_flat(tables, paths, lengths))))
     out["python_paths_per_s"] = py_rate
     out["speedup_vs_python"] = out["shannon"] / py_rate
     return out
@@ -220,6 +242,7 @@ def main() -> int:
         ("candidate scoring, be_prior (paths/s)", f"{s['be_prior']:,.0f}", ">= 1,000,000"),
         ("candidate scoring, be_literal (paths/s)", f"{s['be_literal']:,.0f}", ""),
         ("speed-up vs plain Python (shannon)", f"{s['speedup_vs_python']:,.0f}x", ">= 100x"),
+        ("same closed form batched with numpy (paths/s)", f"{s['numpy_batched_paths_per_s']:,.0f}", ""),
         ("max |fast - plain Python| (nats)", f"{s['max_abs_diff_vs_python']:.1e}", "<= 1e-12"),
         ("std_itp plan, 10x10, beam 64 (ms)", f"{p['std_itp'] * 1e3:.2f}", "<= 3"),
         ("sig plan, 5 alphas (ms)", f"{p['sig'] * 1e3:.2f}", ""),
