@@ -68,6 +68,24 @@ def plain_python_shannon(belief, lam, gamma, path):
     return gain
 
 
+def numpy_batched_shannon(tables, paths):
+    """The same closed form as the kernel, batched with numpy over (N, T) arrays.
+
+    Only here to measure what numba buys over numpy batching; self-avoiding paths only.
+    """
+    log_S = tables.log_s1[paths].sum(axis=1)
+    S = np.exp(log_S)[:, None]
+    p, r, q = tables.p[paths], tables.r[paths], tables.q[paths]
+    x, y = r * S, q * S
+    with np.errstate(divide="ignore", invalid="ignore"):
+        acc = np.where(x < 1, p * (1 - x) * np.log1p(-x), 0.0) + np.where(y < 1, (1 - p) * (1 - y) * np.log1p(-y), 0.0)
+    D = -np.expm1(log_S)
+    Sv = S[:, 0]
+    ln_D = np.where(Sv < 0.5, np.log1p(-Sv), np.log(D))
+    gain = acc.sum(axis=1) - paths.shape[1] * D * ln_D - Sv * (tables.ent_p0[paths] + tables.cterm[paths]).sum(axis=1)
+    return np.maximum(gain, 0.0)
+
+
 def bench_scoring(T=15, n=200_000):
     rng = np.random.default_rng(1)
     belief = rng.uniform(0.05, 0.95, 100)
@@ -88,6 +106,10 @@ def bench_scoring(T=15, n=200_000):
     py_rate = m / (time.perf_counter() - t)
     fast = score_flat(tables, sub, lengths[:m])
     out["max_abs_diff_vs_python"] = float(np.max(np.abs(fast - np.array(ref))))
+    dt = _median_time(lambda: numpy_batched_shannon(tables, paths), 3)
+    out["numpy_batched_paths_per_s"] = n / dt
+    out["max_abs_diff_numpy_vs_numba"] = float(np.max(np.abs(numpy_batched_shannon(tables, paths)
+                                                              - score_flat(tables, paths, lengths))))
     out["python_paths_per_s"] = py_rate
     out["speedup_vs_python"] = out["shannon"] / py_rate
     return out
@@ -153,6 +175,57 @@ def bench_first_call():
     return res
 
 
+def _peak_rss_of_children(proc, stop) -> int:
+    """Poll the worker processes of `proc` and return the largest VmHWM (bytes) seen."""
+    peak = 0
+    while not stop.is_set():
+        for pid in os.listdir("/proc"):
+            if not pid.isdigit():
+                continue
+            try:
+                with open(f"/proc/{pid}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                if ppid != proc.pid:
+                    continue
+                with open(f"/proc/{pid}/status") as f:
+                    for line in f:
+                        if line.startswith("VmHWM:"):
+                            peak = max(peak, int(line.split()[1]) * 1024)
+            except (OSError, ValueError, IndexError):
+                continue
+        time.sleep(0.1)
+    return peak
+
+
+def bench_workers(trials=50):
+    """Wall time of the default experiment (sig, 10x10, 100 rounds) with 1 and 2 workers, and
+    the peak resident memory of one worker process (at `trials` and at trials // 5)."""
+    import threading
+
+    root = Path(__file__).resolve().parent.parent
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for workers, n in ((1, trials), (2, trials), (2, max(2, trials // 5))):
+            cmd = [sys.executable, "-m", "bapp.cli", f"trials={n}", f"workers={workers}",
+                   f"results_dir={tmp}/w{workers}n{n}", "runner.progress=false"]
+            t = time.perf_counter()
+            proc = subprocess.Popen(cmd, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            stop = threading.Event()
+            box = {}
+            th = threading.Thread(target=lambda: box.update(peak=_peak_rss_of_children(proc, stop)))
+            th.start()
+            _, err = proc.communicate()
+            stop.set()
+            th.join()
+            if proc.returncode != 0:
+                raise RuntimeError(f"bench run failed: {err.strip()[-500:]}")
+            out[f"workers{workers}_trials{n}"] = {"seconds": time.perf_counter() - t,
+                                                  "peak_worker_rss_mb": box["peak"] / 2**20}
+    w1, w2 = out[f"workers1_trials{trials}"], out[f"workers2_trials{trials}"]
+    out["speedup_2_vs_1"] = w1["seconds"] / w2["seconds"]
+    return out
+
+
 def main() -> int:
     results = {"machine": {"python": platform.python_version(), "cpus": len(os.sched_getaffinity(0)),
                            "processor": platform.processor() or platform.machine()}}
@@ -160,6 +233,7 @@ def main() -> int:
     results["plan_seconds_10x10_beam64"] = bench_plans()
     results["team_round_seconds_20x20_15_tid"] = bench_team_round()
     results["first_call_seconds"] = bench_first_call()
+    results["runner_default_experiment"] = bench_workers()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
@@ -168,6 +242,7 @@ def main() -> int:
         ("candidate scoring, be_prior (paths/s)", f"{s['be_prior']:,.0f}", ">= 1,000,000"),
         ("candidate scoring, be_literal (paths/s)", f"{s['be_literal']:,.0f}", ""),
         ("speed-up vs plain Python (shannon)", f"{s['speedup_vs_python']:,.0f}x", ">= 100x"),
+        ("same closed form batched with numpy (paths/s)", f"{s['numpy_batched_paths_per_s']:,.0f}", ""),
         ("max |fast - plain Python| (nats)", f"{s['max_abs_diff_vs_python']:.1e}", "<= 1e-12"),
         ("std_itp plan, 10x10, beam 64 (ms)", f"{p['std_itp'] * 1e3:.2f}", "<= 3"),
         ("sig plan, 5 alphas (ms)", f"{p['sig'] * 1e3:.2f}", ""),
@@ -176,6 +251,14 @@ def main() -> int:
         ("first plan in a new process, cold numba cache (s)", f"{results['first_call_seconds']['cold']:.1f}", ""),
         ("first plan in a new process, warm cache (s)", f"{results['first_call_seconds']['warm']:.2f}", ""),
     ]
+    r = results["runner_default_experiment"]
+    keys = [k for k in r if k.startswith("workers")]
+    for k in keys:
+        rows.append((f"default experiment, {k.replace('_', ', ')} (s)", f"{r[k]['seconds']:.1f}", ""))
+    rows.append(("2 workers vs 1 worker, 50 trials", f"{r['speedup_2_vs_1']:.2f}x", ">= 1.8x"))
+    for k in keys[1:]:
+        rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
+                     "<= 300"))
     w = max(len(r[0]) for r in rows)
     print(f"{'measure':<{w}}  {'value':>14}  target")
     for name, val, target in rows:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -13,7 +14,7 @@ import pandas as pd
 import pytest
 
 from bapp import results
-from bapp.cli import main
+from bapp.cli import expected_hashes, main
 
 from conftest import fake_spec, fake_trial_raising, fake_trial_slow, subprocess_env
 
@@ -56,6 +57,10 @@ def test_multirun_module_and_script_agree(tmp_path):
     assert sorted(da["planner"].unique()) == ["random", "sig", "std_itp", "tid"]  # the preset's sweep
     assert da["config_hash"].nunique() == 4 and len(da) == 4 * 2 * 4
     assert "summary of the sweep" in a.stdout
+    # the figure stage can know the hashes of a preset's sweep without running it
+    expected = expected_hashes(["-m", "+experiment=smoke", "workers=1", f"results_dir={tmp_path / 'a'}"])
+    assert set(expected) == set(da["config_hash"])
+    assert {v["planner"] for v in expected.values()} == {"random", "std_itp", "sig", "tid"}
     # a command-line sweep replaces the preset's; range(0.7,1.0,0.2) gives 0.7 and exactly 0.9,
     # so its 0.9 jobs are the very configs of the first run: same hashes, same rows
     args = ["-m", "+experiment=smoke", "planner=sig,tid", "lethality=range(0.7,1.0,0.2)", "workers=1"]
@@ -141,9 +146,17 @@ def test_sigkill_midway_then_resume_gives_exactly_the_uninterrupted_rows(tmp_pat
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and len(results.part_files(tmp_path / "killed")) < 2:
             time.sleep(0.05)
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)  # the run and its workers, mid-way
+        workers = _children(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)  # the runner itself, mid-way
         proc.wait()
+        # its workers notice and exit instead of lingering as orphans
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert workers and not any(_alive(w) for w in workers)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # clean up our own process group whatever happened
     partial = results.load(tmp_path / "killed")
     assert 1 <= partial["trial"].nunique() < 8, "the kill did not land mid-way"
 
@@ -154,6 +167,24 @@ def test_sigkill_midway_then_resume_gives_exactly_the_uninterrupted_rows(tmp_pat
     a, b = results.load(tmp_path / "ref"), results.load(tmp_path / "killed")
     assert not b.duplicated(subset=["config_hash", "trial", "round", "robot"]).any()
     pd.testing.assert_frame_equal(a.drop(columns="path_cells"), b.drop(columns="path_cells"))
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid:
+                out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
 
 
 @pytest.mark.slow

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pandas as pd
@@ -58,6 +59,12 @@ def test_done_trials_ignores_temporary_and_damaged_files(tmp_path):
     (d / "part-hhhh-t00003-t00003-1-abc.parquet").write_bytes(b"not parquet")
     assert results.done_trials(tmp_path, "h" * 16) == {0, 1}
     assert results.done_trials(tmp_path, "other") == set()
+    # a fresh temporary file may belong to a concurrent writer: kept; an hour-old one is debris
+    fresh = d / ".part-hhhh-t00004-t00004-1-new.parquet.tmp"
+    fresh.write_bytes(b"")
+    os.utime(d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp", (0, 0))
+    assert results.remove_stale_temporaries(tmp_path, "h" * 16) == 1
+    assert fresh.exists() and not (d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp").exists()
 
 
 def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
@@ -74,6 +81,8 @@ def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
     assert list(df["path_cells"].iloc[0]) == list(_records([0], "sig", 0.7)[0]["path_cells"])
 
     assert set(results.load(tmp_path, planner="tid")["trial"]) == {0}
+    assert len(results.load(tmp_path, config_hash="b" * 16)) == 3
+    assert len(results.load(tmp_path, config_hash=["a" * 16, "b" * 16])) == 9
     assert len(results.load(tmp_path, planner=["sig", "tid"])) == 9
     # float filters tolerate sweep arithmetic (0.5 + 2 * 0.1 != 0.7 exactly)
     assert len(results.load(tmp_path, lethality=0.5 + 2 * 0.1)) == 6
