@@ -91,7 +91,7 @@ def main(argv=None) -> int:
     if exps:
         df = load(results)
         df = attach_config(df, results, ["density", "explorer_malfunction", "hifi_pool", "alpha_schedule",
-                                         "alphas", "budget_energy"])
+                                         "alphas", "budget_energy", "team_relocate"])
     failures = []
 
     def step(name, fn):
