@@ -18,13 +18,13 @@ def _write(df, root):
 def test_no_run_draws_from_disk_and_writes_the_report(tmp_path):
     _write(fig3_frame(trials=5, rounds=10), tmp_path / "results")
     out = tmp_path / "figs"
-    rc = cli.main(["--no-run", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
+    rc = cli.main(["--no-run", "--all-rows", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
     assert rc == 0
     assert (out / "fig3.png").exists() and (out / "fig3.pdf").exists()
     text = (out / "REPORT.md").read_text()
     assert "BAPP-TID reduces entropy fastest: **holds**" in text
     first = (out / "fig3.png").read_bytes()
-    cli.main(["--no-run", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
+    cli.main(["--no-run", "--all-rows", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
     assert (out / "fig3.png").read_bytes() == first
     assert (out / "REPORT.md").read_text() == text
 
@@ -32,7 +32,7 @@ def test_no_run_draws_from_disk_and_writes_the_report(tmp_path):
 def test_missing_cell_is_reported_and_fails_the_command(tmp_path, capsys):
     df = fig3_frame(trials=3, rounds=5)
     _write(df[df.planner != "random"], tmp_path / "results")
-    rc = cli.main(["--no-run", "--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "results")])
+    rc = cli.main(["--no-run", "--all-rows", "--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "results")])
     assert rc == 1
     assert "planner='random'" in capsys.readouterr().err
     assert "planner='random'" in (tmp_path / "f" / "REPORT.md").read_text()
@@ -40,7 +40,7 @@ def test_missing_cell_is_reported_and_fails_the_command(tmp_path, capsys):
 
 def test_unknown_figure_is_refused(tmp_path):
     with pytest.raises(SystemExit):
-        cli.main(["--no-run", "--only", "fig9", "--out", str(tmp_path)])
+        cli.main(["--no-run", "--all-rows", "--only", "fig9", "--out", str(tmp_path)])
 
 
 def test_config_columns_come_from_the_manifests(tmp_path):
@@ -65,8 +65,23 @@ def test_sensitivity_and_ablation_sections_reach_the_report(tmp_path):
 
     _write(pd.concat([_sens_frame(), _abl_frame()], ignore_index=True), tmp_path / "results")
     out = tmp_path / "figs"
-    rc = cli.main(["--no-run", "--only", "sensitivity,ablation", "--out", str(out), "--results", str(tmp_path / "results")])
+    rc = cli.main(["--no-run", "--all-rows", "--only", "sensitivity,ablation", "--out", str(out), "--results", str(tmp_path / "results")])
     assert rc == 0
     text = (out / "REPORT.md").read_text()
     assert "## Sensitivity" in text and "## Ablation" in text
     assert (out / "sensitivity.png").exists() and (out / "ablation.png").exists()
+
+
+def test_only_the_current_configs_rows_are_read(tmp_path):
+    """Rows of a hash the current presets do not compute (here: synthetic ones) are ignored."""
+    _write(fig3_frame(trials=5, rounds=4), tmp_path / "results")
+    rc = cli.main(["--no-run", "--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "results")])
+    assert rc == 1  # nothing of the current fig3 configs is on disk
+    assert "no results for the cell" in (tmp_path / "f" / "REPORT.md").read_text()
+
+
+def test_expected_hashes_follow_the_overrides(tmp_path):
+    full = cli.expected(["fig3"], tmp_path, False, [])
+    quick = cli.expected(["fig3"], tmp_path, True, [])
+    assert len(full) == len(quick) == 8 and not set(full) & set(quick)
+    assert {j["trials"] for j in full.values()} == {25} and {j["trials"] for j in quick.values()} == {3}

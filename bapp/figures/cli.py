@@ -5,6 +5,11 @@
     bapp-figures --no-run             # draw from the results on disk only
     bapp-figures --only fig3,fig4     # a subset (fig1 fig3 fig4 fig5 sensitivity ablation animation)
 
+Only the rows of the config hashes the current code and presets compute are read
+(``bapp.cli.expected_hashes``), and of each only the requested number of trials, so stale
+rows of an older version or of the quick scale never leak into a figure (``--all-rows``
+reads everything).
+
 Data are produced by the runner (``python -m bapp.cli -m +experiment=<preset> ...``), which
 computes only the trials not yet in the results directory; the figures are then drawn from
 the Parquet rows alone (Fig. 4 is pure theory; Fig. 1 and the animation record one mission).
@@ -55,10 +60,50 @@ def _log(msg: str) -> None:
     print(f"[bapp-figures] {msg}", file=sys.stderr, flush=True)
 
 
+def _argvs(exp: str, quick: bool, extra: list[str]) -> list[list[str]]:
+    """The runner overrides of each invocation that produces experiment ``exp``."""
+    return [[*over, *(QUICK[exp] if quick else []), *extra] for over in FULL_RUNS[exp]]
+
+
 def produce(experiments, results_dir, quick: bool, extra: list[str]) -> None:
     for exp in experiments:
-        for over in FULL_RUNS[exp]:
-            run_experiment(exp, results_dir, [*over, *(QUICK[exp] if quick else []), *extra])
+        for over in _argvs(exp, quick, extra):
+            run_experiment(exp, results_dir, over)
+
+
+def expected(experiments, results_dir, quick: bool, extra: list[str]) -> dict:
+    """config hash -> job info (trials, ...) of the current configs of these experiments.
+
+    Through ``bapp.cli.expected_hashes``: the figures then read exactly these configs' rows,
+    never stale rows of an older code version or of another scale in the same folder.
+    """
+    from bapp.cli import expected_hashes
+
+    out: dict = {}
+    for exp in experiments:
+        for over in _argvs(exp, quick, extra):
+            argv = ["-m", f"+experiment={exp}", f"results_dir={Path(results_dir).resolve()}", *over]
+            try:
+                out.update(expected_hashes(argv))
+            except ValueError as exc:
+                raise SystemExit(f"bapp-figures: the runner refuses {' '.join(argv)}: {exc}") from None
+    return out
+
+
+def load_expected(results_dir, jobs: dict):
+    """The rows of exactly the expected config hashes and their first ``trials`` trials."""
+    df = load(results_dir, config_hash=sorted(jobs))
+    if df.empty:
+        return df
+    limit = df["config_hash"].map({h: j["trials"] for h, j in jobs.items()})
+    df = df[df["trial"] < limit].reset_index(drop=True)
+    done = df.groupby("config_hash")["trial"].nunique().to_dict()
+    short = {h: (done.get(h, 0), j["trials"]) for h, j in jobs.items() if done.get(h, 0) < j["trials"]}
+    for h, (d, want) in sorted(short.items()):
+        j = jobs[h]
+        _log(f"note: {j['experiment']} {j['planner']} lethality={j['lethality']:g} n={j['n_robots']} "
+             f"({h}): {d} of {want} trials on disk")
+    return df
 
 
 def main(argv=None) -> int:
@@ -67,6 +112,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="figure folder (default outputs/figures[-quick])")
     ap.add_argument("--results", default=None, help="results dir (default outputs/results, or <out>/results with --quick)")
     ap.add_argument("--no-run", action="store_true", help="do not call the runner; draw from what is on disk")
+    ap.add_argument(
+        "--all-rows", action="store_true",
+        help="read every row under --results, not only the current configs' hashes "
+        "(rows of other code versions or scales may then make a cell ambiguous)",
+    )
     ap.add_argument("--only", default=",".join(ALL), help=f"comma list of {', '.join(ALL)}")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Fig. 1 / animation mission")
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
@@ -89,7 +139,11 @@ def main(argv=None) -> int:
 
     df = None
     if exps:
-        df = load(results)
+        if args.all_rows:
+            df = load(results)
+        else:
+            jobs = expected(list(dict.fromkeys(exps)), results, args.quick, args.overrides)
+            df = load_expected(results, jobs)
         df = attach_config(df, results, ["density", "explorer_malfunction", "hifi_pool", "alpha_schedule",
                                          "alphas", "budget_energy", "team_relocate"])
     failures = []
