@@ -479,11 +479,13 @@ def failure_context(df: pd.DataFrame) -> list[str]:
         "",
         "Share of deployments that failed (explorers and high-fidelity robots together), and the "
         "probability that an explorer fails on a hazard-free path of the same length, "
-        "1 − (1 − γ)^T with the mean path length deployed.",
+        "1 − (1 − γ)^T with the mean path length deployed (all lethalities of an experiment together; "
+        "the sensitivity experiment, which varies γ, is left out).",
         "",
         "| experiment | planner | deployments | failed | hifi deployments | hazard-free failure of an explorer path |",
         "|---|---|---|---|---|---|",
     ]
+    df = df[df["experiment"] != "sensitivity"]  # its cells vary gamma on purpose: see its own section
     for (exp, planner), g in df.groupby(["experiment", "planner"], sort=True):
         ex = g[g["kind"] == "explorer"]
         gamma = float(ex["malfunction"].mean()) if len(ex) else math.nan
