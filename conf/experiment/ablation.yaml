@@ -20,10 +20,10 @@ path_length: 15            # T (SPEC §8)
 rounds: 100                # deployments per trial (SPEC §8 fig3)
 trials: 25                 # Monte Carlo trials (SPEC §8 fig3)
 grid:
-  rows: 10
-  cols: 10
+  rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)
+  cols: 10                 # grid width in cells
 team:
-  explorers: 1
+  explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
 
 hydra:
   sweeper:

@@ -17,10 +17,10 @@ path_length: 15            # T (SPEC §8)
 rounds: 60                 # deployments per trial (fig3 uses 100; the ranking settles earlier)
 trials: 10                 # Monte Carlo trials per cell
 grid:
-  rows: 10
-  cols: 10
+  rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)
+  cols: 10                 # grid width in cells
 team:
-  explorers: 1
+  explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
 
 hydra:
   sweeper:
