@@ -157,6 +157,18 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
 
 # ---------------------------------------------------------------------------- path kernels
 @njit(cache=True, nogil=True)
+def _log1m(x):
+    """ln(1 - x) for 0 <= x < 1; a short series where it is exact to rounding, else log1p.
+
+    For x < 2^-13 the series -x - x^2/2 - x^3/3 - x^4/4 leaves out less than x^5/5, i.e. a
+    relative 4e-17 — below half an ulp — at a fraction of the cost of log1p.
+    """
+    if x < 1.220703125e-04:
+        return -x * (1.0 + x * (0.5 + x * (0.3333333333333333 + x * 0.25)))
+    return math.log1p(-x)
+
+
+@njit(cache=True, nogil=True)
 def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
     """Shannon objective of a self-avoiding path from its running sums.
 
@@ -179,9 +191,9 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
         y = q[c] * S
         pc = p[c]
         if x < 1.0:
-            acc += pc * (1.0 - x) * math.log1p(-x)
+            acc += pc * (1.0 - x) * _log1m(x)
         if y < 1.0:
-            acc += (1.0 - pc) * (1.0 - y) * math.log1p(-y)
+            acc += (1.0 - pc) * (1.0 - y) * _log1m(y)
     D = -math.expm1(log_S)
     ln_D = math.log1p(-S) if S < 0.5 else math.log(D)  # both keep full relative precision there
     gain = acc - length * D * ln_D - S * (sum_ent_p0 + sum_cterm)
