@@ -203,7 +203,7 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
 
 @njit(cache=True, nogil=True)
 def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
-                code, alpha, beta, stamp, count, distinct, tag):
+                code, alpha, beta, stamp, count, distinct, tag, closed_form=True):
     """Objective of path[:length] (flat cell indices, revisits allowed).
 
     ``stamp``/``count`` are scratch arrays over cells, ``distinct`` a scratch array of
@@ -219,7 +219,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
             m += 1
         else:
             count[c] += 1
-    if code == 0 and m == length:
+    if code == 0 and m == length and closed_form:
         log_S = 0.0
         s0 = 0.0
         sc = 0.0

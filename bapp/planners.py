@@ -22,7 +22,7 @@ import numpy as np
 
 from .config import PlannerConfig
 from .information import CellTables, _tables_unchecked, score_flat
-from .search import Grid, beam_search, random_walk
+from .search import TIE_REL, Grid, beam_search, random_walk
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,8 @@ class SweepPlanner(Planner):
                                      cfg.beam_width, self.rng, req.allow_revisit)
             gain = shannon_gain(req, cells, shannon)
             score = gain if cfg.selection == "shannon" else own
-            if best is None or score > best[0]:
+            # the first alpha of the sweep wins among candidates tied within TIE_REL
+            if best is None or score - best[0] > TIE_REL * max(abs(score), abs(best[0])):
                 best = (score, cells, alpha, gain)
         _, cells, alpha, gain = best
         return Plan(cells, float(alpha), float(gain), len(self.alphas(req)))

@@ -9,7 +9,10 @@ cell (the region cell nearest the base, lowest index on ties), which becomes c_1
 The beam keeps at most ``beam_width`` partial paths per step. Two partial paths with the same
 cells (as a multiset) and the same last cell have the same score and the same futures, so
 only one of them is kept; ties in score are broken by random keys drawn from the planner's
-generator.
+generator; "equal" means within 1e-9 of the largest |score| of the step (see
+:data:`TIE_REL`): far above the rounding of the objective (about 1e-15 relative for the closed
+form, 1e-10 for the direct formula at the tiny survival probabilities of long paths) and
+far below differences that matter.
 """
 
 from __future__ import annotations
@@ -23,7 +26,11 @@ from numba import njit
 from .information import CellTables, _finish_sa, _score_path
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
-_SCORE_QUANTUM = 1e12  # scores equal to 1e-12 nats count as ties
+# True: self-avoiding Shannon-form scores use the closed form of information._finish_sa;
+# False: the direct formula. Both agree to ~1e-15; the switch exists so tests can check that
+# the fast path changes no decision.
+CLOSED_FORM = [True]
+TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 
 @dataclass(frozen=True)
@@ -101,7 +108,7 @@ def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarra
 
 # ---------------------------------------------------------------------------- beam search
 @njit(cache=True, nogil=True)
-def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
+def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, noise, hkeys,
                  p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_cells = p.shape[0]
     K = nbrs.shape[1]
@@ -110,7 +117,7 @@ def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
     beam_hash = np.empty(W, dtype=np.int64)
     beam_score = np.empty(W)
     # running sums of the self-avoiding Shannon closed form, per beam entry and candidate
-    fast = code == 0 and not revisit
+    fast = closed_form and code == 0 and not revisit
     beam_sums = np.zeros((W, 3))
     nb_sums = np.zeros((W, 3))
     c_sums = np.zeros((max(W * K, first.shape[0]), 3))
@@ -142,7 +149,7 @@ def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
                     s = _finish_sa(buf, 1, log_s1[c], ent_p0[c], cterm[c], p, r, q)
                 else:
                     s = _score_path(buf, 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
-                                    code, alpha, beta, stamp, count, distinct, tag)
+                                    code, alpha, beta, stamp, count, distinct, tag, closed_form)
                     tag += 1
                 c_parent[n_c] = -1
                 c_cell[n_c] = c
@@ -177,7 +184,7 @@ def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
                         s = _finish_sa(buf, t + 1, l_s, s0, sc, p, r, q)
                     else:
                         s = _score_path(buf, t + 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
-                                        code, alpha, beta, stamp, count, distinct, tag)
+                                        code, alpha, beta, stamp, count, distinct, tag, closed_form)
                         tag += 1
                     c_parent[n_c] = b
                     c_cell[n_c] = c
@@ -186,8 +193,25 @@ def _beam_kernel(T, W, revisit, first, nbrs, allowed, noise, hkeys,
                     n_c += 1
         if n_c == 0:
             break
+        # ties: sorted best first, a candidate within tie_rel * (the step's largest |score|)
+        # of its group's leader joins the group; groups keep their order, and inside a group
+        # the planner's random keys decide. Relative, because long paths have gains of 1e-10
+        # nats where an absolute tolerance would merge real differences.
+        scale = 0.0
         for j in range(n_c):
-            c_key[j] = -(math.floor(c_score[j] * 1e12 + 0.5) + noise[t, j % noise.shape[1]] * 0.5)
+            a = abs(c_score[j])
+            if a > scale:
+                scale = a
+        tol = tie_rel * scale
+        by_score = np.argsort(-c_score[:n_c])
+        group = 0
+        leader = c_score[by_score[0]]
+        for jj in range(n_c):
+            j = by_score[jj]
+            if leader - c_score[j] > tol:
+                group += 1
+                leader = c_score[j]
+            c_key[j] = group + noise[t, j % noise.shape[1]] * 0.5
         order = np.argsort(c_key[:n_c])
         n_new = 0
         for jj in range(n_c):
@@ -246,7 +270,8 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     noise = rng.random((T, n_keys))
     hkeys = _hash_keys(grid.n_cells)
     t = tables
-    path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), first, nbrs, allowed, noise, hkeys,
+    path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
+                               first, nbrs, allowed, noise, hkeys,
                                t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p, t.ent_p0,
                                t.r, t.q, t.cterm, t.ent_code, t.alpha, t.beta)
     return path, float(score)

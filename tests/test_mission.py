@@ -73,7 +73,8 @@ def test_paths_stay_in_their_sector_and_start_at_base():
     assert len(states) == cfg.rounds
     for s in states:
         for j, path in enumerate(s.paths):
-            assert len(path) >= 1
+            # a robot only stays home when its sector is empty (the base moved to the border)
+            assert len(path) >= 1 or not (s.sectors == j).any()
             assert all(s.sectors[r, c] == j for r, c in path)
             assert (s.base[0], s.base[1]) not in {tuple(x) for x in path}
 
