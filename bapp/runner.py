@@ -49,6 +49,8 @@ class RunnerOptions:
     resume: bool = True  # skip trials already stored for this config hash
     progress: bool = True  # tqdm bar on stderr (tqdm hides it when stderr is not a terminal)
     trial_fn: str = DEFAULT_TRIAL_FN  # "module:function" run per trial
+    executor: str = "local"  # where trials run: "local" (the process pool) or "ray" (bapp.executors)
+    ray_address: Optional[str] = None  # executor "ray": None = a local Ray runtime with `workers` CPUs
 
     def validate(self) -> "RunnerOptions":
         if self.start_method not in START_METHODS:
@@ -61,6 +63,9 @@ class RunnerOptions:
             raise ConfigError(f"runner.chunk_seconds={self.chunk_seconds!r}: must be a number > 0")
         if ":" not in self.trial_fn:
             raise ConfigError(f"runner.trial_fn={self.trial_fn!r}: must be 'module:function'")
+        from .executors import check_executor
+
+        check_executor(self.executor)
         return self
 
 
@@ -243,14 +248,21 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
 _POOL: dict[str, Any] = {"key": None, "pool": None}
 
 
-def _get_pool(start_method: str, workers: int) -> ProcessPoolExecutor:
-    """The process pool for (start method, size), reused across runs until shut down."""
-    key = (start_method, workers)
+def _get_pool(options: RunnerOptions, workers: int) -> ProcessPoolExecutor:
+    """The executor for (options, size), reused across runs until shut down: the local process
+    pool, or for ``executor="ray"`` a :class:`bapp.executors.RayExecutor` (same submit/shutdown)."""
+    from . import executors
+
+    key = (options.executor, options.ray_address, options.start_method, workers)
     if _POOL["pool"] is None or _POOL["key"] != key:
         shutdown_pool()
-        with _single_threaded_env():
-            _POOL["pool"] = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
-                                                mp_context=multiprocessing.get_context(start_method))
+        if options.executor == "ray":
+            _POOL["pool"] = executors.RayExecutor(options.ray_address, workers, dict.fromkeys(THREAD_ENV, "1"))
+        else:
+            executors.restore_start_method(options.start_method)  # inside a joblib (loky) worker
+            with _single_threaded_env():
+                _POOL["pool"] = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                                                    mp_context=multiprocessing.get_context(options.start_method))
         _POOL["key"] = key
     return _POOL["pool"]
 
@@ -386,13 +398,13 @@ def run(
     key = f"{chash}-{os.getpid()}-{time.monotonic_ns()}"
     payload = (mission_dict, hazard_map, options.trial_fn, extra)
     try:
-        if workers == 1 or len(todo) == 1:
+        if options.executor == "local" and (workers == 1 or len(todo) == 1):
             for t in todo:
                 accept(*_run_one(key, payload, seed, t))
                 bar.update(1)
             _JOBS.pop(key, None)
         else:
-            pool = _get_pool(options.start_method, workers)
+            pool = _get_pool(options, workers)
             try:
                 with _single_threaded_env():  # workers are spawned lazily, on submit
                     pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
