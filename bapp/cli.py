@@ -9,6 +9,16 @@ validates the config of *every* job of a sweep, so a bad value ends the program 
 seconds, before any trial, with one line on stderr naming the key, the value and what is
 allowed (exit code 2). Exit codes: 0 all trials done, 1 some trial failed, 2 bad input,
 130 interrupted.
+
+Launchers. With Hydra's basic launcher (the default) every job runs in this process, one
+after the other: the exit code and the sweep summary come from the jobs' reports, and the
+worker pool is kept across the jobs. Any other launcher (``hydra/launcher=submitit_slurm``,
+``submitit_local``, ``joblib``, ...) runs the jobs in other processes or on other machines,
+whose state never comes back here; then each job shuts its pool down when it ends, and once
+the launcher returns this process reads ``results_dir`` (a shared filesystem on a cluster):
+the exit code is 1 when any trial of any job of the sweep is missing there (see
+:func:`sweep_outcome`), and the summary is computed from the stored rows. See
+:mod:`bapp.launchers` for the per-launcher checks and notes.
 """
 
 from __future__ import annotations
@@ -28,7 +38,7 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from . import results, runner
+from . import launchers, results, runner
 from .runner import RunnerOptions
 from .config import ConfigError, MissionConfig
 
@@ -57,6 +67,13 @@ ConfigStore.instance().store(name="bapp_app_schema", node=AppConfig)
 class _State:
     exit_code = 0
     reports: list[runner.RunReport] = []
+    #: True while main() runs the jobs in this very process (run mode or the basic launcher);
+    #: False in a job that a submitit/joblib launcher started in another process
+    in_process = False
+    #: what the last _jobs() composed: --multirun given, and the hydra.launcher config
+    multirun = False
+    launcher: Optional[dict] = None
+    workers: set = set()  # the `workers` values of the jobs preflight checked
 
 
 # ---------------------------------------------------------------------- config -> run
@@ -167,7 +184,7 @@ def error_line(exc: BaseException, override: str | None = None) -> str:
     if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and exc.options is not None:
         group, _, name = exc.missing_cfg_file.rpartition("/")
         allowed = ", ".join(sorted(exc.options))
-        return f"{group}={name}: no such {group} option; allowed: {allowed}"
+        return f"{group}={name}: no such {group} option; allowed: {allowed}" + launchers.missing_plugin_hint(name)
     cause = exc if isinstance(exc, OmegaConfBaseException) else exc.__cause__
     if isinstance(cause, OmegaConfBaseException):
         okey = override.split("=", 1)[0].lstrip("+~") if override else None
@@ -235,6 +252,9 @@ def _jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> tupl
                 base = compose(config_name=config_name, overrides=first, return_hydra_config=True)
             except Exception as exc:  # noqa: BLE001
                 raise _Refused(error_line(exc, _guess_override(exc, first))) from None
+            _State.multirun = bool(args.multirun)
+            launcher = OmegaConf.select(base, "hydra.launcher", default=None)
+            _State.launcher = OmegaConf.to_container(launcher, resolve=False) if launcher is not None else None
             params = OmegaConf.select(base, "hydra.sweeper.params", default=None)
             preset_sweeps = dict(OmegaConf.to_container(params)) if params else {}
             note = None
@@ -278,9 +298,10 @@ def _jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> tupl
 def preflight(argv: list[str]) -> Optional[str]:
     """Compose and validate every job of this command line; return an error line or None."""
     try:
-        _, note = _jobs(argv)
+        jobs, note = _jobs(argv)
     except _Refused as exc:
         return str(exc)
+    _State.workers = {j.workers for j in jobs}
     if note:
         print(note, file=sys.stderr)
     return None
@@ -359,7 +380,7 @@ def _hydra_main(cfg: DictConfig) -> None:
         report = runner.run(
             job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
             results_dir=job.results_dir, options=job.options, hazard_map=job.hazard_map,
-            resolved_config=job.resolved, error_log=error_log, keep_pool=True,
+            resolved_config=job.resolved, error_log=error_log, keep_pool=_State.in_process,
         )
     except ConfigError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
@@ -384,14 +405,20 @@ def _hydra_main(cfg: DictConfig) -> None:
         _State.exit_code = max(_State.exit_code, 1)
 
 
-def print_report(reports: list[runner.RunReport], out=sys.stdout) -> None:
-    """Where the results are, and final entropy / robots lost per config (mean ± 95 % CI)."""
+def print_report(reports: list[runner.RunReport], out=sys.stdout, stored_only: bool = False) -> None:
+    """Where the results are, and final entropy / robots lost per config (mean ± 95 % CI).
+
+    ``stored_only``: the reports say only how many trials are stored (jobs that ran elsewhere).
+    """
     frames = []
     for r in reports:
         df = results.load(r.results_dir, config_hash=r.config_hash,
                           columns=["entropy", "robots_lost", *SUMMARY_KEYS])
         frames.append(df[df["trial"] < r.trials])  # this command's trials, not earlier extra ones
-        if len(reports) == 1:
+        if len(reports) == 1 and stored_only:
+            print(f"results: {r.results_dir}  (config {r.config_hash}: {r.completed} of {r.trials} trials stored)",
+                  file=out)
+        elif len(reports) == 1:
             print(f"results: {r.results_dir}  (config {r.config_hash}: {r.trials} trials, "
                   f"{r.completed} computed now, {r.skipped} already there"
                   + (f", {len(r.failed)} failed" if r.failed else "") + ")", file=out)
@@ -414,15 +441,48 @@ def print_report(reports: list[runner.RunReport], out=sys.stdout) -> None:
 
 
 # ---------------------------------------------------------------------- entry point
+def sweep_outcome(argv: list[str], out=sys.stdout, err=sys.stderr) -> int:
+    """Exit code and summary of a sweep whose jobs ran elsewhere, read from ``results_dir``.
+
+    Every job of the sweep is composed again (no file is touched) to know its config hash and
+    trial count; a job is complete when ``results_dir`` holds each of its trials. Returns 0
+    when every job is complete, 1 otherwise (with one line per incomplete job on ``err``).
+    """
+    jobs, _ = _jobs(list(argv), every=True, check_dirs=False)
+    reports, incomplete = [], 0
+    for j in jobs:
+        h = runner.config_hash(j.mission, j.seed, j.hazard_map, j.options.trial_fn)
+        done = {t for t in results.done_trials(j.results_dir, h) if t < j.trials}
+        missing = j.trials - len(done)
+        reports.append(runner.RunReport(h, j.results_dir, j.trials, skipped=0, completed=len(done)))
+        if missing:
+            incomplete += 1
+            print(f"{PROG}: config {h} (experiment={j.mission.experiment} planner={j.mission.planner.name} "
+                  f"lethality={j.mission.lethality}): {missing} of {j.trials} trials missing in {j.results_dir} "
+                  "after the sweep; its job's log and failed-trials.log under hydra.sweep.dir say why", file=err)
+    if incomplete:
+        print(f"{PROG}: {incomplete} of {len(jobs)} jobs of the sweep are incomplete; re-run the same "
+              "command to compute only the missing trials", file=err)
+    print(f"\nsummary of the sweep (read from results_dir; {len(jobs)} jobs ran through "
+          f"{launchers.name(_State.launcher)}):", file=out)
+    print_report(reports, out=out, stored_only=True)
+    return 1 if incomplete else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``bapp-run`` (and ``python -m bapp.cli``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     _State.exit_code = 0
     _State.reports = []
+    _State.multirun, _State.launcher = False, None
     problem = preflight(argv)
+    if problem is None:
+        problem = launchers.check(_State.launcher if _State.multirun else None, _State.workers)
     if problem is not None:
         print(f"{PROG}: error: {problem}", file=sys.stderr)
         return 2
+    remote = _State.multirun and not launchers.in_process(_State.launcher)
+    _State.in_process = not remote
     saved = sys.argv
     sys.argv = [saved[0] if saved else PROG, *argv]
     try:
@@ -430,13 +490,20 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `bapp-run --help | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except KeyboardInterrupt:  # only reaches here from a launcher waiting for its jobs
+        print(f"{PROG}: interrupted; jobs already submitted may still be running (SLURM: squeue, scancel); "
+              "finished trials are saved; re-run the same command to resume", file=sys.stderr)
+        return 130
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if code:
             return max(code, _State.exit_code)
     finally:
         sys.argv = saved
+        _State.in_process = False
         runner.shutdown_pool()  # the workers kept across the jobs of a multirun
+    if remote:
+        return sweep_outcome(argv)
     if len(_State.reports) > 1:
         print("\nsummary of the sweep:", file=sys.stdout)
         print_report(_State.reports, out=sys.stdout)
