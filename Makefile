@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-slow bench figures figures-quick clean
+.PHONY: run test test-slow test-cluster bench figures figures-quick clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +20,15 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
+
+# The cluster tests that need packages `make test` does not install (launchers, Ray), with the optional extras installed
+# into the same venv; `make test` skips the ones whose packages it does not install.
+$(VENV)/.installed-cluster: pyproject.toml $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,slurm,ray,joblib]'
+	touch $@
+
+test-cluster: $(VENV)/.installed-cluster
+	$(PY) -m pytest -q -m 'slow or not slow' tests/test_cluster_*.py
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run

@@ -1,0 +1,91 @@
+"""bapp-run -m under Hydra's submitit and joblib launchers (``pip install 'bapp[slurm,joblib]'``;
+``make test-cluster``). There is no SLURM here: submitit_local runs the same launcher code
+path, each job a separate local process, as SLURM would run it on a node."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from bapp import cli, results
+
+from conftest import fake_spec, fake_trial, fake_trial_raising, subprocess_env
+
+BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
+
+
+def run(args, cwd, timeout=300, **env):
+    return subprocess.run([BAPP_RUN, *args], cwd=cwd, env=subprocess_env(**env), capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def same_rows(a: Path, b: Path) -> None:
+    da, db = results.load(a), results.load(b)
+    assert len(da) > 0
+    pd.testing.assert_frame_equal(da.drop(columns="path_cells"), db.drop(columns="path_cells"))
+    assert all((x == y).all() for x, y in zip(da["path_cells"], db["path_cells"]))
+
+
+@pytest.fixture(scope="module")
+def basic_smoke(tmp_path_factory):
+    """The reference: a 2-cell real smoke sweep under Hydra's basic launcher."""
+    d = tmp_path_factory.mktemp("basic")
+    p = run(["-m", "+experiment=smoke", "planner=random,sig", "workers=1", "results_dir=res"], cwd=d)
+    assert p.returncode == 0, p.stderr
+    return d / "res"
+
+
+def test_submitit_local_sweep_stores_the_basic_launchers_rows(tmp_path, basic_smoke):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    p = run(["-m", "+experiment=smoke", "planner=random,sig", "workers=1", "results_dir=res",
+             "hydra/launcher=submitit_local"], cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    same_rows(basic_smoke, tmp_path / "res")
+    # one Hydra job per cell, each its own process with its own submitit log
+    logs = list((tmp_path / "outputs" / "hydra" / "multirun").rglob(".submitit/*/*_log.out"))
+    assert len(logs) == 2
+    assert "summary of the sweep (read from results_dir; 2 jobs ran through hydra/launcher=submitit_local)" in p.stdout
+    assert "\nrandom " in p.stdout and "\nsig " in p.stdout
+
+
+def test_submitit_local_failed_trial_exits_1_and_names_the_config(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    args = ["-m", "+experiment=smoke", "planner=random,sig", "workers=1", "results_dir=res",
+            "hydra/launcher=submitit_local", f"runner.trial_fn={fake_spec(fake_trial_raising)}"]
+    p = run(args, cwd=tmp_path)
+    assert p.returncode == 1, p.stderr
+    lines = [line for line in p.stderr.splitlines() if "trials missing" in line]
+    assert len(lines) == 2 and all("1 of 2 trials missing" in line for line in lines)
+    assert "2 of 2 jobs of the sweep are incomplete" in p.stderr and "Traceback" not in p.stderr
+    df = results.load(tmp_path / "res")
+    assert sorted(df["trial"].unique()) == [0]  # trial 1 raised in both jobs; trial 0 is kept
+
+
+def test_submitit_slurm_composes_and_notes_cpus_per_task(capsys):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    argv = ["-m", "+experiment=smoke", "hydra/launcher=submitit_slurm", "results_dir=/tmp/unused"]
+    jobs, _ = cli._jobs(argv, every=True, check_dirs=False)
+    assert len(jobs) == 4 and cli._State.launcher["_target_"].endswith("SlurmLauncher")
+    cli.launchers.check(cli._State.launcher, {j.workers for j in jobs})
+    assert "hydra.launcher.cpus_per_task is not set" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("start_method", ["spawn", "forkserver"])
+def test_joblib_launcher_nested_pool_runs_every_trial(tmp_path, start_method):
+    """Each joblib job runs a 2-process pool inside a loky worker. Without the start-method
+    fix every spawned child died ("cannot find context for 'loky'") and no trial was stored."""
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    common = ["-m", "+experiment=smoke", "planner=random,sig", "trials=4", "workers=2",
+              f"runner.start_method={start_method}", f"runner.trial_fn={fake_spec(fake_trial)}"]
+    ref = run([*common, "results_dir=ref"], cwd=tmp_path)
+    assert ref.returncode == 0, ref.stderr
+    p = run([*common, "results_dir=res", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], cwd=tmp_path,
+            timeout=120)  # a hang fails here
+    assert p.returncode == 0, p.stderr
+    assert "worker process died" not in p.stderr and "failed" not in p.stderr
+    same_rows(tmp_path / "ref", tmp_path / "res")
+    assert results.load(tmp_path / "res").groupby("planner")["trial"].nunique().tolist() == [4, 4]
