@@ -16,6 +16,8 @@ from __future__ import annotations
 import importlib.util
 import logging
 import multiprocessing
+import os
+import sys
 import threading
 from concurrent.futures import Future
 from typing import Any, Callable, Optional
@@ -62,7 +64,9 @@ class RayExecutor:
     ----------
     address : None starts a local Ray runtime with ``workers`` CPUs; otherwise the address of a
         running cluster (``"auto"`` on a cluster node, ``"ray://head:10001"`` through Ray
-        Client), whose own CPUs then set how many trials run at once.
+        Client), whose own CPUs then set how many trials run at once; its workers must be
+        able to import bapp and ``runner.trial_fn`` (install bapp on every node). A local
+        runtime's workers get this process's ``sys.path`` as ``PYTHONPATH``.
     workers : CPUs of the local runtime (one trial per CPU).
     env : environment variables of the Ray workers (the runner pins BLAS/numba threads to 1).
 
@@ -82,6 +86,10 @@ class RayExecutor:
                                           runtime_env={"env_vars": dict(env or {})})
             if address is None:
                 kwargs["num_cpus"] = workers
+                # like the spawned children of the local pool, the workers of a local runtime
+                # import from this process's sys.path (a trial_fn outside the installed packages)
+                paths = [p for p in sys.path if p and os.path.isdir(p)]
+                kwargs["runtime_env"]["env_vars"].setdefault("PYTHONPATH", os.pathsep.join(dict.fromkeys(paths)))
             else:
                 kwargs["address"] = address
             try:
