@@ -84,6 +84,8 @@ class RayExecutor:
         if not ray.is_initialized():
             kwargs: dict[str, Any] = dict(include_dashboard=False, logging_level=logging.WARNING,
                                           runtime_env={"env_vars": dict(env or {})})
+            if address is None and os.environ.get("RAY_ADDRESS"):
+                address = os.environ["RAY_ADDRESS"]  # ray.init() would join that cluster anyway
             if address is None:
                 kwargs["num_cpus"] = workers
                 # like the spawned children of the local pool, the workers of a local runtime
@@ -94,7 +96,7 @@ class RayExecutor:
                 kwargs["address"] = address
             try:
                 ray.init(**kwargs)
-            except ConnectionError as exc:
+            except (ConnectionError, ValueError) as exc:
                 raise ConfigError(f"runner.ray_address={address!r}: cannot connect to a Ray cluster "
                                   f"({exc}); allowed: null (a local runtime), auto, or ray://host:port") from None
             self._started = True
