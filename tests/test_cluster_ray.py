@@ -83,6 +83,26 @@ def test_ray_trials_store_the_local_pools_rows(tmp_path, local_ray):
     assert ray.is_initialized()  # a runtime the caller started is left running
 
 
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:  # tqdm draws its bar only on a terminal
+        return True
+
+
+def test_ray_run_draws_the_local_pools_progress_bar(tmp_path, local_ray, monkeypatch):
+    bars = {}
+    for executor in ("local", "ray"):
+        term = _Terminal()
+        monkeypatch.setattr(sys, "stderr", term)
+        opts = runner.RunnerOptions(progress=True, executor=executor, trial_fn=fake_spec(fake_trial))
+        rep = runner.run(_mission("random"), trials=3, seed=1, results_dir=tmp_path / executor, workers=2,
+                         options=opts)
+        monkeypatch.undo()
+        bars[executor] = term.getvalue()
+        assert f"ray/random {rep.config_hash[:8]}" in bars[executor] and "3/3" in bars[executor]
+    final = {k: v.replace("\r", "\n").strip().splitlines()[-1].split("|")[0] for k, v in bars.items()}
+    assert final["local"] == final["ray"]  # same description and count: "ray/random <hash>: 100%"
+
+
 def test_a_trial_killing_its_ray_worker_fails_alone(tmp_path, local_ray):
     opts = runner.RunnerOptions(progress=False, executor="ray", trial_fn=fake_spec(fake_trial_dying))
     err = io.StringIO()
