@@ -33,6 +33,18 @@ PAYLOAD = ({"experiment": "ray", "rounds": 2, "path_length": 4, "grid": {"rows":
            None, fake_spec(fake_trial), {"config_hash": "k", "bapp_version": "test"})
 
 
+def test_an_unreachable_ray_address_is_one_line(tmp_path):
+    # before the module's runtime (fixture local_ray) starts: "auto" would find and join it
+    if ray.is_initialized():
+        pytest.skip("a Ray runtime is already running in this process")
+    env = {k: v for k, v in subprocess_env().items() if k != "RAY_ADDRESS"}
+    p = subprocess.run([BAPP_RUN, "+experiment=smoke", "runner=ray", "runner.ray_address=auto", "results_dir=res"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    errors = [line for line in p.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1 and errors[0].startswith("bapp-run: error: runner.ray_address='auto': cannot connect")
+
+
 def test_ray_executor_starts_a_local_runtime_with_workers_cpus_and_stops_it():
     # first in this file: the module's shared runtime (fixture local_ray) is not up yet
     if ray.is_initialized():
@@ -125,12 +137,3 @@ def test_bapp_run_runner_ray_starts_and_stops_its_own_runtime(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "3 computed now" in p.stdout and "Traceback" not in p.stderr
     pd.testing.assert_frame_equal(_rows(tmp_path / "ref"), _rows(tmp_path / "res"))
-
-
-def test_an_unreachable_ray_address_is_one_line(tmp_path):
-    env = {k: v for k, v in subprocess_env().items() if k != "RAY_ADDRESS"}
-    p = subprocess.run([BAPP_RUN, "+experiment=smoke", "runner=ray", "runner.ray_address=auto", "results_dir=res"],
-                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2 and "Traceback" not in p.stderr
-    errors = [line for line in p.stderr.splitlines() if "error" in line]
-    assert len(errors) == 1 and errors[0].startswith("bapp-run: error: runner.ray_address='auto': cannot connect")
