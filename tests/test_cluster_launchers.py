@@ -33,6 +33,7 @@ def same_rows(a: Path, b: Path) -> None:
 @pytest.fixture(scope="module")
 def basic_smoke(tmp_path_factory):
     """The reference: a 2-cell real smoke sweep under Hydra's basic launcher."""
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")  # its only user needs submitit
     d = tmp_path_factory.mktemp("basic")
     p = run(["-m", "+experiment=smoke", "planner=random,sig", "workers=1", "results_dir=res"], cwd=d)
     assert p.returncode == 0, p.stderr
