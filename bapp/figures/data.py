@@ -1,0 +1,241 @@
+"""Reading result rows for the figures: loading, cell selection, per-trial curves, runner calls.
+
+The figures never import the simulation: they read the Parquet rows written by the runner
+(one row per robot deployment, SPEC section 9) and, when a cell is missing, ask the runner
+for it through a subprocess (``python -m bapp.cli -m +experiment=...``), which only
+computes the trials that are not on disk yet.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+
+class MissingDataError(LookupError):
+    """A figure needs an experiment cell (or a column) that the results do not hold."""
+
+
+def load(results_dir, **filters) -> pd.DataFrame:
+    """All result rows under ``results_dir`` (``bapp.results.load``; filters column=value(s))."""
+    from bapp.results import load as _load  # the runner's reader: schema, dtypes, de-duplication
+
+    path = Path(results_dir)
+    if not path.exists():
+        raise MissingDataError(f"results_dir={str(path)!r} does not exist; run the experiments first")
+    return _load(path, **filters)
+
+
+def require_columns(df: pd.DataFrame, columns: Iterable[str], what: str) -> None:
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise MissingDataError(
+            f"{what}: the results lack column(s) {', '.join(missing)}; "
+            f"present: {', '.join(map(str, df.columns))}"
+        )
+
+
+def _plain(v):
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _describe(values: dict) -> str:
+    return ", ".join(f"{k}={_plain(v)!r}" for k, v in values.items())
+
+
+def _match(series: pd.Series, value) -> pd.Series:
+    if isinstance(value, float) or (pd.api.types.is_float_dtype(series) and not isinstance(value, str)):
+        return np.isclose(series.astype(float), float(value), rtol=0, atol=1e-9)
+    return series == value
+
+
+def select_cell(df: pd.DataFrame, what: str, **values) -> pd.DataFrame:
+    """Rows of the one experiment cell with these column values; a clear error if absent.
+
+    ``what`` names the figure asking. If the values match rows of several config hashes,
+    the cell is ambiguous and that is an error too (name the differing hashes).
+    """
+    require_columns(df, list(values) + ["config_hash"], what)
+    mask = pd.Series(True, index=df.index)
+    for key, value in values.items():
+        mask &= _match(df[key], value)
+    cell = df[mask]
+    if cell.empty:
+        present = []
+        for key in values:
+            uniq = sorted(map(str, pd.unique(df[key])))
+            present.append(f"{key} in {{{', '.join(uniq)}}}")
+        raise MissingDataError(
+            f"{what}: no results for the cell {_describe(values)}; "
+            f"the results hold {'; '.join(present) if present else 'nothing'}"
+        )
+    hashes = sorted(pd.unique(cell["config_hash"]).tolist())
+    if len(hashes) > 1:
+        raise MissingDataError(
+            f"{what}: the cell {_describe(values)} matches {len(hashes)} configurations "
+            f"({', '.join(map(str, hashes))}); add a column value to tell them apart"
+        )
+    return cell
+
+
+ROUND_COLUMNS = ("trial", "round", "entropy", "robots_lost")
+
+
+def per_round(cell: pd.DataFrame, what: str) -> pd.DataFrame:
+    """One row per (trial, round): entropy and robots_lost after that round's updates."""
+    require_columns(cell, ROUND_COLUMNS, what)
+    g = cell.groupby(["trial", "round"], sort=True)
+    out = g.agg(entropy=("entropy", "first"), robots_lost=("robots_lost", "first"))
+    return out.reset_index()
+
+
+def curve_matrix(cell: pd.DataFrame, column: str, what: str, start: float | None) -> tuple[np.ndarray, np.ndarray, list]:
+    """(x, M, trials): M[i, j] = ``column`` of trial i after round x[j].
+
+    ``start`` (1.0 for entropy, 0 for robots lost) is prepended at round 0, since the initial
+    state gets no row. Rounds a trial does not have are NaN.
+    """
+    rounds = per_round(cell, what)
+    wide = rounds.pivot(index="trial", columns="round", values=column).sort_index()
+    x = wide.columns.to_numpy(dtype=float)
+    m = wide.to_numpy(dtype=float)
+    if start is not None:
+        x = np.concatenate([[0.0], x])
+        m = np.concatenate([np.full((m.shape[0], 1), float(start)), m], axis=1)
+    return x, m, wide.index.tolist()
+
+
+def per_trial(cell: pd.DataFrame, what: str) -> pd.DataFrame:
+    """Per-trial summaries used by the report.
+
+    Columns: ``trial``, ``final_entropy`` (after the last round), ``auc_entropy`` (mean
+    normalised entropy over rounds 0..R, the initial 1.0 included: lower = faster),
+    ``rounds_to_half`` (first round where entropy <= 0.5, interpolated; NaN if never),
+    ``robots_lost`` (cumulative after the last round), ``rounds`` (rounds on disk).
+    """
+    from bapp.figures.stats import first_crossing
+
+    x, m, trials = curve_matrix(cell, "entropy", what, start=1.0)
+    _, lost, _ = curve_matrix(cell, "robots_lost", what, start=0.0)
+    rows = []
+    for i, t in enumerate(trials):
+        ok = np.isfinite(m[i])
+        xi, yi = x[ok], m[i][ok]
+        li = lost[i][np.isfinite(lost[i])]
+        rows.append(
+            {
+                "trial": int(t),
+                "final_entropy": float(yi[-1]),
+                "auc_entropy": float(yi.mean()),
+                "rounds_to_half": first_crossing(xi, yi, 0.5),
+                "robots_lost": float(li[-1]),
+                "rounds": int(ok.sum() - 1),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def cell_config(cell: pd.DataFrame, keys: Sequence[str]) -> dict:
+    """The config hash and the values of ``keys`` (those present) of one cell."""
+    out = {"config_hash": str(cell["config_hash"].iloc[0])}
+    for k in keys:
+        if k in cell.columns:
+            v = cell[k].iloc[0]
+            out[k] = v.item() if hasattr(v, "item") else v
+    out["trials"] = int(cell["trial"].nunique()) if "trial" in cell.columns else 0
+    return out
+
+
+# ------------------------------------------------------------------ producing data
+def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), *, quiet: bool = False) -> None:
+    """Ask the runner for the experiment preset (resumable: only missing trials are computed)."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "bapp.cli",
+        "-m",
+        f"+experiment={experiment}",
+        f"results_dir={Path(results_dir).resolve()}",
+        *overrides,
+    ]
+    print("[bapp-figures] running:", " ".join(cmd[2:]), file=sys.stderr, flush=True)
+    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL if quiet else None)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the runner failed (exit {proc.returncode}) on: {' '.join(cmd[2:])}")
+
+
+# ------------------------------------------------------------------ config columns
+#: result column -> dotted mission-config key. When a column is absent from the rows (the
+#: mission writes only some config keys), it is filled from each config hash's manifest.
+CONFIG_COLUMNS = {
+    "density": "world.density",
+    "explorer_malfunction": "robots.explorer_malfunction",
+    "hifi_pool": "team.hifi_pool",
+    "alpha_schedule": "planner.alpha_schedule",
+    "alphas": "planner.alphas",
+    "trigger": "planner.trigger",
+    "budget_energy": "budget.energy",
+    "team_relocate": "team.relocate",
+    "hifi_reusable": "team.hifi_reusable",
+}
+
+
+def _lookup(tree, dotted: str):
+    """Find a dotted key in a manifest, whether the config sits at the top or under a sub-dict."""
+    parts = dotted.split(".")
+    queue = [tree]
+    while queue:
+        node = queue.pop(0)
+        if not isinstance(node, dict):
+            continue
+        cur, ok = node, True
+        for p in parts:
+            if isinstance(cur, dict) and p in cur:
+                cur = cur[p]
+            else:
+                ok = False
+                break
+        if ok:
+            return True, cur
+        queue.extend(v for v in node.values() if isinstance(v, dict))
+    return False, None
+
+
+def alphas_label(value) -> str:
+    """A short label of an alpha sweep for a results column (lists cannot be grouped on)."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return ",".join(f"{float(a):g}" for a in value)
+    return str(value)
+
+
+def attach_config(df: pd.DataFrame, results_dir, columns: Sequence[str]) -> pd.DataFrame:
+    """Add the requested :data:`CONFIG_COLUMNS` missing from ``df`` from the runner's manifests.
+
+    A hash without a readable manifest gets NaN in those columns (selecting on them then
+    names the missing cell).
+    """
+    need = [c for c in columns if c not in df.columns]
+    if not need or df.empty:
+        return df
+    from bapp.results import read_manifest
+
+    values: dict[str, dict] = {c: {} for c in need}
+    for h in pd.unique(df["config_hash"]):
+        try:
+            manifest = read_manifest(results_dir, str(h))
+        except (OSError, ValueError):
+            continue
+        for c in need:
+            found, v = _lookup(manifest, CONFIG_COLUMNS[c])
+            if found:
+                values[c][h] = alphas_label(v) if c == "alphas" else v
+    out = df.copy()
+    for c in need:
+        if values[c]:
+            out[c] = out["config_hash"].map(values[c])
+    return out
