@@ -256,8 +256,8 @@ def _warn_skip(path: Path, reason: str, strict: bool) -> None:
 def check_part(path: str | Path) -> tuple[set[int], str | None]:
     """Validate one part file against its folder; return (trials it holds, problem or None).
 
-    A valid part file is a readable Parquet file whose schema has every :data:`REQUIRED`
-    column with its :data:`COLUMNS` type (and the bapp type of any other known column), whose
+    A valid part file is a readable Parquet file whose schema has the :data:`ROW_KEY`
+    columns, every known column with its :data:`COLUMNS` type, whose
     ``config_hash`` column (and metadata, when present) names the folder it sits in, and
     whose ``trials`` metadata, when present, lists exactly the trials of its rows. A
     truncated, empty, foreign-schema or misplaced file gets a problem string instead.
@@ -275,11 +275,11 @@ def _read_part(path: Path, columns: Sequence[str] | None) -> tuple[pa.Table | No
         schema = pq.read_schema(path)
     except Exception as exc:  # noqa: BLE001 - truncated, empty, not Parquet at all
         return None, f"not a readable Parquet file ({type(exc).__name__}: {_first(exc)})"
-    missing = [c for c in REQUIRED if c not in schema.names]
-    if missing:
+    missing = [c for c in ROW_KEY if c not in schema.names]  # a row's identity; other columns may be
+    if missing:                                                 # left out by hand-made datasets
         return None, f"not a bapp part file (lacks the columns {', '.join(missing)})"
     wrong = [f"{f.name} is {f.type}, not {COLUMNS[f.name]}" for f in schema
-             if f.name in COLUMNS and not f.type.equals(COLUMNS[f.name])]
+             if f.name in COLUMNS and not _compatible(f.type, COLUMNS[f.name])]
     if wrong:
         return None, f"not a bapp part file ({'; '.join(wrong)})"
     try:
@@ -298,12 +298,38 @@ def _read_part(path: Path, columns: Sequence[str] | None) -> tuple[pa.Table | No
         trials = {int(x) for x in table.column("trial").to_pylist()}
     except Exception as exc:  # noqa: BLE001 - a damaged data page
         return None, f"its rows cannot be read ({type(exc).__name__}: {_first(exc)})"
+    for i, f in enumerate(table.schema):  # e.g. pandas' large_string: read as bapp's own type
+        if f.name in COLUMNS and not f.type.equals(COLUMNS[f.name]):
+            try:
+                table = table.set_column(i, f.name, table.column(i).cast(COLUMNS[f.name]))
+            except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as exc:
+                return None, f"column {f.name} cannot be read as {COLUMNS[f.name]} ({_first(exc)})"
     if hashes != {folder}:
         return None, f"its rows belong to config(s) {', '.join(sorted(map(str, hashes)))}, not {folder}"
     listed = meta.get("trials")
     if listed is not None and {int(x) for x in listed} != trials:
         return None, f"its metadata lists trials {sorted(listed)} but its rows hold {sorted(trials)}"
     return table, None
+
+
+def _kind(t: pa.DataType) -> str:
+    if pa.types.is_string(t) or pa.types.is_large_string(t):
+        return "string"
+    if pa.types.is_integer(t):
+        return "integer"
+    if pa.types.is_floating(t):
+        return "float"
+    if pa.types.is_boolean(t):
+        return "bool"
+    if pa.types.is_list(t) or pa.types.is_large_list(t):
+        return f"list<{_kind(t.value_type)}>"
+    return str(t)
+
+
+def _compatible(actual: pa.DataType, expected: pa.DataType) -> bool:
+    """Same kind of value (string / large_string, int32 / int64, ...): read as bapp's type.
+    An all-null column (pandas writes those as ``null``) is compatible with anything."""
+    return pa.types.is_null(actual) or _kind(actual) == _kind(expected)
 
 
 def _first(exc: BaseException) -> str:
