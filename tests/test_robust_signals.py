@@ -55,6 +55,14 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _signal_status(pid: int) -> str:
+    """SigBlk / SigIgn / SigCgt of a process (hex masks; SIGINT is bit 1, value 0x2)."""
+    with contextlib.suppress(OSError):
+        return " ".join(x.strip() for x in Path(f"/proc/{pid}/status").read_text().splitlines()
+                        if x.startswith(("SigBlk", "SigIgn", "SigCgt")))
+    return "?"
+
+
 def _wait_for(cond, timeout: float, step: float = 0.02) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -320,12 +328,15 @@ def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, cap
     try:  # interrupt inside the second job of the sweep
         assert _wait_for(lambda: len({f.parent for f in results.part_files(tmp_path / "r")}) >= 2, 90)
         assert proc.poll() is None, "the sweep ended before the interrupt (a loaded machine?)"
+        status = _signal_status(proc.pid)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130 and "Traceback" not in err, err
+    # (failed twice in full slow runs with exit 0 and no output, never alone: the status
+    # line says whether the child had SIGINT ignored or blocked)
+    assert proc.returncode == 130 and "Traceback" not in err, (proc.returncode, err, status)
     line = [x for x in err.splitlines() if "resume with:" in x]
     assert len(line) == 1 and " -m " in line[0]
     _whole_trials_of(results.load(tmp_path / "r", strict=True), ref)
