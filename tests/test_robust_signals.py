@@ -55,6 +55,13 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _as_from_a_terminal() -> None:
+    """In the child before exec: Ctrl-C at its default, as a shell started from a terminal
+    gives it. (In a full slow run the pytest process itself once had SIGINT ignored -- source
+    not found -- and an ignored SIGINT is inherited, so bapp-run rightly ignored Ctrl-C.)"""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _signal_status(pid: int) -> str:
     """SigBlk / SigIgn / SigCgt of a process (hex masks; SIGINT is bit 1, value 0x2)."""
     with contextlib.suppress(OSError):
@@ -93,7 +100,7 @@ def test_ctrl_c_keeps_finished_trials_and_prints_the_command_that_resumes(tmp_pa
     ref = results.load(tmp_path / "ref")
 
     proc = subprocess.Popen([BAPP_RUN, *ARGS, "results_dir=r"], cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.3"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:
         assert _wait_for(lambda: len(results.part_files(tmp_path / "r")) >= 2, 60)
         workers = _children(proc.pid)
@@ -132,7 +139,7 @@ def test_a_signal_to_the_runner_alone_stops_long_trials_at_once(tmp_path, sig, c
     """The trials sleep 60 s: without stopping the workers the program would hang that long."""
     proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=4", "results_dir=r"], cwd=tmp_path,
                             env=_env(BAPP_FAKE_SLEEP="60"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:
         assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
         time.sleep(1.0)  # the workers are importing or inside their first trial
@@ -157,7 +164,7 @@ def test_ctrl_c_hammered_still_saves_the_finished_trials_without_a_traceback(tmp
     workers printed KeyboardInterrupt tracebacks."""
     proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=40", "runner.chunk_trials=100", "results_dir=r"],
                             cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.1"), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:
         assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
         time.sleep(2.5)  # a dozen trials done by now, none written yet
@@ -262,7 +269,7 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
         slow = ["slow-writes"] if k % 2 else []
         proc = subprocess.Popen([sys.executable, str(driver), str(root), str(trials), str(workers), str(chunk), *slow],
                                 cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                start_new_session=True)
+                                start_new_session=True, preexec_fn=_as_from_a_terminal)
         try:
             before = len(results.part_files(root))
             # a random moment: a few during start-up, most while trials run and chunks are written
@@ -323,12 +330,16 @@ def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, cap
     capsys.readouterr()
     ref = results.load(tmp_path / "ref")
     assert ref["config_hash"].nunique() == 4
+    parent_sigint = signal.getsignal(signal.SIGINT)
     proc = subprocess.Popen([BAPP_RUN, *args, "results_dir=r"], cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.3"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:  # interrupt inside the second job of the sweep
         assert _wait_for(lambda: len({f.parent for f in results.part_files(tmp_path / "r")}) >= 2, 90)
         assert proc.poll() is None, "the sweep ended before the interrupt (a loaded machine?)"
-        status = _signal_status(proc.pid)
+        status = [str(signal.getsignal(signal.SIGINT))]
+        for _ in range(5):
+            status.append(_signal_status(proc.pid))
+            time.sleep(0.01)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:
@@ -336,7 +347,7 @@ def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, cap
             os.killpg(proc.pid, signal.SIGKILL)
     # (failed twice in full slow runs with exit 0 and no output, never alone: the status
     # line says whether the child had SIGINT ignored or blocked)
-    assert proc.returncode == 130 and "Traceback" not in err, (proc.returncode, err, status)
+    assert proc.returncode == 130 and "Traceback" not in err, (proc.returncode, err, parent_sigint, status)
     line = [x for x in err.splitlines() if "resume with:" in x]
     assert len(line) == 1 and " -m " in line[0]
     _whole_trials_of(results.load(tmp_path / "r", strict=True), ref)
