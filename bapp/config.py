@@ -23,6 +23,11 @@ HAZARD_MODELS = ("bernoulli", "clusters", "file")
 SELECTIONS = ("shannon", "own")
 PARTITIONS = ("none", "radial", "entropy_balanced")
 ALPHA_SCHEDULES = ("loss", "fixed")
+# sanity bounds: far beyond any experiment of the paper, small enough that a typo
+# (rounds=10**18) is refused instead of running for ever or exhausting memory
+MAX_CELLS = 1_000_000
+MAX_ROUNDS = 1_000_000
+MAX_PATH = 10_000
 
 
 class ConfigError(ValueError):
@@ -178,12 +183,16 @@ class MissionConfig:
         """Raise ConfigError on the first out-of-range value; return self when all is well."""
         _str(self.experiment, "experiment")
         _prob(self.lethality, "lethality")
-        _int(self.path_length, "path_length", 1)
-        _int(self.rounds, "rounds", 1)
+        _int(self.path_length, "path_length", 1, MAX_PATH)
+        _int(self.rounds, "rounds", 1, MAX_ROUNDS)
 
         g = self.grid
         _int(g.rows, "grid.rows", 1)
         _int(g.cols, "grid.cols", 1)
+        if g.rows * g.cols > MAX_CELLS:
+            raise ConfigError(
+                f"grid.rows x grid.cols={g.rows}x{g.cols}: must hold at most {MAX_CELLS:,} cells"
+            )
         if g.rows * g.cols < 2:
             raise ConfigError(
                 f"grid.rows x grid.cols={g.rows}x{g.cols}: must hold at least 2 cells (one is the base)"

@@ -41,6 +41,9 @@ def test_defaults_are_the_spec_defaults():
         ({"colour": "red"}, "colour: unknown key"),
         ({"grid": {"depth": 3}}, "grid.depth: unknown key"),
         ({"rounds": True}, "rounds=True"),
+        ({"rounds": 10**18}, "rounds=1000000000000000000"),
+        ({"path_length": 10**6}, "path_length=1000000"),
+        ({"grid": {"rows": 10**6, "cols": 10**6}}, "grid.rows x grid.cols=1000000x1000000"),
     ],
 )
 def test_bad_values_name_key_value_and_allowed(data, key):
