@@ -103,11 +103,6 @@ class CellTables:
 
 
 @njit(cache=True, nogil=True)
-def _xlogx(x):
-    return x * math.log(x) if x > 0.0 else 0.0
-
-
-@njit(cache=True, nogil=True)
 def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
     n = p.shape[0]
     omb = -math.expm1(log1m_gamma)

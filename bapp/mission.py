@@ -81,6 +81,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     rows, cols = cfg.grid.rows, cfg.grid.cols
     grid = Grid(rows, cols, cfg.grid.allow_stay)
     n = cfg.team.explorers
+    mode = cfg.team.partition
     T = cfg.effective_path_length
     r_total = cfg.robot_pool
     lam = model_lethality(cfg, world)
@@ -105,13 +106,13 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
             break  # the robot pool is exhausted: the mission ends
         if cfg.team.relocate and rnd > 1 and (rnd - 1) % cfg.team.relocate_every == 0:
             base = _team.relocate(belief, base, n, cfg.team.search_radius, cfg.team.explore_radius,
-                                  cfg.team.tau_safe, cfg.team.partition_offset, _sector_mode(cfg))
-        labels = _team.sectors((rows, cols), base, n, cfg.team.partition_offset, _sector_mode(cfg), belief)
+                                  cfg.team.tau_safe, cfg.team.partition_offset, mode)
+        labels = _team.sectors((rows, cols), base, n, cfg.team.partition_offset, mode, belief)
         n_deploy = min(n, available)
         kinds = ["explorer"] * n_deploy
         triggered = -1
         if hifi_left > 0 and planner.wants_hifi(rnd, history):
-            if _sector_mode(cfg) == "none" or n_deploy == 1:
+            if mode == "none" or n_deploy == 1:
                 triggered = 0
             else:
                 triggered = int(np.argmax(_team.sector_entropy(belief, labels, n)[:n_deploy]))
@@ -122,7 +123,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         belief_flat = belief.ravel().copy()
         plans, gammas = [], []
         for j in range(n_deploy):
-            region = labels == (0 if _sector_mode(cfg) == "none" else j)
+            region = labels == (0 if mode == "none" else j)
             gamma = _world.malfunction_of(kinds[j], cfg)
             req = PlanRequest(grid=grid, belief=belief_flat, lethality=lam_flat, malfunction=gamma,
                               allowed=allowed_cells(grid, region, base_flat), base=base_flat, path_length=T,
@@ -160,7 +161,3 @@ def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:
     if w.lethality_known or w.lethality_low is None:
         return world.lethality
     return np.full(world.lethality.shape, 0.5 * (w.lethality_low + w.lethality_high))
-
-
-def _sector_mode(cfg: MissionConfig) -> str:
-    return cfg.team.partition

@@ -106,17 +106,17 @@ class SweepPlanner(Planner):
     def __init__(self, cfg: PlannerConfig, rng: np.random.Generator):
         super().__init__(cfg, rng)
         # the robots of a team round share one belief: their per-alpha tables are computed once
-        self._cache_key: tuple | None = None
+        self._cache_for: tuple = (None, None, None)  # (belief, lethality, malfunction) of _cache
         self._cache: dict = {}
 
     def alphas(self, req: PlanRequest) -> list[float]:  # pragma: no cover - interface
         raise NotImplementedError
 
     def _tables(self, req: PlanRequest, objective: str, alpha: float) -> CellTables:
-        key = (id(req.belief), id(req.lethality), req.malfunction)
-        if key != self._cache_key or self._cache.get("belief") is not req.belief:
-            self._cache_key = key
-            self._cache = {"belief": req.belief, "lethality": req.lethality}
+        b, lam, g = self._cache_for
+        if b is not req.belief or lam is not req.lethality or g != req.malfunction:
+            self._cache_for = (req.belief, req.lethality, req.malfunction)
+            self._cache = {}
         tkey = (objective, alpha)
         if tkey not in self._cache:
             self._cache[tkey] = _tables_unchecked(req.belief, req.lethality, req.malfunction, objective, alpha)

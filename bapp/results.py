@@ -31,7 +31,7 @@ import os
 import uuid
 import warnings
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -135,18 +135,22 @@ def write_chunk(results_dir: str | Path, config_hash: str, records: Sequence[Map
     d.mkdir(parents=True, exist_ok=True)
     name = f"part-{config_hash}-t{trials[0]:05d}-t{trials[-1]:05d}-{os.getpid()}-{uuid.uuid4().hex[:8]}.parquet"
     final = d / name
-    tmp = d / f".{name}.tmp"
+    _write_then_replace(d / f".{name}.tmp", final, "wb", lambda fh: pq.write_table(table, fh, compression="zstd"))
+    _fsync_dir(d)
+    return final
+
+
+def _write_then_replace(tmp: Path, final: Path, mode: str, write: Callable[[Any], None]) -> None:
+    """Write through `write` into `tmp`, fsync, then rename onto `final`; never leave `tmp`."""
     try:
-        with open(tmp, "wb") as fh:
-            pq.write_table(table, fh, compression="zstd")
+        with open(tmp, mode) as fh:
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, final)
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-    _fsync_dir(d)
-    return final
 
 
 def _fsync_dir(d: Path) -> None:
@@ -162,16 +166,8 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
     """Write JSON under a temporary name in the same directory, then ``os.replace`` it."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "w") as fh:
-            json.dump(data, fh, indent=2, sort_keys=True, default=str)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+    _write_then_replace(tmp, path, "w",
+                        lambda fh: fh.write(json.dumps(data, indent=2, sort_keys=True, default=str) + "\n"))
 
 
 @contextlib.contextmanager
