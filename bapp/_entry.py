@@ -1,8 +1,14 @@
-"""The ``bapp-run`` console script: :func:`bapp.cli.main`, with Ctrl-C safe from the first instant.
+"""The ``bapp-run`` console script: :func:`bapp.cli.main`, with Ctrl-C safe from the first
+instant to the last.
 
 Importing :mod:`bapp.cli` (Hydra, pandas, pyarrow, numba) takes about a second; a Ctrl-C in
 that second would otherwise end the program with a traceback from deep inside an import.
 Nothing has run yet then, so one line and exit code 130 say all there is to say.
+
+Once :func:`bapp.cli.main` has returned, every result is on disk and nothing is left to
+interrupt: Ctrl-C is ignored from then on. Without that, a Ctrl-C in the last milliseconds
+(while the interpreter shuts down, after Python has put the default signal action back)
+killed the process by SIGINT, exit status -2, with no message.
 """
 
 from __future__ import annotations
@@ -16,13 +22,26 @@ def main() -> int:
         signal.signal(signal.SIGTERM, _terminated)  # bapp.cli.main installs its own
         from bapp.cli import main as cli_main
     except KeyboardInterrupt as exc:
+        _stay_deaf()  # a second Ctrl-C (a held key, a group signal) must not undo this exit
         print("bapp-run: interrupted before anything ran", file=sys.stderr)
         return 128 + getattr(exc, "signum", signal.SIGINT)
-    code = cli_main()
-    if code >= 128:  # interrupted: stay deaf to further Ctrl-C while the interpreter exits
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    code = None
+    try:
+        code = cli_main()
+    except KeyboardInterrupt as exc:
+        # bapp.cli.main handles every interrupt while it works; one reaches here only in the
+        # instant after it put the previous handlers back, when its work was done
+        code = 128 + getattr(exc, "signum", signal.SIGINT)
+    finally:
+        _stay_deaf()
     return code
+
+
+def _stay_deaf() -> None:
+    """Ignore SIGINT and SIGTERM until the process ends (an ignored signal stays ignored
+    through interpreter shutdown; a handler does not)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 class _Terminated(KeyboardInterrupt):

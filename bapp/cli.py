@@ -685,4 +685,6 @@ def _main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from bapp._entry import main as _entry_main  # Ctrl-C ignored once the run is over, as bapp-run
+
+    sys.exit(_entry_main())

@@ -162,7 +162,9 @@ def test_ctrl_c_hammered_still_saves_the_finished_trials_without_a_traceback(tmp
 
     Before the fix a second Ctrl-C cut the clean-up short (no trial saved, a traceback) and
     workers printed KeyboardInterrupt tracebacks."""
-    proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=40", "runner.chunk_trials=100", "results_dir=r"],
+    # 200 trials of 0.1 s on 2 workers: about 10 s of work, so the signals land mid-run on any
+    # machine (with 40 trials a fast machine had finished, and the signals hit the exit)
+    proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=200", "runner.chunk_trials=1000", "results_dir=r"],
                             cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.1"), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:
@@ -180,6 +182,26 @@ def test_ctrl_c_hammered_still_saves_the_finished_trials_without_a_traceback(tmp
     assert len([x for x in err.splitlines() if "resume with:" in x]) == 1, err
     df = results.load(tmp_path / "r", strict=True)
     assert df["trial"].nunique() >= 3 and len(df) == 4 * df["trial"].nunique()  # whole trials (4 rounds)
+
+
+ENTRY_THEN_CTRL_C = textwrap.dedent("""
+    import os, signal, sys, time
+    import bapp.cli
+    bapp.cli.main = lambda argv=None: 0  # a run that finished: everything is on disk
+    from bapp import _entry
+    code = _entry.main()
+    os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the program exits
+    time.sleep(0.2)
+    sys.exit(code)
+""")
+
+
+def test_ctrl_c_after_the_run_is_over_changes_nothing(tmp_path):
+    """A Ctrl-C after the work is done used to kill the exiting interpreter by SIGINT (exit
+    status -2, no message) or print a traceback; now the exit status is the run's own."""
+    proc = subprocess.run([sys.executable, "-c", ENTRY_THEN_CTRL_C], cwd=tmp_path, env=_env(), capture_output=True,
+                          text=True, timeout=60, preexec_fn=_as_from_a_terminal)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, (proc.returncode, proc.stderr)
 
 
 def _mission() -> MissionConfig:
