@@ -50,9 +50,10 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from . import launchers, results, runner
+from . import launchers, runner
 from .runner import RunnerOptions
 from .config import ConfigError, MissionConfig
+from .schema import ForeignFileWarning
 
 CONFIG_MODULE = "bapp.conf"
 CONFIG_NAME = "config"
@@ -89,6 +90,7 @@ class _State:
     multirun = False
     launcher: Optional[dict] = None
     workers: set = set()  # the `workers` values of the jobs preflight checked
+    first_job: Optional["Job"] = None  # the first of them: its worker pool is started early
 
 
 class Terminated(KeyboardInterrupt):
@@ -126,7 +128,7 @@ def _one_line_warnings():
     original = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, results.ForeignFileWarning):
+        if issubclass(category, ForeignFileWarning):
             text = f"{PROG}: warning: {message}"
             if text not in seen:
                 seen.add(text)
@@ -135,7 +137,7 @@ def _one_line_warnings():
             original(message, category, filename, lineno, file, line)
 
     with warnings.catch_warnings():
-        warnings.simplefilter("always", results.ForeignFileWarning)
+        warnings.simplefilter("always", ForeignFileWarning)
         warnings.showwarning = show
         yield
 
@@ -405,6 +407,7 @@ def preflight(argv: list[str]) -> Optional[str]:
     except _Refused as exc:
         return str(exc)
     _State.workers = {j.workers for j in jobs}
+    _State.first_job = jobs[0] if jobs else None
     if note:
         print(note, file=sys.stderr)
     return None
@@ -419,6 +422,7 @@ def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
     exactly the current configs' rows and ``bapp.results.done_trials`` tells what is missing.
     Raises ValueError with the one-line message when the command line is refused.
     """
+    from . import results  # pandas and pyarrow: only once results are read
     try:
         jobs, _ = _jobs(list(argv), every=True, check_dirs=False)
     except _Refused as exc:
@@ -561,6 +565,7 @@ def print_report(reports: list[runner.RunReport], out=sys.stdout, stored_only: b
 
     ``stored_only``: the reports say only how many trials are stored (jobs that ran elsewhere).
     """
+    from . import results  # pandas and pyarrow: only once results are read
     frames = []
     for r in reports:
         df = results.load(r.results_dir, config_hash=r.config_hash,
@@ -599,6 +604,7 @@ def sweep_outcome(argv: list[str], out=sys.stdout, err=sys.stderr) -> int:
     trial count; a job is complete when ``results_dir`` holds each of its trials. Returns 0
     when every job is complete, 1 otherwise (with one line per incomplete job on ``err``).
     """
+    from . import results  # pandas and pyarrow: only once results are read
     jobs, _ = _jobs(list(argv), every=True, check_dirs=False)
     reports, incomplete = [], 0
     for j in jobs:
@@ -654,6 +660,10 @@ def _main(argv: list[str]) -> int:
         return 2
     remote = _State.multirun and not launchers.in_process(_State.launcher)
     _State.in_process = not remote
+    first = _State.first_job
+    if not remote and first is not None and first.trials > 1:
+        # the workers start (and load their kernels) while Hydra composes the job again
+        runner.prestart_pool(first.options, first.workers)
     saved = sys.argv
     sys.argv = [saved[0] if saved else PROG, *argv]
     try:
@@ -675,7 +685,9 @@ def _main(argv: list[str]) -> int:
     finally:
         sys.argv = saved
         _State.in_process = False
-        runner.shutdown_pool()  # the workers kept across the jobs of a multirun
+        # the workers kept across the jobs of a multirun; idle now (every run has returned),
+        # so they are stopped rather than left to run their own slow interpreter exit
+        runner.shutdown_pool(terminate=True)
     if remote:
         return sweep_outcome(argv)
     if len(_State.reports) > 1:

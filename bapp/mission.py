@@ -161,3 +161,15 @@ def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:
     if w.lethality_known or w.lethality_low is None:
         return world.lethality
     return np.full(world.lethality.shape, 0.5 * (w.lethality_low + w.lethality_high))
+
+
+def warm_up() -> None:
+    """Plan a tiny mission with every planner, so that this process has loaded the compiled
+    kernels (numba's disk cache, about 0.4 s) before its first real trial.
+
+    The runner calls it in each worker while the parent is still starting up. It touches no
+    state a trial reads: every trial seeds its own generators from (seed, trial).
+    """
+    for name in ("random", "std_itp", "sig", "tid"):
+        simulate(MissionConfig.from_dict({"grid": {"rows": 4, "cols": 4}, "rounds": 2, "path_length": 3,
+                                          "team": {"explorers": 2}, "planner": {"name": name}}), seed=0, trial=0)

@@ -38,6 +38,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .schema import REQUIRED, ROW_KEY, ForeignFileWarning  # noqa: F401 - also part of this module's interface
+
 #: Columns of every row (SPEC section 9 plus the extra keys of bapp.mission.simulate),
 #: with their Parquet types. Keys a trial function adds beyond these are stored with an
 #: inferred type.
@@ -69,16 +71,6 @@ COLUMNS: dict[str, pa.DataType] = {
     "gain": pa.float64(),
     "bapp_version": pa.string(),
 }
-
-#: Columns SPEC section 9 requires in every row (the runner refuses a trial without them).
-REQUIRED = (
-    "config_hash", "experiment", "planner", "lethality", "rows", "cols", "path_length",
-    "n_robots", "trial", "round", "robot", "kind", "alpha", "hifi_triggered", "path_cells",
-    "failed", "entropy", "robots_lost", "brier", "seed",
-)
-
-#: One row per (config, trial, round, robot): the order rows are sorted in.
-ROW_KEY = ("config_hash", "trial", "round", "robot")
 
 METADATA_KEY = b"bapp"
 PART_GLOB = "part-*.parquet"
@@ -237,9 +229,6 @@ def file_metadata(path: str | Path) -> dict[str, Any]:
     raw = meta.get(METADATA_KEY)
     return json.loads(raw) if raw else {}
 
-
-class ForeignFileWarning(UserWarning):
-    """A file under results_dir that is not a valid part file of its folder's config: skipped."""
 
 
 def _warn_skip(path: Path, reason: str, strict: bool) -> None:

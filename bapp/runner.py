@@ -32,8 +32,9 @@ from typing import Any, Callable, Optional, TextIO
 
 import numpy as np
 
-from . import __version__, results
+from . import __version__
 from .config import ConfigError, MissionConfig
+from .schema import REQUIRED
 
 DEFAULT_TRIAL_FN = "bapp.mission:simulate"
 START_METHODS = ("spawn", "forkserver", "fork")
@@ -244,7 +245,7 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
         records = [dict(r, **extra) for r in records]
         if not records:
             raise ValueError("the trial function returned no records")
-        missing = [k for k in results.REQUIRED if k not in records[0]]
+        missing = [k for k in REQUIRED if k not in records[0]]
         if missing:
             raise ValueError(f"the trial function's records lack the columns {missing}")
         bad = {int(r["trial"]) for r in records} - {trial}
@@ -253,6 +254,36 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
         return trial, records, None, None
     except Exception as exc:  # noqa: BLE001 - reported per trial by the parent
         return trial, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+
+
+def _warm(trial_fn: str) -> None:
+    """A worker's first task when the pool is started ahead of a run: import the trial
+    function, then call ``warm_up()`` of its module if it has one (``bapp.mission.warm_up``
+    loads the compiled kernels from numba's disk cache). Nothing a trial reads is changed,
+    and a failure here is left for the trials themselves to report."""
+    with contextlib.suppress(Exception):
+        resolve_trial_fn(trial_fn)
+        hook = getattr(sys.modules.get(trial_fn.partition(":")[0]), "warm_up", None)
+        if callable(hook):
+            hook()
+
+
+def prestart_pool(options: RunnerOptions, workers: Optional[int]) -> None:
+    """Start the worker processes now, for a later ``run(..., keep_pool=True)`` with the same
+    options and worker count, each warming up as in :func:`_warm`.
+
+    A worker takes about a second to start (spawn, imports, loading compiled kernels); the
+    CLI calls this as soon as it knows the first job, so that second overlaps with its own
+    start-up (Hydra composing the config) instead of following it. A no-op for one worker
+    and for ``executor="ray"``; :func:`shutdown_pool` stops the workers.
+    """
+    workers = default_workers() if workers is None else workers
+    if options.executor != "local" or workers < 2:
+        return
+    pool = _get_pool(options, workers)
+    with _single_threaded_env(), _sigint_ignored():  # as in run(): 1 thread, deaf to Ctrl-C
+        for _ in range(workers):
+            pool.submit(_warm, options.trial_fn)
 
 
 _POOL: dict[str, Any] = {"key": None, "pool": None}
@@ -385,6 +416,8 @@ def run(
     Returns a :class:`RunReport`; never raises for a failing trial (see ``report.failed``).
     A KeyboardInterrupt writes the trials already finished, then propagates.
     """
+    from . import results  # here, not at the top: workers import this module and never write
+
     err = err if err is not None else sys.stderr
     options = (options or RunnerOptions()).validate()
     mission.validate()
@@ -498,7 +531,7 @@ def run(
                     shutdown_pool(wait=False, terminate=True)
                 raise
             if not keep_pool:
-                shutdown_pool()
+                shutdown_pool(terminate=True)  # every result is in: idle workers need no clean exit
     except KeyboardInterrupt:
         report.interrupted = True
         raise

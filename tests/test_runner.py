@@ -176,3 +176,77 @@ def test_a_kept_pool_serves_the_next_run(tmp_path):
         runner.shutdown_pool()
     assert runner._POOL["pool"] is None
 
+
+
+def test_a_prestarted_pool_is_the_one_the_run_uses_and_changes_no_result(tmp_path):
+    """The CLI starts the workers before Hydra has composed the job: the run must then use
+    those processes (no second spawn) and give the rows of an in-process run."""
+    import time
+
+    m = _mission(rounds=3, path_length=3, planner={"name": "tid", "beam_width": 4})
+    opts = runner.RunnerOptions(progress=False, chunk_trials=1)
+    try:
+        runner.prestart_pool(opts, 2)
+        pool = runner._POOL["pool"]
+        assert pool is not None
+        deadline = time.monotonic() + 60
+        while len(pool._processes) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pids = set(pool._processes)
+        assert len(pids) == 2
+        rep = runner.run(m, trials=4, seed=5, results_dir=tmp_path / "w2", workers=2, options=opts, keep_pool=True)
+        assert rep.ok and runner._POOL["pool"] is pool and set(pool._processes) == pids
+    finally:
+        runner.shutdown_pool(terminate=True)
+    assert runner._POOL["pool"] is None
+    runner.run(m, trials=4, seed=5, results_dir=tmp_path / "w1", workers=1, options=opts)
+    a, b = results.load(tmp_path / "w1"), results.load(tmp_path / "w2")
+    pd.testing.assert_frame_equal(a.drop(columns="path_cells"), b.drop(columns="path_cells"))
+    assert all(np.array_equal(x, y) for x, y in zip(a["path_cells"], b["path_cells"]))
+
+
+def test_prestart_is_a_no_op_for_one_worker():
+    runner.prestart_pool(FAKE, 1)
+    assert runner._POOL["pool"] is None
+
+
+def test_a_failing_warm_up_is_left_to_the_trials(monkeypatch):
+    """_warm runs in a worker before any trial; an import error or a raising warm_up() must
+    not surface there (the trials report their own errors, one line each)."""
+    import sys
+    import types
+
+    mod = types.ModuleType("bapp_test_warm")
+    calls = []
+
+    def warm_up():
+        calls.append(1)
+        raise RuntimeError("boom")
+
+    mod.warm_up, mod.trial = warm_up, fake_trial
+    monkeypatch.setitem(sys.modules, "bapp_test_warm", mod)
+    assert runner._warm("bapp_test_warm:trial") is None and calls == [1]
+    assert runner._warm("no_such_module_anywhere:trial") is None
+
+
+def test_a_worker_does_not_import_pandas_or_pyarrow():
+    """What a worker imports: bapp.runner (to unpickle a task) and the trial function's
+    module. Neither needs pandas or pyarrow; only the parent writes Parquet."""
+    import subprocess
+    import sys
+
+    code = ("import sys, bapp.runner, bapp.mission; bapp.mission.warm_up(); "
+            "print(sorted(m for m in ('pandas', 'pyarrow') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr
+
+
+def test_warm_up_leaves_the_next_trial_unchanged():
+    from bapp import mission
+
+    cfg = MissionConfig.from_dict({"rounds": 3, "path_length": 4, "grid": {"rows": 6, "cols": 6},
+                                   "planner": {"name": "sig", "beam_width": 4}})
+    before = mission.simulate(cfg, 7, 2)
+    mission.warm_up()
+    after = mission.simulate(cfg, 7, 2)
+    assert pd.DataFrame(before).drop(columns="path_cells").equals(pd.DataFrame(after).drop(columns="path_cells"))
