@@ -197,32 +197,50 @@ def _peak_rss_of_children(proc, stop) -> int:
     return peak
 
 
-def bench_workers(trials=50):
-    """Wall time of the default experiment (sig, 10x10, 100 rounds) with 1 and 2 workers, and
-    the peak resident memory of one worker process (at `trials` and at trials // 5)."""
+def _timed_run(tmp: str, name: str, workers: int, trials: int) -> dict:
+    """One `python -m bapp.cli` run of the default experiment: wall seconds and the peak RSS
+    of one of its worker processes."""
     import threading
 
-    root = Path(__file__).resolve().parent.parent
+    cmd = [sys.executable, "-m", "bapp.cli", f"trials={trials}", f"workers={workers}",
+           f"results_dir={tmp}/{name}", "runner.progress=false"]
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    stop = threading.Event()
+    box = {}
+    th = threading.Thread(target=lambda: box.update(peak=_peak_rss_of_children(proc, stop)))
+    th.start()
+    _, err = proc.communicate()
+    stop.set()
+    th.join()
+    if proc.returncode != 0:
+        raise RuntimeError(f"bench run failed: {err.strip()[-500:]}")
+    return {"seconds": time.perf_counter() - t, "peak_worker_rss_mb": box["peak"] / 2**20}
+
+
+def bench_workers(trials=50, repeat=3):
+    """Wall time of the default experiment (sig, 10x10, 100 rounds) with 1 and 2 workers, and
+    the peak resident memory of one worker process (at `trials` and at trials // 5).
+
+    On a shared VM one run varies by about 10 %; the 1- and 2-worker runs therefore alternate,
+    `repeat` times each, and the speed-up is the ratio of the median times (every run is kept
+    in bench.json)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for workers, n in ((1, trials), (2, trials), (2, max(2, trials // 5))):
-            cmd = [sys.executable, "-m", "bapp.cli", f"trials={n}", f"workers={workers}",
-                   f"results_dir={tmp}/w{workers}n{n}", "runner.progress=false"]
-            t = time.perf_counter()
-            proc = subprocess.Popen(cmd, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-            stop = threading.Event()
-            box = {}
-            th = threading.Thread(target=lambda: box.update(peak=_peak_rss_of_children(proc, stop)))
-            th.start()
-            _, err = proc.communicate()
-            stop.set()
-            th.join()
-            if proc.returncode != 0:
-                raise RuntimeError(f"bench run failed: {err.strip()[-500:]}")
-            out[f"workers{workers}_trials{n}"] = {"seconds": time.perf_counter() - t,
-                                                  "peak_worker_rss_mb": box["peak"] / 2**20}
+        runs = {1: [], 2: []}
+        for k in range(repeat):
+            for workers in (1, 2):
+                runs[workers].append(_timed_run(tmp, f"w{workers}n{trials}r{k}", workers, trials))
+        for workers in (1, 2):
+            secs = [r["seconds"] for r in runs[workers]]
+            out[f"workers{workers}_trials{trials}"] = {
+                "seconds": statistics.median(secs), "runs_seconds": secs,
+                "peak_worker_rss_mb": max(r["peak_worker_rss_mb"] for r in runs[workers])}
+        few = max(2, trials // 5)
+        out[f"workers2_trials{few}"] = _timed_run(tmp, f"w2n{few}", 2, few)
     w1, w2 = out[f"workers1_trials{trials}"], out[f"workers2_trials{trials}"]
     out["speedup_2_vs_1"] = w1["seconds"] / w2["seconds"]
+    out["speedup_2_vs_1_per_pair"] = [a / b for a, b in zip(w1["runs_seconds"], w2["runs_seconds"])]
     return out
 
 
@@ -255,7 +273,9 @@ def main() -> int:
     keys = [k for k in r if k.startswith("workers")]
     for k in keys:
         rows.append((f"default experiment, {k.replace('_', ', ')} (s)", f"{r[k]['seconds']:.1f}", ""))
-    rows.append(("2 workers vs 1 worker, 50 trials", f"{r['speedup_2_vs_1']:.2f}x", ">= 1.8x"))
+    pairs = ", ".join(f"{x:.2f}" for x in r["speedup_2_vs_1_per_pair"])
+    rows.append((f"2 workers vs 1 worker, 50 trials (median of 3; pairs {pairs})", f"{r['speedup_2_vs_1']:.2f}x",
+                 ">= 1.8x"))
     for k in keys[1:]:
         rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
                      "<= 300"))
