@@ -161,8 +161,9 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
 def _log1m(x):
     """ln(1 - x) for 0 <= x < 1; a short series where it is exact to rounding, else log1p.
 
-    For x < 2^-13 the series -x - x^2/2 - x^3/3 - x^4/4 leaves out less than x^5/5, i.e. a
-    relative 4e-17 — below half an ulp — at a fraction of the cost of log1p.
+    For x < 2^-13 the series -x - x^2/2 - x^3/3 - x^4/4 leaves out less than x^5/5, a
+    relative 4e-17, at a fraction of the cost of log1p; with the rounding of its evaluation
+    it is within 1.9 ulp of ln(1 - x) (measured against long double), libm's log1p 0.8.
     """
     if x < 1.220703125e-04:
         return -x * (1.0 + x * (0.5 + x * (0.3333333333333333 + x * 0.25)))
@@ -203,6 +204,31 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
 
 
 @njit(cache=True, nogil=True)
+def _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q):
+    """:func:`_finish_sa` of a self-avoiding path given whole (the beam search extends the sums instead)."""
+    log_S = 0.0
+    s0 = 0.0
+    sc = 0.0
+    for j in range(length):
+        c = path[j]
+        log_S += log_s1[c]
+        s0 += ent_p0[c]
+        sc += cterm[c]
+    return _finish_sa(path, length, log_S, s0, sc, p, r, q)
+
+
+@njit(cache=True, nogil=True)
+def _self_avoiding(path, length, seen, tag):
+    """Whether path[:length] visits no cell twice; marks its cells ``tag`` in ``seen``."""
+    for j in range(length):
+        c = path[j]
+        if seen[c] == tag:
+            return False
+        seen[c] = tag
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
                 code, alpha, beta, stamp, count, distinct, tag, closed_form=True):
     """Objective of path[:length] (flat cell indices, revisits allowed).
@@ -221,15 +247,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
         else:
             count[c] += 1
     if code == 0 and m == length and closed_form:
-        log_S = 0.0
-        s0 = 0.0
-        sc = 0.0
-        for j in range(length):
-            c = path[j]
-            log_S += log_s1[c]
-            s0 += ent_p0[c]
-            sc += cterm[c]
-        return _finish_sa(path, length, log_S, s0, sc, p, r, q)
+        return _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
     # log S and the number of cells whose survival is zero
     log_S = 0.0
     n_zero = 0
@@ -290,9 +308,17 @@ def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p
     stamp = np.full(n_cells, -1, dtype=np.int64)
     count = np.zeros(n_cells, dtype=np.int64)
     distinct = np.empty(paths.shape[1], dtype=np.int64)
+    seen = np.full(n_cells, -1, dtype=np.int64)
     for i in range(n_paths):
-        out[i] = _score_path(paths[i], lengths[i], p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
-                             code, alpha, beta, stamp, count, distinct, i)
+        path = paths[i]
+        length = lengths[i]
+        # the common case straight to the closed form: the same arithmetic as inside
+        # _score_path, but this loop runs about 1.6x faster without the general case inline
+        if code == 0 and _self_avoiding(path, length, seen, i):
+            out[i] = _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
+        else:
+            out[i] = _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+                                 code, alpha, beta, stamp, count, distinct, i)
     return out
 
 

@@ -99,11 +99,12 @@ def bench_scoring(T=15, n=200_000):
         out[objective] = n / dt
     # exactness and the plain-Python ratio on a subset
     tables = _tables_unchecked(belief, lam, 0.1, "shannon", 1.0)
-    m = 3000
+    m = 2000
     sub = paths[:m]
-    t = time.perf_counter()
-    ref = [plain_python_shannon(belief.tolist(), lam.tolist(), 0.1, p.tolist()) for p in sub]
-    py_rate = m / (time.perf_counter() - t)
+    b_list, l_list, sub_lists = belief.tolist(), lam.tolist(), sub.tolist()
+    ref = [plain_python_shannon(b_list, l_list, 0.1, p) for p in sub_lists]
+    # the median of 3 timed passes, as for the kernel (one pass varies by ~30 % here)
+    py_rate = m / _median_time(lambda: [plain_python_shannon(b_list, l_list, 0.1, p) for p in sub_lists], 3)
     fast = score_flat(tables, sub, lengths[:m])
     out["max_abs_diff_vs_python"] = float(np.max(np.abs(fast - np.array(ref))))
     dt = _median_time(lambda: numpy_batched_shannon(tables, paths), 3)
