@@ -186,19 +186,24 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
     if log_S == -math.inf or log_S == 0.0:
         return 0.0  # a certain failure or a certain return carries no information
     S = math.exp(log_S)
-    acc = 0.0
+    acc_u = 0.0  # two sums, not one: the two chains of additions run side by side
+    acc_v = 0.0
     for j in range(length):
         c = path[j]
         x = r[c] * S
         y = q[c] * S
         pc = p[c]
         if x < 1.0:
-            acc += pc * (1.0 - x) * _log1m(x)
+            acc_u += pc * (1.0 - x) * _log1m(x)
         if y < 1.0:
-            acc += (1.0 - pc) * (1.0 - y) * _log1m(y)
-    D = -math.expm1(log_S)
-    ln_D = math.log1p(-S) if S < 0.5 else math.log(D)  # both keep full relative precision there
-    gain = acc - length * D * ln_D - S * (sum_ent_p0 + sum_cterm)
+            acc_v += (1.0 - pc) * (1.0 - y) * _log1m(y)
+    if S < 0.5:  # 1 - S is then exact to rounding, and ln(1 - S) is the series when S is small
+        D = 1.0 - S
+        ln_D = _log1m(S)
+    else:  # S near 1: expm1 keeps the relative precision of 1 - S
+        D = -math.expm1(log_S)
+        ln_D = math.log(D)
+    gain = (acc_u + acc_v) - length * D * ln_D - S * (sum_ent_p0 + sum_cterm)
     # the expected drop of Shannon entropy is never negative; only rounding can make it so
     return gain if gain > 0.0 else 0.0
 

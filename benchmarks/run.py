@@ -103,8 +103,25 @@ def bench_scoring(T=15, n=200_000):
     sub = paths[:m]
     b_list, l_list, sub_lists = belief.tolist(), lam.tolist(), sub.tolist()
     ref = [plain_python_shannon(b_list, l_list, 0.1, p) for p in sub_lists]
-    # the median of 3 timed passes, as for the kernel (one pass varies by ~30 % here)
-    py_rate = m / _median_time(lambda: [plain_python_shannon(b_list, l_list, 0.1, p) for p in sub_lists], 3)
+    # the speed of this VM drifts by 10-30 % within a minute: the two are timed in alternation,
+    # 5 pairs, and the ratio is the median of the per-pair ratios
+    def python_pass():
+        return [plain_python_shannon(b_list, l_list, 0.1, p) for p in sub_lists]
+
+    def kernel_pass():
+        return score_flat(tables, paths, lengths)
+
+    python_pass(), kernel_pass()
+    pairs = []
+    for _ in range(5):
+        t = time.perf_counter()
+        python_pass()
+        t_py = (time.perf_counter() - t) / m
+        t = time.perf_counter()
+        kernel_pass()
+        t_fast = (time.perf_counter() - t) / n
+        pairs.append((t_py, t_fast))
+    py_rate = 1.0 / statistics.median(p[0] for p in pairs)
     fast = score_flat(tables, sub, lengths[:m])
     out["max_abs_diff_vs_python"] = float(np.max(np.abs(fast - np.array(ref))))
     dt = _median_time(lambda: numpy_batched_shannon(tables, paths), 3)
@@ -112,7 +129,8 @@ def bench_scoring(T=15, n=200_000):
     out["max_abs_diff_numpy_vs_numba"] = float(np.max(np.abs(numpy_batched_shannon(tables, paths)
                                                               - score_flat(tables, paths, lengths))))
     out["python_paths_per_s"] = py_rate
-    out["speedup_vs_python"] = out["shannon"] / py_rate
+    out["speedup_vs_python_per_pair"] = [a / b for a, b in pairs]
+    out["speedup_vs_python"] = statistics.median(out["speedup_vs_python_per_pair"])
     return out
 
 
@@ -260,7 +278,9 @@ def main() -> int:
         ("candidate scoring, shannon (paths/s, T=15, 1 core)", f"{s['shannon']:,.0f}", ">= 1,000,000"),
         ("candidate scoring, be_prior (paths/s)", f"{s['be_prior']:,.0f}", ">= 1,000,000"),
         ("candidate scoring, be_literal (paths/s)", f"{s['be_literal']:,.0f}", ""),
-        ("speed-up vs plain Python (shannon)", f"{s['speedup_vs_python']:,.0f}x", ">= 100x"),
+        ("speed-up vs plain Python (shannon; median of 5 alternating pairs: "
+         + ", ".join(f"{x:.0f}" for x in s["speedup_vs_python_per_pair"]) + ")", f"{s['speedup_vs_python']:,.0f}x",
+         ">= 100x"),
         ("same closed form batched with numpy (paths/s)", f"{s['numpy_batched_paths_per_s']:,.0f}", ""),
         ("max |fast - plain Python| (nats)", f"{s['max_abs_diff_vs_python']:.1e}", "<= 1e-12"),
         ("std_itp plan, 10x10, beam 64 (ms)", f"{p['std_itp'] * 1e3:.2f}", "<= 3"),

@@ -1,0 +1,79 @@
+"""Do two checkouts of bapp plan the same missions? For kernel changes that reorder floating point.
+
+    python -m benchmarks.same_decisions OLD_TREE NEW_TREE [trials]
+
+runs 4 planners x 4 configurations (default 10x10 at lethality 0.9 and 0.7, 15 robots on
+20x20, the be_prior objective) for `trials` trials each in both source trees (each in its own
+process, so each uses its own code and numba cache), then compares every deployment: the
+path, the outcome and the entropy after the round must be identical, and it reports the
+largest difference of the planned gain. Exit code 1 when any deployment differs.
+"""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+CONFIGS = [
+    {"planner": {"name": p}, **extra}
+    for p in ("std_itp", "sig", "tid", "random")
+    for extra in ({"lethality": 0.9}, {"lethality": 0.7, "rounds": 60},
+                  {"grid": {"rows": 20, "cols": 20}, "team": {"explorers": 15}, "rounds": 12},
+                  {"lethality": 0.8, "rounds": 40})
+]
+for c in CONFIGS[3::4]:
+    c["planner"]["objective"] = "be_prior"
+
+_CHILD = """
+import pickle, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from bapp.config import MissionConfig
+from bapp.mission import simulate
+configs, trials = pickle.loads(bytes.fromhex(sys.argv[2])), int(sys.argv[3])
+out = {}
+for k, d in enumerate(configs):
+    cfg = MissionConfig.from_dict(d)
+    for t in range(trials):
+        out[(k, t)] = [(tuple(np.asarray(r["path_cells"]).tolist()), bool(r["failed"]), r["entropy"], r["gain"])
+                       for r in simulate(cfg, 0, t)]
+with open(sys.argv[4], "wb") as fh:
+    pickle.dump(out, fh)
+"""
+
+
+def run_tree(tree: str, trials: int, dest: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", _CHILD, str(Path(tree).resolve()), pickle.dumps(CONFIGS).hex(),
+                             str(trials), str(dest)])
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) not in (2, 3):
+        print(__doc__, file=sys.stderr)
+        return 2
+    trials = int(argv[2]) if len(argv) == 3 else 8
+    with tempfile.TemporaryDirectory() as tmp:
+        procs = [run_tree(t, trials, Path(tmp) / f"{i}.pkl") for i, t in enumerate(argv[:2])]
+        if any(p.wait() != 0 for p in procs):
+            return 2
+        a, b = (pickle.loads((Path(tmp) / f"{i}.pkl").read_bytes()) for i in range(2))
+    deployments, differing, max_gain = 0, [], 0.0
+    for key in a:
+        for x, y in zip(a[key], b[key]):
+            deployments += 1
+            if x[:3] != y[:3]:
+                differing.append(key)
+                break
+            max_gain = max(max_gain, abs(x[3] - y[3]))
+        if len(a[key]) != len(b[key]) and key not in differing:
+            differing.append(key)
+    print(f"{len(a)} trials, {deployments} deployments compared; trials that differ: {len(differing)} "
+          f"{sorted(differing)[:10]}; largest planned-gain difference {max_gain:.1e}")
+    return 1 if differing else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
