@@ -1,8 +1,8 @@
 """The ``bapp-run`` console script: :func:`bapp.cli.main`, with Ctrl-C safe from the first
 instant to the last.
 
-Importing :mod:`bapp.cli` (Hydra, pandas, pyarrow, numba) takes about a second; a Ctrl-C in
-that second would otherwise end the program with a traceback from deep inside an import.
+Importing :mod:`bapp.cli` (Hydra) takes a few tenths of a second; a Ctrl-C then would
+otherwise end the program with a traceback from deep inside an import.
 Nothing has run yet then, so one line and exit code 130 say all there is to say.
 
 Once :func:`bapp.cli.main` has returned, every result is on disk and nothing is left to

@@ -159,7 +159,7 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
 # ---------------------------------------------------------------------------- path kernels
 @njit(cache=True, nogil=True)
 def _log1m(x):
-    """ln(1 - x) for 0 <= x < 1; a short series where it is exact to rounding, else log1p.
+    """ln(1 - x) for 0 <= x < 1: a short series for small x, else log1p.
 
     For x < 2^-13 the series -x - x^2/2 - x^3/3 - x^4/4 leaves out less than x^5/5, a
     relative 4e-17, at a fraction of the cost of log1p; with the rounding of its evaluation

@@ -230,7 +230,6 @@ def file_metadata(path: str | Path) -> dict[str, Any]:
     return json.loads(raw) if raw else {}
 
 
-
 def _warn_skip(path: Path, reason: str, strict: bool) -> None:
     msg = f"skipping {path}: {reason}"
     if strict:

@@ -102,7 +102,7 @@ def bench_scoring(T=15, n=200_000):
     m = 2000
     sub = paths[:m]
     b_list, l_list, sub_lists = belief.tolist(), lam.tolist(), sub.tolist()
-    ref = [plain_python_shannon(b_list, l_list, 0.1, p) for p in sub_lists]
+
     # the speed of this VM drifts by 10-30 % within a minute: the two are timed in alternation,
     # 5 pairs, and the ratio is the median of the per-pair ratios
     def python_pass():
@@ -111,7 +111,7 @@ def bench_scoring(T=15, n=200_000):
     def kernel_pass():
         return score_flat(tables, paths, lengths)
 
-    python_pass(), kernel_pass()
+    ref = python_pass()  # also the warm-up; the kernel was warmed up above
     pairs = []
     for _ in range(5):
         t = time.perf_counter()
