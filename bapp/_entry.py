@@ -9,10 +9,17 @@ Once :func:`bapp.cli.main` has returned, every result is on disk and nothing is 
 interrupt: Ctrl-C is ignored from then on. Without that, a Ctrl-C in the last milliseconds
 (while the interpreter shuts down, after Python has put the default signal action back)
 killed the process by SIGINT, exit status -2, with no message.
+
+The console script itself is :func:`console`: :func:`main`, then a quick exit. Once the
+atexit handlers have run (log files flushed and closed, child processes reaped) and the
+standard streams are flushed, nothing is left for the interpreter's own shut-down to do but
+tear down the loaded modules (numba, pandas, Hydra): 0.2-0.5 s on every command, skipped.
 """
 
 from __future__ import annotations
 
+import atexit
+import os
 import signal
 import sys
 
@@ -37,6 +44,28 @@ def main() -> int:
     return code
 
 
+def console() -> None:
+    """The ``bapp-run`` console script (and ``python -m bapp.cli``): :func:`main`, then exit."""
+    code = main()
+    _quick_exit(code)
+
+
+def _quick_exit(code) -> None:
+    """Exit with ``code`` after the atexit handlers and a flush of stdout/stderr, without the
+    interpreter's module teardown. Under a tracer, profiler or coverage (which write their
+    output at the normal exit), and on any trouble, exit the normal way."""
+    if sys.gettrace() is not None or sys.getprofile() is not None or "coverage" in sys.modules:
+        sys.exit(code)
+    try:
+        atexit._run_exitfuncs()
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except BaseException:  # noqa: BLE001 - e.g. stdout closed by the reader: the normal exit reports it
+        sys.exit(code)
+    os._exit(code if isinstance(code, int) else (0 if code is None else 1))
+
+
 def _stay_deaf() -> None:
     """Ignore SIGINT and SIGTERM until the process ends (an ignored signal stays ignored
     through interpreter shutdown; a handler does not)."""
@@ -53,4 +82,4 @@ def _terminated(signum, frame):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

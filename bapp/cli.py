@@ -176,7 +176,7 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
         hazard_map = load_hazard_map(mission.world.file, mission.grid.rows, mission.grid.cols)
     if check_files:
         runner.check_writable(results_dir)
-        runner.resolve_trial_fn(options.trial_fn)
+        runner.check_trial_fn(options.trial_fn)
     return Job(mission, run["trials"], run["seed"], run["workers"], results_dir, options, hazard_map, resolved)
 
 
@@ -391,7 +391,7 @@ def _jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> tupl
                 jobs.append(j)
             for spec in sorted({j.options.trial_fn for j in jobs}):
                 try:
-                    runner.resolve_trial_fn(spec)
+                    runner.check_trial_fn(spec)
                 except ConfigError as exc:
                     raise _Refused(str(exc)) from None
             return jobs, note
@@ -697,6 +697,9 @@ def _main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    from bapp._entry import main as _entry_main  # Ctrl-C ignored once the run is over, as bapp-run
+    from bapp import _entry  # Ctrl-C ignored once the run is over, and the quick exit, as bapp-run
 
-    sys.exit(_entry_main())
+    # spawned workers re-import the main module (as __mp_main__): let that be the small entry
+    # module, not this one, or every worker of `python -m bapp.cli` imports Hydra (0.2 s)
+    sys.modules["__main__"] = _entry
+    _entry.console()

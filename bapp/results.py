@@ -31,14 +31,19 @@ import os
 import uuid
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .schema import REQUIRED, ROW_KEY, ForeignFileWarning  # noqa: F401 - also part of this module's interface
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+# pandas (0.4 s to import) is imported by the readers and summaries below, not here: a run
+# writes with pyarrow alone, so its first trials need not wait for pandas.
 
 #: Columns of every row (SPEC section 9 plus the extra keys of bapp.mission.simulate),
 #: with their Parquet types. Keys a trial function adds beyond these are stored with an
@@ -389,6 +394,8 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: 
 
     >>> df = load("outputs/results", planner="sig", lethality=[0.7, 0.9])  # doctest: +SKIP
     """
+    import pandas as pd
+
     if "config_hash" in filters:  # read only those configs' directories
         hashes = filters["config_hash"]
         hashes = list(hashes) if isinstance(hashes, (list, tuple, set)) else [hashes]
@@ -436,6 +443,8 @@ def _pandas_dtype(t: pa.DataType):
 
 
 def _match(col: pd.Series, value: Any) -> pd.Series:
+    import pandas as pd
+
     values = list(value) if isinstance(value, (list, tuple, set, np.ndarray)) else [value]
     if pd.api.types.is_float_dtype(col):
         arr = col.to_numpy()
@@ -478,6 +487,8 @@ def summarize(df: pd.DataFrame, by: Sequence[str] = ("planner",)) -> pd.DataFram
 
     The CI is Student-t over trials: ``t_{0.975, n-1} * sd / sqrt(n)`` (NaN for one trial).
     """
+    import pandas as pd
+
     last = final_rows(df)
     out = []
     for key, g in last.groupby(list(by), sort=True, dropna=False):

@@ -148,6 +148,16 @@ def resolve_trial_fn(spec: str) -> Callable[..., list[dict]]:
     return fn
 
 
+def check_trial_fn(spec: str) -> None:
+    """Raise ConfigError unless ``spec`` can be imported (see :func:`resolve_trial_fn`).
+
+    bapp's own trial function is not imported for this: it is part of this package, and
+    importing it loads numba (0.3 s) in a parent that may only hand trials to workers.
+    """
+    if spec != DEFAULT_TRIAL_FN:
+        resolve_trial_fn(spec)
+
+
 def default_workers() -> int:
     """The number of CPUs this process may run on."""
     try:
@@ -425,7 +435,7 @@ def run(
     if mission.world.hazard == "file" and hazard_map is None:
         raise ConfigError("world.hazard=file: the runner needs the loaded hazard map (bapp.io.load_hazard_map)")
     root = check_writable(results_dir)
-    resolve_trial_fn(options.trial_fn)  # fail before any work when it cannot be imported
+    check_trial_fn(options.trial_fn)  # fail before any work when it cannot be imported
     workers = default_workers() if workers is None else workers
 
     chash = config_hash(mission, seed, hazard_map, options.trial_fn)
@@ -506,6 +516,9 @@ def run(
                 # from birth (the parent handles it and terminates them)
                 with _single_threaded_env(), _sigint_ignored():
                     pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
+                # the readers (the summary after a run, results.load) need pandas: 0.4 s to
+                # import, spent now while the workers run rather than after the last trial
+                import pandas  # noqa: F401
                 while pending:
                     finished, _ = wait(pending, timeout=options.chunk_seconds, return_when=FIRST_COMPLETED)
                     broken = False

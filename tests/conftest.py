@@ -80,3 +80,9 @@ def fake_trial_dying(cfg, seed, trial, hazard_map=None):
     if trial == 1:
         os._exit(3)
     return fake_trial(cfg, seed, trial, hazard_map)
+
+
+def fake_trial_modules(cfg, seed, trial, hazard_map=None):
+    """fake_trial, with a column saying whether the process running it has imported Hydra."""
+    has_hydra = "hydra" in sys.modules
+    return [dict(r, worker_has_hydra=has_hydra) for r in fake_trial(cfg, seed, trial, hazard_map)]
