@@ -216,54 +216,127 @@ def _peak_rss_of_children(proc, stop) -> int:
     return peak
 
 
+def _timeline(path: str, t0: float, wall: float, workers: int) -> dict:
+    """Split one timed run into its parts, from the per-trial lines of benchmarks._timed."""
+    per_pid: dict[str, list[tuple[float, float]]] = {}
+    with open(path) as fh:
+        for line in fh:
+            pid, _trial, a, b = line.split()
+            per_pid.setdefault(pid, []).append((float(a) - t0, float(b) - t0))
+    spans = [s for v in per_pid.values() for s in v]
+    busy = sum(b - a for a, b in spans)
+    ends = [max(b for _, b in v) for v in per_pid.values()]
+    return {
+        "mean_trial_s": busy / len(spans),
+        "startup_s": min(a for a, _ in spans),  # process start -> first trial starts
+        "idle_tail_s": max(ends) - min(ends) if len(ends) == workers else math.nan,
+        "shutdown_s": wall - max(ends),  # last trial ends -> process gone
+        "processes": len(per_pid),
+    }
+
+
 def _timed_run(tmp: str, name: str, workers: int, trials: int) -> dict:
-    """One `python -m bapp.cli` run of the default experiment: wall seconds and the peak RSS
-    of one of its worker processes."""
+    """One `bapp-run` run of the default experiment: wall seconds, the peak RSS of
+    one of its worker processes, and its timeline (see benchmarks._timed)."""
     import threading
 
-    cmd = [sys.executable, "-m", "bapp.cli", f"trials={trials}", f"workers={workers}",
-           f"results_dir={tmp}/{name}", "runner.progress=false"]
+    root = Path(__file__).resolve().parent.parent
+    timeline = os.path.join(tmp, f"{name}.timeline")
+    env = dict(os.environ, BAPP_BENCH_TIMELINE=timeline,
+               PYTHONPATH=os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")])))
+    script = Path(sys.executable).with_name("bapp-run")  # the command of the README
+    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "bapp.cli"]
+    cmd += [f"trials={trials}", f"workers={workers}",
+           f"results_dir={tmp}/{name}", "runner.progress=false", "runner.trial_fn=benchmarks._timed:simulate"]
+    t0 = time.time()
     t = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     stop = threading.Event()
     box = {}
     th = threading.Thread(target=lambda: box.update(peak=_peak_rss_of_children(proc, stop)))
     th.start()
     _, err = proc.communicate()
+    wall = time.perf_counter() - t
     stop.set()
     th.join()
     if proc.returncode != 0:
         raise RuntimeError(f"bench run failed: {err.strip()[-500:]}")
-    return {"seconds": time.perf_counter() - t, "peak_worker_rss_mb": box["peak"] / 2**20}
+    return {"seconds": wall, "peak_worker_rss_mb": box["peak"] / 2**20, **_timeline(timeline, t0, wall, workers)}
 
 
-def bench_workers(trials=50, repeat=3):
+def bench_workers(trials=50, pairs=5):
     """Wall time of the default experiment (sig, 10x10, 100 rounds) with 1 and 2 workers, and
     the peak resident memory of one worker process (at `trials` and at trials // 5).
 
-    On a shared VM one run varies by about 10 %; the 1- and 2-worker runs therefore alternate,
-    `repeat` times each, and the speed-up is the ratio of the median times (every run is kept
-    in bench.json)."""
+    This VM's speed drifts by 10-30 % within minutes, so `pairs` pairs of runs alternate in
+    the order 1 2 | 2 1 | 1 2 ... (a slow minute then hurts both sides of a pair alike); the
+    speed-up is the median of the per-pair ratios, every run is kept in bench.json. Each run
+    also records its timeline: mean trial time alone vs. with both cores busy ("contention"),
+    start-up, the idle tail and shut-down, which say where a shortfall comes from.
+    """
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         runs = {1: [], 2: []}
-        for k in range(repeat):
-            for workers in (1, 2):
+        for k in range(pairs):
+            for workers in ((1, 2) if k % 2 == 0 else (2, 1)):
                 runs[workers].append(_timed_run(tmp, f"w{workers}n{trials}r{k}", workers, trials))
         for workers in (1, 2):
-            secs = [r["seconds"] for r in runs[workers]]
+            rs = runs[workers]
             out[f"workers{workers}_trials{trials}"] = {
-                "seconds": statistics.median(secs), "runs_seconds": secs,
-                "peak_worker_rss_mb": max(r["peak_worker_rss_mb"] for r in runs[workers])}
+                "seconds": statistics.median(r["seconds"] for r in rs),
+                "runs_seconds": [r["seconds"] for r in rs],
+                "peak_worker_rss_mb": max(r["peak_worker_rss_mb"] for r in rs),
+                "runs": rs}
         few = max(2, trials // 5)
         out[f"workers2_trials{few}"] = _timed_run(tmp, f"w2n{few}", 2, few)
-    w1, w2 = out[f"workers1_trials{trials}"], out[f"workers2_trials{trials}"]
-    out["speedup_2_vs_1"] = w1["seconds"] / w2["seconds"]
-    out["speedup_2_vs_1_per_pair"] = [a / b for a, b in zip(w1["runs_seconds"], w2["runs_seconds"])]
+    per_pair = [a["seconds"] / b["seconds"] for a, b in zip(runs[1], runs[2])]
+    contention = [b["mean_trial_s"] / a["mean_trial_s"] for a, b in zip(runs[1], runs[2])]
+    out["speedup_2_vs_1"] = statistics.median(per_pair)
+    out["speedup_2_vs_1_per_pair"] = per_pair
+    out["speedup_2_vs_1_of_median_times"] = (out[f"workers1_trials{trials}"]["seconds"]
+                                             / out[f"workers2_trials{trials}"]["seconds"])
+    # a trial with both cores busy takes this many times as long as one alone (same pair)
+    out["trial_time_2_vs_1"] = statistics.median(contention)
+    out["trial_time_2_vs_1_per_pair"] = contention
     return out
 
 
+def _ceiling_once(procs: int, trials: int) -> float:
+    """Seconds from a common start until each of `procs` processes has run trials
+    0 .. trials-1 (the same work in each, so no process waits for a longer share)."""
+    root = Path(__file__).resolve().parent.parent
+    start = time.time() + 3.0  # after every process has imported and warmed up
+    cmd = [sys.executable, "-m", "benchmarks._ceiling", f"{start:.6f}", "0", str(trials)]
+    running = [subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, text=True) for _ in range(procs)]
+    ends = []
+    for p in running:
+        out, _ = p.communicate()
+        if p.returncode != 0:
+            raise RuntimeError("benchmarks._ceiling failed")
+        ends.append(float(out.strip()))
+    if time.time() - start < 0:
+        raise RuntimeError("benchmarks._ceiling: a process finished before the common start")
+    return max(ends) - start
+
+
+def bench_ceiling(trials=8, pairs=5):
+    """What two cores give the trial work itself, with no runner: one process running
+    `trials` trials alone, against two processes running them each at the same time. The
+    speed-up is 2 x alone / together, per alternating pair (median reported); it bounds what
+    any 2-worker run can reach on this machine at this time."""
+    alone, together = [], []
+    for k in range(pairs):
+        for procs in ((1, 2) if k % 2 == 0 else (2, 1)):
+            (alone if procs == 1 else together).append(_ceiling_once(procs, trials))
+    ratios = [2 * a / b for a, b in zip(alone, together)]
+    return {"trials_per_process": trials, "alone_s": alone, "two_at_once_s": together,
+            "speedup_per_pair": ratios, "speedup": statistics.median(ratios)}
+
+
 def main() -> int:
+    if sys.argv[1:] == ["--workers-only"]:  # the 1- vs 2-worker part alone, as JSON on stdout
+        print(json.dumps({"runner": bench_workers(), "ceiling": bench_ceiling()}, indent=2))
+        return 0
     results = {"machine": {"python": platform.python_version(), "cpus": len(os.sched_getaffinity(0)),
                            "processor": platform.processor() or platform.machine()}}
     results["scoring_paths_per_s_T15"] = bench_scoring()
@@ -271,6 +344,7 @@ def main() -> int:
     results["team_round_seconds_20x20_15_tid"] = bench_team_round()
     results["first_call_seconds"] = bench_first_call()
     results["runner_default_experiment"] = bench_workers()
+    results["two_cores_without_runner"] = bench_ceiling()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
@@ -295,8 +369,19 @@ def main() -> int:
     for k in keys:
         rows.append((f"default experiment, {k.replace('_', ', ')} (s)", f"{r[k]['seconds']:.1f}", ""))
     pairs = ", ".join(f"{x:.2f}" for x in r["speedup_2_vs_1_per_pair"])
-    rows.append((f"2 workers vs 1 worker, 50 trials (median of 3; pairs {pairs})", f"{r['speedup_2_vs_1']:.2f}x",
-                 ">= 1.8x"))
+    n = len(r["speedup_2_vs_1_per_pair"])
+    rows.append((f"2 workers vs 1 worker, 50 trials (median of {n} alternating pairs: {pairs})",
+                 f"{r['speedup_2_vs_1']:.2f}x", ">= 1.8x"))
+    c = results["two_cores_without_runner"]
+    rows.append((f"the same trials in 2 bare processes vs 1 (no runner; median of {len(c['speedup_per_pair'])} pairs: "
+                 + ", ".join(f"{x:.2f}" for x in c["speedup_per_pair"]) + ")", f"{c['speedup']:.2f}x", ""))
+    rows.append(("one trial's time with both cores busy vs alone (median of the pairs)",
+                 f"{r['trial_time_2_vs_1']:.3f}x", ""))
+    for k in keys[:2]:
+        parts = r[k]["runs"]
+        rows.append((f"{k.replace('_', ', ')}: start-up / idle tail / shut-down (s, medians)",
+                     " / ".join(f"{statistics.median(p[x] for p in parts):.2f}"
+                                for x in ("startup_s", "idle_tail_s", "shutdown_s")), ""))
     for k in keys[1:]:
         rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
                      "<= 300"))

@@ -1,0 +1,32 @@
+"""What two cores give this machine, without bapp's runner: the worker benchmark's yardstick.
+
+``python -m benchmarks._ceiling START FIRST COUNT`` warms up (imports, compiled kernels),
+sleeps until the wall-clock time START, runs trials FIRST .. FIRST+COUNT-1 of the default
+experiment with ``bapp.mission.simulate`` and prints the wall-clock time it finished. One such
+process alone, against two doing the same from the same instant, gives the speed-up of the
+trial work itself on two cores (no start-up, no pool, no result writing).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+def main(argv: list[str]) -> int:
+    start, first, count = float(argv[0]), int(argv[1]), int(argv[2])
+    from bapp.config import MissionConfig
+    from bapp.mission import simulate, warm_up
+
+    cfg = MissionConfig()
+    warm_up()
+    while time.time() < start:
+        time.sleep(0.001)
+    for trial in range(first, first + count):
+        simulate(cfg, 0, trial)
+    print(f"{time.time():.6f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
