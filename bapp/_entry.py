@@ -56,6 +56,8 @@ def _quick_exit(code) -> None:
     output at the normal exit), and on any trouble, exit the normal way."""
     if sys.gettrace() is not None or sys.getprofile() is not None or "coverage" in sys.modules:
         sys.exit(code)
+    if _still_running():
+        sys.exit(code)
     try:
         atexit._run_exitfuncs()
         for stream in (sys.stdout, sys.stderr):
@@ -64,6 +66,20 @@ def _quick_exit(code) -> None:
     except BaseException:  # noqa: BLE001 - e.g. stdout closed by the reader: the normal exit reports it
         sys.exit(code)
     os._exit(code if isinstance(code, int) else (0 if code is None else 1))
+
+
+def _still_running() -> bool:
+    """Whether anything is left for the normal exit to wind down: a non-daemon thread (it
+    would be joined, and its threading-atexit hooks run, before the atexit handlers) or a
+    child process. The joblib launcher leaves its loky executor so; skipping its shut-down
+    hung the exit."""
+    import threading
+
+    main = threading.main_thread()
+    if any(t is not main and not t.daemon for t in threading.enumerate()):
+        return True
+    mp = sys.modules.get("multiprocessing")
+    return bool(mp is not None and mp.active_children())
 
 
 def _stay_deaf() -> None:

@@ -42,8 +42,8 @@ from .schema import REQUIRED, ROW_KEY, ForeignFileWarning  # noqa: F401 - also p
 if TYPE_CHECKING:
     import pandas as pd
 
-# pandas (0.4 s to import) is imported by the readers and summaries below, not here: a run
-# writes with pyarrow alone, so its first trials need not wait for pandas.
+# pandas (0.4 s to import) is imported by the readers and summaries below, not here, so that
+# a run can hand out its first trials before paying for it (bapp.runner.run imports it then).
 
 #: Columns of every row (SPEC section 9 plus the extra keys of bapp.mission.simulate),
 #: with their Parquet types. Keys a trial function adds beyond these are stored with an

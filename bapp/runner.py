@@ -516,8 +516,10 @@ def run(
                 # from birth (the parent handles it and terminates them)
                 with _single_threaded_env(), _sigint_ignored():
                     pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
-                # the readers (the summary after a run, results.load) need pandas: 0.4 s to
-                # import, spent now while the workers run rather than after the last trial
+                # pandas takes 0.4 s to import, and this process needs it: pyarrow imports it
+                # at its first conversion (the first chunk write) when it is installed, and the
+                # summary after the run reads with it. Now, the workers are busy; before the
+                # submit above (as bapp.results used to import it), they were waiting for it.
                 import pandas  # noqa: F401
                 while pending:
                     finished, _ = wait(pending, timeout=options.chunk_seconds, return_when=FIRST_COMPLETED)

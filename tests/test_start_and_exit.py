@@ -102,3 +102,30 @@ def test_a_profiled_run_still_writes_its_profile(tmp_path):
                          env=subprocess_env(), capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "prof.out").stat().st_size > 0
+
+
+LEFT_RUNNING = textwrap.dedent("""
+    import sys, threading, time
+    import bapp.cli
+
+    def finish_later():
+        time.sleep(0.5)
+        open("finished.txt", "w").write("done")
+
+    def main(argv=None):  # a launcher that leaves a non-daemon thread behind (as loky does)
+        threading.Thread(target=finish_later).start()
+        return 0
+
+    bapp.cli.main = main
+    from bapp._entry import console
+    console()
+""")
+
+
+def test_quick_exit_waits_for_what_is_still_running(tmp_path):
+    """A non-daemon thread (the joblib launcher's loky executor) is joined by the normal exit,
+    before the atexit handlers; the quick exit must not cut it off (it hung the joblib runs)."""
+    out = subprocess.run([sys.executable, "-c", LEFT_RUNNING], cwd=tmp_path, env=subprocess_env(),
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "finished.txt").read_text() == "done"
