@@ -29,6 +29,19 @@ the exit code is 1 when any trial of any job of the sweep is missing there (see
 
 from __future__ import annotations
 
+import sys
+
+if __name__ == "__main__":
+    # `python -m bapp.cli` runs bapp-run's entry (Ctrl-C safe while Hydra imports, the quick
+    # exit), which imports this file as the module bapp.cli; this copy defines nothing. The
+    # entry module also becomes __main__, which spawned workers re-import (as __mp_main__):
+    # this file would have made each of them import Hydra. Under `python -m cProfile -m
+    # bapp.cli` the schema dataclasses of this copy could not even be resolved.
+    from bapp import _entry
+
+    sys.modules["__main__"] = _entry
+    _entry.console()
+
 import contextlib
 import dataclasses
 import difflib
@@ -37,7 +50,6 @@ import os
 import re
 import shlex
 import signal
-import sys
 import threading
 import warnings
 from dataclasses import dataclass, field
@@ -105,6 +117,42 @@ def _interrupt_code(exc: BaseException) -> int:
 
 def _raise_terminated(signum, frame):
     raise Terminated()
+
+
+class _Held:
+    """Ctrl-C and SIGTERM held back while Hydra and OmegaConf compose configs.
+
+    An interrupt raised inside their code could surface as another exception (an OmegaConf
+    AttributeError with a traceback, an UnboundLocalError reported as bad input, exit 2).
+    Composing takes a fraction of a second, so the signal waits for the next safe point:
+    the start of a run (whose interrupt handling then applies) or the end of the command.
+    Never held while a launcher waits for jobs running elsewhere."""
+
+    handlers: Optional[dict] = None  # the live handlers while holding, else None
+    signum: Optional[int] = None  # the first signal that arrived while holding
+
+
+def _hold_interrupts() -> None:
+    if _Held.handlers is not None or threading.current_thread() is not threading.main_thread():
+        return
+
+    def note(signum, frame):
+        if _Held.signum is None:
+            _Held.signum = signum
+
+    _Held.handlers = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _release_interrupts() -> None:
+    """Put the live handlers back; deliver a signal that arrived meanwhile, as they would."""
+    handlers, _Held.handlers = _Held.handlers, None
+    if handlers is None:
+        return
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
+    signum, _Held.signum = _Held.signum, None
+    if signum is not None:
+        raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
 def _ignore_further_interrupts() -> None:
@@ -508,6 +556,7 @@ def _hydra_main(cfg: DictConfig) -> None:
     except Exception:  # noqa: BLE001
         error_log = None
     try:
+        _release_interrupts()  # a Ctrl-C held back while Hydra composed this job lands here
         report = runner.run(
             job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
             results_dir=job.results_dir, options=job.options, hazard_map=job.hazard_map,
@@ -537,6 +586,8 @@ def _hydra_main(cfg: DictConfig) -> None:
         _State.exit_code = code
         _State.interrupted = True
         raise SystemExit(code)
+    if _State.in_process:  # Hydra composes the next job of a sweep, or winds down
+        _hold_interrupts()
     _State.reports.append(report)
     print_report([report], out=sys.stdout)
     if report.failed:
@@ -652,6 +703,17 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str]) -> int:
     _State.multirun, _State.launcher = False, None
+    _hold_interrupts()
+    try:
+        code = _main_held(argv)
+    except BaseException:
+        _Held.handlers = _Held.signum = None  # main() puts the handlers of before back
+        raise
+    _release_interrupts()  # a Ctrl-C held back since the last run: the command stops here
+    return code
+
+
+def _main_held(argv: list[str]) -> int:
     problem = preflight(argv)
     if problem is None:
         problem = launchers.check(_State.launcher if _State.multirun else None, _State.workers)
@@ -660,6 +722,8 @@ def _main(argv: list[str]) -> int:
         return 2
     remote = _State.multirun and not launchers.in_process(_State.launcher)
     _State.in_process = not remote
+    if remote:  # the launcher waits for the jobs in this process: Ctrl-C must reach it
+        _release_interrupts()
     first = _State.first_job
     if not remote and first is not None and first.trials > 1:
         # the workers start (and load their kernels) while Hydra composes the job again
@@ -695,11 +759,3 @@ def _main(argv: list[str]) -> int:
         print_report(_State.reports, out=sys.stdout)
     return _State.exit_code
 
-
-if __name__ == "__main__":
-    from bapp import _entry  # Ctrl-C ignored once the run is over, and the quick exit, as bapp-run
-
-    # spawned workers re-import the main module (as __mp_main__): let that be the small entry
-    # module, not this one, or every worker of `python -m bapp.cli` imports Hydra (0.2 s)
-    sys.modules["__main__"] = _entry
-    _entry.console()

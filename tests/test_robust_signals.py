@@ -378,3 +378,37 @@ def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, cap
     assert again.returncode == 0, again.stderr
     final = results.load(tmp_path / "r", strict=True)
     pd.testing.assert_frame_equal(ref.drop(columns="path_cells"), final.drop(columns="path_cells"))
+
+
+@pytest.mark.parametrize("multirun", [False, True], ids=["run", "multirun"])
+def test_ctrl_c_while_hydra_composes_is_an_interrupt_not_an_error(tmp_path, monkeypatch, capsys, multirun):
+    """A Ctrl-C inside Hydra's or OmegaConf's code could surface as another exception (seen
+    when fuzzing: an UnboundLocalError reported as bad input with exit 2, an OmegaConf
+    AttributeError with a traceback and exit 1). Composing now holds the signal back until
+    the run starts. The fake compose models that library code: it turns a KeyboardInterrupt
+    that reaches it into a RuntimeError."""
+    import hydra
+
+    real = hydra.compose
+    sent = []
+
+    def compose(*args, **kwargs):
+        if not sent:
+            sent.append(1)
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+            except KeyboardInterrupt:
+                raise RuntimeError("cannot access local variable 'f'") from None
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(hydra, "compose", compose)
+    monkeypatch.chdir(tmp_path)
+    argv = ["-m", "planner=random,sig"] if multirun else []
+    code = cli.main([*argv, "trials=2", "workers=1", "rounds=2", "grid.rows=4", "grid.cols=4",
+                     "path_length=3", "results_dir=r", "runner.progress=false"])
+    err = capsys.readouterr().err
+    assert sent and code == 130, err
+    assert "interrupted;" in err and "resume with:" in err
+    assert "error" not in err and "Traceback" not in err
+    assert not results.part_files(tmp_path / "r")  # stopped before any trial

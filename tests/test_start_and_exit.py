@@ -129,3 +129,14 @@ def test_quick_exit_waits_for_what_is_still_running(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "finished.txt").read_text() == "done"
+
+
+def test_python_m_bapp_cli_runs_under_cprofile(tmp_path):
+    """`python -m cProfile -m bapp.cli` used to fail (NameError) resolving the schema of the
+    copy of the CLI module that cProfile executes; that copy now only hands over."""
+    p = subprocess.run([sys.executable, "-m", "cProfile", "-o", "prof.out", "-m", "bapp.cli", "trials=1",
+                        "workers=1", "results_dir=res", *SMALL],
+                       cwd=tmp_path, env=subprocess_env(), capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "results: " in p.stdout and (tmp_path / "prof.out").stat().st_size > 0
+    assert results.load(tmp_path / "res")["trial"].nunique() == 1
