@@ -54,9 +54,8 @@ def _quick_exit(code) -> None:
     """Exit with ``code`` after the atexit handlers and a flush of stdout/stderr, without the
     interpreter's module teardown. Under a tracer, profiler or coverage (which write their
     output at the normal exit), and on any trouble, exit the normal way."""
-    if sys.gettrace() is not None or sys.getprofile() is not None or "coverage" in sys.modules:
-        sys.exit(code)
-    if _still_running():
+    traced = sys.gettrace() is not None or sys.getprofile() is not None or "coverage" in sys.modules
+    if traced or _still_running():
         sys.exit(code)
     try:
         atexit._run_exitfuncs()

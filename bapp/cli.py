@@ -470,7 +470,7 @@ def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
     exactly the current configs' rows and ``bapp.results.done_trials`` tells what is missing.
     Raises ValueError with the one-line message when the command line is refused.
     """
-    from . import results  # pandas and pyarrow: only once results are read
+    from . import results  # pyarrow (and pandas for reading): only once results are read
     try:
         jobs, _ = _jobs(list(argv), every=True, check_dirs=False)
     except _Refused as exc:
@@ -616,7 +616,7 @@ def print_report(reports: list[runner.RunReport], out=sys.stdout, stored_only: b
 
     ``stored_only``: the reports say only how many trials are stored (jobs that ran elsewhere).
     """
-    from . import results  # pandas and pyarrow: only once results are read
+    from . import results  # pyarrow (and pandas for reading): only once results are read
     frames = []
     for r in reports:
         df = results.load(r.results_dir, config_hash=r.config_hash,
@@ -655,7 +655,7 @@ def sweep_outcome(argv: list[str], out=sys.stdout, err=sys.stderr) -> int:
     trial count; a job is complete when ``results_dir`` holds each of its trials. Returns 0
     when every job is complete, 1 otherwise (with one line per incomplete job on ``err``).
     """
-    from . import results  # pandas and pyarrow: only once results are read
+    from . import results  # pyarrow (and pandas for reading): only once results are read
     jobs, _ = _jobs(list(argv), every=True, check_dirs=False)
     reports, incomplete = [], 0
     for j in jobs:

@@ -2,8 +2,8 @@
 in results_dir that is skipped.
 
 Kept apart from :mod:`bapp.results` (which re-exports them) so that a worker process, which
-only checks records, and the CLI until it reads results do not import pandas and pyarrow
-(about 0.5 s).
+only checks records, and the CLI until it reads results do not import pyarrow (nor, through
+it, pandas: about 0.5 s together).
 """
 
 #: Columns SPEC section 9 requires in every row (the runner refuses a trial without them).

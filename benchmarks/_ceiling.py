@@ -1,8 +1,9 @@
 """What two cores give this machine, without bapp's runner: the worker benchmark's yardstick.
 
-``python -m benchmarks._ceiling START FIRST COUNT`` warms up (imports, compiled kernels),
-sleeps until the wall-clock time START, runs trials FIRST .. FIRST+COUNT-1 of the default
-experiment with ``bapp.mission.simulate`` and prints the wall-clock time it finished. One such
+``python -m benchmarks._ceiling START COUNT`` warms up (imports, compiled kernels), sleeps
+until the wall-clock time START, runs trials 0 .. COUNT-1 of the default experiment with
+``bapp.mission.simulate`` and prints when it began (START, or later if warming up took
+longer) and when it finished, as wall-clock times. One such
 process alone, against two doing the same from the same instant, gives the speed-up of the
 trial work itself on two cores (no start-up, no pool, no result writing).
 """
@@ -14,7 +15,7 @@ import time
 
 
 def main(argv: list[str]) -> int:
-    start, first, count = float(argv[0]), int(argv[1]), int(argv[2])
+    start, count = float(argv[0]), int(argv[1])
     from bapp.config import MissionConfig
     from bapp.mission import simulate, warm_up
 
@@ -22,9 +23,10 @@ def main(argv: list[str]) -> int:
     warm_up()
     while time.time() < start:
         time.sleep(0.001)
-    for trial in range(first, first + count):
+    began = time.time()
+    for trial in range(count):
         simulate(cfg, 0, trial)
-    print(f"{time.time():.6f}")
+    print(f"{began:.6f} {time.time():.6f}")
     return 0
 
 

@@ -306,17 +306,17 @@ def _ceiling_once(procs: int, trials: int) -> float:
     0 .. trials-1 (the same work in each, so no process waits for a longer share)."""
     root = Path(__file__).resolve().parent.parent
     start = time.time() + 3.0  # after every process has imported and warmed up
-    cmd = [sys.executable, "-m", "benchmarks._ceiling", f"{start:.6f}", "0", str(trials)]
+    cmd = [sys.executable, "-m", "benchmarks._ceiling", f"{start:.6f}", str(trials)]
     running = [subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, text=True) for _ in range(procs)]
-    ends = []
+    spans = []
     for p in running:
         out, _ = p.communicate()
         if p.returncode != 0:
             raise RuntimeError("benchmarks._ceiling failed")
-        ends.append(float(out.strip()))
-    if time.time() - start < 0:
-        raise RuntimeError("benchmarks._ceiling: a process finished before the common start")
-    return max(ends) - start
+        spans.append(tuple(float(x) for x in out.split()))
+    if max(b for b, _ in spans) > start + 0.1:  # a late starter would not have run side by side
+        raise RuntimeError("benchmarks._ceiling: a process warmed up for more than 3 s; rerun")
+    return max(e for _, e in spans) - start
 
 
 def bench_ceiling(trials=8, pairs=5):

@@ -83,6 +83,7 @@ def fake_trial_dying(cfg, seed, trial, hazard_map=None):
 
 
 def fake_trial_modules(cfg, seed, trial, hazard_map=None):
-    """fake_trial, with a column saying whether the process running it has imported Hydra."""
-    has_hydra = "hydra" in sys.modules
-    return [dict(r, worker_has_hydra=has_hydra) for r in fake_trial(cfg, seed, trial, hazard_map)]
+    """fake_trial, with columns saying whether the process running it has imported Hydra,
+    pandas or pyarrow."""
+    has = {f"worker_has_{m}": m in sys.modules for m in ("hydra", "pandas", "pyarrow")}
+    return [dict(r, **has) for r in fake_trial(cfg, seed, trial, hazard_map)]

@@ -22,9 +22,10 @@ SMALL = ["grid.rows=4", "grid.cols=4", "rounds=2", "path_length=3", "runner.prog
 
 
 @pytest.mark.parametrize("module", [False, True], ids=["bapp-run", "python -m bapp.cli"])
-def test_workers_do_not_import_hydra(tmp_path, module):
+def test_workers_do_not_import_hydra_pandas_or_pyarrow(tmp_path, module):
     """multiprocessing's spawn re-imports the main module in each worker; under
-    ``python -m bapp.cli`` that used to be the CLI module, so every worker imported Hydra."""
+    ``python -m bapp.cli`` that used to be the CLI module, so every worker imported Hydra.
+    Only the parent writes Parquet, so no worker needs pandas or pyarrow either."""
     cmd = [sys.executable, "-m", "bapp.cli"] if module else [BAPP_RUN]
     p = subprocess.run([*cmd, "trials=4", "workers=2", "results_dir=res", *SMALL,
                         f"runner.trial_fn={fake_spec(fake_trial_modules)}"],
@@ -32,7 +33,8 @@ def test_workers_do_not_import_hydra(tmp_path, module):
     assert p.returncode == 0, p.stderr
     df = results.load(tmp_path / "res")
     assert df["trial"].nunique() == 4
-    assert not df["worker_has_hydra"].any()
+    for m in ("hydra", "pandas", "pyarrow"):
+        assert not df[f"worker_has_{m}"].any(), m
 
 
 def test_results_module_does_not_import_pandas():
