@@ -28,7 +28,7 @@ $(VENV)/.installed-cluster: pyproject.toml $(STAMP)
 	touch $@
 
 test-cluster: $(VENV)/.installed-cluster
-	$(PY) -m pytest -q -m 'slow or not slow' tests/test_cluster_*.py
+	$(PY) -m pytest -q -m 'slow or not slow' tests/*/test_cluster*.py
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run

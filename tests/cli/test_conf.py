@@ -16,7 +16,7 @@ import bapp.cli  # noqa: F401  (registers the schema)
 from bapp.cli import build_job
 from bapp.config import MissionConfig
 
-CONF = Path(__file__).resolve().parent.parent / "conf"
+CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
 @pytest.fixture(scope="module")

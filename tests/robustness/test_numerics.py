@@ -1,16 +1,22 @@
 """Numerical edge cases of the model: extreme lethality, no malfunction, certain beliefs,
-extreme alpha, one-step paths, the smallest grid, paths longer than their region."""
+extreme alpha (including a huge Prelec alpha), one-step paths, the smallest grid, paths longer
+than their region.
+
+For a huge alpha, beta = (ln 2)^(1 - alpha) overflows to +inf (alpha above about 1937) while
+(-ln p)^alpha underflows to 0 for p > 1/e; bapp then uses the equal form
+ln 2 ((-ln p)/ln 2)^alpha, so w(0.5) = 0.5 holds for every alpha (SPEC section 3).
+"""
 
 import math
 
 import numpy as np
 import pytest
 
+from bapp import entropy, information
 from bapp.belief import update
 from bapp.config import MissionConfig
 from bapp.information import path_gain
 from bapp.mission import simulate
-
 
 def run(**kw):
     d = {"rounds": 15, "grid": {"rows": 5, "cols": 5}, "path_length": 4}
@@ -82,3 +88,37 @@ def test_tiny_survival_long_paths_stay_finite():
     assert math.isfinite(g) and g > 0
     new = update(b, cells, True, 0.99, 0.3)
     assert np.all(np.isfinite(new)) and np.all(new[0, 1:] >= 0.5)  # a failure never lowers a belief here
+
+
+P = np.array([0.0, 1e-300, 0.01, 0.1, 0.3, 0.5, 0.7, 0.9, 0.99, 1.0 - 1e-16, 1.0])
+
+
+@pytest.mark.parametrize("alpha", [1937.0, 2000.0, 1e4, 1e100, 1e308])
+def test_prelec_and_behavioral_entropy_stay_finite_for_a_huge_alpha(alpha):
+    w = entropy.prelec(P, alpha)
+    assert np.all(np.isfinite(w))
+    # the limit alpha -> inf of w: 0 below 1/2, 1/2 at 1/2, 1 above; w(0) = 0, w(1) = 1
+    assert w[5] == pytest.approx(0.5, abs=1e-12) and w[0] == 0.0 and w[-1] == 1.0
+    assert np.all(w[1:5] == 0.0) and np.all(w[6:] == 1.0)
+    hb = entropy.behavioral(P, alpha)
+    assert np.all(np.isfinite(hb)) and hb[5] == pytest.approx(math.log(2))
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.3, 1.0, 2.0, 5.0, 50.0])
+def test_ordinary_alphas_are_unchanged(alpha):
+    p = P[1:-1]
+    beta = np.exp((1.0 - alpha) * math.log(math.log(2.0)))  # the formula as it was
+    with np.errstate(over="ignore", under="ignore"):
+        naive = np.exp(-beta * (-np.log(p)) ** alpha)
+    assert np.array_equal(entropy.prelec(p, alpha), naive)
+
+
+@pytest.mark.parametrize("objective", ["be_prior", "be_literal"])
+@pytest.mark.parametrize("alpha", [1e4, 1e308])
+def test_path_objectives_stay_finite_for_a_huge_alpha(objective, alpha):
+    rng = np.random.default_rng(0)
+    b = rng.uniform(0.05, 0.95, size=(5, 5))
+    b[2, 2] = 0.0
+    cells = np.array([[1, 1], [1, 2], [0, 3], [0, 4]])
+    g = information.path_gain(b, cells, 0.9, 0.1, objective=objective, alpha=alpha)
+    assert math.isfinite(g) and g >= 0.0
