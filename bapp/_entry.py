@@ -20,27 +20,28 @@ from __future__ import annotations
 
 import atexit
 import os
-import signal
 import sys
+
+from bapp import interrupts
 
 
 def main() -> int:
     try:
-        signal.signal(signal.SIGTERM, _terminated)  # bapp.cli.main installs its own
+        interrupts.terminate_raises()  # bapp.cli.main installs its own
         from bapp.cli import main as cli_main
     except KeyboardInterrupt as exc:
-        _stay_deaf()  # a second Ctrl-C (a held key, a group signal) must not undo this exit
+        interrupts.stay_deaf()  # a second Ctrl-C (a held key, a group signal) must not undo this exit
         print("bapp-run: interrupted before anything ran", file=sys.stderr)
-        return 128 + getattr(exc, "signum", signal.SIGINT)
+        return interrupts.exit_code(exc)
     code = None
     try:
         code = cli_main()
     except KeyboardInterrupt as exc:
         # bapp.cli.main handles every interrupt while it works; one reaches here only in the
         # instant after it put the previous handlers back, when its work was done
-        code = 128 + getattr(exc, "signum", signal.SIGINT)
+        code = interrupts.exit_code(exc)
     finally:
-        _stay_deaf()
+        interrupts.stay_deaf()
     return code
 
 
@@ -79,21 +80,6 @@ def _still_running() -> bool:
         return True
     mp = sys.modules.get("multiprocessing")
     return bool(mp is not None and mp.active_children())
-
-
-def _stay_deaf() -> None:
-    """Ignore SIGINT and SIGTERM until the process ends (an ignored signal stays ignored
-    through interpreter shutdown; a handler does not)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-
-
-class _Terminated(KeyboardInterrupt):
-    signum = signal.SIGTERM
-
-
-def _terminated(signum, frame):
-    raise _Terminated()
 
 
 if __name__ == "__main__":

@@ -1,13 +1,13 @@
-"""Reading input files for the experiment layer (the simulation core never touches files).
-
-Currently one input: the ground-truth hazard map of ``world.hazard=file`` (SPEC section 1),
-a CSV or ``.npy`` file of 0/1 shaped ``grid.rows x grid.cols``.
+"""Files of the experiment layer (the simulation core never touches files): the input
+hazard map of ``world.hazard=file`` (SPEC section 1), a CSV or ``.npy`` file of 0/1 shaped
+``grid.rows x grid.cols``, and the check that ``results_dir`` can be written.
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
+import os
 import warnings
 from pathlib import Path
 
@@ -79,3 +79,53 @@ def array_digest(arr: np.ndarray) -> str:
     h = hashlib.sha256(repr(a.shape).encode())
     h.update(a.tobytes())
     return h.hexdigest()
+
+
+def check_writable(results_dir: str | Path) -> Path:
+    """Create ``results_dir`` if needed and prove a file can be written there; raise
+    ConfigError naming the key otherwise."""
+    d = Path(results_dir).expanduser()
+    try:
+        if d.exists() and not d.is_dir():
+            raise ConfigError(f"results_dir={str(results_dir)!r}: exists and is not a directory; "
+                              "allowed: a writable directory")
+        d.mkdir(parents=True, exist_ok=True)
+        probe = d / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except ConfigError:
+        raise
+    except OSError as exc:
+        raise ConfigError(
+            f"results_dir={str(results_dir)!r}: cannot write there ({exc.strerror or type(exc).__name__}); "
+            "allowed: a writable directory"
+        ) from None
+    return d
+
+
+def records_to_table(records: Sequence[Mapping[str, Any]], metadata: Mapping[str, Any] | None = None) -> pa.Table:
+    """Rows (dicts) -> a pyarrow Table with the :data:`COLUMNS` types, sorted by :data:`ROW_KEY`."""
+    if not records:
+        raise ValueError("no records to write")
+    missing = [k for k in REQUIRED if k not in records[0]]
+    if missing:
+        raise ValueError(f"records lack the required columns {missing}")
+    names = list(records[0].keys())
+    order = sorted(
+        range(len(records)),
+        key=lambda i: tuple(records[i].get(k, "") for k in ROW_KEY),
+    )
+    rows = [records[i] for i in order]
+    arrays, fields = [], []
+    for name in names:
+        values = [r.get(name) for r in rows]
+        if name == "path_cells":
+            values = [None if v is None else [int(x) for x in np.asarray(v).ravel()] for v in values]
+        typ = COLUMNS.get(name)
+        arr = pa.array(values, type=typ) if typ is not None else pa.array(_plain(values))
+        arrays.append(arr)
+        fields.append(pa.field(name, arr.type))
+    schema = pa.schema(fields)
+    if metadata is not None:
+        schema = schema.with_metadata({METADATA_KEY: json.dumps(metadata, default=str).encode()})
+    return pa.Table.from_arrays(arrays, schema=schema)

@@ -18,7 +18,8 @@ each trial), is written under a hidden temporary name and moved into place with
 ``os.replace``, so a file either fully exists or does not: a trial is done exactly when a part
 file holding it exists. Names carry the pid and a random suffix, so concurrent jobs never
 clobber each other. The schema metadata of every part file (key ``bapp``) holds the config
-hash, bapp version, git commit and resolved config, as the manifest does.
+hash, the provenance (bapp and model version, git commit and dirty flag, see
+:mod:`bapp.provenance`) and the resolved config, as the manifest does.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ COLUMNS: dict[str, pa.DataType] = {
     "malfunction": pa.float64(),
     "gain": pa.float64(),
     "bapp_version": pa.string(),
+    "model_version": pa.int64(),
 }
 
 METADATA_KEY = b"bapp"
@@ -233,6 +235,23 @@ def file_metadata(path: str | Path) -> dict[str, Any]:
     meta = pq.read_schema(path).metadata or {}
     raw = meta.get(METADATA_KEY)
     return json.loads(raw) if raw else {}
+
+
+PROVENANCE_KEYS = ("bapp_version", "model_version", "git_commit", "git_dirty")
+
+
+def stored_provenance(results_dir: str | Path, config_hash: str) -> list[dict[str, Any]]:
+    """The provenance keys of every valid part file of one config (see :func:`check_part`).
+
+    A file written before bapp recorded model versions gives ``model_version: None``; an
+    invalid file is left out, as everywhere (:func:`done_trials` names it).
+    """
+    out = []
+    for path in part_files(results_dir, config_hash):
+        if check_part(path)[1] is None:
+            meta = file_metadata(path)
+            out.append({k: meta.get(k) for k in PROVENANCE_KEYS})
+    return out
 
 
 def _warn_skip(path: Path, reason: str, strict: bool) -> None:
@@ -533,3 +552,41 @@ def iter_configs(results_dir: str | Path) -> Iterable[tuple[str, dict[str, Any]]
         if d.is_dir() and m.exists():
             with contextlib.suppress(ValueError, OSError):
                 yield d.name, json.loads(m.read_text())
+
+
+#: columns that may tell summary rows apart, in display order
+SUMMARY_KEYS = ("experiment", "planner", "lethality", "rows", "cols", "n_robots", "path_length")
+
+
+def format_reports(reports: Sequence[Any], stored_only: bool = False) -> str:
+    """Where the results of some runs are, and final entropy / robots lost per config
+    (mean ± 95 % CI), as printed after ``bapp-run``.
+
+    ``reports`` are :class:`bapp.runner.RunReport`; ``stored_only``: they say only how many
+    trials are stored (jobs that ran elsewhere). Only each run's own trials are summarised.
+    """
+    import pandas as pd
+
+    lines, frames = [], []
+    for r in reports:
+        df = load(r.results_dir, config_hash=r.config_hash, columns=["entropy", "robots_lost", *SUMMARY_KEYS])
+        frames.append(df[df["trial"] < r.trials])
+    if len(reports) == 1:
+        r = reports[0]
+        counts = (f"{r.completed} of {r.trials} trials stored" if stored_only else
+                  f"{r.trials} trials, {r.completed} computed now, {r.skipped} already there"
+                  + (f", {len(r.failed)} failed" if r.failed else ""))
+        lines.append(f"results: {r.results_dir}  (config {r.config_hash}: {counts})")
+    if not frames:
+        return "\n".join(lines)
+    df = pd.concat(frames, ignore_index=True)
+    if df.empty:
+        return "\n".join([*lines, "no completed trials to summarise"])
+    if len(reports) > 1:
+        dirs = sorted({str(r.results_dir) for r in reports})
+        lines.append(f"results of {len(reports)} jobs: {', '.join(dirs)}")
+    by = ["planner", "lethality"] if len(reports) == 1 else \
+        [k for k in SUMMARY_KEYS if k == "planner" or df[k].nunique() > 1]
+    lines.append(format_summary(summarize(df, by=by), by))
+    lines.append(f"load with: bapp.results.load({str(reports[0].results_dir)!r}, planner=..., lethality=...)")
+    return "\n".join(lines)

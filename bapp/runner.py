@@ -8,6 +8,9 @@ never a DictConfig; BLAS/OpenMP/numba threads are pinned to 1 in them. A trial i
 determined by (config, seed, trial index): the trial function seeds itself from
 ``SeedSequence(seed, spawn_key=(trial,))``, so the results do not depend on the number of
 workers or on the order trials finish.
+
+Rows written by another model version (:data:`bapp.MODEL_VERSION`) are never mixed with new
+ones: a resume that finds them refuses (``results.reuse=any`` accepts them).
 """
 
 from __future__ import annotations
@@ -19,7 +22,6 @@ import json
 import multiprocessing
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -28,17 +30,20 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Optional, TextIO
+from typing import Any, Callable, Iterator, Optional, TextIO
 
 import numpy as np
 
-from . import __version__
+from . import MODEL_VERSION, io
 from .config import ConfigError, MissionConfig
+from .interrupts import Deferred, sigint_ignored
+from .provenance import describe, provenance
 from .schema import REQUIRED
 
 DEFAULT_TRIAL_FN = "bapp.mission:simulate"
 START_METHODS = ("spawn", "forkserver", "fork")
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+REUSE = ("same", "any")
 
 
 @dataclass
@@ -68,6 +73,19 @@ class RunnerOptions:
         from .executors import check_executor
 
         check_executor(self.executor)
+        return self
+
+
+@dataclass
+class ResultsOptions:
+    """What a run may do with the rows already in ``results_dir``."""
+
+    # same: refuse rows written by another model version (bapp.MODEL_VERSION); any: reuse them
+    reuse: str = "same"
+
+    def validate(self) -> "ResultsOptions":
+        if self.reuse not in REUSE:
+            raise ConfigError(f"results.reuse={self.reuse!r}: must be one of {', '.join(REUSE)}")
         return self
 
 
@@ -112,27 +130,6 @@ def validate_run_keys(trials, seed, workers, results_dir) -> None:
         raise ConfigError(f"results_dir={results_dir!r}: must be a directory path")
 
 
-def check_writable(results_dir: str | Path) -> Path:
-    """Create ``results_dir`` if needed and prove a file can be written there."""
-    d = Path(results_dir).expanduser()
-    try:
-        if d.exists() and not d.is_dir():
-            raise ConfigError(f"results_dir={str(results_dir)!r}: exists and is not a directory; "
-                              "allowed: a writable directory")
-        d.mkdir(parents=True, exist_ok=True)
-        probe = d / f".write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except ConfigError:
-        raise
-    except OSError as exc:
-        raise ConfigError(
-            f"results_dir={str(results_dir)!r}: cannot write there ({exc.strerror or type(exc).__name__}); "
-            "allowed: a writable directory"
-        ) from None
-    return d
-
-
 def resolve_trial_fn(spec: str) -> Callable[..., list[dict]]:
     """Import ``"module:function"``; raise ConfigError when that fails."""
     module, _, attr = spec.partition(":")
@@ -172,40 +169,18 @@ def config_hash(mission: MissionConfig, seed: int, hazard_map: np.ndarray | None
     """16 hex digits identifying what a trial computes: mission config, seed, map, trial fn.
 
     The trial count, workers, results_dir and the other runner options are left out, so a
-    run with more trials extends (resumes) the same dataset. The bapp version is left out
-    too (it is recorded in the metadata); a model change that alters results should change
-    a config key or use a fresh results_dir.
+    run with more trials extends (resumes) the same dataset. The model version is left out
+    too: every part file records it, and :func:`check_stored_versions` refuses to resume
+    from rows of another one, with a message saying so (a changed hash would silently start
+    a second dataset next to the stale one instead).
     """
     payload: dict[str, Any] = {"mission": mission.to_dict(), "seed": int(seed)}
     if hazard_map is not None:
-        from .io import array_digest
-
-        payload["hazard_map_sha256"] = array_digest(hazard_map)
+        payload["hazard_map_sha256"] = io.array_digest(hazard_map)
     if trial_fn != DEFAULT_TRIAL_FN:
         payload["trial_fn"] = trial_fn
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def git_commit() -> Optional[str]:
-    """The git commit of the bapp source tree when it is a git checkout (editable installs).
-
-    None for an installed wheel, even one installed in a venv inside some checkout: the
-    module file itself must be tracked by git. ``-dirty`` is appended when tracked files differ.
-    """
-    here = Path(__file__).resolve()
-
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=here.parent, capture_output=True, text=True,
-                              timeout=5, check=True).stdout.strip()
-
-    try:
-        git("ls-files", "--error-unmatch", here.name)
-        commit = git("rev-parse", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no")
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return commit + ("-dirty" if dirty else "")
 
 
 # ---------------------------------------------------------------------- workers
@@ -291,7 +266,7 @@ def prestart_pool(options: RunnerOptions, workers: Optional[int]) -> None:
     if options.executor != "local" or workers < 2:
         return
     pool = _get_pool(options, workers)
-    with _single_threaded_env(), _sigint_ignored():  # as in run(): 1 thread, deaf to Ctrl-C
+    with _single_threaded_env(), sigint_ignored():  # as in run(): 1 thread, deaf to Ctrl-C
         for _ in range(workers):
             pool.submit(_warm, options.trial_fn)
 
@@ -334,50 +309,6 @@ def shutdown_pool(wait: bool = True, terminate: bool = False) -> None:
 
 
 @contextlib.contextmanager
-def _signals_deferred():
-    """Hold back SIGINT and SIGTERM while a chunk is written and its trials are booked.
-
-    A Ctrl-C that lands between ``os.replace`` and the bookkeeping would otherwise write the
-    same trials a second time on the way out. The signal is re-raised right after the block,
-    to whatever handler was installed before. No-op outside the main thread (signal handlers
-    can only be set there).
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
-    except (ValueError, OSError):  # e.g. an embedding interpreter without signal support
-        pass
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    if caught:
-        signal.raise_signal(caught[0])
-
-
-@contextlib.contextmanager
-def _sigint_ignored():
-    """SIGINT ignored while worker processes are started: an ignored signal stays ignored
-    across exec, so a spawned worker is deaf to Ctrl-C even while it imports (a handler would
-    not be inherited, and a worker killed by SIGINT looks like a crash). The cost: a Ctrl-C
-    during the submit loop itself (milliseconds) is lost."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-@contextlib.contextmanager
 def _single_threaded_env():
     """Children inherit the environment at spawn: pin BLAS/OpenMP/numba threads to 1 there."""
     saved = {k: os.environ.get(k) for k in THREAD_ENV}
@@ -392,7 +323,127 @@ def _single_threaded_env():
                 os.environ[k] = v
 
 
-# ---------------------------------------------------------------------- the run
+# ---------------------------------------------------------------------- writing
+class ChunkWriter:
+    """Collects finished trials and writes them, a chunk of complete trials per part file.
+
+    :meth:`accept` takes one trial's outcome (records, or an error line for a failed trial,
+    which is reported on ``err`` and its traceback appended to ``error_log``); a chunk is
+    written once ``chunk_trials`` trials wait or ``chunk_seconds`` passed since the last
+    write (:meth:`tick` checks the clock while no trial finishes). :meth:`close` writes what
+    is left and updates the manifest. A chunk write and its bookkeeping are never cut in
+    half by Ctrl-C: the signal waits until they are done.
+    """
+
+    def __init__(self, root: Path, chash: str, metadata: dict, index_entry: dict, trials: int,
+                 options: RunnerOptions, report: RunReport, err: TextIO, error_log: str | Path | None,
+                 what: str):
+        self.root, self.chash, self.metadata, self.index_entry = root, chash, metadata, index_entry
+        self.trials, self.options, self.report = trials, options, report
+        self.err, self.error_log, self.what = err, error_log, what
+        self.buffer: dict[int, list[dict]] = {}
+        self.last_flush = time.monotonic()
+
+    def manifest(self) -> None:
+        from . import results
+
+        results.write_manifest(self.root, self.chash,
+                               {**self.metadata, "trials_requested": self.trials, "updated": _now()},
+                               self.index_entry)
+
+    def accept(self, trial: int, records: Optional[list[dict]], line: Optional[str], tb: Optional[str]) -> None:
+        if records is None:
+            self.report.failed.append((trial, line))
+            print(f"bapp-run: trial {trial} of config {self.chash} ({self.what}) failed: {line}",
+                  file=self.err, flush=True)
+            if self.error_log is not None and tb:
+                with contextlib.suppress(OSError), open(self.error_log, "a") as fh:
+                    fh.write(f"--- trial {trial} of config {self.chash}\n{tb}\n")
+            return
+        self.buffer[trial] = records
+        if len(self.buffer) >= self.options.chunk_trials:
+            self.flush()
+        else:
+            self.tick()
+
+    def tick(self) -> None:
+        if self.buffer and time.monotonic() - self.last_flush >= self.options.chunk_seconds:
+            self.flush()
+
+    def flush(self) -> None:
+        from . import results
+
+        if self.buffer:
+            rows = [r for t in sorted(self.buffer) for r in self.buffer[t]]
+            with Deferred():
+                results.write_chunk(self.root, self.chash, rows, self.metadata)
+                self.report.completed += len(self.buffer)
+                self.buffer.clear()
+        self.last_flush = time.monotonic()
+
+    def close(self) -> None:
+        from . import results
+
+        with Deferred():  # the finished trials are written even if Ctrl-C is pressed again
+            self.flush()
+            self.index_entry["trials_done"] = len(results.done_trials(self.root, self.chash))
+            with contextlib.suppress(OSError):
+                self.manifest()
+
+
+def check_stored_versions(results_dir: Path, chash: str, reuse: str = "same") -> None:
+    """Refuse (ConfigError, one line) to add rows to a config whose stored rows were written
+    by another model version, unless ``reuse == "any"``."""
+    from . import results
+
+    if reuse == "any":
+        return
+    for meta in results.stored_provenance(results_dir, chash):
+        if meta.get("model_version") != MODEL_VERSION:
+            raise ConfigError(
+                f"results_dir={str(results_dir)!r}: config {chash} already holds rows of {describe(meta)}, "
+                f"and this is model version {MODEL_VERSION}; allowed: a new results_dir, "
+                "or results.reuse=any to accept the old rows"
+            )
+
+
+# ---------------------------------------------------------------------- running
+def _trial_outcomes(todo: list[int], key: str, payload: tuple, seed: int, workers: int,
+                    options: RunnerOptions) -> Iterator[Optional[tuple]]:
+    """Yield ``(trial, records, error line, traceback)`` for each trial of ``todo`` as it
+    finishes, in this process or in the worker pool; ``None`` when ``chunk_seconds`` pass
+    with no trial finishing (so the caller can write what waits)."""
+    if options.executor == "local" and (workers == 1 or len(todo) == 1):
+        for t in todo:
+            yield _run_one(key, payload, seed, t)
+        _JOBS.pop(key, None)
+        return
+    pool = _get_pool(options, workers)
+    # workers are spawned lazily, on submit: with 1 thread each, and deaf to Ctrl-C from birth
+    # (the parent handles it and terminates them)
+    with _single_threaded_env(), sigint_ignored():
+        pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
+    # the parent needs pandas (pyarrow imports it at the first chunk write, the summary reads
+    # with it): 0.4 s, best spent while the workers are busy with their first trials
+    import pandas  # noqa: F401
+    while pending:
+        finished, _ = wait(pending, timeout=options.chunk_seconds, return_when=FIRST_COMPLETED)
+        if not finished:
+            yield None
+        broken = False
+        for fut in finished:
+            t = pending.pop(fut)
+            try:
+                yield fut.result()
+            except BrokenProcessPool as exc:
+                broken = True
+                yield t, None, f"worker process died ({exc})", None
+            except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
+                yield t, None, f"{type(exc).__name__}: {exc}", None
+        if broken:
+            shutdown_pool(wait=False)
+
+
 def run(
     mission: MissionConfig,
     *,
@@ -401,6 +452,7 @@ def run(
     results_dir: str | Path,
     workers: Optional[int] = None,
     options: RunnerOptions | None = None,
+    results_options: ResultsOptions | None = None,
     hazard_map: np.ndarray | None = None,
     resolved_config: dict | None = None,
     error_log: str | Path | None = None,
@@ -415,6 +467,7 @@ def run(
     trials, seed, workers, results_dir : the SPEC section 9 run keys (``workers=None``: every
         CPU this process may use; ``1`` runs in this process).
     options : executor, chunking, resume and progress options.
+    results_options : whether rows of another model version may be reused.
     hazard_map : the 0/1 ground truth for ``world.hazard == "file"`` (rows x cols).
     resolved_config : the full resolved app config, stored in the manifest and file metadata.
     error_log : a file to append the tracebacks of failed trials to.
@@ -424,140 +477,70 @@ def run(
         :func:`shutdown_pool` when done.
 
     Returns a :class:`RunReport`; never raises for a failing trial (see ``report.failed``).
-    A KeyboardInterrupt writes the trials already finished, then propagates.
+    Raises ConfigError for a bad value or stored rows of another model version. A
+    KeyboardInterrupt writes the trials already finished, then propagates.
     """
     from . import results  # here, not at the top: workers import this module and never write
 
-    err = err if err is not None else sys.stderr
     options = (options or RunnerOptions()).validate()
+    reuse = (results_options or ResultsOptions()).validate().reuse
     mission.validate()
     validate_run_keys(trials, seed, workers, results_dir)
     if mission.world.hazard == "file" and hazard_map is None:
         raise ConfigError("world.hazard=file: the runner needs the loaded hazard map (bapp.io.load_hazard_map)")
-    root = check_writable(results_dir)
+    root = io.check_writable(results_dir)
     check_trial_fn(options.trial_fn)  # fail before any work when it cannot be imported
     workers = default_workers() if workers is None else workers
-
     chash = config_hash(mission, seed, hazard_map, options.trial_fn)
-    commit = git_commit()
-    mission_dict = mission.to_dict()
-    metadata = {
-        "config_hash": chash,
-        "bapp_version": __version__,
-        "git_commit": commit,
-        "seed": seed,
-        "mission": mission_dict,
-        "config": resolved_config if resolved_config is not None else mission_dict,
-    }
-    if hazard_map is not None:
-        from .io import array_digest
+    check_stored_versions(root, chash, reuse)
 
-        metadata["hazard_map_sha256"] = array_digest(hazard_map)
-    index_entry = {
-        "experiment": mission.experiment,
-        "planner": mission.planner.name,
-        "lethality": mission.lethality,
-        "trials_requested": trials,
-        "bapp_version": __version__,
-        "git_commit": commit,
-    }
-    results.write_manifest(root, chash, {**metadata, "trials_requested": trials, "updated": _now()}, index_entry)
+    made_by = provenance()
+    mission_dict = mission.to_dict()
+    metadata = {"config_hash": chash, **made_by, "seed": seed, "mission": mission_dict,
+                "config": resolved_config if resolved_config is not None else mission_dict}
+    if hazard_map is not None:
+        metadata["hazard_map_sha256"] = io.array_digest(hazard_map)
+    index_entry = {"experiment": mission.experiment, "planner": mission.planner.name,
+                   "lethality": mission.lethality, "trials_requested": trials, **made_by}
+    what = f"experiment={mission.experiment} planner={mission.planner.name} lethality={mission.lethality}"
+    report = RunReport(chash, root, trials, skipped=0, completed=0)
+    writer = ChunkWriter(root, chash, metadata, index_entry, trials, options, report,
+                         err if err is not None else sys.stderr, error_log, what)
+    writer.manifest()
 
     results.remove_stale_temporaries(root, chash)
     done = results.done_trials(root, chash) if options.resume else set()
     todo = [t for t in range(trials) if t not in done]
-    report = RunReport(chash, root, trials, skipped=trials - len(todo), completed=0)
+    report.skipped = trials - len(todo)
     if not todo:
         return report
-
-    extra = {"config_hash": chash, "bapp_version": __version__}
-    buffer: dict[int, list[dict]] = {}
-    last_flush = time.monotonic()
-
-    def flush() -> None:
-        nonlocal last_flush
-        if buffer:
-            rows = [r for t in sorted(buffer) for r in buffer[t]]
-            with _signals_deferred():
-                results.write_chunk(root, chash, rows, metadata)
-                report.completed += len(buffer)
-                buffer.clear()
-        last_flush = time.monotonic()
-
-    def accept(trial: int, records, line, tb) -> None:
-        if records is None:
-            report.failed.append((trial, line))
-            what = f"experiment={mission.experiment} planner={mission.planner.name} lethality={mission.lethality}"
-            print(f"bapp-run: trial {trial} of config {chash} ({what}) failed: {line}", file=err, flush=True)
-            if error_log is not None and tb:
-                with contextlib.suppress(OSError), open(error_log, "a") as fh:
-                    fh.write(f"--- trial {trial} of config {chash}\n{tb}\n")
-            return
-        buffer[trial] = records
-        if len(buffer) >= options.chunk_trials or time.monotonic() - last_flush >= options.chunk_seconds:
-            flush()
 
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(todo), desc=f"{mission.experiment}/{mission.planner.name} {chash[:8]}",
                unit="trial", disable=None if options.progress else True, file=sys.stderr, dynamic_ncols=True)
-    key = f"{chash}-{os.getpid()}-{time.monotonic_ns()}"
-    payload = (mission_dict, hazard_map, options.trial_fn, extra)
+    payload = (mission_dict, hazard_map, options.trial_fn,
+               {"config_hash": chash, "bapp_version": made_by["bapp_version"], "model_version": MODEL_VERSION})
     try:
-        if options.executor == "local" and (workers == 1 or len(todo) == 1):
-            for t in todo:
-                accept(*_run_one(key, payload, seed, t))
-                bar.update(1)
-            _JOBS.pop(key, None)
-        else:
-            pool = _get_pool(options, workers)
-            try:
-                # workers are spawned lazily, on submit: with 1 thread each, and deaf to Ctrl-C
-                # from birth (the parent handles it and terminates them)
-                with _single_threaded_env(), _sigint_ignored():
-                    pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
-                # pandas takes 0.4 s to import, and this process needs it: pyarrow imports it
-                # at its first conversion (the first chunk write) when it is installed, and the
-                # summary after the run reads with it. Now, the workers are busy; before the
-                # submit above (as bapp.results used to import it), they were waiting for it.
-                import pandas  # noqa: F401
-                while pending:
-                    finished, _ = wait(pending, timeout=options.chunk_seconds, return_when=FIRST_COMPLETED)
-                    broken = False
-                    for fut in finished:
-                        t = pending.pop(fut)
-                        try:
-                            accept(*fut.result())
-                        except BrokenProcessPool as exc:
-                            broken = True
-                            accept(t, None, f"worker process died ({exc})", None)
-                        except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
-                            accept(t, None, f"{type(exc).__name__}: {exc}", None)
-                        bar.update(1)
-                    if broken:
-                        shutdown_pool(wait=False)
-                    if not finished and buffer and time.monotonic() - last_flush >= options.chunk_seconds:
-                        flush()
-            except BaseException:
-                # interrupted (or a write failed): stop the running trials now, they are
-                # recomputed on resume; the finished ones are written below. A second Ctrl-C
-                # waits until that is done (it used to cut the clean-up short and lose them).
-                with _signals_deferred():
-                    shutdown_pool(wait=False, terminate=True)
-                raise
-            if not keep_pool:
-                shutdown_pool(terminate=True)  # every result is in: idle workers need no clean exit
-    except KeyboardInterrupt:
-        report.interrupted = True
+        for outcome in _trial_outcomes(todo, f"{chash}-{os.getpid()}-{time.monotonic_ns()}", payload,
+                                       seed, workers, options):
+            if outcome is None:
+                writer.tick()
+                continue
+            writer.accept(*outcome)
+            bar.update(1)
+        if not keep_pool:
+            shutdown_pool(terminate=True)  # every result is in: idle workers need no clean exit
+    except BaseException as exc:
+        # interrupted (or a write failed): stop the running trials now, they are recomputed on
+        # resume; the finished ones are written below, and a second Ctrl-C waits for that
+        with Deferred():
+            shutdown_pool(wait=False, terminate=True)
+        report.interrupted = isinstance(exc, KeyboardInterrupt)
         raise
     finally:
-        with _signals_deferred():  # the finished trials are written even if Ctrl-C is pressed again
-            bar.close()
-            flush()
-            index_entry["trials_done"] = len(results.done_trials(root, chash))
-            with contextlib.suppress(OSError):
-                results.write_manifest(root, chash, {**metadata, "trials_requested": trials, "updated": _now()},
-                                       index_entry)
+        bar.close()
+        writer.close()
     return report
 
 

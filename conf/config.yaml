@@ -1,17 +1,19 @@
 # Primary config of `bapp-run` (SPEC §8-§9). Every key is typed by the schema
-# `bapp.cli.AppConfig` (= bapp.config.MissionConfig + the run keys), so Hydra refuses a
+# `bapp.appconfig.AppConfig` (= bapp.config.MissionConfig + the run keys), so Hydra refuses a
 # misspelt key or a wrongly typed value; `MissionConfig.validate()` then checks ranges
 # before any trial starts.
 #
 # The default experiment: one explorer robot planned by BAPP-SIG at lethality 0.9 on a
 # 10x10 grid, a few trials (SPEC §8 fig3 setting, fewer trials).
 defaults:
-  - bapp_app_schema        # the typed schema, registered by bapp.cli in Hydra's ConfigStore
+  - bapp_app_schema        # the typed schema, registered by bapp.appconfig in Hydra's ConfigStore
   - planner: sig           # random | std_itp | sig | tid (SPEC §6)
   - world: bernoulli       # ground-truth hazard model (SPEC §1)
   - team: single           # team size, partitioning, base relocation (SPEC §7)
   - runner: default        # trials, seed, workers, results_dir, process pool (SPEC §9)
   - _self_
+  - experiment: null       # a preset of conf/experiment/ (fig3, fig5a, ...): experiment=fig3; after
+                           #   _self_, so the preset's values win over the ones below
 
 experiment: default        # name written into every result row (the presets set fig3, fig5a, ...)
 lethality: 0.9             # lambda = P(robot fails | it steps on a hazard cell) (SPEC §1)
@@ -37,6 +39,10 @@ robots:
 
 belief:
   prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2)
+
+results:
+  reuse: same              # rows already in results_dir from another model version (bapp.MODEL_VERSION):
+                           #   same = refuse to resume next to them; any = accept them
 
 budget:
   energy: null             # total steps per round n*T; when set, T = energy // team.explorers (SPEC §8 fig5b)

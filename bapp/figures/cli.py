@@ -6,7 +6,7 @@
     bapp-figures --only fig3,fig4     # a subset (fig1 fig3 fig4 fig5 sensitivity ablation animation)
 
 Only the rows of the config hashes the current code and presets compute are read
-(``bapp.cli.expected_hashes``), and of each only the requested number of trials, so stale
+(``bapp.sweep.expected_hashes``), and of each only the requested number of trials, so stale
 rows of an older version or of the quick scale never leak into a figure (``--all-rows``
 reads everything).
 
@@ -74,10 +74,10 @@ def produce(experiments, results_dir, quick: bool, extra: list[str]) -> None:
 def expected(experiments, results_dir, quick: bool, extra: list[str]) -> dict:
     """config hash -> job info (trials, ...) of the current configs of these experiments.
 
-    Through ``bapp.cli.expected_hashes``: the figures then read exactly these configs' rows,
+    Through ``bapp.sweep.expected_hashes``: the figures then read exactly these configs' rows,
     never stale rows of an older code version or of another scale in the same folder.
     """
-    from bapp.cli import expected_hashes
+    from bapp.sweep import expected_hashes
 
     out: dict = {}
     for exp in experiments:

@@ -14,7 +14,8 @@ import pandas as pd
 import pytest
 
 from bapp import results
-from bapp.cli import expected_hashes, main
+from bapp.cli import main
+from bapp.sweep import expected_hashes
 
 from conftest import fake_spec, fake_trial_raising, fake_trial_slow, subprocess_env
 
@@ -197,3 +198,27 @@ def test_default_run_finishes_within_a_minute(tmp_path):
     assert set(df["planner"]) == {"sig"} and set(df["lethality"]) == {0.9} and set(df["rows"]) == {10}
     assert df["trial"].nunique() >= 3
     assert elapsed < 60, f"default run took {elapsed:.1f} s"
+
+
+def test_a_resume_across_model_versions_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    import bapp
+    from bapp import provenance, runner
+
+    argv = ["+experiment=smoke", "planner=random", "trials=1", "workers=1", f"results_dir={tmp_path}",
+            f"runner.trial_fn={fake_spec(fake_trial_slow)}"]
+    monkeypatch.setenv("BAPP_FAKE_SLEEP", "0")
+    assert main(argv) == 0
+    capsys.readouterr()
+    monkeypatch.setattr(runner, "MODEL_VERSION", bapp.MODEL_VERSION + 1)
+    monkeypatch.setattr(provenance, "MODEL_VERSION", bapp.MODEL_VERSION + 1)
+    assert main([*argv, "trials=2"]) == 2
+    err = [x for x in capsys.readouterr().err.splitlines() if x and not x.startswith("bapp-run: note:")]
+    assert len(err) == 1 and err[0].startswith("bapp-run: error: results_dir=")
+    assert "results.reuse=any" in err[0]
+    assert main([*argv, "trials=2", "results.reuse=any"]) == 0
+
+
+def test_experiment_with_and_without_plus_compose_the_same_job(tmp_path):
+    a = expected_hashes(["-m", "+experiment=smoke", f"results_dir={tmp_path}"])
+    b = expected_hashes(["-m", "experiment=smoke", f"results_dir={tmp_path}"])
+    assert a == b and len(a) == 4

@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from bapp import cli, results
+from bapp import launchers, results, sweep
 
 from conftest import fake_spec, fake_trial, fake_trial_raising, subprocess_env
 
@@ -69,9 +69,9 @@ def test_submitit_local_failed_trial_exits_1_and_names_the_config(tmp_path):
 def test_submitit_slurm_composes_and_notes_cpus_per_task(capsys):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     argv = ["-m", "+experiment=smoke", "hydra/launcher=submitit_slurm", "results_dir=/tmp/unused"]
-    jobs, _ = cli._jobs(argv, every=True, check_dirs=False)
-    assert len(jobs) == 4 and cli._State.launcher["_target_"].endswith("SlurmLauncher")
-    cli.launchers.check(cli._State.launcher, {j.workers for j in jobs})
+    plan = sweep.compose_jobs(argv, every=True, check_dirs=False)
+    assert len(plan.jobs) == 4 and plan.launcher["_target_"].endswith("SlurmLauncher")
+    launchers.check(plan.launcher, {j.workers for j in plan.jobs})
     assert "hydra.launcher.cpus_per_task is not set" in capsys.readouterr().err
 
 

@@ -13,7 +13,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
 import bapp.cli  # noqa: F401  (registers the schema)
-from bapp.cli import build_job
+from bapp.sweep import build_job
 from bapp.config import MissionConfig
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -59,10 +59,10 @@ def test_every_group_option_composes_and_validates(hydra_conf, override, check):
 
 
 def test_fig3(hydra_conf):
-    cfg = _compose("+experiment=fig3", hydra=True)
+    cfg = _compose("experiment=fig3", hydra=True)
     assert _sweep(cfg) == {"planner": "random,std_itp,sig,tid", "lethality": "0.7,0.9"}
     for planner, lam in itertools.product(["random", "std_itp", "sig", "tid"], [0.7, 0.9]):
-        job = build_job(_compose("+experiment=fig3", f"planner={planner}", f"lethality={lam}"), check_files=False)
+        job = build_job(_compose("experiment=fig3", f"planner={planner}", f"lethality={lam}"), check_files=False)
         m = job.mission
         assert (m.experiment, m.planner.name, m.lethality) == ("fig3", planner, lam)
         assert (m.grid.rows, m.grid.cols, m.path_length, m.rounds, m.team.explorers, job.trials) == \
@@ -70,10 +70,10 @@ def test_fig3(hydra_conf):
 
 
 def test_fig5a(hydra_conf):
-    cfg = _compose("+experiment=fig5a", hydra=True)
+    cfg = _compose("experiment=fig5a", hydra=True)
     assert _sweep(cfg) == {"team.explorers": "3,5,7,15"}
     for n in (3, 5, 7, 15):
-        job = build_job(_compose("+experiment=fig5a", f"team.explorers={n}"), check_files=False)
+        job = build_job(_compose("experiment=fig5a", f"team.explorers={n}"), check_files=False)
         m = job.mission
         assert (m.planner.name, m.lethality, m.team.explorers, m.effective_path_length) == ("tid", 0.9, n, 15)
         assert (m.grid.rows, m.grid.cols, m.rounds, job.trials, m.team.relocate) == (20, 20, 40, 25, False)
@@ -81,20 +81,20 @@ def test_fig5a(hydra_conf):
 
 
 def test_fig5b_budget_gives_the_papers_team_shapes(hydra_conf):
-    cfg = _compose("+experiment=fig5b", hydra=True)
+    cfg = _compose("experiment=fig5b", hydra=True)
     assert _sweep(cfg) == {"team.explorers": "15,7,5,3"}
     shapes = []
     for n in (15, 7, 5, 3):
-        m = build_job(_compose("+experiment=fig5b", f"team.explorers={n}"), check_files=False).mission
+        m = build_job(_compose("experiment=fig5b", f"team.explorers={n}"), check_files=False).mission
         assert (m.planner.name, m.team.relocate, m.budget.energy, m.rounds) == ("tid", True, 105, 40)
         shapes.append((n, m.effective_path_length))
     assert shapes == [(15, 7), (7, 15), (5, 21), (3, 35)]
 
 
 def test_smoke_is_tiny_and_sweeps_all_planners(hydra_conf):
-    cfg = _compose("+experiment=smoke", hydra=True)
+    cfg = _compose("experiment=smoke", hydra=True)
     assert _sweep(cfg) == {"planner": "random,std_itp,sig,tid"}
-    job = build_job(_compose("+experiment=smoke"), check_files=False)
+    job = build_job(_compose("experiment=smoke"), check_files=False)
     m = job.mission
     assert m.grid.rows * m.grid.cols <= 36 and m.rounds <= 5 and job.trials <= 2
 

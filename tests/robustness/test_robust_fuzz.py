@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bapp import cli, results
+from bapp import cli, errors, results, sweep
 
 from conftest import subprocess_env
 
@@ -56,6 +56,17 @@ UNKNOWN = ["lethalty", "foo", "grid.foo", "planner.beam", "robot.explorer_malfun
 SAFE_DIRS = ["rd2", "./rd3", "rd/sub/deep", "/dev/null", "/proc/no/such", "''", "' '", "rd$x"]
 SAFE_FNS = ["nope:x", "bapp.mission", "bapp.mission:nope", "math:pi", "''", "bapp.mission:simulate", ":", "a:b:c"]
 
+
+
+def _preflight(argv):
+    """What bapp-run does before any job: compose and validate every job; the refusal line or None."""
+    try:
+        plan = sweep.compose_jobs(argv)
+    except sweep.Refused as exc:
+        return str(exc)
+    if plan.note:
+        print(plan.note, file=sys.stderr)
+    return None
 
 def _numbers(rng: random.Random, key: str) -> str:
     small = ["-1", "0", "1", "2", "3", "0.0", "0.5", "1.0", "1.5", "-0.5", "2.5", "0.05", "0.99", "5", "10",
@@ -118,7 +129,7 @@ def _override(rng: random.Random, known: list[str]) -> str:
 
 def cases(n: int, seed: int) -> list[list[str]]:
     rng = random.Random(seed)
-    known = cli._known_keys()
+    known = errors.known_keys()
     return [[_override(rng, known) for _ in range(rng.choice([1, 1, 2, 3]))] for _ in range(n)]
 
 
@@ -232,7 +243,7 @@ def fuzz(tmp_path: Path, monkeypatch, n: int, seed: int, run_accepted: int) -> d
         err = io.StringIO()
         try:
             with contextlib.redirect_stderr(err), _alarm(30):
-                problem_line = cli.preflight(argv)
+                problem_line = _preflight(argv)
         except BaseException as exc:  # noqa: BLE001 - any escape is a finding
             failures.append((i, argv, f"preflight raised {type(exc).__name__}: {exc}"))
             continue
@@ -342,7 +353,7 @@ def test_a_huge_sweep_is_refused_or_checked_within_seconds(tmp_path, sweep, refu
     t0 = time.monotonic()
     err = io.StringIO()
     with contextlib.redirect_stderr(err), _alarm(60):
-        line = cli.preflight(["-m", *_base(tmp_path / "r"), sweep])
+        line = _preflight(["-m", *_base(tmp_path / "r"), sweep])
     assert time.monotonic() - t0 < 15
     if refused:
         assert line is not None and refused in line and "allowed: at most 100,000" in line

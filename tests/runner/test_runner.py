@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bapp import results, runner
+from bapp import provenance, results, runner
 from bapp.config import ConfigError, MissionConfig
 
 from conftest import fake_spec, fake_trial, fake_trial_raising
@@ -157,7 +157,8 @@ def test_git_commit_is_recorded_for_a_checkout():
     repo = Path(runner.__file__).resolve().parent.parent
     if not (repo / ".git").exists():
         pytest.skip("not a git checkout")
-    assert re.fullmatch(r"[0-9a-f]{40}(-dirty)?", runner.git_commit())
+    commit, dirty = provenance.git_state()
+    assert re.fullmatch(r"[0-9a-f]{40}", commit) and isinstance(dirty, bool)
 
 
 def test_a_kept_pool_serves_the_next_run(tmp_path):
@@ -250,3 +251,63 @@ def test_warm_up_leaves_the_next_trial_unchanged():
     mission.warm_up()
     after = mission.simulate(cfg, 7, 2)
     assert pd.DataFrame(before).drop(columns="path_cells").equals(pd.DataFrame(after).drop(columns="path_cells"))
+
+
+def test_part_files_and_manifests_record_the_provenance(tmp_path):
+    import bapp
+
+    rep = runner.run(_mission(), trials=2, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
+    meta = results.file_metadata(results.part_files(tmp_path, rep.config_hash)[0])
+    manifest = results.read_manifest(tmp_path, rep.config_hash)
+    index = results.read_manifest(tmp_path)[rep.config_hash]
+    for where in (meta, manifest, index):
+        assert where["model_version"] == bapp.MODEL_VERSION and where["bapp_version"] == bapp.__version__
+        assert set(results.PROVENANCE_KEYS) <= set(where)
+    df = results.load(tmp_path)
+    assert set(df["model_version"]) == {bapp.MODEL_VERSION}
+
+
+def test_a_resume_refuses_rows_of_another_model_version(tmp_path, monkeypatch):
+    import bapp
+
+    m = _mission()
+    first = runner.run(m, trials=2, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
+    newer = bapp.MODEL_VERSION + 1
+    monkeypatch.setattr(runner, "MODEL_VERSION", newer)
+    monkeypatch.setattr(provenance, "MODEL_VERSION", newer)
+    with pytest.raises(ConfigError) as info:
+        runner.run(m, trials=4, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
+    line = str(info.value)
+    assert "\n" not in line and first.config_hash in line
+    assert f"model version {bapp.MODEL_VERSION} (bapp {bapp.__version__}" in line
+    assert f"this is model version {newer}" in line
+    assert "a new results_dir" in line and "results.reuse=any" in line
+    # nothing was written by the refused run: the old rows stand alone, the manifest unchanged
+    assert results.done_trials(tmp_path, first.config_hash) == {0, 1}
+    assert results.read_manifest(tmp_path, first.config_hash)["model_version"] == bapp.MODEL_VERSION
+    # reuse=any accepts them explicitly and computes only the missing trials
+    rep = runner.run(m, trials=4, seed=0, results_dir=tmp_path, workers=1, options=FAKE,
+                     results_options=runner.ResultsOptions(reuse="any"))
+    assert (rep.completed, rep.skipped) == (2, 2)
+    versions = results.load(tmp_path).groupby("trial")["model_version"].first().to_dict()
+    assert versions == {0: bapp.MODEL_VERSION, 1: bapp.MODEL_VERSION, 2: newer, 3: newer}
+
+
+def test_rows_without_a_model_version_are_refused_too(tmp_path):
+    import json
+
+    import pyarrow.parquet as pq
+
+    rep = runner.run(_mission(), trials=1, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
+    path = results.part_files(tmp_path, rep.config_hash)[0]
+    table = pq.read_table(path)
+    meta = json.loads(table.schema.metadata[results.METADATA_KEY])
+    del meta["model_version"]  # a file written before bapp recorded model versions
+    pq.write_table(table.replace_schema_metadata({results.METADATA_KEY: json.dumps(meta)}), path)
+    with pytest.raises(ConfigError, match="an unversioned model"):
+        runner.run(_mission(), trials=2, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
+
+
+def test_results_reuse_is_validated():
+    with pytest.raises(ConfigError, match=r"results.reuse='maybe': must be one of same, any"):
+        runner.ResultsOptions(reuse="maybe").validate()

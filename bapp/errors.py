@@ -1,0 +1,163 @@
+"""One line for every bad input: the key, the value and what is allowed.
+
+Hydra, OmegaConf and bapp's own validation each word their errors differently, with
+tracebacks and several lines; :func:`error_line` turns any of them into the single line
+``bapp-run`` prints after ``bapp-run: error:``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import difflib
+import re
+import sys
+import traceback
+import typing
+import warnings
+from pathlib import Path
+from typing import Any, Optional
+
+from hydra.errors import MissingConfigException
+from omegaconf.errors import OmegaConfBaseException
+
+from . import launchers
+from .appconfig import AppConfig
+from .config import ConfigError
+from .schema import ForeignFileWarning
+
+PROG = "bapp-run"
+
+
+def known_keys() -> list[str]:
+    keys: list[str] = []
+
+    def walk(cls, prefix):
+        for f in dataclasses.fields(cls):
+            t = f.default_factory() if f.default_factory is not dataclasses.MISSING else None  # type: ignore[misc]
+            if dataclasses.is_dataclass(t):
+                walk(type(t), f"{prefix}{f.name}.")
+            else:
+                keys.append(prefix + f.name)
+
+    walk(AppConfig, "")
+    return keys
+
+
+def _allowed(key: str) -> str:
+    """What the schema allows for a dotted key, in words."""
+    cls: Any = AppConfig
+    hint: Any = None
+    element = key.endswith("]")
+    for part in key.split("."):
+        part = part.split("[", 1)[0]
+        hints = typing.get_type_hints(cls) if dataclasses.is_dataclass(cls) else {}
+        if part not in hints:
+            return "a value of the schema's type"
+        hint = hints[part]
+        cls = hint
+    text = str(hint).replace("typing.", "")
+    if element and text.startswith("List["):
+        text = text[5:-1]
+    optional = "Optional" in text or "None" in text
+    for name, words in (("List[float]", "a list of numbers"), ("List[int]", "a list of integers"),
+                        ("bool", "true or false"), ("int", "an integer"), ("float", "a number"),
+                        ("str", "a string")):
+        if name in text or text == f"<class '{name}'>":
+            return words + (" or null" if optional else "")
+    return text
+
+
+def first_line(text: str) -> str:
+    for line in str(text).splitlines():
+        if line.strip():
+            return line.strip()
+    return str(text).strip()
+
+
+def error_line(exc: BaseException, override: str | None = None) -> str:
+    """One line naming the key, the value and what is allowed, for any config error."""
+    return _shorten(_error_line(exc, override))
+
+
+def _shorten(line: str, limit: int = 60) -> str:
+    """Abbreviate very long words (a 300-character value is quoted twice by OmegaConf)."""
+    return re.sub(r"[^\s'\",:=/]{%d,}" % (limit + 1),
+                  lambda m: f"{m.group(0)[:limit // 2]}...({len(m.group(0))} chars)", line)
+
+
+def _error_line(exc: BaseException, override: str | None = None) -> str:
+    if isinstance(exc, ConfigError):
+        return str(exc)
+    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and exc.options is not None:
+        group, _, name = exc.missing_cfg_file.rpartition("/")
+        allowed = ", ".join(sorted(exc.options))
+        return f"{group}={name}: no such {group} option; allowed: {allowed}" + launchers.missing_plugin_hint(name)
+    cause = exc if isinstance(exc, OmegaConfBaseException) else exc.__cause__
+    if isinstance(cause, OmegaConfBaseException):
+        okey = override.split("=", 1)[0].lstrip("+~") if override else None
+        key = okey or cause.full_key or "?"
+        msg = first_line(cause.msg or str(cause))
+        if "not in struct" in msg or "not in '" in msg or type(cause).__name__ == "ConfigKeyError":
+            near = difflib.get_close_matches(key, known_keys(), n=3)
+            hint = f"; did you mean {', '.join(near)}?" if near else "; see `bapp-run --cfg job` for every key"
+            return f"{key}: unknown config key{hint}"
+        value = override.split("=", 1)[1] if override and "=" in override else cause.value
+        return f"{key}={value}: {msg}; allowed: {_allowed(key)}"
+    text = first_line(str(exc))
+    m = re.match(r"Multiple values for (\S+)\. To override a value use 'override \S+: (.*)'", text)
+    if m:  # `+planner=tid`: Hydra's advice is for a YAML defaults list, not a command line
+        group, value = m.groups()
+        return (f"+{group}={value}: {group} already has a value; allowed: {group}={value} "
+                "(without +) to replace it")
+    m = re.match(r"(\S+) appears more than once in the final defaults list", text)
+    if m:
+        return f"{m.group(1)}: chosen more than once (e.g. +{m.group(1)}=... twice); allowed: once"
+    if override and override not in text:
+        text = f"{override}: {text}"
+    return text
+
+
+def guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:
+    """The override an error is about, when the error names its key."""
+    cause = exc.__cause__ if not isinstance(exc, OmegaConfBaseException) else exc
+    key = getattr(cause, "full_key", None)
+    text = str(exc)
+    for line in reversed(overrides):  # the last override of a key is the one that counts
+        k = line.split("=", 1)[0].lstrip("+~")
+        if (key and k == key) or f"'{line}'" in text or f"'{k}'" in text:
+            return line
+    return None
+
+
+@contextlib.contextmanager
+def one_line_warnings():
+    """Show a ForeignFileWarning (a damaged or foreign file in results_dir) as one line, once."""
+    seen: set[str] = set()
+    original = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, ForeignFileWarning):
+            text = f"{PROG}: warning: {message}"
+            if text not in seen:
+                seen.add(text)
+                print(text, file=sys.stderr, flush=True)
+        else:
+            original(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ForeignFileWarning)
+        warnings.showwarning = show
+        yield
+
+
+def log_traceback(path: Optional[Path], header: str) -> Optional[Path]:
+    """Append the current exception's traceback to ``path``; return it, or None if that failed."""
+    if path is None:
+        return None
+    try:
+        with open(path, "a") as fh:
+            fh.write(f"{header}\n{traceback.format_exc()}\n")
+    except OSError:
+        return None
+    return path

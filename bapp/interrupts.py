@@ -1,0 +1,142 @@
+"""Ctrl-C and SIGTERM for ``bapp-run``: one exception, one way to defer them, one exit policy.
+
+Standard library only, so the console script can use it before anything heavy is imported.
+
+* SIGINT raises :class:`KeyboardInterrupt` (Python's default) and SIGTERM raises
+  :class:`Terminated`, a KeyboardInterrupt, once :func:`terminate_raises` is installed: a batch
+  scheduler's stop is handled exactly like Ctrl-C.
+* :class:`Deferred` holds both signals back while something must not be cut in half (a part
+  file written and booked, Hydra composing a config); the first one that arrived is delivered
+  when the hold ends, to whatever handler is installed then.
+* :func:`stay_deaf` ignores both for the rest of the process: once the program is on its way
+  out, a second Ctrl-C must not turn a clean exit into a traceback.
+* :func:`exit_code` is the exit status of an interrupted command: 128 + the signal number
+  (130 for Ctrl-C, 143 for SIGTERM), as a shell reports a process killed by that signal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from typing import Iterator, Optional
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+#: exit statuses of bapp-run
+OK = 0  # every trial done
+FAILED = 1  # some trial failed, or an internal error
+BAD_INPUT = 2  # a bad config value, or results_dir not writable
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that the same clean-up runs."""
+
+    signum = signal.SIGTERM
+
+
+def exit_code(exc: BaseException) -> int:
+    """128 + the signal behind an interrupt (SIGINT for a plain KeyboardInterrupt)."""
+    return 128 + int(getattr(exc, "signum", signal.SIGINT))
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def terminate_raises() -> dict:
+    """Make SIGTERM raise :class:`Terminated`; return the handlers it replaced (for
+    :func:`restore`). A no-op outside the main thread, where handlers cannot be set."""
+    if not _main_thread():
+        return {}
+    return {signal.SIGINT: signal.getsignal(signal.SIGINT),
+            signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated)}
+
+
+def restore(handlers: dict) -> None:
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
+
+
+def stay_deaf() -> None:
+    """Ignore SIGINT and SIGTERM until the process ends. An ignored signal stays ignored
+    through interpreter shut-down (a Python handler does not), and across exec."""
+    if _main_thread():
+        for sig in SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+
+
+class Deferred:
+    """Hold SIGINT and SIGTERM back; deliver the first that arrived when the hold ends.
+
+    Use it as a context manager around a block, or call :meth:`hold` and :meth:`release`
+    when the held stretch spans functions (the CLI holds while Hydra composes a job and
+    releases at the start of its run). Holds nest: an inner hold hands its signal to the
+    outer one. A no-op outside the main thread.
+    """
+
+    def __init__(self) -> None:
+        self._previous: Optional[dict] = None
+        self._caught: Optional[int] = None
+
+    @property
+    def holding(self) -> bool:
+        return self._previous is not None
+
+    def hold(self) -> None:
+        if self._previous is not None or not _main_thread():
+            return
+
+        def note(signum, frame):
+            if self._caught is None:
+                self._caught = signum
+
+        previous = {}
+        try:
+            for sig in SIGNALS:
+                previous[sig] = signal.signal(sig, note)
+        except (ValueError, OSError):  # an embedding interpreter without signal support
+            pass
+        self._previous = previous
+
+    def release(self) -> None:
+        """Put the previous handlers back and deliver a signal that arrived meanwhile."""
+        previous, self._previous = self._previous, None
+        if previous is None:
+            return
+        restore(previous)
+        caught, self._caught = self._caught, None
+        if caught is not None:
+            signal.raise_signal(caught)
+
+    def drop(self) -> None:
+        """Put the previous handlers back and forget a held signal (the caller is ending anyway)."""
+        previous, self._previous, self._caught = self._previous, None, None
+        if previous is not None:
+            restore(previous)
+
+    def __enter__(self) -> "Deferred":
+        self.hold()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+@contextlib.contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored for the block. Worker processes started inside inherit the ignored
+    disposition across exec, so they are deaf to Ctrl-C from birth (the parent stops them);
+    a Ctrl-C pressed during the block itself (milliseconds of process start-up) is lost."""
+    if not _main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
