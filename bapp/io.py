@@ -101,31 +101,3 @@ def check_writable(results_dir: str | Path) -> Path:
             "allowed: a writable directory"
         ) from None
     return d
-
-
-def records_to_table(records: Sequence[Mapping[str, Any]], metadata: Mapping[str, Any] | None = None) -> pa.Table:
-    """Rows (dicts) -> a pyarrow Table with the :data:`COLUMNS` types, sorted by :data:`ROW_KEY`."""
-    if not records:
-        raise ValueError("no records to write")
-    missing = [k for k in REQUIRED if k not in records[0]]
-    if missing:
-        raise ValueError(f"records lack the required columns {missing}")
-    names = list(records[0].keys())
-    order = sorted(
-        range(len(records)),
-        key=lambda i: tuple(records[i].get(k, "") for k in ROW_KEY),
-    )
-    rows = [records[i] for i in order]
-    arrays, fields = [], []
-    for name in names:
-        values = [r.get(name) for r in rows]
-        if name == "path_cells":
-            values = [None if v is None else [int(x) for x in np.asarray(v).ravel()] for v in values]
-        typ = COLUMNS.get(name)
-        arr = pa.array(values, type=typ) if typ is not None else pa.array(_plain(values))
-        arrays.append(arr)
-        fields.append(pa.field(name, arr.type))
-    schema = pa.schema(fields)
-    if metadata is not None:
-        schema = schema.with_metadata({METADATA_KEY: json.dumps(metadata, default=str).encode()})
-    return pa.Table.from_arrays(arrays, schema=schema)
