@@ -24,7 +24,7 @@ test-slow: $(STAMP)
 # The cluster tests that need packages `make test` does not install (launchers, Ray), with the optional extras installed
 # into the same venv; `make test` skips the ones whose packages it does not install.
 $(VENV)/.installed-cluster: pyproject.toml $(STAMP)
-	$(PY) -m pip install --quiet -e '.[test,slurm,ray,joblib]'
+	$(PY) -m pip install --quiet -e '.[test,slurm,ray,joblib,tune]'
 	touch $@
 
 test-cluster: $(VENV)/.installed-cluster

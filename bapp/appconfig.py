@@ -8,19 +8,37 @@ against it, so a misspelt key or a wrongly typed value is refused while composin
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 
-from .config import MissionConfig
+from .config import ConfigError, MissionConfig
 from .runner import ResultsOptions, RunnerOptions
+from .schema import TUNE_OBJECTIVES
 
 CONFIG_MODULE = "bapp.conf"
 CONFIG_NAME = "config"
 SCHEMA_NAME = "bapp_app_schema"
 #: the run keys: how many trials and where they go, not what a trial computes
 RUN_KEYS = ("trials", "seed", "workers", "results_dir")
+
+
+@dataclass
+class TuneConfig:
+    """What ``bapp-run`` returns to a Hydra sweeper that minimises (Optuna): nothing by default."""
+
+    objective: Optional[str] = None  # null | entropy_auc | final_entropy | robots_lost | weighted
+    weight: float = 1.0  # weighted = entropy_auc + weight * robots lost / robots deployed
+
+    def validate(self) -> "TuneConfig":
+        if self.objective is not None and self.objective not in TUNE_OBJECTIVES:
+            raise ConfigError(f"tune.objective={self.objective!r}: must be null or one of {', '.join(TUNE_OBJECTIVES)}")
+        if not isinstance(self.weight, (int, float)) or isinstance(self.weight, bool) or not 0 <= self.weight < math.inf:
+            raise ConfigError(f"tune.weight={self.weight!r}: must be a finite number >= 0")
+        return self
 
 
 @dataclass
@@ -33,6 +51,7 @@ class AppConfig(MissionConfig):
     results_dir: str = "outputs/results"  # Parquet dataset directory
     runner: RunnerOptions = field(default_factory=RunnerOptions)
     results: ResultsOptions = field(default_factory=ResultsOptions)
+    tune: TuneConfig = field(default_factory=TuneConfig)
 
 
 ConfigStore.instance().store(name=SCHEMA_NAME, node=AppConfig)

@@ -17,7 +17,6 @@ if __name__ == "__main__":
     # `python -m bapp.cli` is bapp-run's console entry; it becomes __main__, so that spawned
     # workers (which re-import __main__) do not import Hydra through this file
     from bapp import _entry
-
     sys.modules["__main__"] = _entry
     _entry.console()
 
@@ -46,9 +45,8 @@ class _Session:
         self.reports: list[runner.RunReport] = []
         self.interrupted = False
         self.in_process = False  # jobs run in this process (not by a submitit/joblib launcher)
-        # Ctrl-C held while Hydra composes: raised inside its code it could surface as another
-        # exception (an OmegaConf error with a traceback); it lands at the next run instead
-        self.held = interrupts.Deferred()
+        self.held = interrupts.Deferred()  # Ctrl-C held while Hydra composes (in its code it
+        # could surface as another exception, with a traceback): it lands at the next run
 
     def fail(self, code: int, line: str) -> None:
         print(f"{PROG}: {line}", file=sys.stderr)
@@ -64,7 +62,7 @@ def resume_command(argv: list[str]) -> str:
 
 
 @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name=CONFIG_NAME, version_base="1.3")
-def _task(cfg: DictConfig) -> None:
+def _task(cfg: DictConfig) -> Optional[float]:
     from hydra.core.hydra_config import HydraConfig
 
     s = _session
@@ -74,7 +72,7 @@ def _task(cfg: DictConfig) -> None:
         return s.fail(BAD_INPUT, f"error: {error_line(exc)}")
     try:
         log: Optional[Path] = Path(HydraConfig.get().runtime.output_dir) / "failed-trials.log"
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - no Hydra run directory
         log = None
     try:
         s.held.release()  # a Ctrl-C held back while Hydra composed this job lands here
@@ -105,6 +103,8 @@ def _task(cfg: DictConfig) -> None:
         s.fail(FAILED, f"{len(report.failed)} of {report.trials} trials of config {report.config_hash} failed "
                        f"(trials {', '.join(str(t) for t, _ in report.failed)})"
                        + (f"; tracebacks in {log}" if log else ""))
+    from . import results  # what a Hydra sweeper that minimises (Optuna) reads:
+    return results.stored_objective(report, job.tune.objective, job.tune.weight) if job.tune.objective else None
 
 
 def _print_reports(reports: list[runner.RunReport], stored_only: bool = False) -> None:

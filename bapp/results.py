@@ -38,7 +38,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .schema import REQUIRED, ROW_KEY, ForeignFileWarning  # noqa: F401 - also part of this module's interface
+from .schema import REQUIRED, ROW_KEY, TUNE_OBJECTIVES, ForeignFileWarning  # noqa: F401 - also part of this module's interface
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -590,3 +590,38 @@ def format_reports(reports: Sequence[Any], stored_only: bool = False) -> str:
     lines.append(format_summary(summarize(df, by=by), by))
     lines.append(f"load with: bapp.results.load({str(reports[0].results_dir)!r}, planner=..., lethality=...)")
     return "\n".join(lines)
+
+
+def tune_objective(df: pd.DataFrame, name: str, weight: float = 1.0) -> float:
+    """One number summarising the trials in ``df`` (rows of one config), lower is better.
+
+    * ``entropy_auc``: the normalised map entropy averaged over the rounds of a trial (the
+      area under its entropy curve divided by the rounds), then over trials;
+    * ``final_entropy``: the entropy after the last round, averaged over trials;
+    * ``robots_lost``: the robots lost by the end of a trial, averaged over trials;
+    * ``weighted``: ``entropy_auc + weight * (robots lost / robots deployed)``.
+
+    NaN when ``df`` holds no rows (Optuna then records the trial as failed).
+    """
+    if name not in TUNE_OBJECTIVES:
+        raise ValueError(f"tune.objective={name!r}: must be one of {', '.join(TUNE_OBJECTIVES)}")
+    if df.empty:
+        return math.nan
+    rounds = df.groupby(["trial", "round"], sort=True).agg(entropy=("entropy", "first"),
+                                                          lost=("robots_lost", "max"), sent=("robot", "size"))
+    per_trial = rounds.groupby(level="trial").agg(auc=("entropy", "mean"), lost=("lost", "max"),
+                                                  sent=("sent", "sum"))
+    final = final_rows(df)["entropy"]
+    values = {"entropy_auc": per_trial["auc"].mean(), "final_entropy": final.mean(),
+              "robots_lost": per_trial["lost"].mean(),
+              "weighted": (per_trial["auc"] + weight * per_trial["lost"] / per_trial["sent"]).mean()}
+    return float(values[name])
+
+
+def stored_objective(report: Any, name: str, weight: float = 1.0) -> float:
+    """:func:`tune_objective` of the stored rows of one run (a :class:`bapp.runner.RunReport`),
+    over the trials it asked for."""
+    df = load(report.results_dir, config_hash=report.config_hash,
+              columns=["entropy", "robots_lost", "round", "robot", "trial"])
+    return tune_objective(df[df["trial"] < report.trials], name, weight)
+

@@ -19,3 +19,8 @@ ROW_KEY = ("config_hash", "trial", "round", "robot")
 
 class ForeignFileWarning(UserWarning):
     """A file under results_dir that is not a valid part file of its folder's config: skipped."""
+
+
+#: Scalars ``bapp-run`` can return to a Hydra sweeper that minimises (``tune.objective``;
+#: computed by :func:`bapp.results.tune_objective`).
+TUNE_OBJECTIVES = ("entropy_auc", "final_entropy", "robots_lost", "weighted")

@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from . import io, runner
-from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS
+from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
 from .config import ConfigError, MissionConfig
 from .errors import error_line, first_line, guess_override
 
@@ -40,6 +40,7 @@ class Job:
     hazard_map: Any
     resolved: dict
     results_options: runner.ResultsOptions = field(default_factory=runner.ResultsOptions)
+    tune: TuneConfig = field(default_factory=TuneConfig)
 
     @property
     def config_hash(self) -> str:
@@ -56,6 +57,7 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     run = {k: data.pop(k) for k in RUN_KEYS}
     options = runner.RunnerOptions(**data.pop("runner")).validate()
     results_options = runner.ResultsOptions(**data.pop("results")).validate()
+    tune = TuneConfig(**data.pop("tune")).validate()
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
     results_dir = Path(run["results_dir"]).expanduser()
@@ -68,7 +70,7 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
         io.check_writable(results_dir)
         runner.check_trial_fn(options.trial_fn)
     return Job(mission, run["trials"], run["seed"], run["workers"], results_dir, options, hazard_map, resolved,
-               results_options)
+               results_options, tune)
 
 
 def _check_int64(value: Any, key: str = "") -> None:
@@ -164,8 +166,13 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
             launcher = OmegaConf.to_container(launcher, resolve=False) if launcher is not None else None
             params = OmegaConf.select(base, "hydra.sweeper.params", default=None)
             preset_sweeps = dict(OmegaConf.to_container(params)) if params else {}
+            sweeper = OmegaConf.select(base, "hydra.sweeper._target_", default=None)
             note = None
-            if not args.multirun:
+            if args.multirun and sweeper is not None and not str(sweeper).endswith("BasicSweeper"):
+                # a sweeper that chooses its own jobs (Optuna): the values it tries lie in its
+                # search space, so only the config it starts from can be checked here
+                job_lines = [first]
+            elif not args.multirun:
                 job_lines = [first]
                 if preset_sweeps:
                     note = (f"bapp-run: note: this config declares a sweep over {', '.join(preset_sweeps)}; "

@@ -44,6 +44,10 @@ results:
   reuse: same              # rows already in results_dir from another model version (bapp.MODEL_VERSION):
                            #   same = refuse to resume next to them; any = accept them
 
+tune:                      # for a Hydra sweeper that minimises what bapp-run returns (Optuna)
+  objective: null          # null | entropy_auc | final_entropy | robots_lost | weighted (bapp.results.tune_objective)
+  weight: 1.0              # weighted = entropy_auc + weight * (robots lost / robots deployed)
+
 budget:
   energy: null             # total steps per round n*T; when set, T = energy // team.explorers (SPEC §8 fig5b)
 

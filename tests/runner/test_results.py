@@ -131,3 +131,25 @@ def test_summary_mean_and_student_t_ci():
     assert results.t975(35) == pytest.approx(2.042)  # conservative: the df=30 value
     text = results.format_summary(results.summarize(df, by=["planner"]), ["planner"])
     assert "0.600 ± " in text and "3.000 ± " in text
+
+
+def test_tune_objective_by_hand():
+    import pandas as pd
+
+    # two trials: entropy after rounds 1..2, robots lost, two robots per round
+    rows = []
+    for trial, ent, lost in ((0, (0.9, 0.7), (1, 2)), (1, (0.8, 0.8), (0, 1))):
+        for rnd in (1, 2):
+            for robot in (0, 1):
+                rows.append({"config_hash": "h", "trial": trial, "round": rnd, "robot": robot,
+                             "entropy": ent[rnd - 1], "robots_lost": lost[rnd - 1]})
+    df = pd.DataFrame(rows)
+    assert results.tune_objective(df, "entropy_auc") == pytest.approx(((0.9 + 0.7) / 2 + 0.8) / 2)
+    assert results.tune_objective(df, "final_entropy") == pytest.approx((0.7 + 0.8) / 2)
+    assert results.tune_objective(df, "robots_lost") == pytest.approx(1.5)
+    # weighted: auc + 0.5 * lost / sent, per trial (4 robots sent in each), then averaged
+    assert results.tune_objective(df, "weighted", 0.5) == pytest.approx(
+        ((0.8 + 0.5 * 2 / 4) + (0.8 + 0.5 * 1 / 4)) / 2)
+    assert math.isnan(results.tune_objective(df.iloc[:0], "entropy_auc"))
+    with pytest.raises(ValueError, match="tune.objective='auc': must be one of"):
+        results.tune_objective(df, "auc")

@@ -1,0 +1,36 @@
+# @package _global_
+# Tune BAPP-TID's trigger constants in the Fig. 3 setting with Optuna (pip install 'bapp[tune]'):
+#   bapp-run -m experiment=tune_tid [lethality=0.7] [hydra.sweeper.n_trials=60]
+# As tune_sig: each Optuna trial is one job of `trials` Monte Carlo trials on the tuning seed
+# (1000), scored by tune.objective; the paper's defaults (SPEC §6) are left as they are.
+defaults:
+  - override /planner: tid
+  - override /team: single
+  - override /hydra/sweeper: optuna
+
+experiment: tune_tid
+path_length: 15            # the Fig. 3 setting (SPEC §8)
+rounds: 100
+lethality: 0.9
+grid:
+  rows: 10
+  cols: 10
+trials: 10                 # Monte Carlo trials per candidate
+seed: 1000                 # tuning seeds, disjoint from the scoring seeds (seed 0, trials 0..24)
+tune:
+  objective: weighted      # entropy_auc + weight * robots lost / robots deployed
+  weight: 1.0
+
+hydra:
+  sweeper:
+    direction: minimize
+    study_name: tune_tid
+    n_trials: 30           # candidates tried
+    n_jobs: 1
+    sampler:
+      seed: 0
+    params:
+      planner.theta_early: tag(log, interval(0.001, 0.1))  # early-phase trigger threshold (SPEC §6: 0.01)
+      planner.eps_max: tag(log, interval(0.001, 0.05))     # late-phase threshold start (SPEC §6: 0.01)
+      planner.kappa: tag(log, interval(1e-6, 1e-3))        # its fall per deployment (SPEC §6: 1e-4)
+      planner.tau: range(1, 8)                             # window of the progress test (SPEC §6: 3)
