@@ -12,16 +12,16 @@ defaults:
 
 experiment: tune_sig
 path_length: 15            # the Fig. 3 setting (SPEC §8)
-rounds: 100
-lethality: 0.9
+rounds: 100                # deployments per trial (SPEC §8)
+lethality: 0.9             # tune at one lambda; lethality=0.7 for the other (SPEC §8)
 grid:
-  rows: 10
-  cols: 10
+  rows: 10                 # 10x10 (SPEC §8)
+  cols: 10                 # grid width in cells
 trials: 10                 # Monte Carlo trials per candidate
 seed: 1000                 # tuning seeds, disjoint from the scoring seeds (seed 0, trials 0..24)
 tune:
   objective: weighted      # entropy_auc + weight * robots lost / robots deployed
-  weight: 1.0
+  weight: 1.0              # one lost robot per deployment weighs as much as the whole map's entropy
 
 hydra:
   sweeper:
@@ -30,7 +30,7 @@ hydra:
     n_trials: 30           # candidates tried
     n_jobs: 1              # candidates at once (each uses `workers` processes)
     sampler:
-      seed: 0
+      seed: 0              # the sampler's own seed: the same study every time
     params:
       planner.alpha_min: interval(0.05, 1.0)   # alpha-hat with no robot lost (SPEC §6: 0.3)
       planner.alpha_max: interval(1.0, 3.0)    # alpha-hat with the whole pool lost (SPEC §6: 1.5)
