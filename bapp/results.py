@@ -456,22 +456,8 @@ def _match(col: pd.Series, value: Any) -> pd.Series:
 
 
 # ---------------------------------------------------------------------- summaries
-# two-sided 95 % Student-t quantiles t_{0.975, df}
-_T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-         9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131, 16: 2.120,
-         17: 2.110, 18: 2.101, 19: 2.093, 20: 2.086, 21: 2.080, 22: 2.074, 23: 2.069, 24: 2.064,
-         25: 2.060, 26: 2.056, 27: 2.052, 28: 2.048, 29: 2.045, 30: 2.042, 40: 2.021, 60: 2.000,
-         120: 1.980}
-
-
-def t975(df: int) -> float:
-    """Two-sided 95 % Student-t quantile with ``df`` degrees of freedom (table, conservative)."""
-    if df < 1:
-        return math.nan
-    if df > 120:
-        return 1.960
-    # the nearest tabulated df below: a slightly larger (conservative) quantile
-    return _T975[max(k for k in _T975 if k <= df)]
+# the interval code of the report too (bapp.stats), so both print the same interval
+from .stats import t975, t_interval  # noqa: E402  (t975 is part of this module's API)
 
 
 def final_rows(df: pd.DataFrame) -> pd.DataFrame:
@@ -485,7 +471,8 @@ def final_rows(df: pd.DataFrame) -> pd.DataFrame:
 def summarize(df: pd.DataFrame, by: Sequence[str] = ("planner",)) -> pd.DataFrame:
     """Final normalised entropy and final robots lost per group: mean, 95 % CI half-width, n.
 
-    The CI is Student-t over trials: ``t_{0.975, n-1} * sd / sqrt(n)`` (NaN for one trial).
+    The CI is :func:`bapp.stats.t_interval` over trials, ``t_{0.975, n-1} * sd / sqrt(n)``
+    (NaN for one trial).
     """
     import pandas as pd
 
@@ -497,9 +484,9 @@ def summarize(df: pd.DataFrame, by: Sequence[str] = ("planner",)) -> pd.DataFram
         n = len(g)
         row["trials"] = n
         for col in ("entropy", "robots_lost"):
-            x = g[col].to_numpy(dtype=float)
-            row[f"{col}_mean"] = float(x.mean())
-            row[f"{col}_ci95"] = float(t975(n - 1) * x.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+            est = t_interval(g[col].to_numpy(dtype=float))
+            row[f"{col}_mean"] = est.mean
+            row[f"{col}_ci95"] = est.half_width
         out.append(row)
     return pd.DataFrame(out)
 

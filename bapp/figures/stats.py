@@ -1,94 +1,26 @@
 """Summary statistics for the figures and the report: t intervals, paired bootstrap, thresholds.
 
-No scipy: the Student-t quantile comes from a table (df <= 30) and the Cornish-Fisher
-expansion beyond (error < 1e-4). All random resampling uses an explicit, seeded
-``numpy.random.Generator`` so the report is reproducible byte for byte.
+The t quantile, :class:`Estimate` and :func:`t_interval` come from :mod:`bapp.stats`, which
+the ``bapp-run`` summary uses too, so both print the same interval for the same data. All
+random resampling uses an explicit, seeded ``numpy.random.Generator`` so the report is
+reproducible byte for byte.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-#: two-sided 95 % Student-t quantiles t_{0.975, df} for df = 1 .. 30
-_T975 = (
-    12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.3060, 2.2622, 2.2281,
-    2.2010, 2.1788, 2.1604, 2.1448, 2.1314, 2.1199, 2.1098, 2.1009, 2.0930, 2.0860,
-    2.0796, 2.0739, 2.0687, 2.0639, 2.0595, 2.0555, 2.0518, 2.0484, 2.0452, 2.0423,
-)
-_Z975 = 1.959963984540054
+from bapp.stats import MIN_SIGNIFICANT_N, Estimate, t975, t_half_width, t_interval
+
+__all__ = ["MIN_SIGNIFICANT_N", "Estimate", "t975", "t_interval", "mean_band", "bootstrap_mean",
+           "paired_difference", "ratio_speedup", "first_crossing", "mean_curve_crossing", "crossing_speedup",
+           "BOOTSTRAP_RESAMPLES", "BOOTSTRAP_SEED"]
 
 #: resamples of every bootstrap interval and the seed they are drawn with
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 20240531
-#: fewer samples than this never count as a significant difference: percentile-bootstrap
-#: intervals of 2-4 values are far too narrow (a resample can only take a handful of values)
-MIN_SIGNIFICANT_N = 5
-
-
-def t975(df: int) -> float:
-    """Two-sided 95 % Student-t critical value for ``df`` degrees of freedom (df >= 1)."""
-    if df < 1:
-        raise ValueError(f"df={df}: a t interval needs at least 2 samples (df >= 1)")
-    if df <= 30:
-        return _T975[df - 1]
-    z = _Z975  # Cornish-Fisher expansion of the t quantile around the normal one
-    g1 = (z**3 + z) / 4
-    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96
-    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384
-    return z + g1 / df + g2 / df**2 + g3 / df**3
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """A point estimate with its 95 % interval and the sample size behind it."""
-
-    mean: float
-    low: float
-    high: float
-    n: int
-
-    def fmt(self, digits: int = 4, pct: bool = False) -> str:
-        if self.n == 0 or not math.isfinite(self.mean):
-            return "n/a"
-        k = 100.0 if pct else 1.0
-        unit = " %" if pct else ""
-        if not (math.isfinite(self.low) and math.isfinite(self.high)):
-            return f"{self.mean * k:.{digits}g}{unit} (n={self.n})"
-        return (
-            f"{self.mean * k:.{digits}g}{unit} [{self.low * k:.{digits}g}, {self.high * k:.{digits}g}]"
-            f" (n={self.n})"
-        )
-
-    @property
-    def excludes_zero(self) -> int:
-        """+1 if the interval is entirely above 0, -1 if entirely below, 0 otherwise.
-
-        Always 0 with fewer than :data:`MIN_SIGNIFICANT_N` samples.
-        """
-        if self.n < MIN_SIGNIFICANT_N or not (math.isfinite(self.low) and math.isfinite(self.high)):
-            return 0
-        if self.low > 0:
-            return 1
-        if self.high < 0:
-            return -1
-        return 0
-
-
-def t_interval(values) -> Estimate:
-    """Mean of ``values`` (NaN dropped) with its two-sided 95 % Student-t interval."""
-    x = np.asarray(values, dtype=float)
-    x = x[np.isfinite(x)]
-    n = int(x.size)
-    if n == 0:
-        return Estimate(math.nan, math.nan, math.nan, 0)
-    m = float(x.mean())
-    if n == 1:
-        return Estimate(m, math.nan, math.nan, 1)
-    half = t975(n - 1) * float(x.std(ddof=1)) / math.sqrt(n)
-    return Estimate(m, m - half, m + half, n)
 
 
 def mean_band(matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -103,8 +35,7 @@ def mean_band(matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     mean = np.divide(filled.sum(axis=0), n, out=np.full(a.shape[1], np.nan), where=n > 0)
     dev = np.where(ok, a - mean, 0.0)
     var = np.divide((dev**2).sum(axis=0), n - 1, out=np.zeros(a.shape[1]), where=n > 1)
-    crit = np.array([t975(int(k) - 1) if k > 1 else 0.0 for k in n])
-    half = crit * np.sqrt(var) / np.sqrt(np.maximum(n, 1))
+    half = t_half_width(n, np.sqrt(var))
     return mean, mean - half, mean + half
 
 

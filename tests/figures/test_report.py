@@ -90,7 +90,7 @@ def test_stats_helpers():
     assert stats.t975(1) == pytest.approx(12.7062)
     assert stats.t975(60) == pytest.approx(2.0003, abs=1e-3)
     e = stats.t_interval([1.0, 2.0, 3.0])
-    assert e.mean == 2.0 and e.low == pytest.approx(2 - 4.3027 / np.sqrt(3))
+    assert e.mean == 2.0 and e.low == pytest.approx(2 - 4.3027 / np.sqrt(3), abs=1e-4)
     a = stats.bootstrap_mean([0.1, 0.2, 0.3, 0.5])
     assert a == stats.bootstrap_mean([0.1, 0.2, 0.3, 0.5])
     assert stats.first_crossing([0, 1, 2], [1.0, 0.6, 0.4], 0.5) == pytest.approx(1.5)

@@ -12,7 +12,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from bapp import results
+from bapp import results, stats
 from bapp.config import MissionConfig
 
 from conftest import fake_trial
@@ -125,9 +125,10 @@ def test_summary_mean_and_student_t_ci():
     # final rows are round 2: entropy {0.5, 0.7}, robots lost {2, 4}
     assert s["trials"] == 2
     assert s["entropy_mean"] == pytest.approx(0.6)
-    assert s["entropy_ci95"] == pytest.approx(12.706 * np.std([0.5, 0.7], ddof=1) / math.sqrt(2))
+    assert s["entropy_ci95"] == pytest.approx(12.7062 * np.std([0.5, 0.7], ddof=1) / math.sqrt(2))
     assert s["robots_lost_mean"] == pytest.approx(3.0)
-    assert results.t975(24) == pytest.approx(2.064) and results.t975(1000) == pytest.approx(1.96)
-    assert results.t975(35) == pytest.approx(2.042)  # conservative: the df=30 value
+    # the summary uses the report's quantile: one value per df, not a table's neighbour
+    assert results.t975 is stats.t975
+    assert results.t975(35) == pytest.approx(2.0301, abs=5e-5)
     text = results.format_summary(results.summarize(df, by=["planner"]), ["planner"])
     assert "0.600 ± " in text and "3.000 ± " in text

@@ -1,0 +1,147 @@
+"""The Student-t quantile and the t interval, shared by the ``bapp-run`` summary and the report.
+
+numpy only, no scipy. :func:`t_quantile` inverts the Student-t distribution function, which
+is written with the regularized incomplete beta function I_x(a, b) (continued fraction of
+Numerical Recipes, section 6.4), by bisection: exact to about 1e-10 for every df >= 1.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _betacf(a: float, b: float, x: float) -> float:
+    """Continued fraction of I_x(a, b) (modified Lentz), for x < (a + 1) / (a + b + 2)."""
+    tiny, eps = 1e-300, 1e-15
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 10_000):
+        m2 = 2 * m
+        for num in (m * (b - m) * x / ((qam + m2) * (a + m2)),
+                    -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))):
+            d = 1.0 + num * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + num / c
+            c = c if abs(c) > tiny else tiny
+            h *= d * c
+        if abs(d * c - 1.0) < eps:
+            break
+    return h
+
+
+def betainc(a: float, b: float, x: float) -> float:
+    """Regularized incomplete beta function I_x(a, b) for a, b > 0 and 0 <= x <= 1."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    log_front = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(log_front) * _betacf(a, b, x) / a
+    return 1.0 - math.exp(log_front) * _betacf(b, a, 1.0 - x) / b
+
+
+def t_cdf(t: float, df: float) -> float:
+    """P(T <= t) for a Student-t variable with ``df`` degrees of freedom."""
+    # the upper tail through 1 - x = t^2 / (df + t^2), accurate when df >> t^2
+    tail = 0.5 * (1.0 - betainc(0.5, df / 2.0, t * t / (df + t * t)))
+    return 1.0 - tail if t >= 0 else tail
+
+
+@functools.lru_cache(maxsize=1024)
+def t_quantile(p: float, df: int) -> float:
+    """The ``p`` quantile of Student's t with ``df`` >= 1 degrees of freedom (0.5 <= p < 1)."""
+    if not (isinstance(df, (int, np.integer)) and df >= 1):
+        raise ValueError(f"df={df!r}: a t quantile needs an integer df >= 1 (at least 2 samples)")
+    if not 0.5 <= p < 1.0:
+        raise ValueError(f"p={p!r}: allowed: 0.5 <= p < 1")
+    lo, hi = 0.0, 1.0
+    while t_cdf(hi, df) < p:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if t_cdf(mid, df) < p:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-12 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+def t975(df: int) -> float:
+    """Two-sided 95 % Student-t critical value t_{0.975, df} (df >= 1)."""
+    return t_quantile(0.975, int(df))
+
+
+#: fewer samples than this never count as a significant difference: percentile-bootstrap
+#: intervals of 2-4 values are far too narrow (a resample can only take a handful of values)
+MIN_SIGNIFICANT_N = 5
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate with its 95 % interval and the sample size behind it."""
+
+    mean: float
+    low: float
+    high: float
+    n: int
+
+    @property
+    def half_width(self) -> float:
+        """Half the interval's width (NaN when there is no interval, e.g. one sample)."""
+        return 0.5 * (self.high - self.low)
+
+    def fmt(self, digits: int = 4, pct: bool = False) -> str:
+        if self.n == 0 or not math.isfinite(self.mean):
+            return "n/a"
+        k = 100.0 if pct else 1.0
+        unit = " %" if pct else ""
+        if not (math.isfinite(self.low) and math.isfinite(self.high)):
+            return f"{self.mean * k:.{digits}g}{unit} (n={self.n})"
+        return (
+            f"{self.mean * k:.{digits}g}{unit} [{self.low * k:.{digits}g}, {self.high * k:.{digits}g}]"
+            f" (n={self.n})"
+        )
+
+    @property
+    def excludes_zero(self) -> int:
+        """+1 if the interval is entirely above 0, -1 if entirely below, 0 otherwise.
+
+        Always 0 with fewer than :data:`MIN_SIGNIFICANT_N` samples.
+        """
+        if self.n < MIN_SIGNIFICANT_N or not (math.isfinite(self.low) and math.isfinite(self.high)):
+            return 0
+        if self.low > 0:
+            return 1
+        if self.high < 0:
+            return -1
+        return 0
+
+
+def t_half_width(n, sd) -> np.ndarray:
+    """``t_{0.975, n-1} * sd / sqrt(n)`` elementwise; 0 where n < 2 (no interval)."""
+    n = np.asarray(n, dtype=np.int64)
+    crit = np.array([t975(int(k) - 1) if k > 1 else 0.0 for k in n.ravel()]).reshape(n.shape)
+    return crit * np.asarray(sd, dtype=float) / np.sqrt(np.maximum(n, 1))
+
+
+def t_interval(values) -> Estimate:
+    """Mean of ``values`` (NaN dropped) with its two-sided 95 % Student-t interval."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return Estimate(math.nan, math.nan, math.nan, 0)
+    m = float(x.mean())
+    if n == 1:
+        return Estimate(m, math.nan, math.nan, 1)
+    half = float(t_half_width(n, x.std(ddof=1)))
+    return Estimate(m, m - half, m + half, n)
