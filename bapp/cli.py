@@ -62,9 +62,9 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from . import launchers, runner
+from . import launchers, registry, runner
 from .runner import RunnerOptions
-from .config import ConfigError, MissionConfig
+from .config import ConfigError, MissionConfig, PlannerConfig
 from .schema import ForeignFileWarning
 
 CONFIG_MODULE = "bapp.conf"
@@ -84,9 +84,13 @@ class AppConfig(MissionConfig):
     workers: Optional[int] = None  # worker processes; None = every CPU this process may use
     results_dir: str = "outputs/results"  # Parquet dataset directory
     runner: RunnerOptions = field(default_factory=RunnerOptions)
+    # typed by the chosen planner's schema `<name>_schema` of the planner group (below)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
 ConfigStore.instance().store(name="bapp_app_schema", node=AppConfig)
+for _spec in registry.planner_specs():  # conf/planner/<name>.yaml starts from `<name>_schema`
+    ConfigStore.instance().store(group="planner", name=f"{_spec.name}_schema", node=_spec.config)
 
 
 class _State:
@@ -261,6 +265,9 @@ def _known_keys() -> list[str]:
     keys: list[str] = []
 
     def walk(cls, prefix):
+        if cls is PlannerConfig:  # every key some registered planner reads
+            keys.extend(dict.fromkeys(f"{prefix}{k}" for s in registry.planner_specs() for k in s.keys))
+            return
         for f in dataclasses.fields(cls):
             t = f.default_factory() if f.default_factory is not dataclasses.MISSING else None  # type: ignore[misc]
             if dataclasses.is_dataclass(t):
@@ -282,6 +289,8 @@ def _allowed(key: str) -> str:
     for part in key.split("."):
         part = part.split("[", 1)[0]
         hints = typing.get_type_hints(cls) if dataclasses.is_dataclass(cls) else {}
+        if cls is PlannerConfig:  # the keys of the planners' own config classes
+            hints = {k: v for s in registry.planner_specs() for k, v in typing.get_type_hints(s.config).items()}
         if part not in hints:
             return "a value of the schema's type"
         hint = hints[part]
@@ -321,13 +330,20 @@ def _error_line(exc: BaseException, override: str | None = None) -> str:
         return str(exc)
     if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and exc.options is not None:
         group, _, name = exc.missing_cfg_file.rpartition("/")
-        allowed = ", ".join(sorted(exc.options))
+        allowed = ", ".join(sorted(o for o in exc.options if not o.endswith("_schema")))
         return f"{group}={name}: no such {group} option; allowed: {allowed}" + launchers.missing_plugin_hint(name)
-    cause = exc if isinstance(exc, OmegaConfBaseException) else exc.__cause__
+    # a key refused inside a config file (not an override) comes as the exception's context
+    cause = exc if isinstance(exc, OmegaConfBaseException) else (exc.__cause__ or exc.__context__)
     if isinstance(cause, OmegaConfBaseException):
         okey = override.split("=", 1)[0].lstrip("+~") if override else None
         key = okey or cause.full_key or "?"
         msg = _first_line(cause.msg or str(cause))
+        spec = next((p for p in registry.planner_specs() if p.config is getattr(cause, "object_type", None)), None)
+        if spec is not None and ("not in struct" in msg or "not in '" in msg):
+            where = f"{key}={override.split('=', 1)[1]}" if override and "=" in override else key
+            m = re.match(r"In '([^']+)'", str(exc))
+            where += f" (in {m.group(1)})" if m else ""
+            return f"{where}: unknown key for planner {spec.name}; allowed: {', '.join(spec.keys)}"
         if "not in struct" in msg or "not in '" in msg or type(cause).__name__ == "ConfigKeyError":
             near = difflib.get_close_matches(key, _known_keys(), n=3)
             hint = f"; did you mean {', '.join(near)}?" if near else "; see `bapp-run --cfg job` for every key"

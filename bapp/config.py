@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
 OBJECTIVES = ("shannon", "be_prior", "be_literal")
-PLANNERS = ("random", "std_itp", "sig", "tid")
 HAZARD_MODELS = ("bernoulli", "clusters", "file")
 SELECTIONS = ("shannon", "own")
 PARTITIONS = ("none", "radial", "entropy_balanced")
@@ -72,26 +71,122 @@ class BeliefConfig:
 
 @dataclass
 class PlannerConfig:
-    name: str = "sig"  # random | std_itp | sig | tid (SPEC 6)
+    """What every planner's config holds: its registered name. Each planner subclasses it.
+
+    A subclass lists only the keys its planner reads (so the config hash of a planner covers
+    only them), holds their defaults, and checks them in :meth:`validate`. It is tied to its
+    planner by :func:`bapp.registry.register_planner`.
+    """
+
+    name: str = ""  # the planner's registered name (bapp.registry.planner_names())
+
+    def validate(self, prefix: str = "planner") -> "PlannerConfig":
+        """Raise ConfigError on the first out-of-range key (named ``prefix.key``); return self."""
+        _str(self.name, f"{prefix}.name")
+        return self
+
+
+@dataclass
+class RandomConfig(PlannerConfig):
+    """Random baseline (SPEC 6): it reads no key."""
+
+    name: str = "random"
+
+
+@dataclass
+class BeamConfig(PlannerConfig):
+    """The key of every planner that plans by beam search."""
+
     beam_width: int = 64  # partial paths kept per step of the forward search (SPEC 5)
-    objective: str = "be_prior"  # behavioural objective of sig/tid: be_prior | be_literal | shannon (SPEC 4)
-    selection: str = "shannon"  # how sig/tid pick among the per-alpha paths: shannon | own (SPEC 6)
-    # BAPP-SIG (paper Alg. 1, SPEC 6)
-    alpha_min: float = 0.3  # alpha-hat with no robot lost
-    alpha_max: float = 1.5  # alpha-hat when every robot of the pool is lost
-    epsilon: float = 0.2  # half-width of the sweep around alpha-hat
-    delta: float = 0.1  # step of the sweep
-    alpha_floor: float = 0.05  # sweep values are clipped to >= alpha_floor
-    alpha_schedule: str = "loss"  # loss = alpha-hat follows losses; fixed = alpha-hat stays alpha_min (ablation)
-    # BAPP-TID (SPEC 6): broad sweep plus entropy-triggered high-fidelity deployments
-    alphas: List[float] = field(default_factory=lambda: [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])
-    tau: int = 3  # sliding window (deployments) of the entropy-progress test
-    d_T: int = 20  # last deployment of the early phase
-    theta_early: float = 0.01  # early-phase trigger threshold on the entropy drop
-    eps_max: float = 0.01  # late-phase threshold max(eps_min, eps_max - kappa * d)
-    eps_min: float = 0.002
-    kappa: float = 1e-4
-    trigger: bool = True  # tid only: entropy-triggered high-fidelity deployments on/off
+
+    def validate(self, prefix: str = "planner") -> "BeamConfig":
+        super().validate(prefix)
+        _int(self.beam_width, f"{prefix}.beam_width", 1)
+        return self
+
+
+@dataclass
+class StdItpConfig(BeamConfig):
+    """Std-ITP (SPEC 6): beam search on the expected drop of Shannon map entropy."""
+
+    name: str = "std_itp"
+
+
+@dataclass
+class SweepConfig(BeamConfig):
+    """The keys of the planners that plan one path per alpha and deploy the best (SIG, TID)."""
+
+    objective: str = "be_prior"  # behavioural objective: be_prior | be_literal | shannon (SPEC 4)
+    selection: str = "shannon"  # score that picks among the per-alpha paths: shannon | own (SPEC 6)
+
+    def validate(self, prefix: str = "planner") -> "SweepConfig":
+        super().validate(prefix)
+        _choice(self.objective, f"{prefix}.objective", OBJECTIVES)
+        _choice(self.selection, f"{prefix}.selection", SELECTIONS)
+        return self
+
+
+@dataclass
+class SigConfig(SweepConfig):
+    """BAPP-SIG, paper Alg. 1 (SPEC 6): alpha-hat = alpha_min + (alpha_max - alpha_min) r_lost / r_total,
+    then one path per alpha of {alpha-hat - epsilon, ..., alpha-hat + epsilon} in steps of delta."""
+
+    name: str = "sig"
+    alpha_min: float = 0.3  # alpha-hat when no robot has been lost yet (SPEC 6)
+    alpha_max: float = 1.5  # alpha-hat when every robot of the pool has been lost (SPEC 6)
+    epsilon: float = 0.2  # half-width of the sweep around alpha-hat (SPEC 6)
+    delta: float = 0.1  # step of the sweep (SPEC 6)
+    alpha_floor: float = 0.05  # sweep values are clipped to >= alpha_floor (SPEC 6)
+    alpha_schedule: str = "loss"  # loss = alpha-hat follows the losses; fixed = stays at alpha_min (ablation)
+
+    def validate(self, prefix: str = "planner") -> "SigConfig":
+        super().validate(prefix)
+        for key in ("alpha_min", "alpha_max", "alpha_floor"):
+            _num(getattr(self, key), f"{prefix}.{key}", 0.0, None, open_left=True)
+        if self.alpha_min > self.alpha_max:
+            raise ConfigError(f"{prefix}.alpha_min={self.alpha_min}: must be <= {prefix}.alpha_max={self.alpha_max}")
+        _num(self.epsilon, f"{prefix}.epsilon", 0.0, None)
+        _num(self.delta, f"{prefix}.delta", 0.0, None, open_left=True)
+        if self.epsilon / self.delta > 1000:
+            raise ConfigError(
+                f"{prefix}.delta={self.delta}: the sweep 2*epsilon/delta would have over 2000 values; "
+                "allowed: delta >= epsilon/1000"
+            )
+        _choice(self.alpha_schedule, f"{prefix}.alpha_schedule", ALPHA_SCHEDULES)
+        return self
+
+
+@dataclass
+class TidConfig(SweepConfig):
+    """BAPP-TID (SPEC 6): a broad alpha sweep plus entropy-triggered high-fidelity deployments.
+
+    With H_k the normalised map entropy after deployment k and dH = H_{d-1-tau} - H_{d-1},
+    deployment d uses a high-fidelity robot when d <= d_T and dH < theta_early, or when
+    d > d_T and dH < max(eps_min, eps_max - kappa * d).
+    """
+
+    name: str = "tid"
+    alphas: List[float] = field(default_factory=lambda: [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])  # (SPEC 6)
+    tau: int = 3  # window (deployments) of the entropy-progress test (SPEC 6)
+    d_T: int = 20  # last deployment of the early phase (SPEC 6)
+    theta_early: float = 0.01  # early-phase threshold on the entropy drop (SPEC 6)
+    eps_max: float = 0.01  # the late-phase threshold starts here ... (SPEC 6)
+    eps_min: float = 0.002  # ... never goes below this ... (SPEC 6)
+    kappa: float = 1e-4  # ... and falls by kappa per deployment (SPEC 6)
+    trigger: bool = True  # entropy-triggered high-fidelity deployments on/off (ablation)
+
+    def validate(self, prefix: str = "planner") -> "TidConfig":
+        super().validate(prefix)
+        if len(self.alphas) == 0:
+            raise ConfigError(f"{prefix}.alphas=[]: must hold at least one alpha > 0")
+        for i, a in enumerate(self.alphas):
+            _num(a, f"{prefix}.alphas[{i}]", 0.0, None, open_left=True)
+        _int(self.tau, f"{prefix}.tau", 1)
+        _int(self.d_T, f"{prefix}.d_T", 0)
+        for key in ("theta_early", "eps_max", "eps_min", "kappa"):
+            _num(getattr(self, key), f"{prefix}.{key}", 0.0, None)
+        _bool(self.trigger, f"{prefix}.trigger")
+        return self
 
 
 @dataclass
@@ -127,7 +222,7 @@ class MissionConfig:
     world: WorldConfig = field(default_factory=WorldConfig)
     robots: RobotsConfig = field(default_factory=RobotsConfig)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    planner: PlannerConfig = field(default_factory=SigConfig)  # the config class of planner.name
     team: TeamConfig = field(default_factory=TeamConfig)
     budget: BudgetConfig = field(default_factory=BudgetConfig)
 
@@ -161,7 +256,6 @@ class MissionConfig:
             "world": WorldConfig,
             "robots": RobotsConfig,
             "belief": BeliefConfig,
-            "planner": PlannerConfig,
             "team": TeamConfig,
             "budget": BudgetConfig,
         }
@@ -170,7 +264,9 @@ class MissionConfig:
         for key, value in data.items():
             if key not in names:
                 raise ConfigError(f"{key}: unknown key; allowed: {', '.join(sorted(names))}")
-            if key in sub:
+            if key == "planner":
+                kwargs[key] = planner_config(value)
+            elif key in sub:
                 kwargs[key] = _build(sub[key], value, key)
             else:
                 kwargs[key] = value
@@ -233,31 +329,11 @@ class MissionConfig:
             raise ConfigError(f"belief.prior={self.belief.prior!r}: must be a probability in (0, 1)")
 
         p = self.planner
-        _choice(p.name, "planner.name", PLANNERS)
-        _int(p.beam_width, "planner.beam_width", 1)
-        _choice(p.objective, "planner.objective", OBJECTIVES)
-        _choice(p.selection, "planner.selection", SELECTIONS)
-        for key in ("alpha_min", "alpha_max", "alpha_floor"):
-            _num(getattr(p, key), f"planner.{key}", 0.0, None, open_left=True)
-        if p.alpha_min > p.alpha_max:
-            raise ConfigError(f"planner.alpha_min={p.alpha_min}: must be <= planner.alpha_max={p.alpha_max}")
-        _num(p.epsilon, "planner.epsilon", 0.0, None)
-        _num(p.delta, "planner.delta", 0.0, None, open_left=True)
-        if p.epsilon / p.delta > 1000:
-            raise ConfigError(
-                f"planner.delta={p.delta}: the sweep 2*epsilon/delta would have over 2000 values; "
-                "allowed: delta >= epsilon/1000"
-            )
-        _choice(p.alpha_schedule, "planner.alpha_schedule", ALPHA_SCHEDULES)
-        if len(p.alphas) == 0:
-            raise ConfigError("planner.alphas=[]: must hold at least one alpha > 0")
-        for i, a in enumerate(p.alphas):
-            _num(a, f"planner.alphas[{i}]", 0.0, None, open_left=True)
-        _int(p.tau, "planner.tau", 1)
-        _int(p.d_T, "planner.d_T", 0)
-        for key in ("theta_early", "eps_max", "eps_min", "kappa"):
-            _num(getattr(p, key), f"planner.{key}", 0.0, None)
-        _bool(p.trigger, "planner.trigger")
+        spec = _registry().planner_spec(p.name) if isinstance(p, PlannerConfig) else None
+        if spec is None or not isinstance(p, spec.config):
+            raise ConfigError(f"planner={p!r}: must be the config class the planner's name is registered "
+                              f"with; allowed: {_registry().describe_configs()}")
+        p.validate("planner")
 
         t = self.team
         _int(t.explorers, "team.explorers", 1, g.rows * g.cols - 1)
@@ -284,6 +360,32 @@ class MissionConfig:
 
 
 # ---------------------------------------------------------------------- helpers
+def _registry():
+    from . import registry  # the registry imports the planners, which import this module
+
+    return registry
+
+
+def planner_config(value: Any, prefix: str = "planner") -> PlannerConfig:
+    """A planner's typed config from a mapping with its ``name`` (default ``sig``), or as given.
+
+    A key the named planner does not read is refused, naming the key, its value and the keys
+    that planner allows.
+    """
+    if isinstance(value, PlannerConfig):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(f"{prefix}={value!r}: must be a mapping with the planner's name and keys")
+    name = value.get("name", "sig")
+    spec = _registry().planner_spec(name, key=f"{prefix}.name")
+    allowed = [f.name for f in dataclasses.fields(spec.config)]
+    for key, v in value.items():
+        if key not in allowed:
+            raise ConfigError(f"{prefix}.{key}={v!r}: unknown key for planner {name}; "
+                              f"allowed: {', '.join(allowed)}")
+    return spec.config(**value)
+
+
 def _build(cls, value, prefix):
     if isinstance(value, cls):
         return value

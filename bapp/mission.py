@@ -21,7 +21,8 @@ from . import team as _team
 from . import world as _world
 from .config import MissionConfig
 from .entropy import shannon
-from .planners import PlanRequest, make_planner
+from .planners import PlanRequest
+from .registry import make_planner, planner_names
 from .search import Grid, allowed_cells
 
 
@@ -164,12 +165,12 @@ def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:
 
 
 def warm_up() -> None:
-    """Plan a tiny mission with every planner, so that this process has loaded the compiled
+    """Plan a tiny mission with every registered planner, so that this process has loaded the compiled
     kernels (numba's disk cache, about 0.4 s) before its first real trial.
 
     The runner calls it in each worker while the parent is still starting up. It touches no
     state a trial reads: every trial seeds its own generators from (seed, trial).
     """
-    for name in ("random", "std_itp", "sig", "tid"):
+    for name in planner_names():
         simulate(MissionConfig.from_dict({"grid": {"rows": 4, "cols": 4}, "rounds": 2, "path_length": 3,
                                           "team": {"explorers": 2}, "planner": {"name": name}}), seed=0, trial=0)

@@ -1,4 +1,4 @@
-"""The four planners of the paper behind one interface, and a registry (SPEC section 6).
+"""The four planners of the paper behind one interface (SPEC section 6).
 
 A planner is a strategy object that owns an injected ``numpy.random.Generator`` and turns a
 :class:`PlanRequest` (the belief the robot leaves with, its region, its malfunction rate and
@@ -10,19 +10,32 @@ the mission's loss count) into a :class:`Plan`.
                 around it, the best candidate by the selection score;
 * ``tid``     — BAPP-TID: a broad alpha sweep with the same selection, plus the
                 entropy-progress trigger for high-fidelity deployments.
+
+Each is registered, with its config class (:mod:`bapp.config`) and its look in the figures,
+by :func:`bapp.registry.register_planner`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from .config import PlannerConfig
-from .information import CellTables, _tables_unchecked, score_flat
-from .search import TIE_REL, Grid, beam_search, random_walk
+from .config import PlannerConfig, RandomConfig, SigConfig, StdItpConfig, SweepConfig, TidConfig
+from .registry import make_planner, register_planner
+
+if TYPE_CHECKING:
+    from .information import CellTables
+    from .search import Grid
+
+# The kernels (bapp.information, bapp.search: numba) are imported where a plan is made, so
+# importing this module registers the planners without loading numba: the parent of a
+# pool run lists and configures planners but never plans.
+
+__all__ = ["PlanRequest", "Plan", "Planner", "RandomPlanner", "StdItpPlanner", "SweepPlanner", "SigPlanner",
+           "TidPlanner", "make_planner", "shannon_gain", "sig_alpha_hat", "sig_alphas", "tid_trigger"]
 
 
 @dataclass(frozen=True)
@@ -54,10 +67,14 @@ class Plan:
 
 
 def shannon_tables(req: PlanRequest) -> CellTables:
+    from .information import _tables_unchecked
+
     return _tables_unchecked(req.belief, req.lethality, req.malfunction, "shannon", 1.0)
 
 
 def shannon_gain(req: PlanRequest, cells: np.ndarray, tables: CellTables | None = None) -> float:
+    from .information import score_flat
+
     if cells.size == 0:
         return 0.0
     t = tables if tables is not None else shannon_tables(req)
@@ -65,7 +82,10 @@ def shannon_gain(req: PlanRequest, cells: np.ndarray, tables: CellTables | None 
 
 
 class Planner:
-    """Base class: `plan` one path; `wants_hifi` is the TID trigger (False elsewhere)."""
+    """Base class: `plan` one path; `wants_hifi` is the TID trigger (False elsewhere).
+
+    A subclass is registered with :func:`bapp.registry.register_planner`, which sets ``name``.
+    """
 
     name = "planner"
 
@@ -82,18 +102,24 @@ class Planner:
         return False
 
 
+@register_planner(name="random", config=RandomConfig, label="Random walk", color="#7f7f7f", abbrev="R")
 class RandomPlanner(Planner):
-    name = "random"
+    cfg: RandomConfig
 
     def plan(self, req: PlanRequest) -> Plan:
+        from .search import random_walk
+
         cells = random_walk(req.grid, req.base, req.allowed, req.path_length, self.rng, req.allow_revisit)
         return Plan(cells, math.nan, shannon_gain(req, cells), 1)
 
 
+@register_planner(name="std_itp", config=StdItpConfig, label="Std-ITP", color="#1f77b4", abbrev="I")
 class StdItpPlanner(Planner):
-    name = "std_itp"
+    cfg: StdItpConfig
 
     def plan(self, req: PlanRequest) -> Plan:
+        from .search import beam_search
+
         tables = shannon_tables(req)
         cells, score = beam_search(req.grid, tables, req.base, req.allowed, req.path_length,
                                    self.cfg.beam_width, self.rng, req.allow_revisit)
@@ -103,7 +129,9 @@ class StdItpPlanner(Planner):
 class SweepPlanner(Planner):
     """Plan one path per alpha with the behavioural objective; deploy the best by selection."""
 
-    def __init__(self, cfg: PlannerConfig, rng: np.random.Generator):
+    cfg: SweepConfig
+
+    def __init__(self, cfg: SweepConfig, rng: np.random.Generator):
         super().__init__(cfg, rng)
         # the robots of a team round share one belief: their per-alpha tables are computed once
         self._cache_for: tuple = (None, None, None)  # (belief, lethality, malfunction) of _cache
@@ -119,10 +147,14 @@ class SweepPlanner(Planner):
             self._cache = {}
         tkey = (objective, alpha)
         if tkey not in self._cache:
+            from .information import _tables_unchecked
+
             self._cache[tkey] = _tables_unchecked(req.belief, req.lethality, req.malfunction, objective, alpha)
         return self._cache[tkey]
 
     def plan(self, req: PlanRequest) -> Plan:
+        from .search import TIE_REL, beam_search
+
         cfg = self.cfg
         shannon = self._tables(req, "shannon", 1.0)
         best = None
@@ -142,7 +174,7 @@ class SweepPlanner(Planner):
         return Plan(cells, float(alpha), float(gain), len(self.alphas(req)))
 
 
-def sig_alpha_hat(robots_lost: int, robots_total: int, cfg: PlannerConfig) -> float:
+def sig_alpha_hat(robots_lost: int, robots_total: int, cfg: SigConfig) -> float:
     """alpha-hat = alpha_min + (alpha_max - alpha_min) r_lost / r_total (paper Alg. 1, line 2)."""
     if cfg.alpha_schedule == "fixed":
         return cfg.alpha_min
@@ -150,7 +182,7 @@ def sig_alpha_hat(robots_lost: int, robots_total: int, cfg: PlannerConfig) -> fl
     return cfg.alpha_min + (cfg.alpha_max - cfg.alpha_min) * frac
 
 
-def sig_alphas(robots_lost: int, robots_total: int, cfg: PlannerConfig) -> list[float]:
+def sig_alphas(robots_lost: int, robots_total: int, cfg: SigConfig) -> list[float]:
     """The sweep {alpha-hat - eps, ..., alpha-hat + eps} in steps of delta, floored, without repeats."""
     a_hat = sig_alpha_hat(robots_lost, robots_total, cfg)
     n = int(math.floor(2.0 * cfg.epsilon / cfg.delta + 1e-9))
@@ -162,14 +194,15 @@ def sig_alphas(robots_lost: int, robots_total: int, cfg: PlannerConfig) -> list[
     return out
 
 
+@register_planner(name="sig", config=SigConfig, label="BAPP-SIG", color="#2ca02c", abbrev="S")
 class SigPlanner(SweepPlanner):
-    name = "sig"
+    cfg: SigConfig
 
     def alphas(self, req: PlanRequest) -> list[float]:
         return sig_alphas(req.robots_lost, req.robots_total, self.cfg)
 
 
-def tid_trigger(deployment: int, entropy_history: Sequence[float], cfg: PlannerConfig) -> bool:
+def tid_trigger(deployment: int, entropy_history: Sequence[float], cfg: TidConfig) -> bool:
     """Entropy-progress trigger of BAPP-TID before deployment (or round) d (SPEC section 6).
 
     `entropy_history[k]` is the normalised map entropy after deployment k (index 0 is the
@@ -186,27 +219,12 @@ def tid_trigger(deployment: int, entropy_history: Sequence[float], cfg: PlannerC
     return dh < max(cfg.eps_min, cfg.eps_max - cfg.kappa * d)
 
 
+@register_planner(name="tid", config=TidConfig, label="BAPP-TID", color="#d62728", abbrev="T")
 class TidPlanner(SweepPlanner):
-    name = "tid"
+    cfg: TidConfig
 
     def alphas(self, req: PlanRequest) -> list[float]:
         return [float(a) for a in self.cfg.alphas]
 
     def wants_hifi(self, deployment: int, entropy_history: Sequence[float]) -> bool:
         return bool(self.cfg.trigger) and tid_trigger(deployment, entropy_history, self.cfg)
-
-
-REGISTRY: dict[str, Callable[[PlannerConfig, np.random.Generator], Planner]] = {
-    "random": RandomPlanner,
-    "std_itp": StdItpPlanner,
-    "sig": SigPlanner,
-    "tid": TidPlanner,
-}
-
-
-def make_planner(cfg: PlannerConfig, rng: np.random.Generator) -> Planner:
-    try:
-        factory = REGISTRY[cfg.name]
-    except KeyError:
-        raise ValueError(f"planner.name={cfg.name!r}: must be one of {', '.join(REGISTRY)}") from None
-    return factory(cfg, rng)

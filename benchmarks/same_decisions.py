@@ -25,7 +25,8 @@ CONFIGS = [
                   {"lethality": 0.8, "rounds": 40})
 ]
 for c in CONFIGS[3::4]:
-    c["planner"]["objective"] = "be_prior"
+    if c["planner"]["name"] in ("sig", "tid"):  # the planners that read an objective
+        c["planner"]["objective"] = "be_prior"
 
 _CHILD = """
 import pickle, sys

@@ -15,6 +15,7 @@ import numpy as np
 from bapp.figures import style
 from bapp.figures.data import cell_config, curve_matrix, per_trial, require_columns, select_cell
 from bapp.figures.stats import paired_difference, t_interval
+from bapp.figures.registry import Context, register_figure
 
 WHAT = "ablation"
 BROAD = "0.25,0.5,0.75,1,1.5,2,3"
@@ -30,17 +31,17 @@ class Variant:
 
 
 VARIANTS = (
-    Variant("tid_full", "TID: α sweep + hifi pool (full)", (("planner", "tid"), ("alphas", BROAD), ("hifi_pool", 20), ("alpha_schedule", "loss")),
+    Variant("tid_full", "TID: α sweep + hifi pool (full)", (("planner", "tid"), ("alphas", BROAD), ("hifi_pool", 20)),
             style.planner_color("tid")),
-    Variant("tid_sweep", "TID: α sweep only (hifi pool 0)", (("planner", "tid"), ("alphas", BROAD), ("hifi_pool", 0), ("alpha_schedule", "loss")),
+    Variant("tid_sweep", "TID: α sweep only (hifi pool 0)", (("planner", "tid"), ("alphas", BROAD), ("hifi_pool", 0)),
             style.planner_color("tid"), "--"),
-    Variant("tid_hifi", "TID: hifi pool only (α = 1)", (("planner", "tid"), ("alphas", "1"), ("hifi_pool", 20), ("alpha_schedule", "loss")),
+    Variant("tid_hifi", "TID: hifi pool only (α = 1)", (("planner", "tid"), ("alphas", "1"), ("hifi_pool", 20)),
             "#9467bd", "-"),
-    Variant("tid_none", "TID: neither (α = 1, pool 0)", (("planner", "tid"), ("alphas", "1"), ("hifi_pool", 0), ("alpha_schedule", "loss")),
+    Variant("tid_none", "TID: neither (α = 1, pool 0)", (("planner", "tid"), ("alphas", "1"), ("hifi_pool", 0)),
             "#9467bd", "--"),
-    Variant("sig_loss", "SIG: loss-driven α̂ (paper)", (("planner", "sig"), ("alpha_schedule", "loss"), ("alphas", BROAD), ("hifi_pool", 20)),
+    Variant("sig_loss", "SIG: loss-driven α̂ (paper)", (("planner", "sig"), ("alpha_schedule", "loss")),
             style.planner_color("sig")),
-    Variant("sig_fixed", "SIG: fixed α̂ = α_min", (("planner", "sig"), ("alpha_schedule", "fixed"), ("alphas", BROAD), ("hifi_pool", 20)),
+    Variant("sig_fixed", "SIG: fixed α̂ = α_min", (("planner", "sig"), ("alpha_schedule", "fixed")),
             style.planner_color("sig"), "--"),
 )
 
@@ -122,3 +123,9 @@ def report_section(df, *, experiment: str = "ablation", lethality: float = 0.9) 
         c = cell_config(cells[v.key], ())
         lines.append(f"| {v.label} | `{c['config_hash']}` | {c['trials']} |")
     return lines
+
+
+@register_figure("ablation", presets=("ablation_tid", "ablation_sig"), columns=("hifi_pool", "alpha_schedule", "alphas"),
+                 section=lambda result, ctx: report_section(ctx.df))
+def _figure(ctx: Context):
+    return draw_ablation(ctx.df, ctx.out / "ablation.png")

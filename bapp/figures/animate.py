@@ -19,6 +19,7 @@ import numpy as np
 
 from bapp.figures import style
 from bapp.figures.mission_view import Snapshot, draw_map, legend_handles
+from bapp.figures.registry import Context, register_figure
 
 FPS = 2
 
@@ -116,6 +117,15 @@ def main(argv=None) -> int:
     for p in write_animation(snaps, args.out, fps=args.fps, title=title):
         print(p)
     return 0
+
+
+@register_figure("animation")
+def _figure(ctx: Context):
+    """One recorded mission as a GIF (no result rows)."""
+    a = [f"--out={ctx.out / 'animation.gif'}", f"--seed={ctx.seed}"]
+    if ctx.quick:
+        a += ["--rounds=4", "grid.rows=14", "grid.cols=14", "team.explorers=5", "path_length=8"]
+    return main(a)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -3,7 +3,7 @@
     bapp-figures                      # full scale -> outputs/figures (results in outputs/results)
     bapp-figures --quick              # reduced scale -> outputs/figures-quick (own results dir)
     bapp-figures --no-run             # draw from the results on disk only
-    bapp-figures --only fig3,fig4     # a subset (fig1 fig3 fig4 fig5 sensitivity ablation animation)
+    bapp-figures --only fig3,fig4     # a subset of the registered figures (bapp.figures.registry)
 
 Only the rows of the config hashes the current code and presets compute are read
 (``bapp.cli.expected_hashes``), and of each only the requested number of trials, so stale
@@ -23,56 +23,38 @@ import time
 from pathlib import Path
 
 from bapp.figures.data import MissingDataError, attach_config, load, run_experiment
+from bapp.figures.registry import Context, figures
 
-ALL = ("fig1", "fig3", "fig4", "fig5", "sensitivity", "ablation", "animation")
-
-#: runner invocations per experiment: a list of override lists (one runner call each)
-FULL_RUNS = {
-    "fig3": [[]],
-    "fig5a": [[]],
-    "fig5b": [[]],
-    "sensitivity": [[]],
-    "ablation": [
-        ["planner=tid", "planner.alphas=[1.0],[0.25,0.5,0.75,1.0,1.5,2.0,3.0]", "team.hifi_pool=0,20",
-         "planner.alpha_schedule=loss"],
-        ["planner=sig", "planner.alpha_schedule=loss,fixed", "planner.alphas=[0.25,0.5,0.75,1.0,1.5,2.0,3.0]",
-         "team.hifi_pool=20"],
-    ],
-}
-#: the reduced scale of ``--quick`` (make figures-quick, under 3 minutes on 2 cores)
+#: the reduced scale of ``--quick`` (make figures-quick, under 3 minutes on 2 cores), per
+#: experiment preset. It is a property of this command, not of the experiments: the presets
+#: of conf/experiment/ stay the paper's scale, and ``bapp-run`` never sees these overrides.
 QUICK = {
     "fig3": ["trials=3", "rounds=20"],
     "fig5a": ["trials=2", "rounds=8"],
     "fig5b": ["trials=2", "rounds=8"],
     "sensitivity": ["trials=2", "rounds=12", "world.density=0.1,0.3", "robots.explorer_malfunction=0.01,0.1"],
-    "ablation": ["trials=2", "rounds=20"],
+    "ablation_tid": ["trials=2", "rounds=20"],
+    "ablation_sig": ["trials=2", "rounds=20"],
 }
-NEEDS = {
-    "fig3": ["fig3"],
-    "fig5": ["fig5a", "fig5b"],
-    "sensitivity": ["sensitivity"],
-    "ablation": ["ablation"],
-}
-FIG1_QUICK = {"rounds": 3, "path_length": 8, "grid": {"rows": 14, "cols": 14}, "team": {"explorers": 5}}
 
 
 def _log(msg: str) -> None:
     print(f"[bapp-figures] {msg}", file=sys.stderr, flush=True)
 
 
-def _argvs(exp: str, quick: bool, extra: list[str]) -> list[list[str]]:
-    """The runner overrides of each invocation that produces experiment ``exp``."""
-    return [[*over, *(QUICK[exp] if quick else []), *extra] for over in FULL_RUNS[exp]]
+def _argv(preset: str, results_dir, quick: bool, extra: list[str]) -> list[str]:
+    """The runner's command line of the experiment ``preset`` (its sweep is in the preset)."""
+    return ["-m", f"+experiment={preset}", f"results_dir={Path(results_dir).resolve()}",
+            *(QUICK.get(preset, []) if quick else []), *extra]
 
 
-def produce(experiments, results_dir, quick: bool, extra: list[str]) -> None:
-    for exp in experiments:
-        for over in _argvs(exp, quick, extra):
-            run_experiment(exp, results_dir, over)
+def produce(presets, results_dir, quick: bool, extra: list[str]) -> None:
+    for preset in presets:
+        run_experiment(preset, results_dir, _argv(preset, results_dir, quick, extra)[3:])
 
 
-def expected(experiments, results_dir, quick: bool, extra: list[str]) -> dict:
-    """config hash -> job info (trials, ...) of the current configs of these experiments.
+def expected(presets, results_dir, quick: bool, extra: list[str]) -> dict:
+    """config hash -> job info (trials, ...) of the current configs of these presets.
 
     Through ``bapp.cli.expected_hashes``: the figures then read exactly these configs' rows,
     never stale rows of an older code version or of another scale in the same folder.
@@ -80,13 +62,12 @@ def expected(experiments, results_dir, quick: bool, extra: list[str]) -> dict:
     from bapp.cli import expected_hashes
 
     out: dict = {}
-    for exp in experiments:
-        for over in _argvs(exp, quick, extra):
-            argv = ["-m", f"+experiment={exp}", f"results_dir={Path(results_dir).resolve()}", *over]
-            try:
-                out.update(expected_hashes(argv))
-            except ValueError as exc:
-                raise SystemExit(f"bapp-figures: the runner refuses {' '.join(argv)}: {exc}") from None
+    for preset in presets:
+        argv = _argv(preset, results_dir, quick, extra)
+        try:
+            out.update(expected_hashes(argv))
+        except ValueError as exc:
+            raise SystemExit(f"bapp-figures: the runner refuses {' '.join(argv)}: {exc}") from None
     return out
 
 
@@ -117,7 +98,9 @@ def main(argv=None) -> int:
         help="read every row under --results, not only the current configs' hashes "
         "(rows of other code versions or scales may then make a cell ambiguous)",
     )
-    ap.add_argument("--only", default=",".join(ALL), help=f"comma list of {', '.join(ALL)}")
+    specs = figures()
+    names = [f.name for f in specs]
+    ap.add_argument("--only", default=",".join(names), help=f"comma list of {', '.join(names)}")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Fig. 1 / animation mission")
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
     args = ap.parse_args(argv)
@@ -125,78 +108,47 @@ def main(argv=None) -> int:
     out = Path(args.out or ("outputs/figures-quick" if args.quick else "outputs/figures"))
     results = Path(args.results or (out / "results" if args.quick else "outputs/results"))
     only = [s.strip() for s in args.only.split(",") if s.strip()]
-    unknown = [s for s in only if s not in ALL]
+    unknown = [s for s in only if s not in names]
     if unknown:
-        ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(ALL)}")
+        ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
 
-    exps = [e for name in only for e in NEEDS.get(name, [])]
-    if exps and not args.no_run:
-        produce(list(dict.fromkeys(exps)), results, args.quick, args.overrides)
+    chosen = [f for f in specs if f.name in only]
+    presets = list(dict.fromkeys(p for f in chosen for p in f.presets))
+    if presets and not args.no_run:
+        produce(presets, results, args.quick, args.overrides)
 
     from bapp.figures import report
 
     df = None
-    if exps:
+    if presets:
         if args.all_rows:
             df = load(results)
         else:
-            jobs = expected(list(dict.fromkeys(exps)), results, args.quick, args.overrides)
-            df = load_expected(results, jobs)
-        df = attach_config(df, results, ["density", "explorer_malfunction", "hifi_pool", "alpha_schedule",
-                                         "alphas", "budget_energy", "team_relocate"])
-    failures = []
+            df = load_expected(results, expected(presets, results, args.quick, args.overrides))
+        from bapp.figures.data import CONFIG_COLUMNS
 
-    def step(name, fn):
-        if name not in only:
-            return None
+        shown = [c for c in report.CONFIG_KEYS if c in CONFIG_COLUMNS]  # the report's config tables
+        df = attach_config(df, results, list(dict.fromkeys([*(c for f in chosen for c in f.columns), *shown])))
+    ctx = Context(out=out, df=df, quick=args.quick, seed=args.seed)
+    failures, drawn = [], {}
+    for f in chosen:
         t = time.time()
         try:
-            res = fn()
+            drawn[f.name] = f.draw(ctx)
         except MissingDataError as exc:
-            failures.append(f"{name}: {exc}")
-            _log(f"{name}: MISSING DATA: {exc}")
-            return None
-        _log(f"{name}: done in {time.time() - t:.1f} s")
-        return res
+            failures.append(f"{f.name}: {exc}")
+            _log(f"{f.name}: MISSING DATA: {exc}")
+            continue
+        _log(f"{f.name}: done in {time.time() - t:.1f} s")
 
-    from bapp.figures import ablation, fig3, fig4, fig5, sensitivity
-
-    grid = None
-    if "fig4" in only:
-        _, grid = step("fig4", lambda: fig4.draw_fig4(out / "fig4.png"))
-    step("fig3", lambda: fig3.draw_fig3(df, out / "fig3.png"))
-    step("fig5", lambda: fig5.draw_fig5(df, out / "fig5.png"))
-    sens = step("sensitivity", lambda: sensitivity.draw_sensitivity(df, out / "sensitivity.png"))
-    abl = step("ablation", lambda: ablation.draw_ablation(df, out / "ablation.png"))
-
-    def _fig1():
-        from bapp.figures.fig1 import fig1_from_mission
-
-        return fig1_from_mission(out / "fig1.png", seed=args.seed, overrides=FIG1_QUICK if args.quick else None)
-
-    step("fig1", _fig1)
-
-    def _anim():
-        from bapp.figures import animate
-
-        a = [f"--out={out / 'animation.gif'}", f"--seed={args.seed}"]
-        if args.quick:
-            a += ["--rounds=4", "grid.rows=14", "grid.cols=14", "team.explorers=5", "path_length=8"]
-        return animate.main(a)
-
-    step("animation", _anim)
-
-    extra = []
-    if sens is not None:
-        extra += sensitivity.report_section(sens[1])
-    if abl is not None:
-        extra += ablation.report_section(df)
+    extra = [line for f in chosen if f.section is not None and f.name in drawn for line in f.section(drawn[f.name], ctx)]
     if df is not None:
         extra += report.failure_context(df)
     if failures:
         extra += ["", "## Missing data", ""] + [f"- {f}" for f in failures]
+    grid = drawn.get("fig4")
     if df is not None or grid is not None:
         claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None)
         report.write_report(out / "REPORT.md", claims, extra)

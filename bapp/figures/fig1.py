@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from bapp.figures import style
 from bapp.figures.mission_view import Snapshot, draw_map, legend_handles, record
+from bapp.figures.registry import Context, register_figure
 
 #: the mission behind Fig. 1 (SPEC 7 team defaults; a 20 x 20 map, 7 explorers, BAPP-TID)
 FIG1_MISSION = {
@@ -76,3 +77,13 @@ def _merge(a: dict, b: dict) -> dict:
 def fig1_from_mission(out_path, seed: int = 0, trial: int = 0, overrides: dict | None = None):
     snaps = record(mission_config(overrides), seed=seed, trial=trial)
     return draw_fig1(pick_round(snaps), out_path)
+
+
+#: the reduced mission of ``bapp-figures --quick``
+FIG1_QUICK = {"rounds": 3, "path_length": 8, "grid": {"rows": 14, "cols": 14}, "team": {"explorers": 5}}
+
+
+@register_figure("fig1")
+def _figure(ctx: Context):
+    """One recorded mission (no result rows)."""
+    return fig1_from_mission(ctx.out / "fig1.png", seed=ctx.seed, overrides=FIG1_QUICK if ctx.quick else None)

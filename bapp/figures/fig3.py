@@ -8,13 +8,18 @@ from __future__ import annotations
 
 from bapp.figures import style
 from bapp.figures.data import curve_matrix, select_cell
+from bapp.figures.registry import Context, register_figure
 
 LETHALITIES = (0.7, 0.9)
 WHAT = "Fig. 3"
 
 
-def build_fig3(df, *, experiment: str = "fig3", planners=style.PLANNERS, lethalities=LETHALITIES):
-    """The Fig. 3 figure (2 rows x len(lethalities) columns) from result rows ``df``."""
+def build_fig3(df, *, experiment: str = "fig3", planners=None, lethalities=LETHALITIES):
+    """The Fig. 3 figure (2 rows x len(lethalities) columns) from result rows ``df``.
+
+    ``planners``: the curves drawn; default :func:`style.planners_in` (every registered one
+    with rows in ``experiment``, bapp's own always)."""
+    planners = style.planners_in(df, experiment) if planners is None else planners
     fig, axes = style.new_figure(2, len(lethalities), (4.2 * len(lethalities), 6.4), sharex=True)
     letters = "abcdefgh"
     for j, lam in enumerate(lethalities):
@@ -43,3 +48,8 @@ def draw_fig3(df, out_path, **kw):
     fig = build_fig3(df, **kw)
     style.save(fig, out_path)
     return fig
+
+
+@register_figure("fig3", presets=("fig3",))
+def _figure(ctx: Context):
+    return draw_fig3(ctx.df, ctx.out / "fig3.png")

@@ -20,6 +20,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from bapp.figures import style
+from bapp.figures.registry import Context, register_figure
 
 CURVE_ALPHAS = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0)
 CURVE_LAMBDA, CURVE_GAMMA = 0.9, 0.1
@@ -141,3 +142,9 @@ def draw_fig4(out_path, grid: Optional[TheoryGrid] = None, **kw):
     fig = build_fig4(grid)
     style.save(fig, out_path)
     return fig, grid
+
+
+@register_figure("fig4")
+def _figure(ctx: Context):
+    """Theory only: no result rows; returns the grid the Theorem 1 claim reads."""
+    return draw_fig4(ctx.out / "fig4.png")[1]

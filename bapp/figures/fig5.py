@@ -11,6 +11,7 @@ import matplotlib
 
 from bapp.figures import style
 from bapp.figures.data import curve_matrix, require_columns, select_cell
+from bapp.figures.registry import Context, register_figure
 
 TEAM_SIZES = (3, 5, 7, 15)
 BUDGET_TEAMS = (15, 7, 5, 3)
@@ -60,3 +61,8 @@ def draw_fig5(df, out_path, **kw):
     fig = build_fig5(df, **kw)
     style.save(fig, out_path)
     return fig
+
+
+@register_figure("fig5", presets=("fig5a", "fig5b"), columns=("budget_energy", "team_relocate"))
+def _figure(ctx: Context):
+    return draw_fig5(ctx.df, ctx.out / "fig5.png")

@@ -49,6 +49,18 @@ THEORY_SHARE = 0.95
 THEORY_TOL = 1e-9
 
 
+#: the title of each claim, written once; the fields in braces come from the data (a claim
+#: whose data are missing shows its title with "?" for them)
+TITLES = {
+    "tid_fastest": "BAPP-TID reduces entropy fastest",
+    "sig_safest": "BAPP-SIG loses the fewest robots",
+    "bapp_beats_baselines": "BAPP-SIG and BAPP-TID both beat Std-ITP and the random walk",
+    "theory": "I_B > I_BGS for α < 1 (Theorem 1 / Fig. 4)",
+    "scaling": "{large} robots reach 50 % entropy about {pct} % sooner than {small}",
+    "budget": "{best} x {T} is best under the fixed energy budget n·T = {energy}",
+}
+
+
 @dataclass
 class Claim:
     title: str
@@ -118,15 +130,51 @@ def _paired(summ, a, b, metric) -> Estimate:
     return paired_difference(summ[b][metric].to_dict(), summ[a][metric].to_dict())
 
 
-def _diff_rows(summ, a, others, metric, label, lower_is_better=True):
-    rows, signs = [], []
-    for b in others:
+@dataclass(frozen=True)
+class Dominance:
+    """The claim shape "``winner`` is significantly better than each rival on each metric".
+
+    Build one with :func:`dominance`; :meth:`compare` gives one table row and one sign per
+    (metric, rival), metric by metric.
+    """
+
+    winner: object
+    rivals: tuple
+    metrics: tuple
+    lower_is_better: bool = True
+
+    def compare(self, summ: dict, label: Callable[[object], str]) -> tuple[list[list[str]], list[int]]:
+        rows, signs = [], []
+        a = self.winner
+        for metric in self.metrics:
+            for b in self.rivals:
+                d = _paired(summ, a, b, metric)
+                s = _sign(d, self.lower_is_better)
+                signs.append(s)
+                word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: "no detectable difference"}[s]
+                rows.append([f"{label(b)} − {label(a)}", METRICS[metric], d.fmt(), word])
+        return rows, signs
+
+
+def dominance(winner, rivals, metric, lower_is_better: bool = True) -> Dominance:
+    """``winner`` beats every one of ``rivals`` on ``metric`` (a name or a tuple of names)."""
+    metrics = (metric,) if isinstance(metric, str) else tuple(metric)
+    return Dominance(winner, tuple(rivals), metrics, lower_is_better)
+
+
+def beats(summ, a, b, metrics) -> tuple[int, list[str]]:
+    """Does ``a`` beat ``b``: +1 significantly better on at least one metric and worse on none,
+    -1 the reverse, 0 mixed or undecided; and the formatted differences (b - a), per metric."""
+    per, cells = [], []
+    for metric in metrics:
         d = _paired(summ, a, b, metric)
-        s = _sign(d, lower_is_better)
-        signs.append(s)
-        word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: "no detectable difference"}[s]
-        rows.append([f"{label(b)} − {label(a)}", METRICS[metric], d.fmt(), word])
-    return rows, signs
+        per.append(_sign(d, True))
+        cells.append(d.fmt())
+    if any(s > 0 for s in per) and not any(s < 0 for s in per):
+        return 1, cells
+    if any(s < 0 for s in per) and not any(s > 0 for s in per):
+        return -1, cells
+    return 0, cells
 
 
 DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap CI]", "outcome"]
@@ -136,7 +184,7 @@ DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap 
 def _fig3(df, lethalities, experiment):
     summ_by_lam, cfgs = {}, []
     for lam in lethalities:
-        cells = {p: dict(experiment=experiment, planner=p, lethality=lam) for p in style.PLANNERS}
+        cells = {p: dict(experiment=experiment, planner=p, lethality=lam) for p in style.planners_in(df, experiment)}
         summ, cfg = _summaries(df, "Fig. 3 report", cells)
         summ_by_lam[lam] = summ
         cfgs += list(cfg.values())
@@ -147,17 +195,25 @@ def _planner_label(p):
     return style.planner_label(p)
 
 
-def claim_tid_fastest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
+def _fig3_dominance(df, winner, metric, lethalities, experiment, *, means: bool):
+    """Body, signs and configs of "``winner`` beats every other planner of the data on ``metric``
+    at each lethality"; ``means`` adds the per-planner table under each lethality."""
     summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
     body, signs = [], []
     for lam, summ in summ_by_lam.items():
-        body += [f"**λ = {lam:g}** (mean [95 % t CI] over trials)", ""]
-        body += _summary_table(summ, _planner_label) + [""]
-        rows, s = _diff_rows(summ, "tid", ["random", "std_itp", "sig"], "auc_entropy", _planner_label)
+        body += [f"**λ = {lam:g}**" + (" (mean [95 % t CI] over trials)" if means else ""), ""]
+        if means:
+            body += _summary_table(summ, _planner_label) + [""]
+        rows, s = dominance(winner, [p for p in summ if p != winner], metric).compare(summ, _planner_label)
         body += _table(rows, DIFF_HEADER) + [""]
         signs += s
+    return body, signs, cfgs
+
+
+def claim_tid_fastest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
+    body, signs, cfgs = _fig3_dominance(df, "tid", "auc_entropy", lethalities, experiment, means=True)
     return Claim(
-        "BAPP-TID reduces entropy fastest",
+        TITLES["tid_fastest"],
         combine(signs),
         "speed = mean normalised entropy over rounds 0..R (area under the curve, lower = faster); "
         "holds if TID's AUC is significantly lower than each other planner's at both lethalities.",
@@ -168,15 +224,9 @@ def claim_tid_fastest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
 
 
 def claim_sig_safest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
-    summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
-    body, signs = [], []
-    for lam, summ in summ_by_lam.items():
-        body += [f"**λ = {lam:g}**", ""]
-        rows, s = _diff_rows(summ, "sig", ["random", "std_itp", "tid"], "robots_lost", _planner_label)
-        body += _table(rows, DIFF_HEADER) + [""]
-        signs += s
+    body, signs, cfgs = _fig3_dominance(df, "sig", "robots_lost", lethalities, experiment, means=False)
     return Claim(
-        "BAPP-SIG loses the fewest robots",
+        TITLES["sig_safest"],
         combine(signs),
         "robots lost after the last deployment; holds if SIG loses significantly fewer than each "
         "other planner at both lethalities (per-planner numbers in the table of the first claim).",
@@ -186,38 +236,32 @@ def claim_sig_safest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
     )
 
 
+#: the BAPP planners and the baselines the third claim names, in the order of its table
+BAPP, BASELINES = ("sig", "tid"), ("std_itp", "random")
+
+
 def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
     summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
-    body, signs = [], []
-    rows = []
+    signs, rows = [], []
+    words = {1: "better", -1: "worse", 0: "mixed / no detectable difference"}
     for lam, summ in summ_by_lam.items():
-        for a in ("sig", "tid"):
-            for b in ("std_itp", "random"):
-                per = []
-                cells = []
-                for metric in ("auc_entropy", "robots_lost"):
-                    d = _paired(summ, a, b, metric)
-                    per.append(_sign(d, True))
-                    cells.append(d.fmt())
-                if any(s > 0 for s in per) and not any(s < 0 for s in per):
-                    s, word = 1, "better"
-                elif any(s < 0 for s in per) and not any(s > 0 for s in per):
-                    s, word = -1, "worse"
-                else:
-                    s, word = 0, "mixed / no detectable difference"
+        for a in BAPP:
+            for b in BASELINES:
+                s, cells = beats(summ, a, b, ("auc_entropy", "robots_lost"))
                 signs.append(s)
-                rows.append([f"{lam:g}", f"{_planner_label(a)} vs {_planner_label(b)}", *cells, word])
-    body += _table(
+                rows.append([f"{lam:g}", f"{_planner_label(a)} vs {_planner_label(b)}", *cells, words[s]])
+    body = _table(
         rows,
         ["λ", "comparison", "entropy AUC: baseline − BAPP", "robots lost: baseline − BAPP", "outcome"],
     )
+    n = len(BAPP) * len(BASELINES) * len(lethalities)
     return Claim(
-        "BAPP-SIG and BAPP-TID both beat Std-ITP and the random walk",
+        TITLES["bapp_beats_baselines"],
         combine(signs),
         "a BAPP planner beats a baseline when it is significantly better on at least one of "
         "(entropy AUC, robots lost) and significantly worse on neither; it is worse when the "
-        "reverse holds. The claim holds if all 8 comparisons (2 planners x 2 baselines x 2 λ) "
-        "are 'better', does not hold if any is 'worse'.",
+        f"reverse holds. The claim holds if all {n} comparisons ({len(BAPP)} planners x "
+        f"{len(BASELINES)} baselines x {len(lethalities)} λ) are 'better', does not hold if any is 'worse'.",
         [""] + body,
         ["fig3.png"],
         cfgs,
@@ -281,7 +325,7 @@ def claim_theory(grid) -> Claim:
     else:
         verdict = INCONCLUSIVE
     return Claim(
-        "I_B > I_BGS for α < 1 (Theorem 1 / Fig. 4)",
+        TITLES["theory"],
         verdict,
         f"holds if the gain is positive on at least {THEORY_SHARE:.0%} of the point-wise "
         "(λ, γ, p, α < 1) grid, does not hold at 50 % or less, inconclusive between.",
@@ -349,7 +393,7 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
     else:
         verdict = INCONCLUSIVE
     return Claim(
-        f"{large} robots reach 50 % entropy about 68 % sooner than {small}",
+        TITLES["scaling"].format(large=large, small=small, pct=round(100 * SPEEDUP_PAPER)),
         verdict,
         "speed-up measured on the mean-over-trials entropy curves (rounds interpolated "
         "linearly between rounds); "
@@ -371,14 +415,10 @@ def claim_budget(df, experiment="fig5b", best=15, teams=(15, 7, 5, 3)) -> Claim:
     T = {n: path_length_of(select_cell(df, "Fig. 5b report", **cells[n])) for n in teams}
     label = lambda n: f"{n} x {T[n]}"  # noqa: E731
     body = _summary_table(summ, label) + [""]
-    rows, signs = [], []
-    for metric in ("auc_entropy", "final_entropy"):
-        r, s = _diff_rows(summ, best, [n for n in teams if n != best], metric, label)
-        rows += r
-        signs += s
+    rows, signs = dominance(best, [n for n in teams if n != best], ("auc_entropy", "final_entropy")).compare(summ, label)
     body += _table(rows, DIFF_HEADER)
     return Claim(
-        f"{best} x {T[best]} is best under the fixed energy budget n·T = 105",
+        TITLES["budget"].format(best=best, T=T[best], energy=best * T[best]),
         combine(signs),
         f"holds if {best} x {T[best]} has a significantly lower entropy AUC and final entropy than "
         "every other split; does not hold if any other split is significantly lower on either.",
@@ -441,17 +481,36 @@ def safe_claim(fn, *args, title: str, **kw) -> Claim:
 
 
 def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame]) -> list[Claim]:
+    """The claims of SPEC section 8, in order; each is measured or marked as missing data."""
     empty = pd.DataFrame({"config_hash": []})
-    df3 = df3 if df3 is not None else empty
-    df5 = df5 if df5 is not None else empty
-    return [
-        safe_claim(claim_tid_fastest, df3, title="BAPP-TID reduces entropy fastest"),
-        safe_claim(claim_sig_safest, df3, title="BAPP-SIG loses the fewest robots"),
-        safe_claim(claim_bapp_beats_baselines, df3, title="BAPP-SIG and BAPP-TID both beat Std-ITP and the random walk"),
-        safe_claim(claim_theory, grid, title="I_B > I_BGS for α < 1 (Theorem 1 / Fig. 4)"),
-        safe_claim(claim_scaling, df5, title="15 robots reach 50 % entropy about 68 % sooner than 3"),
-        safe_claim(claim_budget, df5, title="15 x 7 is best under the fixed energy budget n·T = 105"),
-    ]
+    data = {"fig3": df3 if df3 is not None else empty, "fig4": grid, "fig5": df5 if df5 is not None else empty}
+    return [safe_claim(fn, data[source], title=title) for key, source, fn, title in _claims()]
+
+
+def _claims():
+    """(key, data source, claim function, title for missing data) of every claim, in order."""
+
+    class _Unknown(dict):
+        def __missing__(self, key):
+            return "?"
+
+    defaults = _Unknown(large=15, small=3, pct=round(100 * SPEEDUP_PAPER), best=15)
+    table = (("tid_fastest", "fig3", claim_tid_fastest), ("sig_safest", "fig3", claim_sig_safest),
+             ("bapp_beats_baselines", "fig3", claim_bapp_beats_baselines), ("theory", "fig4", claim_theory),
+             ("scaling", "fig5", claim_scaling), ("budget", "fig5", claim_budget))
+    return [(key, source, fn, _missing_title(TITLES[key], defaults)) for key, source, fn in table]
+
+
+def _missing_title(template: str, values: dict) -> str:
+    import string
+
+    out = []
+    for text, field_name, spec, _ in string.Formatter().parse(template):
+        out.append(text)
+        if field_name is not None:
+            v = values[field_name]
+            out.append("?" if v == "?" else format(v, spec))
+    return "".join(out)
 
 
 def write_report(path, claims: list[Claim], extra: list[str] = ()) -> str:

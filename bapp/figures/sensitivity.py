@@ -18,10 +18,10 @@ import pandas as pd
 from bapp.figures import style
 from bapp.figures.data import MissingDataError, cell_config, per_trial, require_columns, select_cell
 from bapp.figures.stats import paired_difference
+from bapp.figures.registry import Context, register_figure
 
 WHAT = "sensitivity figure"
 METRICS = (("auc_entropy", "(a) entropy AUC (lower = faster)"), ("robots_lost", "(b) robots lost"))
-ABBREV = {"random": "R", "std_itp": "I", "sig": "S", "tid": "T"}
 
 
 @dataclass
@@ -35,7 +35,8 @@ class Ranking:
     configs: list
 
 
-def rankings(df, experiment: str = "sensitivity", planners=style.PLANNERS) -> list[Ranking]:
+def rankings(df, experiment: str = "sensitivity", planners=None) -> list[Ranking]:
+    planners = style.planners_in(df, experiment) if planners is None else tuple(planners)
     require_columns(df, ["density", "explorer_malfunction"], WHAT)
     sub = df[df["experiment"] == experiment] if "experiment" in df.columns else df
     if sub.empty:
@@ -73,7 +74,7 @@ def build_sensitivity(df, experiment: str = "sensitivity"):
                     hatch=None if r.decisive else "//", edgecolor="white", gid="cell",
                 )
             )
-            ax.text(j, i, " > ".join(ABBREV.get(p, p) for p in r.order), ha="center", va="center", fontsize=8)
+            ax.text(j, i, " > ".join(style.planner_abbrev(p) for p in r.order), ha="center", va="center", fontsize=8)
         ax.set_xlim(-0.5, len(gammas) - 0.5)
         ax.set_ylim(-0.5, len(densities) - 0.5)
         ax.set_xticks(range(len(gammas)), [f"{g:g}" for g in gammas])
@@ -84,8 +85,8 @@ def build_sensitivity(df, experiment: str = "sensitivity"):
         ax.grid(False)
     from matplotlib.patches import Patch
 
-    handles = [Patch(facecolor=style.planner_color(p), alpha=0.45, label=f"{ABBREV[p]} = {style.planner_label(p)} best")
-               for p in style.PLANNERS]
+    handles = [Patch(facecolor=style.planner_color(p), alpha=0.45, label=f"{style.planner_abbrev(p)} = {style.planner_label(p)} best")
+               for p in _ranked(ranks)]
     handles.append(Patch(facecolor="white", hatch="//", edgecolor="k", label="winner not significant"))
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
@@ -98,12 +99,19 @@ def draw_sensitivity(df, out_path, **kw):
     return fig, ranks
 
 
+def _ranked(ranks: list[Ranking]) -> list[str]:
+    """The planners of the rankings, in the registry's order."""
+    return [p for p in style.PLANNERS if any(p in r.order for r in ranks)]
+
+
 def report_section(ranks: list[Ranking]) -> list[str]:
     """Markdown for REPORT.md: the ranking per cell and where it changes."""
+    planners = _ranked(ranks)
     lines = ["", "## Sensitivity: hazard density x explorer malfunction", ""]
     lines.append(
-        "Planners ranked by the mean over trials (best first; R random, I Std-ITP, S BAPP-SIG, "
-        "T BAPP-TID); '(n.s.)' = the winner is not significantly ahead of the runner-up "
+        "Planners ranked by the mean over trials (best first; "
+        + ", ".join(f"{style.planner_abbrev(p)} {style.planner_label(p)}" for p in planners)
+        + "); '(n.s.)' = the winner is not significantly ahead of the runner-up "
         "(paired bootstrap 95 % CI of the difference includes 0)."
     )
     for metric, title in METRICS:
@@ -111,8 +119,8 @@ def report_section(ranks: list[Ranking]) -> list[str]:
         winners = {r.order[0] for r in sub if r.decisive}
         lines += ["", f"**{title}**", "", "| density | γ | ranking | means |", "|---|---|---|---|"]
         for r in sub:
-            rk = " > ".join(ABBREV.get(p, p) for p in r.order) + ("" if r.decisive else " (n.s.)")
-            means = ", ".join(f"{ABBREV.get(p, p)} {r.means[p]:.3g}" for p in r.order)
+            rk = " > ".join(style.planner_abbrev(p) for p in r.order) + ("" if r.decisive else " (n.s.)")
+            means = ", ".join(f"{style.planner_abbrev(p)} {r.means[p]:.3g}" for p in r.order)
             lines.append(f"| {r.density:g} | {r.malfunction:g} | {rk} | {means} |")
         if len({r.order[0] for r in sub}) == 1:
             lines.append(f"\nThe winner is the same ({style.planner_label(sub[0].order[0])}) in every cell.")
@@ -121,7 +129,7 @@ def report_section(ranks: list[Ranking]) -> list[str]:
                 "\nThe winner changes across the grid: "
                 + ", ".join(
                     f"{style.planner_label(p)} in {sum(r.order[0] == p for r in sub)} cell(s)"
-                    for p in style.PLANNERS if any(r.order[0] == p for r in sub)
+                    for p in planners if any(r.order[0] == p for r in sub)
                 )
                 + f"; significant winners: {', '.join(sorted(style.planner_label(w) for w in winners)) or 'none'}."
             )
@@ -129,3 +137,9 @@ def report_section(ranks: list[Ranking]) -> list[str]:
     hashes = sorted({c["config_hash"] for r in ranks for c in r.configs})
     lines += ["", f"Configurations: {len(hashes)} config hashes: " + ", ".join(f"`{h}`" for h in hashes)]
     return lines
+
+
+@register_figure("sensitivity", presets=("sensitivity",), columns=("density", "explorer_malfunction"),
+                 section=lambda result, ctx: report_section(result[1]))
+def _figure(ctx: Context):
+    return draw_sensitivity(ctx.df, ctx.out / "sensitivity.png")

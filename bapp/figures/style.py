@@ -13,15 +13,27 @@ import numpy as np  # noqa: E402
 
 from bapp.figures.stats import mean_band  # noqa: E402
 
-#: planners in the order they are drawn and listed, with their fixed colours and labels
-PLANNERS = ("random", "std_itp", "sig", "tid")
-PLANNER_COLORS = {
-    "random": "#7f7f7f",  # grey
-    "std_itp": "#1f77b4",  # blue
-    "sig": "#2ca02c",  # green
-    "tid": "#d62728",  # red
-}
-PLANNER_LABELS = {"random": "Random walk", "std_itp": "Std-ITP", "sig": "BAPP-SIG", "tid": "BAPP-TID"}
+def _specs():
+    from bapp.registry import planner_specs
+
+    return planner_specs()
+
+
+#: every registered planner (bapp.registry), in the order they are drawn and listed; a
+#: planner's colour, label and abbreviation are declared where it registers
+PLANNERS = tuple(s.name for s in _specs())
+PLANNER_COLORS = {s.name: s.color for s in _specs()}
+PLANNER_LABELS = {s.name: s.label for s in _specs()}
+PLANNER_ABBREVS = {s.name: s.abbrev for s in _specs()}
+
+
+def planners_in(df, experiment: str | None = None) -> tuple[str, ...]:
+    """The planners a figure of ``experiment`` shows: bapp's own always (a missing one is then
+    named as missing data), a planner of another package when ``df`` holds its rows."""
+    rows = df if experiment is None or "experiment" not in df.columns else df[df["experiment"] == experiment]
+    present = set(rows["planner"].unique()) if "planner" in rows.columns else set()
+    return tuple(s.name for s in _specs() if s.planner.__module__.startswith("bapp.") or s.name in present)
+
 
 #: behaviour modes of a deployed path (paper Fig. 1): conservative / neutral / aggressive
 MODE_COLORS = {"conservative": "#1f77b4", "neutral": "#9467bd", "aggressive": "#ff7f0e"}
@@ -45,6 +57,10 @@ def planner_color(name: str) -> str:
 
 def planner_label(name: str) -> str:
     return PLANNER_LABELS.get(name, name)
+
+
+def planner_abbrev(name: str) -> str:
+    return PLANNER_ABBREVS.get(name, name)
 
 
 def behaviour_mode(alpha: float) -> str:

@@ -1,16 +1,14 @@
 # @package _global_
 # Ablation of BAPP's mechanisms (issue 5) on the Fig. 3 world (10x10, one explorer, T = 15,
-# 100 deployments, lambda = 0.9, 25 trials):
-#   - BAPP-TID = broad alpha sweep + entropy-triggered high-fidelity robots. A 2 x 2
-#     factorial: planner.alphas = [1.0] (Shannon only) or the broad sweep (SPEC §6), times
-#     team.hifi_pool = 0 (the trigger has no robot to send) or 20 (SPEC §6 default).
-#   - BAPP-SIG's alpha-hat schedule: planner.alpha_schedule = loss (Alg. 1: alpha-hat follows
-#     the losses) or fixed (alpha-hat stays at alpha_min).
-# The sweep below is the full product (planner x alphas x hifi_pool x alpha_schedule). The
-# keys a planner does not read make duplicate cells (SIG ignores alphas and hifi_pool, TID
-# ignores alpha_schedule); `bapp-figures` therefore runs only the 6 cells it needs:
-#   bapp-run -m +experiment=ablation planner=tid 'planner.alphas=[1.0],[0.25,0.5,0.75,1.0,1.5,2.0,3.0]' team.hifi_pool=0,20
-#   bapp-run -m +experiment=ablation planner=sig planner.alpha_schedule=loss,fixed
+# 100 deployments, lambda = 0.9, 25 trials). This file holds the world of both halves; each
+# half is its own preset, because a planner accepts only the keys it reads:
+#   - ablation_tid: BAPP-TID = broad alpha sweep + entropy-triggered high-fidelity robots, a
+#     2 x 2 factorial: planner.alphas = [1.0] (Shannon only) or the broad sweep (SPEC §6),
+#     times team.hifi_pool = 0 (the trigger has no robot to send) or 20 (SPEC §6 default);
+#   - ablation_sig: BAPP-SIG's alpha-hat schedule, planner.alpha_schedule = loss (Alg. 1:
+#     alpha-hat follows the losses) or fixed (alpha-hat stays at alpha_min).
+#   bapp-run -m +experiment=ablation_tid
+#   bapp-run -m +experiment=ablation_sig
 defaults:
   - override /team: single
 
@@ -24,11 +22,3 @@ grid:
   cols: 10                 # grid width in cells
 team:
   explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
-
-hydra:
-  sweeper:
-    params:
-      planner: tid,sig
-      planner.alphas: "[1.0],[0.25,0.5,0.75,1.0,1.5,2.0,3.0]"
-      team.hifi_pool: 0,20
-      planner.alpha_schedule: loss,fixed

@@ -13,8 +13,6 @@ trials: 2                  # Monte Carlo trials
 grid:
   rows: 6                  # a 6x6 grid for speed
   cols: 6                  # grid width in cells
-planner:
-  beam_width: 8            # small beam for speed (SPEC §5 default: 64)
 
 hydra:
   sweeper:

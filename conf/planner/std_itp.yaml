@@ -1,3 +1,6 @@
 # Std-ITP (SPEC §6): beam search maximising the expected drop of Shannon map entropy (SPEC §4).
-name: std_itp
-beam_width: 64             # partial paths kept per step of the beam search (SPEC §5)
+# Keys, defaults and their sources: bapp.config.StdItpConfig (`bapp-run --cfg job planner=std_itp`
+# prints them), e.g. planner.beam_width, the partial paths kept per step (SPEC §5).
+defaults:
+  - std_itp_schema
+  - _self_

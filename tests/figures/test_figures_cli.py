@@ -50,7 +50,7 @@ def test_config_columns_come_from_the_manifests(tmp_path):
 
     df = fig3_frame(trials=1, rounds=2)
     hashes = sorted(df.config_hash.unique())
-    cfg = MissionConfig.from_dict({"world": {"density": 0.3}, "planner": {"alphas": [1.0]}}).to_dict()
+    cfg = MissionConfig.from_dict({"world": {"density": 0.3}, "planner": {"name": "tid", "alphas": [1.0]}}).to_dict()
     write_manifest(tmp_path, hashes[0], {"config_hash": hashes[0], "mission": cfg})
     out = attach_config(df, tmp_path, ["density", "alphas", "hifi_pool"])
     first = out[out.config_hash == hashes[0]].iloc[0]

@@ -8,7 +8,9 @@ def test_defaults_are_the_spec_defaults():
     assert (c.grid.rows, c.grid.cols, c.path_length, c.lethality) == (10, 10, 15, 0.9)
     assert (c.robots.explorer_malfunction, c.robots.hifi_malfunction, c.belief.prior) == (0.10, 0.01, 0.5)
     p = c.planner
+    assert p.name == "sig" and p.beam_width == 64
     assert (p.alpha_min, p.alpha_max, p.epsilon, p.delta, p.alpha_floor) == (0.3, 1.5, 0.2, 0.1, 0.05)
+    p = MissionConfig.from_dict({"planner": {"name": "tid"}}).planner
     assert p.alphas == [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0] and p.beam_width == 64
     assert (p.tau, p.d_T, p.theta_early, p.eps_max, p.eps_min, p.kappa) == (3, 20, 0.01, 0.01, 0.002, 1e-4)
     t = c.team
@@ -28,8 +30,11 @@ def test_defaults_are_the_spec_defaults():
         ({"planner": {"alpha_min": 2.0}}, "planner.alpha_min=2.0"),
         ({"planner": {"beam_width": 0}}, "planner.beam_width=0"),
         ({"planner": {"objective": "kl"}}, "planner.objective='kl'"),
-        ({"planner": {"alphas": []}}, "planner.alphas"),
-        ({"planner": {"alphas": [0.5, -1.0]}}, "planner.alphas[1]=-1.0"),
+        ({"planner": {"name": "tid", "alphas": []}}, "planner.alphas"),
+        ({"planner": {"name": "tid", "alphas": [0.5, -1.0]}}, "planner.alphas[1]=-1.0"),
+        ({"planner": {"name": "random", "beam_width": 64}}, "planner.beam_width=64: unknown key for planner random"),
+        ({"planner": {"name": "sig", "alphas": [1.0]}}, "planner.alphas=[1.0]: unknown key for planner sig"),
+        ({"planner": {"name": "sig", "epsilonn": 0.3}}, "planner.epsilonn=0.3: unknown key"),
         ({"world": {"density": 2}}, "world.density=2"),
         ({"world": {"hazard": "perlin"}}, "world.hazard='perlin'"),
         ({"world": {"lethality_low": 0.5}}, "world.lethality_low"),
@@ -53,3 +58,8 @@ def test_bad_values_name_key_value_and_allowed(data, key):
     assert msg.startswith(key)
     assert "must" in msg or "unknown key" in msg or "set both" in msg
     assert "\n" not in msg
+
+
+def test_a_planner_hashes_only_the_keys_it_reads():
+    assert MissionConfig.from_dict({"planner": {"name": "random"}}).to_dict()["planner"] == {"name": "random"}
+    assert set(MissionConfig.from_dict({"planner": {"name": "std_itp"}}).to_dict()["planner"]) == {"name", "beam_width"}

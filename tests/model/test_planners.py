@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from bapp.config import PlannerConfig
+from bapp.config import ConfigError, PlannerConfig, RandomConfig
+from bapp.registry import make_config, planner_spec
 from bapp.planners import (PlanRequest, make_planner, shannon_gain, sig_alpha_hat, sig_alphas, tid_trigger)
 from bapp.search import Grid, allowed_cells
 
@@ -18,7 +19,7 @@ def _request(seed=0, lost=0, total=100, gamma=0.1):
 
 
 def test_sig_alpha_schedule_follows_losses():
-    cfg = PlannerConfig(name="sig")
+    cfg = make_config("sig")
     assert sig_alpha_hat(0, 100, cfg) == pytest.approx(0.3)
     assert sig_alpha_hat(50, 100, cfg) == pytest.approx(0.9)
     assert sig_alpha_hat(100, 100, cfg) == pytest.approx(1.5)
@@ -28,17 +29,17 @@ def test_sig_alpha_schedule_follows_losses():
 
 
 def test_sig_sweep_is_floored_without_repeats():
-    cfg = PlannerConfig(name="sig", alpha_min=0.1, alpha_floor=0.05)
+    cfg = make_config("sig", alpha_min=0.1, alpha_floor=0.05)
     assert sig_alphas(0, 10, cfg) == pytest.approx([0.05, 0.1, 0.2, 0.3])
 
 
 def test_sig_fixed_schedule_ignores_losses():
-    cfg = PlannerConfig(name="sig", alpha_schedule="fixed")
+    cfg = make_config("sig", alpha_schedule="fixed")
     assert sig_alphas(90, 100, cfg) == sig_alphas(0, 100, cfg)
 
 
 def test_tid_trigger_on_scripted_entropy():
-    cfg = PlannerConfig(name="tid")  # tau=3, d_T=20, theta_early=0.01, eps 0.01..0.002, kappa 1e-4
+    cfg = make_config("tid")  # tau=3, d_T=20, theta_early=0.01, eps 0.01..0.002, kappa 1e-4
     flat = [1.0] * 40
     assert not tid_trigger(3, flat, cfg)  # d - 1 < tau: no history yet
     assert tid_trigger(4, flat, cfg)  # no progress over 3 deployments
@@ -57,23 +58,23 @@ def test_tid_trigger_on_scripted_entropy():
 
 
 def test_tid_trigger_switch():
-    plan = make_planner(PlannerConfig(name="tid", trigger=False), np.random.default_rng(0))
+    plan = make_planner(make_config("tid", trigger=False), np.random.default_rng(0))
     assert not plan.wants_hifi(10, [1.0] * 20)
-    assert make_planner(PlannerConfig(name="tid"), np.random.default_rng(0)).wants_hifi(10, [1.0] * 20)
+    assert make_planner(make_config("tid"), np.random.default_rng(0)).wants_hifi(10, [1.0] * 20)
 
 
 def test_sig_with_single_alpha_one_is_std_itp():
     req = _request(1)
-    cfg = PlannerConfig(name="sig", alpha_min=1.0, alpha_max=1.0, epsilon=0.0)
+    cfg = make_config("sig", alpha_min=1.0, alpha_max=1.0, epsilon=0.0)
     a = make_planner(cfg, np.random.default_rng(9)).plan(req)
-    b = make_planner(PlannerConfig(name="std_itp"), np.random.default_rng(9)).plan(req)
+    b = make_planner(make_config("std_itp"), np.random.default_rng(9)).plan(req)
     assert a.cells.tolist() == b.cells.tolist() and a.alpha == 1.0
 
 
 @pytest.mark.parametrize("name", ["sig", "tid"])
 def test_sweep_deploys_the_best_candidate_by_shannon(name):
     req = _request(2, lost=30)
-    cfg = PlannerConfig(name=name)
+    cfg = make_config(name)
     plan = make_planner(cfg, np.random.default_rng(4)).plan(req)
     assert plan.gain == pytest.approx(shannon_gain(req, plan.cells), abs=1e-14)
     alphas = sig_alphas(30, 100, cfg) if name == "sig" else cfg.alphas
@@ -93,8 +94,8 @@ def test_sweep_deploys_the_best_candidate_by_shannon(name):
 @pytest.mark.parametrize("name", ["random", "std_itp", "sig", "tid"])
 def test_planners_return_full_paths_and_are_seeded(name):
     req = _request(3)
-    p1 = make_planner(PlannerConfig(name=name), np.random.default_rng(5)).plan(req)
-    p2 = make_planner(PlannerConfig(name=name), np.random.default_rng(5)).plan(req)
+    p1 = make_planner(make_config(name), np.random.default_rng(5)).plan(req)
+    p2 = make_planner(make_config(name), np.random.default_rng(5)).plan(req)
     assert len(p1.cells) == req.path_length
     assert p1.cells.tolist() == p2.cells.tolist()
     assert (name == "random") == math.isnan(p1.alpha)
@@ -102,6 +103,14 @@ def test_planners_return_full_paths_and_are_seeded(name):
 
 def test_unknown_planner_and_bad_rng():
     with pytest.raises(ValueError, match="planner.name"):
-        make_planner(PlannerConfig(name="astar"), np.random.default_rng(0))
+        make_planner(make_config("astar"), np.random.default_rng(0))
     with pytest.raises(ValueError, match="Generator"):
-        make_planner(PlannerConfig(name="sig"), 42)
+        make_planner(make_config("sig"), 42)
+
+
+def test_a_planner_gets_only_its_own_config_class():
+    with pytest.raises(ConfigError, match="configured by SigConfig"):
+        make_planner(RandomConfig(name="sig"), np.random.default_rng(0))
+    with pytest.raises(ConfigError, match=r"planner.beam_width=8: unknown key for planner random; allowed: name"):
+        make_config("random", beam_width=8)
+    assert planner_spec("tid").keys[:4] == ["name", "beam_width", "objective", "selection"]
