@@ -89,8 +89,21 @@ class AppConfig(MissionConfig):
 
 
 ConfigStore.instance().store(name="bapp_app_schema", node=AppConfig)
-for _spec in registry.planner_specs():  # conf/planner/<name>.yaml starts from `<name>_schema`
-    ConfigStore.instance().store(group="planner", name=f"{_spec.name}_schema", node=_spec.config)
+
+
+def _register_planner_schemas() -> Optional[str]:
+    """Store each registered planner's config class as `<name>_schema` of the planner group
+    (conf/planner/<name>.yaml starts from it); the one-line problem of a broken plug-in, if any."""
+    try:
+        specs = registry.planner_specs()
+    except ConfigError as exc:
+        return str(exc)
+    for spec in specs:
+        ConfigStore.instance().store(group="planner", name=f"{spec.name}_schema", node=spec.config)
+    return None
+
+
+_PLANNER_PROBLEM = _register_planner_schemas()
 
 
 class _State:
@@ -466,6 +479,8 @@ def _jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> tupl
 
 def preflight(argv: list[str]) -> Optional[str]:
     """Compose and validate every job of this command line; return an error line or None."""
+    if _PLANNER_PROBLEM is not None:
+        return _PLANNER_PROBLEM
     try:
         jobs, note = _jobs(argv)
     except _Refused as exc:
