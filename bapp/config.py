@@ -5,7 +5,10 @@ These plain dataclasses are the contract between the experiment layer (Hydra, in
 registers them as structured-config schemas and turns the composed config into a
 :class:`MissionConfig`; the core only ever sees a validated ``MissionConfig``.
 
-Every default here is the default of ``SPEC.md`` (section numbers in the comments).
+Every default here is the default of ``SPEC.md`` (section numbers in the comments), and the
+only place it is written: the YAML files of ``conf/`` document keys but repeat no planner
+default. A planner's keys are its own config class (:class:`PlannerConfig` and one subclass
+per planner, tied to it by :func:`bapp.registry.register_planner`), which checks them.
 :func:`MissionConfig.validate` raises :class:`ConfigError` naming the key, the value and what
 is allowed, so a bad value is refused before any trial starts.
 """

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -133,15 +134,23 @@ def t_half_width(n, sd) -> np.ndarray:
     return crit * np.asarray(sd, dtype=float) / np.sqrt(np.maximum(n, 1))
 
 
-def t_interval(values) -> Estimate:
-    """Mean of ``values`` (NaN dropped) with its two-sided 95 % Student-t interval."""
+def finite_sample(values) -> tuple[np.ndarray, Optional[Estimate]]:
+    """The finite ``values`` as floats, and with fewer than two of them the Estimate that says
+    all there is (no interval); None when an interval can be computed."""
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
-    n = int(x.size)
-    if n == 0:
-        return Estimate(math.nan, math.nan, math.nan, 0)
-    m = float(x.mean())
-    if n == 1:
-        return Estimate(m, math.nan, math.nan, 1)
+    if x.size == 0:
+        return x, Estimate(math.nan, math.nan, math.nan, 0)
+    if x.size == 1:
+        return x, Estimate(float(x[0]), math.nan, math.nan, 1)
+    return x, None
+
+
+def t_interval(values) -> Estimate:
+    """Mean of ``values`` (NaN dropped) with its two-sided 95 % Student-t interval."""
+    x, short = finite_sample(values)
+    if short is not None:
+        return short
+    n, m = int(x.size), float(x.mean())
     half = float(t_half_width(n, x.std(ddof=1)))
     return Estimate(m, m - half, m + half, n)

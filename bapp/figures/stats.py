@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from bapp.stats import MIN_SIGNIFICANT_N, Estimate, t975, t_half_width, t_interval
+from bapp.stats import MIN_SIGNIFICANT_N, Estimate, finite_sample, t975, t_half_width, t_interval
 
 __all__ = ["MIN_SIGNIFICANT_N", "Estimate", "t975", "t_interval", "mean_band", "bootstrap_mean",
            "paired_difference", "ratio_speedup", "first_crossing", "mean_curve_crossing", "crossing_speedup",
@@ -41,14 +41,10 @@ def mean_band(matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def bootstrap_mean(values, *, seed: int = BOOTSTRAP_SEED, resamples: int = BOOTSTRAP_RESAMPLES) -> Estimate:
     """Mean with a 95 % percentile-bootstrap interval (NaN dropped), seeded."""
-    x = np.asarray(values, dtype=float)
-    x = x[np.isfinite(x)]
-    n = int(x.size)
-    if n == 0:
-        return Estimate(math.nan, math.nan, math.nan, 0)
-    m = float(x.mean())
-    if n == 1:
-        return Estimate(m, math.nan, math.nan, 1)
+    x, short = finite_sample(values)
+    if short is not None:
+        return short
+    n, m = int(x.size), float(x.mean())
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, n, size=(resamples, n))
     boots = x[idx].mean(axis=1)

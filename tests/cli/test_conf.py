@@ -126,3 +126,32 @@ def test_every_number_in_conf_is_explained():
             if m and not m.group(3):
                 missing.append(f"{path.relative_to(CONF)}:{i}: {line.strip()}")
     assert not missing, "numbers without a comment:\n" + "\n".join(missing)
+
+
+def test_each_planner_is_typed_by_its_own_schema(hydra_conf):
+    from bapp.config import RandomConfig, SigConfig
+
+    cfg = _compose("planner=sig", "planner.epsilon=0.3")
+    assert OmegaConf.get_type(cfg.planner) is SigConfig
+    assert build_job(cfg, check_files=False).mission.planner.epsilon == 0.3
+    assert OmegaConf.get_type(_compose("planner=random").planner) is RandomConfig
+    assert OmegaConf.to_container(_compose("planner=random").planner) == {"name": "random"}
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["planner=random", "planner.epsilon=0.3"], "planner.epsilon=0.3: unknown key for planner random; allowed: name"),
+    (["planner=std_itp", "planner.alphas=[1.0]"],
+     "planner.alphas=[1.0]: unknown key for planner std_itp; allowed: name, beam_width"),
+    (["planner=sig", "planner.epsilno=0.3"], "planner.epsilno=0.3: unknown key for planner sig; allowed: name, "),
+    (["planner=astar"], "planner=astar: no such planner option; allowed: random, sig, std_itp, tid"),
+])
+def test_a_key_the_planner_does_not_read_is_refused_in_one_line(argv, line):
+    problem = bapp.cli.preflight(argv)
+    assert problem is not None and problem.startswith(line) and "\n" not in problem
+
+
+def test_planner_yaml_files_hold_no_default_values():
+    """The defaults live in the config dataclasses only; a planner YAML starts from its schema."""
+    for path in sorted((CONF / "planner").glob("*.yaml")):
+        body = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+        assert body == ["defaults:", f"  - {path.stem}_schema", "  - _self_"], path.name
