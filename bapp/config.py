@@ -384,8 +384,11 @@ def planner_config(value: Any, prefix: str = "planner") -> PlannerConfig:
     allowed = [f.name for f in dataclasses.fields(spec.config)]
     for key, v in value.items():
         if key not in allowed:
+            other = [s.name for s in _registry().planner_specs() if set(value) == set(s.keys)]
+            hint = (f" (these are the keys of planner {other[0]}: on the command line choose a planner "
+                    f"with planner={name}, not planner.name={name})") if other else ""
             raise ConfigError(f"{prefix}.{key}={v!r}: unknown key for planner {name}; "
-                              f"allowed: {', '.join(allowed)}")
+                              f"allowed: {', '.join(allowed)}{hint}")
     return spec.config(**value)
 
 

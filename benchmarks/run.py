@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bapp.config import MissionConfig, PlannerConfig
+from bapp.config import MissionConfig
 from bapp.information import _tables_unchecked, score_flat
 from bapp.planners import PlanRequest, make_planner
+from bapp.registry import make_config
 from bapp.search import Grid, allowed_cells, random_walk
 
 
@@ -147,7 +148,7 @@ def bench_plans():
     req = _request(10, 10)
     out = {}
     for name in ("std_itp", "sig", "tid"):
-        planner = make_planner(PlannerConfig(name=name, beam_width=64), np.random.default_rng(0))
+        planner = make_planner(make_config(name, beam_width=64), np.random.default_rng(0))
         out[name] = _median_time(lambda: planner.plan(req), 30)
     return out
 
@@ -180,9 +181,9 @@ def bench_team_round():
 
 def bench_first_call():
     """Seconds to import bapp and plan once in a fresh process: cold (empty numba cache) and warm."""
-    code = ("import time; t=time.perf_counter(); import numpy as np; from bapp.config import PlannerConfig;"
+    code = ("import time; t=time.perf_counter(); import numpy as np; from bapp.registry import make_config;"
             "from bapp.planners import make_planner; from benchmarks.run import _request;"
-            "make_planner(PlannerConfig(name='tid'), np.random.default_rng(0)).plan(_request(10,10));"
+            "make_planner(make_config('tid'), np.random.default_rng(0)).plan(_request(10,10));"
             "print(time.perf_counter()-t)")
     root = Path(__file__).resolve().parent.parent
     res = {}
