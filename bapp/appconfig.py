@@ -15,7 +15,8 @@ from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 
-from .config import ConfigError, MissionConfig
+from . import registry
+from .config import ConfigError, MissionConfig, PlannerConfig
 from .runner import ResultsOptions, RunnerOptions
 from .schema import TUNE_OBJECTIVES
 
@@ -52,6 +53,24 @@ class AppConfig(MissionConfig):
     runner: RunnerOptions = field(default_factory=RunnerOptions)
     results: ResultsOptions = field(default_factory=ResultsOptions)
     tune: TuneConfig = field(default_factory=TuneConfig)
+    # typed by the chosen planner's schema `<name>_schema` of the planner group (below)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
 ConfigStore.instance().store(name=SCHEMA_NAME, node=AppConfig)
+
+
+def _register_planner_schemas() -> Optional[str]:
+    """Store each registered planner's config class as `<name>_schema` of the planner group
+    (conf/planner/<name>.yaml starts from it); the one-line problem of a broken plug-in, if any."""
+    try:
+        specs = registry.planner_specs()
+    except ConfigError as exc:
+        return str(exc)
+    for spec in specs:
+        ConfigStore.instance().store(group="planner", name=f"{spec.name}_schema", node=spec.config)
+    return None
+
+
+#: why the planner registry cannot be read (a broken plug-in), or None
+PLANNER_PROBLEM = _register_planner_schemas()

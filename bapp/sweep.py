@@ -20,8 +20,8 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from . import io, runner
-from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
-from .config import ConfigError, MissionConfig
+from .appconfig import CONFIG_MODULE, CONFIG_NAME, PLANNER_PROBLEM, RUN_KEYS, TuneConfig
+from .config import ConfigError, MissionConfig, build_section
 from .errors import error_line, first_line, guess_override
 
 
@@ -54,10 +54,14 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     data.pop("hydra", None)
     _check_int64(data)
     resolved = dict(data)
+    missing = [k for k in RUN_KEYS if k not in data]
+    if missing:  # e.g. removed with ~trials
+        raise ConfigError(f"{missing[0]}: missing; every run needs it; allowed: {missing[0]}=<value> "
+                          "(see `bapp-run --cfg job`)")
     run = {k: data.pop(k) for k in RUN_KEYS}
-    options = runner.RunnerOptions(**data.pop("runner")).validate()
-    results_options = runner.ResultsOptions(**data.pop("results")).validate()
-    tune = TuneConfig(**data.pop("tune")).validate()
+    options = build_section(runner.RunnerOptions, data.pop("runner", {}), "runner").validate()
+    results_options = build_section(runner.ResultsOptions, data.pop("results", {}), "results").validate()
+    tune = build_section(TuneConfig, data.pop("tune", {}), "tune").validate()
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
     results_dir = Path(run["results_dir"]).expanduser()
@@ -125,6 +129,8 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     the value and what is allowed. Hydra's own modes (``--help``, ``--cfg``, ...) and
     user-supplied config trees give no jobs: Hydra handles them.
     """
+    if PLANNER_PROBLEM is not None:
+        raise Refused(PLANNER_PROBLEM)
     from hydra import compose, initialize_config_module
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra._internal.utils import get_args_parser

@@ -128,8 +128,14 @@ def _override(rng: random.Random, known: list[str]) -> str:
 
 
 def cases(n: int, seed: int) -> list[list[str]]:
+    """Random command lines on top of _base; the known keys drawn are those of _base's planner
+    (sig): a key of another planner is refused like an unknown one, and the planner= group
+    choices already exercise those."""
+    from bapp import registry
+
     rng = random.Random(seed)
-    known = errors.known_keys()
+    known = [k for k in errors.known_keys() if not k.startswith("planner.")]
+    known += [f"planner.{k}" for k in registry.planner_spec("sig").keys]
     return [[_override(rng, known) for _ in range(rng.choice([1, 1, 2, 3]))] for _ in range(n)]
 
 
