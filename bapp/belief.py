@@ -154,3 +154,18 @@ def update(belief, cells, failed, lethality, malfunction) -> np.ndarray:
         )
     new.ravel()[uniq] = post
     return new
+
+
+def logloss(belief, truth) -> float:
+    """Mean log loss of a belief map against the true layout (SPEC section 12), in nats.
+
+    belief : array of P(hazard); truth : 0/1 (or bool) array of the same shape.
+    Returns mean over cells of -(X ln B + (1 - X) ln(1 - B)), with B clipped to
+    [1e-12, 1 - 1e-12] so that a confident wrong cell costs about 27.6 nats, not infinity.
+    """
+    b = np.asarray(belief, dtype=np.float64)
+    x = np.asarray(truth, dtype=np.float64)
+    if b.shape != x.shape:
+        raise ValueError(f"belief and truth must have the same shape; got {b.shape} and {x.shape}")
+    b = np.clip(b, 1e-12, 1.0 - 1e-12)
+    return float(np.mean(-(x * np.log(b) + (1.0 - x) * np.log1p(-b))))

@@ -122,3 +122,13 @@ def test_update_properties(belief, lam, gamma, failed, flat):
         except ImpossibleOutcome:
             return
     assert np.all(np.isfinite(new)) and np.all((new >= 0) & (new <= 1))
+
+
+def test_logloss_by_hand():
+    from bapp.belief import logloss
+    b = np.array([[0.5, 0.9], [0.0, 1.0]])
+    x = np.array([[1, 0], [1, 1]])
+    # cells: -ln 0.5, -ln 0.1, -ln 1e-12 (clipped), -ln(1 - 1e-12)
+    want = (np.log(2) + np.log(10) + 12 * np.log(10) - np.log1p(-1e-12)) / 4
+    assert logloss(b, x) == pytest.approx(want, rel=1e-12)
+    assert logloss(np.array([0.0, 1.0]), np.array([0, 1])) == pytest.approx(1e-12, rel=1e-3)

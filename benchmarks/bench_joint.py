@@ -1,0 +1,118 @@
+"""Speed and accuracy of the joint posterior (bapp.joint, SPEC section 11).
+
+    python -m benchmarks.bench_joint
+
+* Gibbs: one posterior of the fig3 map (10x10, T = 15, lethality 0.9, one explorer) after the
+  100 deployments of a Std-ITP mission, at the default sample counts (median of repeats);
+* enumeration: one posterior of a 20-cell component (a chain of overlapping paths);
+* accuracy: largest |Gibbs - enumeration| and largest standard error over small random maps
+  with both outcomes, revisits, per-cell lethality and hifi robots.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+
+import numpy as np
+
+from bapp.config import MissionConfig
+from bapp.joint import JointBelief
+from bapp.mission import simulate
+
+
+def _median(fn, repeat):
+    """Median wall-clock and CPU seconds of fn() after one warm-up call (CPU time is what one
+    core spends, unaffected by other processes sharing the machine)."""
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeat):
+        t, c = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return {"wall": statistics.median(wall), "cpu": statistics.median(cpu)}
+
+
+def fig3_outcomes(lethality=0.9, seed=0, trial=0):
+    """(cells (k, 2), failed, malfunction) of every deployment of one fig3 Std-ITP mission."""
+    cfg = MissionConfig.from_dict({"planner": {"name": "std_itp"}, "lethality": lethality})
+    cols = cfg.grid.cols
+    out = []
+    for r in simulate(cfg, seed, trial):
+        c = np.asarray(r["path_cells"], dtype=np.int64)
+        if c.size:
+            out.append((np.stack([c // cols, c % cols], axis=1), bool(r["failed"]), float(r["malfunction"])))
+    return cfg, out
+
+
+def fig3_belief(lethality=0.9, **kwargs) -> JointBelief:
+    cfg, outcomes = fig3_outcomes(lethality)
+    prior = np.full((cfg.grid.rows, cfg.grid.cols), cfg.belief.prior)
+    prior[cfg.base_cell] = 0.0
+    jb = JointBelief(prior, **kwargs)
+    for cells, failed, gamma in outcomes:
+        jb.observe(cells, failed, lethality, gamma)
+    return jb
+
+
+def chain_belief(k=20, seed=5) -> JointBelief:
+    """A single component of k cells: paths of 4 cells, each overlapping the next by 2."""
+    rng = np.random.default_rng(seed)
+    prior = rng.uniform(0.2, 0.8, size=(1, k))
+    jb = JointBelief(prior)
+    for j in range(0, k - 2, 2):
+        jb.observe(np.array([[0, c] for c in range(j, j + 4)]), bool(j % 4 == 0), 0.8, 0.1)
+    return jb
+
+
+def accuracy(cases=30, seed=0, **kwargs) -> dict:
+    """Gibbs (every component sampled) against enumeration on random 3x3..4x4 maps."""
+    rng = np.random.default_rng(seed)
+    max_err, max_se, max_ratio = 0.0, 0.0, 0.0
+    for _ in range(cases):
+        shape = (int(rng.integers(3, 5)), int(rng.integers(3, 5)))
+        rows, cols = shape
+        prior = rng.uniform(0.05, 0.95, size=shape)
+        lam = rng.uniform(0.3, 0.95, size=shape)
+        exact, gibbs = JointBelief(prior), JointBelief(prior, exact_max=0, **kwargs)
+        for _ in range(6):
+            flat = list(rng.choice(rows * cols, size=int(rng.integers(1, 7)), replace=False))
+            if rng.random() < 0.5:
+                flat += list(rng.choice(flat, size=int(rng.integers(1, 3))))
+            cells = np.array([[c // cols, c % cols] for c in flat])
+            gamma = 0.01 if rng.random() < 0.3 else float(rng.uniform(0.02, 0.3))
+            failed = bool(rng.random() < 0.6)
+            model = "per_step" if rng.random() < 0.5 else "per_path"
+            for jb in (exact, gibbs):
+                jb.observe(cells, failed, lam, gamma, failure_model=model)
+        err = np.abs(gibbs.marginals(np.random.default_rng(int(rng.integers(2**31)))) - exact.marginals())
+        se = gibbs.stderr
+        max_err = max(max_err, float(err.max()))
+        max_se = max(max_se, float(se.max()))
+        on = se > 0  # cells of sampled components; rounding-level errors do not count
+        if on.any():
+            max_ratio = max(max_ratio, float((err[on] / np.maximum(se[on], 1e-12)).max()))
+    return {"cases": cases, "max_abs_error": max_err, "max_stderr": max_se, "max_error_over_stderr": max_ratio}
+
+
+def bench_joint(repeat=7) -> dict:
+    jb = fig3_belief()
+    rng = np.random.default_rng(0)
+    gibbs_s = _median(lambda: jb.marginals(rng), repeat)
+    stderr_max = float(jb.stderr.max())
+    chain = chain_belief()
+    enum_s = _median(chain.marginals, repeat)
+    return {
+        "gibbs_seconds_fig3_100_deployments": gibbs_s,
+        "gibbs_fig3_max_stderr": stderr_max,
+        "gibbs_defaults": {"samples": jb.samples, "burn_in": jb.burn_in, "thin": jb.thin,
+                           "tolerance": jb.tolerance, "max_samples": jb.max_samples},
+        "enumeration_seconds_20_cells": enum_s,
+        "gibbs_vs_enumeration": accuracy(),
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(bench_joint(), indent=2))
