@@ -17,7 +17,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
-OBJECTIVES = ("shannon", "be_prior", "be_literal")
+OBJECTIVES = ("shannon", "be_prior", "be_literal", "mutual_info")
+BELIEF_MODELS = ("mean_field", "joint")
 PLANNERS = ("random", "std_itp", "sig", "tid")
 HAZARD_MODELS = ("bernoulli", "clusters", "file")
 SELECTIONS = ("shannon", "own")
@@ -68,13 +69,20 @@ class RobotsConfig:
 @dataclass
 class BeliefConfig:
     prior: float = 0.5  # initial P(hazard) of every cell but the base (SPEC 2)
+    model: str = "mean_field"  # belief the planners see: mean_field (SPEC 2) | joint (exact posterior, SPEC 11)
+    track_joint: bool = False  # keep the joint (or, under model=joint, the mean-field) belief beside; adds columns (SPEC 11-12)
+    exact_max: int = 20  # joint: components of at most this many cells are enumerated exactly (SPEC 11)
+    samples: int = 500  # joint: Gibbs sweeps kept per round of the chain (SPEC 11)
+    burn_in: int = 50  # joint: Gibbs sweeps discarded at the start (SPEC 11)
+    thin: int = 1  # joint: keep every thin-th Gibbs sweep (SPEC 11)
+    mi_samples: int = 128  # joint posterior samples behind the mutual_info objective (SPEC 11)
 
 
 @dataclass
 class PlannerConfig:
     name: str = "sig"  # random | std_itp | sig | tid (SPEC 6)
     beam_width: int = 64  # partial paths kept per step of the forward search (SPEC 5)
-    objective: str = "be_prior"  # behavioural objective of sig/tid: be_prior | be_literal | shannon (SPEC 4)
+    objective: str = "be_prior"  # behavioural objective of sig/tid: be_prior | be_literal | shannon (SPEC 4); std_itp: shannon, or mutual_info under belief.model=joint (SPEC 11)
     selection: str = "shannon"  # how sig/tid pick among the per-alpha paths: shannon | own (SPEC 6)
     # BAPP-SIG (paper Alg. 1, SPEC 6)
     alpha_min: float = 0.3  # alpha-hat with no robot lost
@@ -231,11 +239,25 @@ class MissionConfig:
         _prob(self.robots.hifi_malfunction, "robots.hifi_malfunction", open_right=True)
         if not _is_num(self.belief.prior) or not 0.0 < self.belief.prior < 1.0:
             raise ConfigError(f"belief.prior={self.belief.prior!r}: must be a probability in (0, 1)")
+        b = self.belief
+        _choice(b.model, "belief.model", BELIEF_MODELS)
+        _bool(b.track_joint, "belief.track_joint")
+        _int(b.exact_max, "belief.exact_max", 0, 26)
+        _int(b.samples, "belief.samples", 20, MAX_ROUNDS)
+        _int(b.burn_in, "belief.burn_in", 0, MAX_ROUNDS)
+        _int(b.thin, "belief.thin", 1, 1000)
+        _int(b.mi_samples, "belief.mi_samples", 1, 100_000)
 
         p = self.planner
         _choice(p.name, "planner.name", PLANNERS)
         _int(p.beam_width, "planner.beam_width", 1)
         _choice(p.objective, "planner.objective", OBJECTIVES)
+        if p.objective == "mutual_info" and (p.name != "std_itp" or b.model != "joint"):
+            raise ConfigError(
+                f"planner.objective=mutual_info: needs planner.name=std_itp and belief.model=joint "
+                f"(got planner.name={p.name}, belief.model={b.model}); the mutual information is "
+                "computed on samples of the joint posterior"
+            )
         _choice(p.selection, "planner.selection", SELECTIONS)
         for key in ("alpha_min", "alpha_max", "alpha_floor"):
             _num(getattr(p, key), f"planner.{key}", 0.0, None, open_left=True)

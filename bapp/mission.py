@@ -6,7 +6,9 @@ against the ground truth, and then the outcomes update the belief one after anot
 (SPEC section 7). The trial is a pure function of (config, seed, trial index): the three
 random streams — the world (hazard map, lethality), the execution (failure draws) and the
 planner (tie-breaks, random walks) — are children of ``SeedSequence(seed, spawn_key=(trial,))``,
-so in trial i every planner faces the same hazard map.
+so in trial i every planner faces the same hazard map. A fourth child, spawned after them so that
+they stay the same, drives the Gibbs sampler and the posterior samples of the joint belief
+(``belief.model=joint`` or ``belief.track_joint``, SPEC section 11).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import belief as _belief
+from . import joint as _joint
 from . import team as _team
 from . import world as _world
 from .config import MissionConfig
@@ -49,10 +52,12 @@ def streams(seed: int, trial: int) -> dict[str, np.random.Generator]:
         raise ValueError(f"trial must be an integer >= 0; got {trial!r}")
     ss = np.random.SeedSequence(int(seed), spawn_key=(int(trial),))
     world_ss, exec_ss, plan_ss = ss.spawn(3)
+    (joint_ss,) = ss.spawn(1)
     return {
         "world": np.random.Generator(np.random.PCG64(world_ss)),
         "execution": np.random.Generator(np.random.PCG64(exec_ss)),
         "planner": np.random.Generator(np.random.PCG64(plan_ss)),
+        "joint": np.random.Generator(np.random.PCG64(joint_ss)),
     }
 
 
@@ -69,7 +74,13 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     Keys: experiment, planner, lethality, rows, cols, path_length, n_robots, trial, round,
     robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
     path_len, failed, entropy (normalised, after the round), robots_lost (cumulative, after
-    the round), brier, seed, base_row, base_col, malfunction, gain (planned Shannon gain).
+    the round), brier, logloss (SPEC 12), seed, base_row, base_col, malfunction, gain (planned
+    Shannon gain). With ``belief.track_joint`` also entropy_joint, brier_joint, logloss_joint (of
+    the joint posterior's marginals) and mf_gap (mean |B_mean_field - B_joint| over the map).
+
+    ``belief.model=joint``: the planners see the marginals of :class:`bapp.joint.JointBelief`,
+    recomputed from all outcomes after every round; ``belief.track_joint`` keeps the other belief
+    beside the planners' one, on its own random stream, so no decision changes.
     """
     if not isinstance(cfg, MissionConfig):
         raise ValueError(f"cfg must be a MissionConfig; got {type(cfg).__name__}")
@@ -88,7 +99,16 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     lam_flat = np.ascontiguousarray(lam.ravel())
     truth_f = world.truth.astype(np.float64)
 
-    belief = initial_belief(cfg)
+    bc = cfg.belief
+    use_joint = bc.model == "joint"
+    joint_on = use_joint or bc.track_joint
+    mf_on = not use_joint or bc.track_joint
+    belief = initial_belief(cfg)  # the belief the planners see
+    mf = joint = belief
+    jb = None
+    if joint_on:
+        jb = _joint.JointBelief(belief, exact_max=bc.exact_max, samples=bc.samples, burn_in=bc.burn_in, thin=bc.thin)
+    want_samples = use_joint and cfg.planner.objective == "mutual_info" and cfg.planner.name == "std_itp"
     h0 = float(np.sum(shannon(belief)))
     history = [1.0]
     base = cfg.base_cell
@@ -121,32 +141,50 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
 
         base_flat = base[0] * cols + base[1]
         belief_flat = belief.ravel().copy()
+        post = None
+        if want_samples:
+            post = jb.sample(bc.mi_samples, rng["joint"]).reshape(bc.mi_samples, -1)
         plans, gammas = [], []
         for j in range(n_deploy):
             region = labels == (0 if mode == "none" else j)
             gamma = _world.malfunction_of(kinds[j], cfg)
             req = PlanRequest(grid=grid, belief=belief_flat, lethality=lam_flat, malfunction=gamma,
                               allowed=allowed_cells(grid, region, base_flat), base=base_flat, path_length=T,
-                              robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit)
+                              robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit,
+                              posterior_samples=post)
             plans.append(planner.plan(req))
             gammas.append(gamma)
         failed = [_world.execute(world, p.cells, g, rng["execution"]) for p, g in zip(plans, gammas)]
         for p, g, f in zip(plans, gammas, failed):
             if p.cells.size:
-                belief = _belief.update(belief, grid.rc(p.cells), f, lam, g)
+                if mf_on:
+                    mf = _belief.update(mf, grid.rc(p.cells), f, lam, g)
+                if joint_on:
+                    jb.observe(grid.rc(p.cells), f, lam, g)
+        if joint_on:
+            joint = jb.marginals(rng["joint"])
+        belief = joint if use_joint else mf
         lost += int(sum(failed))
         if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:
             hifi_left += 1  # the high-fidelity robot came back and can be sent again
         ent = float(np.sum(shannon(belief))) / h0
         history.append(ent)
         brier = float(np.mean((belief - truth_f) ** 2))
+        extra = {"logloss": _belief.logloss(belief, truth_f)}
+        if bc.track_joint:
+            extra.update({
+                "entropy_joint": float(np.sum(shannon(joint))) / h0,
+                "brier_joint": float(np.mean((joint - truth_f) ** 2)),
+                "logloss_joint": _belief.logloss(joint, truth_f),
+                "mf_gap": float(np.mean(np.abs(mf - joint))),
+            })
         for j, (p, g, f) in enumerate(zip(plans, gammas, failed)):
             records.append({
                 **common, "round": rnd, "robot": j, "kind": kinds[j], "alpha": float(p.alpha),
                 "hifi_triggered": j == triggered, "path_cells": [int(c) for c in p.cells],
                 "path_len": int(p.cells.size), "failed": bool(f), "entropy": ent, "robots_lost": lost,
                 "brier": brier, "base_row": int(base[0]), "base_col": int(base[1]), "malfunction": float(g),
-                "gain": float(p.gain),
+                "gain": float(p.gain), **extra,
             })
         if observer is not None:
             observer(RoundState(round=rnd, belief=belief.copy(), truth=world.truth.copy(), base=base,

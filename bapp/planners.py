@@ -5,7 +5,9 @@ A planner is a strategy object that owns an injected ``numpy.random.Generator`` 
 the mission's loss count) into a :class:`Plan`.
 
 * ``random``  — uniform random self-avoiding walk (baseline);
-* ``std_itp`` — beam search on the Shannon objective (the classical planner);
+* ``std_itp`` — beam search on the Shannon objective (the classical planner), or on the
+                mutual information of the outcome under the joint posterior (objective
+                ``mutual_info``, SPEC section 11);
 * ``sig``     — BAPP-SIG, paper Alg. 1: alpha-hat follows robot losses, a narrow sweep
                 around it, the best candidate by the selection score;
 * ``tid``     — BAPP-TID: a broad alpha sweep with the same selection, plus the
@@ -22,6 +24,7 @@ import numpy as np
 
 from .config import PlannerConfig
 from .information import CellTables, _tables_unchecked, score_flat
+from .mutual_info import beam_search_mi
 from .search import TIE_REL, Grid, beam_search, random_walk
 
 
@@ -43,6 +46,8 @@ class PlanRequest:
     robots_lost: int  # r_lost so far in the mission
     robots_total: int  # r_total, the robot pool
     allow_revisit: bool = False
+    # (n, cells) bool layouts drawn from the joint posterior: the mutual_info objective's input
+    posterior_samples: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,13 @@ class StdItpPlanner(Planner):
 
     def plan(self, req: PlanRequest) -> Plan:
         tables = shannon_tables(req)
+        if self.cfg.objective == "mutual_info":
+            if req.posterior_samples is None:
+                raise ValueError("planner.objective=mutual_info needs posterior samples (belief.model=joint)")
+            cells, _ = beam_search_mi(req.grid, req.posterior_samples, req.lethality, req.malfunction, req.base,
+                                      req.allowed, req.path_length, self.cfg.beam_width, self.rng,
+                                      req.allow_revisit)
+            return Plan(cells, 1.0, shannon_gain(req, cells, tables), 1)
         cells, score = beam_search(req.grid, tables, req.base, req.allowed, req.path_length,
                                    self.cfg.beam_width, self.rng, req.allow_revisit)
         return Plan(cells, 1.0, float(score), 1)

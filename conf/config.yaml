@@ -39,6 +39,15 @@ robots:
 
 belief:
   prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2)
+  model: mean_field        # the belief the planners see: mean_field (per-cell marginals, SPEC §2) or
+                           #   joint (marginals of the exact posterior over layouts, SPEC §11)
+  track_joint: false       # keep the other belief beside the mission's own without changing a decision;
+                           #   rows gain entropy_joint, brier_joint, logloss_joint, mf_gap (SPEC §11, §12)
+  exact_max: 20            # joint: components of <= exact_max cells are enumerated exactly (SPEC §11)
+  samples: 500             # joint: Gibbs sweeps kept per round of the chain for larger components (SPEC §11)
+  burn_in: 50              # joint: Gibbs sweeps discarded at the start of the chain (SPEC §11)
+  thin: 1                  # joint: keep every thin-th Gibbs sweep (SPEC §11)
+  mi_samples: 128          # joint: posterior samples behind planner.objective=mutual_info (SPEC §11)
 
 results:
   reuse: same              # rows already in results_dir from another model version (bapp.MODEL_VERSION):
