@@ -6,7 +6,8 @@
   100 deployments of a Std-ITP mission, at the default sample counts (median of repeats);
 * enumeration: one posterior of a 20-cell component (a chain of overlapping paths);
 * accuracy: largest |Gibbs - enumeration| and largest standard error over small random maps
-  with both outcomes, revisits, per-cell lethality and hifi robots.
+  with both outcomes, revisits, per-cell lethality and hifi robots;
+* one fig3 trial of Std-ITP and of TID under belief.model=joint, at both lethalities.
 """
 
 from __future__ import annotations
@@ -97,6 +98,16 @@ def accuracy(cases=30, seed=0, **kwargs) -> dict:
     return {"cases": cases, "max_abs_error": max_err, "max_stderr": max_se, "max_error_over_stderr": max_ratio}
 
 
+def trial_seconds(planner: str, lethality: float, **belief) -> dict:
+    """Wall and CPU seconds of one fig3 trial (10x10, T = 15, 100 deployments) under belief.model=joint."""
+    cfg = MissionConfig.from_dict({"planner": {"name": planner}, "lethality": lethality,
+                                   "belief": {"model": "joint", **belief}})
+    simulate(MissionConfig.from_dict({"planner": {"name": planner}, "rounds": 3, "belief": {"model": "joint"}}), 0, 0)
+    t, c = time.perf_counter(), time.process_time()
+    simulate(cfg, 0, 1)
+    return {"wall": time.perf_counter() - t, "cpu": time.process_time() - c}
+
+
 def bench_joint(repeat=7) -> dict:
     jb = fig3_belief()
     rng = np.random.default_rng(0)
@@ -111,6 +122,8 @@ def bench_joint(repeat=7) -> dict:
                            "tolerance": jb.tolerance, "max_samples": jb.max_samples},
         "enumeration_seconds_20_cells": enum_s,
         "gibbs_vs_enumeration": accuracy(),
+        "trial_seconds_fig3_joint": {f"{p} lethality={lam}": trial_seconds(p, lam)
+                                     for p in ("std_itp", "tid") for lam in (0.7, 0.9)},
     }
 
 
