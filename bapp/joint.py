@@ -38,6 +38,7 @@ from .belief import (ImpossibleOutcome, _check_belief, check_cells, check_lethal
                      visit_counts)
 
 _MAX_TABLE = 1 << 23  # largest total size of one component's factor tables (doubles)
+_MAX_DECIDE = 22  # largest component enumerated to decide whether an outcome is possible
 
 __all__ = ["JointBelief", "FAILURE_MODELS", "log_survival_terms", "ImpossibleOutcome"]
 
@@ -477,6 +478,11 @@ class JointBelief:
         self.is_exact = True
         self.stderr = np.zeros(p0.shape)
         self._components: list[_Component] | None = None
+        # feasibility witnesses (see _feasible): cells proven safe, and whether every factor so
+        # far has positive likelihood at the all-safe and at the all-hazard witness layout
+        self._proven = np.zeros(p0.size, dtype=bool)
+        self._safe_ok = True
+        self._hazard_ok = True
 
     # ------------------------------------------------------------------ observations
     def observe(self, cells, failed, lethality, malfunction, failure_model: str = "per_step") -> None:
@@ -502,38 +508,44 @@ class JointBelief:
         for a in (uniq, n, lam, la, lb):
             a.setflags(write=False)
         fac = Factor(uniq, n, lam, gamma, bool(failed), failure_model, la, lb, c)
-        if not self._feasible(self.factors + [fac]):
+        witness = self._feasible(fac)
+        if witness is None:
             what = "failure" if failed else "return"
             p_return = 1.0 if failed else 0.0
             raise ImpossibleOutcome(
                 f"a {what} has probability zero under this belief (P(return) = {p_return:.3g})"
             )
         self.factors.append(fac)
+        self._proven, self._safe_ok, self._hazard_ok = witness
         self._components = None
 
-    def _feasible(self, factors: list[Factor]) -> bool:
-        """Does some layout have positive posterior probability?
+    def _feasible(self, fac: Factor):
+        """Does some layout have positive posterior probability once `fac` is added?
 
-        Two candidate layouts are tried: every variable safe, and every variable a hazard except
-        the cells a return through a lethality-1 hazard proves safe. One of them is feasible
-        whenever any layout is, unless one path needs a hazard at a cell with lambda > 0 and
-        another a safe cell at a zero-malfunction step; then the components are enumerated.
+        Two witness layouts are tried: every variable safe, and every variable a hazard except
+        the cells a return through a lethality-1 hazard proved safe. One of them is feasible
+        whenever any layout is, unless one path needs a hazard where lambda > 0 and another a
+        safe cell at a zero-malfunction step; then the components are enumerated (up to
+        :data:`_MAX_DECIDE` cells; a larger component in that case is refused).
+        Returns the new witness state ``(proven, safe_ok, hazard_ok)``, or None if impossible.
         """
         p0 = self.prior.ravel()
-        proven_safe = np.zeros(p0.size, dtype=bool)
-        for f in factors:
-            if not f.failed:
-                proven_safe[f.cells[f.la == -np.inf]] = True
-        safe = np.where(p0 == 1.0, 1, 0).astype(np.int8)
-        hazard = np.where(p0 == 0.0, 0, np.where(p0 == 1.0, 1, np.where(proven_safe, 0, 1))).astype(np.int8)
-        for X in (safe, hazard):
-            if all(_factor_ll_py(f, X) > -np.inf for f in factors):
-                return True
-        # rare mixed case: decide exactly
-        comps = self._build(factors, force_exact=True)
-        if comps is None:
-            return False
-        return True
+        proven = self._proven
+        if not fac.failed and np.any(fac.la == -np.inf):
+            proven = proven.copy()
+            proven[fac.cells[fac.la == -np.inf]] = True
+        safe = (p0 == 1.0).astype(np.int8)
+        hazard = np.where(p0 == 0.0, 0, np.where(p0 == 1.0, 1, np.where(proven, 0, 1))).astype(np.int8)
+        safe_ok = self._safe_ok and _factor_ll_py(fac, safe) > -np.inf
+        if proven is self._proven:
+            hazard_ok = self._hazard_ok and _factor_ll_py(fac, hazard) > -np.inf
+        else:  # the hazard witness changed: check every factor again
+            hazard_ok = all(_factor_ll_py(f, hazard) > -np.inf for f in self.factors + [fac])
+        if safe_ok or hazard_ok:
+            return proven, safe_ok, hazard_ok
+        if self._build(self.factors + [fac], force_exact=True) is None:
+            return None
+        return proven, safe_ok, hazard_ok
 
     # ------------------------------------------------------------------ marginals
     def _build(self, factors: list[Factor], force_exact: bool = False):
@@ -593,7 +605,7 @@ class JointBelief:
             cells = np.unique(np.concatenate([e[1] for e in fs]))
             k = cells.size
             exact = force_exact or k <= self.exact_max
-            if force_exact and k > 26:
+            if force_exact and k > _MAX_DECIDE:
                 return None  # too large to decide; treated as impossible
             sizes = np.array([e[1].size for e in fs], dtype=np.int64)
             fptr = np.zeros(len(fs) + 1, dtype=np.int64)

@@ -285,3 +285,19 @@ def test_untouched_cells_keep_the_prior():
     jb.observe(np.array([[0, 0]]), True, 0.9, 0.1)
     got = jb.marginals()
     np.testing.assert_array_equal(got.ravel()[1:], prior.ravel()[1:])
+
+
+def test_mixed_constraints_are_decided_exactly():
+    # failure with gamma = 0 on cell 0 (lambda 0.5) needs a hazard there; a failure over
+    # cells 0, 1 with lambda 0 and gamma 0.1 needs a safe cell: only X = (1, 0) fits, which
+    # neither witness layout (all safe, all hazard) shows
+    prior = np.full((1, 2), 0.5)
+    jb = JointBelief(prior)
+    jb.observe(np.array([[0, 0]]), True, 0.5, 0.0)
+    jb.observe(np.array([[0, 0], [0, 1]]), True, 0.0, 0.1)
+    np.testing.assert_allclose(jb.marginals(), [[1.0, 0.0]], atol=1e-12)
+    # the same second path over cell 0 alone contradicts the first outcome
+    jb = JointBelief(prior)
+    jb.observe(np.array([[0, 0]]), True, 0.5, 0.0)
+    with pytest.raises(ImpossibleOutcome, match="a failure has probability zero"):
+        jb.observe(np.array([[0, 0]]), True, 0.0, 0.1)
