@@ -117,7 +117,8 @@ def _factor_ll(fin, hard, failed):
 
 @njit(cache=True, nogil=True)
 def _resync(X, fptr, fcell, fla, flb, fconst, ffailed, fin, hard, ll):
-    # recompute every factor's log S parts and log L from the layout X
+    # every factor's log S parts and log L at the layout X; returns (sum of the finite log L,
+    # number of factors with log L = -inf)
     m = fconst.shape[0]
     ninf = 0
     tot = 0.0
@@ -522,11 +523,11 @@ class JointBelief:
     def _feasible(self, fac: Factor):
         """Does some layout have positive posterior probability once `fac` is added?
 
-        Two witness layouts are tried: every variable safe, and every variable a hazard except
-        the cells a return through a lethality-1 hazard proved safe. One of them is feasible
-        whenever any layout is, unless one path needs a hazard where lambda > 0 and another a
-        safe cell at a zero-malfunction step; then the components are enumerated (up to
-        :data:`_MAX_DECIDE` cells; a larger component in that case is refused).
+        Two witness layouts are tried: every variable safe (it explains every return, and every
+        failure when gamma > 0), and every variable a hazard except the cells a return through a
+        lethality-1 hazard proved safe (it explains zero-malfunction failures). When neither
+        fits, the components are enumerated to decide (up to :data:`_MAX_DECIDE` cells; a
+        larger component in that case is refused).
         Returns the new witness state ``(proven, safe_ok, hazard_ok)``, or None if impossible.
         """
         p0 = self.prior.ravel()
