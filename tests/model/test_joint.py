@@ -2,6 +2,9 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from bapp.belief import ImpossibleOutcome, update
 from bapp.joint import JointBelief
@@ -301,3 +304,30 @@ def test_mixed_constraints_are_decided_exactly():
     jb.observe(np.array([[0, 0]]), True, 0.5, 0.0)
     with pytest.raises(ImpossibleOutcome, match="a failure has probability zero"):
         jb.observe(np.array([[0, 0]]), True, 0.0, 0.1)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    prior=hnp.arrays(np.float64, (3, 3), elements=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0, 1))),
+    # lethality 1e-300 is a valid input, but the brute force (1 - S in plain floats) cannot resolve it
+    lam=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(1e-6, 1)),
+    gamma=st.sampled_from([0.0, 0.01, 0.1, 0.5]),
+    model=st.sampled_from(["per_step", "per_path"]),
+    outcomes=st.lists(st.tuples(st.lists(st.integers(0, 8), min_size=1, max_size=5), st.booleans()),
+                      min_size=1, max_size=4),
+)
+def test_joint_properties(prior, lam, gamma, model, outcomes):
+    jb = JointBelief(prior)
+    obs = []
+    with np.errstate(all="raise"):
+        for path, failed in outcomes:
+            try:
+                jb.observe(np.array([[c // 3, c % 3] for c in path]), failed, lam, gamma, failure_model=model)
+            except ImpossibleOutcome:
+                continue
+            obs.append((np.array(path), failed, np.full(9, lam), gamma, model))
+        got = jb.marginals()
+    assert np.all(np.isfinite(got)) and np.all((got >= 0) & (got <= 1))
+    assert np.all(got[prior == 0.0] == 0.0) and np.all(got[prior == 1.0] == 1.0)
+    if obs:
+        np.testing.assert_allclose(got, brute_force_marginals(prior, obs), rtol=0, atol=1e-9)
