@@ -98,11 +98,11 @@ def accuracy(cases=30, seed=0, **kwargs) -> dict:
     return {"cases": cases, "max_abs_error": max_err, "max_stderr": max_se, "max_error_over_stderr": max_ratio}
 
 
-def trial_seconds(planner: str, lethality: float, **belief) -> dict:
+def trial_seconds(planner: str, lethality: float, objective: str = "be_prior") -> dict:
     """Wall and CPU seconds of one fig3 trial (10x10, T = 15, 100 deployments) under belief.model=joint."""
-    cfg = MissionConfig.from_dict({"planner": {"name": planner}, "lethality": lethality,
-                                   "belief": {"model": "joint", **belief}})
-    simulate(MissionConfig.from_dict({"planner": {"name": planner}, "rounds": 3, "belief": {"model": "joint"}}), 0, 0)
+    pc = {"name": planner, "objective": objective}
+    cfg = MissionConfig.from_dict({"planner": pc, "lethality": lethality, "belief": {"model": "joint"}})
+    simulate(MissionConfig.from_dict({"planner": pc, "rounds": 3, "belief": {"model": "joint"}}), 0, 0)
     t, c = time.perf_counter(), time.process_time()
     simulate(cfg, 0, 1)
     return {"wall": time.perf_counter() - t, "cpu": time.process_time() - c}
@@ -122,8 +122,10 @@ def bench_joint(repeat=7) -> dict:
                            "tolerance": jb.tolerance, "max_samples": jb.max_samples},
         "enumeration_seconds_20_cells": enum_s,
         "gibbs_vs_enumeration": accuracy(),
-        "trial_seconds_fig3_joint": {f"{p} lethality={lam}": trial_seconds(p, lam)
-                                     for p in ("std_itp", "tid") for lam in (0.7, 0.9)},
+        "trial_seconds_fig3_joint": {
+            **{f"{p} lethality={lam}": trial_seconds(p, lam) for p in ("std_itp", "tid") for lam in (0.7, 0.9)},
+            "std_itp mutual_info lethality=0.9": trial_seconds("std_itp", 0.9, "mutual_info"),
+        },
     }
 
 
