@@ -76,7 +76,8 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     path_len, failed, entropy (normalised, after the round), robots_lost (cumulative, after
     the round), brier, logloss (SPEC 12), seed, base_row, base_col, malfunction, gain (planned
     Shannon gain). With ``belief.track_joint`` also entropy_joint, brier_joint, logloss_joint (of
-    the joint posterior's marginals) and mf_gap (mean |B_mean_field - B_joint| over the map).
+    the joint posterior's marginals), mf_gap (mean |B_mean_field - B_joint| over the map) and
+    joint_stderr (mean Monte Carlo standard error of the joint marginals, 0 when all exact).
 
     ``belief.model=joint``: the planners see the marginals of :class:`bapp.joint.JointBelief`,
     recomputed from all outcomes after every round; ``belief.track_joint`` keeps the other belief
@@ -177,6 +178,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
                 "brier_joint": float(np.mean((joint - truth_f) ** 2)),
                 "logloss_joint": _belief.logloss(joint, truth_f),
                 "mf_gap": float(np.mean(np.abs(mf - joint))),
+                "joint_stderr": float(np.mean(jb.stderr)),
             })
         for j, (p, g, f) in enumerate(zip(plans, gammas, failed)):
             records.append({

@@ -75,6 +75,7 @@ COLUMNS: dict[str, pa.DataType] = {
     "brier_joint": pa.float64(),
     "logloss_joint": pa.float64(),
     "mf_gap": pa.float64(),
+    "joint_stderr": pa.float64(),
     "seed": pa.int64(),
     "base_row": pa.int64(),
     "base_col": pa.int64(),

@@ -19,7 +19,7 @@ def _cfg(**over):
     return MissionConfig.from_dict(base)
 
 
-JOINT_COLUMNS = {"entropy_joint", "brier_joint", "logloss_joint", "mf_gap"}
+JOINT_COLUMNS = {"entropy_joint", "brier_joint", "logloss_joint", "mf_gap", "joint_stderr"}
 
 
 @pytest.mark.parametrize("planner", ["random", "std_itp", "sig", "tid"])
@@ -66,7 +66,7 @@ def test_track_joint_columns_match_a_replayed_joint_belief():
         j = jb.marginals()
         assert jb.is_exact
         assert r["mf_gap"] == pytest.approx(float(np.mean(np.abs(mf - j))), abs=1e-15)
-        assert r["brier_joint"] >= 0
+        assert r["joint_stderr"] == 0.0
 
 
 def test_logloss_by_hand_on_a_two_cell_map():
@@ -157,3 +157,11 @@ def test_mutual_info_mission_runs_and_is_deterministic():
 def test_belief_config_is_validated(over, match):
     with pytest.raises(ConfigError, match=match):
         _cfg(**over)
+
+
+def test_joint_stderr_reports_the_sampling_noise_of_large_components():
+    cfg = _cfg(planner={"name": "std_itp"}, belief={"track_joint": True}, grid={"rows": 7, "cols": 7},
+               rounds=15, path_length=8)
+    rows = simulate(cfg, 0, 0)
+    assert rows[0]["joint_stderr"] == 0.0  # one path: a component of 8 cells, enumerated
+    assert 0.0 < rows[-1]["joint_stderr"] < 0.005
