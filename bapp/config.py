@@ -20,7 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
-OBJECTIVES = ("shannon", "be_prior", "be_literal")
+OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives of SIG and TID (SPEC 4)
+STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (SPEC 11)
+BELIEF_MODELS = ("mean_field", "joint")
 HAZARD_MODELS = ("bernoulli", "clusters", "file")
 SELECTIONS = ("shannon", "own")
 PARTITIONS = ("none", "radial", "entropy_balanced")
@@ -70,6 +72,13 @@ class RobotsConfig:
 @dataclass
 class BeliefConfig:
     prior: float = 0.5  # initial P(hazard) of every cell but the base (SPEC 2)
+    model: str = "mean_field"  # belief the planners see: mean_field (SPEC 2) | joint (exact posterior, SPEC 11)
+    track_joint: bool = False  # keep the joint (or, under model=joint, the mean-field) belief beside; adds columns (SPEC 11-12)
+    exact_max: int = 20  # joint: components of at most this many cells are enumerated exactly (SPEC 11)
+    samples: int = 500  # joint: Gibbs sweeps kept per round of the chain (SPEC 11)
+    burn_in: int = 50  # joint: Gibbs sweeps discarded at the start (SPEC 11)
+    thin: int = 1  # joint: keep every thin-th Gibbs sweep (SPEC 11)
+    mi_samples: int = 128  # joint posterior samples behind the mutual_info objective (SPEC 11)
 
 
 @dataclass
@@ -110,9 +119,16 @@ class BeamConfig(PlannerConfig):
 
 @dataclass
 class StdItpConfig(BeamConfig):
-    """Std-ITP (SPEC 6): beam search on the expected drop of Shannon map entropy."""
+    """Std-ITP (SPEC 6): beam search on the expected drop of Shannon map entropy, or on the
+    exact mutual information of the path outcome under the joint belief (SPEC 11)."""
 
     name: str = "std_itp"
+    objective: str = "shannon"  # shannon | mutual_info (needs belief.model=joint) (SPEC 4, 11)
+
+    def validate(self, prefix: str = "planner") -> "StdItpConfig":
+        super().validate(prefix)
+        _choice(self.objective, f"{prefix}.objective", STD_ITP_OBJECTIVES)
+        return self
 
 
 @dataclass
@@ -330,6 +346,14 @@ class MissionConfig:
         _prob(self.robots.hifi_malfunction, "robots.hifi_malfunction", open_right=True)
         if not _is_num(self.belief.prior) or not 0.0 < self.belief.prior < 1.0:
             raise ConfigError(f"belief.prior={self.belief.prior!r}: must be a probability in (0, 1)")
+        b = self.belief
+        _choice(b.model, "belief.model", BELIEF_MODELS)
+        _bool(b.track_joint, "belief.track_joint")
+        _int(b.exact_max, "belief.exact_max", 0, 26)
+        _int(b.samples, "belief.samples", 20, MAX_ROUNDS)
+        _int(b.burn_in, "belief.burn_in", 0, MAX_ROUNDS)
+        _int(b.thin, "belief.thin", 1, 1000)
+        _int(b.mi_samples, "belief.mi_samples", 1, 100_000)
 
         p = self.planner
         spec = _registry().planner_spec(p.name) if isinstance(p, PlannerConfig) else None
@@ -337,6 +361,11 @@ class MissionConfig:
             raise ConfigError(f"planner={p!r}: must be the config class the planner's name is registered "
                               f"with; allowed: {_registry().describe_configs()}")
         p.validate("planner")
+        if getattr(p, "objective", None) == "mutual_info" and b.model != "joint":
+            raise ConfigError(
+                f"planner.objective=mutual_info: needs belief.model=joint (got belief.model={b.model}); "
+                "the mutual information is computed on samples of the joint posterior"
+            )
 
         t = self.team
         _int(t.explorers, "team.explorers", 1, g.rows * g.cols - 1)

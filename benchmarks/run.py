@@ -25,6 +25,7 @@ from bapp.information import _tables_unchecked, score_flat
 from bapp.planners import PlanRequest, make_planner
 from bapp.registry import make_config
 from bapp.search import Grid, allowed_cells, random_walk
+from benchmarks.bench_joint import bench_joint
 
 
 def _median_time(fn, repeat: int) -> float:
@@ -346,6 +347,7 @@ def main() -> int:
     results["first_call_seconds"] = bench_first_call()
     results["runner_default_experiment"] = bench_workers()
     results["two_cores_without_runner"] = bench_ceiling()
+    results["joint_belief"] = bench_joint()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]

@@ -62,4 +62,4 @@ def test_bad_values_name_key_value_and_allowed(data, key):
 
 def test_a_planner_hashes_only_the_keys_it_reads():
     assert MissionConfig.from_dict({"planner": {"name": "random"}}).to_dict()["planner"] == {"name": "random"}
-    assert set(MissionConfig.from_dict({"planner": {"name": "std_itp"}}).to_dict()["planner"]) == {"name", "beam_width"}
+    assert set(MissionConfig.from_dict({"planner": {"name": "std_itp"}}).to_dict()["planner"]) == {"name", "beam_width", "objective"}
