@@ -233,6 +233,20 @@ def _self_avoiding(path, length, seen, tag):
     return True
 
 
+_SHORT = 48  # paths up to this long are checked for repeats pairwise, without scratch over cells
+
+
+@njit(cache=True, nogil=True)
+def _self_avoiding_short(path, length):
+    """Whether path[:length] visits no cell twice, by comparing every pair."""
+    for j in range(1, length):
+        c = path[j]
+        for k in range(j):
+            if path[k] == c:
+                return False
+    return True
+
+
 @njit(cache=True, nogil=True)
 def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
                 code, alpha, beta, stamp, count, distinct, tag, closed_form=True):
@@ -310,20 +324,32 @@ def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p
     n_paths = paths.shape[0]
     n_cells = p.shape[0]
     out = np.empty(n_paths)
-    stamp = np.full(n_cells, -1, dtype=np.int64)
-    count = np.zeros(n_cells, dtype=np.int64)
+    # scratch arrays over cells, allocated on first use: a batch of one self-avoiding path
+    # (the selection score of a plan) then costs nothing that grows with the map
+    stamp = np.empty(0, dtype=np.int64)
+    count = np.empty(0, dtype=np.int64)
     distinct = np.empty(paths.shape[1], dtype=np.int64)
-    seen = np.full(n_cells, -1, dtype=np.int64)
+    seen = np.empty(0, dtype=np.int64)
     for i in range(n_paths):
         path = paths[i]
         length = lengths[i]
         # the common case straight to the closed form: the same arithmetic as inside
         # _score_path, but this loop runs about 1.6x faster without the general case inline
-        if code == 0 and _self_avoiding(path, length, seen, i):
-            out[i] = _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
-        else:
-            out[i] = _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
-                                 code, alpha, beta, stamp, count, distinct, i)
+        if code == 0:
+            if length <= _SHORT:
+                sa = _self_avoiding_short(path, length)
+            else:
+                if seen.shape[0] == 0:
+                    seen = np.full(n_cells, -1, dtype=np.int64)
+                sa = _self_avoiding(path, length, seen, i)
+            if sa:
+                out[i] = _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
+                continue
+        if stamp.shape[0] == 0:
+            stamp = np.full(n_cells, -1, dtype=np.int64)
+            count = np.zeros(n_cells, dtype=np.int64)
+        out[i] = _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+                             code, alpha, beta, stamp, count, distinct, i)
     return out
 
 

@@ -35,11 +35,19 @@ TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 @dataclass(frozen=True)
 class Grid:
-    """Shape and move set of the grid, with a neighbour table (cells, K) padded with -1."""
+    """Shape and move set of the grid, with a neighbour table (cells, K) padded with -1.
+
+    A grid can be a window of a larger map: ``origin`` is the map cell of its top-left cell
+    and ``full`` the map's (rows, cols) (None: the grid is the whole map). Planning works in
+    the window's own flat indices; only the beam's hash keys are those of the map cells, so
+    a window plans exactly as the whole map would (see :func:`bapp.team.round_frame`).
+    """
 
     rows: int
     cols: int
     allow_stay: bool = False
+    origin: tuple = (0, 0)
+    full: tuple | None = None
 
     @property
     def n_cells(self) -> int:
@@ -61,19 +69,22 @@ _NBR_CACHE: dict = {}
 
 
 def _neighbour_table(rows, cols, allow_stay):
+    """Row c: the in-bounds neighbours of cell c in move order, packed to the left, then -1."""
     key = (rows, cols, allow_stay)
     if key not in _NBR_CACHE:
         moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if allow_stay or (dr, dc) != (0, 0)]
+        rr, cc = np.divmod(np.arange(rows * cols, dtype=np.int64), cols)
         table = np.full((rows * cols, len(moves)), -1, dtype=np.int64)
-        for r in range(rows):
-            for c in range(cols):
-                k = 0
-                for dr, dc in moves:
-                    rr, cc = r + dr, c + dc
-                    if 0 <= rr < rows and 0 <= cc < cols:
-                        table[r * cols + c, k] = rr * cols + cc
-                        k += 1
+        k = np.zeros(rows * cols, dtype=np.int64)  # next free slot of each row
+        cells = np.arange(rows * cols)
+        for dr, dc in moves:
+            r2, c2 = rr + dr, cc + dc
+            ok = (r2 >= 0) & (r2 < rows) & (c2 >= 0) & (c2 < cols)
+            table[cells[ok], k[ok]] = r2[ok] * cols + c2[ok]
+            k += ok
         table.setflags(write=False)
+        if len(_NBR_CACHE) >= 16:  # windows change shape from round to round: keep the cache small
+            _NBR_CACHE.pop(next(iter(_NBR_CACHE)))
         _NBR_CACHE[key] = table
     return _NBR_CACHE[key]
 
@@ -130,8 +141,10 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
     c_score = np.empty(max_cand)
     c_key = np.empty(max_cand)
     buf = np.empty(T, dtype=np.int64)
-    stamp = np.full(n_cells, -1, dtype=np.int64)
-    count = np.zeros(n_cells, dtype=np.int64)
+    # scratch over cells for the general formula only: the closed form needs none
+    n_scratch = 1 if fast else n_cells
+    stamp = np.full(n_scratch, -1, dtype=np.int64)
+    count = np.zeros(n_scratch, dtype=np.int64)
     distinct = np.empty(T, dtype=np.int64)
     tag = 0
     n_beam = 0
@@ -268,7 +281,7 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     nbrs = grid.neighbours
     n_keys = max(beam_width * nbrs.shape[1], first.size)
     noise = rng.random((T, n_keys))
-    hkeys = _hash_keys(grid.n_cells)
+    hkeys = _hash_keys(grid)
     t = tables
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
                                first, nbrs, allowed, noise, hkeys,
@@ -277,10 +290,36 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     return path, float(score)
 
 
-def _hash_keys(n_cells):
-    if n_cells > _HASH_KEYS.shape[1]:
-        return np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, n_cells), dtype=np.int64)
-    return _HASH_KEYS[:, :n_cells]
+_KEY_CACHE: dict = {}
+
+
+def _map_keys(n_cells):
+    """The two hash keys of every cell of an n_cells map (drawn once per map size)."""
+    if n_cells <= _HASH_KEYS.shape[1]:
+        return _HASH_KEYS[:, :n_cells]
+    if n_cells not in _KEY_CACHE:
+        if len(_KEY_CACHE) >= 2:
+            _KEY_CACHE.clear()
+        _KEY_CACHE[n_cells] = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, n_cells),
+                                                                         dtype=np.int64)
+    return _KEY_CACHE[n_cells]
+
+
+_WINDOW_KEYS: dict = {}
+
+
+def _hash_keys(grid: Grid):
+    """Hash keys of the grid's cells: those of the map cells a window covers."""
+    if grid.full is None:
+        return _map_keys(grid.n_cells)
+    key = (grid.rows, grid.cols, grid.origin, grid.full)
+    if key not in _WINDOW_KEYS:
+        (r0, c0), (full_rows, full_cols) = grid.origin, grid.full
+        idx = ((r0 + np.arange(grid.rows))[:, None] * full_cols + (c0 + np.arange(grid.cols))[None, :]).ravel()
+        if len(_WINDOW_KEYS) >= 4:
+            _WINDOW_KEYS.clear()
+        _WINDOW_KEYS[key] = np.ascontiguousarray(_map_keys(full_rows * full_cols)[:, idx])
+    return _WINDOW_KEYS[key]
 
 
 # ---------------------------------------------------------------------------- random walk
