@@ -76,6 +76,20 @@ def _clip01(x):
     return x
 
 
+@njit(cache=True, nogil=True)
+def _posterior(pc, x):
+    """A posterior x of belief pc: exactly pc where pc is 0 or 1 (as in bapp.belief), else x clipped.
+
+    At pc = 1 the formulas give 1 - 1 ulp, which Shannon entropy turns into ~1e-15 nats
+    but the behavioral entropy into a large value (0.29 nats at alpha = 0.25).
+    """
+    if pc <= 0.0:
+        return 0.0
+    if pc >= 1.0:
+        return 1.0
+    return _clip01(x)
+
+
 # ---------------------------------------------------------------------------- cell tables
 @dataclass(frozen=True)
 class CellTables:
@@ -116,7 +130,7 @@ def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, en
         s = 1.0 - oms
         if s > 0.0:
             a = math.exp(la)
-            ent_p0[c] = _ent(_clip01(pc * a / s), code, alpha, beta)
+            ent_p0[c] = _ent(_posterior(pc, pc * a / s), code, alpha, beta)
             r[c] = a / s
             q[c] = b / s
         else:
@@ -301,7 +315,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
             oms = pc * (-math.expm1(la)) + (1.0 - pc) * (-math.expm1(n_i * log1m_gamma))
             ls = math.log1p(-oms)
             s = 1.0 - oms
-            e0 = _ent(_clip01(pc * math.exp(la) / s), code, alpha, beta) if s > 0.0 else 0.0
+            e0 = _ent(_posterior(pc, pc * math.exp(la) / s), code, alpha, beta) if s > 0.0 else 0.0
         g = ent_p[c]
         if S > 0.0:
             g -= S * e0
@@ -313,7 +327,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
                 lo = -math.inf
             else:
                 lo = log_S - ls
-            p1 = _clip01(pc * (-math.expm1(la + lo)) / one_m_S)
+            p1 = _posterior(pc, pc * (-math.expm1(la + lo)) / one_m_S)
             g -= one_m_S * _ent(p1, code, alpha, beta)
         gain += g
     return gain

@@ -31,7 +31,14 @@ def layouts_posterior(p, lam, gamma, n):
         S += prior * survive
         post0 += prior * survive * x
         post1 += prior * (1 - survive) * x
-    return S, post0 / S if S > 0 else post0 * np.nan, post1 / (1 - S) if S < 1 else post1 * np.nan
+    post0 = post0 / S if S > 0 else post0 * np.nan
+    post1 = post1 / (1 - S) if S < 1 else post1 * np.nan
+    # a certain cell stays certain; the division above can leave 1 - 1 ulp, which behavioral
+    # entropy (unlike Shannon's) turns into a visible error
+    certain = (np.asarray(p) == 0.0) | (np.asarray(p) == 1.0)
+    post0 = np.where(certain & ~np.isnan(post0), p, post0)
+    post1 = np.where(certain & ~np.isnan(post1), p, post1)
+    return S, post0, post1
 
 
 def expected_drop(p, lam, gamma, n, objective, alpha):

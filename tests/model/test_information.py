@@ -104,3 +104,24 @@ def test_gain_properties(belief, lam, gamma, alpha, flat):
     # the Shannon gain never exceeds the entropy of the path's cells
     from bapp.entropy import shannon as H
     assert shannon <= H(belief.ravel()[np.unique(np.array(flat))]).sum() + 1e-12
+
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+@pytest.mark.parametrize("alpha", [0.25, 0.6, 2.0])
+def test_certain_cells_carry_no_information(objective, alpha):
+    """A cell whose belief is exactly 1 (or 0) keeps it whatever the outcome, so its term is 0.
+    be_literal used to take its posterior as 1 - 1 ulp, whose behavioral entropy is large
+    (-0.248 nats for one cell visited twice at lambda = 0.0723, alpha = 0.25)."""
+    for lam in np.linspace(0.01, 0.99, 60):
+        for cells in ([[0, 0]], [[0, 0], [0, 0]], [[0, 0], [0, 0], [0, 0]]):
+            for p in (0.0, 1.0):
+                # 0 up to the rounding of the closed form (~1e-16); the bug was 0.1 to 0.3
+                assert abs(path_gain(np.array([[p]]), np.array(cells), lam, 0.05, objective, alpha)) <= 1e-14
+    belief = np.array([[1.0, 0.3, 0.0]])
+    lam = np.array([[0.3187, 0.8, 0.5]])
+    for flat in ([0, 1, 2], [1, 0], [0, 1, 0, 2]):
+        uniq, n = distinct_counts(np.array(flat))
+        ref = expected_drop(belief.ravel()[uniq], lam.ravel()[uniq], 0.05, n, objective, alpha)
+        cells = np.stack([np.zeros(len(flat), dtype=int), np.array(flat)], 1)
+        assert path_gain(belief, cells, lam, 0.05, objective, alpha) == pytest.approx(ref, abs=1e-12)
