@@ -11,18 +11,17 @@ so in trial i every planner faces the same hazard map.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Optional
 
 import numpy as np
 
-from . import belief as _belief
 from . import team as _team
 from . import world as _world
 from .config import MissionConfig
 from .entropy import shannon
 from .planners import PlanRequest, make_planner
-from .search import Grid, allowed_cells
+from .search import Grid
 
 
 @dataclass(frozen=True)
@@ -63,8 +62,11 @@ def initial_belief(cfg: MissionConfig) -> np.ndarray:
 
 
 def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
-             observer: Optional[Callable[[RoundState], None]] = None) -> list[dict]:
+             observer: Optional[Callable[[RoundState], None]] = None, threads: int = 1) -> list[dict]:
     """Run one trial and return one record (dict) per robot deployment.
+
+    `threads`: the robots of a round are planned on this many threads; the records are the
+    same for any count (see :func:`bapp.team.plan_round`).
 
     Keys: experiment, planner, lethality, rows, cols, path_length, n_robots, trial, round,
     robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
@@ -74,6 +76,8 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     if not isinstance(cfg, MissionConfig):
         raise ValueError(f"cfg must be a MissionConfig; got {type(cfg).__name__}")
     cfg.validate()
+    if not (isinstance(threads, (int, np.integer)) and not isinstance(threads, bool) and threads >= 1):
+        raise ValueError(f"threads must be an integer >= 1; got {threads!r}")
     rng = streams(seed, trial)
     world = _world.generate(cfg, rng["world"], hazard_map)
     planner = make_planner(cfg.planner, rng["planner"])
@@ -119,21 +123,19 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
             kinds[triggered] = "hifi"
             hifi_left -= 1
 
-        base_flat = base[0] * cols + base[1]
-        belief_flat = belief.ravel().copy()
-        plans, gammas = [], []
-        for j in range(n_deploy):
-            region = labels == (0 if mode == "none" else j)
-            gamma = _world.malfunction_of(kinds[j], cfg)
-            req = PlanRequest(grid=grid, belief=belief_flat, lethality=lam_flat, malfunction=gamma,
-                              allowed=allowed_cells(grid, region, base_flat), base=base_flat, path_length=T,
-                              robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit)
-            plans.append(planner.plan(req))
-            gammas.append(gamma)
+        # the robots plan in the window of the map their paths can reach (the whole map when small)
+        regions = [0 if mode == "none" else j for j in range(n_deploy)]
+        frame = _team.round_frame(grid, labels, base, regions, T)
+        belief_local = frame.local(belief.ravel().copy())
+        lam_local = frame.local(lam_flat)
+        gammas = [_world.malfunction_of(kinds[j], cfg) for j in range(n_deploy)]
+        reqs = [PlanRequest(grid=frame.grid, belief=belief_local, lethality=lam_local, malfunction=gammas[j],
+                            allowed=frame.allowed(regions[j]), base=frame.base, path_length=T,
+                            robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit)
+                for j in range(n_deploy)]
+        plans = [replace(p, cells=frame.to_map(p.cells)) for p in _team.plan_round(planner, reqs, threads)]
         failed = [_world.execute(world, p.cells, g, rng["execution"]) for p, g in zip(plans, gammas)]
-        for p, g, f in zip(plans, gammas, failed):
-            if p.cells.size:
-                belief = _belief.update(belief, grid.rc(p.cells), f, lam, g)
+        belief = _team.apply_outcomes(belief, [p.cells for p in plans], failed, lam, gammas)
         lost += int(sum(failed))
         if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:
             hifi_left += 1  # the high-fidelity robot came back and can be sent again

@@ -8,12 +8,19 @@ starting at ``offset`` radians. Sector labels are 0..n-1; the base cell is label
 
 from __future__ import annotations
 
+import copy
 import math
+import os
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
+from . import belief as _belief
 from .entropy import shannon
+from .search import Grid, allowed_cells, start_cells
 
 TWO_PI = 2.0 * math.pi
 
@@ -121,13 +128,228 @@ def relocate(belief, base, n: int, search_radius: int, explore_radius: float, ta
     b = np.asarray(belief)
     rows, cols = b.shape
     reach = safe_reachable(b, base, tau_safe)
+    local = mode in ("radial", "none") or n == 1  # sectors seen from a candidate depend on its neighbourhood only
+    h = np.asarray(shannon(b), dtype=np.float64) if local else None
     best, best_score = (int(base[0]), int(base[1])), -math.inf
     for dr in range(-search_radius, search_radius + 1):
         for dc in range(-search_radius, search_radius + 1):
             r, c = base[0] + dr, base[1] + dc
             if not (0 <= r < rows and 0 <= c < cols) or not reach[r, c]:
                 continue
-            s = relocation_score(b, (r, c), n, explore_radius, offset, mode)
+            if local:
+                s = _relocation_score_near(h, (r, c), n, explore_radius, offset, mode)
+            else:
+                s = relocation_score(b, (r, c), n, explore_radius, offset, mode)
             if s > best_score:
                 best, best_score = (int(r), int(c)), s
     return best
+
+
+def _relocation_score_near(h, candidate, n, explore_radius, offset, mode) -> float:
+    """:func:`relocation_score` for the radial and single-region partitions, from the entropy map
+    `h`, computed on the box of cells within r_e of the candidate only: the same labels, the
+    same cells in the same order, so the same number."""
+    rows, cols = h.shape
+    k = int(math.floor(explore_radius))
+    r0, r1 = max(0, candidate[0] - k), min(rows, candidate[0] + k + 1)
+    c0, c1 = max(0, candidate[1] - k), min(cols, candidate[1] + k + 1)
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    if mode == "none" or n == 1:
+        labels = np.zeros(rr.shape, dtype=np.int64)
+    else:
+        theta = np.arctan2(-(rr - candidate[0]), cc - candidate[1]).astype(np.float64)
+        labels = np.minimum((np.mod(theta - offset, TWO_PI) / (TWO_PI / n)).astype(np.int64), n - 1)
+    labels[candidate[0] - r0, candidate[1] - c0] = -1
+    near = (rr - candidate[0]) ** 2 + (cc - candidate[1]) ** 2 <= explore_radius**2
+    hb = h[r0:r1, c0:c1]
+    means = []
+    for lab in np.unique(labels[near & (labels >= 0)]):
+        means.append(hb[near & (labels == lab)].mean())
+    return float(np.mean(means)) if means else -math.inf
+
+
+# ---------------------------------------------------------------------------- round planning
+@njit(cache=True, nogil=True)
+def _nearest_of_each(labels, cols, br, bc, n):
+    """Per label 0..n-1: the labelled cell nearest (br, bc), lowest flat index on ties (-1: none)."""
+    best = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+    cell = np.full(n, -1, dtype=np.int64)
+    for c in range(labels.shape[0]):
+        k = labels[c]
+        if k < 0 or k >= n:
+            continue
+        d2 = (c // cols - br) ** 2 + (c % cols - bc) ** 2
+        if d2 < best[k]:
+            best[k] = d2
+            cell[k] = c
+    return cell
+
+
+@dataclass(frozen=True)
+class RoundFrame:
+    """The part of the map the paths of one round can reach, and the robots' regions in it.
+
+    A path of T cells stays within Chebyshev distance T - 1 of its first cell, so the window
+    (every region's start cells widened by T - 1, and the base with its neighbours) holds every
+    cell a plan can touch. Cells a plan expands lie at least one cell inside the window's
+    edges unless the edge is the map's, so their neighbour lists, in move order, are those of
+    the whole map, and a plan in the window is the plan on the map, cell for cell. When the
+    window is the whole map the frame is the map itself.
+    """
+
+    grid: Grid  # the window (its origin and the map's shape), or the map's grid
+    base: int  # the base, flat in the window
+    labels: np.ndarray  # (rows, cols) sector labels of the window
+    window: tuple  # (r0, r1, c0, c1) of the map
+    whole: bool  # the window is the whole map
+
+    def local(self, flat_map: np.ndarray) -> np.ndarray:
+        """The window's part of a flat map array (the array itself when the window is the map)."""
+        if self.whole:
+            return flat_map
+        r0, r1, c0, c1 = self.window
+        cols = self.grid.full[1]
+        return np.ascontiguousarray(flat_map.reshape(-1, cols)[r0:r1, c0:c1]).ravel()
+
+    def allowed(self, region: int) -> np.ndarray:
+        """Flat mask of the window's cells in sector `region`, base excluded."""
+        return allowed_cells(self.grid, self.labels == region, self.base)
+
+    def to_map(self, cells: np.ndarray) -> np.ndarray:
+        """Flat window cells to flat map cells."""
+        if self.whole:
+            return cells
+        r0, _, c0, _ = self.window
+        r, c = np.divmod(np.asarray(cells, dtype=np.int64), self.grid.cols)
+        return (r + r0) * self.grid.full[1] + (c + c0)
+
+
+def round_frame(grid: Grid, labels: np.ndarray, base, regions, T: int) -> RoundFrame:
+    """The :class:`RoundFrame` of a round whose robots plan paths of T cells in `regions`
+    (sector labels) around `base`: one pass over the map, then nothing that grows with it."""
+    rows, cols = grid.rows, grid.cols
+    br, bc = int(base[0]), int(base[1])
+    flat_labels = np.ascontiguousarray(labels, dtype=np.int64).ravel()
+    wanted = sorted(set(int(k) for k in regions))
+    n_lab = max(wanted) + 1 if wanted else 0
+    nearest = _nearest_of_each(flat_labels, cols, br, bc, n_lab)
+    r_lo, r_hi, c_lo, c_hi = br - 1, br + 1, bc - 1, bc + 1
+    reach = max(int(T) - 1, 0)
+    for k in wanted:
+        # the start cells are the region's neighbours of the base, else its entry cell: all
+        # lie within the box of the base's neighbours, or are the entry cell
+        if nearest[k] < 0:
+            continue
+        er, ec = divmod(int(nearest[k]), cols)
+        for r, c in ((br - 1, bc - 1), (br + 1, bc + 1), (er, ec)):
+            r_lo, r_hi = min(r_lo, r - reach), max(r_hi, r + reach)
+            c_lo, c_hi = min(c_lo, c - reach), max(c_hi, c + reach)
+    r0, r1 = max(0, r_lo), min(rows, r_hi + 1)
+    c0, c1 = max(0, c_lo), min(cols, c_hi + 1)
+    if (r0, r1, c0, c1) == (0, rows, 0, cols):
+        return RoundFrame(grid, br * cols + bc, labels, (0, rows, 0, cols), True)
+    window = Grid(r1 - r0, c1 - c0, grid.allow_stay, origin=(r0, c0), full=(rows, cols))
+    return RoundFrame(window, (br - r0) * (c1 - c0) + (bc - c0), labels[r0:r1, c0:c1], (r0, r1, c0, c1), False)
+
+
+def apply_outcomes(belief: np.ndarray, paths, failed, lethality: np.ndarray, malfunctions) -> np.ndarray:
+    """The belief after the round's outcomes, applied one after another (SPEC section 7).
+
+    The same arithmetic as :func:`bapp.belief.update` path by path, on one copy of the map
+    instead of one per robot. Paths are flat cells; an empty path changes nothing.
+    """
+    new = np.array(belief, dtype=np.float64, copy=True)
+    flat_b = new.ravel()
+    flat_lam = np.asarray(lethality, dtype=np.float64).ravel()
+    for cells, f, g in zip(paths, failed, malfunctions):
+        if cells.size == 0:
+            continue
+        uniq, n = _belief.visit_counts(np.asarray(cells, dtype=np.int64))
+        _, log_S, post0, post1 = _belief.posteriors(flat_b[uniq], flat_lam[uniq], g, n.astype(np.float64))
+        post = post1 if f else post0
+        if np.isnan(post).any():
+            what = "failure" if f else "return"
+            raise _belief.ImpossibleOutcome(
+                f"a {what} has probability zero under this belief (P(return) = {np.exp(log_S):.3g})"
+            )
+        flat_b[uniq] = post
+    return new
+
+
+def _draws(planner, req) -> int | None:
+    """Uniform numbers `planner.plan(req)` takes from its generator, or None when not known ahead.
+
+    A beam search draws one (T, max(W K, start cells)) block of tie-break keys, none for an
+    empty region; std_itp runs one search, the sweeps one per alpha; the random walk draws
+    as it goes.
+    """
+    from .planners import StdItpPlanner, SweepPlanner
+
+    if isinstance(planner, StdItpPlanner):
+        searches = 1
+    elif isinstance(planner, SweepPlanner):
+        searches = len(planner.alphas(req))
+    else:
+        return None
+    first = start_cells(req.grid, req.allowed, req.base)
+    if first.size == 0:
+        return 0
+    keys = max(planner.cfg.beam_width * req.grid.neighbours.shape[1], first.size)
+    return searches * req.path_length * keys
+
+
+def _advanced(state: dict, draws: int) -> np.random.Generator:
+    bg = np.random.PCG64()
+    bg.state = state
+    bg.advance(draws)
+    return np.random.Generator(bg)
+
+
+def plan_round(planner, requests, threads: int = 1) -> list:
+    """Plan every robot of a round; on `threads` threads when that cannot change a plan.
+
+    The robots are independent given the round's belief (SPEC section 7) except for the
+    planner's generator, which they use one after another. Each robot gets its own generator
+    started where the sequential run would have left it (the PCG64 stream advanced by the
+    draws of the robots before it), so the plans are those of ``threads=1`` for any thread
+    count. After the round every generator must have drawn exactly what was counted ahead;
+    if not (or when draws cannot be counted ahead: the random planner, another bit
+    generator), the round is planned sequentially.
+    """
+    requests = list(requests)
+    if threads <= 1 or len(requests) < 2:
+        return [planner.plan(r) for r in requests]
+    bitgen = planner.rng.bit_generator
+    draws = [_draws(planner, r) for r in requests]
+    if type(bitgen) is not np.random.PCG64 or any(d is None for d in draws):
+        return [planner.plan(r) for r in requests]
+    state = bitgen.state
+    offsets = np.concatenate([[0], np.cumsum(draws)]).tolist()
+    clones = []
+    for off in offsets[:-1]:
+        clone = copy.copy(planner)  # shares the config and the round's table cache
+        clone.rng = _advanced(state, off)
+        clones.append(clone)
+    with ThreadPoolExecutor(max_workers=min(threads, len(requests))) as pool:
+        plans = list(pool.map(lambda cr: cr[0].plan(cr[1]), zip(clones, requests)))
+    ok = all(c.rng.bit_generator.state == _advanced(state, end).bit_generator.state
+             for c, end in zip(clones, offsets[1:]))
+    if not ok:  # pragma: no cover - a planner drew other than counted: fall back to the sequential plans
+        bitgen.state = state
+        return [planner.plan(r) for r in requests]
+    bitgen.state = _advanced(state, offsets[-1]).bit_generator.state
+    return plans
+
+
+def plan_threads(threads, workers: int, cpus: int | None = None) -> int:
+    """Threads per trial next to `workers` trial processes: `threads`, or by default 1 when
+    trials run in parallel and every CPU when one process runs them all. Never more than the
+    CPUs allow beside the workers (workers x threads <= CPUs)."""
+    if cpus is None:
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if threads is None:
+        return 1 if workers > 1 else max(1, cpus)
+    if workers * threads > cpus:
+        raise ValueError(f"runner.threads={threads} with workers={workers}: {workers * threads} threads "
+                         f"exceed the {cpus} CPUs")
+    return int(threads)

@@ -3,7 +3,8 @@
     python -m benchmarks.same_decisions OLD_TREE NEW_TREE [trials]
 
 runs 4 planners x 4 configurations (default 10x10 at lethality 0.9 and 0.7, 15 robots on
-20x20, the be_prior objective) for `trials` trials each in both source trees (each in its own
+20x20, the be_prior objective) for `trials` trials each, and two large maps (100x100 with 40
+robots, 300x300 with 120 relocating robots) for one or two trials, in both source trees (each in its own
 process, so each uses its own code and numba cache), then compares every deployment: the
 path, the outcome and the entropy after the round must be identical, and it reports the
 largest difference of the planned gain. Exit code 1 when any deployment differs.
@@ -26,6 +27,15 @@ CONFIGS = [
 ]
 for c in CONFIGS[3::4]:
     c["planner"]["objective"] = "be_prior"
+# large maps, where the robots plan in a window of the map (bapp.team.round_frame): one trial
+# each ("trials" caps the count), relocation every round from the second on
+LARGE = [
+    {"planner": {"name": "tid"}, "grid": {"rows": 100, "cols": 100}, "team": {"explorers": 40}, "rounds": 3,
+     "trials": 2},
+    {"planner": {"name": "sig"}, "grid": {"rows": 300, "cols": 300}, "team": {"explorers": 120, "relocate": True,
+     "relocate_every": 1}, "rounds": 3, "trials": 1},
+]
+CONFIGS += LARGE
 
 _CHILD = """
 import pickle, sys
@@ -36,8 +46,10 @@ from bapp.mission import simulate
 configs, trials = pickle.loads(bytes.fromhex(sys.argv[2])), int(sys.argv[3])
 out = {}
 for k, d in enumerate(configs):
+    d = dict(d)
+    cap = d.pop("trials", trials)
     cfg = MissionConfig.from_dict(d)
-    for t in range(trials):
+    for t in range(min(trials, cap)):
         out[(k, t)] = [(tuple(np.asarray(r["path_cells"]).tolist()), bool(r["failed"]), r["entropy"], r["gain"])
                        for r in simulate(cfg, 0, t)]
 with open(sys.argv[4], "wb") as fh:

@@ -1,0 +1,117 @@
+"""Large maps: the round's window of the map and the threaded round plan the same missions
+as the whole map on one thread, and the per-round helpers agree with their per-robot forms."""
+
+import numpy as np
+import pytest
+
+from bapp import belief as _belief
+from bapp import team
+from bapp.config import MissionConfig
+from bapp.entropy import shannon
+from bapp.mission import simulate
+from bapp.search import Grid, _neighbour_table
+
+
+def _whole_map_frame(grid, labels, base, regions, T):
+    return team.RoundFrame(grid, int(base[0]) * grid.cols + int(base[1]), labels, (0, grid.rows, 0, grid.cols), True)
+
+
+def _key(records):
+    return [(r["path_cells"], r["failed"], r["entropy"], r["gain"], r["alpha"], r["base_row"], r["base_col"])
+            for r in records]
+
+
+LARGE = [
+    {"planner": {"name": "tid"}, "grid": {"rows": 60, "cols": 60}, "team": {"explorers": 30}, "rounds": 3},
+    {"planner": {"name": "std_itp"}, "grid": {"rows": 45, "cols": 70, "base": [3, 60]}, "team": {"explorers": 7},
+     "rounds": 3, "path_length": 9},
+    {"planner": {"name": "sig"}, "grid": {"rows": 50, "cols": 50}, "team": {"explorers": 12, "relocate": True,
+     "relocate_every": 1}, "rounds": 4, "path_length": 6},
+    {"planner": {"name": "random"}, "grid": {"rows": 40, "cols": 40}, "team": {"explorers": 5}, "rounds": 3},
+    {"planner": {"name": "tid", "objective": "be_literal"}, "grid": {"rows": 40, "cols": 40, "allow_revisit": True},
+     "team": {"explorers": 4}, "rounds": 2, "path_length": 5},
+]
+
+
+@pytest.mark.parametrize("data", LARGE)
+def test_window_plans_what_the_whole_map_plans(data, monkeypatch):
+    cfg = MissionConfig.from_dict(data)
+    frames = []
+    real = team.round_frame
+    monkeypatch.setattr(team, "round_frame", lambda *a: frames.append(real(*a)) or frames[-1])
+    windowed = simulate(cfg, 0, 1)
+    assert not any(f.whole for f in frames)  # the test exercises real windows
+    monkeypatch.setattr(team, "round_frame", _whole_map_frame)
+    assert _key(windowed) == _key(simulate(cfg, 0, 1))
+
+
+@pytest.mark.parametrize("data", LARGE[:4])
+def test_two_threads_plan_what_one_thread_plans(data):
+    cfg = MissionConfig.from_dict(data)
+    assert _key(simulate(cfg, 3, 0, threads=1)) == _key(simulate(cfg, 3, 0, threads=2))
+
+
+def test_threads_are_used_for_beam_planners(monkeypatch):
+    """The threaded path really runs (no silent fallback to the sequential plans)."""
+    calls = []
+    real = team.ThreadPoolExecutor
+    monkeypatch.setattr(team, "ThreadPoolExecutor", lambda **kw: calls.append(kw) or real(**kw))
+    simulate(MissionConfig.from_dict(LARGE[0]), 0, 0, threads=2)
+    assert calls and all(kw["max_workers"] == 2 for kw in calls)
+
+
+def test_window_is_small_on_a_large_map():
+    grid = Grid(1000, 1000)
+    labels = team.sectors((1000, 1000), (500, 500), 500)
+    frame = team.round_frame(grid, labels, (500, 500), range(500), 15)
+    assert frame.grid.n_cells < 300 * 300
+    # every region's cells near the base are in the window, and map back to themselves
+    for k in (0, 123, 499):
+        local = np.flatnonzero(frame.allowed(k))
+        assert np.all(labels.ravel()[frame.to_map(local)] == k)
+
+
+def test_neighbour_table_matches_the_move_loop():
+    for rows, cols, stay in ((1, 1, False), (1, 5, True), (4, 3, False), (7, 7, True)):
+        moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if stay or (dr, dc) != (0, 0)]
+        want = np.full((rows * cols, len(moves)), -1)
+        for r in range(rows):
+            for c in range(cols):
+                ok = [(r + dr) * cols + c + dc for dr, dc in moves if 0 <= r + dr < rows and 0 <= c + dc < cols]
+                want[r * cols + c, :len(ok)] = ok
+        np.testing.assert_array_equal(_neighbour_table(rows, cols, stay), want)
+
+
+def test_apply_outcomes_is_update_after_update():
+    rng = np.random.default_rng(4)
+    b = rng.random((12, 12))
+    lam = rng.random((12, 12))
+    paths = [rng.choice(144, size=6, replace=False) for _ in range(5)] + [np.empty(0, dtype=np.int64),
+                                                                         np.array([3, 4, 3, 5])]
+    failed = [bool(x) for x in rng.integers(0, 2, size=len(paths))]
+    gammas = [0.05] * len(paths)
+    want = b
+    for p, f, g in zip(paths, failed, gammas):
+        if p.size:
+            want = _belief.update(want, np.stack([p // 12, p % 12], 1), f, lam, g)
+    got = team.apply_outcomes(b, paths, failed, lam, gammas)
+    np.testing.assert_array_equal(got, want)
+    assert not np.shares_memory(got, b)
+
+
+@pytest.mark.parametrize("mode, n", [("radial", 1), ("radial", 5), ("radial", 40), ("none", 3)])
+def test_relocation_score_near_the_candidate_is_the_full_map_score(mode, n):
+    rng = np.random.default_rng(n)
+    b = rng.random((30, 40))
+    h = np.asarray(shannon(b), dtype=np.float64)
+    for cand in ((0, 0), (15, 20), (29, 39), (3, 35)):
+        assert team._relocation_score_near(h, cand, n, 8.0, 0.4, mode) == team.relocation_score(b, cand, n, 8.0, 0.4,
+                                                                                                     mode)
+
+
+def test_plan_threads_default_and_oversubscription():
+    assert team.plan_threads(None, workers=4, cpus=4) == 1
+    assert team.plan_threads(None, workers=1, cpus=4) == 4
+    assert team.plan_threads(2, workers=2, cpus=4) == 2
+    with pytest.raises(ValueError, match="exceed"):
+        team.plan_threads(3, workers=2, cpus=4)
