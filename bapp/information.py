@@ -19,6 +19,7 @@ check them against brute-force Bayes over every hazard layout.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,6 +169,31 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
     r, q, cterm = np.empty(n), np.empty(n), np.empty(n)
     _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm)
     return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta)
+
+
+class TableCache:
+    """Cell tables of one belief for every (gamma, objective, alpha) asked, shared by threads.
+
+    The robots of a team round plan on one belief array: its tables are computed once, on
+    first request, under a lock. A request with another belief or lethality array (by
+    identity: callers build a new array rather than editing one) starts the cache afresh.
+    """
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._for: tuple = (None, None)
+        self._tables: dict = {}
+
+    def get(self, belief, lethality, malfunction, objective, alpha) -> CellTables:
+        with self._lock:
+            b, lam = self._for
+            if b is not belief or lam is not lethality:
+                self._for = (belief, lethality)
+                self._tables = {}
+            key = (malfunction, objective, alpha)
+            if key not in self._tables:
+                self._tables[key] = _tables_unchecked(belief, lethality, malfunction, objective, alpha)
+            return self._tables[key]
 
 
 # ---------------------------------------------------------------------------- path kernels

@@ -21,7 +21,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .config import PlannerConfig
-from .information import CellTables, _tables_unchecked, score_flat
+from .information import CellTables, TableCache, _tables_unchecked, score_flat
 from .search import TIE_REL, Grid, beam_search, random_walk
 
 
@@ -106,21 +106,13 @@ class SweepPlanner(Planner):
     def __init__(self, cfg: PlannerConfig, rng: np.random.Generator):
         super().__init__(cfg, rng)
         # the robots of a team round share one belief: their per-alpha tables are computed once
-        self._cache_for: tuple = (None, None, None)  # (belief, lethality, malfunction) of _cache
-        self._cache: dict = {}
+        self._cache = TableCache()
 
     def alphas(self, req: PlanRequest) -> list[float]:  # pragma: no cover - interface
         raise NotImplementedError
 
     def _tables(self, req: PlanRequest, objective: str, alpha: float) -> CellTables:
-        b, lam, g = self._cache_for
-        if b is not req.belief or lam is not req.lethality or g != req.malfunction:
-            self._cache_for = (req.belief, req.lethality, req.malfunction)
-            self._cache = {}
-        tkey = (objective, alpha)
-        if tkey not in self._cache:
-            self._cache[tkey] = _tables_unchecked(req.belief, req.lethality, req.malfunction, objective, alpha)
-        return self._cache[tkey]
+        return self._cache.get(req.belief, req.lethality, req.malfunction, objective, alpha)
 
     def plan(self, req: PlanRequest) -> Plan:
         cfg = self.cfg
