@@ -53,6 +53,7 @@ class RunnerOptions:
     trial_fn: str = DEFAULT_TRIAL_FN  # "module:function" run per trial
     executor: str = "local"  # where trials run: "local" (the process pool) or "ray" (bapp.executors)
     ray_address: Optional[str] = None  # executor "ray": None = a local Ray runtime with `workers` CPUs
+    threads: Optional[int] = None  # threads planning a trial's robots; None = bapp.team.plan_threads's default
 
     def validate(self) -> "RunnerOptions":
         if self.start_method not in START_METHODS:
@@ -63,6 +64,9 @@ class RunnerOptions:
             raise ConfigError(f"runner.chunk_trials={self.chunk_trials!r}: must be an integer >= 1")
         if not isinstance(self.chunk_seconds, (int, float)) or not self.chunk_seconds > 0:
             raise ConfigError(f"runner.chunk_seconds={self.chunk_seconds!r}: must be a number > 0")
+        if self.threads is not None and (not _is_int(self.threads) or self.threads < 1):
+            raise ConfigError(f"runner.threads={self.threads!r}: must be an integer >= 1, or null for the default "
+                              "(1 beside a pool of workers, else every CPU)")
         if ":" not in self.trial_fn:
             raise ConfigError(f"runner.trial_fn={self.trial_fn!r}: must be 'module:function'")
         from .executors import check_executor
