@@ -24,6 +24,7 @@ from bapp.config import MissionConfig, PlannerConfig
 from bapp.information import _tables_unchecked, score_flat
 from bapp.planners import PlanRequest, make_planner
 from bapp.search import Grid, allowed_cells, random_walk
+from benchmarks.bench_scaling import bench_scaling
 
 
 def _median_time(fn, repeat: int) -> float:
@@ -345,6 +346,7 @@ def main() -> int:
     results["first_call_seconds"] = bench_first_call()
     results["runner_default_experiment"] = bench_workers()
     results["two_cores_without_runner"] = bench_ceiling()
+    results["scaling"] = bench_scaling()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
