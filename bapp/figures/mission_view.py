@@ -82,23 +82,80 @@ def sector_edges(sectors: np.ndarray) -> list[tuple]:
     return segs
 
 
+#: maps with more cells than this are drawn as images (block means of at most MAX_PIXELS a
+#: side) instead of one artist per hazard and per sector border segment
+LARGE_CELLS = 40_000
+MAX_PIXELS = 500
+LARGE_MAX_SECTORS = 64  # more sectors than this on a large map: borders would fill every block, none drawn
+
+
+def block_mean(a: np.ndarray, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Means over k x k blocks (k the smallest factor that fits max_pixels a side; the last
+    blocks of a side not divisible by k are means over the cells they hold)."""
+    a = np.asarray(a, dtype=float)
+    k = max(1, -(-max(a.shape) // max_pixels))
+    if k == 1:
+        return a
+    rows, cols = a.shape
+    pr, pc = -(-rows // k) * k, -(-cols // k) * k
+    pad = np.zeros((pr, pc))
+    cnt = np.zeros((pr, pc))
+    pad[:rows, :cols] = a
+    cnt[:rows, :cols] = 1.0
+    s = pad.reshape(pr // k, k, pc // k, k).sum(axis=(1, 3))
+    n = cnt.reshape(pr // k, k, pc // k, k).sum(axis=(1, 3))
+    return s / n
+
+
+def _draw_large(ax, snap: Snapshot, show_truth: bool):
+    """Belief, hazards and sector borders of a large map as three images, block-averaged."""
+    rows, cols = snap.belief.shape
+    extent = (-0.5, cols - 0.5, rows - 0.5, -0.5)
+    im = ax.imshow(block_mean(snap.belief), cmap=BELIEF_CMAP, vmin=0.0, vmax=1.0, origin="upper",
+                   interpolation="nearest", extent=extent)
+    if show_truth:
+        frac = block_mean(snap.truth)  # share of hazard cells in each block, drawn as red tint
+        rgba = np.zeros(frac.shape + (4,))
+        rgba[..., 0], rgba[..., 1], rgba[..., 2] = 0.894, 0.102, 0.110
+        rgba[..., 3] = 0.4 * frac
+        ax.imshow(rgba, origin="upper", interpolation="nearest", extent=extent, gid="hazard")
+    if snap.sectors is not None and snap.sectors.max() < LARGE_MAX_SECTORS:
+        sec = snap.sectors
+        border = np.zeros(sec.shape, dtype=bool)
+        border[:, :-1] |= (sec[:, :-1] != sec[:, 1:]) & (sec[:, :-1] >= 0) & (sec[:, 1:] >= 0)
+        border[:-1, :] |= (sec[:-1, :] != sec[1:, :]) & (sec[:-1, :] >= 0) & (sec[1:, :] >= 0)
+        b = block_mean(border) > 0
+        rgba = np.zeros(b.shape + (4,))
+        rgba[..., 0] = 0.545
+        rgba[..., 3] = np.where(b, 0.8, 0.0)
+        ax.imshow(rgba, origin="upper", interpolation="nearest", extent=extent, gid="sector")
+    return im
+
+
 def draw_map(ax, snap: Snapshot, *, colorbar: bool = True, fig=None, show_truth: bool = True, mode_colors=True):
     """Belief heat map with hazards outlined, sector borders, base and this round's paths.
 
     Artists (for tests): one image (the belief), one Rectangle per true hazard (label
     ``hazard``), one line per sector border segment (gid ``sector``), one line per path
     (gid ``path``; dashed if the robot failed) and a star for the base (gid ``base``).
+    A map of more than LARGE_CELLS cells is drawn downsampled instead: the block-mean belief,
+    the share of hazards per block as a red tint (an image, gid ``hazard``) and the blocks
+    that hold a sector border (an image, gid ``sector``; none above LARGE_MAX_SECTORS
+    sectors); paths and base stay in cell units.
     """
-    im = ax.imshow(snap.belief, cmap=BELIEF_CMAP, vmin=0.0, vmax=1.0, origin="upper", interpolation="nearest")
+    if snap.belief.size > LARGE_CELLS:
+        im = _draw_large(ax, snap, show_truth)
+    else:
+        im = ax.imshow(snap.belief, cmap=BELIEF_CMAP, vmin=0.0, vmax=1.0, origin="upper", interpolation="nearest")
     if colorbar and fig is not None:
         cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
         cb.set_label("belief P(hazard)")
-    if show_truth:
+    if show_truth and snap.belief.size <= LARGE_CELLS:
         for r, c in np.argwhere(snap.truth):
             ax.add_patch(
                 Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, edgecolor="#e41a1c", linewidth=1.2, gid="hazard")
             )
-    if snap.sectors is not None:
+    if snap.sectors is not None and snap.belief.size <= LARGE_CELLS:
         for xs, ys in sector_edges(snap.sectors):
             ax.plot(xs, ys, color="#8b0000", linewidth=1.3, linestyle="--", gid="sector")
     br, bc = snap.base

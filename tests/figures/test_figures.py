@@ -221,3 +221,29 @@ def test_figures_are_byte_identical_when_drawn_twice(tmp_path):
         a, b = (tmp_path / "a" / name).read_bytes(), (tmp_path / "b" / name).read_bytes()
         assert a == b, name
     assert b"CreationDate" not in (tmp_path / "a" / "fig3.pdf").read_bytes()
+
+
+def test_a_large_map_is_drawn_downsampled():
+    """A million-cell map: a few images of at most MAX_PIXELS a side, no per-cell artists."""
+    import matplotlib.pyplot as plt
+
+    from bapp.figures.mission_view import MAX_PIXELS, Snapshot, block_mean, draw_map
+
+    rng = np.random.default_rng(0)
+    rows, cols = 1000, 999
+    sectors = np.where(np.arange(cols)[None, :] < 400, 0, 1).repeat(rows, 0)
+    sectors[500, 500] = -1
+    snap = Snapshot(round=1, belief=rng.random((rows, cols)), truth=rng.random((rows, cols)) < 0.3, base=(500, 500),
+                    sectors=sectors, paths=[np.array([[500, 501], [501, 502]])], failed=[False], kinds=["explorer"],
+                    alphas=[0.5], entropy=0.9)
+    fig, ax = plt.subplots()
+    draw_map(ax, snap)
+    images = ax.get_images()
+    assert len(images) == 3 and not ax.patches  # belief, hazard tint, sector borders
+    assert all(max(im.get_array().shape[:2]) <= MAX_PIXELS for im in images)
+    assert [l for l in ax.get_lines() if l.get_gid() == "path"]
+    plt.close(fig)
+    # block means: exact on a small example, the ragged last block averages the cells it holds
+    a = np.arange(15.0).reshape(3, 5)
+    np.testing.assert_allclose(block_mean(a, 3), [[(0 + 1 + 5 + 6) / 4, (2 + 3 + 7 + 8) / 4, (4 + 9) / 2],
+                                                  [(10 + 11) / 2, (12 + 13) / 2, 14.0]])
