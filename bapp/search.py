@@ -71,7 +71,8 @@ _NBR_CACHE: dict = {}
 def _neighbour_table(rows, cols, allow_stay):
     """Row c: the in-bounds neighbours of cell c in move order, packed to the left, then -1."""
     key = (rows, cols, allow_stay)
-    if key not in _NBR_CACHE:
+    table = _NBR_CACHE.get(key)
+    if table is None:  # threads may build one twice; each returns its own, never a missing key
         moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if allow_stay or (dr, dc) != (0, 0)]
         rr, cc = np.divmod(np.arange(rows * cols, dtype=np.int64), cols)
         table = np.full((rows * cols, len(moves)), -1, dtype=np.int64)
@@ -84,9 +85,9 @@ def _neighbour_table(rows, cols, allow_stay):
             k += ok
         table.setflags(write=False)
         if len(_NBR_CACHE) >= 16:  # windows change shape from round to round: keep the cache small
-            _NBR_CACHE.pop(next(iter(_NBR_CACHE)))
+            _NBR_CACHE.clear()
         _NBR_CACHE[key] = table
-    return _NBR_CACHE[key]
+    return table
 
 
 def start_cells(grid: Grid, allowed: np.ndarray, base: int) -> np.ndarray:
@@ -297,12 +298,13 @@ def _map_keys(n_cells):
     """The two hash keys of every cell of an n_cells map (drawn once per map size)."""
     if n_cells <= _HASH_KEYS.shape[1]:
         return _HASH_KEYS[:, :n_cells]
-    if n_cells not in _KEY_CACHE:
+    keys = _KEY_CACHE.get(n_cells)
+    if keys is None:
+        keys = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, n_cells), dtype=np.int64)
         if len(_KEY_CACHE) >= 2:
             _KEY_CACHE.clear()
-        _KEY_CACHE[n_cells] = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, n_cells),
-                                                                         dtype=np.int64)
-    return _KEY_CACHE[n_cells]
+        _KEY_CACHE[n_cells] = keys
+    return keys
 
 
 _WINDOW_KEYS: dict = {}
@@ -313,13 +315,15 @@ def _hash_keys(grid: Grid):
     if grid.full is None:
         return _map_keys(grid.n_cells)
     key = (grid.rows, grid.cols, grid.origin, grid.full)
-    if key not in _WINDOW_KEYS:
+    keys = _WINDOW_KEYS.get(key)
+    if keys is None:
         (r0, c0), (full_rows, full_cols) = grid.origin, grid.full
         idx = ((r0 + np.arange(grid.rows))[:, None] * full_cols + (c0 + np.arange(grid.cols))[None, :]).ravel()
+        keys = np.ascontiguousarray(_map_keys(full_rows * full_cols)[:, idx])
         if len(_WINDOW_KEYS) >= 4:
             _WINDOW_KEYS.clear()
-        _WINDOW_KEYS[key] = np.ascontiguousarray(_map_keys(full_rows * full_cols)[:, idx])
-    return _WINDOW_KEYS[key]
+        _WINDOW_KEYS[key] = keys
+    return keys
 
 
 # ---------------------------------------------------------------------------- random walk
