@@ -111,7 +111,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         if cfg.team.relocate and rnd > 1 and (rnd - 1) % cfg.team.relocate_every == 0:
             base = _team.relocate(belief, base, n, cfg.team.search_radius, cfg.team.explore_radius,
                                   cfg.team.tau_safe, cfg.team.partition_offset, mode)
-        labels = _team.sectors((rows, cols), base, n, cfg.team.partition_offset, mode, belief)
+        labels = _team.round_sectors((rows, cols), base, n, cfg.team.partition_offset, mode, belief)
         n_deploy = min(n, available)
         kinds = ["explorer"] * n_deploy
         triggered = -1

@@ -73,6 +73,27 @@ def sectors(shape, base, n: int, offset: float = 0.0, mode: str = "radial", beli
     return labels
 
 
+_ROUND_SECTORS: dict = {}
+
+
+def round_sectors(shape, base, n: int, offset: float = 0.0, mode: str = "radial", belief=None) -> np.ndarray:
+    """:func:`sectors` for a mission round, read-only. Radial and single-region labels depend on
+    the base only, so they are computed once per base (the angles of every cell cost 0.2 s at
+    1000x1000) and kept until another base or grid asks; entropy-balanced ones every time."""
+    if mode == "entropy_balanced" and n > 1:
+        labels = sectors(shape, base, n, offset, mode, belief)
+        labels.setflags(write=False)
+        return labels
+    key = (tuple(int(v) for v in shape), (int(base[0]), int(base[1])), int(n), float(offset), mode)
+    labels = _ROUND_SECTORS.get(key)
+    if labels is None:
+        labels = sectors(shape, base, n, offset, mode, belief)
+        labels.setflags(write=False)
+        _ROUND_SECTORS.clear()  # one map's labels at a time
+        _ROUND_SECTORS[key] = labels
+    return labels
+
+
 def sector_entropy(belief, labels, n: int) -> np.ndarray:
     """Total Shannon entropy of each sector's cells."""
     h = np.asarray(shannon(belief), dtype=np.float64)
@@ -330,14 +351,14 @@ def plan_round(planner, requests, threads: int = 1) -> list:
         clone = copy.copy(planner)  # shares the config and the round's table cache
         clone.rng = _advanced(state, off)
         clones.append(clone)
+    # where each robot's stream must end: where the next one's starts, and the round's end
+    ends = [c.rng.bit_generator.state for c in clones[1:]] + [_advanced(state, offsets[-1]).bit_generator.state]
     with ThreadPoolExecutor(max_workers=min(threads, len(requests))) as pool:
         plans = list(pool.map(lambda cr: cr[0].plan(cr[1]), zip(clones, requests)))
-    ok = all(c.rng.bit_generator.state == _advanced(state, end).bit_generator.state
-             for c, end in zip(clones, offsets[1:]))
-    if not ok:  # pragma: no cover - a planner drew other than counted: fall back to the sequential plans
-        bitgen.state = state
+    if any(c.rng.bit_generator.state != end for c, end in zip(clones, ends)):
+        bitgen.state = state  # a planner drew other than counted: the sequential plans instead
         return [planner.plan(r) for r in requests]
-    bitgen.state = _advanced(state, offsets[-1]).bit_generator.state
+    bitgen.state = ends[-1]
     return plans
 
 

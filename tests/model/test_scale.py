@@ -115,3 +115,22 @@ def test_plan_threads_default_and_oversubscription():
     assert team.plan_threads(2, workers=2, cpus=4) == 2
     with pytest.raises(ValueError, match="exceed"):
         team.plan_threads(3, workers=2, cpus=4)
+
+
+@pytest.mark.parametrize("mode", ["radial", "none", "entropy_balanced"])
+def test_round_sectors_are_the_sectors_and_read_only(mode):
+    rng = np.random.default_rng(0)
+    b = rng.random((15, 17))
+    for base in ((7, 8), (0, 3), (7, 8)):
+        got = team.round_sectors((15, 17), base, 6, 0.3, mode, b)
+        np.testing.assert_array_equal(got, team.sectors((15, 17), base, 6, 0.3, mode, b))
+        with pytest.raises(ValueError):
+            got[0, 0] = 2
+
+
+def test_a_miscounted_round_falls_back_to_the_sequential_plans(monkeypatch):
+    cfg = MissionConfig.from_dict(LARGE[0])
+    want = _key(simulate(cfg, 5, 0, threads=1))
+    real = team._draws
+    monkeypatch.setattr(team, "_draws", lambda planner, req: real(planner, req) + 1)
+    assert _key(simulate(cfg, 5, 0, threads=2)) == want
