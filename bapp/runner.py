@@ -65,8 +65,7 @@ class RunnerOptions:
         if not isinstance(self.chunk_seconds, (int, float)) or not self.chunk_seconds > 0:
             raise ConfigError(f"runner.chunk_seconds={self.chunk_seconds!r}: must be a number > 0")
         if self.threads is not None and (not _is_int(self.threads) or self.threads < 1):
-            raise ConfigError(f"runner.threads={self.threads!r}: must be an integer >= 1, or null for the default "
-                              "(1 beside a pool of workers, else every CPU)")
+            raise ConfigError(f"runner.threads={self.threads!r}: must be an integer >= 1, or null for the default (1)")
         if ":" not in self.trial_fn:
             raise ConfigError(f"runner.trial_fn={self.trial_fn!r}: must be 'module:function'")
         from .executors import check_executor

@@ -363,13 +363,16 @@ def plan_round(planner, requests, threads: int = 1) -> list:
 
 
 def plan_threads(threads, workers: int, cpus: int | None = None) -> int:
-    """Threads per trial next to `workers` trial processes: `threads`, or by default 1 when
-    trials run in parallel and every CPU when one process runs them all. Never more than the
-    CPUs allow beside the workers (workers x threads <= CPUs)."""
+    """Threads per trial next to `workers` trial processes: `threads`, or 1 by default. Never
+    more than the CPUs allow beside the workers (workers x threads <= CPUs).
+
+    The default is 1 even for a lone trial: on the 2-core reference machine a second thread
+    did not shorten a round (README "Large maps"): the plans' kernels are short and the Python
+    around them holds the GIL."""
     if cpus is None:
         cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if threads is None:
-        return 1 if workers > 1 else max(1, cpus)
+        return 1
     if workers * threads > cpus:
         raise ValueError(f"runner.threads={threads} with workers={workers}: {workers * threads} threads "
                          f"exceed the {cpus} CPUs")

@@ -2,7 +2,8 @@
 
 For map sides 20, 100, 300, 1000 at 15 and 500 TID explorers (T = 15, beam 64, 7 alphas), on
 1 and 2 planning threads (500 robots need more than 20x20 cells: that point is left out): seconds per round, seconds per robot-plan (the round divided by its
-robots) and the peak memory of the process. Each point runs in a fresh process (its peak RSS
+robots), the CPU seconds per round of the process (all its threads: on a shared machine
+the steadier number) and the peak memory of the process. Each point runs in a fresh process (its peak RSS
 is its own; numba's cache is warmed by a tiny mission first). Also the cost of one plan at
 1000x1000 against the same plan at 20x20. Prints a table, returns a dict (``make bench``
 stores it in bench.json) and draws outputs/bench_scaling.png.
@@ -31,12 +32,16 @@ def cfg(rows, n, rounds):
     return MissionConfig.from_dict({"grid": {"rows": rows, "cols": rows}, "team": {"explorers": n}, "rounds": rounds,
                                     "planner": {"name": "tid"}, "lethality": 0.7})
 simulate(cfg(6, 2, 1), 0, 0, threads=threads)  # load the compiled kernels
-ticks = []
-t0 = time.perf_counter()
-records = simulate(cfg(side, n, rounds), 0, 0, observer=lambda s: ticks.append(time.perf_counter()), threads=threads)
+ticks, cpu = [], []
+def tick(state):
+    ticks.append(time.perf_counter())
+    cpu.append(time.process_time())
+t0, c0 = time.perf_counter(), time.process_time()
+records = simulate(cfg(side, n, rounds), 0, 0, observer=tick, threads=threads)
 rounds_s = [b - a for a, b in zip([t0] + ticks, ticks)]
+cpu_s = [b - a for a, b in zip([c0] + cpu, cpu)]
 deployed = [sum(1 for r in records if r["round"] == k + 1) for k in range(len(ticks))]
-print(json.dumps({"round_s": rounds_s, "deployed": deployed,
+print(json.dumps({"round_s": rounds_s, "round_cpu_s": cpu_s, "deployed": deployed,
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
@@ -92,6 +97,7 @@ def bench_scaling(sides=SIDES, teams=TEAMS, threads=THREADS, rounds=ROUNDS, plan
                 per_round = statistics.median(r["round_s"])
                 per_plan = statistics.median(s / d for s, d in zip(r["round_s"], r["deployed"]) if d)
                 points.append({"side": side, "robots": n, "threads": th, "round_s": per_round,
+                               "round_cpu_s": statistics.median(r["round_cpu_s"]),
                                "plan_s": per_plan, "peak_rss_mb": r["peak_rss_mb"], "rounds": r["round_s"],
                                "deployed": r["deployed"], "wall_s": time.perf_counter() - t})
     plan = _run(_PLAN, plan_reps)
@@ -139,11 +145,11 @@ def draw(result: dict, path="outputs/bench_scaling.png") -> Path:
 
 
 def table(result: dict) -> str:
-    lines = ["| map | robots | threads | s per round | ms per robot-plan | peak memory (MB) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| map | robots | threads | s per round | CPU s per round | ms per robot-plan | peak memory (MB) |",
+             "|---|---|---|---|---|---|---|"]
     for p in result["points"]:
-        lines.append(f"| {p['side']}x{p['side']} | {p['robots']} | {p['threads']} | {p['round_s']:.3f} | "
-                     f"{p['plan_s'] * 1e3:.2f} | {p['peak_rss_mb']:.0f} |")
+        lines.append(f"| {p['side']}×{p['side']} | {p['robots']} | {p['threads']} | {p['round_s']:.3f} | "
+                     f"{p['round_cpu_s']:.3f} | {p['plan_s'] * 1e3:.2f} | {p['peak_rss_mb']:.0f} |")
     lines.append(f"\none TID plan from the centre, whole map as region (T 15, beam 64, 7 alphas): "
                  f"20x20 {result['plan_s_20'] * 1e3:.2f} ms, 100x100 {result['plan_s_100'] * 1e3:.2f} ms, "
                  f"1000x1000 {result['plan_s_1000'] * 1e3:.2f} ms; 1000 vs 20: "

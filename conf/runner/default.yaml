@@ -13,4 +13,4 @@ runner:
   resume: true             # skip (config hash, trial) pairs already in results_dir
   progress: true           # tqdm progress bar on stderr (shown only on a terminal)
   trial_fn: bapp.mission:simulate  # module:function run per trial (tests swap in a fake)
-  threads: null            # threads planning one trial's robots (same rows for any count); null = 1 beside a pool, else every CPU
+  threads: null            # threads planning one trial's robots (same rows for any count); null = 1; workers x threads <= CPUs

@@ -111,7 +111,7 @@ def test_relocation_score_near_the_candidate_is_the_full_map_score(mode, n):
 
 def test_plan_threads_default_and_oversubscription():
     assert team.plan_threads(None, workers=4, cpus=4) == 1
-    assert team.plan_threads(None, workers=1, cpus=4) == 4
+    assert team.plan_threads(None, workers=1, cpus=4) == 1
     assert team.plan_threads(2, workers=2, cpus=4) == 2
     with pytest.raises(ValueError, match="exceed"):
         team.plan_threads(3, workers=2, cpus=4)
