@@ -30,6 +30,9 @@ LARGE = [
     {"planner": {"name": "random"}, "grid": {"rows": 40, "cols": 40}, "team": {"explorers": 5}, "rounds": 3},
     {"planner": {"name": "tid", "objective": "be_literal"}, "grid": {"rows": 40, "cols": 40, "allow_revisit": True},
      "team": {"explorers": 4}, "rounds": 2, "path_length": 5},
+    # entropy-balanced sectors, and hifi robots from round 4 on (the map's entropy barely moves)
+    {"planner": {"name": "tid"}, "grid": {"rows": 50, "cols": 50, "allow_stay": True},
+     "team": {"explorers": 8, "partition": "entropy_balanced"}, "rounds": 6, "path_length": 8},
 ]
 
 
@@ -41,11 +44,13 @@ def test_window_plans_what_the_whole_map_plans(data, monkeypatch):
     monkeypatch.setattr(team, "round_frame", lambda *a: frames.append(real(*a)) or frames[-1])
     windowed = simulate(cfg, 0, 1)
     assert not any(f.whole for f in frames)  # the test exercises real windows
+    if cfg.team.partition == "entropy_balanced":
+        assert any(r["kind"] == "hifi" for r in windowed)
     monkeypatch.setattr(team, "round_frame", _whole_map_frame)
     assert _key(windowed) == _key(simulate(cfg, 0, 1))
 
 
-@pytest.mark.parametrize("data", LARGE[:4])
+@pytest.mark.parametrize("data", LARGE[:4] + LARGE[5:])
 def test_two_threads_plan_what_one_thread_plans(data):
     cfg = MissionConfig.from_dict(data)
     assert _key(simulate(cfg, 3, 0, threads=1)) == _key(simulate(cfg, 3, 0, threads=2))
