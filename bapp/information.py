@@ -19,6 +19,7 @@ check them against brute-force Bayes over every hazard layout.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +77,20 @@ def _clip01(x):
     return x
 
 
+@njit(cache=True, nogil=True)
+def _posterior(pc, x):
+    """A posterior x of belief pc: exactly pc where pc is 0 or 1 (as in bapp.belief), else x clipped.
+
+    At pc = 1 the formulas give 1 - 1 ulp, which Shannon entropy turns into ~1e-15 nats
+    but the behavioral entropy into a large value (0.29 nats at alpha = 0.25).
+    """
+    if pc <= 0.0:
+        return 0.0
+    if pc >= 1.0:
+        return 1.0
+    return _clip01(x)
+
+
 # ---------------------------------------------------------------------------- cell tables
 @dataclass(frozen=True)
 class CellTables:
@@ -116,7 +131,7 @@ def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, en
         s = 1.0 - oms
         if s > 0.0:
             a = math.exp(la)
-            ent_p0[c] = _ent(_clip01(pc * a / s), code, alpha, beta)
+            ent_p0[c] = _ent(_posterior(pc, pc * a / s), code, alpha, beta)
             r[c] = a / s
             q[c] = b / s
         else:
@@ -154,6 +169,31 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
     r, q, cterm = np.empty(n), np.empty(n), np.empty(n)
     _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm)
     return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta)
+
+
+class TableCache:
+    """Cell tables of one belief for every (gamma, objective, alpha) asked, shared by threads.
+
+    The robots of a team round plan on one belief array: its tables are computed once, on
+    first request, under a lock. A request with another belief or lethality array (by
+    identity: callers build a new array rather than editing one) starts the cache afresh.
+    """
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._for: tuple = (None, None)
+        self._tables: dict = {}
+
+    def get(self, belief, lethality, malfunction, objective, alpha) -> CellTables:
+        with self._lock:
+            b, lam = self._for
+            if b is not belief or lam is not lethality:
+                self._for = (belief, lethality)
+                self._tables = {}
+            key = (malfunction, objective, alpha)
+            if key not in self._tables:
+                self._tables[key] = _tables_unchecked(belief, lethality, malfunction, objective, alpha)
+            return self._tables[key]
 
 
 # ---------------------------------------------------------------------------- path kernels
@@ -233,6 +273,20 @@ def _self_avoiding(path, length, seen, tag):
     return True
 
 
+_SHORT = 48  # paths up to this long are checked for repeats pairwise, without scratch over cells
+
+
+@njit(cache=True, nogil=True)
+def _self_avoiding_short(path, length):
+    """Whether path[:length] visits no cell twice, by comparing every pair."""
+    for j in range(1, length):
+        c = path[j]
+        for k in range(j):
+            if path[k] == c:
+                return False
+    return True
+
+
 @njit(cache=True, nogil=True)
 def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
                 code, alpha, beta, stamp, count, distinct, tag, closed_form=True):
@@ -287,7 +341,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
             oms = pc * (-math.expm1(la)) + (1.0 - pc) * (-math.expm1(n_i * log1m_gamma))
             ls = math.log1p(-oms)
             s = 1.0 - oms
-            e0 = _ent(_clip01(pc * math.exp(la) / s), code, alpha, beta) if s > 0.0 else 0.0
+            e0 = _ent(_posterior(pc, pc * math.exp(la) / s), code, alpha, beta) if s > 0.0 else 0.0
         g = ent_p[c]
         if S > 0.0:
             g -= S * e0
@@ -299,7 +353,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
                 lo = -math.inf
             else:
                 lo = log_S - ls
-            p1 = _clip01(pc * (-math.expm1(la + lo)) / one_m_S)
+            p1 = _posterior(pc, pc * (-math.expm1(la + lo)) / one_m_S)
             g -= one_m_S * _ent(p1, code, alpha, beta)
         gain += g
     return gain
@@ -310,20 +364,32 @@ def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p
     n_paths = paths.shape[0]
     n_cells = p.shape[0]
     out = np.empty(n_paths)
-    stamp = np.full(n_cells, -1, dtype=np.int64)
-    count = np.zeros(n_cells, dtype=np.int64)
+    # scratch arrays over cells, allocated on first use: a batch of one self-avoiding path
+    # (the selection score of a plan) then costs nothing that grows with the map
+    stamp = np.empty(0, dtype=np.int64)
+    count = np.empty(0, dtype=np.int64)
     distinct = np.empty(paths.shape[1], dtype=np.int64)
-    seen = np.full(n_cells, -1, dtype=np.int64)
+    seen = np.empty(0, dtype=np.int64)
     for i in range(n_paths):
         path = paths[i]
         length = lengths[i]
         # the common case straight to the closed form: the same arithmetic as inside
         # _score_path, but this loop runs about 1.6x faster without the general case inline
-        if code == 0 and _self_avoiding(path, length, seen, i):
-            out[i] = _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
-        else:
-            out[i] = _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
-                                 code, alpha, beta, stamp, count, distinct, i)
+        if code == 0:
+            if length <= _SHORT:
+                sa = _self_avoiding_short(path, length)
+            else:
+                if seen.shape[0] == 0:
+                    seen = np.full(n_cells, -1, dtype=np.int64)
+                sa = _self_avoiding(path, length, seen, i)
+            if sa:
+                out[i] = _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
+                continue
+        if stamp.shape[0] == 0:
+            stamp = np.full(n_cells, -1, dtype=np.int64)
+            count = np.zeros(n_cells, dtype=np.int64)
+        out[i] = _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+                             code, alpha, beta, stamp, count, distinct, i)
     return out
 
 

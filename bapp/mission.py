@@ -13,7 +13,7 @@ they stay the same, drives the Gibbs sampler and the posterior samples of the jo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Optional
 
 import numpy as np
@@ -26,7 +26,7 @@ from .config import MissionConfig
 from .entropy import shannon
 from .planners import PlanRequest
 from .registry import make_planner, planner_names
-from .search import Grid, allowed_cells
+from .search import Grid
 
 
 @dataclass(frozen=True)
@@ -69,8 +69,11 @@ def initial_belief(cfg: MissionConfig) -> np.ndarray:
 
 
 def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
-             observer: Optional[Callable[[RoundState], None]] = None) -> list[dict]:
+             observer: Optional[Callable[[RoundState], None]] = None, threads: int = 1) -> list[dict]:
     """Run one trial and return one record (dict) per robot deployment.
+
+    `threads`: the robots of a round are planned on this many threads; the records are the
+    same for any count (see :func:`bapp.team.plan_round`).
 
     Keys: experiment, planner, lethality, rows, cols, path_length, n_robots, trial, round,
     robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
@@ -87,6 +90,8 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     if not isinstance(cfg, MissionConfig):
         raise ValueError(f"cfg must be a MissionConfig; got {type(cfg).__name__}")
     cfg.validate()
+    if not (isinstance(threads, (int, np.integer)) and not isinstance(threads, bool) and threads >= 1):
+        raise ValueError(f"threads must be an integer >= 1; got {threads!r}")
     rng = streams(seed, trial)
     world = _world.generate(cfg, rng["world"], hazard_map)
     planner = make_planner(cfg.planner, rng["planner"])
@@ -110,7 +115,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     jb = None
     if joint_on:
         jb = _joint.JointBelief(belief, exact_max=bc.exact_max, samples=bc.samples, burn_in=bc.burn_in, thin=bc.thin)
-    want_samples = use_joint and cfg.planner.objective == "mutual_info" and cfg.planner.name == "std_itp"
+    want_samples = use_joint and getattr(cfg.planner, "objective", None) == "mutual_info"
     h0 = float(np.sum(shannon(belief)))
     history = [1.0]
     base = cfg.base_cell
@@ -129,7 +134,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         if cfg.team.relocate and rnd > 1 and (rnd - 1) % cfg.team.relocate_every == 0:
             base = _team.relocate(belief, base, n, cfg.team.search_radius, cfg.team.explore_radius,
                                   cfg.team.tau_safe, cfg.team.partition_offset, mode)
-        labels = _team.sectors((rows, cols), base, n, cfg.team.partition_offset, mode, belief)
+        labels = _team.round_sectors((rows, cols), base, n, cfg.team.partition_offset, mode, belief)
         n_deploy = min(n, available)
         kinds = ["explorer"] * n_deploy
         triggered = -1
@@ -141,29 +146,29 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
             kinds[triggered] = "hifi"
             hifi_left -= 1
 
-        base_flat = base[0] * cols + base[1]
-        belief_flat = belief.ravel().copy()
+        # the robots plan in the window of the map their paths can reach (the whole map when small)
+        regions = [0 if mode == "none" else j for j in range(n_deploy)]
+        frame = _team.round_frame(grid, labels, base, regions, T)
+        belief_local = frame.local(belief.ravel().copy())
+        lam_local = frame.local(lam_flat)
+        gammas = [_world.malfunction_of(kinds[j], cfg) for j in range(n_deploy)]
         post = None
-        if want_samples:
-            post = jb.sample(bc.mi_samples, rng["joint"]).reshape(bc.mi_samples, -1)
-        plans, gammas = [], []
-        for j in range(n_deploy):
-            region = labels == (0 if mode == "none" else j)
-            gamma = _world.malfunction_of(kinds[j], cfg)
-            req = PlanRequest(grid=grid, belief=belief_flat, lethality=lam_flat, malfunction=gamma,
-                              allowed=allowed_cells(grid, region, base_flat), base=base_flat, path_length=T,
-                              robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit,
-                              posterior_samples=post)
-            plans.append(planner.plan(req))
-            gammas.append(gamma)
+        if want_samples:  # posterior layouts for the mutual_info objective, in the window
+            samples = jb.sample(bc.mi_samples, rng["joint"]).reshape(bc.mi_samples, -1)
+            post = np.stack([frame.local(x) for x in samples])
+        reqs = [PlanRequest(grid=frame.grid, belief=belief_local, lethality=lam_local, malfunction=gammas[j],
+                            allowed=frame.allowed(regions[j]), base=frame.base, path_length=T,
+                            robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit,
+                            posterior_samples=post)
+                for j in range(n_deploy)]
+        plans = [replace(p, cells=frame.to_map(p.cells)) for p in _team.plan_round(planner, reqs, threads)]
         failed = [_world.execute(world, p.cells, g, rng["execution"]) for p, g in zip(plans, gammas)]
-        for p, g, f in zip(plans, gammas, failed):
-            if p.cells.size:
-                if mf_on:
-                    mf = _belief.update(mf, grid.rc(p.cells), f, lam, g)
-                if joint_on:
-                    jb.observe(grid.rc(p.cells), f, lam, g)
+        if mf_on:
+            mf = _team.apply_outcomes(mf, [p.cells for p in plans], failed, lam, gammas)
         if joint_on:
+            for p, g, f in zip(plans, gammas, failed):
+                if p.cells.size:
+                    jb.observe(grid.rc(p.cells), f, lam, g)
             joint = jb.marginals(rng["joint"])
         belief = joint if use_joint else mf
         lost += int(sum(failed))

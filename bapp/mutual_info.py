@@ -201,5 +201,5 @@ def beam_search_mi(grid: Grid, samples: np.ndarray, lethality: np.ndarray, malfu
     noise = rng.random((T, n_keys))
     terms, c = _step_terms(samples, np.asarray(lethality, dtype=np.float64), float(malfunction), failure_model)
     path, score = _beam_mi_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, first, nbrs, allowed,
-                                  noise, _hash_keys(grid.n_cells), terms, float(c))
+                                  noise, _hash_keys(grid), terms, float(c))
     return path, float(score)

@@ -58,6 +58,7 @@ class RunnerOptions:
     trial_fn: str = DEFAULT_TRIAL_FN  # "module:function" run per trial
     executor: str = "local"  # where trials run: "local" (the process pool) or "ray" (bapp.executors)
     ray_address: Optional[str] = None  # executor "ray": None = a local Ray runtime with `workers` CPUs
+    threads: Optional[int] = None  # threads planning a trial's robots; None = 1 (see plan_threads)
 
     def validate(self) -> "RunnerOptions":
         if self.start_method not in START_METHODS:
@@ -68,6 +69,8 @@ class RunnerOptions:
             raise ConfigError(f"runner.chunk_trials={self.chunk_trials!r}: must be an integer >= 1")
         if not isinstance(self.chunk_seconds, (int, float)) or not self.chunk_seconds > 0:
             raise ConfigError(f"runner.chunk_seconds={self.chunk_seconds!r}: must be a number > 0")
+        if self.threads is not None and (not _is_int(self.threads) or self.threads < 1):
+            raise ConfigError(f"runner.threads={self.threads!r}: must be an integer >= 1, or null for the default (1)")
         if ":" not in self.trial_fn:
             raise ConfigError(f"runner.trial_fn={self.trial_fn!r}: must be 'module:function'")
         from .executors import check_executor
@@ -155,6 +158,21 @@ def check_trial_fn(spec: str) -> None:
         resolve_trial_fn(spec)
 
 
+def plan_threads(threads: Optional[int], workers: int, cpus: Optional[int] = None) -> int:
+    """Threads planning the robots of a trial next to ``workers`` trial processes: ``threads``,
+    or 1 by default; never more than the CPUs allow beside the workers (workers x threads <=
+    CPUs). The default is 1 even for a lone trial: on the 2-core reference machine a second
+    thread did not shorten a round (README "Large maps": the plans' kernels are short and the
+    Python around them holds the GIL)."""
+    cpus = default_workers() if cpus is None else cpus
+    if threads is None:
+        return 1
+    if workers * threads > cpus:
+        raise ConfigError(f"runner.threads={threads} with workers={workers}: {workers * threads} threads "
+                          f"exceed the {cpus} CPUs; allowed: workers x runner.threads <= {cpus}")
+    return int(threads)
+
+
 def default_workers() -> int:
     """The number of CPUs this process may run on."""
     try:
@@ -209,10 +227,10 @@ def _init_worker() -> None:
 
 def _job(key: str, payload: tuple) -> tuple:
     if key not in _JOBS:
-        mission, hazard_map, trial_fn, extra = payload
+        mission, hazard_map, trial_fn, extra, threads = payload
         if len(_JOBS) >= 8:  # a long multirun: keep the cache small
             _JOBS.clear()
-        _JOBS[key] = (MissionConfig.from_dict(mission), hazard_map, resolve_trial_fn(trial_fn), extra)
+        _JOBS[key] = (MissionConfig.from_dict(mission), hazard_map, resolve_trial_fn(trial_fn), extra, threads)
     return _JOBS[key]
 
 
@@ -221,11 +239,14 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
     """Run one trial (in a worker or in-process): (trial, records, error line, traceback).
 
     ``payload`` is plain data, (mission dict, hazard map or None, "module:function", extra
-    columns); ``key`` identifies it, so each worker builds the MissionConfig once per job.
+    columns, planning threads); ``key`` identifies it, so each worker builds the
+    MissionConfig once per job. The trial function gets ``threads=`` only when it is above 1.
     """
     try:
-        cfg, hazard_map, fn, extra = _job(key, payload)
+        cfg, hazard_map, fn, extra, threads = _job(key, payload)
         kwargs = {} if hazard_map is None else {"hazard_map": hazard_map}
+        if threads > 1:
+            kwargs["threads"] = threads
         records = fn(cfg, seed, trial, **kwargs)
         records = [dict(r, **extra) for r in records]
         if not records:
@@ -520,7 +541,8 @@ def run(
     bar = tqdm(total=len(todo), desc=f"{mission.experiment}/{mission.planner.name} {chash[:8]}",
                unit="trial", disable=None if options.progress else True, file=sys.stderr, dynamic_ncols=True)
     payload = (mission_dict, hazard_map, options.trial_fn,
-               {"config_hash": chash, "bapp_version": made_by["bapp_version"], "model_version": MODEL_VERSION})
+               {"config_hash": chash, "bapp_version": made_by["bapp_version"], "model_version": MODEL_VERSION},
+               plan_threads(options.threads, min(workers, len(todo))))
     try:
         for outcome in _trial_outcomes(todo, f"{chash}-{os.getpid()}-{time.monotonic_ns()}", payload,
                                        seed, workers, options):

@@ -26,6 +26,7 @@ from bapp.planners import PlanRequest, make_planner
 from bapp.registry import make_config
 from bapp.search import Grid, allowed_cells, random_walk
 from benchmarks.bench_joint import bench_joint
+from benchmarks.bench_scaling import bench_scaling
 
 
 def _median_time(fn, repeat: int) -> float:
@@ -348,6 +349,7 @@ def main() -> int:
     results["runner_default_experiment"] = bench_workers()
     results["two_cores_without_runner"] = bench_ceiling()
     results["joint_belief"] = bench_joint()
+    results["scaling"] = bench_scaling()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]

@@ -30,7 +30,7 @@ def _mission(planner="sig") -> MissionConfig:
 
 
 PAYLOAD = ({"experiment": "ray", "rounds": 2, "path_length": 4, "grid": {"rows": 6, "cols": 6}},
-           None, fake_spec(fake_trial), {"config_hash": "k", "bapp_version": "test"})
+           None, fake_spec(fake_trial), {"config_hash": "k", "bapp_version": "test"}, 1)
 
 
 def test_an_unreachable_ray_address_is_one_line(tmp_path):
