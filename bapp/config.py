@@ -23,6 +23,7 @@ HAZARD_MODELS = ("bernoulli", "clusters", "file")
 SELECTIONS = ("shannon", "own")
 PARTITIONS = ("none", "radial", "entropy_balanced")
 ALPHA_SCHEDULES = ("loss", "fixed")
+RELOCATION_SCORES = ("all_sectors", "nonempty")  # bapp.team.relocation_score (SPEC 7)
 # sanity bounds: far beyond any experiment of the paper, small enough that a typo
 # (rounds=10**18) is refused instead of running for ever or exhausting memory
 MAX_CELLS = 1_000_000
@@ -67,7 +68,9 @@ class RobotsConfig:
 
 @dataclass
 class BeliefConfig:
-    prior: float = 0.5  # initial P(hazard) of every cell but the base (SPEC 2)
+    # initial P(hazard) of every cell but the base (SPEC 2), or the word "density": the
+    # world's hazard density (world.hazard=bernoulli only) (SPEC 10)
+    prior: Any = 0.5
 
 
 @dataclass
@@ -109,6 +112,9 @@ class TeamConfig:
     search_radius: int = 3  # r_s: Chebyshev radius of candidate base cells
     explore_radius: float = 8.0  # r_e: Euclidean radius of the entropy score
     tau_safe: float = 0.3  # candidate base cells need belief < tau_safe
+    # all_sectors: a candidate's score is the mean over all n sectors, an empty one counting 0;
+    # nonempty: over the non-empty sectors only (drives the base to the map edge) (SPEC 7)
+    relocation_score: str = "all_sectors"
 
 
 @dataclass
@@ -144,6 +150,11 @@ class MissionConfig:
         if self.grid.base is None:
             return (self.grid.rows // 2, self.grid.cols // 2)
         return (int(self.grid.base[0]), int(self.grid.base[1]))
+
+    @property
+    def prior(self) -> float:
+        """The initial P(hazard) of every cell but the base: belief.prior, or world.density."""
+        return float(self.world.density if self.belief.prior == "density" else self.belief.prior)
 
     @property
     def robot_pool(self) -> int:
@@ -229,8 +240,14 @@ class MissionConfig:
         _bool(w.lethality_known, "world.lethality_known")
         _prob(self.robots.explorer_malfunction, "robots.explorer_malfunction", open_right=True)
         _prob(self.robots.hifi_malfunction, "robots.hifi_malfunction", open_right=True)
-        if not _is_num(self.belief.prior) or not 0.0 < self.belief.prior < 1.0:
-            raise ConfigError(f"belief.prior={self.belief.prior!r}: must be a probability in (0, 1)")
+        if self.belief.prior == "density":
+            if w.hazard != "bernoulli":
+                raise ConfigError(f"belief.prior=density: needs world.hazard=bernoulli (the only hazard model "
+                                  f"with a density), not {w.hazard}; allowed: a probability in (0, 1)")
+            if not 0.0 < w.density < 1.0:
+                raise ConfigError(f"belief.prior=density: world.density={w.density} must be in (0, 1) to be a prior")
+        elif not _is_num(self.belief.prior) or not 0.0 < self.belief.prior < 1.0:
+            raise ConfigError(f"belief.prior={self.belief.prior!r}: must be a probability in (0, 1) or density")
 
         p = self.planner
         _choice(p.name, "planner.name", PLANNERS)
@@ -272,6 +289,7 @@ class MissionConfig:
         _int(t.search_radius, "team.search_radius", 0)
         _num(t.explore_radius, "team.explore_radius", 0.0, None)
         _prob(t.tau_safe, "team.tau_safe")
+        _choice(t.relocation_score, "team.relocation_score", RELOCATION_SCORES)
 
         if self.budget.energy is not None:
             _int(self.budget.energy, "budget.energy", 1)

@@ -57,7 +57,7 @@ def streams(seed: int, trial: int) -> dict[str, np.random.Generator]:
 
 
 def initial_belief(cfg: MissionConfig) -> np.ndarray:
-    b = np.full((cfg.grid.rows, cfg.grid.cols), float(cfg.belief.prior))
+    b = np.full((cfg.grid.rows, cfg.grid.cols), cfg.prior)
     b[cfg.base_cell] = 0.0
     return b
 
@@ -106,7 +106,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
             break  # the robot pool is exhausted: the mission ends
         if cfg.team.relocate and rnd > 1 and (rnd - 1) % cfg.team.relocate_every == 0:
             base = _team.relocate(belief, base, n, cfg.team.search_radius, cfg.team.explore_radius,
-                                  cfg.team.tau_safe, cfg.team.partition_offset, mode)
+                                  cfg.team.tau_safe, cfg.team.partition_offset, mode, cfg.team.relocation_score)
         labels = _team.sectors((rows, cols), base, n, cfg.team.partition_offset, mode, belief)
         n_deploy = min(n, available)
         kinds = ["explorer"] * n_deploy

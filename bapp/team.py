@@ -13,6 +13,7 @@ from collections import deque
 
 import numpy as np
 
+from .config import RELOCATION_SCORES
 from .entropy import shannon
 
 TWO_PI = 2.0 * math.pi
@@ -96,8 +97,17 @@ def safe_reachable(belief, base, tau_safe: float) -> np.ndarray:
 
 
 def relocation_score(belief, candidate, n: int, explore_radius: float, offset: float = 0.0,
-                     mode: str = "radial") -> float:
-    """Mean over non-empty sectors of the mean entropy of the sector's cells within r_e."""
+                     mode: str = "radial", score: str = "all_sectors") -> float:
+    """The mean, over the n sectors around ``candidate``, of the mean Shannon entropy of each
+    sector's cells within Euclidean distance r_e of it.
+
+    ``all_sectors`` (the paper's "average entropy in all regions"): a sector with no cell
+    within r_e counts 0, so a candidate that would leave robots an empty sector scores lower.
+    ``nonempty``: the mean over the non-empty sectors only (-inf when all are empty), which
+    rewards cells near the map's edge, where some sectors are empty.
+    """
+    if score not in RELOCATION_SCORES:
+        raise ValueError(f"team.relocation_score={score!r}: must be one of {', '.join(RELOCATION_SCORES)}")
     b = np.asarray(belief)
     labels = sectors(b.shape, candidate, n, offset, mode, b)
     rr, cc = np.mgrid[0:b.shape[0], 0:b.shape[1]]
@@ -108,11 +118,13 @@ def relocation_score(belief, candidate, n: int, explore_radius: float, offset: f
         m = near & (labels == k)
         if m.any():
             means.append(h[m].mean())
+        elif score == "all_sectors":
+            means.append(0.0)
     return float(np.mean(means)) if means else -math.inf
 
 
 def relocate(belief, base, n: int, search_radius: int, explore_radius: float, tau_safe: float,
-             offset: float = 0.0, mode: str = "radial") -> tuple[int, int]:
+             offset: float = 0.0, mode: str = "radial", score: str = "all_sectors") -> tuple[int, int]:
     """Paper Alg. 2: the best safe, safely reachable cell within Chebyshev r_s of the base.
 
     Candidates are scanned row by row; the first best score wins. The base stays when no
@@ -127,7 +139,7 @@ def relocate(belief, base, n: int, search_radius: int, explore_radius: float, ta
             r, c = base[0] + dr, base[1] + dc
             if not (0 <= r < rows and 0 <= c < cols) or not reach[r, c]:
                 continue
-            s = relocation_score(b, (r, c), n, explore_radius, offset, mode)
+            s = relocation_score(b, (r, c), n, explore_radius, offset, mode, score)
             if s > best_score:
                 best, best_score = (int(r), int(c)), s
     return best

@@ -38,7 +38,8 @@ robots:
   hifi_malfunction: 0.01      # gamma of a high-fidelity robot, used by the TID trigger (SPEC §1)
 
 belief:
-  prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2)
+  prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2);
+                           #   or density: the world's hazard density (bernoulli worlds; SPEC §10)
 
 results:
   reuse: same              # rows already in results_dir from another model version (bapp.MODEL_VERSION):

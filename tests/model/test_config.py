@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from bapp.config import ConfigError, MissionConfig
@@ -53,3 +54,19 @@ def test_bad_values_name_key_value_and_allowed(data, key):
     assert msg.startswith(key)
     assert "must" in msg or "unknown key" in msg or "set both" in msg
     assert "\n" not in msg
+
+
+def test_prior_density_is_the_worlds_density_for_bernoulli_worlds_only():
+    from bapp.mission import initial_belief
+
+    cfg = MissionConfig.from_dict({"belief": {"prior": "density"}, "world": {"density": 0.3}})
+    b = initial_belief(cfg)
+    base = cfg.base_cell
+    assert cfg.prior == 0.3 and b[base] == 0.0
+    assert np.all(np.delete(b.ravel(), base[0] * cfg.grid.cols + base[1]) == 0.3)
+    with pytest.raises(ConfigError, match="belief.prior=density: needs world.hazard=bernoulli"):
+        MissionConfig.from_dict({"belief": {"prior": "density"}, "world": {"hazard": "clusters"}})
+    with pytest.raises(ConfigError, match=r"belief.prior=density: world.density=0.0 must be in \(0, 1\)"):
+        MissionConfig.from_dict({"belief": {"prior": "density"}, "world": {"density": 0.0}})
+    with pytest.raises(ConfigError, match=r"belief.prior='dens': must be a probability in \(0, 1\) or density"):
+        MissionConfig.from_dict({"belief": {"prior": "dens"}})

@@ -159,3 +159,25 @@ def test_beam_search_rejects_bad_arguments():
         beam_search(grid, tables, 4, allowed, 3, 0, np.random.default_rng(0))
     with pytest.raises(ValueError, match="region"):
         allowed_cells(grid, np.ones((2, 2), bool), 4)
+
+
+def test_a_trapped_random_walk_starts_again_until_it_has_T_steps():
+    # a corridor (0,0)-(0,6) with a dead end (1,1) off its second cell: a walk that steps into
+    # the dead end is trapped after 2 cells; a restart finds the full corridor
+    grid = Grid(2, 7)
+    region = np.zeros((2, 7), bool)
+    region[0, :] = True
+    region[1, 1] = True
+    base = grid.flat((1, 0))
+    allowed = allowed_cells(grid, region, base)
+    lengths = [random_walk(grid, base, allowed, 6, np.random.default_rng(s)).size for s in range(300)]
+    assert set(lengths) == {6}
+    # one try only is the old walk: it is trapped in a sizeable share of the seeds
+    one = [random_walk(grid, base, allowed, 6, np.random.default_rng(s), tries=1).size for s in range(300)]
+    assert 30 < sum(n < 6 for n in one) < 270
+
+
+def test_a_region_without_T_steps_gets_its_longest_walk():
+    grid = Grid(1, 5)
+    allowed = allowed_cells(grid, None, 0)
+    assert random_walk(grid, 0, allowed, 10, np.random.default_rng(0)).tolist() == [1, 2, 3, 4]

@@ -88,3 +88,33 @@ def test_sectors_reject_bad_arguments():
         sectors((5, 5), (5, 2), 2)
     with pytest.raises(ValueError, match="partition"):
         sectors((5, 5), (2, 2), 2, mode="voronoi")
+
+
+def test_relocation_scores_by_hand_an_empty_sector_counts_zero():
+    # 1x4 map, candidate at the left end: 2 sectors split by angle; with offset 0 the sector
+    # [0, pi) is empty (no cell above the row), the other holds the three cells to the right
+    b = np.array([[0.0, 0.5, 0.2, 0.1]])
+    from bapp.entropy import shannon
+
+    labels = sectors(b.shape, (0, 0), 2, 0.0, "radial", b)
+    right = [k for k in range(2) if (labels == k).any()]
+    assert len(right) == 1  # one sector is empty
+    mean_right = float(np.mean(shannon(b[0, 1:])))
+    assert relocation_score(b, (0, 0), 2, 8.0, score="nonempty") == pytest.approx(mean_right)
+    assert relocation_score(b, (0, 0), 2, 8.0, score="all_sectors") == pytest.approx(mean_right / 2)
+    with pytest.raises(ValueError, match="team.relocation_score='edge': must be one of all_sectors, nonempty"):
+        relocation_score(b, (0, 0), 2, 8.0, score="edge")
+
+
+def test_all_sectors_keeps_the_base_off_the_edge_where_nonempty_drives_it_there():
+    # uniform belief: every candidate has the same per-sector entropy, so nonempty cannot tell
+    # an edge cell from an inner one (the first scanned wins, the corner), while all_sectors
+    # penalises every candidate that leaves a sector with no cell within r_e
+    b = np.full((9, 9), 0.2)
+    b[4, 4] = 0.0
+    edge = relocate(b, (1, 1), 8, 3, 3.0, 0.3, score="nonempty")
+    inner = relocate(b, (1, 1), 8, 3, 3.0, 0.3, score="all_sectors")
+    assert edge == (0, 0)
+    assert relocation_score(b, edge, 8, 3.0, score="all_sectors") < relocation_score(b, edge, 8, 3.0, score="nonempty")
+    assert relocation_score(b, inner, 8, 3.0, score="all_sectors") == relocation_score(b, inner, 8, 3.0, score="nonempty")
+    assert min(inner) >= 1  # off the edge
