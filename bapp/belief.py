@@ -12,6 +12,10 @@ malfunction gamma::
     returned: p_i <- p_i a_i / s_i
     failed:   p_i <- p_i (1 - a_i prod_{j != i} s_j) / (1 - S)
 
+Under the ``per_path`` failure model (SPEC section 10) the robot malfunctions at most once per
+deployment, with probability gamma: then b_i = 1 and S = (1 - gamma) prod_i s_i, and the failed
+branch uses ``S a_i / s_i`` for the survival of the path given a hazard at i.
+
 Only these marginals are kept (mean-field), cells off the path are untouched. The failure
 branch is evaluated in log space with ``expm1``/``log1p`` so that ``1 - S`` and
 ``1 - a_i prod_{j!=i} s_j`` keep full relative precision when S is close to 1.
@@ -72,6 +76,17 @@ def check_malfunction(malfunction) -> float:
     return g
 
 
+#: how a robot malfunctions (SPEC sections 1 and 10): each step with probability gamma, or at
+#: most once per deployment
+FAILURE_MODELS = ("per_step", "per_path")
+
+
+def check_failure_model(failure_model) -> str:
+    if failure_model not in FAILURE_MODELS:
+        raise ValueError(f"failure_model must be one of {', '.join(FAILURE_MODELS)}; got {failure_model!r}")
+    return failure_model
+
+
 def visit_counts(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distinct cells of a path (first-visit order) and how many steps each one gets."""
     uniq, first, counts = np.unique(flat, return_index=True, return_counts=True)
@@ -79,21 +94,24 @@ def visit_counts(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return uniq[order], counts[order]
 
 
-def posteriors(p, lam, gamma, n):
+def posteriors(p, lam, gamma, n, failure_model="per_step"):
     """Per-cell survival terms and both posteriors for distinct cells (all 1-D arrays).
 
     Returns ``(log_s, log_S, post_returned, post_failed)``; a posterior is NaN where its
-    outcome is impossible (S = 0 for a return, S = 1 for a failure).
+    outcome is impossible (S = 0 for a return, S = 1 for a failure). Under ``per_path``,
+    ``log_S`` includes the path's own survival ``log(1 - gamma)``.
     """
+    per_path = failure_model == "per_path"
     with np.errstate(divide="ignore", invalid="ignore", under="ignore"):
         log_a = n * np.log1p(-lam)  # -inf when lam == 1
-        log_b = n * np.log1p(-gamma)
+        log_b = np.zeros_like(n) if per_path else n * np.log1p(-gamma)
+        path = float(np.log1p(-gamma)) if per_path else 0.0  # survival of the malfunction draw
         a = np.exp(log_a)
         b = np.exp(log_b)
         one_minus_s = p * (-np.expm1(log_a)) + (1.0 - p) * (-np.expm1(log_b))
         s = 1.0 - one_minus_s
         log_s = np.log1p(-one_minus_s)
-        log_S = float(np.sum(log_s))
+        log_S = float(np.sum(log_s)) + path
         S = np.exp(log_S)
         post0 = p * a / s
         # 1 - a_i * prod_{j != i} s_j, computed as -expm1(log a_i + log S - log s_i) when s_i > 0;
@@ -101,7 +119,7 @@ def posteriors(p, lam, gamma, n):
         log_others = log_S - log_s
         zero = s == 0.0
         if np.any(zero):
-            others = np.array([np.sum(np.delete(log_s, i)) for i in range(len(s))])
+            others = np.array([np.sum(np.delete(log_s, i)) + path for i in range(len(s))])
             log_others = np.where(zero, others, log_others)
         not_a_others = -np.expm1(log_a + log_others)
         one_minus_S = -np.expm1(log_S)
@@ -120,7 +138,7 @@ def posteriors(p, lam, gamma, n):
     return log_s, log_S, post0, post1
 
 
-def update(belief, cells, failed, lethality, malfunction) -> np.ndarray:
+def update(belief, cells, failed, lethality, malfunction, failure_model="per_step") -> np.ndarray:
     """Exact marginal posterior of the belief map after one path outcome.
 
     Parameters
@@ -129,7 +147,9 @@ def update(belief, cells, failed, lethality, malfunction) -> np.ndarray:
     cells : (k, 2) int array of (row, col) in path order; a repeated cell is a revisit.
     failed : bool, True if the robot did not return.
     lethality : scalar or (rows, cols) array in [0, 1], P(fail | step on a hazard).
-    malfunction : per-step failure probability gamma in [0, 1) on a safe cell.
+    malfunction : the robot's gamma in [0, 1): its failure probability per step on a safe
+        cell (``per_step``), or once per deployment (``per_path``).
+    failure_model : ``per_step`` (SPEC section 1) or ``per_path`` (SPEC section 10).
 
     Returns a new array; cells off the path keep their value. Raises
     :class:`ImpossibleOutcome` when the outcome has probability zero (e.g. a return over a
@@ -139,12 +159,13 @@ def update(belief, cells, failed, lethality, malfunction) -> np.ndarray:
     flat = check_cells(cells, b.shape)
     lam_map = check_lethality(lethality, b.shape)
     gamma = check_malfunction(malfunction)
+    check_failure_model(failure_model)
     if not isinstance(failed, (bool, np.bool_)):
         raise ValueError(f"failed must be a bool; got {failed!r}")
     uniq, n = visit_counts(flat)
     p = b.ravel()[uniq]
     lam = lam_map.ravel()[uniq]
-    _, log_S, post0, post1 = posteriors(p, lam, gamma, n.astype(np.float64))
+    _, log_S, post0, post1 = posteriors(p, lam, gamma, n.astype(np.float64), failure_model)
     new = b.copy()
     post = post1 if failed else post0
     if np.isnan(post).any():

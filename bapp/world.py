@@ -75,16 +75,24 @@ def generate(cfg: MissionConfig, rng: np.random.Generator, hazard_map=None) -> W
     return World(truth=truth, lethality=lethality_map(cfg, rng))
 
 
-def execute(world: World, cells: np.ndarray, malfunction: float, rng: np.random.Generator) -> bool:
+def execute(world: World, cells: np.ndarray, malfunction: float, rng: np.random.Generator,
+            failure_model: str = "per_step") -> bool:
     """Walk `cells` (flat indices); True if the robot fails somewhere on the path.
 
-    One uniform number is drawn per step whatever happens, so a trial's random stream does not
-    depend on where a robot failed.
+    ``per_step``: each step fails with the cell's lethality on a hazard, else with
+    ``malfunction``. ``per_path``: each hazard step fails with its lethality, and the robot
+    malfunctions at most once, with probability ``malfunction``, wherever it goes (SPEC 10).
+    One uniform number is drawn per step whatever happens (plus one for the malfunction of
+    ``per_path``), so a trial's random stream does not depend on where a robot failed.
     """
     cells = np.asarray(cells, dtype=np.int64)
-    u = rng.random(cells.size)
+    per_path = failure_model == "per_path"
+    u = rng.random(cells.size + (1 if per_path else 0))
     if cells.size == 0:
         return False
     hazard = world.truth.ravel()[cells]
+    if per_path:
+        p_fail = np.where(hazard, world.lethality.ravel()[cells], 0.0)
+        return bool(u[-1] < malfunction or np.any(u[:-1] < p_fail))
     p_fail = np.where(hazard, world.lethality.ravel()[cells], malfunction)
     return bool(np.any(u < p_fail))

@@ -11,10 +11,11 @@ import numpy as np
 from bapp.entropy import behavioral, prelec, shannon
 
 
-def layouts_posterior(p, lam, gamma, n):
+def layouts_posterior(p, lam, gamma, n, failure_model="per_step"):
     """P(return) and the marginal posteriors after a return / a failure, by enumeration.
 
-    p, lam: per distinct cell; n: visits per distinct cell.
+    p, lam: per distinct cell; n: visits per distinct cell. ``per_path``: gamma is one draw
+    for the whole deployment instead of one per step on a safe cell.
     """
     m = len(p)
     S = 0.0
@@ -24,10 +25,13 @@ def layouts_posterior(p, lam, gamma, n):
         x = np.array(x)
         prior = np.prod(np.where(x == 1, p, 1 - p))
         # survive each visit: hazard cells with prob 1 - lam, safe cells with 1 - gamma
-        survive = 1.0
+        survive = (1 - gamma) if failure_model == "per_path" else 1.0
         for i in range(m):
             for _ in range(int(n[i])):
-                survive *= (1 - lam[i]) if x[i] else (1 - gamma)
+                if x[i]:
+                    survive *= 1 - lam[i]
+                elif failure_model == "per_step":
+                    survive *= 1 - gamma
         S += prior * survive
         post0 += prior * survive * x
         post1 += prior * (1 - survive) * x

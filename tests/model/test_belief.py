@@ -22,14 +22,15 @@ def _random_case(rng, shape=(4, 4), max_cells=10, revisit=True):
     return belief, lam, gamma, cells, flat
 
 
+@pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
 @pytest.mark.parametrize("seed", range(60))
-def test_update_equals_brute_force_bayes(seed):
+def test_update_equals_brute_force_bayes(seed, failure_model):
     rng = np.random.default_rng(seed)
     belief, lam, gamma, cells, flat = _random_case(rng)
     uniq, n = distinct_counts(flat)
-    S, post0, post1 = layouts_posterior(belief.ravel()[uniq], lam.ravel()[uniq], gamma, n)
+    S, post0, post1 = layouts_posterior(belief.ravel()[uniq], lam.ravel()[uniq], gamma, n, failure_model)
     for failed, post in ((False, post0), (True, post1)):
-        new = update(belief, cells, failed, lam, gamma)
+        new = update(belief, cells, failed, lam, gamma, failure_model=failure_model)
         np.testing.assert_allclose(new.ravel()[uniq], post, rtol=0, atol=1e-12)
         off = np.ones(belief.size, bool)
         off[uniq] = False
@@ -122,3 +123,20 @@ def test_update_properties(belief, lam, gamma, failed, flat):
         except ImpossibleOutcome:
             return
     assert np.all(np.isfinite(new)) and np.all((new >= 0) & (new <= 1))
+
+
+def test_per_path_differs_from_per_step_and_revisits_do_not_add_malfunction():
+    b = np.full((1, 3), 0.5)
+    once = np.array([[0, 1]])
+    thrice = np.array([[0, 1], [0, 2], [0, 1], [0, 2]])
+    # per_path: a safe cell's visits cost nothing, so a return teaches the same whatever the
+    # visit count of a lambda-0 cell; per_step: each step on it could have failed
+    lam = np.array([[0.9, 0.0, 0.0]])
+    a = update(b, once, False, lam, 0.3, failure_model="per_path")
+    c = update(b, thrice, False, lam, 0.3, failure_model="per_path")
+    np.testing.assert_allclose(a[0, 1], 0.5, atol=1e-15)
+    np.testing.assert_allclose(c[0, 1:], 0.5, atol=1e-15)
+    s = update(b, thrice, False, lam, 0.3, failure_model="per_step")
+    assert np.all(s[0, 1:] > 0.5)  # a hazard (lambda 0) is no risk, a safe cell a 30 % risk per step
+    with pytest.raises(ValueError, match="failure_model must be one of per_step, per_path"):
+        update(b, once, False, lam, 0.3, failure_model="per_trip")

@@ -65,3 +65,16 @@ def test_generate_is_deterministic_in_its_generator():
     cfg = cfg_of({"lethality_low": 0.5, "lethality_high": 1.0})
     a, b = generate(cfg, np.random.default_rng(3)), generate(cfg, np.random.default_rng(3))
     assert np.array_equal(a.truth, b.truth) and np.array_equal(a.lethality, b.lethality)
+
+
+def test_per_path_execution_fails_at_the_rate_of_its_model():
+    from bapp.world import World, execute
+
+    truth = np.array([[1, 0, 1, 0]], dtype=bool)
+    world = World(truth=truth, lethality=np.full((1, 4), 0.2))
+    cells = np.array([0, 1, 2, 3, 1])  # two hazard steps, three safe ones
+    rng = np.random.default_rng(5)
+    n = 40_000
+    for model, expected in (("per_step", 1 - 0.8**2 * 0.9**3), ("per_path", 1 - 0.8**2 * 0.9)):
+        rate = np.mean([execute(world, cells, 0.1, rng, failure_model=model) for _ in range(n)])
+        assert abs(rate - expected) < 4 * np.sqrt(expected * (1 - expected) / n), (model, rate, expected)
