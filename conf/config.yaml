@@ -38,7 +38,8 @@ robots:
   hifi_malfunction: 0.01      # gamma of a high-fidelity robot, used by the TID trigger (SPEC §1)
 
 belief:
-  prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2)
+  prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2);
+                           #   or density: the world's hazard density (bernoulli worlds; SPEC §10)
   model: mean_field        # the belief the planners see: mean_field (per-cell marginals, SPEC §2) or
                            #   joint (marginals of the exact posterior over layouts, SPEC §11)
   track_joint: false       # keep the other belief beside the mission's own without changing a decision;

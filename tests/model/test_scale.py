@@ -104,14 +104,15 @@ def test_apply_outcomes_is_update_after_update():
     assert not np.shares_memory(got, b)
 
 
+@pytest.mark.parametrize("score", ["all_sectors", "nonempty"])
 @pytest.mark.parametrize("mode, n", [("radial", 1), ("radial", 5), ("radial", 40), ("none", 3)])
-def test_relocation_score_near_the_candidate_is_the_full_map_score(mode, n):
+def test_relocation_score_near_the_candidate_is_the_full_map_score(mode, n, score):
     rng = np.random.default_rng(n)
     b = rng.random((30, 40))
     h = np.asarray(shannon(b), dtype=np.float64)
     for cand in ((0, 0), (15, 20), (29, 39), (3, 35)):
-        assert team._relocation_score_near(h, cand, n, 8.0, 0.4, mode) == team.relocation_score(b, cand, n, 8.0, 0.4,
-                                                                                                     mode)
+        assert team._relocation_score_near(h, cand, n, 8.0, 0.4, mode, score) == team.relocation_score(
+            b, cand, n, 8.0, 0.4, mode, score)
 
 
 def test_plan_threads_default_and_oversubscription():
