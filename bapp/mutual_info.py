@@ -22,7 +22,7 @@ from numba import njit
 
 from .belief import check_cells, check_lethality, check_malfunction
 from .joint import log_survival_terms
-from .search import TIE_REL, Grid, _hash_keys, start_cells
+from .search import TIE_REL, Grid, _hash_keys, _select, start_cells
 
 
 @njit(cache=True, nogil=True)
@@ -89,6 +89,7 @@ def _beam_mi_kernel(T, W, revisit, tie_rel, first, nbrs, allowed, noise, hkeys, 
     c_hash = np.empty(max_cand, dtype=np.int64)
     c_score = np.empty(max_cand)
     c_key = np.empty(max_cand)
+    sel = np.empty(W, dtype=np.int64)
     c_ls = np.empty((max_cand, n_s))
     n_beam = 0
     length = 0
@@ -128,44 +129,16 @@ def _beam_mi_kernel(T, W, revisit, tie_rel, first, nbrs, allowed, noise, hkeys, 
                     n_c += 1
         if n_c == 0:
             break
-        scale = 0.0
-        for j in range(n_c):
-            a = abs(c_score[j])
-            if a > scale:
-                scale = a
-        tol = tie_rel * scale
-        by_score = np.argsort(-c_score[:n_c])
-        group = 0
-        leader = c_score[by_score[0]]
-        for jj in range(n_c):
-            j = by_score[jj]
-            if leader - c_score[j] > tol:
-                group += 1
-                leader = c_score[j]
-            c_key[j] = group + noise[t, j % noise.shape[1]] * 0.5
-        order = np.argsort(c_key[:n_c])
-        n_new = 0
-        for jj in range(n_c):
-            j = order[jj]
-            h = c_hash[j]
-            dup = False
-            for qq in range(n_new):
-                if nb_hash[qq] == h:
-                    dup = True
-                    break
-            if dup:
-                continue
+        n_new = _select(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        for kept in range(n_new):
+            j = sel[kept]
             par = c_parent[j]
             for qq in range(t):
-                nb_beam[n_new, qq] = beam[par, qq]
-            nb_beam[n_new, t] = c_cell[j]
-            nb_hash[n_new] = h
-            nb_score[n_new] = c_score[j]
+                nb_beam[kept, qq] = beam[par, qq]
+            nb_beam[kept, t] = c_cell[j]
+            nb_score[kept] = c_score[j]
             for s in range(n_s):
-                nb_ls[n_new, s] = c_ls[j, s]
-            n_new += 1
-            if n_new == W:
-                break
+                nb_ls[kept, s] = c_ls[j, s]
         for b in range(n_new):
             for qq in range(t + 1):
                 beam[b, qq] = nb_beam[b, qq]

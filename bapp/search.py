@@ -120,6 +120,52 @@ def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarra
 
 # ---------------------------------------------------------------------------- beam search
 @njit(cache=True, nogil=True)
+def _select(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
+    """The candidates a beam step keeps: indices into ``sel[:n]`` and their hashes into
+    ``sel_hash[:n]``; returns n (at most W).
+
+    Ties: sorted best first, a candidate within ``tie_rel`` x (the step's largest |score|) of
+    its group's leader joins the group; groups keep their order, and inside a group the
+    planner's random keys ``noise_t`` decide. Relative, because long paths have gains of 1e-10
+    nats where an absolute tolerance would merge real differences. A candidate whose cell set
+    (hash) is already kept is dropped.
+    """
+    scale = 0.0
+    for j in range(n_c):
+        a = abs(c_score[j])
+        if a > scale:
+            scale = a
+    tol = tie_rel * scale
+    by_score = np.argsort(-c_score[:n_c])
+    group = 0
+    leader = c_score[by_score[0]]
+    for jj in range(n_c):
+        j = by_score[jj]
+        if leader - c_score[j] > tol:
+            group += 1
+            leader = c_score[j]
+        c_key[j] = group + noise_t[j % noise_t.shape[0]] * 0.5
+    order = np.argsort(c_key[:n_c])
+    n_new = 0
+    for jj in range(n_c):
+        j = order[jj]
+        h = c_hash[j]
+        dup = False
+        for qq in range(n_new):
+            if sel_hash[qq] == h:
+                dup = True
+                break
+        if dup:
+            continue
+        sel[n_new] = j
+        sel_hash[n_new] = h
+        n_new += 1
+        if n_new == W:
+            break
+    return n_new
+
+
+@njit(cache=True, nogil=True)
 def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, noise, hkeys,
                  p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_cells = p.shape[0]
@@ -141,6 +187,7 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
     c_hash = np.empty(max_cand, dtype=np.int64)
     c_score = np.empty(max_cand)
     c_key = np.empty(max_cand)
+    sel = np.empty(W, dtype=np.int64)
     buf = np.empty(T, dtype=np.int64)
     # scratch over cells for the general formula only: the closed form needs none
     n_scratch = 1 if fast else n_cells
@@ -207,48 +254,16 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
                     n_c += 1
         if n_c == 0:
             break
-        # ties: sorted best first, a candidate within tie_rel * (the step's largest |score|)
-        # of its group's leader joins the group; groups keep their order, and inside a group
-        # the planner's random keys decide. Relative, because long paths have gains of 1e-10
-        # nats where an absolute tolerance would merge real differences.
-        scale = 0.0
-        for j in range(n_c):
-            a = abs(c_score[j])
-            if a > scale:
-                scale = a
-        tol = tie_rel * scale
-        by_score = np.argsort(-c_score[:n_c])
-        group = 0
-        leader = c_score[by_score[0]]
-        for jj in range(n_c):
-            j = by_score[jj]
-            if leader - c_score[j] > tol:
-                group += 1
-                leader = c_score[j]
-            c_key[j] = group + noise[t, j % noise.shape[1]] * 0.5
-        order = np.argsort(c_key[:n_c])
-        n_new = 0
-        for jj in range(n_c):
-            j = order[jj]
-            h = c_hash[j]
-            dup = False
-            for qq in range(n_new):
-                if nb_hash[qq] == h:
-                    dup = True
-                    break
-            if dup:
-                continue
+        n_new = _select(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        for kept in range(n_new):
+            j = sel[kept]
             par = c_parent[j]
             for qq in range(t):
-                nb_beam[n_new, qq] = beam[par, qq]
-            nb_beam[n_new, t] = c_cell[j]
-            nb_hash[n_new] = h
-            nb_score[n_new] = c_score[j]
+                nb_beam[kept, qq] = beam[par, qq]
+            nb_beam[kept, t] = c_cell[j]
+            nb_score[kept] = c_score[j]
             for q3 in range(3):
-                nb_sums[n_new, q3] = c_sums[j, q3]
-            n_new += 1
-            if n_new == W:
-                break
+                nb_sums[kept, q3] = c_sums[j, q3]
         for b in range(n_new):
             for qq in range(t + 1):
                 beam[b, qq] = nb_beam[b, qq]
