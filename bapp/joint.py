@@ -116,6 +116,21 @@ def _factor_ll(fin, hard, failed):
 
 
 @njit(cache=True, nogil=True)
+def _factor_parts(X, f, fptr, fcell, fla, flb, fconst):
+    """Factor f's log survival at the layout X: (the sum of its finite terms, the number of its
+    terms that are -inf, i.e. of certain deaths)."""
+    s = fconst[f]
+    h = 0
+    for e in range(fptr[f], fptr[f + 1]):
+        v = fla[e] if X[fcell[e]] else flb[e]
+        if v == -np.inf:
+            h += 1
+        else:
+            s += v
+    return s, h
+
+
+@njit(cache=True, nogil=True)
 def _resync(X, fptr, fcell, fla, flb, fconst, ffailed, fin, hard, ll):
     # every factor's log S parts and log L at the layout X; returns (sum of the finite log L,
     # number of factors with log L = -inf)
@@ -123,14 +138,7 @@ def _resync(X, fptr, fcell, fla, flb, fconst, ffailed, fin, hard, ll):
     ninf = 0
     tot = 0.0
     for f in range(m):
-        s = fconst[f]
-        h = 0
-        for e in range(fptr[f], fptr[f + 1]):
-            v = fla[e] if X[fcell[e]] else flb[e]
-            if v == -np.inf:
-                h += 1
-            else:
-                s += v
+        s, h = _factor_parts(X, f, fptr, fcell, fla, flb, fconst)
         fin[f] = s
         hard[f] = h
         ll[f] = _factor_ll(s, h, ffailed[f])
@@ -269,14 +277,7 @@ def _enum_marginals(logw, k):
 def _resync_s(X, fptr, fcell, fla, flb, fconst, fin, hard, S, omS):
     # recompute every factor's log S parts, S and 1 - S from the layout X
     for f in range(fconst.shape[0]):
-        s = fconst[f]
-        h = 0
-        for e in range(fptr[f], fptr[f + 1]):
-            v = fla[e] if X[fcell[e]] else flb[e]
-            if v == -np.inf:
-                h += 1
-            else:
-                s += v
+        s, h = _factor_parts(X, f, fptr, fcell, fla, flb, fconst)
         fin[f] = s
         hard[f] = h
         S[f] = math.exp(s) if h == 0 else 0.0
