@@ -308,7 +308,8 @@ def test_mixed_constraints_are_decided_exactly():
 
 @settings(max_examples=150, deadline=None)
 @given(
-    prior=hnp.arrays(np.float64, (3, 3), elements=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0, 1))),
+    prior=hnp.arrays(np.float64, (3, 3), elements=st.one_of(st.sampled_from([0.0, 1.0]),
+                                                            st.floats(0, 1, allow_subnormal=False))),
     # lethality 1e-300 is a valid input, but the brute force (1 - S in plain floats) cannot resolve it
     lam=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(1e-6, 1)),
     gamma=st.sampled_from([0.0, 0.01, 0.1, 0.5]),
@@ -330,4 +331,19 @@ def test_joint_properties(prior, lam, gamma, model, outcomes):
     assert np.all(np.isfinite(got)) and np.all((got >= 0) & (got <= 1))
     assert np.all(got[prior == 0.0] == 0.0) and np.all(got[prior == 1.0] == 1.0)
     if obs:
-        np.testing.assert_allclose(got, brute_force_marginals(prior, obs), rtol=0, atol=1e-9)
+        # the brute force multiplies plain floats: where its normaliser underflows (a prior of
+        # 5e-324 times a likelihood) it gives 0/0 and says nothing; the rest must agree
+        ref = brute_force_marginals(prior, obs)
+        resolved = np.isfinite(ref)
+        np.testing.assert_allclose(got[resolved], ref[resolved], rtol=0, atol=1e-9)
+
+
+def test_a_failure_only_a_hazard_explains_makes_it_certain_however_small_its_prior():
+    # gamma = 0: only a hazard can fail a robot; the one cell that may be one (prior 5e-324,
+    # the smallest float) must be one after a failure over it, where plain Bayes underflows 0/0
+    prior = np.zeros((3, 3))
+    prior[0, 0] = 5e-324
+    jb = JointBelief(prior)
+    jb.observe(np.array([[0, 0], [0, 1]]), True, 0.5, 0.0)
+    got = jb.marginals()
+    assert got[0, 0] == 1.0 and np.all(np.delete(got.ravel(), 0) == 0.0)
