@@ -22,7 +22,7 @@ from numba import njit
 
 from .belief import check_cells, check_lethality, check_malfunction
 from .joint import log_survival_terms
-from .search import TIE_REL, Grid, _hash_keys, _select, start_cells
+from .search import TIE_REL, Grid, _advance, _can_step, _hash_keys, _select, _step_arrays, beam_setup
 
 
 @njit(cache=True, nogil=True)
@@ -80,16 +80,7 @@ def _beam_mi_kernel(T, W, revisit, tie_rel, first, nbrs, allowed, noise, hkeys, 
     beam_hash = np.empty(W, dtype=np.int64)
     beam_score = np.empty(W)
     beam_ls = np.empty((W, n_s))
-    nb_beam = np.empty((W, T), dtype=np.int64)
-    nb_hash = np.empty(W, dtype=np.int64)
-    nb_score = np.empty(W)
-    nb_ls = np.empty((W, n_s))
-    c_parent = np.empty(max_cand, dtype=np.int64)
-    c_cell = np.empty(max_cand, dtype=np.int64)
-    c_hash = np.empty(max_cand, dtype=np.int64)
-    c_score = np.empty(max_cand)
-    c_key = np.empty(max_cand)
-    sel = np.empty(W, dtype=np.int64)
+    nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel = _step_arrays(W, T, max_cand)
     c_ls = np.empty((max_cand, n_s))
     n_beam = 0
     length = 0
@@ -110,16 +101,8 @@ def _beam_mi_kernel(T, W, revisit, tie_rel, first, nbrs, allowed, noise, hkeys, 
                 last = beam[b, t - 1]
                 for k in range(K):
                     c = nbrs[last, k]
-                    if c < 0 or not allowed[c]:
+                    if not _can_step(beam, b, t, c, allowed, revisit):
                         continue
-                    if not revisit:
-                        on_path = False
-                        for j in range(t):
-                            if beam[b, j] == c:
-                                on_path = True
-                                break
-                        if on_path:
-                            continue
                     for s in range(n_s):
                         c_ls[n_c, s] = beam_ls[b, s] + terms[s, c]
                     c_parent[n_c] = b
@@ -130,22 +113,10 @@ def _beam_mi_kernel(T, W, revisit, tie_rel, first, nbrs, allowed, noise, hkeys, 
         if n_c == 0:
             break
         n_new = _select(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        _advance(sel, n_new, t, c_parent, c_cell, c_score, beam, beam_hash, beam_score, nb_beam, nb_hash)
         for kept in range(n_new):
-            j = sel[kept]
-            par = c_parent[j]
-            for qq in range(t):
-                nb_beam[kept, qq] = beam[par, qq]
-            nb_beam[kept, t] = c_cell[j]
-            nb_score[kept] = c_score[j]
             for s in range(n_s):
-                nb_ls[kept, s] = c_ls[j, s]
-        for b in range(n_new):
-            for qq in range(t + 1):
-                beam[b, qq] = nb_beam[b, qq]
-            beam_hash[b] = nb_hash[b]
-            beam_score[b] = nb_score[b]
-            for s in range(n_s):
-                beam_ls[b, s] = nb_ls[b, s]
+                beam_ls[kept, s] = c_ls[sel[kept], s]
         n_beam = n_new
         length = t + 1
     if n_beam == 0:
@@ -162,16 +133,10 @@ def beam_search_mi(grid: Grid, samples: np.ndarray, lethality: np.ndarray, malfu
     `allowed` the flat mask of :func:`bapp.search.allowed_cells`. Draws the same tie-breaking
     keys from `rng` as :func:`bapp.search.beam_search`.
     """
-    if T < 1:
-        raise ValueError(f"path_length must be >= 1; got {T}")
-    if beam_width < 1:
-        raise ValueError(f"beam_width must be >= 1; got {beam_width}")
-    first = start_cells(grid, allowed, base)
-    if first.size == 0:
+    setup = beam_setup(grid, allowed, base, T, beam_width, rng)
+    if setup is None:
         return np.empty(0, dtype=np.int64), 0.0
-    nbrs = grid.neighbours
-    n_keys = max(beam_width * nbrs.shape[1], first.size)
-    noise = rng.random((T, n_keys))
+    first, nbrs, noise = setup
     terms, c = _step_terms(samples, np.asarray(lethality, dtype=np.float64), float(malfunction), failure_model)
     path, score = _beam_mi_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, first, nbrs, allowed,
                                   noise, _hash_keys(grid), terms, float(c))

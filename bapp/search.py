@@ -120,6 +120,45 @@ def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarra
 
 # ---------------------------------------------------------------------------- beam search
 @njit(cache=True, nogil=True)
+def _step_arrays(W, T, max_cand):
+    """Scratch of one beam step: the next beam's cells and hashes, the candidates' parent,
+    cell, hash, score and sort key, and the indices of the kept ones."""
+    return (np.empty((W, T), dtype=np.int64), np.empty(W, dtype=np.int64), np.empty(max_cand, dtype=np.int64),
+            np.empty(max_cand, dtype=np.int64), np.empty(max_cand, dtype=np.int64), np.empty(max_cand),
+            np.empty(max_cand), np.empty(W, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _can_step(beam, b, t, c, allowed, revisit):
+    """Whether beam entry b (t cells long) may step into cell c: in the map, in the region,
+    and, unless revisits are allowed, not on the path already."""
+    if c < 0 or not allowed[c]:
+        return False
+    if not revisit:
+        for j in range(t):
+            if beam[b, j] == c:
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _advance(sel, n_new, t, c_parent, c_cell, c_score, beam, beam_hash, beam_score, nb_beam, nb_hash):
+    """Make the kept candidates ``sel[:n_new]`` (hashes in ``nb_hash``) the beam: each is its
+    parent's t cells plus its own cell."""
+    for kept in range(n_new):
+        j = sel[kept]
+        par = c_parent[j]
+        for qq in range(t):
+            nb_beam[kept, qq] = beam[par, qq]
+        nb_beam[kept, t] = c_cell[j]
+    for b in range(n_new):
+        for qq in range(t + 1):
+            beam[b, qq] = nb_beam[b, qq]
+        beam_hash[b] = nb_hash[b]
+        beam_score[b] = c_score[sel[b]]
+
+
+@njit(cache=True, nogil=True)
 def _select(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
     """The candidates a beam step keeps: indices into ``sel[:n]`` and their hashes into
     ``sel_hash[:n]``; returns n (at most W).
@@ -177,17 +216,8 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
     # running sums of the self-avoiding Shannon closed form, per beam entry and candidate
     fast = closed_form and code == 0 and not revisit
     beam_sums = np.zeros((W, 3))
-    nb_sums = np.zeros((W, 3))
     c_sums = np.zeros((max(W * K, first.shape[0]), 3))
-    nb_beam = np.empty((W, T), dtype=np.int64)
-    nb_hash = np.empty(W, dtype=np.int64)
-    nb_score = np.empty(W)
-    c_parent = np.empty(max_cand, dtype=np.int64)
-    c_cell = np.empty(max_cand, dtype=np.int64)
-    c_hash = np.empty(max_cand, dtype=np.int64)
-    c_score = np.empty(max_cand)
-    c_key = np.empty(max_cand)
-    sel = np.empty(W, dtype=np.int64)
+    nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel = _step_arrays(W, T, max_cand)
     buf = np.empty(T, dtype=np.int64)
     # scratch over cells for the general formula only: the closed form needs none
     n_scratch = 1 if fast else n_cells
@@ -222,16 +252,8 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
                 last = beam[b, t - 1]
                 for k in range(K):
                     c = nbrs[last, k]
-                    if c < 0 or not allowed[c]:
+                    if not _can_step(beam, b, t, c, allowed, revisit):
                         continue
-                    if not revisit:
-                        on_path = False
-                        for j in range(t):
-                            if beam[b, j] == c:
-                                on_path = True
-                                break
-                        if on_path:
-                            continue
                     for j in range(t):
                         buf[j] = beam[b, j]
                     buf[t] = c
@@ -255,28 +277,32 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
         if n_c == 0:
             break
         n_new = _select(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        _advance(sel, n_new, t, c_parent, c_cell, c_score, beam, beam_hash, beam_score, nb_beam, nb_hash)
         for kept in range(n_new):
-            j = sel[kept]
-            par = c_parent[j]
-            for qq in range(t):
-                nb_beam[kept, qq] = beam[par, qq]
-            nb_beam[kept, t] = c_cell[j]
-            nb_score[kept] = c_score[j]
             for q3 in range(3):
-                nb_sums[kept, q3] = c_sums[j, q3]
-        for b in range(n_new):
-            for qq in range(t + 1):
-                beam[b, qq] = nb_beam[b, qq]
-            beam_hash[b] = nb_hash[b]
-            beam_score[b] = nb_score[b]
-            for q3 in range(3):
-                beam_sums[b, q3] = nb_sums[b, q3]
+                beam_sums[kept, q3] = c_sums[sel[kept], q3]
         n_beam = n_new
         length = t + 1
     if n_beam == 0:
         return np.empty(0, dtype=np.int64), 0.0
     # the beam is sorted best first
     return beam[0, :length].copy(), beam_score[0]
+
+
+def beam_setup(grid: Grid, allowed: np.ndarray, base: int, T: int, beam_width: int, rng: np.random.Generator):
+    """What every beam search starts from: ``(first cells, neighbour table, tie-break keys)``,
+    or None when the region is empty. The keys, drawn from ``rng`` here, are the same for any
+    objective, so two beam searches of one planner consume its stream alike."""
+    if T < 1:
+        raise ValueError(f"path_length must be >= 1; got {T}")
+    if beam_width < 1:
+        raise ValueError(f"beam_width must be >= 1; got {beam_width}")
+    first = start_cells(grid, allowed, base)
+    if first.size == 0:
+        return None
+    nbrs = grid.neighbours
+    noise = rng.random((T, max(beam_width * nbrs.shape[1], first.size)))
+    return first, nbrs, noise
 
 
 def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, T: int, beam_width: int,
@@ -287,16 +313,10 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     is shorter than T only when the region holds no feasible path of length T, and empty
     when the region is empty.
     """
-    if T < 1:
-        raise ValueError(f"path_length must be >= 1; got {T}")
-    if beam_width < 1:
-        raise ValueError(f"beam_width must be >= 1; got {beam_width}")
-    first = start_cells(grid, allowed, base)
-    if first.size == 0:
+    setup = beam_setup(grid, allowed, base, T, beam_width, rng)
+    if setup is None:
         return np.empty(0, dtype=np.int64), 0.0
-    nbrs = grid.neighbours
-    n_keys = max(beam_width * nbrs.shape[1], first.size)
-    noise = rng.random((T, n_keys))
+    first, nbrs, noise = setup
     hkeys = _hash_keys(grid)
     t = tables
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
