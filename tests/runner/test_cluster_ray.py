@@ -25,8 +25,9 @@ BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
 
 
 def _mission(planner="sig") -> MissionConfig:
+    search = {} if planner == "random" else {"beam_width": 8}  # random reads no search key
     return MissionConfig.from_dict({"experiment": "ray", "rounds": 4, "path_length": 4,
-                                    "grid": {"rows": 6, "cols": 6}, "planner": {"name": planner, "beam_width": 8}})
+                                    "grid": {"rows": 6, "cols": 6}, "planner": {"name": planner, **search}})
 
 
 PAYLOAD = ({"experiment": "ray", "rounds": 2, "path_length": 4, "grid": {"rows": 6, "cols": 6}},
