@@ -79,7 +79,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
     path_len, failed, entropy (normalised, after the round), robots_lost (cumulative, after
     the round), brier, logloss (SPEC 12), seed, base_row, base_col, malfunction, gain (planned
-    Shannon gain). With ``belief.track_joint`` also entropy_joint, brier_joint, logloss_joint (of
+    Shannon gain), alpha_decisive (SPEC 12; None for planners without an alpha sweep). With ``belief.track_joint`` also entropy_joint, brier_joint, logloss_joint (of
     the joint posterior's marginals), mf_gap (mean |B_mean_field - B_joint| over the map) and
     joint_stderr (mean Monte Carlo standard error of the joint marginals, 0 when all exact).
 
@@ -192,7 +192,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
                 "hifi_triggered": j == triggered, "path_cells": [int(c) for c in p.cells],
                 "path_len": int(p.cells.size), "failed": bool(f), "entropy": ent, "robots_lost": lost,
                 "brier": brier, "base_row": int(base[0]), "base_col": int(base[1]), "malfunction": float(g),
-                "gain": float(p.gain), **extra,
+                "gain": float(p.gain), "alpha_decisive": p.alpha_decisive, **extra,
             })
         if observer is not None:
             observer(RoundState(round=rnd, belief=belief.copy(), truth=world.truth.copy(), base=base,

@@ -68,6 +68,9 @@ class Plan:
     alpha: float  # behavioural parameter of the deployed path (nan for random, 1 for std_itp)
     gain: float  # Shannon gain of the path on the true belief (nats)
     candidates: int  # number of candidate paths planned (one per alpha)
+    # sig, tid: the deployed candidate's selection score beats the alpha = 1 (Shannon)
+    # candidate's beyond TIE_REL (SPEC section 12); None for planners without an alpha sweep
+    alpha_decisive: bool | None = None
 
 
 def shannon_tables(req: PlanRequest) -> CellTables:
@@ -162,8 +165,12 @@ class SweepPlanner(Planner):
 
         cfg = self.cfg
         shannon = self._tables(req, "shannon", 1.0)
-        best = None
-        for alpha in self.alphas(req):
+        # a generator for the alpha = 1 reference plan, seeded from where the planner's stream
+        # stands now without drawing from it (the same for a thread clone at that position)
+        ref_rng = _reference_rng(self.rng)
+        alphas = self.alphas(req)
+        best = shannon_score = None
+        for alpha in alphas:
             if cfg.objective == "shannon" or alpha == 1.0:
                 tables = shannon
             else:
@@ -172,11 +179,31 @@ class SweepPlanner(Planner):
                                      cfg.beam_width, self.rng, req.allow_revisit)
             gain = shannon_gain(req, cells, shannon)
             score = gain if cfg.selection == "shannon" else own
+            if alpha == 1.0 and shannon_score is None:
+                shannon_score = score
             # the first alpha of the sweep wins among candidates tied within TIE_REL
-            if best is None or score - best[0] > TIE_REL * max(abs(score), abs(best[0])):
+            if best is None or _beats(score, best[0], TIE_REL):
                 best = (score, cells, alpha, gain)
-        _, cells, alpha, gain = best
-        return Plan(cells, float(alpha), float(gain), len(self.alphas(req)))
+        if shannon_score is None:  # alpha = 1 is not in the sweep: plan it for the column only
+            cells, own = beam_search(req.grid, shannon, req.base, req.allowed, req.path_length,
+                                     cfg.beam_width, ref_rng, req.allow_revisit)
+            shannon_score = shannon_gain(req, cells, shannon) if cfg.selection == "shannon" else own
+        score, cells, alpha, gain = best
+        return Plan(cells, float(alpha), float(gain), len(alphas),
+                    alpha_decisive=bool(_beats(score, shannon_score, TIE_REL)))
+
+
+def _beats(score: float, other: float, tie_rel: float) -> bool:
+    """``score`` is higher than ``other`` by more than the relative tie tolerance."""
+    return score - other > tie_rel * max(abs(score), abs(other))
+
+
+def _reference_rng(rng: np.random.Generator) -> np.random.Generator:
+    """A generator determined by ``rng``'s current state that leaves ``rng`` untouched."""
+    st = rng.bit_generator.state
+    words = [int(st["state"]["state"]), int(st["state"]["inc"])] if "state" in st.get("state", {}) else [0]
+    ints = [w >> (32 * k) & 0xFFFFFFFF for w in words for k in range(4)]
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(ints, spawn_key=(1,))))
 
 
 def sig_alpha_hat(robots_lost: int, robots_total: int, cfg: SigConfig) -> float:

@@ -82,6 +82,7 @@ COLUMNS: dict[str, pa.DataType] = {
     "base_col": pa.int64(),
     "malfunction": pa.float64(),
     "gain": pa.float64(),
+    "alpha_decisive": pa.bool_(),  # null for planners without an alpha sweep (SPEC section 12)
     "bapp_version": pa.string(),
     "model_version": pa.int64(),
 }

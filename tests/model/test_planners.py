@@ -114,3 +114,63 @@ def test_a_planner_gets_only_its_own_config_class():
     with pytest.raises(ConfigError, match=r"planner.beam_width=8: unknown key for planner random; allowed: name"):
         make_config("random", beam_width=8)
     assert planner_spec("tid").keys[:4] == ["name", "beam_width", "objective", "selection"]
+
+
+def _shannon_candidate_gain(req, cfg, rng):
+    from bapp.information import _tables_unchecked
+    from bapp.search import beam_search
+
+    t = _tables_unchecked(req.belief, req.lethality, req.malfunction, "shannon", 1.0)
+    cells, _ = beam_search(req.grid, t, req.base, req.allowed, req.path_length, cfg.beam_width, rng)
+    return shannon_gain(req, cells)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_tid_alpha_decisive_compares_the_deployed_score_with_alpha_one(seed):
+    from bapp.search import TIE_REL
+
+    req = _request(seed, lost=10)
+    cfg = make_config("tid")
+    plan = make_planner(cfg, np.random.default_rng(seed)).plan(req)
+    # the alpha = 1 candidate is the sweep's 4th: replay the stream up to it
+    rng = np.random.default_rng(seed)
+    from bapp.information import _tables_unchecked
+    from bapp.search import beam_search
+    for a in cfg.alphas:
+        t = _tables_unchecked(req.belief, req.lethality, req.malfunction, "be_prior" if a != 1.0 else "shannon", a)
+        cells, _ = beam_search(req.grid, t, req.base, req.allowed, req.path_length, cfg.beam_width, rng)
+        if a == 1.0:
+            g1 = shannon_gain(req, cells)
+            break
+    expected = plan.gain - g1 > TIE_REL * max(abs(plan.gain), abs(g1))
+    assert plan.alpha_decisive is expected
+    if plan.alpha == 1.0:
+        assert plan.alpha_decisive is False
+
+
+def test_sig_alpha_decisive_uses_its_own_generator():
+    from bapp.planners import _reference_rng
+    from bapp.search import TIE_REL
+
+    req = _request(5, lost=0)  # sweep 0.1..0.5: alpha = 1 is not in it
+    cfg = make_config("sig")
+    rng = np.random.default_rng(7)
+    ref = _reference_rng(rng)
+    planner = make_planner(cfg, rng)
+    plan = planner.plan(req)
+    # the planner's stream advanced exactly as by the sweep alone
+    plain = np.random.default_rng(7)
+    for a in sig_alphas(0, 100, cfg):
+        from bapp.information import _tables_unchecked
+        from bapp.search import beam_search
+        t = _tables_unchecked(req.belief, req.lethality, req.malfunction, "be_prior", a)
+        beam_search(req.grid, t, req.base, req.allowed, req.path_length, cfg.beam_width, plain)
+    assert rng.bit_generator.state == plain.bit_generator.state
+    g1 = _shannon_candidate_gain(req, cfg, ref)
+    assert plan.alpha_decisive is (plan.gain - g1 > TIE_REL * max(abs(plan.gain), abs(g1)))
+
+
+def test_alpha_decisive_is_none_without_a_sweep():
+    req = _request(1)
+    for name in ("random", "std_itp"):
+        assert make_planner(make_config(name), np.random.default_rng(0)).plan(req).alpha_decisive is None
