@@ -81,6 +81,9 @@ def t975(df: int) -> float:
     return t_quantile(0.975, int(df))
 
 
+#: standard normal quantiles z_0.975 and z_0.8 of the minimal detectable effect
+Z975, Z80 = 1.959963984540054, 0.8416212335729143
+
 #: fewer samples than this never count as a significant difference: percentile-bootstrap
 #: intervals of 2-4 values are far too narrow (a resample can only take a handful of values)
 MIN_SIGNIFICANT_N = 5
@@ -94,11 +97,25 @@ class Estimate:
     low: float
     high: float
     n: int
+    sd: float = math.nan  # sample standard deviation behind the mean (ddof 1), when known
 
     @property
     def half_width(self) -> float:
         """Half the interval's width (NaN when there is no interval, e.g. one sample)."""
         return 0.5 * (self.high - self.low)
+
+    @property
+    def bound(self) -> float:
+        """The interval's end farthest from 0: the data exclude a larger difference (95 %)."""
+        return max(abs(self.low), abs(self.high))
+
+    @property
+    def mde80(self) -> float:
+        """Minimal detectable effect of a mean over ``n`` samples, two-sided 5 % test at 80 %
+        power: ``(z_0.975 + z_0.8) * sd / sqrt(n)`` (normal approximation; NaN without sd)."""
+        if self.n < 2 or not math.isfinite(self.sd):
+            return math.nan
+        return (Z975 + Z80) * self.sd / math.sqrt(self.n)
 
     def fmt(self, digits: int = 4, pct: bool = False) -> str:
         if self.n == 0 or not math.isfinite(self.mean):
@@ -153,4 +170,4 @@ def t_interval(values) -> Estimate:
         return short
     n, m = int(x.size), float(x.mean())
     half = float(t_half_width(n, x.std(ddof=1)))
-    return Estimate(m, m - half, m + half, n)
+    return Estimate(m, m - half, m + half, n, float(x.std(ddof=1)))

@@ -151,8 +151,8 @@ class Dominance:
                 d = _paired(summ, a, b, metric)
                 s = _sign(d, self.lower_is_better)
                 signs.append(s)
-                word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: "no detectable difference"}[s]
-                rows.append([f"{label(b)} − {label(a)}", METRICS[metric], d.fmt(), word])
+                word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: undecided(d)}[s]
+                rows.append([f"{label(b)} − {label(a)}", METRICS.get(metric, metric), d.fmt(), resolution(d), word])
         return rows, signs
 
 
@@ -169,7 +169,7 @@ def beats(summ, a, b, metrics) -> tuple[int, list[str]]:
     for metric in metrics:
         d = _paired(summ, a, b, metric)
         per.append(_sign(d, True))
-        cells.append(d.fmt())
+        cells.append(f"{d.fmt()}; {resolution(d)}" + ("" if per[-1] else f"; {undecided(d)}"))
     if any(s > 0 for s in per) and not any(s < 0 for s in per):
         return 1, cells
     if any(s < 0 for s in per) and not any(s > 0 for s in per):
@@ -177,7 +177,23 @@ def beats(summ, a, b, metrics) -> tuple[int, list[str]]:
     return 0, cells
 
 
-DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap CI]", "outcome"]
+def resolution(d: Estimate) -> str:
+    """The smallest difference a comparison could resolve: the half-width of its 95 % interval
+    and the minimal detectable effect at 80 % power (see :attr:`Estimate.mde80`)."""
+    if d.n == 0 or not math.isfinite(d.half_width):
+        return "n/a"
+    return f"±{d.half_width:.3g} / {d.mde80:.3g}"
+
+
+def undecided(d: Estimate) -> str:
+    """The outcome of a comparison that found nothing, with what it rules out."""
+    if d.n < MIN_SIGNIFICANT_N or not math.isfinite(d.bound):
+        return f"too few paired trials to tell (n = {d.n})"
+    return f"no difference larger than {d.bound:.3g}"
+
+
+DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap CI]",
+               "resolution: CI half-width / MDE₈₀", "outcome"]
 
 
 # ---------------------------------------------------------------------- Fig. 3 claims
@@ -361,9 +377,10 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         f"- relative speed-up 1 − R({large}) / R({small}): **{sp.fmt(pct=True)}** "
         f"(95 % percentile bootstrap, trials of each team resampled independently"
         + (f"; {dropped:.0%} of resamples never reached 50 % and were dropped" if dropped and dropped > 0 else "")
-        + f"); paper: {SPEEDUP_PAPER:.0%}",
+        + f"); paper: {SPEEDUP_PAPER:.0%}; resolution: CI half-width "
+        + (f"{100 * sp.half_width:.3g} points" if math.isfinite(sp.half_width) else "n/a"),
         f"- per trial: rounds to 50 % entropy n = {large}: {t_interval(r_large).fmt()}, "
-        f"n = {small}: {t_interval(r_small).fmt()}; paired difference ({small}) − ({large}): {d.fmt()} "
+        f"n = {small}: {t_interval(r_small).fmt()}; paired difference ({small}) − ({large}): {d.fmt()}, resolution {resolution(d)} "
         f"(trials that never reached 50 % are left out: n = {large}: {never[large]}, n = {small}: {never[small]})",
     ]
     if not (math.isfinite(rs) and math.isfinite(rf)):
@@ -458,6 +475,13 @@ def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reprod
         f"{MIN_SIGNIFICANT_N} paired trials (fewer never count). A claim **holds** when every "
         "comparison behind it is significantly in its favour, **does not hold** when any is "
         "significantly against it, and is **inconclusive** otherwise.",
+        "",
+        "Resolution: next to each paired comparison, the half-width of its 95 % interval and the "
+        "minimal detectable effect at 80 % power, MDE₈₀ = (z_0.975 + z_0.8) · sd_diff / √n "
+        "(normal approximation, sd_diff the standard deviation of the per-trial differences): a true "
+        "difference of that size would be found significant in 80 % of repetitions with this many "
+        "trials. A comparison without a significant difference reads \"no difference larger than X\", "
+        "X the end of its 95 % interval farthest from 0.",
         "",
         "## Summary",
         "",

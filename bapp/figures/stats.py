@@ -49,7 +49,7 @@ def bootstrap_mean(values, *, seed: int = BOOTSTRAP_SEED, resamples: int = BOOTS
     idx = rng.integers(0, n, size=(resamples, n))
     boots = x[idx].mean(axis=1)
     lo, hi = np.quantile(boots, [0.025, 0.975])
-    return Estimate(m, float(lo), float(hi), n)
+    return Estimate(m, float(lo), float(hi), n, float(x.std(ddof=1)))
 
 
 def paired_difference(a: dict, b: dict, **kw) -> Estimate:

@@ -102,3 +102,29 @@ def test_failure_context_measures_the_failure_share():
     df["failed"] = df["round"] <= 3  # 3 of 4 deployments fail
     text = "\n".join(report.failure_context(df))
     assert "| fig3 | BAPP-TID | 16 | 75.0% | 0.0% | 79.4% (γ = 0.1, T = 15) |" in text
+
+
+def test_resolution_is_the_interval_half_width_and_the_mde_at_80_percent_power():
+    d = [0.3, -0.1, 0.2, 0.0, 0.4, -0.2, 0.1]
+    e = stats.bootstrap_mean(d)
+    sd = np.std(d, ddof=1)
+    assert e.sd == pytest.approx(sd, rel=1e-12)
+    assert e.mde80 == pytest.approx((1.959963984540054 + 0.8416212335729143) * sd / np.sqrt(7), rel=1e-12)
+    assert e.half_width == pytest.approx((e.high - e.low) / 2)
+    assert report.resolution(e) == f"±{e.half_width:.3g} / {e.mde80:.3g}"
+    # nothing significant: the outcome names the interval end farthest from 0
+    assert e.low < 0 < e.high
+    assert report.undecided(e) == f"no difference larger than {max(-e.low, e.high):.3g}"
+    assert report.undecided(stats.bootstrap_mean([0.1, 0.2])).startswith("too few paired trials")
+
+
+def test_inconclusive_comparisons_state_what_they_rule_out():
+    df = fig3_frame(BASE_RATES, BASE_LOSS)
+    for lam in (0.7, 0.9):
+        sig = df[(df.planner == "sig") & (df.lethality == lam)].set_index(["trial", "round"])["entropy"]
+        m = (df.planner == "tid") & (df.lethality == lam)
+        df.loc[m, "entropy"] = [sig[(t, r)] for t, r in zip(df.loc[m, "trial"], df.loc[m, "round"])]
+    body = "\n".join(report.claim_tid_fastest(df).body)
+    # the TID-vs-SIG rows are tied exactly: the interval is [0, 0]
+    assert "| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [0, 0] (n=6) | ±0 / 0 | no difference larger than 0 |" in body
+    assert "resolution: CI half-width / MDE₈₀" in body
