@@ -35,6 +35,8 @@ QUICK = {
     "sensitivity": ["trials=2", "rounds=12", "world.density=0.1,0.3", "robots.explorer_malfunction=0.01,0.1"],
     "ablation_tid": ["trials=2", "rounds=20"],
     "ablation_sig": ["trials=2", "rounds=20"],
+    # 5 trials: the fewest paired trials that can count as significant (MIN_SIGNIFICANT_N)
+    "meanfield": ["trials=5", "rounds=20"],
 }
 
 

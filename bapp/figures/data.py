@@ -86,21 +86,22 @@ def select_cell(df: pd.DataFrame, what: str, **values) -> pd.DataFrame:
 ROUND_COLUMNS = ("trial", "round", "entropy", "robots_lost")
 
 
-def per_round(cell: pd.DataFrame, what: str) -> pd.DataFrame:
-    """One row per (trial, round): entropy and robots_lost after that round's updates."""
-    require_columns(cell, ROUND_COLUMNS, what)
+def per_round(cell: pd.DataFrame, what: str, columns: Sequence[str] = ROUND_COLUMNS[2:]) -> pd.DataFrame:
+    """One row per (trial, round): ``columns`` (round-level values such as entropy and
+    robots_lost, the same on every robot's row) after that round's updates."""
+    require_columns(cell, ["trial", "round", *columns], what)
     g = cell.groupby(["trial", "round"], sort=True)
-    out = g.agg(entropy=("entropy", "first"), robots_lost=("robots_lost", "first"))
+    out = g.agg(**{c: (c, "first") for c in columns})
     return out.reset_index()
 
 
 def curve_matrix(cell: pd.DataFrame, column: str, what: str, start: float | None) -> tuple[np.ndarray, np.ndarray, list]:
-    """(x, M, trials): M[i, j] = ``column`` of trial i after round x[j].
+    """(x, M, trials): M[i, j] = ``column`` (a round-level value) of trial i after round x[j].
 
     ``start`` (1.0 for entropy, 0 for robots lost) is prepended at round 0, since the initial
     state gets no row. Rounds a trial does not have are NaN.
     """
-    rounds = per_round(cell, what)
+    rounds = per_round(cell, what, (column,))
     wide = rounds.pivot(index="trial", columns="round", values=column).sort_index()
     x = wide.columns.to_numpy(dtype=float)
     m = wide.to_numpy(dtype=float)
@@ -182,6 +183,7 @@ CONFIG_COLUMNS = {
     "budget_energy": "budget.energy",
     "team_relocate": "team.relocate",
     "hifi_reusable": "team.hifi_reusable",
+    "belief_model": "belief.model",
 }
 
 

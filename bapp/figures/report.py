@@ -40,7 +40,7 @@ HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
 CONFIG_KEYS = (
     "experiment", "planner", "lethality", "rows", "cols", "path_length", "n_robots",
     "density", "explorer_malfunction", "hifi_pool", "alpha_schedule", "trigger",
-    "budget_energy", "team_relocate", "seed",
+    "budget_energy", "team_relocate", "belief_model", "seed",
 )
 #: tolerance of the "about 68 %" claim: the measured speed-up must be within 10 points
 SPEEDUP_PAPER, SPEEDUP_TOL = 0.68, 0.10
