@@ -148,6 +148,7 @@ def main(argv=None) -> int:
     extra = [line for f in chosen if f.section is not None and f.name in drawn for line in f.section(drawn[f.name], ctx)]
     if df is not None:
         extra += report.failure_context(df)
+        extra += report.modulation_context(df)
     if failures:
         extra += ["", "## Missing data", ""] + [f"- {f}" for f in failures]
     grid = drawn.get("fig4")

@@ -245,11 +245,14 @@ def report_section(data: Meanfield) -> list[str]:
     lines += report._table(rows, HEADER) + [""]
 
     rows, signs = joint_planning(data)
+    floors = [float(t["final_joint_stderr"].mean()) for t in data.trials.values()]
     lines += [f"### 2. Does planning on the joint reduce entropy or losses? **{word[report.combine(signs)]}**", "",
               "Joint missions against mean-field missions of the same trials, both measured on the exact "
               "posterior (the entropy of what the outcomes imply, whichever belief planned). Per (planner, λ) "
               "the joint planner is better when significantly lower on at least one metric and higher on "
-              "none (the rule of claim 3); yes if it is better in every (planner, λ).", ""]
+              "none (the rule of claim 3); yes if it is better in every (planner, λ). For scale: the Monte "
+              "Carlo standard error of the joint marginals (mean final `joint_stderr`, per cell of the map) "
+              f"is {min(floors):.2g}–{max(floors):.2g} in these cells.", ""]
     lines += report._table(rows, HEADER) + [""]
 
     rows, signs = gap_growth(data)

@@ -579,3 +579,47 @@ def failure_context(df: pd.DataFrame) -> list[str]:
             f"| {(g['kind'] == 'hifi').mean():.1%} | {free:.1%} (γ = {gamma:.3g}, T = {T:.3g}) |"
         )
     return lines
+
+
+#: the columns that tell the settings of the alpha_decisive table apart, where the rows carry them
+SETTING_KEYS = ("experiment", "planner", "lethality", "n_robots", "path_length", "density", "explorer_malfunction",
+                "alpha_schedule", "alphas", "hifi_pool", "belief_model")
+
+
+def modulation_context(df: pd.DataFrame) -> list[str]:
+    """Does behavioural entropy change a decision: the share of sweep-planner deployments whose
+    ``alpha_decisive`` is true (SPEC §12), per configuration, with a trial-cluster bootstrap CI."""
+    from bapp.figures.stats import cluster_share
+
+    if df is None or df.empty or "alpha_decisive" not in df.columns:
+        return []
+    sub = df[df["alpha_decisive"].notna()]
+    if sub.empty:
+        return []
+    keys = [k for k in SETTING_KEYS if k in sub.columns and sub[k].notna().any()]
+    varying = [k for k in keys if k in ("experiment", "planner") or sub[k].astype(str).nunique() > 1]
+    lines = [
+        "",
+        "## Does the behavioural modulation change a decision?",
+        "",
+        "Share of BAPP-SIG and BAPP-TID deployments in which the deployed candidate's selection score "
+        "beats the α = 1 (Shannon) candidate's beyond the tie tolerance of the selection "
+        "(`alpha_decisive`, SPEC §12): in the others the planner would have deployed a path as good "
+        "with plain Shannon planning. 95 % interval: percentile bootstrap over trials "
+        f"({BOOTSTRAP_RESAMPLES} resamples; a trial's deployments are resampled together, since they "
+        "share a map and a belief).",
+        "",
+    ]
+    rows = []
+    for h, g in sub.groupby("config_hash", sort=False):
+        per = g.groupby("trial")["alpha_decisive"].agg(["sum", "count"])
+        e = cluster_share(per["sum"].astype(float), per["count"].astype(float))
+        rows.append(([_fmt_value(_plain(g[k].iloc[0])) for k in varying],
+                     [f"{int(per['count'].sum())}", f"{e.n}", e.fmt(3, pct=True)]))
+    rows.sort(key=lambda r: r[0])
+    lines += _table([a + b for a, b in rows], varying + ["deployments", "trials", "decisive share [95 % CI]"])
+    return lines
+
+
+def _plain(v):
+    return v.item() if hasattr(v, "item") else v

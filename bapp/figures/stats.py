@@ -15,7 +15,7 @@ import numpy as np
 from bapp.stats import MIN_SIGNIFICANT_N, Estimate, finite_sample, t975, t_half_width, t_interval
 
 __all__ = ["MIN_SIGNIFICANT_N", "Estimate", "t975", "t_interval", "mean_band", "bootstrap_mean",
-           "paired_difference", "ratio_speedup", "first_crossing", "mean_curve_crossing", "crossing_speedup",
+           "paired_difference", "cluster_share", "ratio_speedup", "first_crossing", "mean_curve_crossing", "crossing_speedup",
            "BOOTSTRAP_RESAMPLES", "BOOTSTRAP_SEED"]
 
 #: resamples of every bootstrap interval and the seed they are drawn with
@@ -136,3 +136,21 @@ def crossing_speedup(
         return Estimate(est, math.nan, math.nan, n), r_f, r_s, dropped / resamples
     lo, hi = np.quantile(boots, [0.025, 0.975])
     return Estimate(float(est), float(lo), float(hi), n), r_f, r_s, dropped / resamples
+
+
+def cluster_share(hits, counts, *, seed: int = BOOTSTRAP_SEED, resamples: int = BOOTSTRAP_RESAMPLES) -> Estimate:
+    """Pooled share sum(hits) / sum(counts) over clusters (trials), with a 95 % percentile
+    bootstrap interval that resamples whole clusters: the events of one trial are not
+    independent (they share a map and a belief), so they are resampled together."""
+    h = np.asarray(hits, dtype=float)
+    c = np.asarray(counts, dtype=float)
+    if c.size == 0 or c.sum() == 0:
+        return Estimate(math.nan, math.nan, math.nan, 0)
+    est = float(h.sum() / c.sum())
+    if c.size < 2:
+        return Estimate(est, math.nan, math.nan, int(c.size))
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, c.size, size=(resamples, c.size))
+    boots = h[idx].sum(axis=1) / np.maximum(c[idx].sum(axis=1), 1e-300)
+    lo, hi = np.quantile(boots, [0.025, 0.975])
+    return Estimate(est, float(lo), float(hi), int(c.size))

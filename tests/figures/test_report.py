@@ -128,3 +128,25 @@ def test_inconclusive_comparisons_state_what_they_rule_out():
     # the TID-vs-SIG rows are tied exactly: the interval is [0, 0]
     assert "| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [0, 0] (n=6) | ±0 / 0 | no difference larger than 0 |" in body
     assert "resolution: CI half-width / MDE₈₀" in body
+
+
+def test_cluster_share_pools_the_trials_and_resamples_them_whole():
+    e = stats.cluster_share([1, 3, 0, 2, 4], [10, 10, 5, 5, 10])
+    assert e.mean == pytest.approx(10 / 40) and e.n == 5
+    assert e.low < e.mean < e.high
+    # every resample is a mean of whole trials: it cannot exceed the best trial's share (0.4)
+    assert e.high <= 0.4 + 1e-12 and e.low >= 0.0
+    assert stats.cluster_share([], []).n == 0
+
+
+def test_modulation_context_counts_decisive_deployments_per_configuration():
+    rows = make_rows("fig3", trials=4, rounds=5, rate=0.02, loss_rate=0.5, planner="tid", lethality=0.9)
+    rows += make_rows("fig3", trials=4, rounds=5, rate=0.02, loss_rate=0.5, planner="std_itp", lethality=0.9)
+    df = pd.DataFrame(rows)
+    decisive = (df["trial"] + df["round"]) % 4 == 0  # 5 of the 20 TID deployments
+    df["alpha_decisive"] = np.where(df["planner"] == "tid", decisive, None)
+    lines = report.modulation_context(df)
+    table = [line for line in lines if line.startswith("| `fig3`")]
+    assert len(table) == 1 and "`tid`" in table[0]  # std_itp's null rows are not counted
+    assert "| 20 | 4 | 25 % [" in table[0]
+    assert report.modulation_context(df.drop(columns="alpha_decisive")) == []
