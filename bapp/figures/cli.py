@@ -37,6 +37,7 @@ QUICK = {
     "ablation_sig": ["trials=2", "rounds=20"],
     # 5 trials: the fewest paired trials that can count as significant (MIN_SIGNIFICANT_N)
     "meanfield": ["trials=5", "rounds=20"],
+    "fig5a_long": ["trials=2", "rounds=40"],
 }
 
 
@@ -102,7 +103,9 @@ def main(argv=None) -> int:
     )
     specs = figures()
     names = [f.name for f in specs]
-    ap.add_argument("--only", default=",".join(names), help=f"comma list of {', '.join(names)}")
+    defaults = [f.name for f in specs if f.default]
+    ap.add_argument("--only", default=",".join(defaults),
+                    help=f"comma list of {', '.join(names)} (default: {', '.join(defaults)})")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Fig. 1 / animation mission")
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
     args = ap.parse_args(argv)
@@ -153,7 +156,8 @@ def main(argv=None) -> int:
         extra += ["", "## Missing data", ""] + [f"- {f}" for f in failures]
     grid = drawn.get("fig4")
     if df is not None or grid is not None:
-        claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None)
+        claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None,
+                                     df if "fig5_long" in only else None)
         report.write_report(out / "REPORT.md", claims, extra)
         _log(f"wrote {out / 'REPORT.md'}")
     _log(f"all done in {time.time() - t0:.1f} s -> {out}")

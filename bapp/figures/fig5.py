@@ -66,3 +66,21 @@ def draw_fig5(df, out_path, **kw):
 @register_figure("fig5", presets=("fig5a", "fig5b"), columns=("budget_energy", "team_relocate"))
 def _figure(ctx: Context):
     return draw_fig5(ctx.df, ctx.out / "fig5.png")
+
+
+def build_fig5_long(df, *, experiment="fig5a_long", sizes=TEAM_SIZES):
+    """Fig. 5a run longer (preset ``fig5a_long``): does any team reach 50 % entropy?"""
+    fig, axes = style.new_figure(1, 1, (5.0, 3.6))
+    _panel(axes[0, 0], df, experiment, sizes, lambda n, T: f"n = {n}")
+    axes[0, 0].set_title("team size, T = 15, fixed base (fig5a, long run)")
+    fig.tight_layout()
+    return fig
+
+
+# 400 rounds x 25 trials of four teams is far longer than the rest of `make figures`: drawn
+# only on request (bapp-figures --only fig5_long); its claim joins the report when drawn
+@register_figure("fig5_long", presets=("fig5a_long",), columns=("budget_energy", "team_relocate"), default=False)
+def _figure_long(ctx: Context):
+    fig = build_fig5_long(ctx.df)
+    style.save(fig, ctx.out / "fig5_long.png")
+    return fig

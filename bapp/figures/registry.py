@@ -40,16 +40,18 @@ class FigureSpec:
     presets: tuple = ()
     columns: tuple = ()
     section: Optional[Callable[[Any, Context], list]] = None
+    default: bool = True  # drawn by a plain ``bapp-figures``; False: only when named in --only
 
 
 _FIGURES: dict[str, FigureSpec] = {}
 
 
-def register_figure(name: str, *, presets=(), columns=(), section=None):
-    """Decorator: register ``draw(ctx)`` as the figure ``name``."""
+def register_figure(name: str, *, presets=(), columns=(), section=None, default=True):
+    """Decorator: register ``draw(ctx)`` as the figure ``name`` (``default=False``: a figure whose
+    runs are too long for every ``bapp-figures``, drawn only when ``--only`` names it)."""
 
     def register(draw):
-        _FIGURES[name] = FigureSpec(name, draw, tuple(presets), tuple(columns), section)
+        _FIGURES[name] = FigureSpec(name, draw, tuple(presets), tuple(columns), section, default)
         return draw
 
     return register

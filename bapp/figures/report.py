@@ -57,6 +57,7 @@ TITLES = {
     "bapp_beats_baselines": "BAPP-SIG and BAPP-TID both beat Std-ITP and the random walk",
     "theory": "I_B > I_BGS for α < 1 (Theorem 1 / Fig. 4)",
     "scaling": "{large} robots reach 50 % entropy about {pct} % sooner than {small}",
+    "scaling_long": "{large} robots reach 50 % entropy about {pct} % sooner than {small}, run up to {rounds} rounds",
     "budget": "{best} x {T} is best under the fixed energy budget n·T = {energy}",
 }
 
@@ -356,9 +357,10 @@ def _r(x: float) -> str:
     return f"{x:.3g}" if math.isfinite(x) else "never (within the rounds run)"
 
 
-def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)) -> Claim:
+def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15), title="scaling") -> Claim:
     cells = {n: dict(experiment=experiment, n_robots=n) for n in sizes}
     summ, cfg = _summaries(df, "Fig. 5a report", cells)
+    rounds = max(c["rounds"] for c in cfg.values())
     label = lambda n: f"n = {n}"  # noqa: E731
     body = _summary_table(summ, label) + [""]
     r_small, r_large = summ[small]["rounds_to_half"], summ[large]["rounds_to_half"]
@@ -410,7 +412,7 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
     else:
         verdict = INCONCLUSIVE
     return Claim(
-        TITLES["scaling"].format(large=large, small=small, pct=round(100 * SPEEDUP_PAPER)),
+        TITLES[title].format(large=large, small=small, pct=round(100 * SPEEDUP_PAPER), rounds=rounds),
         verdict,
         "speed-up measured on the mean-over-trials entropy curves (rounds interpolated "
         "linearly between rounds); "
@@ -419,9 +421,14 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         f"[{SPEEDUP_PAPER - SPEEDUP_TOL:.0%}, {SPEEDUP_PAPER + SPEEDUP_TOL:.0%}] or at or below 0; "
         "inconclusive otherwise.",
         body,
-        ["fig5.png"],
+        ["fig5.png" if experiment == "fig5a" else f"{experiment.replace('fig5a', 'fig5')}.png"],
         list(cfg.values()),
     )
+
+
+def claim_scaling_long(df, experiment="fig5a_long", **kw) -> Claim:
+    """The scaling claim on the fig5a teams run long enough to reach 50 % (preset fig5a_long)."""
+    return claim_scaling(df, experiment, title="scaling_long", **kw)
 
 
 def claim_budget(df, experiment="fig5b", best=15, teams=(15, 7, 5, 3)) -> Claim:
@@ -504,11 +511,18 @@ def safe_claim(fn, *args, title: str, **kw) -> Claim:
         return Claim(title, INCONCLUSIVE, "not measured: the data are missing.", [f"- {exc}"])
 
 
-def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame]) -> list[Claim]:
-    """The claims of SPEC section 8, in order; each is measured or marked as missing data."""
+def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
+                 df5_long: Optional[pd.DataFrame] = None) -> list[Claim]:
+    """The claims of SPEC section 8, in order; each is measured or marked as missing data.
+
+    The scaling claim on ``fig5a_long`` is an optional run: it is listed only when ``df5_long``
+    holds rows of that experiment."""
     empty = pd.DataFrame({"config_hash": []})
-    data = {"fig3": df3 if df3 is not None else empty, "fig4": grid, "fig5": df5 if df5 is not None else empty}
-    return [safe_claim(fn, data[source], title=title) for key, source, fn, title in _claims()]
+    data = {"fig3": df3 if df3 is not None else empty, "fig4": grid, "fig5": df5 if df5 is not None else empty,
+            "fig5_long": df5_long if df5_long is not None else empty}
+    long_rows = "experiment" in data["fig5_long"].columns and (data["fig5_long"]["experiment"] == "fig5a_long").any()
+    return [safe_claim(fn, data[source], title=title) for key, source, fn, title in _claims()
+            if source != "fig5_long" or long_rows]
 
 
 def _claims():
@@ -518,10 +532,11 @@ def _claims():
         def __missing__(self, key):
             return "?"
 
-    defaults = _Unknown(large=15, small=3, pct=round(100 * SPEEDUP_PAPER), best=15)
+    defaults = _Unknown(large=15, small=3, pct=round(100 * SPEEDUP_PAPER), best=15, rounds=400)
     table = (("tid_fastest", "fig3", claim_tid_fastest), ("sig_safest", "fig3", claim_sig_safest),
              ("bapp_beats_baselines", "fig3", claim_bapp_beats_baselines), ("theory", "fig4", claim_theory),
-             ("scaling", "fig5", claim_scaling), ("budget", "fig5", claim_budget))
+             ("scaling", "fig5", claim_scaling), ("scaling_long", "fig5_long", claim_scaling_long),
+             ("budget", "fig5", claim_budget))
     return [(key, source, fn, _missing_title(TITLES[key], defaults)) for key, source, fn in table]
 
 

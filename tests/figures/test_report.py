@@ -150,3 +150,32 @@ def test_modulation_context_counts_decisive_deployments_per_configuration():
     assert len(table) == 1 and "`tid`" in table[0]  # std_itp's null rows are not counted
     assert "| 20 | 4 | 25 % [" in table[0]
     assert report.modulation_context(df.drop(columns="alpha_decisive")) == []
+
+
+def _long_frame(rates, rounds=60):
+    rows = []
+    for n, rate in rates.items():
+        rows += make_rows("fig5a_long", trials=5, rounds=rounds, rate=rate, loss_rate=0.3, n_robots=n, seed=n,
+                          planner="tid", lethality=0.9, rows=20, cols=20, path_length=15)
+    return pd.DataFrame(rows)
+
+
+def test_scaling_claim_on_the_long_run_is_listed_only_with_its_rows():
+    df5 = fig5_frame()
+    titles = [c.title for c in report.paper_claims(None, None, df5)]
+    assert not any("rounds" in t for t in titles)
+    long = _long_frame({3: 0.004, 5: 0.01, 7: 0.02, 15: 0.05})  # n = 3 ends at about exp(-0.24)
+    claims = report.paper_claims(None, None, df5, long)
+    c = next(c for c in claims if c.title.endswith("run up to 60 rounds"))
+    assert c.title == "15 robots reach 50 % entropy about 68 % sooner than 3, run up to 60 rounds"
+    text = "\n".join(c.body)
+    assert "the mean curve of n = 3 does not reach 50 % within 60 rounds" in text
+    assert c.verdict == report.INCONCLUSIVE and c.figures == ["fig5_long.png"]
+
+
+def test_the_long_run_figure_is_not_drawn_by_default():
+    from bapp.figures.registry import figures
+
+    specs = {f.name: f for f in figures()}
+    assert specs["fig5_long"].presets == ("fig5a_long",) and not specs["fig5_long"].default
+    assert specs["meanfield"].default and specs["meanfield"].presets == ("meanfield",)
