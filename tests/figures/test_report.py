@@ -24,14 +24,18 @@ def test_tid_clearly_slower_does_not_hold():
     assert c.verdict == report.FAILS
 
 
-def test_tid_tied_with_sig_is_inconclusive():
+def _tid_copies_sig():
+    """Fig. 3 rows whose TID entropy curves are copies of SIG's: every paired difference is 0."""
     df = fig3_frame(BASE_RATES, BASE_LOSS)
-    # make TID's curves a copy of SIG's: every paired difference is 0
     for lam in (0.7, 0.9):
         sig = df[(df.planner == "sig") & (df.lethality == lam)].set_index(["trial", "round"])["entropy"]
         m = (df.planner == "tid") & (df.lethality == lam)
         df.loc[m, "entropy"] = [sig[(t, r)] for t, r in zip(df.loc[m, "trial"], df.loc[m, "round"])]
-    c = report.claim_tid_fastest(df)
+    return df
+
+
+def test_tid_tied_with_sig_is_inconclusive():
+    c = report.claim_tid_fastest(_tid_copies_sig())
     assert c.verdict == report.INCONCLUSIVE
 
 
@@ -119,12 +123,7 @@ def test_resolution_is_the_interval_half_width_and_the_mde_at_80_percent_power()
 
 
 def test_inconclusive_comparisons_state_what_they_rule_out():
-    df = fig3_frame(BASE_RATES, BASE_LOSS)
-    for lam in (0.7, 0.9):
-        sig = df[(df.planner == "sig") & (df.lethality == lam)].set_index(["trial", "round"])["entropy"]
-        m = (df.planner == "tid") & (df.lethality == lam)
-        df.loc[m, "entropy"] = [sig[(t, r)] for t, r in zip(df.loc[m, "trial"], df.loc[m, "round"])]
-    body = "\n".join(report.claim_tid_fastest(df).body)
+    body = "\n".join(report.claim_tid_fastest(_tid_copies_sig()).body)
     # the TID-vs-SIG rows are tied exactly: the interval is [0, 0]
     assert "| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [0, 0] (n=6) | ±0 / 0 | no difference larger than 0 |" in body
     assert "resolution: CI half-width / MDE₈₀" in body
