@@ -87,6 +87,9 @@ COLUMNS: dict[str, pa.DataType] = {
     "model_version": pa.int64(),
 }
 
+#: bool columns that are null in some rows: read as pandas' nullable "boolean" dtype
+NULLABLE_BOOL = ("alpha_decisive",)
+
 METADATA_KEY = b"bapp"
 PART_GLOB = "part-*.parquet"
 MANIFEST = "manifest.json"
@@ -450,6 +453,9 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: 
     else:
         table = pa.concat_tables(tables, promote_options="default")
         df = table.to_pandas()
+    for c in NULLABLE_BOOL:
+        if c in df.columns:  # the same dtype whether or not the rows read hold a null
+            df[c] = df[c].astype("boolean")
     for key, value in filters.items():
         if key not in df.columns:
             raise ValueError(f"load(): unknown column {key!r}; allowed: {', '.join(df.columns)}")

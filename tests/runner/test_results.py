@@ -154,3 +154,14 @@ def test_tune_objective_by_hand():
     assert math.isnan(results.tune_objective(df.iloc[:0], "entropy_auc"))
     with pytest.raises(ValueError, match="tune.objective='auc': must be one of"):
         results.tune_objective(df, "auc")
+
+
+def test_alpha_decisive_reads_as_nullable_boolean_whatever_the_rows(tmp_path):
+    a = [dict(r, alpha_decisive=None) for r in _records([0], "std_itp", 0.9, "a" * 16)]
+    b = [dict(r, alpha_decisive=bool(r["round"] % 2)) for r in _records([0], "tid", 0.9, "b" * 16)]
+    results.write_chunk(tmp_path, "a" * 16, a, {})
+    results.write_chunk(tmp_path, "b" * 16, b, {})
+    both, only_tid = results.load(tmp_path), results.load(tmp_path, planner="tid")
+    assert both["alpha_decisive"].dtype == only_tid["alpha_decisive"].dtype == "boolean"
+    assert both["alpha_decisive"].isna().sum() == len(a)
+    assert only_tid["alpha_decisive"].tolist() == [bool(r % 2) for r in sorted(x["round"] for x in b)]
