@@ -236,7 +236,8 @@ def report_section(data: Meanfield) -> list[str]:
     word = {report.HOLDS: "yes", report.FAILS: "no", report.INCONCLUSIVE: "inconclusive"}
 
     rows, signs = overconfidence(data)
-    lines += [f"### 1. Is the mean-field belief worse against the truth than the joint on the same trajectory? "
+    lines += [f"### 1. Is the mean-field belief over-confident: worse log loss and Brier than the joint on the "
+              f"same trajectory? "
               f"**{word[report.combine(signs)]}**", "",
               "Mean-field missions; their own belief against the joint posterior computed from the same "
               "outcomes. Yes if the final log loss and Brier score of the mean-field belief are significantly "

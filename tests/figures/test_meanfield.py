@@ -97,7 +97,8 @@ def test_the_figure_has_the_four_panels_per_lethality_and_the_section(tmp_path):
     text = "\n".join(meanfield.report_section(data))
     assert "## What the mean-field belief loses" in text
     assert text.count("### ") == 3
-    assert "### 1. Is the mean-field belief worse against the truth than the joint on the same trajectory? **yes**" in text
+    assert ("### 1. Is the mean-field belief over-confident: worse log loss and Brier than the joint on the same "
+            "trajectory? **yes**") in text
 
 
 def test_missing_preset_rows_raise_missing_data():
