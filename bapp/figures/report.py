@@ -397,6 +397,11 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
                 f"slower team reaches), rounds n = {large}: {_r(rf2)}, n = {small}: {_r(rs2)}; "
                 f"speed-up {sp2.fmt(pct=True)}"
             )
+    if not (math.isfinite(rs) or math.isfinite(rf)):
+        body.append(
+            f"- 50 % is not reached within {rounds} rounds: neither the mean curve of n = {small} nor that "
+            f"of n = {large} gets there, so the speed-up cannot be measured on this run"
+        )
     if not math.isfinite(rs) and math.isfinite(rf):
         R = float(curves[small][0][-1])
         body.append(

@@ -170,6 +170,8 @@ def test_scaling_claim_on_the_long_run_is_listed_only_with_its_rows():
     text = "\n".join(c.body)
     assert "the mean curve of n = 3 does not reach 50 % within 60 rounds" in text
     assert c.verdict == report.INCONCLUSIVE and c.figures == ["fig5_long.png"]
+    slow = report.claim_scaling_long(_long_frame({3: 0.004, 5: 0.004, 7: 0.004, 15: 0.005}))
+    assert "- 50 % is not reached within 60 rounds: neither the mean curve of n = 3 nor that of n = 15" in "\n".join(slow.body)
 
 
 def test_the_long_run_figure_is_not_drawn_by_default():
