@@ -40,7 +40,7 @@ HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
 CONFIG_KEYS = (
     "experiment", "planner", "lethality", "rows", "cols", "path_length", "n_robots",
     "density", "explorer_malfunction", "hifi_pool", "alpha_schedule", "trigger",
-    "budget_energy", "team_relocate", "seed",
+    "budget_energy", "team_relocate", "belief_model", "seed",
 )
 #: tolerance of the "about 68 %" claim: the measured speed-up must be within 10 points
 SPEEDUP_PAPER, SPEEDUP_TOL = 0.68, 0.10
@@ -57,6 +57,7 @@ TITLES = {
     "bapp_beats_baselines": "BAPP-SIG and BAPP-TID both beat Std-ITP and the random walk",
     "theory": "I_B > I_BGS for α < 1 (Theorem 1 / Fig. 4)",
     "scaling": "{large} robots reach 50 % entropy about {pct} % sooner than {small}",
+    "scaling_long": "{large} robots reach 50 % entropy about {pct} % sooner than {small}, run up to {rounds} rounds",
     "budget": "{best} x {T} is best under the fixed energy budget n·T = {energy}",
 }
 
@@ -151,8 +152,8 @@ class Dominance:
                 d = _paired(summ, a, b, metric)
                 s = _sign(d, self.lower_is_better)
                 signs.append(s)
-                word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: "no detectable difference"}[s]
-                rows.append([f"{label(b)} − {label(a)}", METRICS[metric], d.fmt(), word])
+                word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: undecided(d)}[s]
+                rows.append([f"{label(b)} − {label(a)}", METRICS.get(metric, metric), d.fmt(), resolution(d), word])
         return rows, signs
 
 
@@ -169,7 +170,7 @@ def beats(summ, a, b, metrics) -> tuple[int, list[str]]:
     for metric in metrics:
         d = _paired(summ, a, b, metric)
         per.append(_sign(d, True))
-        cells.append(d.fmt())
+        cells.append(f"{d.fmt()}; {resolution(d)}" + ("" if per[-1] else f"; {undecided(d)}"))
     if any(s > 0 for s in per) and not any(s < 0 for s in per):
         return 1, cells
     if any(s < 0 for s in per) and not any(s > 0 for s in per):
@@ -177,7 +178,23 @@ def beats(summ, a, b, metrics) -> tuple[int, list[str]]:
     return 0, cells
 
 
-DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap CI]", "outcome"]
+def resolution(d: Estimate) -> str:
+    """The smallest difference a comparison could resolve: the half-width of its 95 % interval
+    and the minimal detectable effect at 80 % power (see :attr:`Estimate.mde80`)."""
+    if d.n == 0 or not math.isfinite(d.half_width):
+        return "n/a"
+    return f"±{d.half_width:.3g} / {d.mde80:.3g}"
+
+
+def undecided(d: Estimate) -> str:
+    """The outcome of a comparison that found nothing, with what it rules out."""
+    if d.n < MIN_SIGNIFICANT_N or not math.isfinite(d.bound):
+        return f"too few paired trials to tell (n = {d.n})"
+    return f"no difference larger than {d.bound:.3g}"
+
+
+DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap CI]",
+               "resolution: CI half-width / MDE₈₀", "outcome"]
 
 
 # ---------------------------------------------------------------------- Fig. 3 claims
@@ -340,9 +357,10 @@ def _r(x: float) -> str:
     return f"{x:.3g}" if math.isfinite(x) else "never (within the rounds run)"
 
 
-def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)) -> Claim:
+def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15), title="scaling") -> Claim:
     cells = {n: dict(experiment=experiment, n_robots=n) for n in sizes}
     summ, cfg = _summaries(df, "Fig. 5a report", cells)
+    rounds = max(c["rounds"] for c in cfg.values())
     label = lambda n: f"n = {n}"  # noqa: E731
     body = _summary_table(summ, label) + [""]
     r_small, r_large = summ[small]["rounds_to_half"], summ[large]["rounds_to_half"]
@@ -361,9 +379,10 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         f"- relative speed-up 1 − R({large}) / R({small}): **{sp.fmt(pct=True)}** "
         f"(95 % percentile bootstrap, trials of each team resampled independently"
         + (f"; {dropped:.0%} of resamples never reached 50 % and were dropped" if dropped and dropped > 0 else "")
-        + f"); paper: {SPEEDUP_PAPER:.0%}",
+        + f"); paper: {SPEEDUP_PAPER:.0%}; resolution: CI half-width "
+        + (f"{100 * sp.half_width:.3g} points" if math.isfinite(sp.half_width) else "n/a"),
         f"- per trial: rounds to 50 % entropy n = {large}: {t_interval(r_large).fmt()}, "
-        f"n = {small}: {t_interval(r_small).fmt()}; paired difference ({small}) − ({large}): {d.fmt()} "
+        f"n = {small}: {t_interval(r_small).fmt()}; paired difference ({small}) − ({large}): {d.fmt()}, resolution {resolution(d)} "
         f"(trials that never reached 50 % are left out: n = {large}: {never[large]}, n = {small}: {never[small]})",
     ]
     if not (math.isfinite(rs) and math.isfinite(rf)):
@@ -378,6 +397,11 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
                 f"slower team reaches), rounds n = {large}: {_r(rf2)}, n = {small}: {_r(rs2)}; "
                 f"speed-up {sp2.fmt(pct=True)}"
             )
+    if not (math.isfinite(rs) or math.isfinite(rf)):
+        body.append(
+            f"- 50 % is not reached within {rounds} rounds: neither the mean curve of n = {small} nor that "
+            f"of n = {large} gets there, so the speed-up cannot be measured on this run"
+        )
     if not math.isfinite(rs) and math.isfinite(rf):
         R = float(curves[small][0][-1])
         body.append(
@@ -393,7 +417,7 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
     else:
         verdict = INCONCLUSIVE
     return Claim(
-        TITLES["scaling"].format(large=large, small=small, pct=round(100 * SPEEDUP_PAPER)),
+        TITLES[title].format(large=large, small=small, pct=round(100 * SPEEDUP_PAPER), rounds=rounds),
         verdict,
         "speed-up measured on the mean-over-trials entropy curves (rounds interpolated "
         "linearly between rounds); "
@@ -402,9 +426,14 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         f"[{SPEEDUP_PAPER - SPEEDUP_TOL:.0%}, {SPEEDUP_PAPER + SPEEDUP_TOL:.0%}] or at or below 0; "
         "inconclusive otherwise.",
         body,
-        ["fig5.png"],
+        ["fig5.png" if experiment == "fig5a" else f"{experiment.replace('fig5a', 'fig5')}.png"],
         list(cfg.values()),
     )
+
+
+def claim_scaling_long(df, experiment="fig5a_long", **kw) -> Claim:
+    """The scaling claim on the fig5a teams run long enough to reach 50 % (preset fig5a_long)."""
+    return claim_scaling(df, experiment, title="scaling_long", **kw)
 
 
 def claim_budget(df, experiment="fig5b", best=15, teams=(15, 7, 5, 3)) -> Claim:
@@ -459,6 +488,13 @@ def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reprod
         "comparison behind it is significantly in its favour, **does not hold** when any is "
         "significantly against it, and is **inconclusive** otherwise.",
         "",
+        "Resolution: next to each paired comparison, the half-width of its 95 % interval and the "
+        "minimal detectable effect at 80 % power, MDE₈₀ = (z_0.975 + z_0.8) · sd_diff / √n "
+        "(normal approximation, sd_diff the standard deviation of the per-trial differences): a true "
+        "difference of that size would be found significant in 80 % of repetitions with this many "
+        "trials. A comparison without a significant difference reads \"no difference larger than X\", "
+        "X the end of its 95 % interval farthest from 0.",
+        "",
         "## Summary",
         "",
     ]
@@ -480,11 +516,18 @@ def safe_claim(fn, *args, title: str, **kw) -> Claim:
         return Claim(title, INCONCLUSIVE, "not measured: the data are missing.", [f"- {exc}"])
 
 
-def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame]) -> list[Claim]:
-    """The claims of SPEC section 8, in order; each is measured or marked as missing data."""
+def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
+                 df5_long: Optional[pd.DataFrame] = None) -> list[Claim]:
+    """The claims of SPEC section 8, in order; each is measured or marked as missing data.
+
+    The scaling claim on ``fig5a_long`` is an optional run: it is listed only when ``df5_long``
+    holds rows of that experiment."""
     empty = pd.DataFrame({"config_hash": []})
-    data = {"fig3": df3 if df3 is not None else empty, "fig4": grid, "fig5": df5 if df5 is not None else empty}
-    return [safe_claim(fn, data[source], title=title) for key, source, fn, title in _claims()]
+    data = {"fig3": df3 if df3 is not None else empty, "fig4": grid, "fig5": df5 if df5 is not None else empty,
+            "fig5_long": df5_long if df5_long is not None else empty}
+    long_rows = "experiment" in data["fig5_long"].columns and (data["fig5_long"]["experiment"] == "fig5a_long").any()
+    return [safe_claim(fn, data[source], title=title) for key, source, fn, title in _claims()
+            if source != "fig5_long" or long_rows]
 
 
 def _claims():
@@ -494,10 +537,11 @@ def _claims():
         def __missing__(self, key):
             return "?"
 
-    defaults = _Unknown(large=15, small=3, pct=round(100 * SPEEDUP_PAPER), best=15)
+    defaults = _Unknown(large=15, small=3, pct=round(100 * SPEEDUP_PAPER), best=15, rounds=400)
     table = (("tid_fastest", "fig3", claim_tid_fastest), ("sig_safest", "fig3", claim_sig_safest),
              ("bapp_beats_baselines", "fig3", claim_bapp_beats_baselines), ("theory", "fig4", claim_theory),
-             ("scaling", "fig5", claim_scaling), ("budget", "fig5", claim_budget))
+             ("scaling", "fig5", claim_scaling), ("scaling_long", "fig5_long", claim_scaling_long),
+             ("budget", "fig5", claim_budget))
     return [(key, source, fn, _missing_title(TITLES[key], defaults)) for key, source, fn in table]
 
 
@@ -555,3 +599,47 @@ def failure_context(df: pd.DataFrame) -> list[str]:
             f"| {(g['kind'] == 'hifi').mean():.1%} | {free:.1%} (γ = {gamma:.3g}, T = {T:.3g}) |"
         )
     return lines
+
+
+#: the columns that tell the settings of the alpha_decisive table apart, where the rows carry them
+SETTING_KEYS = ("experiment", "planner", "lethality", "n_robots", "path_length", "density", "explorer_malfunction",
+                "alpha_schedule", "alphas", "hifi_pool", "belief_model")
+
+
+def modulation_context(df: pd.DataFrame) -> list[str]:
+    """Does behavioural entropy change a decision: the share of sweep-planner deployments whose
+    ``alpha_decisive`` is true (SPEC §12), per configuration, with a trial-cluster bootstrap CI."""
+    from bapp.figures.stats import cluster_share
+
+    if df is None or df.empty or "alpha_decisive" not in df.columns:
+        return []
+    sub = df[df["alpha_decisive"].notna()]
+    if sub.empty:
+        return []
+    keys = [k for k in SETTING_KEYS if k in sub.columns and sub[k].notna().any()]
+    varying = [k for k in keys if k in ("experiment", "planner") or sub[k].astype(str).nunique() > 1]
+    lines = [
+        "",
+        "## Does the behavioural modulation change a decision?",
+        "",
+        "Share of BAPP-SIG and BAPP-TID deployments in which the deployed candidate's selection score "
+        "beats the α = 1 (Shannon) candidate's beyond the tie tolerance of the selection "
+        "(`alpha_decisive`, SPEC §12): in the others the planner would have deployed a path as good "
+        "with plain Shannon planning. 95 % interval: percentile bootstrap over trials "
+        f"({BOOTSTRAP_RESAMPLES} resamples; a trial's deployments are resampled together, since they "
+        "share a map and a belief).",
+        "",
+    ]
+    rows = []
+    for h, g in sub.groupby("config_hash", sort=False):
+        per = g.groupby("trial")["alpha_decisive"].agg(["sum", "count"])
+        e = cluster_share(per["sum"].astype(float), per["count"].astype(float))
+        rows.append(([_fmt_value(_plain(g[k].iloc[0])) for k in varying],
+                     [f"{int(per['count'].sum())}", f"{e.n}", e.fmt(3, pct=True)]))
+    rows.sort(key=lambda r: r[0])
+    lines += _table([a + b for a, b in rows], varying + ["deployments", "trials", "decisive share [95 % CI]"])
+    return lines
+
+
+def _plain(v):
+    return v.item() if hasattr(v, "item") else v

@@ -24,14 +24,18 @@ def test_tid_clearly_slower_does_not_hold():
     assert c.verdict == report.FAILS
 
 
-def test_tid_tied_with_sig_is_inconclusive():
+def _tid_copies_sig():
+    """Fig. 3 rows whose TID entropy curves are copies of SIG's: every paired difference is 0."""
     df = fig3_frame(BASE_RATES, BASE_LOSS)
-    # make TID's curves a copy of SIG's: every paired difference is 0
     for lam in (0.7, 0.9):
         sig = df[(df.planner == "sig") & (df.lethality == lam)].set_index(["trial", "round"])["entropy"]
         m = (df.planner == "tid") & (df.lethality == lam)
         df.loc[m, "entropy"] = [sig[(t, r)] for t, r in zip(df.loc[m, "trial"], df.loc[m, "round"])]
-    c = report.claim_tid_fastest(df)
+    return df
+
+
+def test_tid_tied_with_sig_is_inconclusive():
+    c = report.claim_tid_fastest(_tid_copies_sig())
     assert c.verdict == report.INCONCLUSIVE
 
 
@@ -102,3 +106,77 @@ def test_failure_context_measures_the_failure_share():
     df["failed"] = df["round"] <= 3  # 3 of 4 deployments fail
     text = "\n".join(report.failure_context(df))
     assert "| fig3 | BAPP-TID | 16 | 75.0% | 0.0% | 79.4% (γ = 0.1, T = 15) |" in text
+
+
+def test_resolution_is_the_interval_half_width_and_the_mde_at_80_percent_power():
+    d = [0.3, -0.1, 0.2, 0.0, 0.4, -0.2, 0.1]
+    e = stats.bootstrap_mean(d)
+    sd = np.std(d, ddof=1)
+    assert e.sd == pytest.approx(sd, rel=1e-12)
+    assert e.mde80 == pytest.approx((1.959963984540054 + 0.8416212335729143) * sd / np.sqrt(7), rel=1e-12)
+    assert e.half_width == pytest.approx((e.high - e.low) / 2)
+    assert report.resolution(e) == f"±{e.half_width:.3g} / {e.mde80:.3g}"
+    # nothing significant: the outcome names the interval end farthest from 0
+    assert e.low < 0 < e.high
+    assert report.undecided(e) == f"no difference larger than {max(-e.low, e.high):.3g}"
+    assert report.undecided(stats.bootstrap_mean([0.1, 0.2])).startswith("too few paired trials")
+
+
+def test_inconclusive_comparisons_state_what_they_rule_out():
+    body = "\n".join(report.claim_tid_fastest(_tid_copies_sig()).body)
+    # the TID-vs-SIG rows are tied exactly: the interval is [0, 0]
+    assert "| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [0, 0] (n=6) | ±0 / 0 | no difference larger than 0 |" in body
+    assert "resolution: CI half-width / MDE₈₀" in body
+
+
+def test_cluster_share_pools_the_trials_and_resamples_them_whole():
+    e = stats.cluster_share([1, 3, 0, 2, 4], [10, 10, 5, 5, 10])
+    assert e.mean == pytest.approx(10 / 40) and e.n == 5
+    assert e.low < e.mean < e.high
+    # every resample is a mean of whole trials: it cannot exceed the best trial's share (0.4)
+    assert e.high <= 0.4 + 1e-12 and e.low >= 0.0
+    assert stats.cluster_share([], []).n == 0
+
+
+def test_modulation_context_counts_decisive_deployments_per_configuration():
+    rows = make_rows("fig3", trials=4, rounds=5, rate=0.02, loss_rate=0.5, planner="tid", lethality=0.9)
+    rows += make_rows("fig3", trials=4, rounds=5, rate=0.02, loss_rate=0.5, planner="std_itp", lethality=0.9)
+    df = pd.DataFrame(rows)
+    decisive = (df["trial"] + df["round"]) % 4 == 0  # 5 of the 20 TID deployments
+    df["alpha_decisive"] = np.where(df["planner"] == "tid", decisive, None)
+    lines = report.modulation_context(df)
+    table = [line for line in lines if line.startswith("| `fig3`")]
+    assert len(table) == 1 and "`tid`" in table[0]  # std_itp's null rows are not counted
+    assert "| 20 | 4 | 25 % [" in table[0]
+    assert report.modulation_context(df.drop(columns="alpha_decisive")) == []
+
+
+def _long_frame(rates, rounds=60):
+    rows = []
+    for n, rate in rates.items():
+        rows += make_rows("fig5a_long", trials=5, rounds=rounds, rate=rate, loss_rate=0.3, n_robots=n, seed=n,
+                          planner="tid", lethality=0.9, rows=20, cols=20, path_length=15)
+    return pd.DataFrame(rows)
+
+
+def test_scaling_claim_on_the_long_run_is_listed_only_with_its_rows():
+    df5 = fig5_frame()
+    titles = [c.title for c in report.paper_claims(None, None, df5)]
+    assert not any("rounds" in t for t in titles)
+    long = _long_frame({3: 0.004, 5: 0.01, 7: 0.02, 15: 0.05})  # n = 3 ends at about exp(-0.24)
+    claims = report.paper_claims(None, None, df5, long)
+    c = next(c for c in claims if c.title.endswith("run up to 60 rounds"))
+    assert c.title == "15 robots reach 50 % entropy about 68 % sooner than 3, run up to 60 rounds"
+    text = "\n".join(c.body)
+    assert "the mean curve of n = 3 does not reach 50 % within 60 rounds" in text
+    assert c.verdict == report.INCONCLUSIVE and c.figures == ["fig5_long.png"]
+    slow = report.claim_scaling_long(_long_frame({3: 0.004, 5: 0.004, 7: 0.004, 15: 0.005}))
+    assert "- 50 % is not reached within 60 rounds: neither the mean curve of n = 3 nor that of n = 15" in "\n".join(slow.body)
+
+
+def test_the_long_run_figure_is_not_drawn_by_default():
+    from bapp.figures.registry import figures
+
+    specs = {f.name: f for f in figures()}
+    assert specs["fig5_long"].presets == ("fig5a_long",) and not specs["fig5_long"].default
+    assert specs["meanfield"].default and specs["meanfield"].presets == ("meanfield",)
