@@ -11,6 +11,14 @@ probability 1 - S). An objective is the expected drop of a per-cell entropy over
 
 At alpha = 1 both behavioral objectives are ``shannon`` exactly.
 
+Every objective follows the failure model of the world (SPEC section 10). ``per_step``: a safe
+cell is survived with 1 - gamma per step, b_i = (1 - gamma)^n_i. ``per_path``: the robot
+malfunctions at most once per deployment, so b_i = 1 and S = (1 - gamma) prod_i s_i. The
+posteriors keep the same form in S and s_i, and so does the closed form of :func:`_finish_sa`
+(its derivation uses only p_i a_i + (1 - p_i) b_i = s_i), so one set of kernels serves both:
+the tables carry the per-step safe-cell survival and ``log_path``, the log of the factor the
+failure model puts on S as a whole (0 for per_step, ln(1 - gamma) for per_path).
+
 The numbers are computed by numba kernels (one implementation of the formula, shared by
 :func:`path_gain`, :func:`path_gains` and the beam search of :mod:`bapp.search`); the tests
 check them against brute-force Bayes over every hazard layout.
@@ -26,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from . import entropy as _entropy
-from .belief import _check_belief, check_cells, check_lethality, check_malfunction
+from .belief import _check_belief, check_cells, check_failure_model, check_lethality, check_malfunction
 
 OBJECTIVES = ("shannon", "be_prior", "be_literal")
 _ENT_SHANNON = 0
@@ -97,7 +105,9 @@ class CellTables:
     """Per-cell quantities of one (belief, lethality, gamma, objective, alpha), flat arrays.
 
     ``p`` is the belief the formula runs on (the Prelec-distorted one for ``be_prior``);
-    ``log1m_lam`` = ln(1 - lambda); ``log_s1``, ``ent_p``, ``ent_p0`` are ln s_i, the entropy
+    ``log1m_lam`` = ln(1 - lambda); ``log1m_gamma`` = ln of the survival of one step on a safe
+    cell (ln(1 - gamma) for per_step, 0 for per_path); ``log_path`` = ln of the factor on S of
+    the whole path (0 for per_step, ln(1 - gamma) for per_path); ``log_s1``, ``ent_p``, ``ent_p0`` are ln s_i, the entropy
     of p_i and of its return posterior for a single visit (the common, self-avoiding case);
     ``r`` = a_i / s_i, ``q`` = b_i / s_i and ``cterm`` = p r ln p + (1 - p) q ln(1 - p) feed the
     closed form of the Shannon objective for self-avoiding paths (see :func:`_finish_sa`).
@@ -115,6 +125,8 @@ class CellTables:
     ent_code: int
     alpha: float
     beta: float
+    log_path: float = 0.0
+    failure_model: str = "per_step"
 
 
 @njit(cache=True, nogil=True)
@@ -143,7 +155,8 @@ def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, en
         cterm[c] = pc * r[c] * lp + (1.0 - pc) * q[c] * lq
 
 
-def cell_tables(belief, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0) -> CellTables:
+def cell_tables(belief, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0,
+                failure_model: str = "per_step") -> CellTables:
     """Validate the inputs of an objective and precompute its per-cell tables."""
     b = _check_belief(belief)
     lam = check_lethality(lethality, b.shape)
@@ -151,10 +164,11 @@ def cell_tables(belief, lethality, malfunction, objective: str = "shannon", alph
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
     a = float(_entropy.check_alpha(alpha))
-    return _tables_unchecked(b.ravel(), lam.ravel(), gamma, objective, a)
+    check_failure_model(failure_model)
+    return _tables_unchecked(b.ravel(), lam.ravel(), gamma, objective, a, failure_model)
 
 
-def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
+def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="per_step") -> CellTables:
     beta = float(_entropy.prelec_beta(alpha))
     if objective == "be_prior" and alpha != 1.0:
         p = np.ascontiguousarray(_entropy.prelec(p_flat, alpha), dtype=np.float64)
@@ -163,16 +177,20 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha) -> CellTables:
     code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
     with np.errstate(divide="ignore"):
         log1m_lam = np.log1p(-np.ascontiguousarray(lam_flat, dtype=np.float64))
-    log1m_gamma = math.log1p(-gamma)
+    if failure_model == "per_path":  # safe cells never fail; S as a whole carries the malfunction
+        log1m_gamma, log_path = 0.0, math.log1p(-gamma)
+    else:
+        log1m_gamma, log_path = math.log1p(-gamma), 0.0
     n = p.shape[0]
     log_s1, ent_p, ent_p0 = np.empty(n), np.empty(n), np.empty(n)
     r, q, cterm = np.empty(n), np.empty(n), np.empty(n)
     _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm)
-    return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta)
+    return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta,
+                      log_path, failure_model)
 
 
 class TableCache:
-    """Cell tables of one belief for every (gamma, objective, alpha) asked, shared by threads.
+    """Cell tables of one belief for every (gamma, objective, alpha, failure model) asked, shared by threads.
 
     The robots of a team round plan on one belief array: its tables are computed once, on
     first request, under a lock. A request with another belief or lethality array (by
@@ -184,15 +202,15 @@ class TableCache:
         self._for: tuple = (None, None)
         self._tables: dict = {}
 
-    def get(self, belief, lethality, malfunction, objective, alpha) -> CellTables:
+    def get(self, belief, lethality, malfunction, objective, alpha, failure_model="per_step") -> CellTables:
         with self._lock:
             b, lam = self._for
             if b is not belief or lam is not lethality:
                 self._for = (belief, lethality)
                 self._tables = {}
-            key = (malfunction, objective, alpha)
+            key = (malfunction, objective, alpha, failure_model)
             if key not in self._tables:
-                self._tables[key] = _tables_unchecked(belief, lethality, malfunction, objective, alpha)
+                self._tables[key] = _tables_unchecked(belief, lethality, malfunction, objective, alpha, failure_model)
             return self._tables[key]
 
 
@@ -249,9 +267,9 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
 
 
 @njit(cache=True, nogil=True)
-def _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q):
+def _closed_form(path, length, log_path, log_s1, ent_p0, cterm, p, r, q):
     """:func:`_finish_sa` of a self-avoiding path given whole (the beam search extends the sums instead)."""
-    log_S = 0.0
+    log_S = log_path
     s0 = 0.0
     sc = 0.0
     for j in range(length):
@@ -288,7 +306,7 @@ def _self_avoiding_short(path, length):
 
 
 @njit(cache=True, nogil=True)
-def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+def _score_path(path, length, p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm,
                 code, alpha, beta, stamp, count, distinct, tag, closed_form=True):
     """Objective of path[:length] (flat cell indices, revisits allowed).
 
@@ -306,9 +324,9 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
         else:
             count[c] += 1
     if code == 0 and m == length and closed_form:
-        return _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
+        return _closed_form(path, length, log_path, log_s1, ent_p0, cterm, p, r, q)
     # log S and the number of cells whose survival is zero
-    log_S = 0.0
+    log_S = log_path
     n_zero = 0
     for k in range(m):
         c = distinct[k]
@@ -360,7 +378,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, 
 
 
 @njit(cache=True, nogil=True)
-def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
+def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_paths = paths.shape[0]
     n_cells = p.shape[0]
     out = np.empty(n_paths)
@@ -383,12 +401,12 @@ def _score_batch(paths, lengths, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p
                     seen = np.full(n_cells, -1, dtype=np.int64)
                 sa = _self_avoiding(path, length, seen, i)
             if sa:
-                out[i] = _closed_form(path, length, log_s1, ent_p0, cterm, p, r, q)
+                out[i] = _closed_form(path, length, log_path, log_s1, ent_p0, cterm, p, r, q)
                 continue
         if stamp.shape[0] == 0:
             stamp = np.full(n_cells, -1, dtype=np.int64)
             count = np.zeros(n_cells, dtype=np.int64)
-        out[i] = _score_path(path, length, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+        out[i] = _score_path(path, length, p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm,
                              code, alpha, beta, stamp, count, distinct, i)
     return out
 
@@ -399,12 +417,13 @@ def score_flat(tables: CellTables, paths: np.ndarray, lengths: np.ndarray) -> np
     No validation: the fast entry point for planners that build their own paths.
     """
     t = tables
-    return _score_batch(paths, lengths, t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p, t.ent_p0,
+    return _score_batch(paths, lengths, t.p, t.log1m_lam, t.log1m_gamma, t.log_path, t.log_s1, t.ent_p, t.ent_p0,
                         t.r, t.q, t.cterm, t.ent_code, t.alpha, t.beta)
 
 
 # ---------------------------------------------------------------------------- public API
-def path_gain(belief, cells, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0) -> float:
+def path_gain(belief, cells, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0,
+              failure_model: str = "per_step") -> float:
     """Expected information (nats) of one path under `objective` (SPEC section 4).
 
     Parameters
@@ -412,18 +431,20 @@ def path_gain(belief, cells, lethality, malfunction, objective: str = "shannon",
     belief : (rows, cols) array of P(hazard).
     cells : (k, 2) int array of (row, col) in path order, k >= 1 (repeats are revisits).
     lethality : scalar or (rows, cols) array in [0, 1].
-    malfunction : per-step failure probability gamma in [0, 1).
+    malfunction : the robot's gamma in [0, 1): per step on a safe cell (``per_step``) or once
+        per deployment (``per_path``).
     objective : ``shannon``, ``be_prior`` or ``be_literal``.
     alpha : Prelec parameter (> 0) of the behavioral objectives.
+    failure_model : ``per_step`` (SPEC section 1) or ``per_path`` (SPEC section 10).
     """
     b = _check_belief(belief)
     flat = check_cells(cells, b.shape)
-    tables = cell_tables(b, lethality, malfunction, objective, alpha)
+    tables = cell_tables(b, lethality, malfunction, objective, alpha, failure_model)
     return float(score_flat(tables, flat[None, :], np.array([flat.shape[0]], dtype=np.int64))[0])
 
 
 def path_gains(belief, paths, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0,
-               lengths=None) -> np.ndarray:
+               lengths=None, failure_model: str = "per_step") -> np.ndarray:
     """Batched :func:`path_gain`: `paths` is an int array (N, L, 2); `lengths` (N,) optional.
 
     Cells past a path's length are ignored (they may hold any in-grid value). One call scores
@@ -442,5 +463,5 @@ def path_gains(belief, paths, lethality, malfunction, objective: str = "shannon"
         if lens.shape != (n,) or not np.issubdtype(lens.dtype, np.integer) or lens.min() < 1 or lens.max() > L:
             raise ValueError(f"lengths must be N={n} integers in [1, {L}]")
         lens = lens.astype(np.int64)
-    tables = cell_tables(b, lethality, malfunction, objective, alpha)
+    tables = cell_tables(b, lethality, malfunction, objective, alpha, failure_model)
     return score_flat(tables, np.ascontiguousarray(flat, dtype=np.int64), lens)

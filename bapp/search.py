@@ -121,7 +121,7 @@ def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarra
 # ---------------------------------------------------------------------------- beam search
 @njit(cache=True, nogil=True)
 def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, noise, hkeys,
-                 p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
+                 p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_cells = p.shape[0]
     K = nbrs.shape[1]
     max_cand = max(W * K, first.shape[0])
@@ -157,12 +157,14 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
                 c = first[j]
                 buf[0] = c
                 if fast:
-                    c_sums[n_c, 0] = log_s1[c]
+                    # log S starts from the failure model's factor on the whole path (0 for per_step)
+                    l_s = log_path + log_s1[c]
+                    c_sums[n_c, 0] = l_s
                     c_sums[n_c, 1] = ent_p0[c]
                     c_sums[n_c, 2] = cterm[c]
-                    s = _finish_sa(buf, 1, log_s1[c], ent_p0[c], cterm[c], p, r, q)
+                    s = _finish_sa(buf, 1, l_s, ent_p0[c], cterm[c], p, r, q)
                 else:
-                    s = _score_path(buf, 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+                    s = _score_path(buf, 1, p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm,
                                     code, alpha, beta, stamp, count, distinct, tag, closed_form)
                     tag += 1
                 c_parent[n_c] = -1
@@ -197,7 +199,7 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
                         c_sums[n_c, 2] = sc
                         s = _finish_sa(buf, t + 1, l_s, s0, sc, p, r, q)
                     else:
-                        s = _score_path(buf, t + 1, p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm,
+                        s = _score_path(buf, t + 1, p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm,
                                         code, alpha, beta, stamp, count, distinct, tag, closed_form)
                         tag += 1
                     c_parent[n_c] = b
@@ -286,7 +288,7 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     t = tables
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
                                first, nbrs, allowed, noise, hkeys,
-                               t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p, t.ent_p0,
+                               t.p, t.log1m_lam, t.log1m_gamma, t.log_path, t.log_s1, t.ent_p, t.ent_p0,
                                t.r, t.q, t.cterm, t.ent_code, t.alpha, t.beta)
     return path, float(score)
 

@@ -45,8 +45,9 @@ def layouts_posterior(p, lam, gamma, n, failure_model="per_step"):
     return S, post0, post1
 
 
-def expected_drop(p, lam, gamma, n, objective, alpha):
-    """Expected drop of the objective's per-cell entropy over the path's distinct cells."""
+def expected_drop(p, lam, gamma, n, objective, alpha, failure_model="per_step"):
+    """Expected drop of the objective's per-cell entropy over the path's distinct cells,
+    with S and the posteriors by enumeration under `failure_model`."""
     if objective == "be_prior":
         q = prelec(np.asarray(p, float), alpha)
         ent = shannon
@@ -56,7 +57,7 @@ def expected_drop(p, lam, gamma, n, objective, alpha):
     else:
         q = np.asarray(p, float)
         ent = shannon
-    S, p0, p1 = layouts_posterior(q, lam, gamma, n)
+    S, p0, p1 = layouts_posterior(q, lam, gamma, n, failure_model)
     drop = np.sum(ent(q))
     if S > 0:
         drop -= S * np.sum(ent(p0))

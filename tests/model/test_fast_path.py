@@ -55,7 +55,7 @@ def test_closed_form_changes_no_decision_but_ties(data, trial):
 def test_score_flat_is_the_per_path_kernel_bit_for_bit():
     """score_flat sends self-avoiding Shannon-form paths straight to the closed form and the
     rest to the general kernel; every score must be exactly what the general kernel gives
-    (revisits, empty paths, lethality 1, beliefs 0 and 1, all three objectives)."""
+    (revisits, empty paths, lethality 1, beliefs 0 and 1, all three objectives, both failure models)."""
     import numpy as np
 
     from bapp.information import _score_path, _tables_unchecked, score_flat
@@ -74,14 +74,16 @@ def test_score_flat_is_the_per_path_kernel_bit_for_bit():
         paths = np.stack([rng.permutation(n)[:L] if rng.random() < 0.5 else rng.integers(0, n, L)
                           for _ in range(200)]) if L <= n else rng.integers(0, n, (200, L))
         lengths = rng.integers(0, L + 1, 200)
-        for objective, alpha in (("shannon", 1.0), ("be_prior", 0.4), ("be_literal", 2.0)):
-            t = _tables_unchecked(belief, lam, gamma, objective, alpha)
+        for objective, alpha, fm in (("shannon", 1.0, "per_step"), ("be_prior", 0.4, "per_step"),
+                                     ("be_literal", 2.0, "per_step"), ("shannon", 1.0, "per_path"),
+                                     ("be_prior", 0.4, "per_path"), ("be_literal", 2.0, "per_path")):
+            t = _tables_unchecked(belief, lam, gamma, objective, alpha, fm)
             got = score_flat(t, paths, lengths)
             stamp, count = np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64)
             distinct = np.empty(L, dtype=np.int64)
-            want = [_score_path(paths[i], lengths[i], t.p, t.log1m_lam, t.log1m_gamma, t.log_s1, t.ent_p,
+            want = [_score_path(paths[i], lengths[i], t.p, t.log1m_lam, t.log1m_gamma, t.log_path, t.log_s1, t.ent_p,
                                 t.ent_p0, t.r, t.q, t.cterm, t.ent_code, t.alpha, t.beta, stamp, count, distinct, i)
                     for i in range(len(paths))]
             assert np.array_equal(got, np.array(want)), objective
             checked += len(paths)
-    assert checked == 20 * 3 * 200
+    assert checked == 20 * 6 * 200

@@ -125,3 +125,59 @@ def test_certain_cells_carry_no_information(objective, alpha):
         ref = expected_drop(belief.ravel()[uniq], lam.ravel()[uniq], 0.05, n, objective, alpha)
         cells = np.stack([np.zeros(len(flat), dtype=int), np.array(flat)], 1)
         assert path_gain(belief, cells, lam, 0.05, objective, alpha) == pytest.approx(ref, abs=1e-12)
+
+
+FAILURE_MODELS = ("per_step", "per_path")
+
+
+@pytest.mark.parametrize("seed", range(40))
+@pytest.mark.parametrize("objective", OBJECTIVES)
+@pytest.mark.parametrize("failure_model", FAILURE_MODELS)
+def test_path_gain_equals_brute_force_for_every_failure_model(seed, objective, failure_model):
+    """SPEC 10: path_gain equals enumeration under each failure model, with revisits (every
+    third seed), per-cell lethality, and both branches (the drop weighs both outcomes)."""
+    rng = np.random.default_rng(1000 + seed)
+    shape = (4, 4)
+    belief, lam = rng.random(shape), rng.random(shape)
+    gamma = rng.random() * 0.5
+    alpha = float(rng.choice([0.2, 0.5, 0.8, 1.3, 2.0, 4.0]))
+    k = int(rng.integers(1, 9))
+    flat = rng.choice(16, size=k, replace=False)
+    if seed % 3 == 0:
+        flat = np.concatenate([flat, flat[: int(rng.integers(1, k + 1))]])
+    cells = np.stack([flat // 4, flat % 4], 1)
+    uniq, n = distinct_counts(flat)
+    ref = expected_drop(belief.ravel()[uniq], lam.ravel()[uniq], gamma, n, objective, alpha, failure_model)
+    got = path_gain(belief, cells, lam, gamma, objective, alpha, failure_model=failure_model)
+    assert got == pytest.approx(ref, abs=1e-12)
+    batch = path_gains(belief, cells[None], lam, gamma, objective, alpha, failure_model=failure_model)
+    assert batch[0] == pytest.approx(ref, abs=1e-12)
+
+
+def test_failure_models_differ_and_per_step_is_the_default():
+    rng = np.random.default_rng(7)
+    belief = rng.random((4, 4))
+    cells = np.array([[0, 0], [0, 1], [1, 1], [1, 2]])
+    step = path_gain(belief, cells, 0.8, 0.1)
+    assert path_gain(belief, cells, 0.8, 0.1, failure_model="per_step") == step
+    per_path = path_gain(belief, cells, 0.8, 0.1, failure_model="per_path")
+    assert abs(per_path - step) > 1e-3
+    # with gamma = 0 the two models are one and the same
+    assert path_gain(belief, cells, 0.8, 0.0, failure_model="per_path") == pytest.approx(
+        path_gain(belief, cells, 0.8, 0.0), abs=1e-15)
+
+
+def test_one_cell_per_path_by_hand():
+    # one cell under per_path: S = (1-g)(p(1-l) + 1 - p); a failure is a malfunction or the hazard
+    p, l, g = 0.3, 0.9, 0.1
+    S = (1 - g) * (p * (1 - l) + 1 - p)
+    H = lambda q: -q * np.log(q) - (1 - q) * np.log(1 - q)  # noqa: E731
+    p0 = p * (1 - l) * (1 - g) / S
+    p1 = p * (1 - (1 - l) * (1 - g)) / (1 - S)
+    ref = H(p) - S * H(p0) - (1 - S) * H(p1)
+    assert path_gain(np.array([[p]]), np.array([[0, 0]]), l, g, failure_model="per_path") == pytest.approx(ref, abs=1e-15)
+
+
+def test_path_gain_rejects_an_unknown_failure_model():
+    with pytest.raises(ValueError, match="failure_model"):
+        path_gain(np.array([[0.5, 0.5]]), np.array([[0, 1]]), 0.9, 0.1, failure_model="per_cell")

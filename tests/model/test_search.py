@@ -181,3 +181,30 @@ def test_a_region_without_T_steps_gets_its_longest_walk():
     grid = Grid(1, 5)
     allowed = allowed_cells(grid, None, 0)
     assert random_walk(grid, 0, allowed, 10, np.random.default_rng(0)).tolist() == [1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("objective, alpha", [("shannon", 1.0), ("be_prior", 0.5), ("be_literal", 2.0)])
+@pytest.mark.parametrize("revisit", [False, True])
+def test_beam_scores_are_path_gain_under_per_path(seed, objective, alpha, revisit):
+    """The beam's score of its path is path_gain's under the per_path failure model (the
+    closed form, the running sums and the direct formula all carry the factor 1 - gamma), and
+    a wide beam finds the exhaustive optimum of self-avoiding paths."""
+    rng = np.random.default_rng(50 + seed)
+    grid = Grid(3, 4)
+    base = grid.flat((1, 1))
+    belief = rng.random((3, 4))
+    lam = rng.uniform(0.5, 1.0, (3, 4))
+    gamma = 0.2
+    allowed = allowed_cells(grid, None, base)
+    T = 4
+    tables = cell_tables(belief, lam, gamma, objective, alpha, failure_model="per_path")
+    cells, score = beam_search(grid, tables, base, allowed, T, beam_width=5000, rng=rng, allow_revisit=revisit)
+    assert len(cells) == T
+    assert path_gain(belief, grid.rc(cells), lam, gamma, objective, alpha,
+                     failure_model="per_path") == pytest.approx(score, abs=1e-12)
+    if not revisit:
+        paths = all_self_avoiding(grid, allowed, base, T)
+        best = max(path_gain(belief, grid.rc(np.array(p)), lam, gamma, objective, alpha, failure_model="per_path")
+                   for p in paths)
+        assert score == pytest.approx(best, abs=1e-12)
