@@ -24,6 +24,7 @@ OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives
 STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (SPEC 11)
 BELIEF_MODELS = ("mean_field", "joint")
 HAZARD_MODELS = ("bernoulli", "clusters", "file")
+FAILURE_MODELS = ("per_step", "per_path")  # how a robot malfunctions (SPEC 1, 10); as bapp.belief.FAILURE_MODELS
 SELECTIONS = ("shannon", "own")
 PARTITIONS = ("none", "radial", "entropy_balanced")
 ALPHA_SCHEDULES = ("loss", "fixed")
@@ -62,6 +63,10 @@ class WorldConfig:
     # does the planner (and the belief update) know each cell's lethality? false = it assumes
     # the mean (lethality_low + lethality_high) / 2 everywhere (bapp's choice; docs/model.md)
     lethality_known: bool = True
+    # how a robot malfunctions: per_step = with gamma on every step onto a safe cell (SPEC 1);
+    # per_path = at most once per deployment, with gamma, wherever it goes (SPEC 10). The belief
+    # update and every objective use the same model as the world.
+    failure_model: str = "per_step"
 
 
 @dataclass
@@ -82,6 +87,12 @@ class BeliefConfig:
     burn_in: int = 50  # joint: Gibbs sweeps discarded at the start (SPEC 11)
     thin: int = 1  # joint: keep every thin-th Gibbs sweep (SPEC 11)
     mi_samples: int = 128  # joint posterior samples behind the mutual_info objective (SPEC 11)
+    # what the planner and the belief update *assume* (mismatch studies, SPEC 10); null = the
+    # world's values. lethality: one scalar lambda for every cell (replaces the model
+    # lethality of world.lethality_known); malfunction: the explorers' gamma only, the hifi
+    # robot keeps robots.hifi_malfunction (docs/model.md). The world keeps its own values.
+    lethality: Optional[float] = None
+    malfunction: Optional[float] = None
 
 
 @dataclass
@@ -353,6 +364,7 @@ class MissionConfig:
                 )
 
         _bool(w.lethality_known, "world.lethality_known")
+        _choice(w.failure_model, "world.failure_model", FAILURE_MODELS)
         _prob(self.robots.explorer_malfunction, "robots.explorer_malfunction", open_right=True)
         _prob(self.robots.hifi_malfunction, "robots.hifi_malfunction", open_right=True)
         if self.belief.prior == "density":
@@ -371,6 +383,10 @@ class MissionConfig:
         _int(b.burn_in, "belief.burn_in", 0, MAX_ROUNDS)
         _int(b.thin, "belief.thin", 1, 1000)
         _int(b.mi_samples, "belief.mi_samples", 1, 100_000)
+        if b.lethality is not None:
+            _prob(b.lethality, "belief.lethality")
+        if b.malfunction is not None:
+            _prob(b.malfunction, "belief.malfunction", open_right=True)
 
         p = self.planner
         spec = _registry().planner_spec(p.name) if isinstance(p, PlannerConfig) else None

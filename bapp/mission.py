@@ -103,6 +103,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     T = cfg.effective_path_length
     r_total = cfg.robot_pool
     lam = model_lethality(cfg, world)
+    fm = cfg.world.failure_model  # the world's, the update's and the planners' (SPEC 10)
     lam_flat = np.ascontiguousarray(lam.ravel())
     truth_f = world.truth.astype(np.float64)
 
@@ -151,24 +152,25 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         frame = _team.round_frame(grid, labels, base, regions, T)
         belief_local = frame.local(belief.ravel().copy())
         lam_local = frame.local(lam_flat)
-        gammas = [_world.malfunction_of(kinds[j], cfg) for j in range(n_deploy)]
+        gammas = [_world.malfunction_of(kinds[j], cfg) for j in range(n_deploy)]  # the world's
+        assumed = [model_malfunction(kinds[j], cfg) for j in range(n_deploy)]  # the model's
         post = None
         if want_samples:  # posterior layouts for the mutual_info objective, in the window
             samples = jb.sample(bc.mi_samples, rng["joint"]).reshape(bc.mi_samples, -1)
             post = np.stack([frame.local(x) for x in samples])
-        reqs = [PlanRequest(grid=frame.grid, belief=belief_local, lethality=lam_local, malfunction=gammas[j],
+        reqs = [PlanRequest(grid=frame.grid, belief=belief_local, lethality=lam_local, malfunction=assumed[j],
                             allowed=frame.allowed(regions[j]), base=frame.base, path_length=T,
                             robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit,
-                            posterior_samples=post)
+                            posterior_samples=post, failure_model=fm)
                 for j in range(n_deploy)]
         plans = [replace(p, cells=frame.to_map(p.cells)) for p in _team.plan_round(planner, reqs, threads)]
-        failed = [_world.execute(world, p.cells, g, rng["execution"]) for p, g in zip(plans, gammas)]
+        failed = [_world.execute(world, p.cells, g, rng["execution"], failure_model=fm) for p, g in zip(plans, gammas)]
         if mf_on:
-            mf = _team.apply_outcomes(mf, [p.cells for p in plans], failed, lam, gammas)
+            mf = _team.apply_outcomes(mf, [p.cells for p in plans], failed, lam, assumed, fm)
         if joint_on:
-            for p, g, f in zip(plans, gammas, failed):
+            for p, g, f in zip(plans, assumed, failed):
                 if p.cells.size:
-                    jb.observe(grid.rc(p.cells), f, lam, g)
+                    jb.observe(grid.rc(p.cells), f, lam, g, failure_model=fm)
             joint = jb.marginals(rng["joint"])
         belief = joint if use_joint else mf
         lost += int(sum(failed))
@@ -202,11 +204,23 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
 
 
 def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:
-    """The lethality map the planner and the belief update use (the true one when known)."""
+    """The lethality map the planner and the belief update use: belief.lethality everywhere when
+    set (a mismatch study, SPEC 10), else the true one when known, else the mean of its range."""
+    if cfg.belief.lethality is not None:
+        return np.full(world.lethality.shape, float(cfg.belief.lethality))
     w = cfg.world
     if w.lethality_known or w.lethality_low is None:
         return world.lethality
     return np.full(world.lethality.shape, 0.5 * (w.lethality_low + w.lethality_high))
+
+
+def model_malfunction(kind: str, cfg: MissionConfig) -> float:
+    """The gamma the planner and the belief update assume for a robot of `kind`: belief.malfunction
+    for an explorer when set (a mismatch study, SPEC 10), else the robot's own; the hifi robot
+    always keeps robots.hifi_malfunction (docs/model.md)."""
+    if kind == "explorer" and cfg.belief.malfunction is not None:
+        return float(cfg.belief.malfunction)
+    return _world.malfunction_of(kind, cfg)
 
 
 def warm_up() -> None:

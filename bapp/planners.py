@@ -51,7 +51,7 @@ class PlanRequest:
     grid: Grid
     belief: np.ndarray  # (cells,) P(hazard) the robot leaves with
     lethality: np.ndarray  # (cells,) lethality map used by the model
-    malfunction: float  # per-step gamma of this robot's kind
+    malfunction: float  # gamma of this robot's kind, as the model assumes it (belief.malfunction)
     allowed: np.ndarray  # (cells,) bool: cells of the robot's region, base excluded
     base: int  # flat index of the base
     path_length: int  # T
@@ -60,6 +60,8 @@ class PlanRequest:
     allow_revisit: bool = False
     # (n, cells) bool layouts drawn from the joint posterior: the mutual_info objective's input
     posterior_samples: np.ndarray | None = None
+    # how the robot malfunctions (world.failure_model, SPEC 10): per_step | per_path
+    failure_model: str = "per_step"
 
 
 @dataclass(frozen=True)
@@ -73,7 +75,7 @@ class Plan:
 def shannon_tables(req: PlanRequest) -> CellTables:
     from .information import _tables_unchecked
 
-    return _tables_unchecked(req.belief, req.lethality, req.malfunction, "shannon", 1.0)
+    return _tables_unchecked(req.belief, req.lethality, req.malfunction, "shannon", 1.0, req.failure_model)
 
 
 def shannon_gain(req: PlanRequest, cells: np.ndarray, tables: CellTables | None = None) -> float:
@@ -132,7 +134,7 @@ class StdItpPlanner(Planner):
                 raise ValueError("planner.objective=mutual_info needs posterior samples (belief.model=joint)")
             cells, _ = beam_search_mi(req.grid, req.posterior_samples, req.lethality, req.malfunction, req.base,
                                       req.allowed, req.path_length, self.cfg.beam_width, self.rng,
-                                      req.allow_revisit)
+                                      req.allow_revisit, req.failure_model)
             return Plan(cells, 1.0, shannon_gain(req, cells, tables), 1)
         cells, score = beam_search(req.grid, tables, req.base, req.allowed, req.path_length,
                                    self.cfg.beam_width, self.rng, req.allow_revisit)
@@ -155,7 +157,7 @@ class SweepPlanner(Planner):
         raise NotImplementedError
 
     def _tables(self, req: PlanRequest, objective: str, alpha: float) -> CellTables:
-        return self._cache.get(req.belief, req.lethality, req.malfunction, objective, alpha)
+        return self._cache.get(req.belief, req.lethality, req.malfunction, objective, alpha, req.failure_model)
 
     def plan(self, req: PlanRequest) -> Plan:
         from .search import TIE_REL, beam_search

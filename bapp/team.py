@@ -288,7 +288,8 @@ def round_frame(grid: Grid, labels: np.ndarray, base, regions, T: int) -> RoundF
     return RoundFrame(window, (br - r0) * (c1 - c0) + (bc - c0), labels[r0:r1, c0:c1], (r0, r1, c0, c1), False)
 
 
-def apply_outcomes(belief: np.ndarray, paths, failed, lethality: np.ndarray, malfunctions) -> np.ndarray:
+def apply_outcomes(belief: np.ndarray, paths, failed, lethality: np.ndarray, malfunctions,
+                   failure_model: str = "per_step") -> np.ndarray:
     """The belief after the round's outcomes, applied one after another (SPEC section 7).
 
     The same arithmetic as :func:`bapp.belief.update` path by path, on one copy of the map
@@ -301,7 +302,8 @@ def apply_outcomes(belief: np.ndarray, paths, failed, lethality: np.ndarray, mal
         if cells.size == 0:
             continue
         uniq, n = _belief.visit_counts(np.asarray(cells, dtype=np.int64))
-        _, log_S, post0, post1 = _belief.posteriors(flat_b[uniq], flat_lam[uniq], g, n.astype(np.float64))
+        _, log_S, post0, post1 = _belief.posteriors(flat_b[uniq], flat_lam[uniq], g, n.astype(np.float64),
+                                                    failure_model)
         post = post1 if f else post0
         if np.isnan(post).any():
             what = "failure" if f else "return"

@@ -32,6 +32,10 @@ world:                     # the hazard model itself is the `world` group (world
   lethality_high: null     #   scalar `lethality` above for every hazard (SPEC §1)
   lethality_known: true    # the planner and belief update know each cell's lethality; false =
                            #   they assume the mean (low + high) / 2 everywhere (docs/model.md)
+  failure_model: per_step  # how a robot malfunctions (SPEC §10): per_step = with gamma on every step onto a
+                           #   safe cell (SPEC §1, the paper's reading); per_path = at most once per
+                           #   deployment, with gamma, wherever it goes. The belief update and the
+                           #   planners' objectives use the same model as the world.
 
 robots:
   explorer_malfunction: 0.10  # gamma: per-step failure rate of a disposable explorer (SPEC §1)
@@ -49,6 +53,10 @@ belief:
   burn_in: 50              # joint: Gibbs sweeps discarded at the start of the chain (SPEC §11)
   thin: 1                  # joint: keep every thin-th Gibbs sweep (SPEC §11)
   mi_samples: 128          # joint: posterior samples behind planner.objective=mutual_info (SPEC §11)
+  lethality: null          # the lambda the planner and the belief update assume, one scalar for every cell;
+                           #   null = the world's (mismatch studies, SPEC §10); the world keeps its own
+  malfunction: null        # the explorers' gamma the planner and the belief update assume; null = the
+                           #   world's; the hifi robot keeps robots.hifi_malfunction (SPEC §10, docs/model.md)
 
 results:
   reuse: same              # rows already in results_dir from another model version (bapp.MODEL_VERSION):
