@@ -4,6 +4,7 @@
     bapp-figures --quick              # reduced scale -> outputs/figures-quick (own results dir)
     bapp-figures --no-run             # draw from the results on disk only
     bapp-figures --only fig3,fig4     # a subset of the registered figures (bapp.figures.registry)
+    bapp-figures --only atlas         # the claims atlas: on demand only, never in the default set
 
 Only the rows of the config hashes the current code and presets compute are read
 (``bapp.sweep.expected_hashes``), and of each only the requested number of trials, so stale
@@ -100,7 +101,9 @@ def main(argv=None) -> int:
     )
     specs = figures()
     names = [f.name for f in specs]
-    ap.add_argument("--only", default=",".join(names), help=f"comma list of {', '.join(names)}")
+    default = [f.name for f in specs if not f.on_demand]
+    ap.add_argument("--only", default=",".join(default),
+                    help=f"comma list of {', '.join(names)} (default: all but {', '.join(sorted(set(names) - set(default)))})")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Fig. 1 / animation mission")
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
     args = ap.parse_args(argv)
@@ -150,7 +153,9 @@ def main(argv=None) -> int:
         extra += ["", "## Missing data", ""] + [f"- {f}" for f in failures]
     grid = drawn.get("fig4")
     if df is not None or grid is not None:
-        claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None)
+        # only on-demand figures chosen (the atlas): their sections, not the paper claims as missing data
+        paper = any(n in only for n in ("fig3", "fig4", "fig5"))
+        claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None) if paper else []
         report.write_report(out / "REPORT.md", claims, extra)
         _log(f"wrote {out / 'REPORT.md'}")
     _log(f"all done in {time.time() - t0:.1f} s -> {out}")

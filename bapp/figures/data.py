@@ -182,6 +182,8 @@ CONFIG_COLUMNS = {
     "budget_energy": "budget.energy",
     "team_relocate": "team.relocate",
     "hifi_reusable": "team.hifi_reusable",
+    "failure_model": "world.failure_model",
+    "prior": "belief.prior",
 }
 
 

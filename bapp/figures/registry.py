@@ -7,7 +7,8 @@
 ``presets`` are experiment presets of ``conf/experiment/`` whose rows the figure reads
 (``bapp-figures`` runs their missing trials first); ``columns`` are config keys it selects
 on that the rows do not carry (:data:`bapp.figures.data.CONFIG_COLUMNS`, filled from the
-manifests); ``section`` turns what ``draw`` returned into lines of REPORT.md. ``bapp-figures``
+manifests); ``section`` turns what ``draw`` returned into lines of REPORT.md; ``on_demand``
+figures (the claims atlas: long presets) are drawn only when ``--only`` names them. ``bapp-figures``
 draws the registered figures in the order they registered, and the report's claims read
 the results of the figures they name (see :func:`bapp.figures.report.paper_claims`).
 """
@@ -20,7 +21,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 #: the modules that register bapp's figures, in drawing order (a new figure adds its module)
-MODULES = ("fig4", "fig3", "fig5", "sensitivity", "ablation", "fig1", "animate")
+MODULES = ("fig4", "fig3", "fig5", "sensitivity", "ablation", "fig1", "animate", "atlas")
 
 
 @dataclass
@@ -40,16 +41,17 @@ class FigureSpec:
     presets: tuple = ()
     columns: tuple = ()
     section: Optional[Callable[[Any, Context], list]] = None
+    on_demand: bool = False  # left out of a plain ``bapp-figures``; drawn when ``--only`` names it
 
 
 _FIGURES: dict[str, FigureSpec] = {}
 
 
-def register_figure(name: str, *, presets=(), columns=(), section=None):
+def register_figure(name: str, *, presets=(), columns=(), section=None, on_demand: bool = False):
     """Decorator: register ``draw(ctx)`` as the figure ``name``."""
 
     def register(draw):
-        _FIGURES[name] = FigureSpec(name, draw, tuple(presets), tuple(columns), section)
+        _FIGURES[name] = FigureSpec(name, draw, tuple(presets), tuple(columns), section, bool(on_demand))
         return draw
 
     return register

@@ -1,0 +1,256 @@
+"""The claims atlas: where each of the paper's claims holds (presets ``atlas``, ``atlas_fig5a``,
+``atlas_fig5b``; issue 13).
+
+The atlas repeats the Fig. 3 comparison over the readings the paper leaves open (failure model,
+explorer gamma, hazard density, prior, at both lambda) and the Fig. 5 team experiments over
+failure model x gamma. Every cell gets the verdict of the report's own claim function
+(:mod:`bapp.figures.report`), called on that cell's rows alone, so the atlas and REPORT.md
+apply one rule. Next to the verdict each cell shows its **resolution**: the largest half-width
+of the 95 % paired intervals behind the claim (in the claim's metric), so a cell that is
+inconclusive because 25 trials cannot see a difference of that size reads as such.
+
+The atlas is not drawn by a plain ``bapp-figures`` (its presets take about half an hour on two
+cores); ``make atlas`` runs them and draws it (``bapp-figures --only atlas``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from bapp.figures import report, style
+from bapp.figures.data import MissingDataError, per_trial, require_columns, select_cell
+from bapp.figures.registry import Context, register_figure
+from bapp.figures.stats import paired_difference
+
+WHAT = "claims atlas"
+PRESETS = ("atlas", "atlas_fig5a", "atlas_fig5b")
+#: the settings a fig3 atlas cell is one value of, in the order they are listed
+FIG3_AXES = ("failure_model", "explorer_malfunction", "density", "prior", "lethality")
+#: the settings of a team atlas cell
+TEAM_AXES = ("failure_model", "explorer_malfunction")
+#: claim key -> (report claim function, the comparisons' metric for the resolution, unit)
+FIG3_CLAIMS = {
+    "tid_fastest": (report.claim_tid_fastest, "auc_entropy", "entropy AUC"),
+    "sig_safest": (report.claim_sig_safest, "robots_lost", "robots lost"),
+    "bapp_beats_baselines": (report.claim_bapp_beats_baselines, "auc_entropy", "entropy AUC"),
+}
+TEAM_CLAIMS = {
+    "scaling": (report.claim_scaling, "rounds_to_half", "rounds to 50 %"),
+    "budget": (report.claim_budget, "auc_entropy", "entropy AUC"),
+}
+VERDICT_COLORS = {report.HOLDS: "#4daf4a", report.FAILS: "#e41a1c", report.INCONCLUSIVE: "#d9d9d9"}
+
+
+@dataclass
+class CellVerdict:
+    """One claim in one atlas cell."""
+
+    claim: str  # key of report.TITLES
+    setting: dict  # axis -> value
+    verdict: str
+    resolution: float  # largest half-width of the claim's paired 95 % intervals (NaN: none)
+    metric: str  # what the resolution is measured in
+    trials: int  # fewest paired trials behind a comparison
+    hashes: list = field(default_factory=list)
+
+
+def _prior_label(v) -> str:
+    if isinstance(v, str):
+        return v
+    return f"{float(v):g}" if v is not None and not (isinstance(v, float) and math.isnan(v)) else "?"
+
+
+def _comparisons(claim: str) -> list[tuple]:
+    """(winner, rival) pairs behind a claim, as the report's claim functions compare them."""
+    if claim == "tid_fastest":
+        return [("tid", p) for p in ("random", "std_itp", "sig")]
+    if claim == "sig_safest":
+        return [("sig", p) for p in ("random", "std_itp", "tid")]
+    if claim == "bapp_beats_baselines":
+        return [(a, b) for a in report.BAPP for b in report.BASELINES]
+    if claim == "scaling":
+        return [(15, 3)]
+    if claim == "budget":
+        return [(15, n) for n in (7, 5, 3)]
+    raise ValueError(f"claim={claim!r}: must be one of {', '.join(list(FIG3_CLAIMS) + list(TEAM_CLAIMS))}")
+
+
+def _resolution(summ: dict, claim: str, metric: str) -> tuple[float, int]:
+    """The largest half-width of the claim's paired intervals on ``metric``, and the fewest pairs."""
+    widths, ns = [], []
+    for a, b in _comparisons(claim):
+        if a not in summ or b not in summ:
+            continue
+        d = paired_difference(summ[b][metric].dropna().to_dict(), summ[a][metric].dropna().to_dict())
+        ns.append(d.n)
+        if math.isfinite(d.half_width):
+            widths.append(d.half_width)
+    return (max(widths) if widths else math.nan), (min(ns) if ns else 0)
+
+
+def _with_prior_label(df: pd.DataFrame) -> pd.DataFrame:
+    out = df.copy()
+    out["prior"] = out["prior"].map(_prior_label)
+    return out
+
+
+def fig3_verdicts(df: pd.DataFrame, experiment: str = "atlas") -> list[CellVerdict]:
+    """Every fig3 claim in every (failure model, gamma, density, prior, lambda) cell."""
+    require_columns(df, ["experiment", *FIG3_AXES], WHAT)
+    sub = df[df["experiment"] == experiment]
+    if sub.empty:
+        raise MissingDataError(f"{WHAT}: no rows of experiment={experiment!r}; run `make atlas`")
+    sub = _with_prior_label(sub)
+    out = []
+    for values, cell in sub.groupby(list(FIG3_AXES), sort=True):
+        setting = dict(zip(FIG3_AXES, values))
+        lam = float(setting["lethality"])
+        summ = {}
+        for p in pd.unique(cell["planner"]):
+            summ[p] = per_trial(select_cell(cell, WHAT, planner=p), WHAT).set_index("trial")
+        hashes = sorted(map(str, pd.unique(cell["config_hash"])))
+        for key, (fn, metric, unit) in FIG3_CLAIMS.items():
+            claim = report.safe_claim(fn, cell, lethalities=(lam,), experiment=experiment, title=report.TITLES[key])
+            res, n = _resolution(summ, key, metric)
+            out.append(CellVerdict(key, setting, claim.verdict, res, unit, n, hashes))
+    return out
+
+
+def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b")) -> list[CellVerdict]:
+    """The Fig. 5a claim on ``experiments[0]`` and the Fig. 5b claim on ``experiments[1]``,
+    per (failure model, gamma) cell; a missing experiment gives no cells."""
+    out = []
+    for key, experiment in zip(TEAM_CLAIMS, experiments):
+        fn, metric, unit = TEAM_CLAIMS[key]
+        sub = df[df["experiment"] == experiment] if "experiment" in df.columns else df.iloc[:0]
+        if sub.empty:
+            continue
+        require_columns(sub, [*TEAM_AXES, "n_robots"], WHAT)
+        for values, cell in sub.groupby(list(TEAM_AXES), sort=True):
+            setting = dict(zip(TEAM_AXES, values))
+            summ = {int(n): per_trial(g, WHAT).set_index("trial") for n, g in cell.groupby("n_robots")}
+            claim = report.safe_claim(fn, cell, experiment=experiment, title=report.TITLES[key])
+            res, n = _resolution(summ, key, metric)
+            out.append(CellVerdict(key, setting, claim.verdict, res, unit, n,
+                                   sorted(map(str, pd.unique(cell["config_hash"])))))
+    return out
+
+
+def atlas_verdicts(df: pd.DataFrame) -> list[CellVerdict]:
+    if df is None or df.empty:
+        raise MissingDataError(f"{WHAT}: no rows; run `make atlas`")
+    return fig3_verdicts(df) + team_verdicts(df)
+
+
+# ---------------------------------------------------------------------- drawing
+def _fmt_setting(setting: dict) -> str:
+    names = {"failure_model": "", "explorer_malfunction": "γ", "density": "density", "prior": "prior",
+             "lethality": "λ"}
+    parts = []
+    for k, v in setting.items():
+        v = f"{v:g}" if isinstance(v, float) else str(v)
+        parts.append(v if not names.get(k) else f"{names[k]} = {v}")
+    return ", ".join(parts)
+
+
+def _panel(ax, cells: list[CellVerdict], row_axes, col_axes, title):
+    """Heat map of verdicts: rows = combinations of ``row_axes``, columns of ``col_axes``."""
+    import matplotlib.patches as mpatches
+
+    def key(c, axes):
+        return tuple(c.setting[a] for a in axes)
+
+    rows = sorted({key(c, row_axes) for c in cells}, key=str)
+    cols = sorted({key(c, col_axes) for c in cells}, key=str)
+    for c in cells:
+        i, j = rows.index(key(c, row_axes)), cols.index(key(c, col_axes))
+        ax.add_patch(mpatches.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor=VERDICT_COLORS[c.verdict],
+                                        edgecolor="white", gid="cell"))
+        text = "±" + (f"{c.resolution:.2g}" if math.isfinite(c.resolution) else "?")
+        ax.text(j, i, text, ha="center", va="center", fontsize=6)
+    ax.set_xlim(-0.5, len(cols) - 0.5)
+    ax.set_ylim(len(rows) - 0.5, -0.5)
+
+    def lab(v, axes):
+        return "\n".join(_fmt_setting({a: x}) for a, x in zip(axes, v))
+
+    ax.set_xticks(range(len(cols)), [lab(v, col_axes) for v in cols], fontsize=6)
+    ax.set_yticks(range(len(rows)), [lab(v, row_axes).replace("\n", ", ") for v in rows], fontsize=7)
+    ax.set_title(title, fontsize=9)
+    ax.grid(False)
+
+
+def build_atlas(verdicts: list[CellVerdict]):
+    keys = [k for k in (*FIG3_CLAIMS, *TEAM_CLAIMS) if any(v.claim == k for v in verdicts)]
+    if not keys:
+        raise MissingDataError(f"{WHAT}: no cell verdicts")
+    fig, axes = style.new_figure(len(keys), 1, (11.0, 3.2 * len(keys)))
+    for ax, k in zip(axes[:, 0], keys):
+        cells = [v for v in verdicts if v.claim == k]
+        unit = cells[0].metric
+        title = f"{report.TITLES[k] if '{' not in report.TITLES[k] else k} (cell text: resolution, ± {unit})"
+        if k in FIG3_CLAIMS:
+            _panel(ax, cells, ("failure_model", "explorer_malfunction"), ("density", "prior", "lethality"), title)
+        else:
+            _panel(ax, cells, ("failure_model",), ("explorer_malfunction",), title)
+    from matplotlib.patches import Patch
+
+    handles = [Patch(facecolor=c, label=v) for v, c in VERDICT_COLORS.items()]
+    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    return fig
+
+
+def draw_atlas(df, out_path):
+    verdicts = atlas_verdicts(df)
+    fig = build_atlas(verdicts)
+    style.save(fig, out_path)
+    return verdicts
+
+
+# ---------------------------------------------------------------------- REPORT.md
+def report_section(verdicts: list[CellVerdict]) -> list[str]:
+    """REPORT.md section "Where the claims hold": per claim, the settings where it holds."""
+    lines = [
+        "",
+        "## Where the claims hold (claims atlas)",
+        "",
+        "The atlas (`make atlas`; presets `atlas`, `atlas_fig5a`, `atlas_fig5b`: separate, labelled "
+        "configurations, not the paper's setting) repeats each claim in every setting of the readings the "
+        "paper leaves open. Each cell's verdict is the claim's own rule (above), applied to that cell's "
+        "rows alone. *Resolution* is the largest half-width of the 95 % paired intervals behind the "
+        "cell's verdict: an inconclusive cell says that no difference larger than about that was "
+        "detectable with its trials.",
+    ]
+    for k in (*FIG3_CLAIMS, *TEAM_CLAIMS):
+        cells = [v for v in verdicts if v.claim == k]
+        if not cells:
+            continue
+        title = report.TITLES[k] if "{" not in report.TITLES[k] else {
+            "scaling": "15 robots reach 50 % entropy about 68 % sooner than 3",
+            "budget": "15 x 7 is best under the fixed energy budget n·T = 105"}[k]
+        counts = {v: sum(c.verdict == v for c in cells) for v in VERDICT_COLORS}
+        res = np.array([c.resolution for c in cells if math.isfinite(c.resolution)])
+        lines += ["", f"### {title}", "",
+                  f"{counts[report.HOLDS]} of {len(cells)} cells hold, {counts[report.FAILS]} do not hold, "
+                  f"{counts[report.INCONCLUSIVE]} are inconclusive; resolution ({cells[0].metric}) "
+                  + (f"median ±{np.median(res):.3g}, range ±{res.min():.3g} to ±{res.max():.3g}" if res.size else "n/a")
+                  + f"; fewest paired trials in a comparison: {min(c.trials for c in cells)}.", ""]
+        for verdict in (report.HOLDS, report.FAILS):
+            sel = [c for c in cells if c.verdict == verdict]
+            lines.append(f"- **{verdict}**: " + ("none" if not sel else "; ".join(
+                f"{_fmt_setting(c.setting)} (±{c.resolution:.2g})" for c in sel)))
+    lines += ["", "![atlas.png](atlas.png)"]
+    hashes = sorted({h for v in verdicts for h in v.hashes})
+    lines += ["", f"Configurations: {len(hashes)} config hashes."]
+    return lines
+
+
+@register_figure("atlas", presets=PRESETS, columns=("failure_model", "prior", "density", "explorer_malfunction"),
+                 section=lambda result, ctx: report_section(result), on_demand=True)
+def _figure(ctx: Context):
+    return draw_atlas(ctx.df, ctx.out / "atlas.png")

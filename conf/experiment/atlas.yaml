@@ -1,0 +1,34 @@
+# @package _global_
+# The claims atlas, fig3 part (issue 13): the Fig. 3 comparison (SPEC §8: one explorer, 10x10,
+# T = 15, the four planners at lambda = 0.7 and 0.9) over the readings the paper leaves open
+# or states ambiguously:
+#   - world.failure_model: per_step (SPEC §1) or per_path (SPEC §10);
+#   - robots.explorer_malfunction: gamma = 0.01, 0.03, 0.1 (the paper says 10 %);
+#   - world.density: 0.1, 0.2, 0.3 (unstated in the paper; SPEC §1 default 0.2);
+#   - belief.prior: 0.5 (SPEC §2) or density (the world's density, SPEC §10).
+# 2 x 3 x 3 x 2 x 2 lambda = 72 cells x 4 planners = 288 configurations, 25 trials each by
+# default (the paper's count; trials=100 raises it for a cluster run). A separate, labelled
+# configuration (experiment=atlas): the paper presets keep their own settings.
+# Run it with `make atlas` (resumable), or `bapp-run -m +experiment=atlas`.
+defaults:
+  - override /team: single
+
+experiment: atlas
+path_length: 15            # T (SPEC §8)
+rounds: 100                # deployments per trial, as fig3 (SPEC §8)
+trials: 25                 # Monte Carlo trials per configuration (the paper's count)
+grid:
+  rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)
+  cols: 10
+team:
+  explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
+
+hydra:
+  sweeper:
+    params:
+      planner: random,std_itp,sig,tid
+      lethality: 0.7,0.9
+      world.failure_model: per_step,per_path
+      robots.explorer_malfunction: 0.01,0.03,0.1
+      world.density: 0.1,0.2,0.3
+      belief.prior: 0.5,density
