@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-slow test-cluster bench figures figures-quick clean
+.PHONY: run test test-slow test-cluster bench figures figures-quick atlas clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,13 @@ figures: $(STAMP)
 # The same at a reduced scale (few trials, short missions) into its own folder, < 3 min.
 figures-quick: $(STAMP)
 	$(VENV)/bin/bapp-figures --quick --out outputs/figures-quick --results outputs/figures-quick/results
+
+# The claims atlas (issue 13; not part of `make figures`): runs the missing trials of the presets
+# atlas, atlas_fig5a and atlas_fig5b (resumable), then draws outputs/atlas/atlas.png/.pdf and the
+# "Where the claims hold" section in outputs/atlas/REPORT.md. About 30 min on 2 cores;
+# ATLAS_ARGS passes runner overrides, e.g. make atlas ATLAS_ARGS="trials=100".
+atlas: $(STAMP)
+	$(VENV)/bin/bapp-figures --only atlas --out outputs/atlas --results outputs/results $(ATLAS_ARGS)
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
