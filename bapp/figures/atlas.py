@@ -42,6 +42,9 @@ TEAM_CLAIMS = {
     "scaling": (report.claim_scaling, "rounds_to_half", "rounds to 50 %"),
     "budget": (report.claim_budget, "auc_entropy", "entropy AUC"),
 }
+#: the titles of the team claims at the atlas's sizes (report.TITLES fills them from the data)
+TEAM_TITLES = {"scaling": "15 robots reach 50 % entropy about 68 % sooner than 3",
+               "budget": "15 x 7 is best under the fixed energy budget n·T = 105"}
 VERDICT_COLORS = {report.HOLDS: "#4daf4a", report.FAILS: "#e41a1c", report.INCONCLUSIVE: "#d9d9d9"}
 
 
@@ -192,7 +195,7 @@ def build_atlas(verdicts: list[CellVerdict]):
     for ax, k in zip(axes[:, 0], keys):
         cells = [v for v in verdicts if v.claim == k]
         unit = cells[0].metric
-        title = f"{report.TITLES[k] if '{' not in report.TITLES[k] else k} (cell text: resolution, ± {unit})"
+        title = f"{TEAM_TITLES.get(k, report.TITLES[k])} (cell text: resolution, ± {unit})"
         if k in FIG3_CLAIMS:
             _panel(ax, cells, ("failure_model", "explorer_malfunction"), ("density", "prior", "lethality"), title)
         else:
@@ -230,9 +233,7 @@ def report_section(verdicts: list[CellVerdict]) -> list[str]:
         cells = [v for v in verdicts if v.claim == k]
         if not cells:
             continue
-        title = report.TITLES[k] if "{" not in report.TITLES[k] else {
-            "scaling": "15 robots reach 50 % entropy about 68 % sooner than 3",
-            "budget": "15 x 7 is best under the fixed energy budget n·T = 105"}[k]
+        title = TEAM_TITLES.get(k, report.TITLES[k])
         counts = {v: sum(c.verdict == v for c in cells) for v in VERDICT_COLORS}
         res = np.array([c.resolution for c in cells if math.isfinite(c.resolution)])
         lines += ["", f"### {title}", "",
