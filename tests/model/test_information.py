@@ -12,7 +12,11 @@ OBJECTIVES = ("shannon", "be_prior", "be_literal")
 
 @pytest.mark.parametrize("seed", range(40))
 @pytest.mark.parametrize("objective", OBJECTIVES)
-def test_path_gain_equals_brute_force(seed, objective):
+@pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
+def test_path_gain_equals_brute_force(seed, objective, failure_model):
+    """SPEC 2, 4, 10: path_gain (single and batched) equals enumeration over hazard layouts for
+    each failure model, with revisits (every third seed) and per-cell lethality; the drop weighs
+    both outcomes."""
     rng = np.random.default_rng(seed)
     shape = (4, 4)
     belief, lam = rng.random(shape), rng.random(shape)
@@ -24,8 +28,11 @@ def test_path_gain_equals_brute_force(seed, objective):
         flat = np.concatenate([flat, flat[: int(rng.integers(1, k + 1))]])
     cells = np.stack([flat // 4, flat % 4], 1)
     uniq, n = distinct_counts(flat)
-    ref = expected_drop(belief.ravel()[uniq], lam.ravel()[uniq], gamma, n, objective, alpha)
-    assert path_gain(belief, cells, lam, gamma, objective, alpha) == pytest.approx(ref, abs=1e-12)
+    ref = expected_drop(belief.ravel()[uniq], lam.ravel()[uniq], gamma, n, objective, alpha, failure_model)
+    got = path_gain(belief, cells, lam, gamma, objective, alpha, failure_model=failure_model)
+    assert got == pytest.approx(ref, abs=1e-12)
+    batch = path_gains(belief, cells[None], lam, gamma, objective, alpha, failure_model=failure_model)
+    assert batch[0] == pytest.approx(ref, abs=1e-12)
 
 
 @pytest.mark.parametrize("objective", ["be_prior", "be_literal"])
@@ -126,32 +133,6 @@ def test_certain_cells_carry_no_information(objective, alpha):
         cells = np.stack([np.zeros(len(flat), dtype=int), np.array(flat)], 1)
         assert path_gain(belief, cells, lam, 0.05, objective, alpha) == pytest.approx(ref, abs=1e-12)
 
-
-FAILURE_MODELS = ("per_step", "per_path")
-
-
-@pytest.mark.parametrize("seed", range(40))
-@pytest.mark.parametrize("objective", OBJECTIVES)
-@pytest.mark.parametrize("failure_model", FAILURE_MODELS)
-def test_path_gain_equals_brute_force_for_every_failure_model(seed, objective, failure_model):
-    """SPEC 10: path_gain equals enumeration under each failure model, with revisits (every
-    third seed), per-cell lethality, and both branches (the drop weighs both outcomes)."""
-    rng = np.random.default_rng(1000 + seed)
-    shape = (4, 4)
-    belief, lam = rng.random(shape), rng.random(shape)
-    gamma = rng.random() * 0.5
-    alpha = float(rng.choice([0.2, 0.5, 0.8, 1.3, 2.0, 4.0]))
-    k = int(rng.integers(1, 9))
-    flat = rng.choice(16, size=k, replace=False)
-    if seed % 3 == 0:
-        flat = np.concatenate([flat, flat[: int(rng.integers(1, k + 1))]])
-    cells = np.stack([flat // 4, flat % 4], 1)
-    uniq, n = distinct_counts(flat)
-    ref = expected_drop(belief.ravel()[uniq], lam.ravel()[uniq], gamma, n, objective, alpha, failure_model)
-    got = path_gain(belief, cells, lam, gamma, objective, alpha, failure_model=failure_model)
-    assert got == pytest.approx(ref, abs=1e-12)
-    batch = path_gains(belief, cells[None], lam, gamma, objective, alpha, failure_model=failure_model)
-    assert batch[0] == pytest.approx(ref, abs=1e-12)
 
 
 def test_failure_models_differ_and_per_step_is_the_default():

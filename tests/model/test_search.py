@@ -27,24 +27,32 @@ def all_self_avoiding(grid, allowed, base, T):
     return out
 
 
-@pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("objective, alpha", [("shannon", 1.0), ("be_prior", 0.5), ("be_literal", 2.0)])
-def test_wide_beam_finds_exhaustive_optimum(seed, objective, alpha):
+def _small_problem(seed):
+    """A 3x4 grid with the base at (1, 1), a random belief and per-cell lethality."""
     rng = np.random.default_rng(seed)
     grid = Grid(3, 4)
     base = grid.flat((1, 1))
-    belief = rng.random((3, 4))
-    lam = rng.uniform(0.5, 1.0, (3, 4))
-    gamma = 0.1
-    allowed = allowed_cells(grid, None, base)
+    return rng, grid, base, rng.random((3, 4)), rng.uniform(0.5, 1.0, (3, 4)), allowed_cells(grid, None, base)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("objective, alpha", [("shannon", 1.0), ("be_prior", 0.5), ("be_literal", 2.0)])
+@pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
+def test_wide_beam_finds_exhaustive_optimum(seed, objective, alpha, failure_model):
+    """The beam's score is path_gain's for its path and, wide enough, the exhaustive optimum,
+    under each failure model (the closed form and its running sums carry the per_path factor)."""
+    rng, grid, base, belief, lam, allowed = _small_problem(seed)
+    gamma = 0.1 if failure_model == "per_step" else 0.2
     T = 4
     paths = all_self_avoiding(grid, allowed, base, T)
-    best = max(path_gain(belief, grid.rc(np.array(p)), lam, gamma, objective, alpha) for p in paths)
-    tables = cell_tables(belief, lam, gamma, objective, alpha)
+    best = max(path_gain(belief, grid.rc(np.array(p)), lam, gamma, objective, alpha, failure_model=failure_model)
+               for p in paths)
+    tables = cell_tables(belief, lam, gamma, objective, alpha, failure_model=failure_model)
     cells, score = beam_search(grid, tables, base, allowed, T, beam_width=5000, rng=rng)
     assert len(cells) == T
     assert score == pytest.approx(best, abs=1e-12)
-    assert path_gain(belief, grid.rc(cells), lam, gamma, objective, alpha) == pytest.approx(score, abs=1e-12)
+    assert path_gain(belief, grid.rc(cells), lam, gamma, objective, alpha,
+                     failure_model=failure_model) == pytest.approx(score, abs=1e-12)
 
 
 def _check_path(grid, cells, allowed, base, revisit=False):
@@ -185,26 +193,12 @@ def test_a_region_without_T_steps_gets_its_longest_walk():
 
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("objective, alpha", [("shannon", 1.0), ("be_prior", 0.5), ("be_literal", 2.0)])
-@pytest.mark.parametrize("revisit", [False, True])
-def test_beam_scores_are_path_gain_under_per_path(seed, objective, alpha, revisit):
-    """The beam's score of its path is path_gain's under the per_path failure model (the
-    closed form, the running sums and the direct formula all carry the factor 1 - gamma), and
-    a wide beam finds the exhaustive optimum of self-avoiding paths."""
-    rng = np.random.default_rng(50 + seed)
-    grid = Grid(3, 4)
-    base = grid.flat((1, 1))
-    belief = rng.random((3, 4))
-    lam = rng.uniform(0.5, 1.0, (3, 4))
-    gamma = 0.2
-    allowed = allowed_cells(grid, None, base)
-    T = 4
-    tables = cell_tables(belief, lam, gamma, objective, alpha, failure_model="per_path")
-    cells, score = beam_search(grid, tables, base, allowed, T, beam_width=5000, rng=rng, allow_revisit=revisit)
-    assert len(cells) == T
-    assert path_gain(belief, grid.rc(cells), lam, gamma, objective, alpha,
-                     failure_model="per_path") == pytest.approx(score, abs=1e-12)
-    if not revisit:
-        paths = all_self_avoiding(grid, allowed, base, T)
-        best = max(path_gain(belief, grid.rc(np.array(p)), lam, gamma, objective, alpha, failure_model="per_path")
-                   for p in paths)
-        assert score == pytest.approx(best, abs=1e-12)
+@pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
+def test_beam_scores_with_revisits_are_path_gain(seed, objective, alpha, failure_model):
+    """With revisits the beam scores by the direct formula; its score is path_gain's."""
+    rng, grid, base, belief, lam, allowed = _small_problem(50 + seed)
+    tables = cell_tables(belief, lam, 0.2, objective, alpha, failure_model=failure_model)
+    cells, score = beam_search(grid, tables, base, allowed, 5, beam_width=200, rng=rng, allow_revisit=True)
+    assert len(cells) == 5
+    assert path_gain(belief, grid.rc(cells), lam, 0.2, objective, alpha,
+                     failure_model=failure_model) == pytest.approx(score, abs=1e-12)
