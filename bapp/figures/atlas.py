@@ -25,6 +25,7 @@ from bapp.figures import report, style
 from bapp.figures.data import MissingDataError, per_trial, require_columns, select_cell
 from bapp.figures.registry import Context, register_figure
 from bapp.figures.stats import paired_difference
+from bapp.stats import t_interval
 
 WHAT = "claims atlas"
 PRESETS = ("atlas", "atlas_fig5a", "atlas_fig5b")
@@ -143,6 +144,26 @@ def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b")) 
     return out
 
 
+def decisive_shares(df: pd.DataFrame, experiment: str = "atlas", planners=("sig", "tid")) -> list[tuple]:
+    """(setting, planner, Estimate) of the share of deployments in which the behavioral modulation
+    changed the decision (the ``alpha_decisive`` column, SPEC 12), per fig3 atlas cell.
+
+    The interval is the t interval over trials of each trial's share (the deployments of one
+    trial share a mission, so they are not independent). Empty when the rows lack the column.
+    """
+    if df is None or "alpha_decisive" not in df.columns:
+        return []
+    sub = df[(df["experiment"] == experiment) & df["planner"].isin(planners)]
+    if sub.empty:
+        return []
+    sub = _with_prior_label(sub)
+    out = []
+    for values, cell in sub.groupby([*FIG3_AXES, "planner"], sort=True):
+        per = cell.groupby("trial")["alpha_decisive"].apply(lambda x: float(np.mean(x.astype(bool))))
+        out.append((dict(zip(FIG3_AXES, values[:-1])), values[-1], t_interval(per.to_numpy())))
+    return out
+
+
 def atlas_verdicts(df: pd.DataFrame) -> list[CellVerdict]:
     if df is None or df.empty:
         raise MissingDataError(f"{WHAT}: no rows; run `make atlas`")
@@ -209,15 +230,28 @@ def build_atlas(verdicts: list[CellVerdict]):
 
 
 def draw_atlas(df, out_path):
+    """Draw the atlas; returns (cell verdicts, alpha_decisive shares)."""
     verdicts = atlas_verdicts(df)
     fig = build_atlas(verdicts)
     style.save(fig, out_path)
-    return verdicts
+    return verdicts, decisive_shares(df)
 
 
 # ---------------------------------------------------------------------- REPORT.md
-def report_section(verdicts: list[CellVerdict]) -> list[str]:
-    """REPORT.md section "Where the claims hold": per claim, the settings where it holds."""
+def _decisive_lines(decisive: list[tuple]) -> list[str]:
+    lines = ["", "### Does the behavioral modulation decide anything?", ""]
+    if not decisive:
+        return lines + ["Not measured: the atlas rows carry no `alpha_decisive` column (SPEC §12)."]
+    lines += ["Share of SIG and TID deployments whose deployed candidate beat the α = 1 candidate "
+              "(`alpha_decisive`), mean over trials of each trial's share [95 % t CI].", "",
+              "| setting | planner | share decisive |", "|---|---|---|"]
+    lines += [f"| {_fmt_setting(s)} | {style.planner_label(p)} | {e.fmt(3)} |" for s, p, e in decisive]
+    return lines
+
+
+def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = ()) -> list[str]:
+    """REPORT.md section "Where the claims hold": per claim, the settings where it holds; and,
+    when the rows carry it, the share of deployments the modulation decided, per cell."""
     lines = [
         "",
         "## Where the claims hold (claims atlas)",
@@ -246,12 +280,13 @@ def report_section(verdicts: list[CellVerdict]) -> list[str]:
             lines.append(f"- **{verdict}**: " + ("none" if not sel else "; ".join(
                 f"{_fmt_setting(c.setting)} (±{c.resolution:.2g})" for c in sel)))
     lines += ["", "![atlas.png](atlas.png)"]
+    lines += _decisive_lines(decisive)
     hashes = sorted({h for v in verdicts for h in v.hashes})
     lines += ["", f"Configurations: {len(hashes)} config hashes."]
     return lines
 
 
 @register_figure("atlas", presets=PRESETS, columns=("failure_model", "prior", "density", "explorer_malfunction"),
-                 section=lambda result, ctx: report_section(result), on_demand=True)
+                 section=lambda result, ctx: report_section(*result), on_demand=True)
 def _figure(ctx: Context):
     return draw_atlas(ctx.df, ctx.out / "atlas.png")

@@ -68,7 +68,8 @@ def test_fewer_trials_mean_coarser_resolution():
 
 def test_atlas_figure_colours_cells_by_verdict_and_report_lists_where_it_holds(tmp_path):
     df = atlas_frame({("per_step", 0.1, 0.2, 0.5, 0.9): FAST_TID, ("per_path", 0.1, 0.2, "density", 0.9): SLOW})
-    verdicts = atlas.draw_atlas(df, tmp_path / "atlas.png")
+    verdicts, decisive = atlas.draw_atlas(df, tmp_path / "atlas.png")
+    assert decisive == []  # the synthetic rows carry no alpha_decisive
     assert (tmp_path / "atlas.png").exists() and (tmp_path / "atlas.pdf").exists()
     fig = atlas.build_atlas(verdicts)
     ax = fig.axes[0]  # tid_fastest
@@ -111,3 +112,15 @@ def test_the_atlas_is_registered_on_demand_with_its_presets():
     assert spec.on_demand and spec.presets == ("atlas", "atlas_fig5a", "atlas_fig5b")
     assert {"failure_model", "prior"} <= set(spec.columns)
     assert [f.name for f in figures() if f.on_demand] == ["atlas"]
+
+
+def test_decisive_share_is_the_mean_of_per_trial_shares():
+    df = atlas_frame({("per_step", 0.1, 0.2, 0.5, 0.9): FAST_TID}, trials=6, rounds=10)
+    # trial t of SIG is decisive in its first t rounds; TID never
+    df["alpha_decisive"] = (df["planner"] == "sig") & (df["round"] <= df["trial"])
+    shares = {p: e for _, p, e in atlas.decisive_shares(df)}
+    assert set(shares) == {"sig", "tid"}
+    assert shares["sig"].mean == pytest.approx(np.mean([t / 10 for t in range(6)]))
+    assert shares["tid"].mean == 0.0
+    text = "\n".join(atlas.report_section(atlas.fig3_verdicts(df), atlas.decisive_shares(df)))
+    assert "share decisive" in text and "BAPP-SIG" in text
