@@ -119,3 +119,20 @@ def test_joint_belief_follows_the_failure_model():
     for t in range(10):
         r = simulate(cfg, 0, t)[0]
         assert r["mf_gap"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_mutual_info_planner_scores_under_the_failure_model(monkeypatch):
+    import bapp.mutual_info as mi
+
+    seen = []
+    original = mi.beam_search_mi
+
+    def spy(*args, **kw):
+        seen.append(args[10] if len(args) > 10 else kw.get("failure_model", "per_step"))
+        return original(*args, **kw)
+
+    monkeypatch.setattr(mi, "beam_search_mi", spy)
+    cfg = cfg_of(rounds=3, planner={"name": "std_itp", "objective": "mutual_info"},
+                 belief={"model": "joint", "mi_samples": 16}, world={"failure_model": "per_path"})
+    simulate(cfg, 0, 0)
+    assert seen == ["per_path"] * 3
