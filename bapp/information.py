@@ -269,7 +269,7 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
 @njit(cache=True, nogil=True)
 def _closed_form(path, length, log_path, log_s1, ent_p0, cterm, p, r, q):
     """:func:`_finish_sa` of a self-avoiding path given whole (the beam search extends the sums instead)."""
-    log_S = log_path
+    log_S = 0.0
     s0 = 0.0
     sc = 0.0
     for j in range(length):
@@ -277,7 +277,7 @@ def _closed_form(path, length, log_path, log_s1, ent_p0, cterm, p, r, q):
         log_S += log_s1[c]
         s0 += ent_p0[c]
         sc += cterm[c]
-    return _finish_sa(path, length, log_S, s0, sc, p, r, q)
+    return _finish_sa(path, length, log_S + log_path, s0, sc, p, r, q)
 
 
 @njit(cache=True, nogil=True)
