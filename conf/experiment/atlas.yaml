@@ -24,7 +24,7 @@ rounds: 20                 # deployments per trial: fig3 has 100; reduced for th
 trials: 25                 # Monte Carlo trials per configuration (the paper's count)
 grid:
   rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)
-  cols: 10
+  cols: 10                 # grid width in cells
 team:
   explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
 
