@@ -184,6 +184,8 @@ CONFIG_COLUMNS = {
     "team_relocate": "team.relocate",
     "hifi_reusable": "team.hifi_reusable",
     "belief_model": "belief.model",
+    "failure_model": "world.failure_model",
+    "prior": "belief.prior",
 }
 
 

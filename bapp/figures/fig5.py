@@ -79,7 +79,8 @@ def build_fig5_long(df, *, experiment="fig5a_long", sizes=TEAM_SIZES):
 
 # 400 rounds x 25 trials of four teams is far longer than the rest of `make figures`: drawn
 # only on request (bapp-figures --only fig5_long); its claim joins the report when drawn
-@register_figure("fig5_long", presets=("fig5a_long",), columns=("budget_energy", "team_relocate"), default=False)
+@register_figure("fig5_long", presets=("fig5a_long",), columns=("budget_energy", "team_relocate"),
+                 on_demand=True)
 def _figure_long(ctx: Context):
     fig = build_fig5_long(ctx.df)
     style.save(fig, ctx.out / "fig5_long.png")

@@ -178,5 +178,5 @@ def test_the_long_run_figure_is_not_drawn_by_default():
     from bapp.figures.registry import figures
 
     specs = {f.name: f for f in figures()}
-    assert specs["fig5_long"].presets == ("fig5a_long",) and not specs["fig5_long"].default
-    assert specs["meanfield"].default and specs["meanfield"].presets == ("meanfield",)
+    assert specs["fig5_long"].presets == ("fig5a_long",) and specs["fig5_long"].on_demand
+    assert not specs["meanfield"].on_demand and specs["meanfield"].presets == ("meanfield",)

@@ -1,0 +1,39 @@
+# @package _global_
+# The claims atlas, fig3 part (issue 13): the Fig. 3 comparison (SPEC §8: one explorer, 10x10,
+# T = 15, the four planners at lambda = 0.7 and 0.9) over the readings the paper leaves open
+# or states ambiguously:
+#   - world.failure_model: per_step (SPEC §1) or per_path (SPEC §10);
+#   - robots.explorer_malfunction: gamma = 0.01, 0.03, 0.1 (the paper says 10 %);
+#   - world.density: 0.1, 0.2, 0.3 (unstated in the paper; SPEC §1 default 0.2);
+#   - belief.prior: 0.5 (SPEC §2) or density (the world's density, SPEC §10).
+# 2 x 3 x 3 x 2 x 2 lambda = 72 cells x 4 planners = 288 configurations, 25 trials each by
+# default (the paper's count; trials=100 raises it for a cluster run). A separate, labelled
+# configuration (experiment=atlas): the paper presets keep their own settings.
+# Reduced to meet `make atlas` <= 30 min on 2 cores: 20 rounds, not fig3's 100. At 100 rounds
+# this product would take about 60 min on 2 cores (per-trial times measured on a sample of
+# cells, extrapolated; README "The claims atlas"). So the atlas compares the first fifth of the
+# fig3 missions (entropy AUC and robots lost over 20 rounds); rounds=100 gives the fig3 length.
+# A cluster: one job per configuration; pass hydra.launcher.timeout_min=30 (README).
+# Run it with `make atlas` (resumable), or `bapp-run -m +experiment=atlas`.
+defaults:
+  - override /team: single
+
+experiment: atlas
+path_length: 15            # T (SPEC §8)
+rounds: 20                 # deployments per trial: fig3 has 100; reduced for the 30-min budget (above)
+trials: 25                 # Monte Carlo trials per configuration (the paper's count)
+grid:
+  rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)
+  cols: 10                 # grid width in cells
+team:
+  explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
+
+hydra:
+  sweeper:
+    params:
+      planner: random,std_itp,sig,tid
+      lethality: 0.7,0.9
+      world.failure_model: per_step,per_path
+      robots.explorer_malfunction: 0.01,0.03,0.1
+      world.density: 0.1,0.2,0.3
+      belief.prior: 0.5,density
