@@ -9,17 +9,12 @@ from bapp import belief as B
 from bapp.config import ConfigError, MissionConfig
 from bapp.information import path_gain
 from bapp.mission import model_malfunction, simulate
+from configs import mission_config
 
 
 def cfg_of(**kw):
-    base = {"rounds": 8, "grid": {"rows": 6, "cols": 6}, "path_length": 6, "lethality": 0.8,
-            "robots": {"explorer_malfunction": 0.2}}
-    for k, v in kw.items():
-        if isinstance(v, dict):
-            base.setdefault(k, {}).update(v)
-        else:
-            base[k] = v
-    return MissionConfig.from_dict(base)
+    return mission_config({"rounds": 8, "grid": {"rows": 6, "cols": 6}, "path_length": 6, "lethality": 0.8,
+            "robots": {"explorer_malfunction": 0.2}}, **kw)
 
 
 def _replay(cfg, states, records, lam, gamma, failure_model):

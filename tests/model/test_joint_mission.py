@@ -7,16 +7,11 @@ from bapp.config import ConfigError, MissionConfig
 from bapp.joint import JointBelief
 from bapp.mission import initial_belief, simulate, streams
 from bapp.mutual_info import mutual_info
+from configs import mission_config
 
 
 def _cfg(**over):
-    base = {"grid": {"rows": 5, "cols": 5}, "rounds": 12, "path_length": 5}
-    for k, v in over.items():
-        if isinstance(v, dict):
-            base.setdefault(k, {}).update(v)
-        else:
-            base[k] = v
-    return MissionConfig.from_dict(base)
+    return mission_config({"grid": {"rows": 5, "cols": 5}, "rounds": 12, "path_length": 5}, **over)
 
 
 JOINT_COLUMNS = {"entropy_joint", "brier_joint", "logloss_joint", "mf_gap", "joint_stderr"}

@@ -5,6 +5,7 @@ import pytest
 
 from bapp.config import ConfigError, MissionConfig
 from bapp.mission import simulate
+from configs import mission_config
 
 SPEC_COLUMNS = {"experiment", "planner", "lethality", "rows", "cols", "path_length", "n_robots", "trial",
                 "round", "robot", "kind", "alpha", "hifi_triggered", "path_cells", "failed", "entropy",
@@ -12,13 +13,7 @@ SPEC_COLUMNS = {"experiment", "planner", "lethality", "rows", "cols", "path_leng
 
 
 def cfg_of(**kw):
-    base = {"rounds": 12, "grid": {"rows": 7, "cols": 7}, "path_length": 6}
-    for k, v in kw.items():
-        if isinstance(v, dict):
-            base.setdefault(k, {}).update(v)
-        else:
-            base[k] = v
-    return MissionConfig.from_dict(base)
+    return mission_config({"rounds": 12, "grid": {"rows": 7, "cols": 7}, "path_length": 6}, **kw)
 
 
 def _strip(records):

@@ -17,15 +17,10 @@ from bapp.belief import update
 from bapp.config import MissionConfig
 from bapp.information import path_gain
 from bapp.mission import simulate
+from configs import mission_config
 
 def run(**kw):
-    d = {"rounds": 15, "grid": {"rows": 5, "cols": 5}, "path_length": 4}
-    for k, v in kw.items():
-        if isinstance(v, dict):
-            d.setdefault(k, {}).update(v)
-        else:
-            d[k] = v
-    return simulate(MissionConfig.from_dict(d), 0, 0)
+    return simulate(mission_config({"rounds": 15, "grid": {"rows": 5, "cols": 5}, "path_length": 4}, **kw), 0, 0)
 
 
 def finite(records):
