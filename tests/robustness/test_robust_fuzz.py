@@ -298,8 +298,8 @@ def test_fuzz_300_command_lines_in_process(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_fuzz_400_more_command_lines_running_every_accepted_one(tmp_path, monkeypatch):
-    stats = fuzz(tmp_path, monkeypatch, n=400, seed=7, run_accepted=10**6)
+def test_fuzz_500_more_command_lines_running_every_accepted_one(tmp_path, monkeypatch):
+    stats = fuzz(tmp_path, monkeypatch, n=500, seed=7, run_accepted=10**6)
     assert stats["ran"] == stats["accepted"] >= 25, stats
 
 
