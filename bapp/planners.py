@@ -167,10 +167,11 @@ class SweepPlanner(Planner):
 
         cfg = self.cfg
         shannon = self._tables(req, "shannon", 1.0)
-        # a generator for the alpha = 1 reference plan, seeded from where the planner's stream
-        # stands now without drawing from it (the same for a thread clone at that position)
-        ref_rng = _reference_rng(self.rng)
         alphas = self.alphas(req)
+        # alpha = 1 outside the sweep (SIG, mostly): its reference plan gets a generator seeded
+        # from where the planner's stream stands now, without drawing from it (the same for a
+        # thread clone at that position)
+        ref_rng = None if 1.0 in alphas else _reference_rng(self.rng)
         best = shannon_score = None
         for alpha in alphas:
             if cfg.objective == "shannon" or alpha == 1.0:
