@@ -16,6 +16,7 @@ from bapp.figures import style
 from bapp.figures.data import cell_config, curve_matrix, per_trial, require_columns, select_cell
 from bapp.figures.stats import paired_difference, t_interval
 from bapp.figures.registry import Context, register_figure
+from bapp.figures.report import resolution, undecided
 
 WHAT = "ablation"
 BROAD = "0.25,0.5,0.75,1,1.5,2,3"
@@ -107,15 +108,19 @@ def report_section(df, *, experiment: str = "ablation", lethality: float = 0.9) 
         "Effect of each mechanism = paired difference (without − with) per trial, 95 % bootstrap CI; "
         "positive = the mechanism lowers the metric (helps).",
         "",
-        "| mechanism | entropy AUC: without − with | verdict | robots lost: without − with | verdict |",
-        "|---|---|---|---|---|",
+        "Resolution: the half-width of that interval / the minimal detectable effect at 80 % power "
+        "(as in the claims above); a mechanism with no detectable effect has none larger than the "
+        "end of its interval farthest from 0.",
+        "",
+        "| mechanism | entropy AUC: without − with | resolution | verdict | robots lost: without − with | resolution | verdict |",
+        "|---|---|---|---|---|---|---|",
     ]
-    word = {1: "helps", -1: "hurts", 0: "no detectable effect"}
+    word = {1: "helps", -1: "hurts"}
     for a, b, name in CONTRASTS:
         row = [name]
         for metric in ("auc_entropy", "robots_lost"):
             d = paired_difference(summ[b][metric].to_dict(), summ[a][metric].to_dict())
-            row += [d.fmt(), word[d.excludes_zero]]
+            row += [d.fmt(), resolution(d), word.get(d.excludes_zero) or f"no detectable effect: {undecided(d)}"]
         lines.append("| " + " | ".join(row) + " |")
     lines += ["", "![ablation.png](ablation.png)", ""]
     lines += ["| variant | config_hash | trials |", "|---|---|---|"]

@@ -11,14 +11,16 @@ by the winner and hatched when the winner is not significantly ahead of the runn
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 import pandas as pd
 
 from bapp.figures import style
 from bapp.figures.data import MissingDataError, cell_config, per_trial, require_columns, select_cell
-from bapp.figures.stats import paired_difference
+from bapp.figures.stats import Estimate, paired_difference
 from bapp.figures.registry import Context, register_figure
+from bapp.figures.report import resolution
 
 WHAT = "sensitivity figure"
 METRICS = (("auc_entropy", "(a) entropy AUC (lower = faster)"), ("robots_lost", "(b) robots lost"))
@@ -33,6 +35,7 @@ class Ranking:
     means: dict
     decisive: bool  # the winner is significantly better than the runner-up
     configs: list
+    lead: Optional[Estimate] = None  # paired difference runner-up - winner (the winner's lead)
 
 
 def rankings(df, experiment: str = "sensitivity", planners=None) -> list[Ranking]:
@@ -55,7 +58,7 @@ def rankings(df, experiment: str = "sensitivity", planners=None) -> list[Ranking
                 means = {p: float(summ[p][metric].mean()) for p in planners}
                 order = sorted(planners, key=lambda p: (means[p], planners.index(p)))
                 diff = paired_difference(summ[order[1]][metric].to_dict(), summ[order[0]][metric].to_dict())
-                out.append(Ranking(d, g, metric, order, means, diff.excludes_zero > 0, cfgs))
+                out.append(Ranking(d, g, metric, order, means, diff.excludes_zero > 0, cfgs, diff))
     return out
 
 
@@ -112,16 +115,21 @@ def report_section(ranks: list[Ranking]) -> list[str]:
         "Planners ranked by the mean over trials (best first; "
         + ", ".join(f"{style.planner_abbrev(p)} {style.planner_label(p)}" for p in planners)
         + "); '(n.s.)' = the winner is not significantly ahead of the runner-up "
-        "(paired bootstrap 95 % CI of the difference includes 0)."
+        "(paired bootstrap 95 % CI of the difference includes 0). *Lead*: runner-up − winner per "
+        "trial, mean [95 % CI]; *resolution*: that interval's half-width / the minimal detectable "
+        "effect at 80 % power, so an '(n.s.)' cell had no lead larger than the end of its interval."
     )
     for metric, title in METRICS:
         sub = [r for r in ranks if r.metric == metric]
         winners = {r.order[0] for r in sub if r.decisive}
-        lines += ["", f"**{title}**", "", "| density | γ | ranking | means |", "|---|---|---|---|"]
+        lines += ["", f"**{title}**", "", "| density | γ | ranking | means | lead of the winner | resolution |",
+                  "|---|---|---|---|---|---|"]
         for r in sub:
             rk = " > ".join(style.planner_abbrev(p) for p in r.order) + ("" if r.decisive else " (n.s.)")
             means = ", ".join(f"{style.planner_abbrev(p)} {r.means[p]:.3g}" for p in r.order)
-            lines.append(f"| {r.density:g} | {r.malfunction:g} | {rk} | {means} |")
+            lead = r.lead.fmt(3) if r.lead is not None else "n/a"
+            res = resolution(r.lead) if r.lead is not None else "n/a"
+            lines.append(f"| {r.density:g} | {r.malfunction:g} | {rk} | {means} | {lead} | {res} |")
         if len({r.order[0] for r in sub}) == 1:
             lines.append(f"\nThe winner is the same ({style.planner_label(sub[0].order[0])}) in every cell.")
         else:

@@ -178,6 +178,12 @@ def test_sensitivity_ranks_and_draws_each_cell():
     assert len(cells) == 4
     text = "\n".join(sensitivity.report_section(ranks))
     assert "winner changes" in text
+    for r in ranks:  # the lead: runner-up - winner per trial, positive in the mean by the ranking
+        assert r.lead.mean >= 0 and r.lead.n == 5
+        assert (r.lead.excludes_zero > 0) == r.decisive
+    row = [l for l in text.splitlines() if l.startswith(f"| {auc[0].density:g} | {auc[0].malfunction:g} |")][0]
+    assert row.split("|")[5].strip() == auc[0].lead.fmt(3)
+    assert row.split("|")[6].strip() == f"±{auc[0].lead.half_width:.3g} / {auc[0].lead.mde80:.3g}"
 
 
 def test_sensitivity_missing_cell_is_named():
@@ -205,10 +211,14 @@ def test_ablation_draws_every_variant_and_reports_the_contrasts():
     assert [t.get_text() for t in fig.legends[0].get_texts()] == [v.label for v in ablation.VARIANTS]
     text = "\n".join(ablation.report_section(_abl_frame()))
     row = [l for l in text.splitlines() if l.startswith("| TID's high-fidelity trigger (with the α sweep)")][0]
-    assert "helps" in row.split("|")[3]
+    cols = row.split("|")
+    assert "helps" in cols[4]
+    # the resolution column: the interval's half-width and the MDE at 80 % power, both positive
+    half, mde = (float(x) for x in cols[3].strip().lstrip("±").split(" / "))
+    assert 0 < half < mde
     text2 = "\n".join(ablation.report_section(_abl_frame(trigger_helps=False)))
     row2 = [l for l in text2.splitlines() if l.startswith("| TID's high-fidelity trigger (with the α sweep)")][0]
-    assert "helps" not in row2.split("|")[3]
+    assert "helps" not in row2.split("|")[4] and "no difference larger than" in row2.split("|")[4]
 
 
 def test_figures_are_byte_identical_when_drawn_twice(tmp_path):
