@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-slow test-cluster bench figures figures-quick atlas clean
+.PHONY: run test test-slow test-cluster bench figures figures-quick atlas tune clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -47,6 +47,22 @@ figures-quick: $(STAMP)
 # ATLAS_ARGS passes runner overrides, e.g. make atlas ATLAS_ARGS="trials=100".
 atlas: $(STAMP)
 	$(VENV)/bin/bapp-figures --only atlas --out outputs/atlas --results outputs/results $(ATLAS_ARGS)
+
+# The tuning studies (issue 13; optional extra bapp[tune]): one Optuna study per planner (SIG, TID) and
+# lambda (0.7, 0.9) on the tuning seed of the presets tune_sig / tune_tid, then conf/tuned/*.yaml from
+# their best constants. `make figures` scores those on the held-out fig3 trials (preset fig3_tuned).
+# About 11 min on 2 cores. The studies' folders are outputs/tune/<planner>-<lambda>.
+TUNE_STUDIES := sig-0.7 sig-0.9 tid-0.7 tid-0.9
+$(VENV)/.installed-tune: pyproject.toml $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,tune]'
+	touch $@
+
+tune: $(VENV)/.installed-tune
+	for s in $(TUNE_STUDIES); do \
+	  $(VENV)/bin/bapp-run -m experiment=tune_$${s%-*} lethality=$${s#*-} results_dir=outputs/tune/results \
+	    hydra.sweep.dir=outputs/tune/$$s || exit 1; \
+	done
+	$(PY) -m bapp.figures.tuned $(addprefix outputs/tune/,$(TUNE_STUDIES))
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info

@@ -186,6 +186,14 @@ CONFIG_COLUMNS = {
     "belief_model": "belief.model",
     "failure_model": "world.failure_model",
     "prior": "belief.prior",
+    # the constants the tuning studies search (figures.tuned shows the tuned values)
+    "alpha_min": "planner.alpha_min",
+    "alpha_max": "planner.alpha_max",
+    "epsilon": "planner.epsilon",
+    "theta_early": "planner.theta_early",
+    "eps_max": "planner.eps_max",
+    "kappa": "planner.kappa",
+    "tau": "planner.tau",
 }
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 #: the modules that register bapp's figures, in drawing order (a new figure adds its module)
-MODULES = ("fig4", "fig3", "fig5", "sensitivity", "ablation", "meanfield", "fig1", "animate", "atlas")
+MODULES = ("fig4", "fig3", "fig5", "sensitivity", "ablation", "meanfield", "tuned", "fig1", "animate", "atlas")
 
 
 @dataclass

@@ -1,0 +1,13 @@
+# @package _global_
+# BAPP-SIG at lambda = 0.9 with the best constants of the Optuna study
+# `bapp-run -m experiment=tune_sig lethality=0.9`:
+#   30 candidates of 10 trials on seed 1000, objective weighted; best objective 1.82992 (lower is better).
+# Written by `make tune`; read by the preset fig3_tuned, which scores them on held-out trials.
+defaults:
+  - override /planner: sig
+
+lethality: 0.9                    # the lethality the constants were tuned at
+planner:
+  alpha_min: 0.2145889817981248   # alpha-hat with no robot lost (SPEC §6: 0.3)
+  alpha_max: 2.050124420976489    # alpha-hat with the whole pool lost (SPEC §6: 1.5)
+  epsilon: 0.19126881388545908    # half-width of the alpha sweep (SPEC §6: 0.2)
