@@ -31,6 +31,7 @@ from bapp.figures.registry import Context, figures
 #: of conf/experiment/ stay the paper's scale, and ``bapp-run`` never sees these overrides.
 QUICK = {
     "fig3": ["trials=3", "rounds=20"],
+    "fig3_tuned": ["trials=3", "rounds=20"],  # the fig3 scale: its trials pair with fig3's
     "fig5a": ["trials=2", "rounds=8"],
     "fig5b": ["trials=2", "rounds=8"],
     "sensitivity": ["trials=2", "rounds=12", "world.density=0.1,0.3", "robots.explorer_malfunction=0.01,0.1"],
@@ -91,6 +92,26 @@ def load_expected(results_dir, jobs: dict):
     return df
 
 
+#: how to produce the trials of an on-demand figure
+ON_DEMAND_COMMANDS = {"atlas": "make atlas", "fig5_long": "bapp-figures --only fig5_long"}
+
+
+def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str]:
+    """Are all trials of an on-demand figure's presets on disk? And a line saying what is missing."""
+    from bapp.results import done_trials, iter_configs
+
+    cmd = ON_DEMAND_COMMANDS.get(spec.name, f"bapp-figures --only {spec.name}")
+    tail = f"; `{cmd}` runs them, and the next `bapp-figures` then includes it"
+    # composing every job of a large preset takes a while: first a cheap look for any of its rows
+    stored = {m.get("config", {}).get("experiment") for _, m in iter_configs(results_dir)}
+    if not stored & set(spec.presets):
+        return False, f"`{spec.name}` (presets {', '.join(spec.presets)}): no trials on disk" + tail
+    jobs = expected(spec.presets, results_dir, quick, extra)
+    done = sum(len(done_trials(results_dir, h)) >= j["trials"] for h, j in jobs.items())
+    return done == len(jobs), (f"`{spec.name}` (presets {', '.join(spec.presets)}): {done} of {len(jobs)} "
+                               "configurations complete on disk" + tail)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="reduced scale into outputs/figures-quick")
@@ -105,25 +126,36 @@ def main(argv=None) -> int:
     specs = figures()
     names = [f.name for f in specs]
     default = [f.name for f in specs if not f.on_demand]
-    ap.add_argument("--only", default=",".join(default),
-                    help=f"comma list of {', '.join(names)} (default: all but {', '.join(sorted(set(names) - set(default)))})")
+    ap.add_argument("--only", default=None,
+                    help=f"comma list of {', '.join(names)} (default: all but {', '.join(sorted(set(names) - set(default)))}, "
+                    "which join when their trials are all on disk)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Fig. 1 / animation mission")
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
     args = ap.parse_args(argv)
 
     out = Path(args.out or ("outputs/figures-quick" if args.quick else "outputs/figures"))
     results = Path(args.results or (out / "results" if args.quick else "outputs/results"))
-    only = [s.strip() for s in args.only.split(",") if s.strip()]
+    only = [s.strip() for s in (args.only or ",".join(default)).split(",") if s.strip()]
     unknown = [s for s in only if s not in names]
     if unknown:
         ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
 
+    on_demand_notes = []
+    if args.only is None:  # the default set: an on-demand figure joins when its trials are all on disk
+        for f in specs:
+            if f.on_demand:
+                complete, note = on_disk(f, results, args.quick, args.overrides)
+                if complete:
+                    only.append(f.name)
+                else:
+                    on_demand_notes.append(note)
     chosen = [f for f in specs if f.name in only]
+    ran = [f for f in chosen if not f.on_demand or args.only is not None]
     presets = list(dict.fromkeys(p for f in chosen for p in f.presets))
     if presets and not args.no_run:
-        produce(presets, results, args.quick, args.overrides)
+        produce(list(dict.fromkeys(p for f in ran for p in f.presets)), results, args.quick, args.overrides)
 
     from bapp.figures import report
 
@@ -153,6 +185,8 @@ def main(argv=None) -> int:
     if df is not None:
         extra += report.failure_context(df)
         extra += report.modulation_context(df)
+    if on_demand_notes:
+        extra += ["", "## Not in this report", ""] + [f"- {n}" for n in on_demand_notes]
     if failures:
         extra += ["", "## Missing data", ""] + [f"- {f}" for f in failures]
     grid = drawn.get("fig4")
@@ -161,6 +195,8 @@ def main(argv=None) -> int:
         paper = any(n in only for n in ("fig3", "fig4", "fig5", "fig5_long"))
         claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None,
                                      df if "fig5_long" in only else None) if paper else []
+        if paper:
+            extra = report.changes_section(claims, df) + extra
         report.write_report(out / "REPORT.md", claims, extra)
         _log(f"wrote {out / 'REPORT.md'}")
     _log(f"all done in {time.time() - t0:.1f} s -> {out}")

@@ -70,6 +70,8 @@ class Claim:
     body: list[str] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     configs: list[dict] = field(default_factory=list)
+    key: str = ""  # the claim's key in TITLES (set by paper_claims)
+    measured: bool = True  # False: its data are missing (see safe_claim)
 
 
 def combine(signs: list[int]) -> str:
@@ -513,7 +515,7 @@ def safe_claim(fn, *args, title: str, **kw) -> Claim:
     try:
         return fn(*args, **kw)
     except MissingDataError as exc:
-        return Claim(title, INCONCLUSIVE, "not measured: the data are missing.", [f"- {exc}"])
+        return Claim(title, INCONCLUSIVE, "not measured: the data are missing.", [f"- {exc}"], measured=False)
 
 
 def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
@@ -526,8 +528,12 @@ def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
     data = {"fig3": df3 if df3 is not None else empty, "fig4": grid, "fig5": df5 if df5 is not None else empty,
             "fig5_long": df5_long if df5_long is not None else empty}
     long_rows = "experiment" in data["fig5_long"].columns and (data["fig5_long"]["experiment"] == "fig5a_long").any()
-    return [safe_claim(fn, data[source], title=title) for key, source, fn, title in _claims()
-            if source != "fig5_long" or long_rows]
+    out = []
+    for key, source, fn, title in _claims():
+        if source != "fig5_long" or long_rows:
+            out.append(safe_claim(fn, data[source], title=title))
+            out[-1].key = key
+    return out
 
 
 def _claims():
@@ -643,3 +649,58 @@ def modulation_context(df: pd.DataFrame) -> list[str]:
 
 def _plain(v):
     return v.item() if hasattr(v, "item") else v
+
+
+#: The verdicts of model version 1, before the issue-13 fixes (a random walk that stopped when it
+#: was trapped, a relocation score over the non-empty sectors only), as its ``make figures``
+#: reported them at 25 trials (commit 82f36ed). A historical record: those rows are refused by
+#: today's code (their model version differs), so only their verdicts are kept here.
+PREVIOUS_MODEL = {"model_version": 1, "commit": "82f36ed", "verdicts": {
+    "tid_fastest": INCONCLUSIVE, "sig_safest": FAILS, "bapp_beats_baselines": INCONCLUSIVE,
+    "theory": HOLDS, "scaling": INCONCLUSIVE, "budget": HOLDS}}
+#: what model version 1 measured of the two readings the fixes replaced (issue 13)
+PREVIOUS_READINGS = {"short_walks": 0.05, "base_on_edge_n15": 0.22}
+
+
+def _share(mask: pd.Series) -> str:
+    return f"{mask.mean():.1%} of {mask.size}" if mask.size else "n/a (no rows)"
+
+
+def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str]:
+    """What the model-version change did: each claim's verdict before and now, and the two
+    readings the fixes replaced, measured on today's rows."""
+    from bapp import MODEL_VERSION
+
+    prev = PREVIOUS_MODEL["verdicts"]
+    rows = []
+    for c in claims:
+        before = prev.get(c.key, "not run")
+        if not c.measured:
+            rows.append([c.title, before, "not measured (data missing)", "n/a"])
+        else:
+            rows.append([c.title, before, c.verdict, "no" if before in ("not run", c.verdict) else "**yes**"])
+    moved = [r for r in rows if r[3] == "**yes**"]
+    lines = ["", f"## What changed since model version {PREVIOUS_MODEL['model_version']}", "",
+             f"Model version {MODEL_VERSION} fixed two readings (SPEC §6, §7): the random walk now deploys T steps "
+             "whenever its region allows (it restarts when trapped), and a relocating base scores every "
+             "sector, an empty one counting 0 (`team.relocation_score=all_sectors`; `nonempty` is the old "
+             "reading). Only the random walk's rows and the relocating teams' (fig5b) rows change; Std-ITP's, "
+             "SIG's and TID's fig3 and fig5a missions make the same decisions as before "
+             "(`benchmarks/same_decisions.py`). The verdicts of version "
+             f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported (commit "
+             f"{PREVIOUS_MODEL['commit']}, 25 trials).", ""]
+    lines += _table(rows, ["claim", f"model {PREVIOUS_MODEL['model_version']}", f"model {MODEL_VERSION} (this report)",
+                           "changed"])
+    lines += ["", "No verdict changed." if not moved else f"{len(moved)} verdict(s) changed.", ""]
+    if df is not None and {"experiment", "planner", "path_len", "path_length"} <= set(df.columns):
+        walks = df[(df["experiment"] == "fig3") & (df["planner"] == "random")]
+        lines.append(f"- random-walk deployments shorter than T in fig3: {_share(walks['path_len'] < walks['path_length'])} "
+                     f"(model {PREVIOUS_MODEL['model_version']}: {PREVIOUS_READINGS['short_walks']:.0%})")
+    if df is not None and {"experiment", "n_robots", "base_row", "base_col", "rows", "cols"} <= set(df.columns):
+        team = df[(df["experiment"] == "fig5b") & (df["n_robots"] == 15)]
+        per_round = team.drop_duplicates(["config_hash", "trial", "round"])
+        edge = ((per_round["base_row"] == 0) | (per_round["base_col"] == 0)
+                | (per_round["base_row"] == per_round["rows"] - 1) | (per_round["base_col"] == per_round["cols"] - 1))
+        lines.append(f"- rounds with the base on the map edge, fig5b n = 15: {_share(edge)} "
+                     f"(model {PREVIOUS_MODEL['model_version']}: {PREVIOUS_READINGS['base_on_edge_n15']:.0%})")
+    return lines

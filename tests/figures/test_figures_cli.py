@@ -85,3 +85,38 @@ def test_expected_hashes_follow_the_overrides(tmp_path):
     quick = cli.expected(["fig3"], tmp_path, True, [])
     assert len(full) == len(quick) == 8 and not set(full) & set(quick)
     assert {j["trials"] for j in full.values()} == {25} and {j["trials"] for j in quick.values()} == {3}
+
+
+def test_on_demand_figures_join_the_default_report_only_when_their_trials_are_on_disk(tmp_path, monkeypatch):
+    from bapp.figures import registry
+    import bapp.results
+    from bapp.results import write_manifest
+
+    drawn = []
+    results = tmp_path / "results"
+    results.mkdir()
+    spec = registry.FigureSpec("extra_demo", lambda ctx: drawn.append(ctx.df), presets=("demo_preset",),
+                               section=lambda r, ctx: ["", "## Demo section"], on_demand=True)
+    plain = registry.FigureSpec("plain_demo", lambda ctx: None, presets=("plain_preset",))
+    monkeypatch.setattr(cli, "figures", lambda: [plain, spec])  # only the two demo figures are registered
+    jobs = {"demo_preset": {"feedfacefeedface": {"trials": 2}}, "plain_preset": {"0123456789abcdef": {"trials": 2}}}
+    monkeypatch.setattr(cli, "expected", lambda presets, *a: {h: j for p in presets for h, j in jobs[p].items()})
+    monkeypatch.setattr(cli, "load_expected", lambda *a: fig3_frame(trials=2, rounds=3))
+    ran = []
+    monkeypatch.setattr(cli, "produce", lambda presets, *a: ran.append(list(presets)))
+
+    def run():
+        assert cli.main(["--out", str(tmp_path / "figs"), "--results", str(results)]) == 0
+        return (tmp_path / "figs" / "REPORT.md").read_text()
+
+    text = run()  # nothing on disk: listed as not in the report, not drawn
+    assert not drawn and "## Not in this report" in text and "`extra_demo` (presets demo_preset): no trials on disk" in text
+    stored = {"feedfacefeedface": {0}}  # trials on disk, as the runner's done_trials reports them
+    monkeypatch.setattr(bapp.results, "done_trials", lambda root, h: stored.get(h, set()))
+    write_manifest(results, "feedfacefeedface", {"config_hash": "feedfacefeedface", "config": {"experiment": "demo_preset"}})
+    text = run()  # 1 of 2 trials: still not complete
+    assert not drawn and "0 of 1 configurations complete on disk" in text
+    stored["feedfacefeedface"] = {0, 1}
+    text = run()  # complete: drawn from disk, and its section is in the report
+    assert len(drawn) == 1 and "## Demo section" in text and "Not in this report" not in text
+    assert ran == [["plain_preset"]] * 3  # the on-demand preset is read from disk, never run

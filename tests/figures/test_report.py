@@ -180,3 +180,35 @@ def test_the_long_run_figure_is_not_drawn_by_default():
     specs = {f.name: f for f in figures()}
     assert specs["fig5_long"].presets == ("fig5a_long",) and specs["fig5_long"].on_demand
     assert not specs["meanfield"].on_demand and specs["meanfield"].presets == ("meanfield",)
+
+
+def test_the_changes_section_compares_each_verdict_with_model_version_1():
+    import pandas as pd
+
+    df = fig3_frame(trials=6, rounds=10)
+    claims = report.paper_claims(df, None, None)
+    assert [c.key for c in claims] == ["tid_fastest", "sig_safest", "bapp_beats_baselines", "theory", "scaling", "budget"]
+    text = "\n".join(report.changes_section(claims, df))
+    prev = report.PREVIOUS_MODEL["verdicts"]
+    measured = [c for c in claims if c.measured]
+    assert [c.key for c in measured] == ["tid_fastest", "sig_safest", "bapp_beats_baselines"]
+    for c in measured:
+        row = [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0]
+        assert row == f"| {c.title} | {prev[c.key]} | {c.verdict} | {'no' if prev[c.key] == c.verdict else '**yes**'} |"
+    moved = sum(prev[c.key] != c.verdict for c in measured)
+    assert (f"{moved} verdict(s) changed." if moved else "No verdict changed.") in text
+    # the walk reading, measured: one deployment in four is short here
+    walks = df[df.planner == "random"].copy()
+    walks.loc[walks.index[::4], "path_len"] = 7
+    df2 = pd.concat([df[df.planner != "random"], walks.assign(path_length=15)])
+    line = [l for l in report.changes_section(claims, df2) if "shorter than T" in l][0]
+    assert f"{(walks.path_len < 15).mean():.1%} of {len(walks)}" in line
+
+
+def test_a_claim_without_data_is_not_counted_as_a_changed_verdict():
+    claims = report.paper_claims(fig3_frame(trials=6, rounds=10), None, None)  # no Fig. 4 grid, no Fig. 5 rows
+    missing = [c for c in claims if not c.measured]
+    assert {c.key for c in missing} == {"theory", "scaling", "budget"}
+    text = "\n".join(report.changes_section(claims, None))
+    for c in missing:
+        assert [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0].endswith("| not measured (data missing) | n/a |")
