@@ -573,6 +573,12 @@ def write_report(path, claims: list[Claim], extra: list[str] = ()) -> str:
     return text
 
 
+#: experiments whose cells vary gamma (and the failure model): one line per experiment would pool them
+VARIED_GAMMA = ("sensitivity", "atlas", "atlas_fig5a", "atlas_fig5b")
+#: experiments whose alpha_decisive shares are reported in their own section (the atlas, per cell)
+OWN_DECISIVE_SECTION = ("atlas", "atlas_fig5a", "atlas_fig5b")
+
+
 def failure_context(df: pd.DataFrame) -> list[str]:
     """How often deployments fail, measured, next to the hazard-free rate 1 - (1 - γ)^T.
 
@@ -589,12 +595,12 @@ def failure_context(df: pd.DataFrame) -> list[str]:
         "Share of deployments that failed (explorers and high-fidelity robots together), and the "
         "probability that an explorer fails on a hazard-free path of the same length, "
         "1 − (1 − γ)^T with the mean path length deployed (all lethalities of an experiment together; "
-        "the sensitivity experiment, which varies γ, is left out).",
+        "the sensitivity experiment and the atlas, which vary γ, are left out).",
         "",
         "| experiment | planner | deployments | failed | hifi deployments | hazard-free failure of an explorer path |",
         "|---|---|---|---|---|---|",
     ]
-    df = df[df["experiment"] != "sensitivity"]  # its cells vary gamma on purpose: see its own section
+    df = df[~df["experiment"].isin(VARIED_GAMMA)]  # their cells vary gamma on purpose: see their own sections
     for (exp, planner), g in df.groupby(["experiment", "planner"], sort=True):
         ex = g[g["kind"] == "explorer"]
         gamma = float(ex["malfunction"].mean()) if len(ex) else math.nan
@@ -619,7 +625,8 @@ def modulation_context(df: pd.DataFrame) -> list[str]:
 
     if df is None or df.empty or "alpha_decisive" not in df.columns:
         return []
-    sub = df[df["alpha_decisive"].notna()]
+    own = df["experiment"].isin(OWN_DECISIVE_SECTION) if "experiment" in df.columns else False
+    sub = df[df["alpha_decisive"].notna() & ~own]
     if sub.empty:
         return []
     keys = [k for k in SETTING_KEYS if k in sub.columns and sub[k].notna().any()]

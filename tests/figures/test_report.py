@@ -212,3 +212,13 @@ def test_a_claim_without_data_is_not_counted_as_a_changed_verdict():
     text = "\n".join(report.changes_section(claims, None))
     for c in missing:
         assert [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0].endswith("| not measured (data missing) | n/a |")
+
+
+def test_the_atlas_rows_stay_out_of_the_pooled_context_tables():
+    df = fig3_frame(trials=5, rounds=4)
+    df["alpha_decisive"] = df["planner"].isin(["sig", "tid"]).where(df["planner"].isin(["sig", "tid"]))
+    atlas = df.assign(experiment="atlas", config_hash=df["config_hash"] + "a", malfunction=0.01)
+    both = pd.concat([df, atlas], ignore_index=True)
+    assert report.failure_context(both) == report.failure_context(df)  # the atlas varies gamma: left out
+    assert report.modulation_context(df) and report.failure_context(df)
+    assert report.modulation_context(both) == report.modulation_context(df)  # it has its own per-cell table
