@@ -34,3 +34,13 @@ def test_runner_data_to_fig3_and_report(tmp_path):
     first = (out / "fig3.png").read_bytes()
     assert cli.main(["--only", "fig3", "--out", str(out), "--results", str(res), "trials=2", "rounds=3", "workers=1"]) == 0
     assert (out / "fig3.png").read_bytes() == first
+
+
+def test_runner_data_to_the_tuned_section(tmp_path):
+    out, res = tmp_path / "figs", tmp_path / "results"
+    rc = cli.main(["--only", "fig3,tuned", "--out", str(out), "--results", str(res), "trials=2", "rounds=3", "workers=1"])
+    assert rc == 0
+    text = (out / "REPORT.md").read_text()
+    section = text.split("## Tuned constants: do they change a verdict?")[1].split("\n## ")[0]
+    assert "trials the studies never saw (held out)" in section and "| BAPP-TID | 0.9 | theta_early = 0.0164" in section
+    assert section.count("| `fig3_tuned` |") == 4 and (out / "tuned.png").exists()
