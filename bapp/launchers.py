@@ -12,6 +12,7 @@ settings that would waste the machine.
 
 from __future__ import annotations
 
+import shutil
 import sys
 from typing import Iterable, Optional
 
@@ -58,8 +59,8 @@ def check(cfg: Optional[dict], workers: Iterable[Optional[int]], err=None) -> Op
     """Notes (printed on ``err``) and refusals (returned, one line) for the launcher of a sweep.
 
     ``cfg`` is the composed ``hydra.launcher`` (None when not a multirun), ``workers`` the
-    ``workers`` values of the sweep's jobs. Nothing is refused today; the notes name the key,
-    its value and what to set instead.
+    ``workers`` values of the sweep's jobs. The notes name the key,
+    its value and what to set instead; the refusal is a SLURM launcher where there is no SLURM.
     """
     err = err if err is not None else sys.stderr
     if cfg is None or in_process(cfg):
@@ -67,6 +68,10 @@ def check(cfg: Optional[dict], workers: Iterable[Optional[int]], err=None) -> Op
     t = target(cfg)
     ws = set(workers)
     if t.endswith("SlurmLauncher"):
+        if shutil.which("srun") is None:  # submitit's own test; it would raise a bare RuntimeError later
+            return (f"{name(cfg)}: no SLURM here (`srun` is not on PATH); run it on a SLURM login node, "
+                    "or use hydra/launcher=submitit_local (the same launcher, local processes) or the basic "
+                    "launcher (no hydra/launcher override) on this machine")
         cpt = cfg.get("cpus_per_task")
         if cpt is None:
             print(f"{PROG}: note: hydra.launcher.cpus_per_task is not set, so SLURM gives each job one CPU "

@@ -83,7 +83,18 @@ def test_unknown_executor_names_the_allowed_ones(tmp_path, monkeypatch, capsys):
     assert err == "bapp-run: error: runner.executor='dask': must be one of local, ray (runner=ray selects ray)"
 
 
-def test_slurm_without_cpus_per_task_gets_a_note():
+def test_slurm_where_there_is_no_slurm_is_refused_in_one_line(monkeypatch):
+    slurm = {"_target_": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher", "cpus_per_task": 4}
+    monkeypatch.setattr(launchers.shutil, "which", lambda cmd: None)
+    problem = launchers.check(slurm, {None}, err=io.StringIO())
+    assert problem.startswith("hydra/launcher=submitit_slurm: no SLURM here (`srun` is not on PATH)")
+    assert "hydra/launcher=submitit_local" in problem and "\n" not in problem
+    local = {"_target_": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher"}
+    assert launchers.check(local, {None}, err=io.StringIO()) is None  # no srun needed
+
+
+def test_slurm_without_cpus_per_task_gets_a_note(monkeypatch):
+    monkeypatch.setattr(launchers.shutil, "which", lambda cmd: "/usr/bin/srun")  # as on a login node
     slurm = {"_target_": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
              "cpus_per_task": None}
     err = io.StringIO()

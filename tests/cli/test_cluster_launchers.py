@@ -66,8 +66,9 @@ def test_submitit_local_failed_trial_exits_1_and_names_the_config(tmp_path):
     assert sorted(df["trial"].unique()) == [0]  # trial 1 raised in both jobs; trial 0 is kept
 
 
-def test_submitit_slurm_composes_and_notes_cpus_per_task(capsys):
+def test_submitit_slurm_composes_and_notes_cpus_per_task(capsys, monkeypatch):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    monkeypatch.setattr(launchers.shutil, "which", lambda cmd: "/usr/bin/srun")  # as on a login node
     argv = ["-m", "+experiment=smoke", "hydra/launcher=submitit_slurm", "results_dir=/tmp/unused"]
     plan = sweep.compose_jobs(argv, every=True, check_dirs=False)
     assert len(plan.jobs) == 4 and plan.launcher["_target_"].endswith("SlurmLauncher")
@@ -90,3 +91,21 @@ def test_joblib_launcher_nested_pool_runs_every_trial(tmp_path, start_method):
     assert "worker process died" not in p.stderr and "failed" not in p.stderr
     same_rows(tmp_path / "ref", tmp_path / "res")
     assert results.load(tmp_path / "res").groupby("planner")["trial"].nunique().tolist() == [4, 4]
+
+
+def test_the_atlas_slurm_launcher_sets_the_per_job_limits_for_every_atlas_preset(monkeypatch):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    here = launchers.shutil.which("srun")  # is this machine a SLURM node? (CI's is not)
+    monkeypatch.setattr(launchers.shutil, "which", lambda cmd: "/usr/bin/srun")
+    for preset, configs in (("atlas", 288), ("atlas_fig5a", 16), ("atlas_fig5b", 16)):
+        plan = sweep.compose_jobs(["-m", f"experiment={preset}", "hydra/launcher=atlas_slurm",
+                                   "results_dir=/tmp/unused", "trials=100"], every=True, check_dirs=False)
+        l = plan.launcher
+        assert l["_target_"].endswith("SlurmLauncher") and len(plan.jobs) == configs  # one SLURM job per configuration
+        assert (l["timeout_min"], l["cpus_per_task"], l["tasks_per_node"]) == (30, 4, 1)
+        assert {j.trials for j in plan.jobs} == {100}
+    if here:
+        return
+    # without SLURM the same command is refused in one line, before anything is submitted
+    p = run(["-m", "experiment=atlas_fig5a", "hydra/launcher=atlas_slurm", "results_dir=res"], cwd="/tmp")
+    assert p.returncode == 2 and p.stderr.startswith("bapp-run: error: hydra/launcher=submitit_slurm: no SLURM here")
