@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from bapp.figures.data import MissingDataError, attach_config, load, run_experiment
+from bapp.figures.data import MissingDataError, RunnerFailed, attach_config, load, run_experiment
 from bapp.figures.registry import Context, figures
 
 #: the reduced scale of ``--quick`` (make figures-quick, under 3 minutes on 2 cores), per
@@ -155,7 +155,11 @@ def main(argv=None) -> int:
     ran = [f for f in chosen if not f.on_demand or args.only is not None]
     presets = list(dict.fromkeys(p for f in chosen for p in f.presets))
     if presets and not args.no_run:
-        produce(list(dict.fromkeys(p for f in ran for p in f.presets)), results, args.quick, args.overrides)
+        try:
+            produce(list(dict.fromkeys(p for f in ran for p in f.presets)), results, args.quick, args.overrides)
+        except RunnerFailed as exc:  # the runner printed why; nothing is drawn from a half-run sweep
+            print(f"bapp-figures: error: {exc}", file=sys.stderr)
+            return exc.code
 
     from bapp.figures import report
 

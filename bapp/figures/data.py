@@ -153,6 +153,14 @@ def cell_config(cell: pd.DataFrame, keys: Sequence[str]) -> dict:
 
 
 # ------------------------------------------------------------------ producing data
+class RunnerFailed(RuntimeError):
+    """The runner exited non-zero on a preset (it has printed its own one-line error)."""
+
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code = code
+
+
 def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), *, quiet: bool = False) -> None:
     """Ask the runner for the experiment preset (resumable: only missing trials are computed)."""
     cmd = [
@@ -167,7 +175,7 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
     print("[bapp-figures] running:", " ".join(cmd[2:]), file=sys.stderr, flush=True)
     proc = subprocess.run(cmd, stdout=subprocess.DEVNULL if quiet else None)
     if proc.returncode != 0:
-        raise RuntimeError(f"the runner failed (exit {proc.returncode}) on: {' '.join(cmd[2:])}")
+        raise RunnerFailed(proc.returncode, f"the runner failed (exit {proc.returncode}) on: {' '.join(cmd[2:])}")
 
 
 # ------------------------------------------------------------------ config columns

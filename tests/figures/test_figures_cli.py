@@ -120,3 +120,11 @@ def test_on_demand_figures_join_the_default_report_only_when_their_trials_are_on
     text = run()  # complete: drawn from disk, and its section is in the report
     assert len(drawn) == 1 and "## Demo section" in text and "Not in this report" not in text
     assert ran == [["plain_preset"]] * 3  # the on-demand preset is read from disk, never run
+
+
+def test_a_runner_failure_ends_bapp_figures_with_its_exit_code_in_one_line(tmp_path, capsys):
+    rc = cli.main(["--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "r"), "planner.beam_width=-1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    assert "bapp-figures: error: the runner failed (exit 2) on: bapp.cli -m +experiment=fig3" in err
+    assert not (tmp_path / "f" / "REPORT.md").exists()  # nothing drawn from a sweep that did not run
