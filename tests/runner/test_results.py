@@ -57,7 +57,8 @@ def test_done_trials_ignores_temporary_and_damaged_files(tmp_path):
     d = tmp_path / ("h" * 16)
     (d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp").write_bytes(b"half a file")
     (d / "part-hhhh-t00003-t00003-1-abc.parquet").write_bytes(b"not parquet")
-    assert results.done_trials(tmp_path, "h" * 16) == {0, 1}
+    with pytest.warns(results.ForeignFileWarning, match=r"part-hhhh-t00003-t00003-1-abc.parquet: not a readable Parquet file"):
+        assert results.done_trials(tmp_path, "h" * 16) == {0, 1}  # the damaged file is named, and skipped
     assert results.done_trials(tmp_path, "other") == set()
     # a fresh temporary file may belong to a concurrent writer: kept; an hour-old one is debris
     fresh = d / ".part-hhhh-t00004-t00004-1-new.parquet.tmp"
