@@ -14,6 +14,8 @@ defaults:
   - _self_
   - experiment: null       # a preset of conf/experiment/ (fig3, fig5a, ...): experiment=fig3; after
                            #   _self_, so the preset's values win over the ones below
+  - tuned: null            # tuned constants of conf/tuned/ (written by `make tune`): tuned=tid_07;
+                           #   after the preset, so its planner and lethality win
 
 experiment: default        # name written into every result row (the presets set fig3, fig5a, ...)
 lethality: 0.9             # lambda = P(robot fails | it steps on a hazard cell) (SPEC §1)

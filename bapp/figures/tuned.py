@@ -207,7 +207,8 @@ def tuned_yaml(planner: str, lethality: float, best: dict, best_value: float, st
     ]
     for k in CONSTANTS[planner]:
         v = best[f"planner.{k}"]
-        text = f"  {k}: {int(v) if k == 'tau' else repr(float(v))}"
+        # 12 significant digits: what the runner uses of any float (bapp.sweep rounds them so)
+        text = f"  {k}: {int(v) if k == 'tau' else format(float(v), '.12g')}"
         lines.append(text.ljust(33) + f" # {DESCRIPTIONS[k]} (SPEC §6: {PAPER_VALUES[k]:g})")
     return "\n".join(lines) + "\n"
 

@@ -21,4 +21,4 @@ team:
 hydra:
   sweeper:
     params:
-      +tuned: sig_07,sig_09,tid_07,tid_09
+      tuned: sig_07,sig_09,tid_07,tid_09

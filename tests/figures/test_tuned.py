@@ -102,3 +102,34 @@ def test_the_tuned_preset_pairs_with_fig3_and_differs_only_in_the_constants():
         assert a == b  # world, grid, team, robots, rounds: the fig3 setting
         changed = {k for k in pa if pa[k] != pb[k]}
         assert changed and changed <= set(tuned.CONSTANTS[j.mission.planner.name])
+
+
+@pytest.mark.parametrize("arg", ["tuned=tid_09", "+tuned=tid_09"])
+def test_a_tuned_option_sets_planner_lethality_and_the_studys_constants(arg):
+    from omegaconf import OmegaConf
+
+    from bapp.sweep import compose_jobs
+
+    (job,) = compose_jobs([arg, "results_dir=/tmp/unused"], check_dirs=False).jobs
+    m = job.mission
+    written = OmegaConf.load(tuned.Path(tuned.__file__).resolve().parents[2] / "conf" / "tuned" / "tid_09.yaml")
+    assert (m.planner.name, m.lethality) == ("tid", 0.9)
+    assert {k: getattr(m.planner, k) for k in tuned.CONSTANTS["tid"]} == dict(written.planner)
+
+
+def test_tuned_yaml_round_trips_the_studys_best_constants(tmp_path):
+    best = {"planner.theta_early": 0.016447849894736827, "planner.eps_max": 0.0033518698953167187,
+            "planner.kappa": 6.454054127412485e-05, "planner.tau": 2}
+    study = tmp_path / "tid-0.9"
+    study.mkdir()
+    (study / "optimization_results.yaml").write_text(
+        "name: optuna\nbest_params:\n" + "".join(f"  {k}: {v!r}\n" for k, v in best.items()) + "best_value: 1.73\n")
+    (f,) = tuned.write_tuned_configs([study], tmp_path)
+    assert f.name == "tid_09.yaml"
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(f)
+    # written as the runner uses them: 12 significant digits (bapp.sweep._tidy_floats)
+    assert cfg.lethality == 0.9 and {f"planner.{k}": v for k, v in cfg.planner.items()} == {
+        k: (v if isinstance(v, int) else float(f"{v:.12g}")) for k, v in best.items()}
+    assert "override /planner: tid" in f.read_text()
