@@ -685,7 +685,8 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
         if not c.measured:
             rows.append([c.title, before, "not measured (data missing)", "n/a"])
         else:
-            rows.append([c.title, before, c.verdict, "no" if before in ("not run", c.verdict) else "**yes**"])
+            rows.append([c.title, before, c.verdict,
+                         "n/a (new)" if before == "not run" else "no" if before == c.verdict else "**yes**"])
     moved = [r for r in rows if r[3] == "**yes**"]
     lines = ["", f"## What changed since model version {PREVIOUS_MODEL['model_version']}", "",
              f"Model version {MODEL_VERSION} fixed two readings (SPEC §6, §7): the random walk now deploys T steps "
