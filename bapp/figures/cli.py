@@ -100,7 +100,8 @@ def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str
     """Are all trials of an on-demand figure's presets on disk? And a line saying what is missing."""
     from bapp.results import done_trials, iter_configs
 
-    cmd = ON_DEMAND_COMMANDS.get(spec.name, f"bapp-figures --only {spec.name}")
+    cmd = (f"bapp-figures --quick --only {spec.name}" if quick
+           else ON_DEMAND_COMMANDS.get(spec.name, f"bapp-figures --only {spec.name}"))
     tail = f"; `{cmd}` runs them, and the next `bapp-figures` then includes it"
     # composing every job of a large preset takes a while: first a cheap look for any of its rows
     stored = {m.get("config", {}).get("experiment") for _, m in iter_configs(results_dir)}

@@ -128,3 +128,13 @@ def test_a_runner_failure_ends_bapp_figures_with_its_exit_code_in_one_line(tmp_p
     assert rc == 2 and "Traceback" not in err
     assert "bapp-figures: error: the runner failed (exit 2) on: bapp.cli -m +experiment=fig3" in err
     assert not (tmp_path / "f" / "REPORT.md").exists()  # nothing drawn from a sweep that did not run
+
+
+def test_the_note_of_a_missing_on_demand_figure_names_the_command_of_the_scale(tmp_path):
+    from bapp.figures import registry
+
+    spec = registry.FigureSpec("atlas", lambda ctx: None, presets=("atlas",), on_demand=True)
+    assert cli.on_disk(spec, tmp_path / "none", False, []) == (
+        False, "`atlas` (presets atlas): no trials on disk; `make atlas` runs them, and the next `bapp-figures` then includes it")
+    done, note = cli.on_disk(spec, tmp_path / "none", True, [])
+    assert not done and "`bapp-figures --quick --only atlas` runs them" in note
