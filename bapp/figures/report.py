@@ -664,13 +664,27 @@ def _plain(v):
 #: today's code (their model version differs), so only their verdicts are kept here.
 PREVIOUS_MODEL = {"model_version": 1, "commit": "82f36ed", "verdicts": {
     "tid_fastest": INCONCLUSIVE, "sig_safest": FAILS, "bapp_beats_baselines": INCONCLUSIVE,
-    "theory": HOLDS, "scaling": INCONCLUSIVE, "budget": HOLDS}}
+    "theory": HOLDS, "scaling": INCONCLUSIVE, "budget": HOLDS},
+    # the scale they were measured at: trials per configuration, rounds per experiment
+    "trials": 25, "rounds": {"fig3": 100, "fig5a": 40, "fig5b": 40}}
 #: what model version 1 measured of the two readings the fixes replaced (issue 13)
 PREVIOUS_READINGS = {"short_walks": 0.05, "base_on_edge_n15": 0.22}
 
 
 def _share(mask: pd.Series) -> str:
     return f"{mask.mean():.1%} of {mask.size}" if mask.size else "n/a (no rows)"
+
+
+def _other_scale(claim: Claim) -> str:
+    """Why a claim's data are not at the scale model 1's verdicts were measured at ('' if they are)."""
+    want_trials, want_rounds = PREVIOUS_MODEL["trials"], PREVIOUS_MODEL["rounds"]
+    for cfg in claim.configs:
+        exp = cfg.get("experiment")
+        if exp in want_rounds and cfg.get("trials") != want_trials:
+            return f"{cfg.get('trials')} trials, model 1 had {want_trials}"
+        if exp in want_rounds and cfg.get("rounds") != want_rounds[exp]:
+            return f"{cfg.get('rounds')} rounds of {exp}, model 1 had {want_rounds[exp]}"
+    return ""
 
 
 def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str]:
@@ -682,8 +696,11 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
     rows = []
     for c in claims:
         before = prev.get(c.key, "not run")
+        scale = _other_scale(c)
         if not c.measured:
             rows.append([c.title, before, "not measured (data missing)", "n/a"])
+        elif scale:
+            rows.append([c.title, before, c.verdict, f"n/a (not comparable: {scale})"])
         else:
             rows.append([c.title, before, c.verdict,
                          "n/a (new)" if before == "not run" else "no" if before == c.verdict else "**yes**"])

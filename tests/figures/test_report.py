@@ -185,7 +185,7 @@ def test_the_long_run_figure_is_not_drawn_by_default():
 def test_the_changes_section_compares_each_verdict_with_model_version_1():
     import pandas as pd
 
-    df = fig3_frame(trials=6, rounds=10)
+    df = fig3_frame(trials=25, rounds=100)  # the scale of model 1's verdicts
     claims = report.paper_claims(df, None, None)
     assert [c.key for c in claims] == ["tid_fastest", "sig_safest", "bapp_beats_baselines", "theory", "scaling", "budget"]
     text = "\n".join(report.changes_section(claims, df))
@@ -222,3 +222,13 @@ def test_the_atlas_rows_stay_out_of_the_pooled_context_tables():
     assert report.failure_context(both) == report.failure_context(df)  # the atlas varies gamma: left out
     assert report.modulation_context(df) and report.failure_context(df)
     assert report.modulation_context(both) == report.modulation_context(df)  # it has its own per-cell table
+
+
+def test_verdicts_at_another_scale_are_not_compared_with_model_1():
+    # fig3_frame: 6 trials of 10 rounds, where model 1's verdicts rest on 25 trials of 100 rounds
+    claims = report.paper_claims(fig3_frame(trials=6, rounds=10), None, None)
+    text = "\n".join(report.changes_section(claims, None))
+    for c in (c for c in claims if c.measured):
+        row = [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0]
+        assert row.endswith("| n/a (not comparable: 6 trials, model 1 had 25) |")
+    assert "No verdict changed." in text
