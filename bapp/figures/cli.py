@@ -166,10 +166,11 @@ def main(argv=None) -> int:
 
     df = None
     if presets:
-        if args.all_rows:
-            df = load(results)
-        else:
-            df = load_expected(results, expected(presets, results, args.quick, args.overrides))
+        if not results.is_dir():  # only reachable with --no-run: the runner would have made it
+            print(f"bapp-figures: error: --results {str(results)!r} does not exist; run the experiments "
+                  "first (bapp-figures without --no-run does)", file=sys.stderr)
+            return 1
+        df = load(results) if args.all_rows else load_expected(results, expected(presets, results, args.quick, args.overrides))
         from bapp.figures.data import CONFIG_COLUMNS
 
         shown = [c for c in report.CONFIG_KEYS if c in CONFIG_COLUMNS]  # the report's config tables

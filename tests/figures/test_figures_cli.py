@@ -138,3 +138,10 @@ def test_the_note_of_a_missing_on_demand_figure_names_the_command_of_the_scale(t
         False, "`atlas` (presets atlas): no trials on disk; `make atlas` runs them, and the next `bapp-figures` then includes it")
     done, note = cli.on_disk(spec, tmp_path / "none", True, [])
     assert not done and "`bapp-figures --quick --only atlas` runs them" in note
+
+
+def test_no_run_on_a_results_folder_that_does_not_exist_is_one_line(tmp_path, capsys):
+    rc = cli.main(["--no-run", "--only", "fig3,tuned", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "nope")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err
+    assert f"bapp-figures: error: --results '{tmp_path / 'nope'}' does not exist" in err
