@@ -19,8 +19,9 @@ from typing import Iterable, Optional
 BASIC = "hydra._internal.core_plugins.basic_launcher.BasicLauncher"
 PROG = "bapp-run"
 
-#: launcher option -> the bapp extra that installs its Hydra plugin
-EXTRAS = {"submitit_slurm": "slurm", "submitit_local": "slurm", "joblib": "joblib"}
+#: launcher (or sweeper) option -> the bapp extra that installs its Hydra plugin
+EXTRAS = {"submitit_slurm": "slurm", "submitit_local": "slurm", "atlas_slurm": "slurm", "joblib": "joblib",
+          "optuna": "tune"}
 
 
 def target(cfg: Optional[dict]) -> str:

@@ -121,7 +121,18 @@ def test_joblib_oversubscription_gets_a_note(monkeypatch):
     assert err.getvalue() == ""
 
 
-@pytest.mark.parametrize("option, extra", [("submitit_slurm", "slurm"), ("joblib", "joblib")])
+@pytest.mark.parametrize("option, extra", [("submitit_slurm", "slurm"), ("atlas_slurm", "slurm"), ("joblib", "joblib"),
+                                           ("optuna", "tune")])
 def test_a_missing_launcher_plugin_names_the_extra(option, extra):
     assert launchers.missing_plugin_hint(option) == f"; for {option}: pip install 'bapp[{extra}]'"
     assert launchers.missing_plugin_hint("basic") == ""
+
+
+@pytest.mark.skipif(__import__("importlib").util.find_spec("hydra_plugins.hydra_optuna_sweeper") is not None,
+                    reason="the Optuna sweeper is installed here")
+def test_a_tune_preset_without_the_optuna_sweeper_names_the_extra(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["-m", "experiment=tune_tid", "results_dir=res"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("bapp-run: error: hydra/sweeper=optuna: no such hydra/sweeper option; allowed: basic; "
+                   "for optuna: pip install 'bapp[tune]'")
