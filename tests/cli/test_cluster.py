@@ -128,8 +128,16 @@ def test_a_missing_launcher_plugin_names_the_extra(option, extra):
     assert launchers.missing_plugin_hint("basic") == ""
 
 
-@pytest.mark.skipif(__import__("importlib").util.find_spec("hydra_plugins.hydra_optuna_sweeper") is not None,
-                    reason="the Optuna sweeper is installed here")
+def _installed(module: str) -> bool:
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:  # its parent package (hydra_plugins) is absent too
+        return False
+
+
+@pytest.mark.skipif(_installed("hydra_plugins.hydra_optuna_sweeper"), reason="the Optuna sweeper is installed here")
 def test_a_tune_preset_without_the_optuna_sweeper_names_the_extra(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert cli.main(["-m", "experiment=tune_tid", "results_dir=res"]) == 2
