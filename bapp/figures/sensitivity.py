@@ -11,7 +11,6 @@ by the winner and hatched when the winner is not significantly ahead of the runn
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 import pandas as pd
@@ -33,9 +32,13 @@ class Ranking:
     metric: str
     order: list  # planners, best first
     means: dict
-    decisive: bool  # the winner is significantly better than the runner-up
     configs: list
-    lead: Optional[Estimate] = None  # paired difference runner-up - winner (the winner's lead)
+    lead: Estimate  # paired difference runner-up - winner (the winner's lead)
+
+    @property
+    def decisive(self) -> bool:
+        """The winner is significantly better than the runner-up."""
+        return self.lead.excludes_zero > 0
 
 
 def rankings(df, experiment: str = "sensitivity", planners=None) -> list[Ranking]:
@@ -58,7 +61,7 @@ def rankings(df, experiment: str = "sensitivity", planners=None) -> list[Ranking
                 means = {p: float(summ[p][metric].mean()) for p in planners}
                 order = sorted(planners, key=lambda p: (means[p], planners.index(p)))
                 diff = paired_difference(summ[order[1]][metric].to_dict(), summ[order[0]][metric].to_dict())
-                out.append(Ranking(d, g, metric, order, means, diff.excludes_zero > 0, cfgs, diff))
+                out.append(Ranking(d, g, metric, order, means, cfgs, diff))
     return out
 
 
@@ -127,9 +130,7 @@ def report_section(ranks: list[Ranking]) -> list[str]:
         for r in sub:
             rk = " > ".join(style.planner_abbrev(p) for p in r.order) + ("" if r.decisive else " (n.s.)")
             means = ", ".join(f"{style.planner_abbrev(p)} {r.means[p]:.3g}" for p in r.order)
-            lead = r.lead.fmt(3) if r.lead is not None else "n/a"
-            res = resolution(r.lead) if r.lead is not None else "n/a"
-            lines.append(f"| {r.density:g} | {r.malfunction:g} | {rk} | {means} | {lead} | {res} |")
+            lines.append(f"| {r.density:g} | {r.malfunction:g} | {rk} | {means} | {r.lead.fmt(3)} | {resolution(r.lead)} |")
         if len({r.order[0] for r in sub}) == 1:
             lines.append(f"\nThe winner is the same ({style.planner_label(sub[0].order[0])}) in every cell.")
         else:

@@ -14,7 +14,6 @@ verdict moves, and how far tuning moved each planner (tuned - paper, paired).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,6 @@ from bapp.figures.stats import paired_difference
 
 WHAT = "tuned constants"
 BASE, TUNED = "fig3", "fig3_tuned"
-LETHALITIES = (0.7, 0.9)
 #: the constants each study searches (the params of conf/experiment/tune_<planner>.yaml)
 CONSTANTS = {"sig": ("alpha_min", "alpha_max", "epsilon"), "tid": ("theta_early", "eps_max", "kappa", "tau")}
 #: the fig3 claims the tuned planners can move
@@ -35,11 +33,21 @@ CLAIMS = (("tid_fastest", report.claim_tid_fastest), ("sig_safest", report.claim
           ("bapp_beats_baselines", report.claim_bapp_beats_baselines))
 
 
+def conf_dir() -> Path:
+    """The folder of bapp's Hydra configs (the package ``bapp.conf``: the repository's conf/ in an
+    editable install, the wheel's copy otherwise)."""
+    import importlib.resources
+
+    from bapp.appconfig import CONFIG_MODULE
+
+    return Path(str(importlib.resources.files(CONFIG_MODULE)))
+
+
 def tuning_seeds() -> dict:
     """planner -> the seed its tuning study ran on (read from the tune presets)."""
     from omegaconf import OmegaConf
 
-    conf = Path(__file__).resolve().parents[2] / "conf" / "experiment"
+    conf = conf_dir() / "experiment"
     out = {}
     for p in CONSTANTS:
         f = conf / f"tune_{p}.yaml"
@@ -98,7 +106,7 @@ def compare(df: pd.DataFrame) -> dict:
             diffs = {m: paired_difference(st[m].to_dict(), sb[m].to_dict()) for m in ("auc_entropy", "robots_lost")}
             effects.append((p, lam, _constants(t, p), diffs))
             configs.append(cell_config(t, report.CONFIG_KEYS))
-    return {"verdicts": verdicts, "effects": effects, "configs": configs, "lethalities": lams}
+    return {"verdicts": verdicts, "effects": effects, "configs": configs}
 
 
 def build_tuned(df: pd.DataFrame):
@@ -138,7 +146,12 @@ def draw_tuned(df, out_path) -> dict:
 def report_section(result: dict) -> list[str]:
     seeds = tuning_seeds()
     scored = sorted({int(c["seed"]) for c in result["configs"] if "seed" in c})
-    held_out = all(seeds.get(p) not in scored for p in seeds)
+    if not seeds:
+        held = " — the tuning seeds are unknown here (no tune presets found), so whether these trials are held out is not checked."
+    elif any(s in scored for s in seeds.values()):
+        held = " — **not held out: the scoring seed is a tuning seed**."
+    else:
+        held = " — trials the studies never saw (held out)."
     lines = [
         "",
         "## Tuned constants: do they change a verdict?",
@@ -148,8 +161,7 @@ def report_section(result: dict) -> list[str]:
         + ", ".join(f"{style.planner_label(p)} {s}" for p, s in seeds.items())
         + "); their best constants are `conf/tuned/*.yaml` and the preset `fig3_tuned` runs them on seed "
         + ", ".join(map(str, scored))
-        + (" — trials the studies never saw (held out)." if held_out else
-           " — **not held out: the scoring seed is a tuning seed**.")
+        + held
         + " The claims are re-checked with the same rules, the tuned SIG and TID rows replacing the "
         "paper-constant ones and the baselines' rows shared (same trial = same hazard map). These are "
         "labelled configurations; the paper's defaults are unchanged.",
@@ -165,7 +177,7 @@ def report_section(result: dict) -> list[str]:
         row = [style.planner_label(p), f"{lam:g}", consts]
         for m in ("auc_entropy", "robots_lost"):
             e = d[m]
-            word = {1: "tuned better", -1: "tuned worse"}.get(-e.excludes_zero if math.isfinite(e.mean) else 0)
+            word = {1: "tuned better", -1: "tuned worse"}.get(-e.excludes_zero)
             row.append(f"{e.fmt()}; {report.resolution(e)}; {word or report.undecided(e)}")
         rows.append(row)
     lines += ["Effect of tuning (tuned − paper constants, per trial, 95 % bootstrap CI; resolution: "
@@ -237,5 +249,5 @@ def write_tuned_configs(study_dirs, conf_dir) -> list[Path]:
 if __name__ == "__main__":  # python -m bapp.figures.tuned outputs/tune/sig-0.7 ... -> conf/tuned/
     import sys
 
-    for f in write_tuned_configs(sys.argv[1:], Path(__file__).resolve().parents[2] / "conf" / "tuned"):
+    for f in write_tuned_configs(sys.argv[1:], conf_dir() / "tuned"):
         print(f)

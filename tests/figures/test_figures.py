@@ -180,7 +180,8 @@ def test_sensitivity_ranks_and_draws_each_cell():
     assert "winner changes" in text
     for r in ranks:  # the lead: runner-up - winner per trial, positive in the mean by the ranking
         assert r.lead.mean >= 0 and r.lead.n == 5
-        assert (r.lead.excludes_zero > 0) == r.decisive
+        # paired over the same trials, the mean lead is the gap between the two planners' means
+        assert r.lead.mean == pytest.approx(r.means[r.order[1]] - r.means[r.order[0]])
     row = [l for l in text.splitlines() if l.startswith(f"| {auc[0].density:g} | {auc[0].malfunction:g} |")][0]
     assert row.split("|")[5].strip() == auc[0].lead.fmt(3)
     assert row.split("|")[6].strip() == f"±{auc[0].lead.half_width:.3g} / {auc[0].lead.mde80:.3g}"

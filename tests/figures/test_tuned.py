@@ -133,3 +133,14 @@ def test_tuned_yaml_round_trips_the_studys_best_constants(tmp_path):
     assert cfg.lethality == 0.9 and {f"planner.{k}": v for k, v in cfg.planner.items()} == {
         k: (v if isinstance(v, int) else float(f"{v:.12g}")) for k, v in best.items()}
     assert "override /planner: tid" in f.read_text()
+
+
+def test_without_the_tune_presets_the_section_does_not_claim_held_out_trials(monkeypatch):
+    monkeypatch.setattr(tuned, "tuning_seeds", lambda: {})
+    text = "\n".join(tuned.report_section(tuned.compare(_data({"sig": 0.03, "tid": 0.03}))))
+    assert "whether these trials are held out is not checked" in text and "(held out)" not in text
+
+
+def test_the_tune_presets_are_found_through_the_config_package():
+    assert (tuned.conf_dir() / "experiment" / "tune_sig.yaml").is_file()
+    assert (tuned.conf_dir() / "tuned" / "tid_07.yaml").is_file()
