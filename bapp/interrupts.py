@@ -12,6 +12,12 @@ Standard library only, so the console script can use it before anything heavy is
   out, a second Ctrl-C must not turn a clean exit into a traceback.
 * :func:`exit_code` is the exit status of an interrupted command: 128 + the signal number
   (130 for Ctrl-C, 143 for SIGTERM), as a shell reports a process killed by that signal.
+* :func:`arrivals` counts the signals the handlers of :func:`terminate_raises` have seen, and
+  :func:`behind` finds the interrupt behind another exception. A signal that lands while a
+  compiled (numba) kernel runs is raised when the kernel returns, and CPython then reports
+  it as ``SystemError: ... returned a result with an exception set`` with the
+  KeyboardInterrupt as its cause: without these, such an interrupt looked like a failed
+  trial, and the run went on.
 """
 
 from __future__ import annotations
@@ -40,8 +46,49 @@ def exit_code(exc: BaseException) -> int:
     return 128 + int(getattr(exc, "signum", signal.SIGINT))
 
 
+_ARRIVED = [0, signal.SIGINT]  # signals seen by the raising handlers; the last one's number
+
+
 def _raise_terminated(signum, frame):
+    _ARRIVED[0] += 1
+    _ARRIVED[1] = signum
     raise Terminated()
+
+
+def _raise_interrupt(signum, frame):
+    _ARRIVED[0] += 1
+    _ARRIVED[1] = signum
+    raise KeyboardInterrupt()
+
+
+def arrivals() -> int:
+    """How many SIGINT/SIGTERM the handlers of :func:`terminate_raises` have raised so far.
+    A caller compares two readings: a change means an interrupt arrived in between, even when
+    the code in between caught (or a compiled kernel garbled) the exception it raised."""
+    return _ARRIVED[0]
+
+
+def interrupt(signum: Optional[int] = None) -> KeyboardInterrupt:
+    """The exception of the last signal seen (or of ``signum``): Terminated or KeyboardInterrupt."""
+    signum = _ARRIVED[1] if signum is None else signum
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def behind(exc: BaseException, since: Optional[int] = None) -> Optional[KeyboardInterrupt]:
+    """The interrupt behind ``exc``: a KeyboardInterrupt in its chain of causes and contexts
+    (a signal raised inside a numba kernel comes back as a SystemError caused by it), or,
+    when ``since`` (an earlier :func:`arrivals`) is given and a signal arrived after it, that
+    signal's exception. None when ``exc`` is a plain error."""
+    seen: set[int] = set()
+    e: Optional[BaseException] = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    if since is not None and arrivals() != since:
+        return interrupt()
+    return None
 
 
 def _main_thread() -> bool:
@@ -49,12 +96,17 @@ def _main_thread() -> bool:
 
 
 def terminate_raises() -> dict:
-    """Make SIGTERM raise :class:`Terminated`; return the handlers it replaced (for
-    :func:`restore`). A no-op outside the main thread, where handlers cannot be set."""
+    """Make SIGTERM raise :class:`Terminated`, and SIGINT raise KeyboardInterrupt as before,
+    both counted (:func:`arrivals`); return the handlers replaced (for :func:`restore`). An
+    ignored SIGINT (a job started in the background) stays ignored. A no-op outside the main
+    thread, where handlers cannot be set."""
     if not _main_thread():
         return {}
-    return {signal.SIGINT: signal.getsignal(signal.SIGINT),
-            signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated)}
+    old = {signal.SIGINT: signal.getsignal(signal.SIGINT),
+           signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated)}
+    if old[signal.SIGINT] is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _raise_interrupt)
+    return old
 
 
 def restore(handlers: dict) -> None:

@@ -34,7 +34,7 @@ from typing import Any, Callable, Iterator, Optional, TextIO
 
 import numpy as np
 
-from . import MODEL_VERSION, io
+from . import MODEL_VERSION, interrupts, io
 from .config import ConfigError, MissionConfig
 from .interrupts import Deferred, sigint_ignored
 from .provenance import describe, provenance
@@ -241,7 +241,12 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
     ``payload`` is plain data, (mission dict, hazard map or None, "module:function", extra
     columns, planning threads); ``key`` identifies it, so each worker builds the
     MissionConfig once per job. The trial function gets ``threads=`` only when it is above 1.
+
+    A Ctrl-C or SIGTERM during the trial propagates as an interrupt, never as a failed trial,
+    even when it comes back from a compiled kernel wrapped in a SystemError or was caught in
+    the trial function (:func:`bapp.interrupts.behind`): the trial is recomputed on resume.
     """
+    since = interrupts.arrivals()
     try:
         cfg, hazard_map, fn, extra, threads = _job(key, payload)
         kwargs = {} if hazard_map is None else {"hazard_map": hazard_map}
@@ -257,9 +262,14 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
         bad = {int(r["trial"]) for r in records} - {trial}
         if bad:
             raise ValueError(f"records of trial {trial} carry trial numbers {sorted(bad)}")
-        return trial, records, None, None
     except Exception as exc:  # noqa: BLE001 - reported per trial by the parent
+        stop = interrupts.behind(exc, since)
+        if stop is not None:
+            raise stop from None
         return trial, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+    if interrupts.arrivals() != since:  # an interrupt the trial function swallowed: its rows are suspect
+        raise interrupts.interrupt()
+    return trial, records, None, None
 
 
 def _warm(trial_fn: str) -> None:
