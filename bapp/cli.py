@@ -80,11 +80,13 @@ def _task(cfg: DictConfig) -> Optional[float]:
                             results_dir=job.results_dir, options=job.options, results_options=job.results_options,
                             hazard_map=job.hazard_map, resolved_config=job.resolved, error_log=log,
                             keep_pool=s.in_process)
-    except ConfigError as exc:
-        return s.fail(BAD_INPUT, f"error: {exc}")
+    except ConfigError as exc:  # every key was checked before the first job: the disk changed since
+        s.fail(BAD_INPUT, f"error: {exc}")
+        raise SystemExit(BAD_INPUT)  # a sweep stops here: its next job would meet the same disk
     except OSError as exc:  # e.g. the disk filled up while writing a chunk
-        return s.fail(BAD_INPUT, f"error: results_dir={str(job.results_dir)!r}: cannot write results "
-                                 f"({type(exc).__name__}: {exc}); the trials written so far are kept")
+        s.fail(BAD_INPUT, f"error: results_dir={str(job.results_dir)!r}: cannot write results "
+                          f"({type(exc).__name__}: {exc}); the trials written so far are kept")
+        raise SystemExit(BAD_INPUT)
     except Exception as exc:  # noqa: BLE001 - a bug of ours: one line here, the traceback in the log
         where = log_traceback(log, f"--- internal error in config {job.resolved.get('experiment')}")
         return s.fail(FAILED, f"error: internal error ({type(exc).__name__}: {first_line(str(exc))}); the trials "

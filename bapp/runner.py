@@ -34,7 +34,7 @@ from typing import Any, Callable, Iterator, Optional, TextIO
 
 import numpy as np
 
-from . import MODEL_VERSION, interrupts, io
+from . import MODEL_VERSION, interrupts, io, resources
 from .config import ConfigError, MissionConfig
 from .interrupts import Deferred, sigint_ignored
 from .provenance import describe, provenance
@@ -163,7 +163,8 @@ def plan_threads(threads: Optional[int], workers: int, cpus: Optional[int] = Non
     or 1 by default; never more than the CPUs allow beside the workers (workers x threads <=
     CPUs). The default is 1 even for a lone trial: on the 2-core reference machine a second
     thread did not shorten a round (README "Large maps": the plans' kernels are short and the
-    Python around them holds the GIL)."""
+    Python around them holds the GIL). The bound is checked with the others, before anything
+    is written, by :func:`bapp.resources.check` (here again for direct callers)."""
     cpus = default_workers() if cpus is None else cpus
     if threads is None:
         return 1
@@ -425,10 +426,10 @@ class ChunkWriter:
 def check_stored_versions(results_dir: Path, chash: str, reuse: str = "same") -> None:
     """Refuse (ConfigError, one line) to add rows to a config whose stored rows were written
     by another model version, unless ``reuse == "any"``."""
-    from . import results
-
-    if reuse == "any":
+    if reuse == "any" or not (Path(results_dir) / chash).is_dir():
         return
+    from . import results  # pyarrow: only when there are rows to read
+
     for meta in results.stored_provenance(results_dir, chash):
         if meta.get("model_version") != MODEL_VERSION:
             raise ConfigError(
@@ -519,11 +520,13 @@ def run(
     validate_run_keys(trials, seed, workers, results_dir)
     if mission.world.hazard == "file" and hazard_map is None:
         raise ConfigError("world.hazard=file: the runner needs the loaded hazard map (bapp.io.load_hazard_map)")
-    root = io.check_writable(results_dir)
+    # every refusal before the first file is written (results_dir, manifest, lock)
+    resources.check(mission, trials, workers, options.executor, options.threads)
     check_trial_fn(options.trial_fn)  # fail before any work when it cannot be imported
-    workers = default_workers() if workers is None else workers
     chash = config_hash(mission, seed, hazard_map, options.trial_fn)
-    check_stored_versions(root, chash, reuse)
+    check_stored_versions(Path(results_dir).expanduser(), chash, reuse)
+    root = io.check_writable(results_dir)
+    workers = default_workers() if workers is None else workers
 
     made_by = provenance()
     mission_dict = mission.to_dict()
@@ -552,7 +555,7 @@ def run(
                unit="trial", disable=None if options.progress else True, file=sys.stderr, dynamic_ncols=True)
     payload = (mission_dict, hazard_map, options.trial_fn,
                {"config_hash": chash, "bapp_version": made_by["bapp_version"], "model_version": MODEL_VERSION},
-               plan_threads(options.threads, min(workers, len(todo))))
+               plan_threads(options.threads, min(workers, trials)))
     try:
         for outcome in _trial_outcomes(todo, f"{chash}-{os.getpid()}-{time.monotonic_ns()}", payload,
                                        seed, workers, options):

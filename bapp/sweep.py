@@ -11,6 +11,7 @@ a sweep that ran elsewhere are incomplete in ``results_dir``. Nothing here print
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -19,7 +20,7 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from . import io, runner
+from . import io, resources, runner
 from .appconfig import CONFIG_MODULE, CONFIG_NAME, PLANNER_PROBLEM, RUN_KEYS, TuneConfig
 from .config import ConfigError, MissionConfig, build_section
 from .errors import error_line, first_line, guess_override
@@ -64,6 +65,7 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     tune = build_section(TuneConfig, data.pop("tune", {}), "tune").validate()
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
+    resources.check(mission, run["trials"], run["workers"], options.executor, options.threads)
     results_dir = Path(run["results_dir"]).expanduser()
     if not results_dir.is_absolute():
         results_dir = Path.cwd() / results_dir
@@ -163,6 +165,9 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     try:
         with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3", job_name="bapp"):
             plain = [o.input_line for o in overrides if not o.is_sweep_override()]
+            for o in overrides:  # glob(...) lists a group's options through the config loader
+                o.config_loader = GlobalHydra.instance().config_loader()
+            _check_group_options(overrides)
             first = plain + [f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"
                              for o in sweeps if o.is_discrete_sweep()]
             try:
@@ -187,7 +192,8 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
             else:
                 lines = [f"{k}={v}" for k, v in preset_sweeps.items()] + list(args.overrides)
                 try:
-                    parsed = parser.parse_overrides(lines)
+                    loader = GlobalHydra.instance().config_loader()
+                    parsed = OverridesParser.create(config_loader=loader).parse_overrides(lines)
                     size = _sweep_size(parsed)
                     if size > MAX_SWEEP_JOBS:  # enumerating 10**7 jobs alone took minutes and 7 GB
                         raise Refused(f"-m: this sweep has {size:,} jobs; allowed: at most {MAX_SWEEP_JOBS:,} "
@@ -207,8 +213,10 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                 try:
                     j = build_job(cfg, check_files=False)
                     if check_dirs and j.results_dir not in checked_dirs:
-                        io.check_writable(j.results_dir)
+                        io.check_writable(j.results_dir, create=False)  # created once every job passed
                         checked_dirs.add(j.results_dir)
+                    if check_dirs:
+                        runner.check_stored_versions(j.results_dir, j.config_hash, j.results_options.reuse)
                 except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
                     raise Refused(error_line(exc)) from None
                 jobs.append(j)
@@ -221,6 +229,57 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     finally:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
+
+
+#: a config-group option as a command line may name it: a file name of the group, no path
+_OPTION_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+def _config_groups() -> list[str]:
+    """Every config group Hydra can see (experiment, planner, ..., hydra/launcher, ...); call
+    inside an initialised Hydra."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    loader = GlobalHydra.instance().config_loader()
+
+    def walk(parent: str):
+        for g in loader.list_groups(parent):
+            full = f"{parent}/{g}" if parent else g
+            yield full
+            yield from walk(full)
+
+    return list(walk(""))
+
+
+def _check_group_options(overrides) -> None:
+    """Refuse a config-group option that is not a plain name (``tuned=../experiment/large``
+    loaded another group's preset; ``tuned=../../x`` any YAML file on disk), before Hydra
+    composes anything. Raises :class:`Refused` naming the group, the value and its options."""
+    groups = None
+    for o in overrides:
+        if o.is_delete():
+            continue
+        key = o.key_or_group.lstrip("+~")
+        if groups is None:
+            groups = set(_config_groups())
+        if key not in groups:
+            continue
+        if o.is_sweep_override():
+            if not o.is_discrete_sweep() or type(o.value()).__name__ == "Glob":
+                continue  # glob(...) matches only the group's own names
+            values = list(o.sweep_string_iterator())
+        else:
+            values = [o.get_value_element_as_str()]
+        for v in values:
+            if v is None or v == "null" or (_OPTION_NAME.fullmatch(v) and ".." not in v):
+                continue
+            from hydra.core.global_hydra import GlobalHydra
+
+            names = sorted(n for n in GlobalHydra.instance().config_loader().get_group_options(key)
+                           if not n.endswith("_schema"))
+            shown = f"{key}={v}" if len(v) <= 80 else f"{key}={v[:40]}...({len(v)} chars)"
+            raise Refused(f"{shown}: not a {key} option (options are plain names, without '/' or '..'); "
+                          f"allowed: {', '.join(names) or 'none is installed'}")
 
 
 def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
