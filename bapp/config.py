@@ -422,7 +422,50 @@ class MissionConfig:
                     f"budget.energy={self.budget.energy}: too small for one step per robot with "
                     f"team.explorers={t.explorers}; allowed: budget.energy >= team.explorers"
                 )
+        _check_assumptions(self)
         return self
+
+
+# ---------------------------------------------------------------------- assumed vs true model
+def _check_assumptions(cfg: "MissionConfig") -> None:
+    """Refuse an assumed model (belief.lethality, belief.malfunction) under which outcomes the
+    world can produce have probability zero: the belief update cannot absorb them, and the
+    mission would stop with ImpossibleOutcome in the middle of a trial.
+
+    With assumed malfunction gamma = 0 an explorer fails only on a hazard. Then
+    * assumed lethality 1: a return proves every cell of the path safe (belief 0), so a later
+      failure there is impossible -- and the world produces one if its explorers malfunction
+      (gamma > 0) or if a robot can walk over a hazard and come back (lethality < 1);
+    * assumed lethality 0: no failure is possible at all -- yet the world fails explorers when
+      gamma > 0, or when its hazards are lethal (lethality > 0).
+    For 0 < assumed lethality < 1 (or gamma > 0) every outcome keeps a positive probability.
+    """
+    b, w = cfg.belief, cfg.world
+    if b.lethality is None and b.malfunction is None:
+        return  # the world's own model: whatever it produces has positive probability under it
+    lows = (w.lethality_low, w.lethality_high) if w.lethality_low is not None else (cfg.lethality, cfg.lethality)
+    true_min, true_max = min(lows), max(lows)
+    if b.lethality is not None:
+        lam_min = lam_max = float(b.lethality)
+    elif w.lethality_low is not None and not w.lethality_known:
+        lam_min = lam_max = (w.lethality_low + w.lethality_high) / 2
+    else:
+        lam_min, lam_max = true_min, true_max
+    gamma = cfg.robots.explorer_malfunction if b.malfunction is None else float(b.malfunction)
+    true_gamma = cfg.robots.explorer_malfunction
+    if gamma != 0:
+        return
+    names = ", ".join(f"{k}={v}" for k, v in (("belief.lethality", b.lethality), ("belief.malfunction", b.malfunction))
+                      if v is not None)
+    if lam_min == 1 and (true_gamma > 0 or true_min < 1):
+        why = (f"an explorer can fail on cells proven safe (robots.explorer_malfunction={true_gamma})" if true_gamma > 0
+               else f"a robot can cross a hazard and return (true lethality {true_min} < 1), making it 'safe'")
+        raise ConfigError(f"{names}: this assumed model gives probability zero to outcomes the world produces: {why}; "
+                          "allowed: belief.malfunction > 0, or belief.lethality < 1")
+    if lam_max == 0 and (true_gamma > 0 or true_max > 0):
+        raise ConfigError(f"{names}: this assumed model says an explorer never fails, but the world fails explorers "
+                          f"(lethality {true_max}, robots.explorer_malfunction={true_gamma}); "
+                          "allowed: belief.malfunction > 0, or belief.lethality > 0")
 
 
 # ---------------------------------------------------------------------- helpers
@@ -528,3 +571,43 @@ def _bool(v, key):
 def _str(v, key):
     if not isinstance(v, str) or not v:
         raise ConfigError(f"{key}={v!r}: must be a non-empty string")
+
+
+# ---------------------------------------------------------------------- keys a config does not read
+#: (keys, why unread, condition): each key is not read by a mission when the condition holds
+#: (checked by tests/model/test_config_hash.py, which runs both values and compares the rows)
+_UNREAD = (
+    (("team.relocate_every", "team.search_radius", "team.explore_radius", "team.tau_safe", "team.relocation_score"),
+     "team.relocate=false", lambda c: not c.team.relocate),
+    (("world.count", "world.radius"), "world.hazard is not clusters", lambda c: c.world.hazard != "clusters"),
+    (("world.file",), "world.hazard is not file", lambda c: c.world.hazard != "file"),
+    (("world.density",), "world.hazard is not bernoulli and belief.prior is not density",
+     lambda c: c.world.hazard != "bernoulli" and c.belief.prior != "density"),
+    (("world.lethality_known",), "world.lethality_low/high are not set", lambda c: c.world.lethality_low is None),
+    (("belief.exact_max", "belief.samples", "belief.burn_in", "belief.thin"),
+     "no joint belief (belief.model=mean_field, belief.track_joint=false)",
+     lambda c: c.belief.model != "joint" and not c.belief.track_joint),
+    (("belief.mi_samples",), "planner.objective is not mutual_info",
+     lambda c: getattr(c.planner, "objective", None) != "mutual_info"),
+    (("path_length",), "budget.energy sets the path length", lambda c: c.budget.energy is not None),
+)
+
+
+def unread_keys(cfg: "MissionConfig") -> dict[str, str]:
+    """The keys ``cfg`` does not read, each with the reason (see :data:`_UNREAD`)."""
+    return {k: why for keys, why, unread in _UNREAD if unread(cfg) for k in keys}
+
+
+def hashed_dict(cfg: "MissionConfig") -> dict[str, Any]:
+    """``cfg.to_dict()`` with every key it does not read put back to its default: what the
+    config hash covers, so that two configs differing only in such a key (with identical
+    rows) are one dataset. A config whose unread keys hold their defaults keeps its hash."""
+    data = cfg.to_dict()
+    default = MissionConfig().to_dict()
+    for key in unread_keys(cfg):
+        *path, last = key.split(".")
+        here, base = data, default
+        for p in path:
+            here, base = here[p], base[p]
+        here[last] = base[last]
+    return data

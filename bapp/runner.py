@@ -35,7 +35,7 @@ from typing import Any, Callable, Iterator, Optional, TextIO
 import numpy as np
 
 from . import MODEL_VERSION, interrupts, io, resources
-from .config import ConfigError, MissionConfig
+from .config import ConfigError, MissionConfig, hashed_dict
 from .interrupts import Deferred, sigint_ignored
 from .provenance import describe, provenance
 from .schema import REQUIRED
@@ -191,9 +191,11 @@ def config_hash(mission: MissionConfig, seed: int, hazard_map: np.ndarray | None
     run with more trials extends (resumes) the same dataset. The model version is left out
     too: every part file records it, and :func:`check_stored_versions` refuses to resume
     from rows of another one, with a message saying so (a changed hash would silently start
-    a second dataset next to the stale one instead).
+    a second dataset next to the stale one instead). Mission keys the config does not read
+    (:func:`bapp.config.unread_keys`, e.g. team.tau_safe without relocation) count as their
+    defaults, as a planner's config holds only the keys it reads.
     """
-    payload: dict[str, Any] = {"mission": mission.to_dict(), "seed": int(seed)}
+    payload: dict[str, Any] = {"mission": hashed_dict(mission), "seed": int(seed)}
     if hazard_map is not None:
         payload["hazard_map_sha256"] = io.array_digest(hazard_map)
     if trial_fn != DEFAULT_TRIAL_FN:

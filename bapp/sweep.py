@@ -168,6 +168,7 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
             for o in overrides:  # glob(...) lists a group's options through the config loader
                 o.config_loader = GlobalHydra.instance().config_loader()
             _check_group_options(overrides)
+            _check_booleans(overrides)
             first = plain + [f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"
                              for o in sweeps if o.is_discrete_sweep()]
             try:
@@ -220,6 +221,9 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                 except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
                     raise Refused(error_line(exc)) from None
                 jobs.append(j)
+            unread = _unread_note(overrides, jobs)
+            if unread:
+                note = f"{note}\n{unread}" if note else unread
             for spec in sorted({j.options.trial_fn for j in jobs}):
                 try:
                     runner.check_trial_fn(spec)
@@ -280,6 +284,68 @@ def _check_group_options(overrides) -> None:
             shown = f"{key}={v}" if len(v) <= 80 else f"{key}={v[:40]}...({len(v)} chars)"
             raise Refused(f"{shown}: not a {key} option (options are plain names, without '/' or '..'); "
                           f"allowed: {', '.join(names) or 'none is installed'}")
+
+
+def _unread_note(overrides, jobs: list[Job]) -> Optional[str]:
+    """A note naming the keys of the command line that no job of it reads (they are left out
+    of the config hash, :func:`bapp.config.hashed_dict`), or None."""
+    from .config import unread_keys
+
+    given = {o.key_or_group.lstrip("+~") for o in overrides if not o.is_delete()}
+    if not jobs or not given:
+        return None
+    per_job = [unread_keys(j.mission) for j in jobs]
+    keys = [k for k in sorted(given) if all(k in u for u in per_job)]
+    if not keys:
+        return None
+    return "bapp-run: note: " + "; ".join(f"{k} is not read ({per_job[0][k]})" for k in keys) + \
+        "; left out of the config hash"
+
+
+def _bool_keys() -> set[str]:
+    """The dotted keys the schema types as bool (a planner's: any registered planner's)."""
+    import dataclasses
+    import typing
+
+    from .appconfig import AppConfig
+    from .config import PlannerConfig
+    from . import registry
+
+    out: set[str] = set()
+
+    def walk(cls, prefix):
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            hint = hints.get(f.name)
+            if f.name == "planner" and prefix == "":
+                for spec in registry.planner_specs():
+                    walk(spec.config, "planner.")
+            elif isinstance(hint, type) and dataclasses.is_dataclass(hint) and not issubclass(hint, PlannerConfig):
+                walk(hint, f"{prefix}{f.name}.")
+            elif hint is bool or hint == typing.Optional[bool]:
+                out.add(prefix + f.name)
+
+    walk(AppConfig, "")
+    return out
+
+
+def _check_booleans(overrides) -> None:
+    """Refuse a boolean key given anything but true or false (``belief.track_joint=2`` became
+    true: OmegaConf turns any non-zero number, and yes/on, into a bool)."""
+    keys = None
+    for o in overrides:
+        if o.is_delete():
+            continue
+        if keys is None:
+            keys = _bool_keys()
+        key = o.key_or_group.lstrip("+~")
+        if key not in keys:
+            continue
+        value = o.value()
+        values = getattr(value, "list", None) if o.is_sweep_override() else [value]
+        for v in values or []:
+            if not isinstance(v, bool) and v is not None:
+                raise Refused(f"{key}={v}: must be true or false")
 
 
 def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
