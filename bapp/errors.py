@@ -143,14 +143,15 @@ def guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:
 
 
 @contextlib.contextmanager
-def one_line_warnings():
-    """Show a ForeignFileWarning (a damaged or foreign file in results_dir) as one line, once."""
+def one_line_warnings(prog: str = PROG):
+    """Show a ForeignFileWarning (a damaged or foreign file in results_dir) as one line, once,
+    ``<prog>: warning: <message>`` (bapp-run and bapp-figures word them alike)."""
     seen: set[str] = set()
     original = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, ForeignFileWarning):
-            text = f"{PROG}: warning: {message}"
+            text = f"{prog}: warning: {' '.join(str(message).split())}"
             if text not in seen:
                 seen.add(text)
                 print(text, file=sys.stderr, flush=True)

@@ -193,28 +193,137 @@ def _locked(results_dir: Path):
 
 def write_manifest(results_dir: str | Path, config_hash: str, manifest: Mapping[str, Any],
                    summary: Mapping[str, Any] | None = None) -> None:
-    """Write ``_manifests/<hash>/manifest.json`` and update the index entry, both atomically."""
+    """Write ``_manifests/<hash>/manifest.json`` and update the index entry, both atomically.
+
+    A damaged index (not JSON, not an object of objects) or a damaged manifest of another
+    config is named in one :class:`ForeignFileWarning` and rebuilt, complete, from the part
+    files (:func:`rebuild_index`); so is an index that lacks a config whose part files exist.
+    """
     root = Path(results_dir)
     d = root / MANIFEST_DIR / config_hash
     d.mkdir(parents=True, exist_ok=True)
     write_json_atomic(d / MANIFEST, dict(manifest))
     with _locked(root):
         index_path = root / MANIFEST_DIR / MANIFEST
-        index: dict[str, Any] = {}
-        if index_path.exists():
-            with contextlib.suppress(ValueError, OSError):
-                index = json.loads(index_path.read_text())
+        index, problem = _read_json_object(index_path, entries=True)
+        if problem:
+            warnings.warn(f"{index_path}: {problem}; rebuilt from the part files", ForeignFileWarning, stacklevel=2)
+        index = index or {}
+        for h, meta in _stored_metadata(root, skip=set(index) | {config_hash}).items():
+            index[h] = _index_entry(root, h, meta)
         entry = dict(index.get(config_hash, {}))
         entry.update(summary or {})
         index[config_hash] = entry
         write_json_atomic(index_path, index)
+        for h in _config_dirs(root):
+            if h != config_hash:
+                manifest_of(root, h, repair=True)
+
+
+def _read_json_object(path: Path, entries: bool = False) -> tuple[dict[str, Any] | None, str | None]:
+    """(the JSON object in ``path``, None), (None, None) when there is no file, or (None, what
+    is wrong with it). ``entries``: every value must be an object too (the index)."""
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return None, None
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or type(exc).__name__})"
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        return None, f"damaged (not valid JSON: {_first(exc)})"
+    if not isinstance(data, dict):
+        return None, f"damaged (a JSON {type(data).__name__}, not an object)"
+    if entries:
+        bad = [k for k, v in data.items() if not isinstance(v, dict)]
+        if bad:
+            return None, f"damaged (the entry of {bad[0]} is not an object)"
+    return data, None
+
+
+def _config_dirs(root: Path) -> list[str]:
+    """Config hashes that have a folder of part files under ``root``."""
+    return sorted(d.name for d in root.iterdir() if d.is_dir() and not d.name.startswith(("_", "."))
+                  and any(d.glob(PART_GLOB))) if root.is_dir() else []
+
+
+def _stored_metadata(root: Path, skip: set[str] = frozenset()) -> dict[str, dict[str, Any]]:
+    """config hash -> the bapp metadata of its first valid part file, for every config folder
+    not in ``skip``."""
+    out = {}
+    for h in _config_dirs(root):
+        if h in skip:
+            continue
+        for path in part_files(root, h):
+            if check_part(path)[1] is None:
+                meta = file_metadata(path)
+                meta.pop("trials", None)
+                out[h] = meta
+                break
+    return out
+
+
+def _index_entry(root: Path, config_hash: str, meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The index entry of a config, from its part files' metadata (as bapp.runner writes it)."""
+    mission = meta.get("mission") or {}
+    planner = mission.get("planner")
+    entry = {"experiment": mission.get("experiment"),
+             "planner": planner.get("name") if isinstance(planner, dict) else planner,
+             "lethality": mission.get("lethality"),
+             **{k: meta.get(k) for k in PROVENANCE_KEYS},
+             "trials_done": len(done_trials(root, config_hash))}
+    requested, _ = _read_json_object(root / MANIFEST_DIR / config_hash / MANIFEST)
+    if requested and "trials_requested" in requested:
+        entry["trials_requested"] = requested["trials_requested"]
+    return entry
+
+
+def manifest_of(results_dir: str | Path, config_hash: str, repair: bool = False) -> dict[str, Any] | None:
+    """The manifest of one config; when it is missing or damaged, one :class:`ForeignFileWarning`
+    naming it (if damaged) and the manifest rebuilt from the config's part files (written back
+    when ``repair``). None when neither is readable."""
+    root = Path(results_dir)
+    path = root / MANIFEST_DIR / config_hash / MANIFEST
+    data, problem = _read_json_object(path)
+    if data is not None:
+        return data
+    meta = _stored_metadata(root).get(config_hash) if (root / config_hash).is_dir() else None
+    if problem:
+        warnings.warn(f"{path}: {problem}; " + ("rebuilt from the part files" if meta else
+                                                "no valid part file to rebuild it from"),
+                      ForeignFileWarning, stacklevel=2)
+    if meta is None:
+        return None
+    rebuilt = {**meta, "rebuilt_from_part_files": True}
+    if repair:
+        with contextlib.suppress(OSError):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(path, rebuilt)
+    return rebuilt
 
 
 def read_manifest(results_dir: str | Path, config_hash: str | None = None) -> dict[str, Any]:
-    """The manifest of one config hash, or the top-level index when ``config_hash`` is None."""
-    root = Path(results_dir) / MANIFEST_DIR
-    path = root / MANIFEST if config_hash is None else root / config_hash / MANIFEST
-    return json.loads(path.read_text())
+    """The manifest of one config hash, or the top-level index when ``config_hash`` is None.
+
+    A damaged or incomplete one is named in a :class:`ForeignFileWarning` and rebuilt (in
+    memory) from the part files; FileNotFoundError when there is nothing to read at all."""
+    root = Path(results_dir)
+    if config_hash is not None:
+        m = manifest_of(root, config_hash)
+        if m is None:
+            raise FileNotFoundError(f"{root / MANIFEST_DIR / config_hash / MANIFEST}: no manifest and no valid part file")
+        return m
+    path = root / MANIFEST_DIR / MANIFEST
+    index, problem = _read_json_object(path, entries=True)
+    if problem:
+        warnings.warn(f"{path}: {problem}; rebuilt from the part files", ForeignFileWarning, stacklevel=2)
+    if index is None and not problem and not _config_dirs(root):
+        raise FileNotFoundError(f"{path}: no index and no part files")
+    index = index or {}
+    for h, meta in _stored_metadata(root, skip=set(index)).items():
+        index[h] = _index_entry(root, h, meta)
+    return index
 
 
 # ---------------------------------------------------------------------- resume state
@@ -255,14 +364,31 @@ def stored_provenance(results_dir: str | Path, config_hash: str) -> list[dict[st
     """The provenance keys of every valid part file of one config (see :func:`check_part`).
 
     A file written before bapp recorded model versions gives ``model_version: None``; an
-    invalid file is left out, as everywhere (:func:`done_trials` names it).
+    invalid file is left out, as everywhere (:func:`done_trials` names it). The rows'
+    ``model_version`` column is read too: a file whose rows carry another version than its
+    metadata gives one more entry per such version, so neither can slip past a check.
     """
     out = []
     for path in part_files(results_dir, config_hash):
         if check_part(path)[1] is None:
             meta = file_metadata(path)
-            out.append({k: meta.get(k) for k in PROVENANCE_KEYS})
+            entry = {k: meta.get(k) for k in PROVENANCE_KEYS}
+            out.append(entry)
+            for v in _column_versions(path):
+                if v != entry["model_version"]:
+                    out.append({**entry, "model_version": v})
     return out
+
+
+def _column_versions(path: Path) -> list[Any]:
+    """The distinct values of a part file's ``model_version`` column (none without it)."""
+    try:
+        if "model_version" not in pq.read_schema(path).names:
+            return []
+        col = pq.read_table(path, columns=["model_version"]).column("model_version")
+        return sorted({None if v is None else int(v) for v in col.to_pylist()}, key=lambda v: (v is None, v or 0))
+    except Exception:  # noqa: BLE001 - unreadable: check_part has named the file
+        return []
 
 
 def _warn_skip(path: Path, reason: str, strict: bool) -> None:
@@ -388,6 +514,12 @@ def _report_strays(results_dir, config_hash, strict: bool) -> None:
     if len(strays) > MAX_STRAY_WARNINGS:
         _warn_skip(Path(results_dir), f"and {len(strays) - MAX_STRAY_WARNINGS} more files that are not "
                    "part files of this dataset; is results_dir the right directory?", strict)
+
+
+def report_strays(results_dir: str | Path) -> None:
+    """Name (ForeignFileWarning) the first few files under ``results_dir`` that are not part of
+    the dataset: at its top and in every config folder."""
+    _report_strays(results_dir, None, False)
 
 
 def done_trials(results_dir: str | Path, config_hash: str, strict: bool = False) -> set[int]:
@@ -545,12 +677,12 @@ def _fmt(v: Any) -> str:
 
 def iter_configs(results_dir: str | Path) -> Iterable[tuple[str, dict[str, Any]]]:
     """(config_hash, manifest) of every config stored under ``results_dir``."""
-    root = Path(results_dir) / MANIFEST_DIR
-    for d in sorted(root.iterdir()) if root.is_dir() else []:
-        m = d / MANIFEST
-        if d.is_dir() and m.exists():
-            with contextlib.suppress(ValueError, OSError):
-                yield d.name, json.loads(m.read_text())
+    root = Path(results_dir)
+    found = {d.name for d in (root / MANIFEST_DIR).iterdir() if d.is_dir()} if (root / MANIFEST_DIR).is_dir() else set()
+    for h in sorted(found | set(_config_dirs(root))):  # a damaged or lost manifest: from the part files
+        m = manifest_of(root, h)
+        if m is not None:
+            yield h, m
 
 
 #: columns that may tell summary rows apart, in display order

@@ -114,6 +114,15 @@ def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str
 
 
 def main(argv=None) -> int:
+    """bapp-figures: a damaged or foreign file under --results is one named warning line each,
+    worded as bapp-run words it."""
+    from bapp.errors import one_line_warnings
+
+    with one_line_warnings("bapp-figures"):
+        return _main(argv)
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="reduced scale into outputs/figures-quick")
     ap.add_argument("--out", default=None, help="figure folder (default outputs/figures[-quick])")
@@ -171,6 +180,9 @@ def main(argv=None) -> int:
                   "first (bapp-figures without --no-run does)", file=sys.stderr)
             return 1
         df = load(results) if args.all_rows else load_expected(results, expected(presets, results, args.quick, args.overrides))
+        from bapp.results import report_strays
+
+        report_strays(results)  # files under --results that are not part of the dataset
         from bapp.figures.data import CONFIG_COLUMNS
 
         shown = [c for c in report.CONFIG_KEYS if c in CONFIG_COLUMNS]  # the report's config tables
