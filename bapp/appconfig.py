@@ -43,6 +43,34 @@ class TuneConfig:
 
 
 @dataclass
+class MarginsConfig:
+    """Practical margins δ per metric of the verdicts (SPEC 13; bapp.verdicts.DEFAULT_MARGINS,
+    docs/model.md "Practical margins"). rounds_to_half is a share of the rounds run."""
+
+    auc_entropy: float = 0.01
+    final_entropy: float = 0.01
+    robots_lost: float = 1.0
+    rounds_to_half: float = 0.05
+
+
+@dataclass
+class ReportConfig:
+    """How the report and bapp-decide read a comparison; not part of any trial's config hash."""
+
+    margins: MarginsConfig = field(default_factory=MarginsConfig)
+
+
+@dataclass
+class DecideConfig:
+    """bapp-decide: trials in batches until every comparison is decided (bapp.decide)."""
+
+    max_trials: int = 400  # trials per configuration at most (the last look)
+    first_trials: Optional[int] = None  # the first look; null = the preset's trials
+    spending: str = "obf"  # alpha spending over the looks: obf | pocock (bapp.verdicts.Schedule)
+    out: Optional[str] = None  # REPORT.md + verdicts.json go here; null = outputs/decide/<experiment>
+
+
+@dataclass
 class AppConfig(MissionConfig):
     """Schema of the whole composed config: the mission keys plus the run keys (SPEC section 9)."""
 
@@ -53,6 +81,8 @@ class AppConfig(MissionConfig):
     runner: RunnerOptions = field(default_factory=RunnerOptions)
     results: ResultsOptions = field(default_factory=ResultsOptions)
     tune: TuneConfig = field(default_factory=TuneConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+    decide: DecideConfig = field(default_factory=DecideConfig)
     # typed by the chosen planner's schema `<name>_schema` of the planner group (below)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 

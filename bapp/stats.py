@@ -1,8 +1,7 @@
 """The Student-t quantile and the t interval, shared by the ``bapp-run`` summary and the report.
 
-numpy only, no scipy. :func:`t_quantile` inverts the Student-t distribution function, which
-is written with the regularized incomplete beta function I_x(a, b) (continued fraction of
-Numerical Recipes, section 6.4), by bisection: exact to about 1e-10 for every df >= 1.
+The t distribution comes from ``scipy.stats.t`` (it replaced a hand-written incomplete beta
+function); the verdicts built on these intervals are in :mod:`bapp.verdicts`.
 """
 
 from __future__ import annotations
@@ -15,44 +14,11 @@ from typing import Optional
 import numpy as np
 
 
-def _betacf(a: float, b: float, x: float) -> float:
-    """Continued fraction of I_x(a, b) (modified Lentz), for x < (a + 1) / (a + b + 2)."""
-    tiny, eps = 1e-300, 1e-15
-    qab, qap, qam = a + b, a + 1.0, a - 1.0
-    c, d = 1.0, 1.0 - qab * x / qap
-    d = 1.0 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 10_000):
-        m2 = 2 * m
-        for num in (m * (b - m) * x / ((qam + m2) * (a + m2)),
-                    -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))):
-            d = 1.0 + num * d
-            d = 1.0 / (d if abs(d) > tiny else tiny)
-            c = 1.0 + num / c
-            c = c if abs(c) > tiny else tiny
-            h *= d * c
-        if abs(d * c - 1.0) < eps:
-            break
-    return h
-
-
-def betainc(a: float, b: float, x: float) -> float:
-    """Regularized incomplete beta function I_x(a, b) for a, b > 0 and 0 <= x <= 1."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    log_front = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
-    if x < (a + 1.0) / (a + b + 2.0):
-        return math.exp(log_front) * _betacf(a, b, x) / a
-    return 1.0 - math.exp(log_front) * _betacf(b, a, 1.0 - x) / b
-
-
 def t_cdf(t: float, df: float) -> float:
     """P(T <= t) for a Student-t variable with ``df`` degrees of freedom."""
-    # the upper tail through 1 - x = t^2 / (df + t^2), accurate when df >> t^2
-    tail = 0.5 * (1.0 - betainc(0.5, df / 2.0, t * t / (df + t * t)))
-    return 1.0 - tail if t >= 0 else tail
+    from scipy import stats
+
+    return float(stats.t.cdf(t, df))
 
 
 @functools.lru_cache(maxsize=1024)
@@ -62,18 +28,9 @@ def t_quantile(p: float, df: int) -> float:
         raise ValueError(f"df={df!r}: a t quantile needs an integer df >= 1 (at least 2 samples)")
     if not 0.5 <= p < 1.0:
         raise ValueError(f"p={p!r}: allowed: 0.5 <= p < 1")
-    lo, hi = 0.0, 1.0
-    while t_cdf(hi, df) < p:
-        hi *= 2.0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if t_cdf(mid, df) < p:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo < 1e-12 * hi:
-            break
-    return 0.5 * (lo + hi)
+    from scipy import stats
+
+    return float(stats.t.ppf(p, int(df)))
 
 
 def t975(df: int) -> float:

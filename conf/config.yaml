@@ -68,6 +68,20 @@ tune:                      # for a Hydra sweeper that minimises what bapp-run re
   objective: null          # null | entropy_auc | final_entropy | robots_lost | weighted (bapp.results.tune_objective)
   weight: 1.0              # weighted = entropy_auc + weight * (robots lost / robots deployed)
 
+report:                    # how the report and bapp-decide read a paired comparison (SPEC §13)
+  margins:                 # practical margin δ per metric: differences smaller are "equivalent within δ"
+                           #   (docs/model.md "Practical margins"; bapp.verdicts.DEFAULT_MARGINS)
+    auc_entropy: 0.01      # mean normalised entropy over rounds: 1 % of the initial entropy, held all mission
+    final_entropy: 0.01    # normalised entropy left at the end: 1 % of the initial entropy
+    robots_lost: 1.0       # robots lost per trial: one robot
+    rounds_to_half: 0.05   # rounds to 50 % entropy: 5 % of the rounds run (a share, scaled by rounds)
+
+decide:                    # bapp-decide: run trials in batches until every comparison is decided (bapp.decide)
+  max_trials: 400          # trials per configuration at most: the last look
+  first_trials: null       # the first look; null = the preset's trials; looks double up to max_trials
+  spending: obf            # alpha spent per look: obf (O'Brien-Fleming-shaped, most at the last look) | pocock (equal)
+  out: null                # folder of REPORT.md and verdicts.json; null = outputs/decide/<experiment>
+
 budget:
   energy: null             # total steps per round n*T; when set, T = energy // team.explorers (SPEC §8 fig5b)
 

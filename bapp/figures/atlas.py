@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from bapp import verdicts as engine
 from bapp.figures import report, style
 from bapp.figures.data import MissingDataError, per_trial, require_columns, select_cell
 from bapp.figures.registry import Context, register_figure
@@ -46,7 +47,11 @@ TEAM_CLAIMS = {
 #: the titles of the team claims at the atlas's sizes (report.TITLES fills them from the data)
 TEAM_TITLES = {"scaling": "15 robots reach 50 % entropy about 68 % sooner than 3",
                "budget": "15 x 7 is best under the fixed energy budget n·T = 105"}
-VERDICT_COLORS = {report.HOLDS: "#4daf4a", report.FAILS: "#e41a1c", report.INCONCLUSIVE: "#d9d9d9"}
+VERDICT_COLORS = {report.HOLDS: "#4daf4a", report.FAILS: "#e41a1c", report.NO_DIFFERENCE: "#377eb8",
+                  report.INCONCLUSIVE: "#d9d9d9"}
+#: the claims whose cells are adjusted together (Benjamini-Hochberg): those the engine decides
+#: from paired comparisons alone; the scaling claim's speed-up band is a bootstrap rule of its own
+FDR_CLAIMS = ("tid_fastest", "sig_safest", "bapp_beats_baselines", "budget")
 
 
 @dataclass
@@ -60,6 +65,13 @@ class CellVerdict:
     metric: str  # what the resolution is measured in
     trials: int  # fewest paired trials behind a comparison
     hashes: list = field(default_factory=list)
+    decision: object = None  # the engine's Decision (bapp.verdicts)
+    adjusted: str = ""  # the verdict after Benjamini-Hochberg across the atlas's cells ("" = not adjusted)
+
+    @property
+    def shown(self) -> str:
+        """The verdict the atlas shows: the adjusted one where there is one."""
+        return self.adjusted or self.verdict
 
 
 def _prior_label(v) -> str:
@@ -120,7 +132,7 @@ def fig3_verdicts(df: pd.DataFrame, experiment: str = "atlas") -> list[CellVerdi
         for key, (fn, metric, unit) in FIG3_CLAIMS.items():
             claim = report.safe_claim(fn, cell, lethalities=(lam,), experiment=experiment, title=report.TITLES[key])
             res, n = _resolution(summ, key, metric)
-            out.append(CellVerdict(key, setting, claim.verdict, res, unit, n, hashes))
+            out.append(CellVerdict(key, setting, claim.verdict, res, unit, n, hashes, claim.decision))
     return out
 
 
@@ -140,7 +152,7 @@ def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b")) 
             claim = report.safe_claim(fn, cell, experiment=experiment, title=report.TITLES[key])
             res, n = _resolution(summ, key, metric)
             out.append(CellVerdict(key, setting, claim.verdict, res, unit, n,
-                                   sorted(map(str, pd.unique(cell["config_hash"])))))
+                                   sorted(map(str, pd.unique(cell["config_hash"]))), claim.decision))
     return out
 
 
@@ -164,10 +176,22 @@ def decisive_shares(df: pd.DataFrame, experiment: str = "atlas", planners=("sig"
     return out
 
 
+def adjust(cells: list[CellVerdict], q: float = engine.FDR_Q) -> engine.FdrResult:
+    """Benjamini-Hochberg at ``q`` across the cells of :data:`FDR_CLAIMS` (sets each one's
+    ``adjusted`` verdict); returns the engine's result (decided cells, expected wrong ones)."""
+    sel = [c for c in cells if c.claim in FDR_CLAIMS and c.decision is not None]
+    r = engine.fdr_verdicts([c.decision for c in sel], q)
+    for c, a in zip(sel, r.verdicts):
+        c.adjusted = a
+    return r
+
+
 def atlas_verdicts(df: pd.DataFrame) -> list[CellVerdict]:
     if df is None or df.empty:
         raise MissingDataError(f"{WHAT}: no rows; run `make atlas`")
-    return fig3_verdicts(df) + team_verdicts(df)
+    cells = fig3_verdicts(df) + team_verdicts(df)
+    adjust(cells)
+    return cells
 
 
 # ---------------------------------------------------------------------- drawing
@@ -192,7 +216,7 @@ def _panel(ax, cells: list[CellVerdict], row_axes, col_axes, title):
     cols = sorted({key(c, col_axes) for c in cells}, key=str)
     for c in cells:
         i, j = rows.index(key(c, row_axes)), cols.index(key(c, col_axes))
-        ax.add_patch(mpatches.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor=VERDICT_COLORS[c.verdict],
+        ax.add_patch(mpatches.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor=VERDICT_COLORS[c.shown],
                                         edgecolor="white", gid="cell"))
         text = "±" + (f"{c.resolution:.2g}" if math.isfinite(c.resolution) else "?")
         ax.text(j, i, text, ha="center", va="center", fontsize=6)
@@ -216,7 +240,8 @@ def build_atlas(verdicts: list[CellVerdict]):
     for ax, k in zip(axes[:, 0], keys):
         cells = [v for v in verdicts if v.claim == k]
         unit = cells[0].metric
-        title = f"{TEAM_TITLES.get(k, report.TITLES[k])} (cell text: resolution, ± {unit})"
+        adj = "BH-adjusted verdicts" if k in FDR_CLAIMS else "unadjusted verdicts"
+        title = f"{TEAM_TITLES.get(k, report.TITLES[k])} ({adj}; cell text: resolution, ± {unit})"
         if k in FIG3_CLAIMS:
             _panel(ax, cells, ("failure_model", "explorer_malfunction"), ("density", "prior", "lethality"), title)
         else:
@@ -224,7 +249,7 @@ def build_atlas(verdicts: list[CellVerdict]):
     from matplotlib.patches import Patch
 
     handles = [Patch(facecolor=c, label=v) for v, c in VERDICT_COLORS.items()]
-    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     return fig
 
@@ -259,26 +284,45 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = ()) -> l
         "The atlas (`make atlas`; presets `atlas`, `atlas_fig5a`, `atlas_fig5b`: separate, labelled "
         "configurations, not the paper's setting) repeats each claim in every setting of the readings the "
         "paper leaves open. Each cell's verdict is the claim's own rule (above), applied to that cell's "
-        "rows alone. *Resolution* is the largest half-width of the 95 % paired intervals behind the "
-        "cell's verdict: an inconclusive cell says that no difference larger than about that was "
-        "detectable with its trials.",
+        "rows alone (SPEC §13: holds / does not hold / no difference larger than δ / undecided). "
+        "*Resolution* is the largest half-width of the 95 % paired intervals behind the cell's verdict. "
+        "Across cells the decided verdicts of "
+        + ", ".join(f"\"{TEAM_TITLES.get(k, report.TITLES[k])}\"" for k in FDR_CLAIMS)
+        + f" are adjusted together by Benjamini-Hochberg at q = {engine.FDR_Q:g} (directional and "
+        "equivalence verdicts each a family): a decided cell whose evidence does not survive reads "
+        "undecided. The figure shows the adjusted verdicts; the scaling claim's cells are unadjusted "
+        "(its speed-up band is a bootstrap rule, not a p-value).",
     ]
+    fdr = [c for c in verdicts if c.claim in FDR_CLAIMS and c.adjusted]
+    if fdr:
+        decided = sum(c.adjusted != report.INCONCLUSIVE for c in fdr)
+        raw = sum(c.verdict != report.INCONCLUSIVE for c in fdr)
+        lines += ["", f"Decided cells: {raw} of {len(fdr)} before the adjustment, {decided} after; expected "
+                  f"number of wrong decided cells at most about {engine.FDR_Q * decided:.2g} "
+                  f"(q × decided)."]
     for k in (*FIG3_CLAIMS, *TEAM_CLAIMS):
         cells = [v for v in verdicts if v.claim == k]
         if not cells:
             continue
         title = TEAM_TITLES.get(k, report.TITLES[k])
-        counts = {v: sum(c.verdict == v for c in cells) for v in VERDICT_COLORS}
+        counts = {v: sum(c.shown == v for c in cells) for v in VERDICT_COLORS}
         res = np.array([c.resolution for c in cells if math.isfinite(c.resolution)])
         lines += ["", f"### {title}", "",
                   f"{counts[report.HOLDS]} of {len(cells)} cells hold, {counts[report.FAILS]} do not hold, "
-                  f"{counts[report.INCONCLUSIVE]} are inconclusive; resolution ({cells[0].metric}) "
+                  f"{counts[report.NO_DIFFERENCE]} show no difference larger than δ, "
+                  f"{counts[report.INCONCLUSIVE]} are undecided"
+                  + (" (after Benjamini-Hochberg)" if k in FDR_CLAIMS else " (unadjusted)")
+                  + "; resolution (" + cells[0].metric + ") "
                   + (f"median ±{np.median(res):.3g}, range ±{res.min():.3g} to ±{res.max():.3g}" if res.size else "n/a")
                   + f"; fewest paired trials in a comparison: {min(c.trials for c in cells)}.", ""]
-        for verdict in (report.HOLDS, report.FAILS):
-            sel = [c for c in cells if c.verdict == verdict]
+        for verdict in (report.HOLDS, report.FAILS, report.NO_DIFFERENCE):
+            sel = [c for c in cells if c.shown == verdict]
             lines.append(f"- **{verdict}**: " + ("none" if not sel else "; ".join(
                 f"{_fmt_setting(c.setting)} (±{c.resolution:.2g})" for c in sel)))
+        demoted = [c for c in cells if c.adjusted and c.adjusted != c.verdict]
+        if demoted:
+            lines.append(f"- decided before the adjustment, undecided after: " + "; ".join(
+                f"{_fmt_setting(c.setting)} ({c.verdict})" for c in demoted))
     lines += ["", "![atlas.png](atlas.png)"]
     lines += _decisive_lines(decisive)
     hashes = sorted({h for v in verdicts for h in v.hashes})

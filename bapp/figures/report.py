@@ -4,15 +4,12 @@ Everything in the report is computed from the result rows (and the Fig. 4 theory
 nothing is typed by hand. Each claim gets its numbers with 95 % intervals, a verdict from a
 stated rule, the figure it belongs to and the configurations (config hashes) behind it.
 
-Intervals: per-planner means use the Student-t interval over trials; paired differences
-(same trial index = same seed = same hazard map) and ratios use a percentile bootstrap with
-``stats.BOOTSTRAP_RESAMPLES`` resamples drawn from ``numpy.random.default_rng(BOOTSTRAP_SEED)``.
-
-Verdict rule for a comparison "A beats B on metric m": the 95 % bootstrap interval of the
-paired difference lies entirely on A's side of 0 (A significantly better), entirely on B's
-side (significantly worse) or straddles 0 (no detectable difference). A claim made of several
-comparisons **holds** when every comparison is significantly in its favour, **does not hold**
-when at least one is significantly against it, and is **inconclusive** otherwise.
+Intervals: per-planner means use the Student-t interval over trials; the paired comparisons
+(same trial index = same seed = same hazard map) are decided by the engine of
+:mod:`bapp.verdicts` (SPEC 13: better / worse / equivalent within the metric's margin δ /
+undecided per comparison; holds / does not hold / no difference larger than δ / undecided per
+claim, each false verdict controlled). Ratios (the Fig. 5a speed-up) use a percentile bootstrap
+with ``stats.BOOTSTRAP_RESAMPLES`` resamples drawn from ``numpy.random.default_rng(BOOTSTRAP_SEED)``.
 """
 
 from __future__ import annotations
@@ -24,6 +21,7 @@ from typing import Callable, Optional
 import numpy as np
 import pandas as pd
 
+from bapp import verdicts
 from bapp.figures import style
 from bapp.figures.data import MissingDataError, cell_config, curve_matrix, per_trial, select_cell
 from bapp.figures.stats import (
@@ -36,7 +34,10 @@ from bapp.figures.stats import (
     t_interval,
 )
 
-HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
+#: the claim verdicts (SPEC 13); INCONCLUSIVE is the engine's "undecided"
+HOLDS, FAILS, INCONCLUSIVE = verdicts.HOLDS, verdicts.FAILS, verdicts.UNDECIDED_CLAIM
+NO_DIFFERENCE = verdicts.NO_DIFFERENCE  # refuted as stated: the comparisons it needs are equivalent within δ
+UNDECIDED = INCONCLUSIVE
 CONFIG_KEYS = (
     "experiment", "planner", "lethality", "rows", "cols", "path_length", "n_robots",
     "density", "explorer_malfunction", "hifi_pool", "alpha_schedule", "trigger",
@@ -72,10 +73,13 @@ class Claim:
     configs: list[dict] = field(default_factory=list)
     key: str = ""  # the claim's key in TITLES (set by paper_claims)
     measured: bool = True  # False: its data are missing (see safe_claim)
+    requirements: list = field(default_factory=list)  # the engine's requirements (bapp.verdicts)
+    decision: Optional[verdicts.Decision] = None  # the engine's decision (None: not a paired claim)
 
 
 def combine(signs: list[int]) -> str:
-    """Verdict from comparison outcomes: +1 significantly for, -1 against, 0 undecided."""
+    """Verdict of the old sign rule (+1 significantly for, -1 against, 0 undecided), kept for
+    callers that combine already-decided signs; the paper claims use :func:`decide_claim`."""
     if not signs:
         return INCONCLUSIVE
     if any(s < 0 for s in signs):
@@ -133,12 +137,57 @@ def _paired(summ, a, b, metric) -> Estimate:
     return paired_difference(summ[b][metric].to_dict(), summ[a][metric].to_dict())
 
 
+def _rounds(summ: dict) -> float:
+    return float(max(s["rounds"].max() for s in summ.values()))
+
+
+def advantage(summ, a, b, metric, lower_is_better: bool = True) -> np.ndarray:
+    """Per-trial paired advantage of ``a`` over ``b`` on ``metric`` (trials both have, in trial
+    order): ``b - a`` for a lower-is-better metric."""
+    x, y = summ[a][metric], summ[b][metric]
+    trials = sorted(set(x.index) & set(y.index))
+    d = y.loc[trials].to_numpy(float) - x.loc[trials].to_numpy(float)
+    return d if lower_is_better else -d
+
+
+def comparison(summ, a, b, metric, *, key: str, margins=None, lower_is_better: bool = True) -> verdicts.Comparison:
+    """The engine's comparison of ``a`` against ``b`` on ``metric`` with the metric's margin."""
+    delta = verdicts.margin_for(metric, margins, _rounds(summ))
+    return verdicts.compare(advantage(summ, a, b, metric, lower_is_better), delta, key=key, metric=metric)
+
+
+def decide_claim(requirements) -> verdicts.Decision:
+    """The claim's verdict by the engine's rule (intersection-union for holds, Holm for does
+    not hold and for no difference; SPEC 13)."""
+    return verdicts.decide(requirements)
+
+
+def _g(x: float) -> str:
+    return f"{x:.3g}" if math.isfinite(x) else "n/a"
+
+
+def comparison_cells(c: verdicts.Comparison, outcome: str) -> list[str]:
+    """Table cells of one comparison: estimate [95 % t CI], 90 % CI against ±δ, resolution,
+    outcome (as the claim reads it)."""
+    lo, hi = c.ci
+    tlo, thi = c.tost_ci
+    est = f"{_g(c.mean)} [{_g(lo)}, {_g(hi)}] (n={c.n})" if c.n else "n/a"
+    res = f"±{_g(c.half_width)} / {_g(c.mde80)}" if c.n >= 2 else "n/a"
+    if outcome == verdicts.UNDECIDED and c.n < verdicts.MIN_TRIALS:
+        outcome = f"undecided: too few paired trials (n = {c.n})"
+    return [est, f"[{_g(tlo)}, {_g(thi)}] vs ±{_g(c.margin)}", res, outcome]
+
+
+def _side(outcome: str, a_label: str) -> str:
+    return {verdicts.BETTER: f"{a_label} better", verdicts.WORSE: f"{a_label} worse"}.get(outcome, outcome)
+
+
 @dataclass(frozen=True)
 class Dominance:
-    """The claim shape "``winner`` is significantly better than each rival on each metric".
+    """The claim shape "``winner`` is better than each rival on each metric".
 
-    Build one with :func:`dominance`; :meth:`compare` gives one table row and one sign per
-    (metric, rival), metric by metric.
+    Build one with :func:`dominance`; :meth:`requirements` gives one engine requirement per
+    (metric, rival); :meth:`compare` the table rows once the claim is decided.
     """
 
     winner: object
@@ -146,17 +195,25 @@ class Dominance:
     metrics: tuple
     lower_is_better: bool = True
 
-    def compare(self, summ: dict, label: Callable[[object], str]) -> tuple[list[list[str]], list[int]]:
-        rows, signs = [], []
-        a = self.winner
+    def requirements(self, summ: dict, margins=None, prefix: str = "") -> list:
+        out = []
         for metric in self.metrics:
             for b in self.rivals:
-                d = _paired(summ, a, b, metric)
-                s = _sign(d, self.lower_is_better)
-                signs.append(s)
-                word = {1: f"{label(a)} better", -1: f"{label(a)} worse", 0: undecided(d)}[s]
-                rows.append([f"{label(b)} − {label(a)}", METRICS.get(metric, metric), d.fmt(), resolution(d), word])
-        return rows, signs
+                key = f"{prefix}{metric}:{b}-{self.winner}"
+                c = comparison(summ, self.winner, b, metric, key=key, margins=margins,
+                               lower_is_better=self.lower_is_better)
+                out.append(verdicts.Requirement(key, (c,)))
+        return out
+
+    def rows(self, reqs, decision: verdicts.Decision, label: Callable[[object], str]) -> list[list[str]]:
+        """One row per requirement of :meth:`requirements` (same order: metric, then rival)."""
+        rows = []
+        pairs = [(m, b) for m in self.metrics for b in self.rivals]
+        for (metric, rival), r in zip(pairs, reqs):
+            c = r.comparisons[0]
+            rows.append([f"{label(rival)} − {label(self.winner)}", METRICS.get(metric, metric),
+                         *comparison_cells(c, _side(decision.settled[c.key], label(self.winner)))])
+        return rows
 
 
 def dominance(winner, rivals, metric, lower_is_better: bool = True) -> Dominance:
@@ -195,7 +252,7 @@ def undecided(d: Estimate) -> str:
     return f"no difference larger than {d.bound:.3g}"
 
 
-DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % bootstrap CI]",
+DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % t CI]", "90 % CI vs ±δ (TOST)",
                "resolution: CI half-width / MDE₈₀", "outcome"]
 
 
@@ -214,77 +271,101 @@ def _planner_label(p):
     return style.planner_label(p)
 
 
-def _fig3_dominance(df, winner, metric, lethalities, experiment, *, means: bool):
-    """Body, signs and configs of "``winner`` beats every other planner of the data on ``metric``
-    at each lethality"; ``means`` adds the per-planner table under each lethality."""
+def _fig3_dominance(df, winner, metric, lethalities, experiment, *, means: bool, margins=None):
+    """Body, requirements, decision and configs of "``winner`` beats every other planner of the
+    data on ``metric`` at each lethality"; ``means`` adds the per-planner table under each lethality."""
     summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
-    body, signs = [], []
+    reqs, parts = [], []
     for lam, summ in summ_by_lam.items():
+        dom = dominance(winner, [p for p in summ if p != winner], metric)
+        r = dom.requirements(summ, margins, prefix=f"λ={lam:g}:")
+        reqs += r
+        parts.append((lam, summ, dom, r))
+    decision = decide_claim(reqs)
+    body = []
+    for lam, summ, dom, r in parts:
         body += [f"**λ = {lam:g}**" + (" (mean [95 % t CI] over trials)" if means else ""), ""]
         if means:
             body += _summary_table(summ, _planner_label) + [""]
-        rows, s = dominance(winner, [p for p in summ if p != winner], metric).compare(summ, _planner_label)
-        body += _table(rows, DIFF_HEADER) + [""]
-        signs += s
-    return body, signs, cfgs
+        body += _table(dom.rows(r, decision, _planner_label), DIFF_HEADER) + [""]
+    return body, reqs, decision, cfgs
 
 
-def claim_tid_fastest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
-    body, signs, cfgs = _fig3_dominance(df, "tid", "auc_entropy", lethalities, experiment, means=True)
-    return Claim(
+def _measured_claim(title, decision, rule, body, figures, configs, reqs) -> "Claim":
+    return Claim(title, decision.verdict, rule, body, figures, configs, requirements=reqs, decision=decision)
+
+
+def claim_tid_fastest(df, lethalities=(0.7, 0.9), experiment="fig3", margins=None) -> Claim:
+    body, reqs, decision, cfgs = _fig3_dominance(df, "tid", "auc_entropy", lethalities, experiment, means=True,
+                                                 margins=margins)
+    return _measured_claim(
         TITLES["tid_fastest"],
-        combine(signs),
+        decision,
         "speed = mean normalised entropy over rounds 0..R (area under the curve, lower = faster); "
-        "holds if TID's AUC is significantly lower than each other planner's at both lethalities.",
+        "holds if TID's AUC is lower than each other planner's at both lethalities; " + RULE_TAIL,
         body,
         ["fig3.png"],
         cfgs,
+        reqs,
     )
 
 
-def claim_sig_safest(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
-    body, signs, cfgs = _fig3_dominance(df, "sig", "robots_lost", lethalities, experiment, means=False)
-    return Claim(
+def claim_sig_safest(df, lethalities=(0.7, 0.9), experiment="fig3", margins=None) -> Claim:
+    body, reqs, decision, cfgs = _fig3_dominance(df, "sig", "robots_lost", lethalities, experiment, means=False,
+                                                 margins=margins)
+    return _measured_claim(
         TITLES["sig_safest"],
-        combine(signs),
-        "robots lost after the last deployment; holds if SIG loses significantly fewer than each "
-        "other planner at both lethalities (per-planner numbers in the table of the first claim).",
+        decision,
+        "robots lost after the last deployment; holds if SIG loses fewer than each other planner at "
+        "both lethalities (per-planner numbers in the table of the first claim); " + RULE_TAIL,
         body,
         ["fig3.png"],
         cfgs,
+        reqs,
     )
 
 
 #: the BAPP planners and the baselines the third claim names, in the order of its table
 BAPP, BASELINES = ("sig", "tid"), ("std_itp", "random")
+BEATS_METRICS = ("auc_entropy", "robots_lost")
 
 
-def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3") -> Claim:
+def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3", margins=None) -> Claim:
     summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
-    signs, rows = [], []
-    words = {1: "better", -1: "worse", 0: "mixed / no detectable difference"}
+    reqs, where = [], []
     for lam, summ in summ_by_lam.items():
         for a in BAPP:
             for b in BASELINES:
-                s, cells = beats(summ, a, b, ("auc_entropy", "robots_lost"))
-                signs.append(s)
-                rows.append([f"{lam:g}", f"{_planner_label(a)} vs {_planner_label(b)}", *cells, words[s]])
-    body = _table(
-        rows,
-        ["λ", "comparison", "entropy AUC: baseline − BAPP", "robots lost: baseline − BAPP", "outcome"],
-    )
+                comps = tuple(comparison(summ, a, b, m, key=f"λ={lam:g}:{m}:{b}-{a}", margins=margins)
+                              for m in BEATS_METRICS)
+                reqs.append(verdicts.Requirement(f"λ={lam:g}:{b}-{a}", comps, mode="any"))
+                where.append((lam, a, b))
+    decision = decide_claim(reqs)
+    rows = []
+    for (lam, a, b), r in zip(where, reqs):
+        for c in r.comparisons:
+            rows.append([f"{lam:g}", f"{_planner_label(b)} − {_planner_label(a)}", METRICS[c.metric],
+                         *comparison_cells(c, _side(decision.settled[c.key], _planner_label(a)))])
+    body = _table(rows, ["λ", "paired difference (baseline − BAPP)", *DIFF_HEADER[1:]])
     n = len(BAPP) * len(BASELINES) * len(lethalities)
-    return Claim(
+    return _measured_claim(
         TITLES["bapp_beats_baselines"],
-        combine(signs),
-        "a BAPP planner beats a baseline when it is significantly better on at least one of "
-        "(entropy AUC, robots lost) and significantly worse on neither; it is worse when the "
-        f"reverse holds. The claim holds if all {n} comparisons ({len(BAPP)} planners x "
-        f"{len(BASELINES)} baselines x {len(lethalities)} λ) are 'better', does not hold if any is 'worse'.",
+        decision,
+        "a BAPP planner beats a baseline when it is better on at least one of (entropy AUC, robots "
+        "lost) (Bonferroni over the two) and worse on neither. The claim holds if all "
+        f"{n} pairs ({len(BAPP)} planners x {len(BASELINES)} baselines x {len(lethalities)} λ) are "
+        "beaten; " + RULE_TAIL,
         [""] + body,
         ["fig3.png"],
         cfgs,
+        reqs,
     )
+
+
+#: the part of every measured claim's rule that the engine (bapp.verdicts) fixes
+RULE_TAIL = ("does not hold if any comparison is worse after Holm over the claim's comparisons; "
+             "no difference larger than δ if a comparison it needs is equivalent within δ (TOST, Holm) "
+             "and none is worse; undecided otherwise (SPEC §13).")
 
 
 # ---------------------------------------------------------------------- Fig. 4 claim
@@ -359,7 +440,8 @@ def _r(x: float) -> str:
     return f"{x:.3g}" if math.isfinite(x) else "never (within the rounds run)"
 
 
-def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15), title="scaling") -> Claim:
+def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15), title="scaling",
+                  margins=None) -> Claim:
     cells = {n: dict(experiment=experiment, n_robots=n) for n in sizes}
     summ, cfg = _summaries(df, "Fig. 5a report", cells)
     rounds = max(c["rounds"] for c in cfg.values())
@@ -410,6 +492,15 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
             f"- the mean curve of n = {small} does not reach 50 % within {R:g} rounds, so the "
             f"speed-up is at least 1 − {rf:.3g}/{R:g} = {1 - rf / R:.0%} (a bound, not an estimate)"
         )
+    # the paired rounds to 50 % (small - large: positive = the large team is faster), the
+    # comparison bapp-decide runs trials for; equivalent within δ refutes the claim as stated
+    key = f"rounds_to_half:{small}-{large}"
+    comp = comparison(summ, large, small, "rounds_to_half", key=key, margins=margins)
+    reqs = [verdicts.Requirement(key, (comp,))]
+    decision = decide_claim(reqs)
+    body.append(f"- paired rounds to 50 % entropy, ({small}) − ({large}): "
+                + " | ".join(comparison_cells(comp, _side(decision.settled[key], f"n = {large}")))
+                + " (estimate [95 % t CI] | 90 % CI vs ±δ | resolution | outcome)")
     if sp.n == 0 or not math.isfinite(sp.low):
         verdict = INCONCLUSIVE
     elif sp.high < SPEEDUP_PAPER - SPEEDUP_TOL or sp.low > SPEEDUP_PAPER + SPEEDUP_TOL or sp.high <= 0:
@@ -418,6 +509,10 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         verdict = HOLDS
     else:
         verdict = INCONCLUSIVE
+    if decision.verdict == FAILS:  # the large team is slower
+        verdict = FAILS
+    elif decision.verdict == NO_DIFFERENCE and verdict != FAILS:
+        verdict = NO_DIFFERENCE
     return Claim(
         TITLES[title].format(large=large, small=small, pct=round(100 * SPEEDUP_PAPER), rounds=rounds),
         verdict,
@@ -425,11 +520,15 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         "linearly between rounds); "
         f"holds if the speed-up's 95 % CI is above 0 and its estimate is within ±{SPEEDUP_TOL:.0%} "
         f"(absolute) of {SPEEDUP_PAPER:.0%}; does not hold if the CI lies entirely outside "
-        f"[{SPEEDUP_PAPER - SPEEDUP_TOL:.0%}, {SPEEDUP_PAPER + SPEEDUP_TOL:.0%}] or at or below 0; "
-        "inconclusive otherwise.",
+        f"[{SPEEDUP_PAPER - SPEEDUP_TOL:.0%}, {SPEEDUP_PAPER + SPEEDUP_TOL:.0%}] or at or below 0, or if the "
+        f"paired rounds to 50 % show the {large}-robot team slower; no difference larger than δ if those "
+        "paired rounds are equivalent within δ (TOST); undecided otherwise.",
         body,
         ["fig5.png" if experiment == "fig5a" else f"{experiment.replace('fig5a', 'fig5')}.png"],
         list(cfg.values()),
+        requirements=reqs,
+        decision=verdicts.Decision(verdict, decision.p_holds, decision.p_fails, decision.p_nodiff,
+                                   decision.settled),
     )
 
 
@@ -438,7 +537,7 @@ def claim_scaling_long(df, experiment="fig5a_long", **kw) -> Claim:
     return claim_scaling(df, experiment, title="scaling_long", **kw)
 
 
-def claim_budget(df, experiment="fig5b", best=15, teams=(15, 7, 5, 3)) -> Claim:
+def claim_budget(df, experiment="fig5b", best=15, teams=(15, 7, 5, 3), margins=None) -> Claim:
     cells = {n: dict(experiment=experiment, n_robots=n) for n in teams}
     summ, cfg = _summaries(df, "Fig. 5b report", cells)
     from bapp.figures.fig5 import path_length_of
@@ -446,16 +545,19 @@ def claim_budget(df, experiment="fig5b", best=15, teams=(15, 7, 5, 3)) -> Claim:
     T = {n: path_length_of(select_cell(df, "Fig. 5b report", **cells[n])) for n in teams}
     label = lambda n: f"{n} x {T[n]}"  # noqa: E731
     body = _summary_table(summ, label) + [""]
-    rows, signs = dominance(best, [n for n in teams if n != best], ("auc_entropy", "final_entropy")).compare(summ, label)
-    body += _table(rows, DIFF_HEADER)
-    return Claim(
+    dom = dominance(best, [n for n in teams if n != best], ("auc_entropy", "final_entropy"))
+    reqs = dom.requirements(summ, margins)
+    decision = decide_claim(reqs)
+    body += _table(dom.rows(reqs, decision, label), DIFF_HEADER)
+    return _measured_claim(
         TITLES["budget"].format(best=best, T=T[best], energy=best * T[best]),
-        combine(signs),
-        f"holds if {best} x {T[best]} has a significantly lower entropy AUC and final entropy than "
-        "every other split; does not hold if any other split is significantly lower on either.",
+        decision,
+        f"holds if {best} x {T[best]} has a lower entropy AUC and final entropy than every other split; "
+        + RULE_TAIL,
         [""] + body,
         ["fig5.png"],
         list(cfg.values()),
+        reqs,
     )
 
 
@@ -476,26 +578,43 @@ def _fmt_value(v) -> str:
     return f"`{v}`" if isinstance(v, str) and v else str(v)
 
 
+def margins_text(margins=None) -> str:
+    """The margins in words, e.g. for the report's header."""
+    m = dict(verdicts.DEFAULT_MARGINS, **(margins or {}))
+    parts = []
+    for k, v in m.items():
+        unit = " × the rounds run" if k in verdicts.RELATIVE_MARGINS else ""
+        parts.append(f"{METRICS.get(k, k)} {v:g}{unit}")
+    return ", ".join(parts)
+
+
 def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reproduction report") -> str:
     lines = [
         f"# {title}",
         "",
         "Generated by `bapp-figures` from the result rows; do not edit by hand.",
         "",
-        "Intervals: per-configuration means carry a 95 % Student-t interval over trials; paired "
-        "differences (same trial index = same hazard map) and ratios carry a 95 % percentile "
-        f"bootstrap interval ({BOOTSTRAP_RESAMPLES} resamples, `numpy.random.default_rng({BOOTSTRAP_SEED})`). "
-        "A comparison is significant when its interval excludes 0 and it rests on at least "
-        f"{MIN_SIGNIFICANT_N} paired trials (fewer never count). A claim **holds** when every "
-        "comparison behind it is significantly in its favour, **does not hold** when any is "
-        "significantly against it, and is **inconclusive** otherwise.",
+        "Intervals: per-configuration means carry a 95 % Student-t interval over trials. A paired "
+        "comparison (same trial index = same hazard map) of A against B on one metric reads *better* "
+        "or *worse* when the 95 % t interval of the per-trial differences excludes 0 on that side, "
+        "*equivalent within δ* when the 90 % interval lies inside (−δ, δ) (the two one-sided tests, "
+        "TOST), and *undecided* otherwise; δ is the metric's practical margin (`report.margins`, "
+        f"docs/model.md): {margins_text()}. Fewer than {verdicts.MIN_TRIALS} paired trials never decide. "
+        "A claim **holds** when every comparison it needs is better (intersection-union test: each at "
+        "2.5 % one-sided, no adjustment needed), **does not hold** when one is worse after Holm's "
+        "adjustment over the claim's comparisons (2.5 %), reads **no difference larger than δ** (the "
+        "claim as stated is refuted) when a comparison it needs is equivalent within δ after Holm (5 %) "
+        "and none is worse, and is **undecided** otherwise. When nothing differs, false \"holds\" and "
+        "false \"does not hold\" are each at most 2.5 %, together at most 5 % (SPEC §13; measured in "
+        "`make bench`, section \"How often these verdicts are wrong\" of the decided report). Ratios "
+        f"(the Fig. 5a speed-up) carry a 95 % percentile bootstrap interval ({BOOTSTRAP_RESAMPLES} resamples, "
+        f"`numpy.random.default_rng({BOOTSTRAP_SEED})`).",
         "",
         "Resolution: next to each paired comparison, the half-width of its 95 % interval and the "
         "minimal detectable effect at 80 % power, MDE₈₀ = (z_0.975 + z_0.8) · sd_diff / √n "
         "(normal approximation, sd_diff the standard deviation of the per-trial differences): a true "
-        "difference of that size would be found significant in 80 % of repetitions with this many "
-        "trials. A comparison without a significant difference reads \"no difference larger than X\", "
-        "X the end of its 95 % interval farthest from 0.",
+        "difference of that size would be found in 80 % of repetitions with this many trials. "
+        "`bapp-decide` runs more trials until each comparison is decided (the decided report).",
         "",
         "## Summary",
         "",

@@ -124,3 +124,23 @@ def test_decisive_share_is_the_mean_of_per_trial_shares():
     assert shares["tid"].mean == 0.0
     text = "\n".join(atlas.report_section(atlas.fig3_verdicts(df), atlas.decisive_shares(df)))
     assert "share decisive" in text and "BAPP-SIG" in text
+
+
+def test_benjamini_hochberg_across_cells_demotes_weak_decided_cells_and_states_expected_wrong():
+    from bapp import verdicts as engine
+
+    def cell(i, p_holds):
+        d = engine.Decision(engine.HOLDS if p_holds <= 0.025 else engine.UNDECIDED_CLAIM, p_holds, 1.0, 1.0)
+        return atlas.CellVerdict("tid_fastest", {"failure_model": "per_step", "explorer_malfunction": 0.1,
+                                                 "density": 0.2, "prior": str(i), "lethality": 0.9},
+                                 d.verdict, 0.01, "entropy AUC", 25, [f"h{i}"], d)
+
+    cells = [cell(i, 1e-6) for i in range(3)] + [cell(3, 0.02)] + [cell(4 + i, 0.5) for i in range(20)]
+    r = atlas.adjust(cells)
+    assert [c.shown for c in cells[:3]] == [report.HOLDS] * 3
+    # p = 0.04 (directional) is 4th of 24: BH needs <= 0.05 * 4 / 24
+    assert cells[3].verdict == report.HOLDS and cells[3].shown == report.INCONCLUSIVE
+    assert r.decided == 3
+    text = "\n".join(atlas.report_section(cells))
+    assert "Decided cells: 4 of 24 before the adjustment, 3 after" in text
+    assert "decided before the adjustment, undecided after" in text

@@ -34,9 +34,22 @@ def _tid_copies_sig():
     return df
 
 
-def test_tid_tied_with_sig_is_inconclusive():
+def test_tid_tied_with_sig_reads_no_difference_larger_than_the_margin():
+    # every TID-vs-SIG difference is 0: equivalent within δ, so "TID fastest" is refuted as stated
     c = report.claim_tid_fastest(_tid_copies_sig())
+    assert c.verdict == report.NO_DIFFERENCE
+    assert c.decision.settled["λ=0.9:auc_entropy:sig-tid"] == "equivalent within δ"
+    assert c.decision.settled["λ=0.9:auc_entropy:random-tid"] == "better"
+
+
+def test_tid_tied_with_sig_on_a_tight_margin_still_reads_no_difference_but_a_noisy_tie_is_undecided():
+    df = fig3_frame(BASE_RATES, BASE_LOSS)
+    # SIG and TID draw from the same rate (independent noise): no difference, but 6 trials
+    # cannot show equivalence within a margin far below the noise
+    same = fig3_frame(dict(BASE_RATES, tid=BASE_RATES["sig"]), BASE_LOSS)
+    c = report.claim_tid_fastest(same, margins={"auc_entropy": 1e-6})
     assert c.verdict == report.INCONCLUSIVE
+    assert c.decision.undecided
 
 
 def test_sig_fewest_robots_lost():
@@ -122,11 +135,14 @@ def test_resolution_is_the_interval_half_width_and_the_mde_at_80_percent_power()
     assert report.undecided(stats.bootstrap_mean([0.1, 0.2])).startswith("too few paired trials")
 
 
-def test_inconclusive_comparisons_state_what_they_rule_out():
+def test_comparison_rows_give_estimate_tost_interval_margin_resolution_and_outcome():
     body = "\n".join(report.claim_tid_fastest(_tid_copies_sig()).body)
-    # the TID-vs-SIG rows are tied exactly: the interval is [0, 0]
-    assert "| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [0, 0] (n=6) | ±0 / 0 | no difference larger than 0 |" in body
+    # the TID-vs-SIG rows are tied exactly: both intervals are [0, 0], inside ±δ
+    assert ("| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [0, 0] (n=6) | [0, 0] vs ±0.01 | ±0 / 0 "
+            "| equivalent within δ |") in body
     assert "resolution: CI half-width / MDE₈₀" in body
+    wide = report.claim_tid_fastest(_tid_copies_sig(), margins={"auc_entropy": 0.5})
+    assert "[0, 0] vs ±0.5" in "\n".join(wide.body)
 
 
 def test_cluster_share_pools_the_trials_and_resamples_them_whole():
