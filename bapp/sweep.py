@@ -41,6 +41,7 @@ class Job:
     resolved: dict
     results_options: runner.ResultsOptions = field(default_factory=runner.ResultsOptions)
     tune: TuneConfig = field(default_factory=TuneConfig)
+    lines: list = field(default_factory=list)  # the override lines this job was composed from
 
     @property
     def config_hash(self) -> str:
@@ -213,6 +214,7 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                         checked_dirs.add(j.results_dir)
                 except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
                     raise Refused(error_line(exc)) from None
+                j.lines = list(lines)
                 jobs.append(j)
             for spec in sorted({j.options.trial_fn for j in jobs}):
                 try:

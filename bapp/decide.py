@@ -1,0 +1,487 @@
+"""``bapp-decide``: run a preset's trials in batches until every claim's comparisons are decided.
+
+    bapp-decide experiment=fig3
+    bapp-decide experiment=atlas decide.max_trials=400
+    bapp-decide experiment=fig5a workers=2 results_dir=outputs/results
+
+It takes the overrides of ``bapp-run`` (launchers included: each batch goes through the runner,
+``python -m bapp.cli -m ...``, so trial i stays trial i, finished trials are reused and a
+SLURM/Ray launcher applies). Looks are fixed in advance (:class:`bapp.verdicts.Schedule`):
+the preset's trials (or ``decide.first_trials``), doubling up to ``decide.max_trials``. After
+each look it recomputes every claim's comparisons with sequential p-values (alpha spending,
+``decide.spending``), freezes those that are decided, and runs the next look only for the
+configurations an undecided comparison needs. It stops when none is undecided or at the last
+look, and writes ``REPORT.md`` and ``verdicts.json`` to ``decide.out`` (default
+``outputs/decide/<experiment>``). Run again, it finds every trial on disk and computes nothing.
+
+Exit codes: 0 done, 1 the runner failed, 2 bad input (one line naming the key).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+PROG = "bapp-decide"
+#: experiment -> the claims bapp-decide decides on its rows
+CLAIM_SETS = {
+    "fig3": ("tid_fastest", "sig_safest", "bapp_beats_baselines"),
+    "atlas": ("tid_fastest", "sig_safest", "bapp_beats_baselines"),
+    "fig5a": ("scaling",),
+    "atlas_fig5a": ("scaling",),
+    "fig5b": ("budget",),
+    "atlas_fig5b": ("budget",),
+}
+#: the experiments whose cells vary a setting (one verdict per claim and cell)
+CELL_AXES = {
+    "atlas": ("failure_model", "explorer_malfunction", "density", "prior", "lethality"),
+    "atlas_fig5a": ("failure_model", "explorer_malfunction"),
+    "atlas_fig5b": ("failure_model", "explorer_malfunction"),
+}
+
+
+class BadInput(Exception):
+    """One line naming the key, the value and what is allowed."""
+
+
+def _log(msg: str) -> None:
+    print(f"[{PROG}] {msg}", file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------------- the plan
+@dataclass
+class Plan:
+    argv: list
+    experiment: str
+    jobs: list  # bapp.sweep.Job, one per configuration
+    schedule: object  # bapp.verdicts.Schedule
+    margins: dict
+    out: Path
+    results_dir: Path
+
+    @property
+    def max_trials(self) -> int:
+        return self.schedule.looks[-1]
+
+
+def plan(argv: list[str]) -> Plan:
+    """Compose and validate everything before any trial; BadInput with one line otherwise."""
+    from bapp import verdicts
+    from bapp.sweep import Refused, canonical, compose_jobs
+
+    argv = [a for a in canonical(list(argv)) if a not in ("-m", "--multirun")]
+    exps = [a.split("=", 1)[1] for a in argv if a.startswith("experiment=")]
+    if not exps:
+        raise BadInput(f"experiment: missing; allowed: experiment=<one of {', '.join(CLAIM_SETS)}>")
+    if exps[-1] not in CLAIM_SETS:
+        raise BadInput(f"experiment={exps[-1]}: bapp-decide has no claims for it; allowed: {', '.join(CLAIM_SETS)}")
+    try:
+        jobs = compose_jobs(["-m", *argv], every=True).jobs
+    except Refused as exc:
+        raise BadInput(str(exc)) from None
+    if not jobs:
+        raise BadInput(f"{' '.join(argv)}: composes no job")
+    resolved = jobs[0].resolved
+    dec = resolved.get("decide", {}) or {}
+    try:
+        margins = verdicts.check_margins(resolved.get("report", {}).get("margins", {}) or {})
+        first = dec.get("first_trials")
+        first = jobs[0].trials if first is None else first
+        if isinstance(first, bool) or not isinstance(first, int):
+            raise ValueError(f"decide.first_trials={first!r}: must be null or an integer >= {verdicts.MIN_TRIALS}")
+        max_trials = dec.get("max_trials")
+        if isinstance(max_trials, bool):
+            raise ValueError(f"decide.max_trials={max_trials!r}: must be an integer >= the first look ({first})")
+        schedule = verdicts.Schedule.doubling(first, max_trials, dec.get("spending", "obf"))
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    out = Path(dec.get("out") or f"outputs/decide/{exps[-1]}")
+    return Plan(argv, exps[-1], jobs, schedule, margins, out, jobs[0].results_dir)
+
+
+# ---------------------------------------------------------------------- claims on the rows
+@dataclass
+class ClaimCell:
+    """One claim in one cell: the claim function on that cell's rows, and how a comparison's
+    labels map to configurations."""
+
+    claim: str
+    setting: dict
+    evaluate: Callable  # df -> report.Claim
+    hash_of: Callable  # (comparison key, label) -> config hash
+    frozen: dict = field(default_factory=dict)  # comparison key -> sequential Comparison (decided: fixed)
+    decided: dict = field(default_factory=dict)  # comparison key -> outcome once decided
+    fixed: Optional[object] = None  # the claim at the first look (the fixed-trial rule)
+    last: Optional[object] = None  # the claim at the latest look
+    decision: Optional[object] = None  # the sequential decision
+    requirements: list = field(default_factory=list)  # with the sequential comparisons
+
+
+def _labels(key: str) -> tuple[Optional[float], str, str]:
+    """(lambda or None, label b, label a) of a comparison key '[λ=x:]metric:b-a'."""
+    parts = key.split(":")
+    lam = float(parts[0][2:]) if parts[0].startswith("λ=") else None
+    b, a = parts[-1].split("-")
+    return lam, b, a
+
+
+def claim_cells(experiment: str, df, jobs, margins: dict) -> list[ClaimCell]:
+    """Every (claim, cell) of ``experiment``'s rows ``df`` (the columns of its cell axes attached)."""
+    from bapp.figures import report
+
+    fns = {"tid_fastest": report.claim_tid_fastest, "sig_safest": report.claim_sig_safest,
+           "bapp_beats_baselines": report.claim_bapp_beats_baselines, "scaling": report.claim_scaling,
+           "budget": report.claim_budget}
+    axes = CELL_AXES.get(experiment, ())
+    fig3 = CLAIM_SETS[experiment][0] != "scaling" and CLAIM_SETS[experiment][0] != "budget"
+    out = []
+    groups = [({}, df)] if not axes else [(dict(zip(axes, v if isinstance(v, tuple) else (v,))), g)
+                                           for v, g in _groupby(df, list(axes))]
+    for setting, cell in groups:
+        if fig3:
+            hashes = {(str(p), float(l)): str(h) for (p, l, h), _ in cell.groupby(["planner", "lethality", "config_hash"])}
+            lams = tuple(sorted(float(x) for x in cell["lethality"].unique()))
+
+            def hash_of(key, label, hashes=hashes):
+                lam, _, _ = _labels(key)
+                return hashes[(label, lam)]
+        else:
+            hashes = {str(int(n)): str(h) for (n, h), _ in cell.groupby(["n_robots", "config_hash"])}
+
+            def hash_of(key, label, hashes=hashes):
+                return hashes[label]
+        for claim in CLAIM_SETS[experiment]:
+            fn = fns[claim]
+            if fig3:
+                def evaluate(d, fn=fn, lams=lams, setting=setting):
+                    return fn(_select(d, setting), lethalities=lams, experiment=experiment, margins=margins)
+            else:
+                def evaluate(d, fn=fn, setting=setting):
+                    return fn(_select(d, setting), experiment=experiment, margins=margins)
+            out.append(ClaimCell(claim, setting, evaluate, hash_of))
+    return out
+
+
+def _groupby(df, axes):
+    d = df.copy()
+    if "prior" in d.columns:
+        from bapp.figures.atlas import _prior_label
+
+        d["prior"] = d["prior"].map(_prior_label)
+    return d.groupby(axes, sort=True)
+
+
+def _select(df, setting: dict):
+    if not setting:
+        return df
+    d = df
+    if "prior" in setting:
+        from bapp.figures.atlas import _prior_label
+
+        d = d.assign(prior=d["prior"].map(_prior_label))
+    m = None
+    for k, v in setting.items():
+        mk = d[k] == v
+        m = mk if m is None else m & mk
+    return d[m]
+
+
+# ---------------------------------------------------------------------- one look
+def update(cell: ClaimCell, claim, share: float) -> None:
+    """Fold the claim measured at this look into the cell's sequential state."""
+    from bapp import verdicts
+
+    reqs = []
+    for r in claim.requirements:
+        comps = []
+        for c in r.comparisons:
+            if c.key in cell.decided:
+                comps.append(cell.frozen[c.key])
+            else:
+                comps.append(verdicts.sequential(c, share, cell.frozen.get(c.key)))
+        reqs.append(verdicts.Requirement(r.label, tuple(comps), r.mode))
+    decision = verdicts.decide(reqs)
+    for r in reqs:
+        for c in r.comparisons:
+            cell.frozen[c.key] = c
+            if c.key not in cell.decided and decision.settled.get(c.key) != verdicts.UNDECIDED:
+                cell.decided[c.key] = decision.settled[c.key]
+    cell.requirements = reqs
+    cell.decision = decision
+    cell.last = claim
+
+
+def needed(cells: list[ClaimCell]) -> set[str]:
+    """Config hashes an undecided comparison needs."""
+    out = set()
+    for cell in cells:
+        for r in cell.requirements:
+            for c in r.comparisons:
+                if c.key not in cell.decided:
+                    _, b, a = _labels(c.key)
+                    out |= {cell.hash_of(c.key, b), cell.hash_of(c.key, a)}
+    return out
+
+
+def undecided_count(cells) -> tuple[int, int]:
+    total = sum(len(r.comparisons) for c in cells for r in c.requirements)
+    return total - sum(len(c.decided) for c in cells), total
+
+
+# ---------------------------------------------------------------------- running trials
+def _groups(jobs) -> list[list[str]]:
+    """Override lines covering exactly ``jobs``: configurations that differ in one key are
+    merged into one command (``key=v1,v2``), repeatedly, so a full product is one command."""
+    groups = [{x.split("=", 1)[0]: x.split("=", 1)[1] for x in j.lines if not x.startswith("trials=")}
+              for j in jobs]
+    changed = True
+    while changed and len(groups) > 1:
+        changed = False
+        for k in sorted({k for g in groups for k in g}):
+            merged: dict = {}
+            for g in groups:
+                rest = tuple(sorted((a, v) for a, v in g.items() if a != k))
+                merged.setdefault(rest, []).append(g.get(k))
+            plain = all(None not in v and not any(c in x for x in v for c in "[]{}'\"") for v in merged.values())
+            if len(merged) < len(groups) and plain:
+                groups = [dict(rest, **{k: ",".join(dict.fromkeys(",".join(v).split(",")))}) for rest, v in merged.items()]
+                changed = True
+    return [[f"{k}={v}" for k, v in g.items()] for g in groups]
+
+
+def run_trials(jobs, n: int, results_dir) -> int:
+    """Ask the runner for trials 0..n-1 of ``jobs`` (those not on disk); its exit code."""
+    from bapp.results import done_trials
+
+    todo = [j for j in jobs if len({t for t in done_trials(j.results_dir, j.config_hash) if t < n}) < n]
+    if not todo:
+        return 0
+    for lines in _groups(todo):
+        cmd = [sys.executable, "-m", "bapp.cli", "-m", *lines, f"trials={n}"]
+        _log("running: " + " ".join(cmd[3:]))
+        proc = subprocess.run(cmd, stdout=subprocess.DEVNULL)
+        if proc.returncode != 0:
+            _log(f"the runner failed (exit {proc.returncode}); finished trials are kept; run the same command again")
+            return proc.returncode
+    return 0
+
+
+def load_rows(results_dir, jobs, n_of: dict, experiment: str):
+    """The rows of ``jobs``, each config's first ``n_of[hash]`` trials, with the cell axes."""
+    from bapp.figures.data import attach_config, load
+
+    df = load(results_dir, config_hash=sorted(n_of))
+    if df.empty:
+        return df
+    df = df[df["trial"] < df["config_hash"].map(n_of)].reset_index(drop=True)
+    cols = [c for c in CELL_AXES.get(experiment, ()) if c not in ("lethality",)]
+    return attach_config(df, results_dir, cols)
+
+
+# ---------------------------------------------------------------------- the command
+def decide_all(p: Plan, run: Callable = run_trials, log: Callable = _log) -> dict:
+    """Run the looks of ``p``; returns the verdicts document (also written to disk)."""
+    t0 = time.time()
+    jobs = {j.config_hash: j for j in p.jobs}
+    n_of = {h: 0 for h in jobs}
+    active = set(jobs)
+    cells: Optional[list[ClaimCell]] = None
+    shares = p.schedule.shares
+    looks_done = 0
+    for k, (n, share) in enumerate(zip(p.schedule.looks, shares)):
+        code = run([jobs[h] for h in sorted(active)], n, p.results_dir)
+        if code:
+            raise SystemExit(code)
+        for h in active:
+            n_of[h] = n
+        df = load_rows(p.results_dir, p.jobs, n_of, p.experiment)
+        if cells is None:
+            cells = claim_cells(p.experiment, df, p.jobs, p.margins)
+        for cell in cells:
+            claim = cell.evaluate(df)
+            if k == 0:
+                cell.fixed = claim
+            update(cell, claim, share)
+        looks_done = k + 1
+        left, total = undecided_count(cells)
+        active = needed(cells)
+        log(f"look {k + 1}/{len(p.schedule.looks)} at {n} trials: {left} of {total} comparisons still undecided; "
+            f"{len(active)} of {len(jobs)} configurations continue ({time.time() - t0:.0f} s)")
+        if not active:
+            break
+    doc = document(p, cells, n_of, looks_done, time.time() - t0)
+    write(p, doc, cells)
+    return doc
+
+
+def _f(x):
+    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
+
+
+def document(p: Plan, cells, n_of, looks_done, seconds) -> dict:
+    from bapp import verdicts
+
+    fdr = None
+    if p.experiment in CELL_AXES and p.experiment != "atlas_fig5a":
+        fdr = verdicts.fdr_verdicts([c.decision for c in cells])
+    entries = []
+    for i, c in enumerate(cells):
+        hashes = sorted({c.hash_of(x.key, lab) for r in c.requirements for x in r.comparisons
+                         for lab in _labels(x.key)[1:]})
+        comps = []
+        for r in c.requirements:
+            for x in r.comparisons:
+                lo, hi = x.ci
+                tlo, thi = x.tost_ci
+                comps.append({"key": x.key, "metric": x.metric, "n": x.n, "estimate": _f(x.mean),
+                              "interval95": [_f(lo), _f(hi)], "interval90": [_f(tlo), _f(thi)],
+                              "margin": _f(x.margin), "p_better": _f(x.p_better), "p_worse": _f(x.p_worse),
+                              "p_equivalent": _f(x.p_equiv), "outcome": c.decided.get(x.key, verdicts.UNDECIDED),
+                              "half_width": _f(x.half_width), "mde80": _f(x.mde80)})
+        verdict = c.decision.verdict
+        if c.claim == "scaling":  # the speed-up band is read on the last look's rows (report.claim_scaling)
+            verdict = _scaling_verdict(c)
+        entries.append({
+            "claim": c.claim, "setting": {k: _plain(v) for k, v in c.setting.items()},
+            "verdict": verdict, "verdict_fixed": c.fixed.verdict,
+            "verdict_adjusted": fdr.verdicts[i] if fdr is not None else None,
+            "trials": {h: n_of[h] for h in hashes}, "comparisons": comps,
+        })
+    return {"experiment": p.experiment, "looks": list(p.schedule.looks), "spending": p.schedule.spending,
+            "shares": list(p.schedule.shares), "margins": dict(verdicts.DEFAULT_MARGINS, **p.margins),
+            "looks_run": looks_done, "seconds": round(seconds, 1),
+            "trials_total": int(sum(n_of.values())), "configurations": len(n_of),
+            "expected_wrong_decided": fdr.expected_wrong if fdr is not None else None,
+            "entries": entries}
+
+
+def _scaling_verdict(c: ClaimCell) -> str:
+    from bapp import verdicts
+
+    if c.decision.verdict == verdicts.FAILS or c.decision.verdict == verdicts.NO_DIFFERENCE:
+        return c.decision.verdict
+    v = c.last.verdict
+    return v if v in (verdicts.HOLDS, verdicts.FAILS) else verdicts.UNDECIDED_CLAIM
+
+
+def _plain(v):
+    return v.item() if hasattr(v, "item") else v
+
+
+def write(p: Plan, doc: dict, cells) -> None:
+    from bapp.results import write_json_atomic
+
+    p.out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(p.out / "verdicts.json", doc)
+    (p.out / "REPORT.md").write_text(render(doc), encoding="utf-8")
+    _log(f"wrote {p.out / 'REPORT.md'} and {p.out / 'verdicts.json'}")
+
+
+def render(doc: dict, calibration: Optional[dict] = None) -> str:
+    """The decided report of one experiment."""
+    from bapp.figures.report import TITLES, _table
+    from bapp.figures.atlas import TEAM_TITLES
+
+    titles = {k: TEAM_TITLES.get(k, TITLES[k]) for k in TITLES if "{" not in TITLES[k] or k in TEAM_TITLES}
+    lines = [f"# Decided verdicts: {doc['experiment']}", "",
+             "Generated by `bapp-decide`; a separate, labelled report: the paper presets and `make figures` "
+             "keep their 25 trials. Each comparison ran until it was better, worse or equivalent within δ, "
+             f"or until {doc['looks'][-1]} trials per configuration. Looks at {', '.join(map(str, doc['looks']))} "
+             f"trials, alpha spent per look ({doc['spending']}): "
+             + ", ".join(f"{s:.3g}" for s in doc["shares"])
+             + " (sequential p-value = min over looks of p / share; Bonferroni-split group-sequential design, "
+             "docs/model.md). Margins δ: " + ", ".join(f"{k} {v:g}" for k, v in doc["margins"].items())
+             + " (rounds_to_half: a share of the rounds run).", "",
+             f"Looks run: {doc['looks_run']}; trials computed or reused: {doc['trials_total']} over "
+             f"{doc['configurations']} configurations; time {doc['seconds']:.0f} s.", ""]
+    cal = calibration if calibration is not None else _calibration()
+    adj = doc.get("expected_wrong_decided") is not None
+    head = ["claim", "cell", "verdict at the preset's trials (fixed rule)", "decided verdict"]
+    head += ["after Benjamini-Hochberg"] if adj else []
+    head += ["trials per configuration"]
+    rows = []
+    for e in doc["entries"]:
+        cell = ", ".join(f"{k} = {v}" for k, v in e["setting"].items()) or "paper setting"
+        tr = sorted(set(e["trials"].values()))
+        row = [titles.get(e["claim"], e["claim"]), cell, e["verdict_fixed"], f"**{e['verdict']}**"]
+        row += [str(e["verdict_adjusted"])] if adj else []
+        row += ["–".join(map(str, (tr[0], tr[-1]))) if len(tr) > 1 else str(tr[0])]
+        rows.append(row)
+    lines += ["## Verdicts", ""] + _table(rows, head)
+    if adj:
+        decided = sum(e["verdict_adjusted"] != "undecided" for e in doc["entries"])
+        lines += ["", f"Decided cells after Benjamini-Hochberg (q = 0.05): {decided} of {len(doc['entries'])}; "
+                  f"expected number of wrong decided cells at most about {doc['expected_wrong_decided']:.2g}."]
+    if len(doc["entries"]) <= 8:
+        for e in doc["entries"]:
+            lines += ["", f"### {titles.get(e['claim'], e['claim'])}: **{e['verdict']}**", ""]
+            crow = []
+            for c in e["comparisons"]:
+                lo, hi = c["interval95"]
+                crow.append([c["key"], _g(c["estimate"]) + f" [{_g(lo)}, {_g(hi)}]", f"±{_g(c['margin'])}",
+                             str(c["n"]), f"{_g(c['p_better'])} / {_g(c['p_worse'])} / {_g(c['p_equivalent'])}",
+                             c["outcome"]])
+            lines += _table(crow, ["comparison (advantage of the claimed winner)", "estimate [95 % t CI]", "margin δ",
+                                   "paired trials", "sequential p: better / worse / equivalent", "outcome"])
+    lines += ["", "## How often these verdicts are wrong", ""] + calibration_lines(cal)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _g(x) -> str:
+    return "n/a" if x is None else f"{x:.3g}"
+
+
+CALIBRATION_FILE = Path("outputs/calibration/aa.json")
+
+
+def _calibration() -> Optional[dict]:
+    try:
+        return json.loads(CALIBRATION_FILE.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def calibration_lines(cal: Optional[dict]) -> list[str]:
+    if not cal:
+        return ["Not measured here: `make calibrate` (or `make bench`) runs the A/A calibration "
+                "(benchmarks/calibration.py) and writes outputs/calibration/aa.json, which this section reads."]
+    lines = [f"A/A calibration: {cal['cells']} null cells, every planner label the same planner "
+             f"({cal['planner']}) on independent seeds; {cal['setting']}. Share of claims that read "
+             "\"holds\" or \"does not hold\" (both wrong here), with its 95 % Clopper-Pearson interval; "
+             "target at most 5 %.", ""]
+    rows = [[r["claim"], r["rule"], f"{r['false']} of {r['cells']}", f"{100 * r['rate']:.1f} % "
+             f"[{100 * r['low']:.1f}, {100 * r['high']:.1f}]", f"{r.get('mean_trials', float('nan')):.0f}"]
+            for r in cal["rows"]]
+    from bapp.figures.report import _table
+
+    return lines + _table(rows, ["claim", "rule", "false verdicts", "rate [95 % CI]", "mean trials per configuration"])
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    try:
+        p = plan(argv)
+    except BadInput as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        decide_all(p)
+    except SystemExit as exc:
+        return int(exc.code or 1)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; finished trials are kept; run the same command again to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""bapp-decide: looks through the runner, decided comparisons frozen, a second run computes nothing."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bapp import decide
+
+TINY = ["experiment=fig3", "rounds=3", "grid.rows=4", "grid.cols=4", "path_length=3", "trials=5",
+        "decide.max_trials=10", "workers=1", "lethality=0.9"]
+
+
+@pytest.mark.parametrize("args, line", [
+    (["experiment=smoke"], "experiment=smoke: bapp-decide has no claims for it"),
+    (["experiment=fig3", "decide.max_trials=3"], "decide.max_trials=3: must be an integer >= the first look (25)"),
+    (["experiment=fig3", "decide.spending=x"], "decide.spending='x': allowed: obf, pocock"),
+    (["experiment=fig3", "report.margins.robots_lost=0"], "report.margins.robots_lost=0.0: must be a finite number > 0"),
+    ([], "experiment: missing"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, line, capsys, tmp_path):
+    assert decide.main([*args, f"results_dir={tmp_path}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("bapp-decide: error: ") and line in err[0]
+
+
+def test_decide_runs_looks_writes_verdicts_and_a_second_run_computes_nothing(tmp_path, capsys):
+    args = [*TINY, f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
+    p = decide.plan(args)
+    assert p.schedule.looks == (5, 10) and len(p.jobs) == 4  # 4 planners at one lethality
+    calls = []
+
+    def run(jobs, n, results_dir):
+        calls.append((n, len(jobs)))
+        return decide.run_trials(jobs, n, results_dir)
+
+    doc = decide.decide_all(p, run=run)
+    err = capsys.readouterr().err
+    assert "look 1/2 at 5 trials:" in err and "comparisons still undecided" in err
+    on_disk = json.loads((tmp_path / "out" / "verdicts.json").read_text())
+    assert on_disk == json.loads(json.dumps(doc))
+    assert {e["claim"] for e in doc["entries"]} == set(decide.CLAIM_SETS["fig3"])
+    for e in doc["entries"]:
+        assert e["verdict"] in ("holds", "does not hold", "no difference larger than δ", "undecided")
+        assert set(e["trials"].values()) <= {5, 10}
+        for c in e["comparisons"]:
+            assert {"estimate", "interval95", "margin", "outcome", "n"} <= set(c)
+    assert "## How often these verdicts are wrong" in (tmp_path / "out" / "REPORT.md").read_text()
+    # the same command again: every trial is on disk, the runner is not asked for any
+    before = {f.name for f in (tmp_path / "r").rglob("*.parquet")}
+    calls.clear()
+    again = decide.decide_all(decide.plan(args), run=run)
+    assert {f.name for f in (tmp_path / "r").rglob("*.parquet")} == before
+    assert [e["verdict"] for e in again["entries"]] == [e["verdict"] for e in doc["entries"]]
+
+
+def test_a_decided_comparison_is_frozen_and_its_configurations_stop():
+    from bapp import verdicts as v
+
+    cell = decide.ClaimCell("tid_fastest", {}, None, lambda key, label: label)
+    big = v.compare([1.0, 1.2, 0.9, 1.1, 1.3, 1.0], 0.1, key="λ=0.9:auc_entropy:random-tid")
+    noisy = v.compare([0.5, -0.4, 0.3, -0.2, 0.1, 0.0], 0.1, key="λ=0.9:auc_entropy:sig-tid")
+
+    class C:
+        requirements = [v.Requirement(big.key, (big,)), v.Requirement(noisy.key, (noisy,))]
+
+    decide.update(cell, C, share=1.0)
+    assert cell.decided == {big.key: v.BETTER}
+    assert decide.needed([cell]) == {"sig", "tid"}
+    first = cell.frozen[big.key]
+    # a later look with other numbers for the decided comparison does not move it
+    flipped = v.compare([-1.0] * 6, 0.1, key=big.key)
+
+    class D:
+        requirements = [v.Requirement(big.key, (flipped,)), v.Requirement(noisy.key, (noisy,))]
+
+    decide.update(cell, D, share=1.0)
+    assert cell.decided[big.key] == v.BETTER and cell.frozen[big.key] is first
+
+
+def test_groups_cover_exactly_the_active_configurations():
+    from types import SimpleNamespace as S
+
+    jobs = [S(lines=["experiment=fig3", f"planner={p}", f"lethality={lam}", "trials=5"])
+            for p in ("a", "b", "c") for lam in (0.7, 0.9)]
+    assert decide._groups(jobs) == [["experiment=fig3", "lethality=0.7,0.9", "planner=a,b,c"]]
+    two = decide._groups([jobs[0], jobs[3]])  # (a, 0.7) and (b, 0.9): not a product
+    assert sorted(map(sorted, two)) == [["experiment=fig3", "lethality=0.7", "planner=a"],
+                                        ["experiment=fig3", "lethality=0.9", "planner=b"]]
