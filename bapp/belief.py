@@ -18,7 +18,9 @@ branch uses ``S a_i / s_i`` for the survival of the path given a hazard at i.
 
 Only these marginals are kept (mean-field), cells off the path are untouched. The failure
 branch is evaluated in log space with ``expm1``/``log1p`` so that ``1 - S`` and
-``1 - a_i prod_{j!=i} s_j`` keep full relative precision when S is close to 1.
+``1 - a_i prod_{j!=i} s_j`` keep full relative precision when S is close to 1, and s_i is
+formed without cancellation when it is far below 1 (:func:`_survival`), so a return of tiny
+but positive probability is never refused as impossible.
 """
 
 from __future__ import annotations
@@ -94,6 +96,29 @@ def visit_counts(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return uniq[order], counts[order]
 
 
+def _survival(p, log_a, log_b):
+    """``(log s_i, p_i a_i / s_i)`` of s_i = p_i a_i + (1 - p_i) b_i, with full relative precision.
+
+    Both forms below add non-negative terms, so neither cancels. Where s_i >= 1/2 its
+    complement 1 - s_i = p_i (1 - a_i) + (1 - p_i)(1 - b_i) is formed with ``expm1`` and
+    ``log s_i = log1p(-(1 - s_i))`` keeps the precision a return's posterior and the failure
+    branch's ``1 - S`` need when S is close to 1. Where s_i < 1/2 the sum itself is formed in
+    log space (``logaddexp``), so that a tiny survival (a likely hazard under lethality near 1)
+    stays exact instead of coming out as 1 - (a rounded number close to 1), or 0: the old
+    single route lost every digit below about 1e-16 and called a possible return impossible.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", under="ignore"):
+        log_p, log_q = np.log(p), np.log1p(-p)
+        oms = p * (-np.expm1(log_a)) + (1.0 - p) * (-np.expm1(log_b))
+        big = oms <= 0.5
+        log_s = np.where(big, np.log1p(-oms), np.logaddexp(log_p + log_a, log_q + log_b))
+        # the return posterior p a / s: directly where s is a normal number, else in log space
+        s = np.where(big, 1.0 - oms, p * np.exp(log_a) + (1.0 - p) * np.exp(log_b))
+        direct = p * np.exp(log_a) / s
+        post0 = np.where(s > 1e-300, direct, np.exp(log_p + log_a - log_s))
+    return log_s, post0
+
+
 def posteriors(p, lam, gamma, n, failure_model="per_step"):
     """Per-cell survival terms and both posteriors for distinct cells (all 1-D arrays).
 
@@ -106,32 +131,26 @@ def posteriors(p, lam, gamma, n, failure_model="per_step"):
         log_a = n * np.log1p(-lam)  # -inf when lam == 1
         log_b = np.zeros_like(n) if per_path else n * np.log1p(-gamma)
         path = float(np.log1p(-gamma)) if per_path else 0.0  # survival of the malfunction draw
-        a = np.exp(log_a)
-        b = np.exp(log_b)
-        one_minus_s = p * (-np.expm1(log_a)) + (1.0 - p) * (-np.expm1(log_b))
-        s = 1.0 - one_minus_s
-        log_s = np.log1p(-one_minus_s)
+        log_s, post0 = _survival(p, log_a, log_b)
         log_S = float(np.sum(log_s)) + path
-        S = np.exp(log_S)
-        post0 = p * a / s
         # 1 - a_i * prod_{j != i} s_j, computed as -expm1(log a_i + log S - log s_i) when s_i > 0;
         # when s_i == 0 the product over the others is taken explicitly.
         log_others = log_S - log_s
-        zero = s == 0.0
+        zero = log_s == -np.inf
         if np.any(zero):
-            others = np.array([np.sum(np.delete(log_s, i)) + path for i in range(len(s))])
+            others = np.array([np.sum(np.delete(log_s, i)) + path for i in range(len(log_s))])
             log_others = np.where(zero, others, log_others)
         not_a_others = -np.expm1(log_a + log_others)
         one_minus_S = -np.expm1(log_S)
         post1 = p * not_a_others / one_minus_S
-    if S == 0.0:
-        post0 = np.full_like(p, np.nan)
+    # a return is impossible only when log S = -inf: S itself may underflow while possible
+    impossible_return = log_S == -np.inf
     if one_minus_S == 0.0:
         post1 = np.full_like(p, np.nan)
     # exact fixed points and clipping against rounding
     post0 = np.where(p == 0.0, 0.0, np.where(p == 1.0, 1.0, np.clip(post0, 0.0, 1.0)))
     post1 = np.where(p == 0.0, 0.0, np.where(p == 1.0, 1.0, np.clip(post1, 0.0, 1.0)))
-    if S == 0.0:
+    if impossible_return:
         post0[:] = np.nan
     if one_minus_S == 0.0:
         post1[:] = np.nan

@@ -68,15 +68,30 @@ def shannon(p):
     return _scalar(0.0 - (_xlogx(p) + _xlogx(1.0 - p)))
 
 
-def _prelec_log(p: np.ndarray, alpha: np.ndarray):
-    """Return (w(p), -ln w(p)) of the Prelec weighting; -ln w = beta (-ln p)^alpha."""
+def _neg_log1m(p: np.ndarray) -> np.ndarray:
+    """-ln(1 - p) with -ln 0 = +inf, without warnings: log1p keeps it exact for small p, where
+    forming 1 - p first would round away all but the leading digits of p."""
+    out = np.full(p.shape, np.inf)
+    with np.errstate(under="ignore"):
+        np.log1p(-p, out=out, where=p < 1)
+    np.negative(out, out=out, where=p < 1)
+    return out
+
+
+def _prelec_log(p: np.ndarray, alpha: np.ndarray, nl: np.ndarray | None = None):
+    """Return (w(p), -ln w(p)) of the Prelec weighting; -ln w = beta (-ln p)^alpha.
+
+    ``nl``: -ln p when the caller has it more exactly than from p (p = 1 - x with x small).
+    """
     beta = prelec_beta(alpha)
-    nl = _neg_log(p)
+    if nl is None:
+        nl = _neg_log(p)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
         neg_log_w = beta * np.power(nl, alpha)
         # huge alpha: beta = inf and (-ln p)^alpha = 0 give inf * 0 = NaN; the equal form is exact
         neg_log_w = np.where(np.isfinite(beta), neg_log_w, LN2 * np.power(nl / LN2, alpha))
-        neg_log_w = np.where(p >= 1.0, 0.0, np.where(p <= 0.0, np.inf, neg_log_w))
+        # exact ends, decided on -ln p (not on p, which may have rounded to 1 while -ln p > 0)
+        neg_log_w = np.where(nl <= 0.0, 0.0, np.where(nl == np.inf, np.inf, neg_log_w))
         w = np.exp(-neg_log_w)
     return w, neg_log_w
 
@@ -100,8 +115,9 @@ def behavioral(p, alpha):
     p = _probabilities(p)
     a = check_alpha(alpha)
     total = np.zeros(np.broadcast_shapes(p.shape, a.shape))
-    for q in (p, 1.0 - p):
-        w, nlw = _prelec_log(q, a)
+    # w(1 - p) from -ln(1 - p) = -log1p(-p), not from the rounded 1 - p (SPEC section 3)
+    for q, nl in ((p, _neg_log(p)), (1.0 - p, _neg_log1m(p))):
+        w, nlw = _prelec_log(q, a, nl)
         with np.errstate(invalid="ignore", under="ignore"):
             term = w * nlw  # -w ln w; 0 * inf at q = 0 is handled below
         total = total + np.where(w > 0.0, term, 0.0)

@@ -53,20 +53,23 @@ _LN2 = math.log(2.0)
 
 
 @njit(cache=True, nogil=True)
-def _neg_w_log_w(q, alpha, beta):
-    # -w ln w with w = exp(-beta (-ln q)^alpha): equals w * beta * (-ln q)^alpha
-    if q <= 0.0 or q >= 1.0:
+def _neg_w_log_w(nl, alpha, beta):
+    # -w ln w with w = exp(-beta (-ln q)^alpha), given nl = -ln q: equals w * beta * nl^alpha
+    if nl <= 0.0 or nl == math.inf:
         return 0.0
     if math.isinf(beta):  # alpha above ~1937: beta overflowed; the equal form stays exact
-        t = _LN2 * ((-math.log(q)) / _LN2) ** alpha
+        t = _LN2 * (nl / _LN2) ** alpha
     else:
-        t = beta * (-math.log(q)) ** alpha
+        t = beta * nl ** alpha
     return math.exp(-t) * t if t < math.inf else 0.0
 
 
 @njit(cache=True, nogil=True)
 def _hb(p, alpha, beta):
-    return _neg_w_log_w(p, alpha, beta) + _neg_w_log_w(1.0 - p, alpha, beta)
+    # -ln(1 - p) from log1p: from the rounded 1 - p it would lose the digits of a small p
+    if p <= 0.0 or p >= 1.0:
+        return 0.0
+    return _neg_w_log_w(-math.log(p), alpha, beta) + _neg_w_log_w(-math.log1p(-p), alpha, beta)
 
 
 @njit(cache=True, nogil=True)
@@ -130,17 +133,29 @@ class CellTables:
 
 
 @njit(cache=True, nogil=True)
+def _log_survival(pc, la, lb):
+    """``(ln s, s)`` of a cell's survival s = pc e^la + (1 - pc) e^lb, without cancellation.
+
+    Where s >= 1/2 its complement pc (1 - e^la) + (1 - pc)(1 - e^lb) is formed with expm1 and
+    ln s = log1p(-complement) stays exact near 1; below, s is the sum itself (non-negative terms),
+    so a small survival keeps its relative precision instead of being 1 - (a number near 1).
+    """
+    oms = pc * (-math.expm1(la)) + (1.0 - pc) * (-math.expm1(lb))
+    if oms <= 0.5:
+        return math.log1p(-oms), 1.0 - oms
+    s = pc * math.exp(la) + (1.0 - pc) * math.exp(lb)
+    return (math.log(s) if s > 0.0 else -math.inf), s
+
+
+@njit(cache=True, nogil=True)
 def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
     n = p.shape[0]
-    omb = -math.expm1(log1m_gamma)
     b = math.exp(log1m_gamma)
     for c in range(n):
         la = log1m_lam[c]
         pc = p[c]
-        oms = pc * (-math.expm1(la)) + (1.0 - pc) * omb
-        log_s1[c] = math.log1p(-oms)
+        log_s1[c], s = _log_survival(pc, la, log1m_gamma)
         ent_p[c] = _ent(pc, code, alpha, beta)
-        s = 1.0 - oms
         if s > 0.0:
             a = math.exp(la)
             ent_p0[c] = _ent(_posterior(pc, pc * a / s), code, alpha, beta)
@@ -175,7 +190,9 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="
     else:
         p = np.ascontiguousarray(p_flat, dtype=np.float64)
     code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
-    with np.errstate(divide="ignore"):
+    # divide: lambda = 1 gives -inf; under: a subnormal lambda gives a subnormal log, which
+    # numpy (2.4 and later) reports as an underflow in log1p
+    with np.errstate(divide="ignore", under="ignore"):
         log1m_lam = np.log1p(-np.ascontiguousarray(lam_flat, dtype=np.float64))
     if failure_model == "per_path":  # safe cells never fail; S as a whole carries the malfunction
         log1m_gamma, log_path = 0.0, math.log1p(-gamma)
@@ -334,8 +351,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p
             ls = log_s1[c]
         else:
             n_i = count[c]
-            oms = p[c] * (-math.expm1(n_i * log1m_lam[c])) + (1.0 - p[c]) * (-math.expm1(n_i * log1m_gamma))
-            ls = math.log1p(-oms)
+            ls, _ = _log_survival(p[c], n_i * log1m_lam[c], n_i * log1m_gamma)
         if ls == -math.inf:
             n_zero += 1
         else:
@@ -356,9 +372,7 @@ def _score_path(path, length, p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p
             ls = log_s1[c]
             e0 = ent_p0[c]
         else:
-            oms = pc * (-math.expm1(la)) + (1.0 - pc) * (-math.expm1(n_i * log1m_gamma))
-            ls = math.log1p(-oms)
-            s = 1.0 - oms
+            ls, s = _log_survival(pc, la, n_i * log1m_gamma)
             e0 = _ent(_posterior(pc, pc * math.exp(la) / s), code, alpha, beta) if s > 0.0 else 0.0
         g = ent_p[c]
         if S > 0.0:

@@ -46,14 +46,14 @@ __all__ = ["JointBelief", "FAILURE_MODELS", "log_survival_terms", "ImpossibleOut
 # ---------------------------------------------------------------------------- failure models
 def _per_step(lam: np.ndarray, n: np.ndarray, gamma: float):
     # every step fails with lambda_i on a hazard, with gamma on a safe cell
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", under="ignore"):  # lambda = 1: -inf; subnormal lambda: underflow
         la = n * np.log1p(-lam)
     return la, n * math.log1p(-gamma), 0.0
 
 
 def _per_path(lam: np.ndarray, n: np.ndarray, gamma: float):
     # one malfunction draw per deployment (factor 1 - gamma), hazard steps still fail with lambda_i
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", under="ignore"):  # lambda = 1: -inf; subnormal lambda: underflow
         la = n * np.log1p(-lam)
     return la, np.zeros_like(la), math.log1p(-gamma)
 

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -101,6 +101,8 @@ def test_path_gains_rejects_bad_shapes():
     alpha=st.floats(0.05, 5),
     flat=st.lists(st.integers(0, 8), min_size=1, max_size=12),
 )
+# found by hypothesis in a fresh clone (numpy 2.4: log1p of a subnormal reports an underflow)
+@example(belief=np.full((3, 3), 0.5), lam=5e-324, gamma=0.0, alpha=1.0, flat=[0])
 def test_gain_properties(belief, lam, gamma, alpha, flat):
     cells = np.array([[c // 3, c % 3] for c in flat])
     with np.errstate(all="raise"):
