@@ -3,13 +3,19 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# The tested environment: the exact version of every dependency, the optional extras included.
+# make test, make test-cluster and CI (.ci/run) install through it, so a new release of a
+# dependency cannot break a commit that passed. `make test-latest` tests the newest releases
+# instead (in .venv-latest); `make constraints` writes the newest releases into the file.
+CONSTRAINTS := constraints.txt
+EXTRAS_ALL  := test,slurm,ray,joblib,tune
 
-.PHONY: run test test-slow test-cluster bench figures figures-quick atlas tune clean
+.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test]'
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -21,10 +27,35 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
+# make test against the newest release of every dependency (not the pinned constraints.txt)
+test-latest:
+	rm -rf .venv-latest
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install --quiet --upgrade pip
+	.venv-latest/bin/python -m pip install --quiet --upgrade -e '.[test]'
+	.venv-latest/bin/python -m pip freeze --exclude-editable | diff $(CONSTRAINTS) - | grep '^[<>]' || true
+	.venv-latest/bin/python -m pytest -q
+
+# The property tests with fresh random examples (tests/conftest.py, profile "explore"); make test
+# runs them derandomised. Turn each failure found here into an explicit regression test.
+test-explore: $(STAMP)
+	BAPP_HYPOTHESIS_PROFILE=explore $(PY) -m pytest -q -m 'not slow' tests/model
+
+# Rewrite constraints.txt from the newest releases (every extra installed in a scratch venv)
+constraints:
+	rm -rf .venv-constraints
+	$(PYTHON) -m venv .venv-constraints
+	.venv-constraints/bin/python -m pip install --quiet --upgrade pip
+	.venv-constraints/bin/python -m pip install --quiet -e '.[$(EXTRAS_ALL)]'
+	{ echo "# The tested environment (Makefile: CONSTRAINTS): every dependency of bapp[$(EXTRAS_ALL)],"; \
+	  echo "# written by \`make constraints\` with $$(.venv-constraints/bin/python -V)."; \
+	  .venv-constraints/bin/python -m pip freeze --exclude-editable | grep -v '^bapp\b'; } > $(CONSTRAINTS)
+	rm -rf .venv-constraints
+
 # The cluster tests that need packages `make test` does not install (launchers, Ray), with the optional extras installed
 # into the same venv; `make test` skips the ones whose packages it does not install.
-$(VENV)/.installed-cluster: pyproject.toml $(STAMP)
-	$(PY) -m pip install --quiet -e '.[test,slurm,ray,joblib,tune]'
+$(VENV)/.installed-cluster: pyproject.toml $(CONSTRAINTS) $(STAMP)
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[$(EXTRAS_ALL)]'
 	touch $@
 
 test-cluster: $(VENV)/.installed-cluster
@@ -54,8 +85,8 @@ atlas: $(STAMP)
 # their best constants. `make figures` scores those on the held-out fig3 trials (preset fig3_tuned).
 # About 11 min on 2 cores. The studies' folders are outputs/tune/<planner>-<lambda>.
 TUNE_STUDIES := sig-0.7 sig-0.9 tid-0.7 tid-0.9
-$(VENV)/.installed-tune: pyproject.toml $(STAMP)
-	$(PY) -m pip install --quiet -e '.[test,tune]'
+$(VENV)/.installed-tune: pyproject.toml $(CONSTRAINTS) $(STAMP)
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,tune]'
 	touch $@
 
 tune: $(VENV)/.installed-tune
@@ -66,4 +97,4 @@ tune: $(VENV)/.installed-tune
 	$(PY) -m bapp.figures.tuned $(addprefix outputs/tune/,$(TUNE_STUDIES))
 
 clean:
-	rm -rf $(VENV) build dist *.egg-info
+	rm -rf $(VENV) .venv-latest .venv-constraints build dist *.egg-info

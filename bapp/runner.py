@@ -443,10 +443,12 @@ def check_stored_versions(results_dir: Path, chash: str, reuse: str = "same") ->
 
 # ---------------------------------------------------------------------- running
 def _trial_outcomes(todo: list[int], key: str, payload: tuple, seed: int, workers: int,
-                    options: RunnerOptions) -> Iterator[Optional[tuple]]:
+                    options: RunnerOptions, pending: Optional[dict] = None) -> Iterator[Optional[tuple]]:
     """Yield ``(trial, records, error line, traceback)`` for each trial of ``todo`` as it
     finishes, in this process or in the worker pool; ``None`` when ``chunk_seconds`` pass
-    with no trial finishing (so the caller can write what waits)."""
+    with no trial finishing (so the caller can write what waits). ``pending`` (a dict the
+    caller holds) receives the futures not yielded yet: after an interrupt the caller keeps
+    those already done (:func:`_harvest`)."""
     if options.executor == "local" and (workers == 1 or len(todo) == 1):
         for t in todo:
             yield _run_one(key, payload, seed, t)
@@ -455,8 +457,9 @@ def _trial_outcomes(todo: list[int], key: str, payload: tuple, seed: int, worker
     pool = _get_pool(options, workers)
     # workers are spawned lazily, on submit: with 1 thread each, and deaf to Ctrl-C from birth
     # (the parent handles it and terminates them)
+    pending = {} if pending is None else pending
     with _single_threaded_env(), sigint_ignored():
-        pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
+        pending.update({pool.submit(_run_one, key, payload, seed, t): t for t in todo})
     # the parent needs pandas (pyarrow imports it at the first chunk write, the summary reads
     # with it): 0.4 s, best spent while the workers are busy with their first trials
     import pandas  # noqa: F401
@@ -558,9 +561,10 @@ def run(
     payload = (mission_dict, hazard_map, options.trial_fn,
                {"config_hash": chash, "bapp_version": made_by["bapp_version"], "model_version": MODEL_VERSION},
                plan_threads(options.threads, min(workers, trials)))
+    pending: dict[Future, int] = {}
     try:
         for outcome in _trial_outcomes(todo, f"{chash}-{os.getpid()}-{time.monotonic_ns()}", payload,
-                                       seed, workers, options):
+                                       seed, workers, options, pending):
             if outcome is None:
                 writer.tick()
                 continue
@@ -572,6 +576,7 @@ def run(
         # interrupted (or a write failed): stop the running trials now, they are recomputed on
         # resume; the finished ones are written below, and a second Ctrl-C waits for that
         with Deferred():
+            _harvest(pending, writer)
             shutdown_pool(wait=False, terminate=True)
         report.interrupted = isinstance(exc, KeyboardInterrupt)
         raise
@@ -579,6 +584,20 @@ def run(
         bar.close()
         writer.close()
     return report
+
+
+def _harvest(pending: dict, writer: ChunkWriter) -> None:
+    """Hand the writer every trial that finished in a worker but was not taken in yet (an
+    interrupt can land before the parent reads a result, e.g. while it imports pandas on a
+    loaded machine: those trials were lost). Failed or unfinished ones are left for resume."""
+    for fut in [f for f in pending if f.done() and not f.cancelled()]:
+        try:
+            outcome = fut.result(timeout=0)
+        except BaseException:  # noqa: BLE001 - a dead worker: recomputed on resume
+            continue
+        if outcome[1] is not None:
+            writer.accept(*outcome)
+    pending.clear()
 
 
 def _now() -> str:

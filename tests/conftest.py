@@ -15,6 +15,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+from hypothesis import HealthCheck, settings
+
+# Property tests (hypothesis) run under one explicit profile. "ci", the default of `make test`
+# and CI: derandomised (the examples are a fixed function of each test) and without the
+# example database, so every run of a commit tries the same inputs and a green run stays
+# green. "explore" (`make test-explore`): fresh random examples each run, remembered in the
+# database, to look for new failures; each one found becomes an explicit regression test
+# (@example or a plain test) so that the "ci" profile keeps checking it.
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("explore", derandomize=False, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile(os.environ.get("BAPP_HYPOTHESIS_PROFILE", "ci"))
 
 TESTS_DIR = Path(__file__).resolve().parent
 REPO = TESTS_DIR.parent
@@ -49,9 +62,15 @@ def fake_trial(cfg, seed, trial, hazard_map=None):
 
 
 def fake_trial_slow(cfg, seed, trial, hazard_map=None):
-    """fake_trial that takes BAPP_FAKE_SLEEP seconds (default 0.25)."""
+    """fake_trial that takes BAPP_FAKE_SLEEP seconds (default 0.25); with BAPP_FAKE_MARK set to
+    a folder, each finished trial leaves a file there (a test can wait for trials done but
+    not yet written)."""
     time.sleep(float(os.environ.get("BAPP_FAKE_SLEEP", "0.25")))
-    return fake_trial(cfg, seed, trial, hazard_map)
+    out = fake_trial(cfg, seed, trial, hazard_map)
+    mark = os.environ.get("BAPP_FAKE_MARK")
+    if mark:
+        Path(mark, f"t{trial}").touch()
+    return out
 
 
 def fake_trial_raising(cfg, seed, trial, hazard_map=None):

@@ -164,12 +164,16 @@ def test_ctrl_c_hammered_still_saves_the_finished_trials_without_a_traceback(tmp
     workers printed KeyboardInterrupt tracebacks."""
     # 200 trials of 0.1 s on 2 workers: about 10 s of work, so the signals land mid-run on any
     # machine (with 40 trials a fast machine had finished, and the signals hit the exit)
+    marks = tmp_path / "done"
+    marks.mkdir()
     proc = subprocess.Popen([BAPP_RUN, *ARGS, "trials=200", "runner.chunk_trials=1000", "results_dir=r"],
-                            cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.1"), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
+                            cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.1", BAPP_FAKE_MARK=str(marks)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_as_from_a_terminal)
     try:
-        assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
-        time.sleep(2.5)  # a dozen trials done by now, none written yet
+        # a few trials done, none written yet (on a loaded machine a fixed sleep was not enough)
+        assert _wait_for(lambda: len(list(marks.iterdir())) >= 5, 120)
+        time.sleep(0.3)  # their results reach the parent
         for _ in range(4):
             os.killpg(proc.pid, signal.SIGINT)
             time.sleep(0.001)
