@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-slow test-cluster bench figures figures-quick atlas tune clean
+.PHONY: run test test-slow test-cluster bench figures figures-quick atlas tune clean decide calibrate
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,18 @@ test-cluster: $(VENV)/.installed-cluster
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run
+
+# Decided verdicts (issue 19): bapp-decide runs each preset's trials in looks until every claim's
+# comparisons are decided (at most decide.max_trials = 400 per configuration), resumable; a separate,
+# labelled report per preset in outputs/decide/<preset>/ (REPORT.md, verdicts.json). The paper
+# presets and `make figures` keep their 25 trials. DECIDE_ARGS passes overrides, e.g. workers=2.
+decide: $(STAMP)
+	for p in fig3 fig5a fig5b atlas; do $(VENV)/bin/bapp-decide experiment=$$p $(DECIDE_ARGS) || exit $$?; done
+
+# The A/A calibration of the verdicts alone (also part of `make bench`): outputs/calibration/aa.json,
+# which the decided reports' section "How often these verdicts are wrong" reads.
+calibrate: $(STAMP)
+	$(PY) -m benchmarks.calibration
 
 # Every paper figure + animation + REPORT.md; runs only the missing trials (resumable).
 figures: $(STAMP)

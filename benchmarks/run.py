@@ -350,6 +350,8 @@ def main() -> int:
     results["two_cores_without_runner"] = bench_ceiling()
     results["joint_belief"] = bench_joint()
     results["scaling"] = bench_scaling()
+    from benchmarks.calibration import bench_calibration, calibration_rows  # A/A verdicts (issue 19)
+    results["calibration"] = bench_calibration()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
@@ -390,6 +392,7 @@ def main() -> int:
     for k in keys[1:]:
         rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
                      "<= 300"))
+    rows += calibration_rows(results["calibration"])
     w = max(len(r[0]) for r in rows)
     print(f"{'measure':<{w}}  {'value':>14}  target")
     for name, val, target in rows:

@@ -271,19 +271,35 @@ def _planner_label(p):
     return style.planner_label(p)
 
 
+#: the fig3 claims' shape: claim key -> (winner, metric) of its dominance (the third is `beats`)
+FIG3_DOMINANCE = {"tid_fastest": ("tid", "auc_entropy"), "sig_safest": ("sig", "robots_lost")}
+
+
+def fig3_requirements(claim: str, summ_by_lam: dict, margins=None) -> list:
+    """The engine requirements of a fig3 claim from per-trial summaries {λ: {planner: frame}}:
+    the claim functions and the A/A calibration (benchmarks/calibration.py) share this."""
+    if claim == "bapp_beats_baselines":
+        return _beats_requirements(summ_by_lam, margins)[0]
+    winner, metric = FIG3_DOMINANCE[claim]
+    reqs = []
+    for lam, summ in summ_by_lam.items():
+        reqs += dominance(winner, [p for p in summ if p != winner], metric).requirements(summ, margins,
+                                                                                         prefix=f"λ={lam:g}:")
+    return reqs
+
+
 def _fig3_dominance(df, winner, metric, lethalities, experiment, *, means: bool, margins=None):
     """Body, requirements, decision and configs of "``winner`` beats every other planner of the
     data on ``metric`` at each lethality"; ``means`` adds the per-planner table under each lethality."""
     summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
-    reqs, parts = [], []
+    claim = next(k for k, v in FIG3_DOMINANCE.items() if v == (winner, metric))
+    reqs = fig3_requirements(claim, summ_by_lam, margins)
+    decision = decide_claim(reqs)
+    body, i = [], 0
     for lam, summ in summ_by_lam.items():
         dom = dominance(winner, [p for p in summ if p != winner], metric)
-        r = dom.requirements(summ, margins, prefix=f"λ={lam:g}:")
-        reqs += r
-        parts.append((lam, summ, dom, r))
-    decision = decide_claim(reqs)
-    body = []
-    for lam, summ, dom, r in parts:
+        r = reqs[i:i + len(dom.rivals)]
+        i += len(dom.rivals)
         body += [f"**λ = {lam:g}**" + (" (mean [95 % t CI] over trials)" if means else ""), ""]
         if means:
             body += _summary_table(summ, _planner_label) + [""]
@@ -330,8 +346,7 @@ BAPP, BASELINES = ("sig", "tid"), ("std_itp", "random")
 BEATS_METRICS = ("auc_entropy", "robots_lost")
 
 
-def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3", margins=None) -> Claim:
-    summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
+def _beats_requirements(summ_by_lam: dict, margins=None) -> tuple[list, list]:
     reqs, where = [], []
     for lam, summ in summ_by_lam.items():
         for a in BAPP:
@@ -340,6 +355,12 @@ def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3", ma
                               for m in BEATS_METRICS)
                 reqs.append(verdicts.Requirement(f"λ={lam:g}:{b}-{a}", comps, mode="any"))
                 where.append((lam, a, b))
+    return reqs, where
+
+
+def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3", margins=None) -> Claim:
+    summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
+    reqs, where = _beats_requirements(summ_by_lam, margins)
     decision = decide_claim(reqs)
     rows = []
     for (lam, a, b), r in zip(where, reqs):
