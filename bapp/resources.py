@@ -12,9 +12,11 @@ is refused whether or not its trials are on disk.
 * ``runner.threads``: the planning threads of a trial, at most the CPUs, and with the trial
   processes running at once (``min(workers, trials)``) at most the CPUs in all.
 * memory: the scratch of the beam search (``planner.beam_width``, times the searches that run
-  at once) and of the joint belief (``belief.exact_max``: 2^k layouts of a component are
-  enumerated; ``belief.samples``: the Gibbs draws kept per cell) must fit in the machine's
-  memory (the physical memory, or the cgroup's limit when lower).
+  at once), of the joint belief (``belief.exact_max``: 2^k layouts of a component are
+  enumerated; ``belief.samples``: the Gibbs draws kept per cell; ``belief.mi_samples``: the
+  posterior layouts behind the mutual information) and a trial's rows (``rounds`` x
+  ``team.explorers``) must fit in the machine's memory (the physical memory, or the cgroup's
+  limit when lower).
 
 The estimates count the arrays the kernels allocate (bapp.search._beam_kernel and
 bapp.joint); they are lower bounds of the true use, so a refusal is never a false alarm.
@@ -76,7 +78,18 @@ def joint_bytes(mission: MissionConfig) -> dict[str, int]:
     out = {"belief.exact_max": 8 * (1 << min(int(b.exact_max), max(cells, 0)))}
     if cells > b.exact_max:
         out["belief.samples"] = 9 * int(b.samples) * cells
+    if getattr(mission.planner, "objective", None) == "mutual_info":  # the posterior layouts behind it
+        out["belief.mi_samples"] = int(b.mi_samples) * (cells + 1)
     return out
+
+
+#: bytes a result row takes at the least while its trial runs (a dict of some 30 values)
+ROW_BYTES = 1024
+
+
+def rows_bytes(mission: MissionConfig) -> int:
+    """The rows one trial holds before they are written: one per robot and round."""
+    return mission.team.explorers * mission.rounds * (ROW_BYTES + 8 * mission.effective_path_length)
 
 
 def _size(n: float) -> str:
@@ -124,6 +137,12 @@ def check(mission: MissionConfig, trials: int, workers: Optional[int], executor:
                 f"({at_once} at once, path_length {t}), more than this machine's {_size(memory)}; "
                 f"allowed: planner.beam_width <= {most:,} here")
     copies = procs if executor == "local" else 1
+    if rows_bytes(mission) * copies > memory:
+        t = mission.team
+        raise ConfigError(f"rounds={mission.rounds} with team.explorers={t.explorers}: a trial's "
+                          f"{t.explorers * mission.rounds:,} rows would need about {_size(rows_bytes(mission) * copies)} "
+                          f"({copies} trials at once), more than this machine's {_size(memory)}; "
+                          "allowed: fewer rounds or explorers")
     for key, per in joint_bytes(mission).items():
         if per * copies > memory:
             value = getattr(mission.belief, key.split(".")[1])

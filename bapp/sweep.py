@@ -114,7 +114,7 @@ def _tidy_floats(value: Any) -> Any:
 class Sweep:
     """What a command line composes to."""
 
-    jobs: list[Job]  # validated jobs (for a huge sweep, a subset holding every swept value)
+    jobs: list[Job]  # every job, validated
     note: Optional[str] = None  # a one-line note for stderr
     multirun: bool = False  # --multirun given
     launcher: Optional[dict] = None  # the composed hydra.launcher config
@@ -130,10 +130,11 @@ def canonical(argv: list[str]) -> list[str]:
 def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> Sweep:
     """Compose and validate the job(s) a command line would run.
 
-    Returns a :class:`Sweep` of the validated jobs (for a huge sweep, unless ``every``, a
-    subset holding every swept value). Raises :class:`Refused` with one line naming the key,
-    the value and what is allowed. Hydra's own modes (``--help``, ``--cfg``, ...) and
-    user-supplied config trees give no jobs: Hydra handles them.
+    Returns a :class:`Sweep` of every job, each validated (``every`` is kept for callers;
+    every job is composed whatever its value). Raises :class:`Refused` with one line naming
+    the key, the value and what is allowed; a sweep is refused as a whole before its first job
+    runs. Hydra's own modes (``--help``, ``--cfg``, ...) and user-supplied config trees give
+    no jobs: Hydra handles them.
     """
     if PLANNER_PROBLEM is not None:
         raise Refused(PLANNER_PROBLEM)
@@ -209,9 +210,11 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                     raise Refused(error_line(exc)) from None
             jobs: list[Job] = []
             checked_dirs: set[Path] = set()
-            for lines in (job_lines if every else _covering(job_lines)):
+            quick = _QuickCompose(compose, config_name) if len(job_lines) > MAX_PREFLIGHT_JOBS else None
+            for lines in job_lines:
                 try:
-                    cfg = compose(config_name=config_name, overrides=list(lines))
+                    cfg = quick(list(lines)) if quick is not None else compose(config_name=config_name,
+                                                                                overrides=list(lines))
                 except Exception as exc:  # noqa: BLE001
                     raise Refused(error_line(exc, guess_override(exc, list(lines)))) from None
                 try:
@@ -243,11 +246,16 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
 _OPTION_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
+_GROUPS: dict[str, list[str]] = {}
+
+
 def _config_groups() -> list[str]:
     """Every config group Hydra can see (experiment, planner, ..., hydra/launcher, ...); call
-    inside an initialised Hydra."""
+    inside an initialised Hydra. Listed once per process (a few tenths of a second)."""
     from hydra.core.global_hydra import GlobalHydra
 
+    if CONFIG_MODULE in _GROUPS:
+        return _GROUPS[CONFIG_MODULE]
     loader = GlobalHydra.instance().config_loader()
 
     def walk(parent: str):
@@ -256,7 +264,8 @@ def _config_groups() -> list[str]:
             yield full
             yield from walk(full)
 
-    return list(walk(""))
+    _GROUPS[CONFIG_MODULE] = list(walk(""))
+    return _GROUPS[CONFIG_MODULE]
 
 
 def _check_group_options(overrides) -> None:
@@ -268,19 +277,20 @@ def _check_group_options(overrides) -> None:
         if o.is_delete():
             continue
         key = o.key_or_group.lstrip("+~")
-        if groups is None:
-            groups = set(_config_groups())
-        if key not in groups:
-            continue
         if o.is_sweep_override():
             if not o.is_discrete_sweep() or type(o.value()).__name__ == "Glob":
                 continue  # glob(...) matches only the group's own names
             values = list(o.sweep_string_iterator())
         else:
             values = [o.get_value_element_as_str()]
-        for v in values:
-            if v is None or v == "null" or (_OPTION_NAME.fullmatch(v) and ".." not in v):
-                continue
+        odd = [v for v in values if not (v is None or v == "null" or (_OPTION_NAME.fullmatch(v) and ".." not in v))]
+        if not odd:
+            continue
+        if groups is None:  # listing the groups takes a while: only for a value that is no plain name
+            groups = set(_config_groups())
+        if key not in groups:
+            continue
+        for v in odd:
             from hydra.core.global_hydra import GlobalHydra
 
             names = sorted(n for n in GlobalHydra.instance().config_loader().get_group_options(key)
@@ -373,8 +383,42 @@ def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
-MAX_PREFLIGHT_JOBS = 200  # a sweep of up to this many jobs is validated job by job
-PREFLIGHT_SAMPLE = 50  # ... a bigger one on a covering subset, thinned to this many when needed
+MAX_PREFLIGHT_JOBS = 200  # a sweep of up to this many jobs is composed by Hydra job by job; a bigger one
+# (_QuickCompose) once per choice of config groups, then job by job from that
+
+
+class _QuickCompose:
+    """Compose the jobs of a big sweep fast: Hydra composes once per choice of config groups
+    (and per ``+key``/``~key`` line), and each job's plain ``key=value`` lines are applied to a
+    copy of that, as Hydra applies command-line overrides (``OmegaConf.update(cfg, key, value,
+    merge=True)`` on the struct config, after the defaults list). Every job of the sweep is
+    then validated before the first starts, at a few milliseconds per job instead of 0.07 s."""
+
+    def __init__(self, compose, config_name: str) -> None:
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        self.compose, self.config_name = compose, config_name
+        self.groups = set(_config_groups())
+        self.parser = OverridesParser.create()
+        self.bases: dict[tuple, DictConfig] = {}
+
+    def _structural(self, line: str) -> bool:
+        key = line.split("=", 1)[0]
+        return key.startswith(("+", "~")) or key in self.groups or key.split("@", 1)[0] in self.groups
+
+    def __call__(self, lines: list[str]) -> DictConfig:
+        fixed = tuple(x for x in lines if self._structural(x))
+        values = [self.parser.parse_override(x) for x in lines if x not in fixed]
+        if any(isinstance(o.value(), dict) for o in values):  # a mapping merges into the last job's
+            return self.compose(config_name=self.config_name, overrides=list(lines))
+        cfg = self.bases.get(fixed)
+        if cfg is None:
+            cfg = self.bases[fixed] = self.compose(config_name=self.config_name, overrides=list(fixed))
+        # the jobs of a sweep set the same keys: each one overwrites the last one's values (a
+        # copy per job cost more than composing)
+        for o in values:
+            OmegaConf.update(cfg, o.key_or_group, o.value(), merge=True)
+        return cfg
 MAX_SWEEP_JOBS = 100_000  # jobs of one multirun command
 
 
@@ -392,29 +436,6 @@ def _sweep_size(overrides) -> int:
         elif isinstance(v, ChoiceSweep):
             size *= max(1, len(v.list))
     return size
-
-
-def _covering(jobs: list[list[str]]) -> list[list[str]]:
-    """All jobs of a sweep, or for a huge sweep a subset holding every swept value (for a key
-    with more than PREFLIGHT_SAMPLE values: that many of them, evenly spread, first and last
-    included).
-
-    Type and range errors are per value, so the subset finds them; a bad *combination* or a
-    value left out of the sample is still caught by the job itself, before its first trial.
-    """
-    if len(jobs) <= MAX_PREFLIGHT_JOBS:
-        return jobs
-    first: dict[str, dict[str, int]] = {}  # key -> override line -> first job holding it
-    for i, job in enumerate(jobs):
-        for line in job:
-            first.setdefault(line.split("=", 1)[0], {}).setdefault(line, i)
-    keep: set[int] = set()
-    for where in first.values():
-        idx = list(where.values())
-        if len(idx) > PREFLIGHT_SAMPLE:  # seed=range(0,20000): 20000 values, 0.07 s each
-            idx = [idx[round(k * (len(idx) - 1) / (PREFLIGHT_SAMPLE - 1))] for k in range(PREFLIGHT_SAMPLE)]
-        keep.update(idx)
-    return [jobs[i] for i in sorted(keep)]
 
 
 @dataclass

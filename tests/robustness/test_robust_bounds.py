@@ -183,3 +183,42 @@ def test_plain_group_options_and_glob_still_compose():
     assert jobs[0].mission.planner.name == "tid" and jobs[0].mission.world.hazard == "clusters"
     names = {j.mission.planner.name for j in sweep.compose_jobs(["-m", "planner=glob(s*)"], check_dirs=False).jobs}
     assert names == {"sig", "std_itp"}
+
+
+def test_the_rows_of_a_trial_and_the_mutual_information_samples_are_bounded_too():
+    m = MissionConfig.from_dict({"rounds": 1_000_000, "team": {"explorers": 99}})
+    with pytest.raises(ConfigError, match=r"^rounds=1000000 with team.explorers=99: a trial's 99,000,000 rows"):
+        resources.check(m, trials=1, workers=1, memory=2**36)
+    resources.check(MissionConfig(), trials=1, workers=1, memory=2**30)  # the default fits easily
+    m = MissionConfig.from_dict({"belief": {"model": "joint", "mi_samples": 100_000}, "grid": {"rows": 1000, "cols": 1000},
+                                 "planner": {"name": "std_itp", "objective": "mutual_info"}})
+    with pytest.raises(ConfigError, match=r"^belief.mi_samples=100000: "):
+        resources.check(m, trials=1, workers=1, memory=2**36)
+
+
+# ---------------------------------------------------------------------- item 3: every job of a big sweep
+def test_a_big_sweep_composes_each_job_as_hydra_does(monkeypatch):
+    """Beyond MAX_PREFLIGHT_JOBS jobs, Hydra composes once per choice of config groups and the
+    plain key=value lines are applied to it; every job must come out as Hydra's own compose
+    gives it (same resolved config, same hash)."""
+    from bapp import sweep
+
+    argv = ["-m", "planner=sig,tid", "seed=0,1,2", "lethality=0.7,0.9", "planner.beam_width=8,16",
+            "grid.base=[1,1]", "+experiment=smoke"]
+    slow = sweep.compose_jobs(argv, every=True, check_dirs=False).jobs
+    monkeypatch.setattr(sweep, "MAX_PREFLIGHT_JOBS", 5)
+    quick = sweep.compose_jobs(argv, every=True, check_dirs=False).jobs
+    assert len(slow) == len(quick) == 24
+    assert [j.resolved for j in slow] == [j.resolved for j in quick]
+    assert [j.config_hash for j in slow] == [j.config_hash for j in quick]
+
+
+def test_every_job_of_a_big_sweep_is_validated_before_the_first_starts(tmp_path, capsys, monkeypatch):
+    """A bad combination deep inside a 400-job sweep (belief.prior=density needs a bernoulli
+    world) is refused up front; a subset holding every value once used to miss it."""
+    monkeypatch.chdir(tmp_path)
+    code = main(["-m", *QUICK, "seed=range(0,100)", "belief.prior=0.5,density", "world=bernoulli,clusters",
+                 "results_dir=r"])
+    err = capsys.readouterr().err
+    assert code == 2 and "belief.prior=density: needs world.hazard=bernoulli" in err, err
+    assert list(tmp_path.iterdir()) == []
