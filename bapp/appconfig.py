@@ -15,7 +15,7 @@ from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 
-from . import registry
+from . import planner_source
 from .config import ConfigError, MissionConfig, PlannerConfig
 from .runner import ResultsOptions, RunnerOptions
 from .schema import TUNE_OBJECTIVES
@@ -53,24 +53,13 @@ class AppConfig(MissionConfig):
     runner: RunnerOptions = field(default_factory=RunnerOptions)
     results: ResultsOptions = field(default_factory=ResultsOptions)
     tune: TuneConfig = field(default_factory=TuneConfig)
-    # typed by the chosen planner's schema `<name>_schema` of the planner group (below)
+    # typed by the chosen planner's config class, the option of the planner group (below)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
 ConfigStore.instance().store(name=SCHEMA_NAME, node=AppConfig)
 
 
-def _register_planner_schemas() -> Optional[str]:
-    """Store each registered planner's config class as `<name>_schema` of the planner group
-    (conf/planner/<name>.yaml starts from it); the one-line problem of a broken plug-in, if any."""
-    try:
-        specs = registry.planner_specs()
-    except ConfigError as exc:
-        return str(exc)
-    for spec in specs:
-        ConfigStore.instance().store(group="planner", name=f"{spec.name}_schema", node=spec.config)
-    return None
-
-
-#: why the planner registry cannot be read (a broken plug-in), or None
-PLANNER_PROBLEM = _register_planner_schemas()
+# the `planner` group: one config per registered planner, its config class as schema, each
+# loaded only when selected (bapp.planner_source)
+planner_source.install()

@@ -16,9 +16,10 @@ import sys
 if __name__ == "__main__":
     # `python -m bapp.cli` is bapp-run's console entry; it becomes __main__, so that spawned
     # workers (which re-import __main__) do not import Hydra through this file
-    from bapp import _entry
-    sys.modules["__main__"] = _entry
-    _entry.console()
+    # (by name, through runpy: bapp._entry imports this module, not the other way round)
+    import runpy
+    runpy.run_module("bapp._entry", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)  # not reached: the console exits
 
 import os
 import shlex
@@ -29,10 +30,10 @@ import hydra
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from . import interrupts, launchers, runner, sweep
+from . import interrupts, launchers, registry, runner, sweep
 from .appconfig import CONFIG_MODULE, CONFIG_NAME
 from .config import ConfigError
-from .errors import PROG, error_line, first_line, log_traceback, one_line_warnings
+from .errors import PROG, debug_enabled, error_line, first_line, full_traceback, log_traceback, one_line_warnings
 from .interrupts import BAD_INPUT, FAILED
 
 
@@ -136,8 +137,26 @@ def main(argv: list[str] | None = None) -> int:
         interrupts.restore(handlers)
 
 
+def version() -> str:
+    """What ``bapp-run --version`` prints: bapp's version, the model version and the commit."""
+    from . import MODEL_VERSION, __version__
+    from .provenance import git_state
+
+    commit, dirty = git_state()
+    where = (f"git commit {commit[:12]}{' (with uncommitted changes)' if dirty else ''}" if commit
+             else "git commit unknown (an installed package, not a git checkout)")
+    return f"bapp {__version__}, model version {MODEL_VERSION}, {where}"
+
+
 def _run(argv: list[str]) -> int:
     s = _session
+    if "--version" in argv:  # Hydra's own flag would print Hydra's version
+        print(version())
+        return interrupts.OK
+    if "--help" in argv or "-h" in argv:
+        # every planner plug-in is tried now, so that the planner group lists only those that
+        # load and the footer names the others with their reason
+        registry.planner_problems()
     try:
         plan = sweep.compose_jobs(argv)
         if plan.note:
@@ -145,6 +164,8 @@ def _run(argv: list[str]) -> int:
         problem = launchers.check(plan.launcher if plan.multirun else None, {j.workers for j in plan.jobs})
     except sweep.Refused as exc:
         problem = str(exc)
+        if debug_enabled():
+            print(full_traceback(exc), file=sys.stderr)
     if problem is not None:
         print(f"{PROG}: error: {problem}", file=sys.stderr)
         return BAD_INPUT

@@ -20,6 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
+from . import registry
+from .base import ConfigError, PlannerConfig  # noqa: F401  (re-exported: bapp.config.ConfigError)
+
 OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives of SIG and TID (SPEC 4)
 STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (SPEC 11)
 BELIEF_MODELS = ("mean_field", "joint")
@@ -36,8 +39,6 @@ MAX_ROUNDS = 1_000_000
 MAX_PATH = 10_000
 
 
-class ConfigError(ValueError):
-    """A configuration value is out of range; the message names key, value and what is allowed."""
 
 
 @dataclass
@@ -93,23 +94,6 @@ class BeliefConfig:
     # robot keeps robots.hifi_malfunction (docs/model.md). The world keeps its own values.
     lethality: Optional[float] = None
     malfunction: Optional[float] = None
-
-
-@dataclass
-class PlannerConfig:
-    """What every planner's config holds: its registered name. Each planner subclasses it.
-
-    A subclass lists only the keys its planner reads (so the config hash of a planner covers
-    only them), holds their defaults, and checks them in :meth:`validate`. It is tied to its
-    planner by :func:`bapp.registry.register_planner`.
-    """
-
-    name: str = ""  # the planner's registered name (bapp.registry.planner_names())
-
-    def validate(self, prefix: str = "planner") -> "PlannerConfig":
-        """Raise ConfigError on the first out-of-range key (named ``prefix.key``); return self."""
-        _str(self.name, f"{prefix}.name")
-        return self
 
 
 @dataclass
@@ -389,10 +373,10 @@ class MissionConfig:
             _prob(b.malfunction, "belief.malfunction", open_right=True)
 
         p = self.planner
-        spec = _registry().planner_spec(p.name) if isinstance(p, PlannerConfig) else None
+        spec = registry.planner_spec(p.name) if isinstance(p, PlannerConfig) else None
         if spec is None or not isinstance(p, spec.config):
             raise ConfigError(f"planner={p!r}: must be the config class the planner's name is registered "
-                              f"with; allowed: {_registry().describe_configs()}")
+                              f"with; allowed: {registry.describe_configs()}")
         p.validate("planner")
         if getattr(p, "objective", None) == "mutual_info" and b.model != "joint":
             raise ConfigError(
@@ -426,12 +410,6 @@ class MissionConfig:
 
 
 # ---------------------------------------------------------------------- helpers
-def _registry():
-    from . import registry  # the registry imports the planners, which import this module
-
-    return registry
-
-
 def planner_config(value: Any, prefix: str = "planner") -> PlannerConfig:
     """A planner's typed config from a mapping with its ``name`` (default ``sig``), or as given.
 
@@ -443,11 +421,11 @@ def planner_config(value: Any, prefix: str = "planner") -> PlannerConfig:
     if not isinstance(value, dict):
         raise ConfigError(f"{prefix}={value!r}: must be a mapping with the planner's name and keys")
     name = value.get("name", "sig")
-    spec = _registry().planner_spec(name, key=f"{prefix}.name")
+    spec = registry.planner_spec(name, key=f"{prefix}.name")
     allowed = [f.name for f in dataclasses.fields(spec.config)]
     for key, v in value.items():
         if key not in allowed:
-            other = [s.name for s in _registry().planner_specs() if set(value) == set(s.keys)]
+            other = [s.name for s in registry.planner_specs() if set(value) == set(s.keys)]
             hint = (f" (these are the keys of planner {other[0]}: on the command line choose a planner "
                     f"with planner={name}, not planner.name={name})") if other else ""
             raise ConfigError(f"{prefix}.{key}={v!r}: unknown key for planner {name}; "

@@ -173,3 +173,34 @@ def log_traceback(path: Optional[Path], header: str) -> Optional[Path]:
     except OSError:
         return None
     return path
+
+
+#: environment switches that make bapp-run print the full traceback behind a one-line error
+#: (HYDRA_FULL_ERROR is Hydra's own; both are honoured)
+DEBUG_SWITCHES = ("BAPP_DEBUG", "HYDRA_FULL_ERROR")
+
+
+def debug_enabled() -> bool:
+    import os
+
+    return any(os.environ.get(k, "") not in ("", "0") for k in DEBUG_SWITCHES)
+
+
+def full_traceback(exc: BaseException) -> str:
+    """The traceback behind a one-line error: the chain of ``exc`` (its suppressed contexts
+    included) and, for a planner plug-in that could not be loaded, the traceback of that
+    import, which is where its author's bug is."""
+    parts: list[str] = []
+    seen: set[int] = set()
+    e: Optional[BaseException] = exc
+    chain = []
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    for e in reversed(chain):
+        plugin = getattr(e, "traceback", "")
+        if isinstance(plugin, str) and plugin:
+            parts.append(plugin)
+    parts.append("".join(traceback.format_exception(chain[-1])))
+    return "\n".join(dict.fromkeys(parts))

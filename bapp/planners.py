@@ -25,7 +25,8 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from .config import PlannerConfig, RandomConfig, SigConfig, StdItpConfig, SweepConfig, TidConfig
+from .base import Plan, PlannerConfig, PlanRequest, Planner
+from .config import RandomConfig, SigConfig, StdItpConfig, SweepConfig, TidConfig
 from .registry import make_planner, register_planner
 
 if TYPE_CHECKING:
@@ -38,41 +39,6 @@ if TYPE_CHECKING:
 
 __all__ = ["PlanRequest", "Plan", "Planner", "RandomPlanner", "StdItpPlanner", "SweepPlanner", "SigPlanner",
            "TidPlanner", "make_planner", "shannon_gain", "sig_alpha_hat", "sig_alphas", "tid_trigger"]
-
-
-@dataclass(frozen=True)
-class PlanRequest:
-    """Everything a planner sees for one robot deployment.
-
-    Arrays are flat and read-only by contract: planners cache per-belief tables keyed on the
-    array objects, so a caller builds a new array rather than editing one in place.
-    """
-
-    grid: Grid
-    belief: np.ndarray  # (cells,) P(hazard) the robot leaves with
-    lethality: np.ndarray  # (cells,) lethality map used by the model
-    malfunction: float  # gamma of this robot's kind, as the model assumes it (belief.malfunction)
-    allowed: np.ndarray  # (cells,) bool: cells of the robot's region, base excluded
-    base: int  # flat index of the base
-    path_length: int  # T
-    robots_lost: int  # r_lost so far in the mission
-    robots_total: int  # r_total, the robot pool
-    allow_revisit: bool = False
-    # (n, cells) bool layouts drawn from the joint posterior: the mutual_info objective's input
-    posterior_samples: np.ndarray | None = None
-    # how the robot malfunctions (world.failure_model, SPEC 10): per_step | per_path
-    failure_model: str = "per_step"
-
-
-@dataclass(frozen=True)
-class Plan:
-    cells: np.ndarray  # flat cell indices in path order (may be shorter than T, or empty)
-    alpha: float  # behavioural parameter of the deployed path (nan for random, 1 for std_itp)
-    gain: float  # Shannon gain of the path on the true belief (nats)
-    candidates: int  # number of candidate paths planned (one per alpha)
-    # sig, tid: the deployed candidate's selection score beats the alpha = 1 (Shannon)
-    # candidate's beyond TIE_REL (SPEC section 12); None for planners without an alpha sweep
-    alpha_decisive: bool | None = None
 
 
 def shannon_tables(req: PlanRequest) -> CellTables:
@@ -90,28 +56,7 @@ def shannon_gain(req: PlanRequest, cells: np.ndarray, tables: CellTables | None 
     return float(score_flat(t, cells[None, :].astype(np.int64), np.array([cells.size], dtype=np.int64))[0])
 
 
-class Planner:
-    """Base class: `plan` one path; `wants_hifi` is the TID trigger (False elsewhere).
-
-    A subclass is registered with :func:`bapp.registry.register_planner`, which sets ``name``.
-    """
-
-    name = "planner"
-
-    def __init__(self, cfg: PlannerConfig, rng: np.random.Generator):
-        if not isinstance(rng, np.random.Generator):
-            raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
-        self.cfg = cfg
-        self.rng = rng
-
-    def plan(self, req: PlanRequest) -> Plan:  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def wants_hifi(self, deployment: int, entropy_history: Sequence[float]) -> bool:
-        return False
-
-
-@register_planner(name="random", config=RandomConfig, label="Random walk", color="#7f7f7f", abbrev="R")
+@register_planner(name="random", config=RandomConfig)
 class RandomPlanner(Planner):
     cfg: RandomConfig
 
@@ -122,7 +67,7 @@ class RandomPlanner(Planner):
         return Plan(cells, math.nan, shannon_gain(req, cells), 1)
 
 
-@register_planner(name="std_itp", config=StdItpConfig, label="Std-ITP", color="#1f77b4", abbrev="I")
+@register_planner(name="std_itp", config=StdItpConfig)
 class StdItpPlanner(Planner):
     cfg: StdItpConfig
 
@@ -229,7 +174,7 @@ def sig_alphas(robots_lost: int, robots_total: int, cfg: SigConfig) -> list[floa
     return out
 
 
-@register_planner(name="sig", config=SigConfig, label="BAPP-SIG", color="#2ca02c", abbrev="S")
+@register_planner(name="sig", config=SigConfig)
 class SigPlanner(SweepPlanner):
     cfg: SigConfig
 
@@ -254,7 +199,7 @@ def tid_trigger(deployment: int, entropy_history: Sequence[float], cfg: TidConfi
     return dh < max(cfg.eps_min, cfg.eps_max - cfg.kappa * d)
 
 
-@register_planner(name="tid", config=TidConfig, label="BAPP-TID", color="#d62728", abbrev="T")
+@register_planner(name="tid", config=TidConfig)
 class TidPlanner(SweepPlanner):
     cfg: TidConfig
 

@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from . import io, runner
-from .appconfig import CONFIG_MODULE, CONFIG_NAME, PLANNER_PROBLEM, RUN_KEYS, TuneConfig
+from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
 from .config import ConfigError, MissionConfig, build_section
 from .errors import error_line, first_line, guess_override
 
@@ -130,8 +130,6 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     the value and what is allowed. Hydra's own modes (``--help``, ``--cfg``, ...) and
     user-supplied config trees give no jobs: Hydra handles them.
     """
-    if PLANNER_PROBLEM is not None:
-        raise Refused(PLANNER_PROBLEM)
     from hydra import compose, initialize_config_module
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra._internal.utils import get_args_parser

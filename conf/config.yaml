@@ -92,6 +92,6 @@ hydra:
         bapp-run -m +experiment=fig3                a paper figure's sweep (fig3, fig5a, fig5b, smoke)
         bapp-run --cfg job +experiment=fig5b        print the composed config, run nothing
     footer: |
-      Read results with bapp.results.load(results_dir, planner=..., lethality=...).
+      ${bapp_unavailable_planners:}Read results with bapp.results.load(results_dir, planner=..., lethality=...).
       Use --hydra-help to view Hydra specific help.
 

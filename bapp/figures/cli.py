@@ -23,7 +23,8 @@ import sys
 import time
 from pathlib import Path
 
-from bapp.figures.data import MissingDataError, RunnerFailed, attach_config, load, run_experiment
+from bapp.figures.data import (MissingDataError, RunnerFailed, attach_config, companions, folder_summary, load,
+                               run_experiment)
 from bapp.figures.registry import Context, figures
 
 #: the reduced scale of ``--quick`` (make figures-quick, under 3 minutes on 2 cores), per
@@ -77,7 +78,13 @@ def expected(presets, results_dir, quick: bool, extra: list[str]) -> dict:
 
 
 def load_expected(results_dir, jobs: dict):
-    """The rows of exactly the expected config hashes and their first ``trials`` trials."""
+    """The rows of exactly the expected config hashes and their first ``trials`` trials, and
+    those of every other registered planner run in the same cells (a plug-in's, see
+    :func:`bapp.figures.data.companions`)."""
+    more, notes = companions(results_dir, jobs)
+    for note in notes:
+        _log(f"note: {note}")
+    jobs = {**jobs, **more}
     df = load(results_dir, config_hash=sorted(jobs))
     if df.empty:
         return df
@@ -182,6 +189,8 @@ def main(argv=None) -> int:
         try:
             drawn[f.name] = f.draw(ctx)
         except MissingDataError as exc:
+            if df is not None and f.presets and "no results for the cell" in str(exc):
+                exc = MissingDataError(f"{exc}; the folder {results} holds {folder_summary(results)}")
             failures.append(f"{f.name}: {exc}")
             _log(f"{f.name}: MISSING DATA: {exc}")
             continue

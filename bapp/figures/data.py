@@ -66,14 +66,8 @@ def select_cell(df: pd.DataFrame, what: str, **values) -> pd.DataFrame:
         mask &= _match(df[key], value)
     cell = df[mask]
     if cell.empty:
-        present = []
-        for key in values:
-            uniq = sorted(map(str, pd.unique(df[key])))
-            present.append(f"{key} in {{{', '.join(uniq)}}}")
-        raise MissingDataError(
-            f"{what}: no results for the cell {_describe(values)}; "
-            f"the results hold {'; '.join(present) if present else 'nothing'}"
-        )
+        raise MissingDataError(f"{what}: no results for the cell {_describe(values)}; "
+                               f"the rows read hold {holding(df, list(values))}")
     hashes = sorted(pd.unique(cell["config_hash"]).tolist())
     if len(hashes) > 1:
         raise MissingDataError(
@@ -81,6 +75,87 @@ def select_cell(df: pd.DataFrame, what: str, **values) -> pd.DataFrame:
             f"({', '.join(map(str, hashes))}); add a column value to tell them apart"
         )
     return cell
+
+
+def holding(df: pd.DataFrame, keys: Sequence[str]) -> str:
+    """What rows ``df`` holds, in the terms of ``keys``: ``2 configurations, experiment fig3
+    (planner greedy, tid; lethality 0.7)``, or ``no rows``."""
+    if df.empty:
+        return "no rows"
+    n = df["config_hash"].nunique() if "config_hash" in df.columns else None
+    keys = [k for k in keys if k in df.columns]
+    head = [k for k in keys if k == "experiment"]
+    rest = [k for k in keys if k != "experiment"]
+    groups = df.groupby(head[0], sort=True) if head else [(None, df)]
+    parts = []
+    for name, rows in groups:
+        vals = "; ".join(f"{k} {', '.join(sorted(map(str, pd.unique(rows[k]))))}" for k in rest)
+        parts.append((f"experiment {name}" if head else "") + (f" ({vals})" if head and vals else vals))
+    return (f"{n} configuration{'s' if n != 1 else ''}: " if n is not None else "") + "; ".join(parts)
+
+
+def folder_summary(results_dir) -> str:
+    """What a results folder holds, from its manifest index (nothing is read but that):
+    ``12 configurations: experiment fig3 (planner greedy, tid; lethality 0.7, 0.9)``."""
+    from bapp.results import read_manifest
+
+    try:
+        index = read_manifest(results_dir)
+    except (OSError, ValueError):
+        return "no readable manifest index"
+    rows = [{k: v.get(k) for k in ("experiment", "planner", "lethality")} | {"config_hash": h}
+            for h, v in index.items() if isinstance(v, dict)]
+    return holding(pd.DataFrame(rows), ["experiment", "planner", "lethality"]) if rows else "no configurations"
+
+
+#: config keys that do not tell experiment cells apart: where results go and how a run runs
+RUN_ONLY_KEYS = ("planner", "results_dir", "trials", "workers", "runner", "results", "tune")
+
+
+def companions(results_dir, jobs: dict, registered=None) -> tuple[dict, list[str]]:
+    """The configurations stored under ``results_dir`` that belong beside the expected ``jobs``
+    (config hash -> job info with ``planner`` and ``trials``, :func:`bapp.sweep.expected_hashes`):
+    those of another registered planner whose config equals an expected one's in every key
+    but the planner and the run keys (:data:`RUN_ONLY_KEYS`), such as a plug-in planner run with
+    ``bapp-run -m +experiment=fig3 planner=...,greedy``. Returns ({hash: job info of the cell
+    it joins, with its own planner}, notes); a planner with several such configurations in one
+    cell is left out, with a note naming them.
+    """
+    from bapp.registry import look
+    from bapp.results import iter_configs
+
+    registered = registered or (lambda name: look(name) is not None)
+
+    def cell_key(config: dict) -> str:
+        import json
+
+        return json.dumps({k: v for k, v in config.items() if k not in RUN_ONLY_KEYS}, sort_keys=True, default=str)
+
+    stored = {h: m.get("config", {}) for h, m in iter_configs(results_dir)}
+    cells: dict[str, tuple[str, dict, set]] = {}
+    for h, job in jobs.items():
+        if h in stored:
+            key = cell_key(stored[h])
+            _, _, planners = cells.setdefault(key, (h, job, set()))
+            planners.add(job["planner"])
+    found: dict[tuple[str, str], list[str]] = {}
+    for h, config in stored.items():
+        if h in jobs or not isinstance(config.get("planner"), dict):
+            continue
+        name = str(config["planner"].get("name"))
+        key = cell_key(config)
+        if key in cells and name not in cells[key][2] and registered(name):
+            found.setdefault((key, name), []).append(h)
+    out, notes = {}, []
+    for (key, name), hashes in sorted(found.items()):
+        first, job, _ = cells[key]
+        if len(hashes) > 1:
+            notes.append(f"planner {name}: {len(hashes)} configurations ({', '.join(sorted(hashes))}) in the cell of "
+                         f"{job['experiment']} lethality={job['lethality']:g} ({first}); left out, since a cell "
+                         "holds one per planner (--all-rows reads them all)")
+            continue
+        out[hashes[0]] = {**job, "planner": name}
+    return out, notes
 
 
 ROUND_COLUMNS = ("trial", "round", "entropy", "robots_lost")

@@ -107,7 +107,7 @@ def draw_sensitivity(df, out_path, **kw):
 
 def _ranked(ranks: list[Ranking]) -> list[str]:
     """The planners of the rankings, in the registry's order."""
-    return [p for p in style.PLANNERS if any(p in r.order for r in ranks)]
+    return list(style.ordered(p for r in ranks for p in r.order))
 
 
 def report_section(ranks: list[Ranking]) -> list[str]:

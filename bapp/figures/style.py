@@ -11,28 +11,31 @@ matplotlib.use("Agg")  # no display; identical raster output everywhere
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from bapp import registry  # noqa: E402  (data only: imports no planner of bapp)
 from bapp.figures.stats import mean_band  # noqa: E402
 
-def _specs():
-    from bapp.registry import planner_specs
+#: bapp's own planners, in the order they are drawn and listed, with their colour, label and
+#: abbreviation: data of the registry (bapp.registry.BUILTINS), read without importing a planner
+PLANNERS = tuple(registry.BUILTINS)
+PLANNER_COLORS = {name: look.color for name, (_, look) in registry.BUILTINS.items()}
+PLANNER_LABELS = {name: look.label for name, (_, look) in registry.BUILTINS.items()}
+PLANNER_ABBREVS = {name: look.abbrev for name, (_, look) in registry.BUILTINS.items()}
+#: the colour of a planner no installed package registers (its rows are drawn, labelled by name)
+UNKNOWN_COLOR = "#000000"
 
-    return planner_specs()
 
-
-#: every registered planner (bapp.registry), in the order they are drawn and listed; a
-#: planner's colour, label and abbreviation are declared where it registers
-PLANNERS = tuple(s.name for s in _specs())
-PLANNER_COLORS = {s.name: s.color for s in _specs()}
-PLANNER_LABELS = {s.name: s.label for s in _specs()}
-PLANNER_ABBREVS = {s.name: s.abbrev for s in _specs()}
+def ordered(names) -> tuple[str, ...]:
+    """``names`` in drawing order: bapp's own planners first, then the others by name."""
+    names = set(names)
+    return tuple(p for p in PLANNERS if p in names) + tuple(sorted(n for n in names if n not in PLANNERS))
 
 
 def planners_in(df, experiment: str | None = None) -> tuple[str, ...]:
     """The planners a figure of ``experiment`` shows: bapp's own always (a missing one is then
-    named as missing data), a planner of another package when ``df`` holds its rows."""
+    named as missing data), and every other planner that has rows in ``df``."""
     rows = df if experiment is None or "experiment" not in df.columns else df[df["experiment"] == experiment]
-    present = set(rows["planner"].unique()) if "planner" in rows.columns else set()
-    return tuple(s.name for s in _specs() if s.planner.__module__.startswith("bapp.") or s.name in present)
+    present = set(map(str, rows["planner"].unique())) if "planner" in rows.columns else set()
+    return ordered(set(PLANNERS) | present)
 
 
 #: behaviour modes of a deployed path (paper Fig. 1): conservative / neutral / aggressive
@@ -52,15 +55,18 @@ RC = {
 
 
 def planner_color(name: str) -> str:
-    return PLANNER_COLORS.get(name, "#000000")
+    look = registry.look(name)
+    return look.color if look is not None else UNKNOWN_COLOR
 
 
 def planner_label(name: str) -> str:
-    return PLANNER_LABELS.get(name, name)
+    look = registry.look(name)
+    return look.label if look is not None else name
 
 
 def planner_abbrev(name: str) -> str:
-    return PLANNER_ABBREVS.get(name, name)
+    look = registry.look(name)
+    return look.abbrev if look is not None else name
 
 
 def behaviour_mode(alpha: float) -> str:

@@ -154,8 +154,20 @@ def test_a_key_the_planner_does_not_read_is_refused_in_one_line(argv, line, tmp_
     assert problem.startswith(line) and "\n" not in problem
 
 
-def test_planner_yaml_files_hold_no_default_values():
-    """The defaults live in the config dataclasses only; a planner YAML starts from its schema."""
-    for path in sorted((CONF / "planner").glob("*.yaml")):
-        body = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-        assert body == ["defaults:", f"  - {path.stem}_schema", "  - _self_"], path.name
+def test_the_planner_group_is_the_registered_config_classes_with_no_yaml_and_no_schema_names():
+    """Each option of the planner group is a registered planner's config class under its own
+    name (bapp.planner_source); bapp ships no planner YAML, and no `<name>_schema` option."""
+    from hydra.core.object_type import ObjectType
+
+    from bapp import registry
+    from bapp.planner_source import PlannerConfigSource
+
+    assert not (CONF / "planner").exists()
+    source = PlannerConfigSource("bapp", "bapp-planners://")
+    assert source.list("planner", ObjectType.CONFIG) == sorted(registry.planner_names())
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()  # an earlier test composed through bapp.sweep, which clears it
+    with initialize_config_module(config_module="bapp.conf", version_base="1.3"):
+        for spec in registry.planner_specs():
+            assert OmegaConf.get_type(_compose(f"planner={spec.name}").planner) is spec.config
