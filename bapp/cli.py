@@ -21,8 +21,11 @@ if __name__ == "__main__":
     runpy.run_module("bapp._entry", run_name="__main__", alter_sys=True)
     raise SystemExit(0)  # not reached: the console exits
 
+import contextlib
+import logging
 import os
 import shlex
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -46,12 +49,42 @@ class _Session:
         self.reports: list[runner.RunReport] = []
         self.interrupted = False
         self.in_process = False  # jobs run in this process (not by a submitit/joblib launcher)
+        self.notes: list[str] = []  # notes printed before the jobs; each job's bapp.log repeats them
         self.held = interrupts.Deferred()  # Ctrl-C held while Hydra composes (in its code it
         # could surface as another exception, with a traceback): it lands at the next run
 
     def fail(self, code: int, line: str) -> None:
         print(f"{PROG}: {line}", file=sys.stderr)
+        run_log().error(line)
         self.exit_code = max(self.exit_code, code)
+
+
+def run_log() -> logging.Logger:
+    """A logger that writes to the run folder's ``bapp.log`` only (Hydra's job log file; the
+    console gets its own copy of each line from print): the run's summary, notes and warnings.
+    Outside a Hydra job it writes nowhere."""
+    log = logging.getLogger("bapp.run")
+    log.propagate = False
+    log.setLevel(logging.INFO)
+    files = [h for h in logging.getLogger().handlers if isinstance(h, logging.FileHandler)]
+    log.handlers = files or [logging.NullHandler()]
+    return log
+
+
+@contextlib.contextmanager
+def _warnings_to_run_log():
+    """Copy every warning shown while a job runs into ``bapp.log``, as one line."""
+    shown = warnings.showwarning
+
+    def tee(message, category, filename, lineno, file=None, line=None):
+        run_log().warning(f"{category.__name__}: {message}")
+        shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = tee
+    try:
+        yield
+    finally:
+        warnings.showwarning = shown
 
 
 _session = _Session([])
@@ -75,12 +108,16 @@ def _task(cfg: DictConfig) -> Optional[float]:
         log: Optional[Path] = Path(HydraConfig.get().runtime.output_dir) / "failed-trials.log"
     except Exception:  # noqa: BLE001 - no Hydra run directory
         log = None
+    for note in s.notes:
+        run_log().warning(note)
     try:
         s.held.release()  # a Ctrl-C held back while Hydra composed this job lands here
-        report = runner.run(job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
-                            results_dir=job.results_dir, options=job.options, results_options=job.results_options,
-                            hazard_map=job.hazard_map, resolved_config=job.resolved, error_log=log,
-                            keep_pool=s.in_process)
+        with _warnings_to_run_log():
+                report = runner.run(job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
+                                results_dir=job.results_dir, options=job.options,
+                                results_options=job.results_options, hazard_map=job.hazard_map,
+                                resolved_config=job.resolved, error_log=log,
+                                keep_pool=s.in_process)
     except ConfigError as exc:
         return s.fail(BAD_INPUT, f"error: {exc}")
     except OSError as exc:  # e.g. the disk filled up while writing a chunk
@@ -100,6 +137,7 @@ def _task(cfg: DictConfig) -> Optional[float]:
         s.held.hold()
     s.reports.append(report)
     _print_reports([report])
+    run_log().info("summary of this job:\n" + _format_reports([report]))
     if report.failed:
         s.fail(FAILED, f"{len(report.failed)} of {report.trials} trials of config {report.config_hash} failed "
                        f"(trials {', '.join(str(t) for t, _ in report.failed)})"
@@ -108,9 +146,13 @@ def _task(cfg: DictConfig) -> Optional[float]:
     return results.stored_objective(report, job.tune.objective, job.tune.weight) if job.tune.objective else None
 
 
-def _print_reports(reports: list[runner.RunReport], stored_only: bool = False) -> None:
+def _format_reports(reports: list[runner.RunReport], stored_only: bool = False) -> str:
     from . import results  # pyarrow and pandas: only once results are read
-    print(results.format_reports(reports, stored_only=stored_only))
+    return results.format_reports(reports, stored_only=stored_only)
+
+
+def _print_reports(reports: list[runner.RunReport], stored_only: bool = False) -> None:
+    print(_format_reports(reports, stored_only=stored_only))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,6 +203,7 @@ def _run(argv: list[str]) -> int:
         plan = sweep.compose_jobs(argv)
         if plan.note:
             print(plan.note, file=sys.stderr)
+            s.notes.append(plan.note)
         problem = launchers.check(plan.launcher if plan.multirun else None, {j.workers for j in plan.jobs})
     except sweep.Refused as exc:
         problem = str(exc)

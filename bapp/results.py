@@ -418,6 +418,9 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: 
     strings, ``path_cells`` as integer arrays. Rows are sorted by (config_hash, trial, round,
     robot), with duplicates (the same trial stored twice by concurrent identical runs) dropped.
     ``columns`` restricts the columns read (the filter and key columns are always read).
+    ``config_hash=`` (one hash or a list) reads only those configurations; without it, rows
+    of one cell (the same :data:`SUMMARY_KEYS`) from several configurations raise a
+    :class:`MixedConfigWarning` naming the hashes and the keys that differ.
     A file that is not a valid part file of its folder (truncated, empty, another schema,
     another config's rows, see :func:`check_part`) or a stray file in a config folder is
     skipped with a :class:`ForeignFileWarning` naming it; ``strict=True`` raises ValueError.
@@ -462,7 +465,53 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: 
         df = df[_match(df[key], value)]
     df = df.drop_duplicates(subset=[c for c in ROW_KEY if c in df.columns])
     df = df.sort_values([c for c in ROW_KEY if c in df.columns], kind="stable").reset_index(drop=True)
+    if "config_hash" not in filters:
+        _warn_mixed(results_dir, df)
     return df
+
+
+class MixedConfigWarning(UserWarning):
+    """:func:`load` selected the rows of several configurations that its columns cannot tell
+    apart (the same experiment, planner, lethality, grid, team and path length)."""
+
+
+def _flat(config: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(config, dict):
+        return {prefix[:-1]: config}
+    out: dict[str, Any] = {}
+    for k, v in config.items():
+        out.update(_flat(v, f"{prefix}{k}."))
+    return out
+
+
+def _warn_mixed(results_dir, df) -> None:
+    """Warn, naming the config hashes and the keys that differ, when rows of one cell (same
+    :data:`SUMMARY_KEYS`) come from several configurations: averaging them mixes, e.g., runs
+    of 10 and 100 rounds. Pass ``config_hash=`` to choose."""
+    if df.empty or "config_hash" not in df.columns:
+        return
+    keys = [k for k in SUMMARY_KEYS if k in df.columns]
+    cells = df.groupby(keys, sort=True)["config_hash"].unique() if keys else None
+    if cells is None:
+        return
+    for cell, hashes in cells.items():
+        if len(hashes) < 2:
+            continue
+        hashes = sorted(map(str, hashes))
+        configs = {}
+        for h in hashes:
+            try:
+                configs[h] = _flat(read_manifest(results_dir, h).get("config", {}))
+            except (OSError, ValueError):
+                configs[h] = {}
+        names = sorted({k for c in configs.values() for k in c} - {"results_dir"})
+        differ = [k for k in names if len({json.dumps(c.get(k), sort_keys=True, default=str)
+                                           for c in configs.values()}) > 1]
+        shown = ", ".join(f"{h} ({', '.join(f'{k}={configs[h].get(k)!r}' for k in differ[:4])})" for h in hashes)
+        where = ", ".join(f"{k}={v!r}" for k, v in zip(keys, cell if isinstance(cell, tuple) else (cell,)))
+        warnings.warn(f"load({str(results_dir)!r}): the rows of {where} come from {len(hashes)} configurations: "
+                      f"{shown}; they differ in {', '.join(differ) or 'keys no manifest records'}; pass "
+                      "config_hash=... to read one", MixedConfigWarning, stacklevel=3)
 
 
 def _pandas_dtype(t: pa.DataType):
