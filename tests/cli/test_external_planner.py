@@ -108,6 +108,35 @@ def test_the_walkthrough_installs_a_planner_chosen_by_name_with_its_shipped_defa
     assert _digest(REPO / "bapp") == before
 
 
+PRESET = """\
+# @package _global_
+# a preset of the user's own that picks the plug-in and sweeps it against tid
+defaults:
+  - override /planner: greedy
+experiment: mine
+hydra:
+  sweeper:
+    params:
+      planner: greedy,tid
+"""
+
+
+def test_a_preset_names_the_installed_planner(installed, tmp_path):
+    _, site, _ = installed
+    (tmp_path / "conf" / "experiment").mkdir(parents=True)
+    (tmp_path / "conf" / "experiment" / "mine.yaml").write_text(PRESET)
+    where = f"hydra.searchpath=[file://{tmp_path / 'conf'}]"  # the preset's own folder, not the planner's
+    p = subprocess.run([BAPP_RUN, "--cfg", "job", "+experiment=mine", where], cwd=tmp_path, env=_env(site),
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "planner:\n  name: greedy\n  width: 2\n" in p.stdout
+    p = subprocess.run([BAPP_RUN, "-m", "+experiment=mine", where, "results_dir=res", *SMALL], cwd=tmp_path,
+                       env=_env(site), capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    df = results.load(tmp_path / "res")
+    assert set(df["planner"]) == {"greedy", "tid"} and set(df["experiment"]) == {"mine"}
+
+
 FIG3 = textwrap.dedent("""
     import sys
     from bapp import results
