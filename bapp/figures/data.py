@@ -23,12 +23,19 @@ class MissingDataError(LookupError):
 
 def load(results_dir, **filters) -> pd.DataFrame:
     """All result rows under ``results_dir`` (``bapp.results.load``; filters column=value(s))."""
+    import warnings
+
+    from bapp.results import MixedConfigWarning
     from bapp.results import load as _load  # the runner's reader: schema, dtypes, de-duplication
 
     path = Path(results_dir)
     if not path.exists():
         raise MissingDataError(f"results_dir={str(path)!r} does not exist; run the experiments first")
-    return _load(path, **filters)
+    with warnings.catch_warnings():
+        # the figures tell cells apart by config columns too (attach_config), and select_cell
+        # names a cell that several configurations share: the reader's warning is not for them
+        warnings.simplefilter("ignore", MixedConfigWarning)
+        return _load(path, **filters)
 
 
 def require_columns(df: pd.DataFrame, columns: Iterable[str], what: str) -> None:
