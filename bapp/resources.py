@@ -24,6 +24,7 @@ bapp.joint); they are lower bounds of the true use, so a refusal is never a fals
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Optional
@@ -42,6 +43,7 @@ def cpus() -> int:
         return os.cpu_count() or 1
 
 
+@functools.lru_cache(maxsize=None)  # read once per process: every job of a sweep asks
 def machine_memory() -> Optional[int]:
     """Bytes of memory this process may use: the physical memory, or the cgroup limit when it
     is lower; None when neither can be read."""

@@ -275,9 +275,11 @@ def _check_group_options(overrides) -> None:
         if o.is_delete():
             continue
         key = o.key_or_group.lstrip("+~")
+        if "." in key:  # a config key (grid.rows), never a group (planner, hydra/launcher)
+            continue
         if o.is_sweep_override():
-            if not o.is_discrete_sweep() or type(o.value()).__name__ == "Glob":
-                continue  # glob(...) matches only the group's own names
+            if type(o.value()).__name__ != "ChoiceSweep":
+                continue  # glob(...) matches only the group's own names; range(...) gives numbers
             values = list(o.sweep_string_iterator())
         else:
             values = [o.get_value_element_as_str()]

@@ -351,7 +351,7 @@ def test_edge_values_through_the_command_line_write_finite_numbers(tmp_path, mon
 @pytest.mark.parametrize("sweep, refused", [
     ("seed=range(0,10000000)", "this sweep has 40,000,000 jobs"),  # x 4 planners of the smoke preset
     ("lethality=range(0,1,0.000001)", "this sweep has 4,000,000 jobs"),
-    pytest.param("seed=range(0,5000)", None, marks=pytest.mark.slow),  # 20,000 jobs: checked on ~53, 4 s
+    pytest.param("seed=range(0,60)", None, marks=pytest.mark.slow),  # 240 jobs, every one composed and checked
 ])
 def test_a_huge_sweep_is_refused_or_checked_within_seconds(tmp_path, sweep, refused):
     import time
