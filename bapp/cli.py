@@ -103,6 +103,8 @@ def _task(cfg: DictConfig) -> Optional[float]:
     try:
         job = sweep.build_job(cfg)
     except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
+        if debug_enabled():
+            print(full_traceback(exc), file=sys.stderr)
         return s.fail(BAD_INPUT, f"error: {error_line(exc)}")
     try:
         log: Optional[Path] = Path(HydraConfig.get().runtime.output_dir) / "failed-trials.log"
@@ -125,6 +127,8 @@ def _task(cfg: DictConfig) -> Optional[float]:
                                  f"({type(exc).__name__}: {exc}); the trials written so far are kept")
     except Exception as exc:  # noqa: BLE001 - a bug of ours: one line here, the traceback in the log
         where = log_traceback(log, f"--- internal error in config {job.resolved.get('experiment')}")
+        if debug_enabled():
+            print(full_traceback(exc), file=sys.stderr)
         return s.fail(FAILED, f"error: internal error ({type(exc).__name__}: {first_line(str(exc))}); the trials "
                               "written so far are kept" + (f"; traceback in {where}" if where else ""))
     except KeyboardInterrupt as exc:

@@ -106,3 +106,13 @@ def test_load_warns_naming_hashes_and_keys_when_a_selection_mixes_configurations
         assert set(results.load(tmp_path, config_hash=a)["config_hash"]) == {a}
         assert set(results.load(tmp_path, config_hash=[a, c])["config_hash"]) == {a, c}
         assert set(results.load(tmp_path, planner="tid")["config_hash"]) == {c}
+
+
+def test_a_bad_value_is_one_line_and_the_debug_switch_adds_its_traceback(tmp_path):
+    argv = [BAPP_RUN, "lethality=2", "results_dir=res"]
+    plain = _run(argv, tmp_path)
+    assert plain.returncode == 2 and plain.stderr == "bapp-run: error: lethality=2.0: must be a probability in [0, 1]\n"
+    env = subprocess_env(BAPP_DEBUG="1")
+    p = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and "Traceback (most recent call last)" in p.stderr and "bapp/config.py" in p.stderr
+    assert p.stderr.splitlines()[-1] == plain.stderr.strip()
