@@ -49,8 +49,12 @@ class Job:
         return runner.config_hash(self.mission, self.seed, self.hazard_map, self.options.trial_fn)
 
 
-def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
-    """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors."""
+def build_job(cfg: DictConfig, check_files: bool = True, here: bool = True) -> Job:
+    """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors.
+
+    ``here``: the job runs on this machine, so its CPU and memory bounds are checked against
+    it (:func:`bapp.resources.check`); a job another launcher sends to other machines (SLURM)
+    is checked where it runs, before its first trial."""
     data = _tidy_floats(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
     assert isinstance(data, dict)
     data.pop("hydra", None)
@@ -68,7 +72,8 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     data.pop("decide", None)
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
-    resources.check(mission, run["trials"], run["workers"], options.executor, options.threads)
+    if here:
+        resources.check(mission, run["trials"], run["workers"], options.executor, options.threads)
     results_dir = Path(run["results_dir"]).expanduser()
     if not results_dir.is_absolute():
         results_dir = Path.cwd() / results_dir
@@ -208,6 +213,9 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                     raise Refused(error_line(exc)) from None
             jobs: list[Job] = []
             checked_dirs: set[Path] = set()
+            from . import launchers
+
+            here = not args.multirun or launchers.in_process(launcher)
             quick = _QuickCompose(compose, config_name) if len(job_lines) > MAX_PREFLIGHT_JOBS else None
             for lines in job_lines:
                 try:
@@ -216,7 +224,7 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                 except Exception as exc:  # noqa: BLE001
                     raise Refused(error_line(exc, guess_override(exc, list(lines)))) from None
                 try:
-                    j = build_job(cfg, check_files=False)
+                    j = build_job(cfg, check_files=False, here=here)
                     if check_dirs and j.results_dir not in checked_dirs:
                         io.check_writable(j.results_dir, create=False)  # created once every job passed
                         checked_dirs.add(j.results_dir)

@@ -222,3 +222,21 @@ def test_every_job_of_a_big_sweep_is_validated_before_the_first_starts(tmp_path,
     err = capsys.readouterr().err
     assert code == 2 and "belief.prior=density: needs world.hazard=bernoulli" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sweep_sent_to_other_machines_is_not_held_to_this_ones_cpus():
+    """workers=64 on a 2-CPU login node is fine for SLURM jobs (checked where they run); the
+    same command run here is refused."""
+    from bapp import sweep
+
+    huge = resources.MAX_WORKERS_PER_CPU * CPUS + 1
+    with pytest.raises(sweep.Refused, match=f"workers={huge}"):
+        sweep.compose_jobs(["-m", "planner=sig,tid", f"workers={huge}"], check_dirs=False)
+    job = sweep.compose_jobs(["planner=sig"], check_dirs=False)
+    assert job.jobs
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.create({**job.jobs[0].resolved, "workers": huge})
+    sweep.build_job(cfg, check_files=False, here=False)  # another machine's job: not refused here
+    with pytest.raises(ConfigError, match=f"workers={huge}"):
+        sweep.build_job(cfg, check_files=False)
