@@ -313,10 +313,11 @@ def decide_all(p: Plan, run: Callable = run_trials, log: Callable = _log) -> dic
         active = needed(cells)
         log(f"look {k + 1}/{len(p.schedule.looks)} at {n} trials: {left} of {total} comparisons still undecided; "
             f"{len(active)} of {len(jobs)} configurations continue ({time.time() - t0:.0f} s)")
-        if not active:
+        done = not active or k + 1 == len(p.schedule.looks)
+        doc = document(p, cells, n_of, looks_done, time.time() - t0, complete=done)
+        write(p, doc, cells, quiet=not done)  # after every look: an interrupted run still says where it got
+        if done:
             break
-    doc = document(p, cells, n_of, looks_done, time.time() - t0)
-    write(p, doc, cells)
     return doc
 
 
@@ -324,7 +325,7 @@ def _f(x):
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
 
 
-def document(p: Plan, cells, n_of, looks_done, seconds) -> dict:
+def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -> dict:
     from bapp import verdicts
 
     fdr = None
@@ -355,7 +356,7 @@ def document(p: Plan, cells, n_of, looks_done, seconds) -> dict:
         })
     return {"experiment": p.experiment, "looks": list(p.schedule.looks), "spending": p.schedule.spending,
             "shares": list(p.schedule.shares), "margins": dict(verdicts.DEFAULT_MARGINS, **p.margins),
-            "looks_run": looks_done, "seconds": round(seconds, 1),
+            "looks_run": looks_done, "complete": complete, "seconds": round(seconds, 1),
             "trials_total": int(sum(n_of.values())), "configurations": len(n_of),
             "expected_wrong_decided": fdr.expected_wrong if fdr is not None else None,
             "entries": entries}
@@ -374,13 +375,14 @@ def _plain(v):
     return v.item() if hasattr(v, "item") else v
 
 
-def write(p: Plan, doc: dict, cells) -> None:
+def write(p: Plan, doc: dict, cells, quiet: bool = False) -> None:
     from bapp.results import write_json_atomic
 
     p.out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(p.out / "verdicts.json", doc)
     (p.out / "REPORT.md").write_text(render(doc), encoding="utf-8")
-    _log(f"wrote {p.out / 'REPORT.md'} and {p.out / 'verdicts.json'}")
+    if not quiet:
+        _log(f"wrote {p.out / 'REPORT.md'} and {p.out / 'verdicts.json'}")
 
 
 def render(doc: dict, calibration: Optional[dict] = None) -> str:
@@ -398,7 +400,9 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
              + " (sequential p-value = min over looks of p / share; Bonferroni-split group-sequential design, "
              "docs/model.md). Margins δ: " + ", ".join(f"{k} {v:g}" for k, v in doc["margins"].items())
              + " (rounds_to_half: a share of the rounds run).", "",
-             f"Looks run: {doc['looks_run']}; trials computed or reused: {doc['trials_total']} over "
+             ("" if doc.get("complete", True) else f"**In progress (or interrupted): {doc['looks_run']} of "
+              f"{len(doc['looks'])} looks run; undecided comparisons may still be decided by the next looks.** ")
+             + f"Looks run: {doc['looks_run']}; trials computed or reused: {doc['trials_total']} over "
              f"{doc['configurations']} configurations; time {doc['seconds']:.0f} s.", ""]
     cal = calibration if calibration is not None else _calibration()
     adj = doc.get("expected_wrong_decided") is not None
