@@ -5,9 +5,11 @@ The atlas repeats the Fig. 3 comparison over the readings the paper leaves open 
 explorer gamma, hazard density, prior, at both lambda) and the Fig. 5 team experiments over
 failure model x gamma. Every cell gets the verdict of the report's own claim function
 (:mod:`bapp.figures.report`), called on that cell's rows alone, so the atlas and REPORT.md
-apply one rule. Next to the verdict each cell shows its **resolution**: the largest half-width
-of the 95 % paired intervals behind the claim (in the claim's metric), so a cell that is
-inconclusive because 25 trials cannot see a difference of that size reads as such.
+apply one rule (SPEC 13). Across cells the decided verdicts are adjusted by Benjamini-Hochberg
+(:func:`adjust`, q = 0.05); the figure shows the adjusted verdicts. Next to the verdict each
+cell shows its **resolution**: the largest half-width of the 95 % paired intervals behind the
+claim (in the claim's metric), so a cell that is undecided because 25 trials cannot see a
+difference of that size reads as such; ``bapp-decide experiment=atlas`` runs more trials.
 
 The atlas is not drawn by a plain ``bapp-figures`` (its presets take about half an hour on two
 cores); ``make atlas`` runs them and draws it (``bapp-figures --only atlas``).

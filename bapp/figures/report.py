@@ -853,7 +853,9 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
              "SIG's and TID's fig3 and fig5a missions make the same decisions as before "
              "(`benchmarks/same_decisions.py`). The verdicts of version "
              f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported (commit "
-             f"{PREVIOUS_MODEL['commit']}, 25 trials).", ""]
+             f"{PREVIOUS_MODEL['commit']}, 25 trials), given by the sign rule of that time (each comparison on "
+             "its own at 95 %, no adjustment); its \"inconclusive\" reads \"undecided\" here. Today's verdicts "
+             "follow SPEC §13, so a change in this table may come from the rule as well as from the model.", ""]
     lines += _table(rows, ["claim", f"model {PREVIOUS_MODEL['model_version']}", f"model {MODEL_VERSION} (this report)",
                            "changed"])
     lines += ["", "No verdict changed." if not moved else f"{len(moved)} verdict(s) changed.", ""]
