@@ -250,7 +250,8 @@ def _groups(jobs) -> list[list[str]]:
                 merged.setdefault(rest, []).append(g.get(k))
             plain = all(None not in v and not any(c in x for x in v for c in "[]{}'\"") for v in merged.values())
             if len(merged) < len(groups) and plain:
-                groups = [dict(rest, **{k: ",".join(dict.fromkeys(",".join(v).split(",")))}) for rest, v in merged.items()]
+                # values sorted, so that groups merged on one key compare equal on the next
+                groups = [dict(rest, **{k: ",".join(sorted(set(",".join(v).split(","))))}) for rest, v in merged.items()]
                 changed = True
     return [[f"{k}={v}" for k, v in g.items()] for g in groups]
 

@@ -85,6 +85,18 @@ def test_groups_cover_exactly_the_active_configurations():
     jobs = [S(lines=["experiment=fig3", f"planner={p}", f"lethality={lam}", "trials=5"])
             for p in ("a", "b", "c") for lam in (0.7, 0.9)]
     assert decide._groups(jobs) == [["experiment=fig3", "lethality=0.7,0.9", "planner=a,b,c"]]
+    # the lethalities in another order for one planner: still one command
+    mixed = [jobs[1], jobs[0], *jobs[2:]]
+    assert decide._groups(mixed) == [["experiment=fig3", "lethality=0.7,0.9", "planner=a,b,c"]]
     two = decide._groups([jobs[0], jobs[3]])  # (a, 0.7) and (b, 0.9): not a product
     assert sorted(map(sorted, two)) == [["experiment=fig3", "lethality=0.7", "planner=a"],
                                         ["experiment=fig3", "lethality=0.9", "planner=b"]]
+
+
+def test_the_report_states_how_often_the_verdicts_are_wrong():
+    cal = {"cells": 200, "planner": "std_itp", "setting": "tiny", "rows": [
+        {"claim": "tid_fastest", "rule": "sequential", "false": 3, "cells": 200, "rate": 0.015, "low": 0.003,
+         "high": 0.043, "mean_trials": 40.0}]}
+    lines = "\n".join(decide.calibration_lines(cal))
+    assert "| tid_fastest | sequential | 3 of 200 | 1.5 % [0.3, 4.3] | 40 |" in lines
+    assert "make calibrate" in "\n".join(decide.calibration_lines(None))
