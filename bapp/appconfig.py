@@ -62,7 +62,7 @@ class ReportConfig:
 
 @dataclass
 class DecideConfig:
-    """bapp-decide: trials in batches until every comparison is decided (bapp.decide)."""
+    """bapp-decide: trials in batches until every comparison is decided (bapp.figures.decide)."""
 
     max_trials: int = 400  # trials per configuration at most (the last look)
     first_trials: Optional[int] = None  # the first look; null = the preset's trials

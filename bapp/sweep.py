@@ -63,7 +63,7 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     options = build_section(runner.RunnerOptions, data.pop("runner", {}), "runner").validate()
     results_options = build_section(runner.ResultsOptions, data.pop("results", {}), "results").validate()
     tune = build_section(TuneConfig, data.pop("tune", {}), "tune").validate()
-    data.pop("report", None)  # read by the report and bapp-decide (bapp.decide), not by a trial
+    data.pop("report", None)  # read by the report and bapp-decide (bapp.figures.decide), not by a trial
     data.pop("decide", None)
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)

@@ -2,7 +2,7 @@
 verdicts, with each false verdict's rate controlled.
 
 Pure functions over per-trial paired differences: no I/O, no figures, no pandas. The report
-(:mod:`bapp.figures.report`), the atlas and ``bapp-decide`` (:mod:`bapp.decide`) call it.
+(:mod:`bapp.figures.report`), the atlas and ``bapp-decide`` (:mod:`bapp.figures.decide`) call it.
 
 Conventions
 -----------

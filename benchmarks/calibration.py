@@ -16,7 +16,7 @@ Both rules are scored with the report's own requirement builder
 
 - fixed: the first ``fixed_trials`` trials of each label, one look;
 - old: the report's rule before issue 19 (:func:`old_rule`), for comparison;
-- sequential: ``bapp-decide``'s procedure (:func:`bapp.decide.update`: looks doubling from
+- sequential: ``bapp-decide``'s procedure (:func:`bapp.figures.decide.update`: looks doubling from
   ``first`` to ``max_trials``, O'Brien-Fleming-shaped alpha spending, decided comparisons
   frozen, stop when none is undecided).
 
@@ -69,7 +69,7 @@ def score(pool_df, cells: int = 200, fixed_trials: int = 25, first: int = 10, ma
           spending: str = "obf", seed: int = 0) -> dict:
     """The false-verdict share per claim of the fixed and the sequential rule on ``cells`` null cells."""
     from bapp import verdicts
-    from bapp.decide import ClaimCell, update
+    from bapp.figures.decide import ClaimCell, update
     from bapp.figures.report import fig3_requirements
 
     schedule = verdicts.Schedule.doubling(first, max_trials, spending)

@@ -76,7 +76,7 @@ report:                    # how the report and bapp-decide read a paired compar
     robots_lost: 1.0       # robots lost per trial: one robot
     rounds_to_half: 0.05   # rounds to 50 % entropy: 5 % of the rounds run (a share, scaled by rounds)
 
-decide:                    # bapp-decide: run trials in batches until every comparison is decided (bapp.decide)
+decide:                    # bapp-decide: run trials in batches until every comparison is decided (bapp.figures.decide)
   max_trials: 400          # trials per configuration at most: the last look
   first_trials: null       # the first look; null = the preset's trials; looks double up to max_trials
   spending: obf            # alpha spent per look: obf (O'Brien-Fleming-shaped, most at the last look) | pocock (equal)

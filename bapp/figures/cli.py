@@ -191,7 +191,7 @@ def main(argv=None) -> int:
     if df is not None:
         extra += report.failure_context(df)
         extra += report.modulation_context(df)
-        from bapp.decide import calibration_lines, _calibration
+        from bapp.figures.decide import calibration_lines, _calibration
 
         extra += ["", "## How often these verdicts are wrong", ""] + calibration_lines(_calibration())
     if on_demand_notes:

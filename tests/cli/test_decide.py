@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from bapp import decide
+from bapp.figures import decide
 
 TINY = ["experiment=fig3", "rounds=3", "grid.rows=4", "grid.cols=4", "path_length=3", "trials=5",
         "decide.max_trials=10", "workers=1", "lethality=0.9"]
