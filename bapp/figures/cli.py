@@ -113,6 +113,13 @@ def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str
                                "configurations complete on disk" + tail)
 
 
+def _number(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="reduced scale into outputs/figures-quick")
@@ -140,6 +147,14 @@ def main(argv=None) -> int:
     unknown = [s for s in only if s not in names]
     if unknown:
         ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
+    try:  # report.margins.<metric>=<value> among the overrides: the report's margins too (SPEC 13)
+        from bapp.verdicts import check_margins
+
+        margins = check_margins({o.split("=", 1)[0][len("report.margins."):]: _number(o.split("=", 1)[1])
+                                 for o in args.overrides if o.startswith("report.margins.") and "=" in o})
+    except ValueError as exc:
+        print(f"bapp-figures: error: {exc}", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
 
@@ -203,7 +218,7 @@ def main(argv=None) -> int:
         # only on-demand figures chosen (the atlas): their sections, not the paper claims as missing data
         paper = any(n in only for n in ("fig3", "fig4", "fig5", "fig5_long"))
         claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None,
-                                     df if "fig5_long" in only else None) if paper else []
+                                     df if "fig5_long" in only else None, margins=margins) if paper else []
         if paper:
             extra = report.changes_section(claims, df) + extra
         report.write_report(out / "REPORT.md", claims, extra)

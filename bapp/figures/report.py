@@ -659,8 +659,9 @@ def safe_claim(fn, *args, title: str, **kw) -> Claim:
 
 
 def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
-                 df5_long: Optional[pd.DataFrame] = None) -> list[Claim]:
+                 df5_long: Optional[pd.DataFrame] = None, margins: Optional[dict] = None) -> list[Claim]:
     """The claims of SPEC section 8, in order; each is measured or marked as missing data.
+    ``margins`` overrides the practical margins of the paired comparisons (``report.margins``).
 
     The scaling claim on ``fig5a_long`` is an optional run: it is listed only when ``df5_long``
     holds rows of that experiment."""
@@ -671,7 +672,8 @@ def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
     out = []
     for key, source, fn, title in _claims():
         if source != "fig5_long" or long_rows:
-            out.append(safe_claim(fn, data[source], title=title))
+            kw = {"margins": margins} if margins and source != "fig4" else {}
+            out.append(safe_claim(fn, data[source], title=title, **kw))
             out[-1].key = key
     return out
 

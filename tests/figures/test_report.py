@@ -248,3 +248,11 @@ def test_verdicts_at_another_scale_are_not_compared_with_model_1():
         row = [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0]
         assert row.endswith("| n/a (not comparable: 6 trials, model 1 had 25) |")
     assert "No verdict changed." in text
+
+
+def test_paper_claims_take_the_configured_margins():
+    df = fig3_frame(BASE_RATES, BASE_LOSS)
+    claims = report.paper_claims(df, None, None, margins={"auc_entropy": 0.5})
+    tid = next(c for c in claims if c.key == "tid_fastest")
+    assert "vs ±0.5" in "\n".join(tid.body)
+    assert all(c.comparisons[0].margin == 0.5 for c in [r for r in tid.requirements])
