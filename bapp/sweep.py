@@ -291,7 +291,7 @@ def _check_group_options(overrides) -> None:
             values = list(o.sweep_string_iterator())
         else:
             values = [o.get_value_element_as_str()]
-        odd = [v for v in values if not (v is None or v == "null" or (_OPTION_NAME.fullmatch(v) and ".." not in v))]
+        odd = [v for v in values if v is None or v == "null" or not (_OPTION_NAME.fullmatch(v) and ".." not in v)]
         if not odd:
             continue
         if groups is None:  # listing the groups takes a while: only for a value that is no plain name
@@ -303,6 +303,9 @@ def _check_group_options(overrides) -> None:
 
             names = sorted(n for n in GlobalHydra.instance().config_loader().get_group_options(key)
                            if not n.endswith("_schema"))
+            if v is None or v == "null":  # Hydra's own words named neither the group nor a way out
+                raise Refused(f"{key}=null: a {key} option must be named; allowed: {', '.join(names)}"
+                              f"{f', or ~{key} to choose none' if key in ('experiment', 'tuned') else ''}")
             shown = f"{key}={v}" if len(v) <= 80 else f"{key}={v[:40]}...({len(v)} chars)"
             raise Refused(f"{shown}: not a {key} option (options are plain names, without '/' or '..'); "
                           f"allowed: {', '.join(names) or 'none is installed'}")

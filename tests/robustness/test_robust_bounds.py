@@ -240,3 +240,11 @@ def test_a_sweep_sent_to_other_machines_is_not_held_to_this_ones_cpus():
     sweep.build_job(cfg, check_files=False, here=False)  # another machine's job: not refused here
     with pytest.raises(ConfigError, match=f"workers={huge}"):
         sweep.build_job(cfg, check_files=False)
+
+
+@pytest.mark.parametrize("group", ["tuned", "experiment", "planner", "world"])
+def test_a_null_group_option_is_one_line_naming_the_group(tmp_path, capsys, monkeypatch, group):
+    """Hydra's own words were 'Config group override must be a string or a list. Got NoneType'."""
+    monkeypatch.chdir(tmp_path)
+    line = _refused(tmp_path, capsys, [*QUICK, f"{group}=null"], f"{group}=null: a {group} option must be named")
+    assert ("~" + group in line) == (group in ("tuned", "experiment"))
