@@ -576,8 +576,10 @@ def run(
         # interrupted (or a write failed): stop the running trials now, they are recomputed on
         # resume; the finished ones are written below, and a second Ctrl-C waits for that
         with Deferred():
-            _harvest(pending, writer)
-            shutdown_pool(wait=False, terminate=True)
+            try:
+                _harvest(pending, writer)  # may fail like the write that brought us here
+            finally:
+                shutdown_pool(wait=False, terminate=True)
         report.interrupted = isinstance(exc, KeyboardInterrupt)
         raise
     finally:

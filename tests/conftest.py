@@ -106,3 +106,21 @@ def fake_trial_modules(cfg, seed, trial, hazard_map=None):
     pandas or pyarrow."""
     has = {f"worker_has_{m}": m in sys.modules for m in ("hydra", "pandas", "pyarrow")}
     return [dict(r, **has) for r in fake_trial(cfg, seed, trial, hazard_map)]
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _signals_as_at_start():
+    """Each test starts with Ctrl-C and SIGTERM at Python's defaults: a test that ran bapp's
+    exit path in this process (interrupts.stay_deaf) left them ignored, and the in-process
+    interrupt tests after it saw no signal at all."""
+    import signal
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    yield
+    for s, h in saved.items():
+        signal.signal(s, h if h is not None else signal.SIG_DFL)
