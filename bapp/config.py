@@ -83,9 +83,12 @@ class BeliefConfig:
     model: str = "mean_field"  # belief the planners see: mean_field (SPEC 2) | joint (exact posterior, SPEC 11)
     track_joint: bool = False  # keep the joint (or, under model=joint, the mean-field) belief beside; adds columns (SPEC 11-12)
     exact_max: int = 20  # joint: components of at most this many cells are enumerated exactly (SPEC 11)
-    samples: int = 500  # joint: Gibbs sweeps kept per round of the chain (SPEC 11)
-    burn_in: int = 50  # joint: Gibbs sweeps discarded at the start (SPEC 11)
+    samples: int = 500  # joint: Gibbs sweeps kept per round of the chains, split between them (SPEC 11)
+    burn_in: int = 50  # joint: Gibbs sweeps discarded at the start of each chain (SPEC 11)
     thin: int = 1  # joint: keep every thin-th Gibbs sweep (SPEC 11)
+    chains: int = 4  # joint: independent Gibbs chains; their split R-hat diagnoses convergence (docs/model.md)
+    tolerance: float = 0.003  # joint: the chains go on while a cell's Monte Carlo standard error exceeds this
+    max_samples: int = 20000  # joint: the sweep limit, Gibbs sweeps kept per posterior over all chains
     mi_samples: int = 128  # joint posterior samples behind the mutual_info objective (SPEC 11)
     # what the planner and the belief update *assume* (mismatch studies, SPEC 10); null = the
     # world's values. lethality: one scalar lambda for every cell (replaces the model
@@ -382,6 +385,17 @@ class MissionConfig:
         _int(b.samples, "belief.samples", 20, MAX_ROUNDS)
         _int(b.burn_in, "belief.burn_in", 0, MAX_ROUNDS)
         _int(b.thin, "belief.thin", 1, 1000)
+        _int(b.chains, "belief.chains", 1, 64)
+        _num(b.tolerance, "belief.tolerance", 0.0, 1.0)
+        _int(b.max_samples, "belief.max_samples", 20, 10_000_000)
+        if b.samples > b.max_samples:
+            raise ConfigError(f"belief.samples={b.samples}: must be <= belief.max_samples={b.max_samples} "
+                              "(the Gibbs sweep limit)")
+        # as bapp.joint.JointBelief: every chain keeps at least 4 sweeps and its share of the 20 batches
+        need = b.chains * max(4, -(-20 // b.chains))
+        if b.samples < need:
+            raise ConfigError(f"belief.samples={b.samples}: must be >= {need} with belief.chains={b.chains} "
+                              "(every chain keeps at least 4 sweeps and its share of the 20 batch means)")
         _int(b.mi_samples, "belief.mi_samples", 1, 100_000)
         if b.lethality is not None:
             _prob(b.lethality, "belief.lethality")

@@ -28,11 +28,13 @@ Probabilities are P(hazard); logarithms are natural.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 from numba import njit
+from scipy.special import expit
 
 from .belief import (ImpossibleOutcome, _check_belief, check_cells, check_lethality, check_malfunction,
                      visit_counts)
@@ -40,7 +42,8 @@ from .belief import (ImpossibleOutcome, _check_belief, check_cells, check_lethal
 _MAX_TABLE = 1 << 23  # largest total size of one component's factor tables (doubles)
 _MAX_DECIDE = 22  # largest component enumerated to decide whether an outcome is possible
 
-__all__ = ["JointBelief", "FAILURE_MODELS", "log_survival_terms", "ImpossibleOutcome"]
+__all__ = ["JointBelief", "FAILURE_MODELS", "log_survival_terms", "ImpossibleOutcome", "ConvergenceWarning",
+           "RHAT_MAX", "split_rhat"]
 
 
 # ---------------------------------------------------------------------------- failure models
@@ -413,8 +416,16 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                     else:
                         fin[f] += new_v
                     if hard[f] == 0:
-                        S[f] = math.exp(fin[f])
-                        omS[f] = -math.expm1(fin[f])
+                        omr = (up_1mr[e] if new else dn_1mr[e]) if not hard_e[e] else -1.0
+                        if omr >= 0.0:
+                            # S shrinks by the entry's factor: 1 - S grows by S (1 - r), a sum of
+                            # non-negative terms, so no exponential is needed (the resync every
+                            # 16 sweeps bounds the rounding this accumulates)
+                            omS[f] += S[f] * omr
+                            S[f] *= up_r[e] if new else dn_r[e]
+                        else:
+                            S[f] = math.exp(fin[f])
+                            omS[f] = -math.expm1(fin[f])
                     else:
                         S[f] = 0.0
                         omS[f] = 1.0
@@ -431,8 +442,19 @@ class _Component:
     cells: np.ndarray  # (k,) flat indices of the variables
     arrays: tuple  # kernel inputs: lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, cla, clb
     exact: bool
+    key: bytes = b""  # identifies the component's posterior (cells, prior terms, factors): see _build
     weights: np.ndarray | None = None  # exact: log weights, then normalised weights, per layout (bit i = X_i)
-    states: np.ndarray | None = None  # gibbs: (samples, k) kept layouts
+    states: np.ndarray | None = None  # gibbs: (draws, k) kept layouts of every chain
+    result: tuple | None = None  # (marginals, stderr, rhat) once computed
+
+
+#: a sampled component counts as converged when every cell's split R-hat is at most this (the
+#: threshold Vehtari et al. 2021 recommend) and its standard error is at most the tolerance
+RHAT_MAX = 1.01
+
+
+class ConvergenceWarning(UserWarning):
+    """The Gibbs chains of a joint belief stopped at their sweep limit before they converged."""
 
 
 class JointBelief:
@@ -442,31 +464,40 @@ class JointBelief:
     ----------
     prior : (rows, cols) array of initial P(hazard) in [0, 1]; cells at exactly 0 or 1 stay fixed.
     exact_max : components of at most this many variable cells are enumerated exactly.
-    samples, burn_in, thin : Gibbs sweeps kept per round, discarded at the start, and the spacing
-        of kept sweeps, for larger components.
-    batches : number of batches of the batch-means standard error.
-    tolerance, max_samples : the chain keeps adding rounds of ``samples`` sweeps while a cell's
-        standard error exceeds ``tolerance``, up to ``max_samples`` kept sweeps.
+    samples, burn_in, thin : Gibbs sweeps kept per round of the sampler over all chains (split
+        evenly between them), discarded at the start of each chain, and the spacing of kept sweeps,
+        for larger components.
+    batches : number of batch means behind the standard error (split evenly between the chains).
+    tolerance, max_samples : the chains keep adding rounds of ``samples`` sweeps while a cell's
+        standard error exceeds ``tolerance`` or its split R-hat exceeds :data:`RHAT_MAX`, up to
+        ``max_samples`` kept sweeps over all chains.
+    chains : number of independent Gibbs chains (their split R-hat is the convergence diagnostic).
 
-    Attributes after :meth:`marginals`: ``is_exact`` (every component was enumerated) and
-    ``stderr`` ((rows, cols) Monte Carlo standard error, 0 where exact).
+    Attributes after :meth:`marginals`: ``is_exact`` (every component was enumerated), ``stderr``
+    ((rows, cols) Monte Carlo standard error, 0 where exact), ``rhat`` ((rows, cols) split R-hat
+    of the sampled cells, 1 where exact) and ``converged`` (every sampled component met
+    both thresholds before the sweep limit; a :class:`ConvergenceWarning` says when one did not).
     """
 
     def __init__(self, prior, *, exact_max: int = 20, samples: int = 500, burn_in: int = 50, thin: int = 1,
-                 batches: int = 20, tolerance: float = 0.003, max_samples: int = 20000):
+                 batches: int = 20, tolerance: float = 0.003, max_samples: int = 20000, chains: int = 4):
         p0 = _check_belief(prior).copy()
         p0.setflags(write=False)
         for key, v, lo in (("exact_max", exact_max, 0), ("samples", samples, 2), ("burn_in", burn_in, 0),
-                           ("thin", thin, 1), ("batches", batches, 2)):
+                           ("thin", thin, 1), ("batches", batches, 2), ("chains", chains, 1)):
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
                 raise ValueError(f"{key}={v!r}: must be an integer >= {lo}")
         if exact_max > 26:
             raise ValueError(f"exact_max={exact_max}: must be <= 26 (2^exact_max layouts are enumerated)")
         if batches > samples:
             raise ValueError(f"batches={batches}: must be <= samples={samples}")
-        if not isinstance(max_samples, (int, np.integer)) or max_samples < samples:
+        if samples // chains < max(4, -(-batches // chains)):
+            raise ValueError(f"samples={samples}: must give each of the chains={chains} at least "
+                             f"{max(4, -(-batches // chains))} kept sweeps (samples >= {chains * max(4, -(-batches // chains))})")
+        if not isinstance(max_samples, (int, np.integer)) or isinstance(max_samples, bool) or max_samples < samples:
             raise ValueError(f"max_samples={max_samples!r}: must be an integer >= samples={samples}")
-        if not (isinstance(tolerance, (int, float)) and tolerance >= 0 and math.isfinite(tolerance)):
+        if not (isinstance(tolerance, (int, float)) and not isinstance(tolerance, bool) and tolerance >= 0
+                and math.isfinite(tolerance)):
             raise ValueError(f"tolerance={tolerance!r}: must be a finite number >= 0")
         self.prior = p0
         self.exact_max = int(exact_max)
@@ -476,10 +507,19 @@ class JointBelief:
         self.batches = int(batches)
         self.tolerance = float(tolerance)
         self.max_samples = int(max_samples)
+        self.chains = int(chains)
         self.factors: list[Factor] = []
         self.is_exact = True
+        self.converged = True
         self.stderr = np.zeros(p0.shape)
+        self.rhat = np.ones(p0.shape)
         self._components: list[_Component] | None = None
+        self._independent: tuple[np.ndarray, np.ndarray] | None = None  # cells only returns touched, their P
+        # the previous call's components by key (a component no outcome touched since is not redone)
+        self._done: dict[bytes, _Component] = {}
+        # each chain's last state per flat cell (-1: never sampled): the next call's chains start there
+        self._last = np.full((self.chains, p0.size), -1, dtype=np.int8)
+        self._warned = False
         # feasibility witnesses (see _feasible): cells proven safe, and whether every factor so
         # far has positive likelihood at the all-safe and at the all-hazard witness layout
         self._proven = np.zeros(p0.size, dtype=bool)
@@ -553,14 +593,34 @@ class JointBelief:
     def _build(self, factors: list[Factor], force_exact: bool = False):
         """Split the variables into components and build the kernel arrays of each.
 
-        Outcomes with the same cells, terms and outcome are merged into one factor with a
-        multiplicity; terms of constant cells are folded into the factor's constant. Returns the
-        list of components, or None when some factor has probability zero for every layout.
+        A return's likelihood S(X) = exp(c + sum_i [X_i la_i + (1 - X_i) lb_i]) is a product of
+        per-cell terms: it is folded into the prior of its cells and links none of them. A
+        lethality-1 return proves its cells safe (constants 0). Only failures, 1 - S(X), couple
+        cells; identical failures are merged into one factor with a multiplicity, and terms of
+        constant cells are folded into a factor's constant. Returns ``(components, (cells, P))``
+        with the cells no failure touched and their exact posterior, or None when some factor has
+        probability zero for every layout.
         """
         p0 = self.prior.ravel()
-        variable = (p0 > 0.0) & (p0 < 1.0)
+        size = p0.size
         fixed = p0 == 1.0
-        parent = np.arange(p0.size)
+        proven = np.zeros(size, dtype=bool)
+        t1 = np.zeros(size)  # sum of the returns' log S terms of a cell if a hazard
+        t0 = np.zeros(size)  # ... if safe
+        touched = np.zeros(size, dtype=bool)
+        for f in factors:
+            if not f.failed:
+                proven[f.cells[f.la == -np.inf]] = True
+        if np.any(proven & fixed):
+            return None  # a return over a certain lethality-1 hazard
+        variable = (p0 > 0.0) & (p0 < 1.0) & ~proven
+        for f in factors:
+            if not f.failed:
+                var = variable[f.cells]
+                np.add.at(t1, f.cells[var], f.la[var])
+                np.add.at(t0, f.cells[var], f.lb[var])
+                touched[f.cells[var]] = True
+        parent = np.arange(size)
 
         def find(a):
             while parent[a] != a:
@@ -569,28 +629,30 @@ class JointBelief:
             return a
 
         merged: dict = {}
+        in_failure = np.zeros(size, dtype=bool)
         for f in factors:
+            if not f.failed:
+                continue
             var = variable[f.cells]
             const = f.c
             if not var.all():
                 v = np.where(fixed[f.cells[~var]], f.la[~var], f.lb[~var])
                 if np.any(v == -np.inf):
-                    if not f.failed:
-                        return None
                     continue  # S = 0 for every layout: the failure is certain (L = 1)
                 const += float(v.sum())
             vc = f.cells[var]
             if vc.size == 0:
-                if f.failed and const >= 0.0:
+                if const >= 0.0:
                     return None
                 continue
             order = np.argsort(vc)
             vc, la, lb = vc[order], f.la[var][order], f.lb[var][order]
-            key = (vc.tobytes(), la.tobytes(), lb.tobytes(), const, f.failed)
+            key = (vc.tobytes(), la.tobytes(), lb.tobytes(), const)
             if key in merged:
                 merged[key][0] += 1
                 continue
-            merged[key] = [1, vc, la, lb, const, f.failed]
+            merged[key] = [1, vc, la, lb, const, True]
+            in_failure[vc] = True
             r0 = find(int(vc[0]))
             for c in vc[1:]:
                 rc = find(int(c))
@@ -598,6 +660,12 @@ class JointBelief:
                     lo, hi = min(r0, rc), max(r0, rc)
                     parent[hi] = lo
                     r0 = lo
+        with np.errstate(divide="ignore"):
+            lp1_all, lp0_all = np.log(p0) + t1, np.log1p(-p0) + t0
+        # cells that only returns touched: independent, P = sigmoid(lp1 - lp0) exactly,
+        # and cells a lethality-1 return proved safe: P = 0
+        ind = np.flatnonzero((touched & ~in_failure) | (proven & (p0 > 0.0)))
+        ind_p = np.where(proven[ind], 0.0, expit(lp1_all[ind] - lp0_all[ind]))
         by_root: dict[int, list] = {}
         for entry in merged.values():
             by_root.setdefault(find(int(entry[1][0])), []).append(entry)
@@ -623,15 +691,18 @@ class JointBelief:
             order = np.argsort(fcell, kind="stable")
             cptr = np.zeros(k + 1, dtype=np.int64)
             np.cumsum(np.bincount(fcell, minlength=k), out=cptr[1:])
-            p = p0[cells]
-            lp1, lp0 = np.log(p), np.log1p(-p)
-            comp = _Component(cells, (lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult,
-                                      cptr, fac_of_entry[order], fla[order], flb[order]), exact)
+            lp1, lp0 = lp1_all[cells], lp0_all[cells]
+            arrays = (lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult,
+                      cptr, fac_of_entry[order], fla[order], flb[order])
+            key = b"|".join(a.tobytes() for a in (cells, lp1, lp0, fptr, fcell, fla, flb, fconst, fmult))
+            comp = _Component(cells, arrays, exact, key)
             if exact:
                 toff = np.zeros(len(fs) + 1, dtype=np.int64)
                 np.cumsum(np.left_shift(1, sizes), out=toff[1:])
                 if toff[-1] > _MAX_TABLE:
                     comp.exact = False  # the factor tables would not fit: sampled instead
+                elif not force_exact and key in self._done and self._done[key].exact:
+                    comp.weights, comp.result = self._done[key].weights, self._done[key].result
                 else:
                     table = _factor_tables(fptr, fla, flb, fconst, ffailed, fmult, toff)
                     logw = _enumerate(lp1, lp0, cptr, fac_of_entry[order], bit[order], table, toff)
@@ -639,91 +710,157 @@ class JointBelief:
                         return None
                     comp.weights = logw
             comps.append(comp)
-        return comps
+        return comps, (ind, ind_p)
 
     def marginals(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """Posterior P(X = 1 | all outcomes) per cell, shaped like the prior (a new array).
 
         Untouched cells keep their prior. Components larger than ``exact_max`` are sampled with
         ``rng`` (a ``numpy.random.Generator``; None means a generator seeded with 0, so the
-        result is always reproducible). Sets ``is_exact`` and ``stderr``.
+        result is always reproducible). A component no outcome changed since the previous call
+        keeps its previous result (its posterior is the same). Sets ``is_exact``, ``stderr``,
+        ``rhat`` and ``converged``; warns (:class:`ConvergenceWarning`, once per belief) when a
+        sampled component did not converge.
         """
         if rng is None:
             rng = np.random.default_rng(0)
         elif not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
-        comps = self._build(self.factors)
-        if comps is None:  # observe refuses impossible outcomes, so this cannot be reached
+        built = self._build(self.factors)
+        if built is None:  # observe refuses impossible outcomes, so this cannot be reached
             raise ImpossibleOutcome("the outcomes so far have probability zero")
+        comps, (ind, ind_p) = built
         out = self.prior.copy().ravel()
+        out[ind] = ind_p
         err = np.zeros(out.size)
+        rhat = np.ones(out.size)
         exact_all = True
+        converged = True
+        worst = None
         for comp in comps:
             if comp.exact:
-                w = comp.weights
-                out[comp.cells] = _enum_marginals(w, comp.cells.size)
+                if comp.result is None:
+                    comp.result = (_enum_marginals(comp.weights, comp.cells.size),)
+                out[comp.cells] = comp.result[0]
+                continue
+            exact_all = False
+            prev = self._done.get(comp.key)
+            if prev is not None and not prev.exact:
+                comp.states, comp.result = prev.states, prev.result
             else:
-                exact_all = False
-                mean, se, states = self._run_gibbs(comp, rng)
-                comp.states = states
-                out[comp.cells] = mean
-                err[comp.cells] = se
+                comp.result = self._run_gibbs(comp, rng)
+            mean, se, rh, ok = comp.result
+            out[comp.cells] = mean
+            err[comp.cells] = se
+            rhat[comp.cells] = rh
+            if not ok:
+                converged = False
+                if worst is None or rh.max() > worst[1]:
+                    worst = (comp.cells.size, float(rh.max()), float(se.max()))
         # exact fixed points of constants and clipping against rounding
         p0 = self.prior.ravel()
         out = np.where(p0 == 0.0, 0.0, np.where(p0 == 1.0, 1.0, np.clip(out, 0.0, 1.0)))
         self._components = comps
+        self._independent = (ind, ind_p)
+        self._done = {c.key: c for c in comps}
         self.is_exact = exact_all
+        self.converged = converged
         self.stderr = err.reshape(self.prior.shape)
+        self.rhat = rhat.reshape(self.prior.shape)
+        if worst is not None and not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"joint belief: the Gibbs chains of a {worst[0]}-cell component stopped at "
+                f"belief.max_samples={self.max_samples} before converging (split R-hat {worst[1]:.3f}, "
+                f"allowed <= {RHAT_MAX}; largest standard error {worst[2]:.3g}, belief.tolerance={self.tolerance:g}); "
+                "rows show it in joint_rhat and joint_converged", ConvergenceWarning, stacklevel=2)
         return out.reshape(self.prior.shape)
 
     def _run_gibbs(self, comp: _Component, rng: np.random.Generator):
-        """Run the chain of one component; return (marginals (k,), stderr (k,), states).
+        """Run the chains of one component; return (marginals (k,), stderr (k,), rhat (k,), converged).
 
-        After ``burn_in`` sweeps the chain keeps ``samples`` sweeps (every ``thin``-th), then
-        continues by further ``samples`` sweeps while the largest batch-means standard error
-        exceeds ``tolerance``, up to ``max_samples`` kept sweeps in all.
+        Every chain discards ``burn_in`` sweeps (a fifth of it when it resumes from its state at
+        the previous posterior, a draw of a posterior one outcome away), then the chains keep ``samples`` sweeps between
+        them (every ``thin``-th), and continue by further ``samples`` sweeps while the largest
+        standard error exceeds ``tolerance`` or the largest split R-hat exceeds :data:`RHAT_MAX`,
+        up to ``max_samples`` kept sweeps in all. The marginal is the mean over every chain's
+        kept sweeps; the standard error comes from batch means, each batch inside one chain.
         """
         k = comp.cells.size
-        X = self._start(comp)
-        burn = self.burn_in
-        pis, states = [], []
-        kept = 0
+        C = self.chains
+        per = self.samples // C
+        starts, warm = self._starts(comp, rng)
+        # a chain resuming from the previous posterior's draw discards a fifth of burn_in
+        burns = [self.burn_in // 5 if w else self.burn_in for w in warm]
+        buf = np.empty((C, per, k))  # every chain's kept conditionals, grown by doubling
+        states = []
+        n = 0  # kept sweeps per chain so far
+        bpc = max(2, -(-self.batches // C))  # batches per chain
         while True:
-            u = rng.random((burn + self.samples * self.thin) * k)
-            pi, st, X = _gibbs(*comp.arrays, X, burn, self.samples, self.thin, u)
-            pis.append(pi)
-            states.append(st)
-            kept += self.samples
-            burn = 0
-            allpi = pis[0] if len(pis) == 1 else np.concatenate(pis)
-            err = _batch_stderr(allpi, self.batches)
-            if err.max() <= self.tolerance or kept + self.samples > self.max_samples:
+            if n + per > buf.shape[1]:
+                grown = np.empty((C, 2 * buf.shape[1], k))
+                grown[:, :n] = buf[:, :n]
+                buf = grown
+            for c in range(C):
+                u = rng.random((burns[c] + per * self.thin) * k)
+                pi, st, starts[c] = _gibbs(*comp.arrays, starts[c], burns[c], per, self.thin, u)
+                buf[c, n:n + per] = pi
+                states.append(st)
+            n += per
+            kept = n * C
+            burns = [0] * C
+            draws = buf[:, :n]  # (C, n, k)
+            err = _batch_stderr(draws, bpc)
+            rh = split_rhat(draws)
+            if err.max() <= self.tolerance and rh.max() <= RHAT_MAX:
                 break
-        return allpi.mean(axis=0), err, np.concatenate(states) if len(states) > 1 else states[0]
+            if kept + per * C > self.max_samples:
+                break
+        ok = bool(err.max() <= self.tolerance and rh.max() <= RHAT_MAX)
+        for c in range(C):
+            self._last[c, comp.cells] = starts[c]
+        comp.states = np.concatenate(states)
+        return draws.reshape(-1, k).mean(axis=0), err, rh, ok
 
-    @staticmethod
-    def _start(comp: _Component) -> np.ndarray:
-        """A layout of positive probability: all safe, or all hazards but the proven-safe cells."""
+    def _starts(self, comp: _Component, rng: np.random.Generator) -> tuple[list[np.ndarray], list[bool]]:
+        """Each chain's first layout, and whether it resumes: where the chain was at the previous
+        call (cells it had not seen take the witness's value), when that has positive probability;
+        else a witness.
+
+        Witnesses (layouts of positive probability) are all safe, and all hazards but the cells
+        proven safe; on a first call the chains alternate between the two that fit, so they start
+        far apart and the split R-hat can see a chain that stays in one mode.
+        """
         lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed = comp.arrays[:8]
         k = lp1.size
-        proven = np.zeros(k, dtype=bool)
-        for f in range(fconst.size):
-            if not ffailed[f]:
-                e = slice(fptr[f], fptr[f + 1])
-                proven[fcell[e][fla[e] == -np.inf]] = True
-        for X in (np.zeros(k, np.int8), (~proven).astype(np.int8)):
-            fin, hard, ll = np.empty(fconst.size), np.empty(fconst.size, np.int64), np.empty(fconst.size)
+        m = fconst.size
+        fin, hard, ll = np.empty(m), np.empty(m, np.int64), np.empty(m)
+
+        def feasible(X):
+            if np.any((X == 1) & (lp1 == -np.inf)) or np.any((X == 0) & (lp0 == -np.inf)):
+                return False
             _, ninf = _resync(X, fptr, fcell, fla, flb, fconst, ffailed, fin, hard, ll)
-            if ninf == 0:
-                return X
-        raise ImpossibleOutcome("no start layout of positive probability found for the Gibbs sampler")
+            return ninf == 0
+
+        witnesses = [X for X in (np.zeros(k, np.int8), np.ones(k, np.int8)) if feasible(X)]
+        if not witnesses:
+            raise ImpossibleOutcome("no start layout of positive probability found for the Gibbs sampler")
+        out, warm = [], []
+        for c in range(self.chains):
+            w = witnesses[c % len(witnesses)]
+            last = self._last[c, comp.cells]
+            X = np.where(last >= 0, last, w).astype(np.int8)
+            warm.append(bool((last >= 0).any()) and feasible(X))
+            out.append(X if warm[-1] else w.copy())
+        return out, warm
 
     # ------------------------------------------------------------------ joint samples
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """n layouts drawn from the posterior, as a (n, rows, cols) bool array.
 
-        Components enumerated exactly are sampled exactly; a Gibbs component contributes kept
-        chain states of the last :meth:`marginals` call (drawn uniformly with replacement);
+        Components enumerated exactly are sampled exactly, and so are the cells only returns
+        touched (independent given the outcomes); a Gibbs component contributes kept chain states
+        of the last :meth:`marginals` call (drawn uniformly with replacement, over every chain);
         untouched cells are independent draws from the prior and constants keep their value.
         Calls :meth:`marginals` first when an outcome arrived since the last call.
         """
@@ -731,8 +868,10 @@ class JointBelief:
             raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
         if self._components is None:
             self.marginals(rng)
-        p0 = self.prior.ravel()
-        out = rng.random((n, p0.size)) < p0
+        p = self.prior.copy().ravel()
+        ind, ind_p = self._independent
+        p[ind] = ind_p
+        out = rng.random((n, p.size)) < p
         for comp in self._components:
             k = comp.cells.size
             if comp.exact:
@@ -745,11 +884,36 @@ class JointBelief:
         return out.reshape((n,) + self.prior.shape)
 
 
+def split_rhat(draws: np.ndarray) -> np.ndarray:
+    """Split R-hat of each column of draws (chains, n, k) (Gelman et al., BDA3 section 11.4).
+
+    Each chain is split into halves (the first and the last n // 2 draws); with m = n // 2, W the
+    mean of the halves' variances and B / m the variance of their means,
+    R-hat = sqrt(((m - 1) / m W + B / m) / W). This is ``arviz.rhat(method="split")``. Stan's and
+    ArviZ's default ranks the draws first (Vehtari et al. 2021), a guard against heavy tails and
+    infinite variance; the draws here are conditional probabilities in [0, 1], and ranking them
+    (a sort per cell) would cost more than the Gibbs sweeps themselves. A column constant over
+    every draw gets 1 (nothing to mix); one constant within each half but not between them, inf.
+    """
+    C, n, k = draws.shape
+    m = n // 2
+    split = np.concatenate([draws[:, :m], draws[:, n - m:]], axis=0)  # (2C, m, k)
+    chain_mean = split.mean(axis=1)
+    within = split.var(axis=1, ddof=1).mean(axis=0)
+    between = m * chain_mean.var(axis=0, ddof=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.sqrt(((m - 1) / m * within + between / m) / within)
+    # below 1e-20 a variance of numbers in [0, 1] is the rounding of a constant
+    return np.where(within > 1e-20, r, np.where(between > 1e-20, np.inf, 1.0))
+
+
 def _batch_stderr(x: np.ndarray, batches: int) -> np.ndarray:
-    """Batch-means standard error of the column means of x (n, k): n split into equal batches."""
-    n = x.shape[0] // batches * batches
-    means = x[:n].reshape(batches, -1, x.shape[1]).mean(axis=1)
-    return means.std(axis=0, ddof=1) / math.sqrt(batches)
+    """Batch-means standard error of the column means of x (chains, n, k): each chain's n draws
+    split into ``batches`` equal batches, the batch means of every chain pooled."""
+    C, n, k = x.shape
+    m = n // batches * batches
+    means = x[:, :m].reshape(C, batches, -1, k).mean(axis=2).reshape(C * batches, k)
+    return means.std(axis=0, ddof=1) / math.sqrt(C * batches)
 
 
 def _factor_ll_py(f: Factor, X: np.ndarray) -> float:

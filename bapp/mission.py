@@ -81,7 +81,9 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     the round), brier, logloss (SPEC 12), seed, base_row, base_col, malfunction, gain (planned
     Shannon gain), alpha_decisive (SPEC 12; None for planners without an alpha sweep). With ``belief.track_joint`` also entropy_joint, brier_joint, logloss_joint (of
     the joint posterior's marginals), mf_gap (mean |B_mean_field - B_joint| over the map) and
-    joint_stderr (mean Monte Carlo standard error of the joint marginals, 0 when all exact).
+    joint_stderr (mean Monte Carlo standard error of the joint marginals, 0 when all exact). Whenever the
+    joint belief is on: joint_rhat (largest split R-hat of its sampled cells, 1.0 when all exact) and
+    joint_converged (every sampled component met belief.tolerance and R-hat <= 1.01).
 
     ``belief.model=joint``: the planners see the marginals of :class:`bapp.joint.JointBelief`,
     recomputed from all outcomes after every round; ``belief.track_joint`` keeps the other belief
@@ -115,7 +117,8 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     mf = joint = belief
     jb = None
     if joint_on:
-        jb = _joint.JointBelief(belief, exact_max=bc.exact_max, samples=bc.samples, burn_in=bc.burn_in, thin=bc.thin)
+        jb = _joint.JointBelief(belief, exact_max=bc.exact_max, samples=bc.samples, burn_in=bc.burn_in, thin=bc.thin,
+                                chains=bc.chains, tolerance=bc.tolerance, max_samples=bc.max_samples)
     want_samples = use_joint and getattr(cfg.planner, "objective", None) == "mutual_info"
     h0 = float(np.sum(shannon(belief)))
     history = [1.0]
@@ -180,6 +183,8 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         history.append(ent)
         brier = float(np.mean((belief - truth_f) ** 2))
         extra = {"logloss": _belief.logloss(belief, truth_f)}
+        if joint_on:  # did the Gibbs chains converge (docs/model.md)? 1.0 and true when all was enumerated
+            extra.update({"joint_rhat": float(np.max(jb.rhat)), "joint_converged": bool(jb.converged)})
         if bc.track_joint:
             extra.update({
                 "entropy_joint": float(np.sum(shannon(joint))) / h0,

@@ -77,6 +77,8 @@ COLUMNS: dict[str, pa.DataType] = {
     "logloss_joint": pa.float64(),
     "mf_gap": pa.float64(),
     "joint_stderr": pa.float64(),
+    "joint_rhat": pa.float64(),
+    "joint_converged": pa.bool_(),
     "seed": pa.int64(),
     "base_row": pa.int64(),
     "base_col": pa.int64(),

@@ -64,7 +64,8 @@ def chain_belief(k=20, seed=5) -> JointBelief:
     prior = rng.uniform(0.2, 0.8, size=(1, k))
     jb = JointBelief(prior)
     for j in range(0, k - 2, 2):
-        jb.observe(np.array([[0, c] for c in range(j, j + 4)]), bool(j % 4 == 0), 0.8, 0.1)
+        # failures: only they link cells into one component (a return is folded into the prior)
+        jb.observe(np.array([[0, c] for c in range(j, j + 4)]), True, 0.8, 0.1)
     return jb
 
 
@@ -111,15 +112,16 @@ def trial_seconds(planner: str, lethality: float, objective: str = "be_prior") -
 def bench_joint(repeat=7) -> dict:
     jb = fig3_belief()
     rng = np.random.default_rng(0)
-    gibbs_s = _median(lambda: jb.marginals(rng), repeat)
+    # each repeat forgets the previous result: an unchanged component would otherwise be reused
+    gibbs_s = _median(lambda: (jb._done.clear(), jb.marginals(rng)), repeat)
     stderr_max = float(jb.stderr.max())
     chain = chain_belief()
-    enum_s = _median(chain.marginals, repeat)
+    enum_s = _median(lambda: (chain._done.clear(), chain.marginals()), repeat)
     return {
         "gibbs_seconds_fig3_100_deployments": gibbs_s,
         "gibbs_fig3_max_stderr": stderr_max,
         "gibbs_defaults": {"samples": jb.samples, "burn_in": jb.burn_in, "thin": jb.thin,
-                           "tolerance": jb.tolerance, "max_samples": jb.max_samples},
+                           "tolerance": jb.tolerance, "max_samples": jb.max_samples, "chains": jb.chains},
         "enumeration_seconds_20_cells": enum_s,
         "gibbs_vs_enumeration": accuracy(),
         "trial_seconds_fig3_joint": {

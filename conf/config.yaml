@@ -51,9 +51,12 @@ belief:
   track_joint: false       # keep the other belief beside the mission's own without changing a decision;
                            #   rows gain entropy_joint, brier_joint, logloss_joint, mf_gap (SPEC §11, §12)
   exact_max: 20            # joint: components of <= exact_max cells are enumerated exactly (SPEC §11)
-  samples: 500             # joint: Gibbs sweeps kept per round of the chain for larger components (SPEC §11)
-  burn_in: 50              # joint: Gibbs sweeps discarded at the start of the chain (SPEC §11)
+  samples: 500             # joint: Gibbs sweeps kept per round of the chains (split between them) for larger components (SPEC §11)
+  burn_in: 50              # joint: Gibbs sweeps discarded at the start of each chain (SPEC §11)
   thin: 1                  # joint: keep every thin-th Gibbs sweep (SPEC §11)
+  chains: 4                # joint: independent Gibbs chains, whose split R-hat diagnoses convergence
+  tolerance: 0.003         # joint: the chains go on while a cell's Monte Carlo standard error exceeds this
+  max_samples: 20000       # joint: sweep limit, Gibbs sweeps kept per posterior over all chains (>= samples)
   mi_samples: 128          # joint: posterior samples behind planner.objective=mutual_info (SPEC §11)
   lethality: null          # the lambda the planner and the belief update assume, one scalar for every cell;
                            #   null = the world's (mismatch studies, SPEC §10); the world keeps its own

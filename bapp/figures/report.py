@@ -667,6 +667,21 @@ PREVIOUS_MODEL = {"model_version": 1, "commit": "82f36ed", "verdicts": {
     "theory": HOLDS, "scaling": INCONCLUSIVE, "budget": HOLDS},
     # the scale they were measured at: trials per configuration, rounds per experiment
     "trials": 25, "rounds": {"fig3": 100, "fig5a": 40, "fig5b": 40}}
+#: what each model version changed, in the words of the report's "What changed" section
+MODEL_CHANGES = {
+    2: "Model version 2 fixed two readings (SPEC §6, §7): the random walk now deploys T steps "
+       "whenever its region allows (it restarts when trapped), and a relocating base scores every "
+       "sector, an empty one counting 0 (`team.relocation_score=all_sectors`; `nonempty` is the old "
+       "reading). Only the random walk's rows and the relocating teams' (fig5b) rows change; Std-ITP's, "
+       "SIG's and TID's fig3 and fig5a missions make the same decisions as before "
+       "(`benchmarks/same_decisions.py`).",
+    3: "Model version 3 changed no mean-field decision: survival factors and the behavioral entropy "
+       "are computed without cancellation at the numerical edges (every path and outcome of "
+       "`benchmarks/same_decisions.py` as before, the entropy of 2 deployments in 12,757 one rounding "
+       "step away), and the joint belief folds returns into the prior and samples with several Gibbs "
+       "chains, diagnosed by split R-hat (columns `joint_rhat`, `joint_converged`): the rows of "
+       "`belief.model=joint` and the `*_joint` columns change (docs/model.md).",
+}
 #: what model version 1 measured of the two readings the fixes replaced (issue 13)
 PREVIOUS_READINGS = {"short_walks": 0.05, "base_on_edge_n15": 0.22}
 
@@ -706,12 +721,9 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
                          "n/a (new)" if before == "not run" else "no" if before == c.verdict else "**yes**"])
     moved = [r for r in rows if r[3] == "**yes**"]
     lines = ["", f"## What changed since model version {PREVIOUS_MODEL['model_version']}", "",
-             f"Model version {MODEL_VERSION} fixed two readings (SPEC §6, §7): the random walk now deploys T steps "
-             "whenever its region allows (it restarts when trapped), and a relocating base scores every "
-             "sector, an empty one counting 0 (`team.relocation_score=all_sectors`; `nonempty` is the old "
-             "reading). Only the random walk's rows and the relocating teams' (fig5b) rows change; Std-ITP's, "
-             "SIG's and TID's fig3 and fig5a missions make the same decisions as before "
-             "(`benchmarks/same_decisions.py`). The verdicts of version "
+             " ".join(MODEL_CHANGES[v] for v in sorted(MODEL_CHANGES)
+                      if PREVIOUS_MODEL["model_version"] < v <= MODEL_VERSION)
+             + " The verdicts of version "
              f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported (commit "
              f"{PREVIOUS_MODEL['commit']}, 25 trials).", ""]
     lines += _table(rows, ["claim", f"model {PREVIOUS_MODEL['model_version']}", f"model {MODEL_VERSION} (this report)",

@@ -14,7 +14,7 @@ def _cfg(**over):
     return mission_config({"grid": {"rows": 5, "cols": 5}, "rounds": 12, "path_length": 5}, **over)
 
 
-JOINT_COLUMNS = {"entropy_joint", "brier_joint", "logloss_joint", "mf_gap", "joint_stderr"}
+JOINT_COLUMNS = {"entropy_joint", "brier_joint", "logloss_joint", "mf_gap", "joint_stderr", "joint_rhat", "joint_converged"}
 
 
 @pytest.mark.parametrize("planner", ["random", "std_itp", "sig", "tid"])

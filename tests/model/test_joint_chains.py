@@ -1,0 +1,174 @@
+"""The joint belief's Gibbs chains: split R-hat, the convergence flag and warning, the belief.*
+keys of the sampler, and what a return does to the factor graph (issue 21 item 7, issue 22 item 2).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from bapp.cli import main
+from bapp.config import ConfigError
+from bapp.joint import RHAT_MAX, ConvergenceWarning, JointBelief, split_rhat
+from bapp.mission import simulate
+from bapp.runner import config_hash
+from configs import mission_config
+
+
+def failure_chain(k, **kwargs):
+    """Issue 21.7's multimodal posterior: lambda = 1, gamma = 0, prior 0.05, and a failure on every
+    pair of adjacent cells of a row of k, so at least one cell of each pair is a hazard."""
+    jb = JointBelief(np.full((1, k), 0.05), **kwargs)
+    for i in range(k - 1):
+        jb.observe(np.array([[0, i], [0, i + 1]]), True, 1.0, 0.0)
+    return jb
+
+
+# ----------------------------------------------------------------------------- split R-hat
+def test_split_rhat_by_hand():
+    # two chains of 4 draws -> four halves of 2: means 0.5, 2.5, 1, 1; variances 0.5, 0.5, 0, 2
+    draws = np.array([[0.0, 1.0, 2.0, 3.0], [1.0, 1.0, 0.0, 2.0]])[:, :, None]
+    m, W = 2, (0.5 + 0.5 + 0.0 + 2.0) / 4
+    B = m * np.var([0.5, 2.5, 1.0, 1.0], ddof=1)
+    assert split_rhat(draws)[0] == pytest.approx(np.sqrt(((m - 1) / m * W + B / m) / W), rel=1e-12)
+
+
+def test_split_rhat_sees_chains_apart_and_passes_chains_together():
+    rng = np.random.default_rng(0)
+    mixed = rng.random((4, 2000, 3))
+    assert split_rhat(mixed).max() < RHAT_MAX
+    apart = mixed + np.array([0.0, 0.0, 0.0, 0.2])[:, None, None]  # one chain in another mode
+    assert split_rhat(apart).min() > 1.02
+    drifting = mixed + np.linspace(0, 0.5, 2000)[None, :, None]  # each chain's halves disagree
+    assert split_rhat(drifting).min() > 1.02
+    const = np.full((4, 100, 2), 0.3)
+    assert np.all(split_rhat(const) == 1.0)
+
+
+# ----------------------------------------------------------------------------- the issue's case
+def test_multimodal_posterior_is_flagged_not_converged():
+    k = 22
+    ref = failure_chain(k, exact_max=k).marginals()  # enumeration: 2^22 layouts
+    jb = failure_chain(k, exact_max=0)
+    with pytest.warns(ConvergenceWarning, match=r"belief.max_samples=20000 .*R-hat"):
+        got = jb.marginals(np.random.default_rng(0))
+    assert not jb.is_exact and not jb.converged
+    assert jb.rhat.max() > RHAT_MAX or jb.stderr.max() > jb.tolerance
+    # the standard error is honest about the error the chains make (it was 16-33 % too small)
+    err = np.abs(got - ref).ravel()
+    se = jb.stderr.ravel()
+    assert np.all(err <= 4 * se)
+    # one warning per belief: the next unconverged posterior does not repeat it
+    jb.observe(np.array([[0, 0]]), False, 0.5, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConvergenceWarning)
+        jb.marginals(np.random.default_rng(1))
+    assert not jb.converged
+
+
+def test_an_easy_posterior_converges_within_tolerance():
+    rng = np.random.default_rng(3)
+    prior = rng.uniform(0.2, 0.8, (1, 12))
+    exact, jb = JointBelief(prior), JointBelief(prior, exact_max=0)
+    for j in range(0, 10, 2):
+        for b in (exact, jb):
+            b.observe(np.array([[0, c] for c in range(j, j + 4)]), True, 0.6, 0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConvergenceWarning)
+        got = jb.marginals(np.random.default_rng(0))
+    assert jb.converged and jb.rhat.max() <= RHAT_MAX and jb.stderr.max() <= jb.tolerance
+    assert np.abs(got - exact.marginals()).max() <= 4 * jb.tolerance
+
+
+def test_returns_link_no_cells_and_are_exact():
+    """A return's likelihood is a product over its cells, so returns alone leave every cell
+    independent: exact marginals (the mean-field update's), whatever exact_max."""
+    prior = np.full((3, 3), 0.4)
+    jb = JointBelief(prior, exact_max=0)
+    mf = prior.copy()
+    from bapp.belief import update
+    for cells in ([[0, 0], [0, 1], [1, 1]], [[1, 1], [1, 2], [2, 2], [1, 1]], [[0, 0], [1, 0]]):
+        jb.observe(np.array(cells), False, 0.7, 0.05)
+        mf = update(mf, np.array(cells), False, 0.7, 0.05)
+    got = jb.marginals(np.random.default_rng(0))
+    assert jb.is_exact and jb.converged and np.all(jb.stderr == 0) and np.all(jb.rhat == 1)
+    np.testing.assert_allclose(got, mf, rtol=1e-13, atol=0)
+    x = jb.sample(40000, np.random.default_rng(1)).reshape(40000, -1)
+    np.testing.assert_allclose(x.mean(axis=0), got.ravel(), atol=0.01)
+
+
+def test_an_unchanged_component_keeps_its_result():
+    """Its posterior is the same, so the previous call's numbers stand and no chain runs."""
+    jb = JointBelief(np.full((1, 26), 0.05), exact_max=0, max_samples=2000)
+    for i in range(23):
+        jb.observe(np.array([[0, i], [0, i + 1]]), True, 1.0, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        first = jb.marginals(np.random.default_rng(0))
+        jb.observe(np.array([[0, 25]]), False, 0.5, 0.0)  # a return off the component
+        rng = np.random.default_rng(5)
+        state = rng.bit_generator.state
+        second = jb.marginals(rng)
+    assert rng.bit_generator.state == state  # nothing was sampled
+    np.testing.assert_array_equal(second[0, :24], first[0, :24])
+    assert second[0, 25] < first[0, 25]  # the returned cell learnt, exactly (an independent cell)
+    assert second[0, 25] == pytest.approx(0.05 * 0.5 / (0.05 * 0.5 + 0.95))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"chains": 0}, "chains=0"),
+    ({"samples": 12, "chains": 4}, "samples=12"),
+    ({"max_samples": 400}, "max_samples=400"),
+    ({"tolerance": -1.0}, "tolerance=-1.0"),
+])
+def test_sampler_arguments_are_checked(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        JointBelief(np.full((2, 2), 0.5), **kwargs)
+
+
+# ----------------------------------------------------------------------------- belief.* keys
+@pytest.mark.parametrize("over, match", [
+    ({"samples": 30000}, r"belief.samples=30000: must be <= belief.max_samples=20000"),
+    ({"chains": 0}, "belief.chains=0"),
+    ({"chains": 8, "samples": 24}, "belief.samples=24: must be >= 32 with belief.chains=8"),
+    ({"tolerance": -0.1}, "belief.tolerance=-0.1"),
+    ({"max_samples": 10}, "belief.max_samples=10"),
+])
+def test_sampler_keys_are_validated(over, match):
+    with pytest.raises(ConfigError, match=match):
+        mission_config({"belief": over})
+
+
+def test_samples_above_the_sweep_limit_are_refused_before_any_trial(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code = main(["belief.model=joint", "belief.samples=30000", f"results_dir={tmp_path / 'r'}"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    assert "belief.samples=30000" in lines[0] and "belief.max_samples=20000" in lines[0]
+    assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
+
+
+def test_sampler_keys_are_part_of_the_configuration():
+    base = mission_config({"belief": {"model": "joint"}})
+    for key, value in (("chains", 2), ("tolerance", 0.01), ("max_samples", 5000)):
+        other = mission_config({"belief": {"model": "joint", key: value}})
+        assert getattr(other.belief, key) == value
+        assert config_hash(other, 0) != config_hash(base, 0)
+
+
+# ----------------------------------------------------------------------------- rows
+def test_rows_carry_the_convergence_of_the_joint_belief():
+    cfg = mission_config({"grid": {"rows": 6, "cols": 6}, "rounds": 12, "path_length": 6,
+                          "planner": {"name": "std_itp"}, "belief": {"track_joint": True, "exact_max": 0}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        rows = simulate(cfg, 0, 0)
+    assert all(isinstance(r["joint_converged"], bool) and r["joint_rhat"] >= 0.99 for r in rows)
+    assert any(r["joint_stderr"] > 0 for r in rows)
+    for r in rows:  # converged means both thresholds were met
+        if r["joint_converged"]:
+            assert r["joint_rhat"] <= RHAT_MAX
+    plain = simulate(mission_config({"grid": {"rows": 6, "cols": 6}, "rounds": 3, "path_length": 6}), 0, 0)
+    assert not {"joint_rhat", "joint_converged"} & set(plain[0])
