@@ -41,6 +41,7 @@ class Job:
     resolved: dict
     results_options: runner.ResultsOptions = field(default_factory=runner.ResultsOptions)
     tune: TuneConfig = field(default_factory=TuneConfig)
+    lines: list = field(default_factory=list)  # the override lines this job was composed from
 
     @property
     def config_hash(self) -> str:
@@ -62,6 +63,8 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     options = build_section(runner.RunnerOptions, data.pop("runner", {}), "runner").validate()
     results_options = build_section(runner.ResultsOptions, data.pop("results", {}), "results").validate()
     tune = build_section(TuneConfig, data.pop("tune", {}), "tune").validate()
+    data.pop("report", None)  # read by the report and bapp-decide (bapp.decide), not by a trial
+    data.pop("decide", None)
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
     results_dir = Path(run["results_dir"]).expanduser()
@@ -211,6 +214,7 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                         checked_dirs.add(j.results_dir)
                 except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
                     raise Refused(error_line(exc)) from None
+                j.lines = list(lines)
                 jobs.append(j)
             for spec in sorted({j.options.trial_fn for j in jobs}):
                 try:
