@@ -11,6 +11,7 @@ a sweep that ran elsewhere are incomplete in ``results_dir``. Nothing here print
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -19,7 +20,7 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from . import io, runner
+from . import io, resources, runner
 from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
 from .config import ConfigError, MissionConfig, build_section
 from .errors import error_line, first_line, guess_override
@@ -48,8 +49,12 @@ class Job:
         return runner.config_hash(self.mission, self.seed, self.hazard_map, self.options.trial_fn)
 
 
-def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
-    """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors."""
+def build_job(cfg: DictConfig, check_files: bool = True, here: bool = True) -> Job:
+    """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors.
+
+    ``here``: the job runs on this machine, so its CPU and memory bounds are checked against
+    it (:func:`bapp.resources.check`); a job another launcher sends to other machines (SLURM)
+    is checked where it runs, before its first trial."""
     data = _tidy_floats(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
     assert isinstance(data, dict)
     data.pop("hydra", None)
@@ -63,10 +68,12 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     options = build_section(runner.RunnerOptions, data.pop("runner", {}), "runner").validate()
     results_options = build_section(runner.ResultsOptions, data.pop("results", {}), "results").validate()
     tune = build_section(TuneConfig, data.pop("tune", {}), "tune").validate()
-    data.pop("report", None)  # read by the report and bapp-decide (bapp.decide), not by a trial
+    data.pop("report", None)  # read by the report and bapp-decide (bapp.figures.decide), not by a trial
     data.pop("decide", None)
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
+    if here:
+        resources.check(mission, run["trials"], run["workers"], options.executor, options.threads)
     results_dir = Path(run["results_dir"]).expanduser()
     if not results_dir.is_absolute():
         results_dir = Path.cwd() / results_dir
@@ -112,7 +119,7 @@ def _tidy_floats(value: Any) -> Any:
 class Sweep:
     """What a command line composes to."""
 
-    jobs: list[Job]  # validated jobs (for a huge sweep, a subset holding every swept value)
+    jobs: list[Job]  # every job, validated
     note: Optional[str] = None  # a one-line note for stderr
     multirun: bool = False  # --multirun given
     launcher: Optional[dict] = None  # the composed hydra.launcher config
@@ -128,10 +135,11 @@ def canonical(argv: list[str]) -> list[str]:
 def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> Sweep:
     """Compose and validate the job(s) a command line would run.
 
-    Returns a :class:`Sweep` of the validated jobs (for a huge sweep, unless ``every``, a
-    subset holding every swept value). Raises :class:`Refused` with one line naming the key,
-    the value and what is allowed. Hydra's own modes (``--help``, ``--cfg``, ...) and
-    user-supplied config trees give no jobs: Hydra handles them.
+    Returns a :class:`Sweep` of every job, each validated (``every`` is kept for callers;
+    every job is composed whatever its value). Raises :class:`Refused` with one line naming
+    the key, the value and what is allowed; a sweep is refused as a whole before its first job
+    runs. Hydra's own modes (``--help``, ``--cfg``, ...) and user-supplied config trees give
+    no jobs: Hydra handles them.
     """
     from hydra import compose, initialize_config_module
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -164,6 +172,10 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     try:
         with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3", job_name="bapp"):
             plain = [o.input_line for o in overrides if not o.is_sweep_override()]
+            for o in overrides:  # glob(...) lists a group's options through the config loader
+                o.config_loader = GlobalHydra.instance().config_loader()
+            _check_group_options(overrides)
+            _check_booleans(overrides)
             first = plain + [f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"
                              for o in sweeps if o.is_discrete_sweep()]
             try:
@@ -188,7 +200,8 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
             else:
                 lines = [f"{k}={v}" for k, v in preset_sweeps.items()] + list(args.overrides)
                 try:
-                    parsed = parser.parse_overrides(lines)
+                    loader = GlobalHydra.instance().config_loader()
+                    parsed = OverridesParser.create(config_loader=loader).parse_overrides(lines)
                     size = _sweep_size(parsed)
                     if size > MAX_SWEEP_JOBS:  # enumerating 10**7 jobs alone took minutes and 7 GB
                         raise Refused(f"-m: this sweep has {size:,} jobs; allowed: at most {MAX_SWEEP_JOBS:,} "
@@ -200,20 +213,30 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                     raise Refused(error_line(exc)) from None
             jobs: list[Job] = []
             checked_dirs: set[Path] = set()
-            for lines in (job_lines if every else _covering(job_lines)):
+            from . import launchers
+
+            here = not args.multirun or launchers.in_process(launcher)
+            quick = _QuickCompose(compose, config_name) if len(job_lines) > MAX_PREFLIGHT_JOBS else None
+            for lines in job_lines:
                 try:
-                    cfg = compose(config_name=config_name, overrides=list(lines))
+                    cfg = quick(list(lines)) if quick is not None else compose(config_name=config_name,
+                                                                                overrides=list(lines))
                 except Exception as exc:  # noqa: BLE001
                     raise Refused(error_line(exc, guess_override(exc, list(lines)))) from None
                 try:
-                    j = build_job(cfg, check_files=False)
+                    j = build_job(cfg, check_files=False, here=here)
                     if check_dirs and j.results_dir not in checked_dirs:
-                        io.check_writable(j.results_dir)
+                        io.check_writable(j.results_dir, create=False)  # created once every job passed
                         checked_dirs.add(j.results_dir)
+                    if check_dirs:
+                        runner.check_stored_versions(j.results_dir, j.config_hash, j.results_options.reuse)
                 except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
                     raise Refused(error_line(exc)) from None
                 j.lines = list(lines)
                 jobs.append(j)
+            unread = _unread_note(overrides, jobs)
+            if unread:
+                note = f"{note}\n{unread}" if note else unread
             for spec in sorted({j.options.trial_fn for j in jobs}):
                 try:
                     runner.check_trial_fn(spec)
@@ -223,6 +246,131 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     finally:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
+
+
+#: a config-group option as a command line may name it: a file name of the group, no path
+_OPTION_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+_GROUPS: dict[str, list[str]] = {}
+
+
+def _config_groups() -> list[str]:
+    """Every config group Hydra can see (experiment, planner, ..., hydra/launcher, ...); call
+    inside an initialised Hydra. Listed once per process (a few tenths of a second)."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    if CONFIG_MODULE in _GROUPS:
+        return _GROUPS[CONFIG_MODULE]
+    loader = GlobalHydra.instance().config_loader()
+
+    def walk(parent: str):
+        for g in loader.list_groups(parent):
+            full = f"{parent}/{g}" if parent else g
+            yield full
+            yield from walk(full)
+
+    _GROUPS[CONFIG_MODULE] = list(walk(""))
+    return _GROUPS[CONFIG_MODULE]
+
+
+def _check_group_options(overrides) -> None:
+    """Refuse a config-group option that is not a plain name (``tuned=../experiment/large``
+    loaded another group's preset; ``tuned=../../x`` any YAML file on disk), before Hydra
+    composes anything. Raises :class:`Refused` naming the group, the value and its options."""
+    groups = None
+    for o in overrides:
+        if o.is_delete():
+            continue
+        key = o.key_or_group.lstrip("+~")
+        if "." in key:  # a config key (grid.rows), never a group (planner, hydra/launcher)
+            continue
+        if o.is_sweep_override():
+            if type(o.value()).__name__ != "ChoiceSweep":
+                continue  # glob(...) matches only the group's own names; range(...) gives numbers
+            values = list(o.sweep_string_iterator())
+        else:
+            values = [o.get_value_element_as_str()]
+        odd = [v for v in values if v is None or v == "null" or not (_OPTION_NAME.fullmatch(v) and ".." not in v)]
+        if not odd:
+            continue
+        if groups is None:  # listing the groups takes a while: only for a value that is no plain name
+            groups = set(_config_groups())
+        if key not in groups:
+            continue
+        for v in odd:
+            from hydra.core.global_hydra import GlobalHydra
+
+            names = sorted(n for n in GlobalHydra.instance().config_loader().get_group_options(key)
+                           if not n.endswith("_schema"))
+            if v is None or v == "null":  # Hydra's own words named neither the group nor a way out
+                raise Refused(f"{key}=null: a {key} option must be named; allowed: {', '.join(names)}"
+                              f"{f', or ~{key} to choose none' if key in ('experiment', 'tuned') else ''}")
+            shown = f"{key}={v}" if len(v) <= 80 else f"{key}={v[:40]}...({len(v)} chars)"
+            raise Refused(f"{shown}: not a {key} option (options are plain names, without '/' or '..'); "
+                          f"allowed: {', '.join(names) or 'none is installed'}")
+
+
+def _unread_note(overrides, jobs: list[Job]) -> Optional[str]:
+    """A note naming the keys of the command line that no job of it reads (they are left out
+    of the config hash, :func:`bapp.config.hashed_dict`), or None."""
+    from .config import unread_keys
+
+    given = {o.key_or_group.lstrip("+~") for o in overrides if not o.is_delete()}
+    if not jobs or not given:
+        return None
+    per_job = [unread_keys(j.mission) for j in jobs]
+    keys = [k for k in sorted(given) if all(k in u for u in per_job)]
+    if not keys:
+        return None
+    return "bapp-run: note: " + "; ".join(f"{k} is not read ({per_job[0][k]})" for k in keys) + \
+        "; left out of the config hash"
+
+
+def _bool_keys() -> set[str]:
+    """The dotted keys the schema types as bool (a planner's: any registered planner's)."""
+    import dataclasses
+    import typing
+
+    from .appconfig import AppConfig
+    from .config import PlannerConfig
+    from . import registry
+
+    out: set[str] = set()
+
+    def walk(cls, prefix):
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            hint = hints.get(f.name)
+            if f.name == "planner" and prefix == "":
+                for spec in registry.planner_specs():
+                    walk(spec.config, "planner.")
+            elif isinstance(hint, type) and dataclasses.is_dataclass(hint) and not issubclass(hint, PlannerConfig):
+                walk(hint, f"{prefix}{f.name}.")
+            elif hint is bool or hint == typing.Optional[bool]:
+                out.add(prefix + f.name)
+
+    walk(AppConfig, "")
+    return out
+
+
+def _check_booleans(overrides) -> None:
+    """Refuse a boolean key given anything but true or false (``belief.track_joint=2`` became
+    true: OmegaConf turns any non-zero number, and yes/on, into a bool)."""
+    keys = None
+    for o in overrides:
+        if o.is_delete():
+            continue
+        if keys is None:
+            keys = _bool_keys()
+        key = o.key_or_group.lstrip("+~")
+        if key not in keys:
+            continue
+        value = o.value()
+        values = getattr(value, "list", None) if o.is_sweep_override() else [value]
+        for v in values or []:
+            if not isinstance(v, bool) and v is not None:
+                raise Refused(f"{key}={v}: must be true or false")
 
 
 def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
@@ -246,8 +394,42 @@ def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
-MAX_PREFLIGHT_JOBS = 200  # a sweep of up to this many jobs is validated job by job
-PREFLIGHT_SAMPLE = 50  # ... a bigger one on a covering subset, thinned to this many when needed
+MAX_PREFLIGHT_JOBS = 200  # a sweep of up to this many jobs is composed by Hydra job by job; a bigger one
+# (_QuickCompose) once per choice of config groups, then job by job from that
+
+
+class _QuickCompose:
+    """Compose the jobs of a big sweep fast: Hydra composes once per choice of config groups
+    (and per ``+key``/``~key`` line), and each job's plain ``key=value`` lines are applied to a
+    copy of that, as Hydra applies command-line overrides (``OmegaConf.update(cfg, key, value,
+    merge=True)`` on the struct config, after the defaults list). Every job of the sweep is
+    then validated before the first starts, at a few milliseconds per job instead of 0.07 s."""
+
+    def __init__(self, compose, config_name: str) -> None:
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        self.compose, self.config_name = compose, config_name
+        self.groups = set(_config_groups())
+        self.parser = OverridesParser.create()
+        self.bases: dict[tuple, DictConfig] = {}
+
+    def _structural(self, line: str) -> bool:
+        key = line.split("=", 1)[0]
+        return key.startswith(("+", "~")) or key in self.groups or key.split("@", 1)[0] in self.groups
+
+    def __call__(self, lines: list[str]) -> DictConfig:
+        fixed = tuple(x for x in lines if self._structural(x))
+        values = [self.parser.parse_override(x) for x in lines if x not in fixed]
+        if any(isinstance(o.value(), dict) for o in values):  # a mapping merges into the last job's
+            return self.compose(config_name=self.config_name, overrides=list(lines))
+        cfg = self.bases.get(fixed)
+        if cfg is None:
+            cfg = self.bases[fixed] = self.compose(config_name=self.config_name, overrides=list(fixed))
+        # the jobs of a sweep set the same keys: each one overwrites the last one's values (a
+        # copy per job cost more than composing)
+        for o in values:
+            OmegaConf.update(cfg, o.key_or_group, o.value(), merge=True)
+        return cfg
 MAX_SWEEP_JOBS = 100_000  # jobs of one multirun command
 
 
@@ -265,29 +447,6 @@ def _sweep_size(overrides) -> int:
         elif isinstance(v, ChoiceSweep):
             size *= max(1, len(v.list))
     return size
-
-
-def _covering(jobs: list[list[str]]) -> list[list[str]]:
-    """All jobs of a sweep, or for a huge sweep a subset holding every swept value (for a key
-    with more than PREFLIGHT_SAMPLE values: that many of them, evenly spread, first and last
-    included).
-
-    Type and range errors are per value, so the subset finds them; a bad *combination* or a
-    value left out of the sample is still caught by the job itself, before its first trial.
-    """
-    if len(jobs) <= MAX_PREFLIGHT_JOBS:
-        return jobs
-    first: dict[str, dict[str, int]] = {}  # key -> override line -> first job holding it
-    for i, job in enumerate(jobs):
-        for line in job:
-            first.setdefault(line.split("=", 1)[0], {}).setdefault(line, i)
-    keep: set[int] = set()
-    for where in first.values():
-        idx = list(where.values())
-        if len(idx) > PREFLIGHT_SAMPLE:  # seed=range(0,20000): 20000 values, 0.07 s each
-            idx = [idx[round(k * (len(idx) - 1) / (PREFLIGHT_SAMPLE - 1))] for k in range(PREFLIGHT_SAMPLE)]
-        keep.update(idx)
-    return [jobs[i] for i in sorted(keep)]
 
 
 @dataclass

@@ -659,8 +659,9 @@ def safe_claim(fn, *args, title: str, **kw) -> Claim:
 
 
 def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
-                 df5_long: Optional[pd.DataFrame] = None) -> list[Claim]:
+                 df5_long: Optional[pd.DataFrame] = None, margins: Optional[dict] = None) -> list[Claim]:
     """The claims of SPEC section 8, in order; each is measured or marked as missing data.
+    ``margins`` overrides the practical margins of the paired comparisons (``report.margins``).
 
     The scaling claim on ``fig5a_long`` is an optional run: it is listed only when ``df5_long``
     holds rows of that experiment."""
@@ -671,7 +672,8 @@ def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
     out = []
     for key, source, fn, title in _claims():
         if source != "fig5_long" or long_rows:
-            out.append(safe_claim(fn, data[source], title=title))
+            kw = {"margins": margins} if margins and source != "fig4" else {}
+            out.append(safe_claim(fn, data[source], title=title, **kw))
             out[-1].key = key
     return out
 
@@ -865,7 +867,9 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
                       if PREVIOUS_MODEL["model_version"] < v <= MODEL_VERSION)
              + " The verdicts of version "
              f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported (commit "
-             f"{PREVIOUS_MODEL['commit']}, 25 trials).", ""]
+             f"{PREVIOUS_MODEL['commit']}, 25 trials), given by the sign rule of that time (each comparison on "
+             "its own at 95 %, no adjustment); its \"inconclusive\" reads \"undecided\" here. Today's verdicts "
+             "follow SPEC §13, so a change in this table may come from the rule as well as from the model.", ""]
     lines += _table(rows, ["claim", f"model {PREVIOUS_MODEL['model_version']}", f"model {MODEL_VERSION} (this report)",
                            "changed"])
     lines += ["", "No verdict changed." if not moved else f"{len(moved)} verdict(s) changed.", ""]
