@@ -74,7 +74,8 @@ def test_a_joint_belief_that_cannot_fit_in_memory_is_refused():
     assert need["belief.exact_max"] == 8 * 2**26
     with pytest.raises(ConfigError, match=r"^belief.exact_max=26: the joint belief would need about 512.0 MiB"):
         resources.check(m, trials=1, workers=1, memory=2**28)
-    m = MissionConfig.from_dict({"belief": {"track_joint": True, "samples": 1_000_000}, "grid": {"rows": 500, "cols": 500}})
+    m = MissionConfig.from_dict({"belief": {"track_joint": True, "samples": 1_000_000, "max_samples": 1_000_000},
+                                 "grid": {"rows": 500, "cols": 500}})
     with pytest.raises(ConfigError, match=r"^belief.samples=1000000: "):
         resources.check(m, trials=1, workers=1, memory=2**40)
     assert resources.joint_bytes(MissionConfig()) == {}  # no joint belief, no scratch
