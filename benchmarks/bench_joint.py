@@ -36,9 +36,9 @@ def _median(fn, repeat):
     return {"wall": statistics.median(wall), "cpu": statistics.median(cpu)}
 
 
-def fig3_outcomes(lethality=0.9, seed=0, trial=0):
+def fig3_outcomes(lethality=0.9, seed=0, trial=0, rounds=100):
     """(cells (k, 2), failed, malfunction) of every deployment of one fig3 Std-ITP mission."""
-    cfg = MissionConfig.from_dict({"planner": {"name": "std_itp"}, "lethality": lethality})
+    cfg = MissionConfig.from_dict({"planner": {"name": "std_itp"}, "lethality": lethality, "rounds": rounds})
     cols = cfg.grid.cols
     out = []
     for r in simulate(cfg, seed, trial):
@@ -48,8 +48,8 @@ def fig3_outcomes(lethality=0.9, seed=0, trial=0):
     return cfg, out
 
 
-def fig3_belief(lethality=0.9, **kwargs) -> JointBelief:
-    cfg, outcomes = fig3_outcomes(lethality)
+def fig3_belief(lethality=0.9, rounds=100, **kwargs) -> JointBelief:
+    cfg, outcomes = fig3_outcomes(lethality, rounds=rounds)
     prior = np.full((cfg.grid.rows, cfg.grid.cols), cfg.belief.prior)
     prior[cfg.base_cell] = 0.0
     jb = JointBelief(prior, **kwargs)
@@ -98,33 +98,44 @@ def accuracy(cases=30, seed=0, **kwargs) -> dict:
     return {"cases": cases, "max_abs_error": max_err, "max_stderr": max_se, "max_error_over_stderr": max_ratio}
 
 
-def trial_seconds(planner: str, lethality: float, objective: str = "be_prior") -> dict:
-    """Wall and CPU seconds of one fig3 trial (10x10, T = 15, 100 deployments) under belief.model=joint."""
-    pc = {"name": planner, "objective": objective}
-    cfg = MissionConfig.from_dict({"planner": pc, "lethality": lethality, "belief": {"model": "joint"}})
+def trial_seconds(planner: str, lethality: float, objective: str | None = None, rounds: int | None = None) -> dict:
+    """Wall and CPU seconds of one fig3 trial (10x10, T = 15, 100 deployments) under belief.model=joint.
+
+    ``objective`` None keeps the planner's own default (Std-ITP: shannon, SIG/TID: be_prior): the
+    typed configs refuse an objective a planner does not read (Std-ITP takes shannon or mutual_info).
+    ``rounds`` shortens the trial (the tiny run of the bench test).
+    """
+    pc = {"name": planner} if objective is None else {"name": planner, "objective": objective}
+    extra = {} if rounds is None else {"rounds": rounds}
+    cfg = MissionConfig.from_dict({"planner": pc, "lethality": lethality, "belief": {"model": "joint"}, **extra})
     simulate(MissionConfig.from_dict({"planner": pc, "rounds": 3, "belief": {"model": "joint"}}), 0, 0)
     t, c = time.perf_counter(), time.process_time()
     simulate(cfg, 0, 1)
     return {"wall": time.perf_counter() - t, "cpu": time.process_time() - c}
 
 
-def bench_joint(repeat=7) -> dict:
-    jb = fig3_belief()
+def bench_joint(repeat=7, tiny=False) -> dict:
+    """Every measure above; ``tiny`` runs each code path at a small size (the bench test)."""
+    jb = fig3_belief(rounds=10 if tiny else 100)
     rng = np.random.default_rng(0)
+    if tiny:
+        repeat = 1
     gibbs_s = _median(lambda: jb.marginals(rng), repeat)
     stderr_max = float(jb.stderr.max())
-    chain = chain_belief()
+    chain = chain_belief(k=8 if tiny else 20)
     enum_s = _median(chain.marginals, repeat)
+    rounds = 3 if tiny else None
     return {
         "gibbs_seconds_fig3_100_deployments": gibbs_s,
         "gibbs_fig3_max_stderr": stderr_max,
         "gibbs_defaults": {"samples": jb.samples, "burn_in": jb.burn_in, "thin": jb.thin,
                            "tolerance": jb.tolerance, "max_samples": jb.max_samples},
         "enumeration_seconds_20_cells": enum_s,
-        "gibbs_vs_enumeration": accuracy(),
+        "gibbs_vs_enumeration": accuracy(cases=2 if tiny else 30),
         "trial_seconds_fig3_joint": {
-            **{f"{p} lethality={lam}": trial_seconds(p, lam) for p in ("std_itp", "tid") for lam in (0.7, 0.9)},
-            "std_itp mutual_info lethality=0.9": trial_seconds("std_itp", 0.9, "mutual_info"),
+            **{f"{p} lethality={lam}": trial_seconds(p, lam, rounds=rounds) for p in ("std_itp", "tid")
+               for lam in (0.7, 0.9)},
+            "std_itp mutual_info lethality=0.9": trial_seconds("std_itp", 0.9, "mutual_info", rounds=rounds),
         },
     }
 

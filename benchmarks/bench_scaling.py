@@ -49,12 +49,12 @@ _PLAN = """
 import json, statistics, sys, time
 import numpy as np
 from bapp import team
-from bapp.config import PlannerConfig
 from bapp.planners import PlanRequest, make_planner
+from bapp.registry import make_config
 from bapp.search import Grid
 reps = int(sys.argv[1])
 out = {}
-for side in (20, 100, 1000):
+for side in (int(x) for x in sys.argv[2:]):
     grid = Grid(side, side)
     base = (side // 2, side // 2)
     rng = np.random.default_rng(0)
@@ -62,7 +62,7 @@ for side in (20, 100, 1000):
     belief[base[0] * side + base[1]] = 0.0
     lam = np.full(side * side, 0.7)
     labels = team.sectors((side, side), base, 1)
-    planner = make_planner(PlannerConfig(name="tid"), np.random.default_rng(0))
+    planner = make_planner(make_config("tid"), np.random.default_rng(0))
     frame = team.round_frame(grid, labels, base, [0], 15)  # once per round, not per plan
     local_belief, local_lam = frame.local(belief), frame.local(lam)
     times = []
@@ -85,7 +85,10 @@ def _run(code: str, *args) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def bench_scaling(sides=SIDES, teams=TEAMS, threads=THREADS, rounds=ROUNDS, plan_reps=15, figure=True) -> dict:
+def bench_scaling(sides=SIDES, teams=TEAMS, threads=THREADS, rounds=ROUNDS, plan_reps=15, figure=True,
+                  plan_sides=(20, 100, 1000), figure_path="outputs/bench_scaling.png") -> dict:
+    """Every point of the docstring; smaller ``sides``/``teams``/``plan_sides`` run the same code
+    at a small size (the bench test)."""
     points = []
     for side in sides:
         for n in teams:
@@ -100,11 +103,13 @@ def bench_scaling(sides=SIDES, teams=TEAMS, threads=THREADS, rounds=ROUNDS, plan
                                "round_cpu_s": statistics.median(r["round_cpu_s"]),
                                "plan_s": per_plan, "peak_rss_mb": r["peak_rss_mb"], "rounds": r["round_s"],
                                "deployed": r["deployed"], "wall_s": time.perf_counter() - t})
-    plan = _run(_PLAN, plan_reps)
-    result = {"points": points, "plan_s_20": plan["20"], "plan_s_100": plan["100"], "plan_s_1000": plan["1000"],
-              "plan_ratio_1000_vs_20": plan["1000"] / plan["20"], "plan_ratio_1000_vs_100": plan["1000"] / plan["100"]}
+    small, mid, big = (str(x) for x in plan_sides)
+    plan = _run(_PLAN, plan_reps, *plan_sides)
+    result = {"points": points, "plan_s_20": plan[small], "plan_s_100": plan[mid], "plan_s_1000": plan[big],
+              "plan_ratio_1000_vs_20": plan[big] / plan[small], "plan_ratio_1000_vs_100": plan[big] / plan[mid],
+              "plan_sides": list(plan_sides)}
     if figure:
-        result["figure"] = str(draw(result))
+        result["figure"] = str(draw(result, figure_path))
     return result
 
 

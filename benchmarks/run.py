@@ -89,7 +89,7 @@ def numpy_batched_shannon(tables, paths):
     return np.maximum(gain, 0.0)
 
 
-def bench_scoring(T=15, n=200_000):
+def bench_scoring(T=15, n=200_000, m=2000):
     rng = np.random.default_rng(1)
     belief = rng.uniform(0.05, 0.95, 100)
     lam = np.full(100, 0.9)
@@ -102,7 +102,7 @@ def bench_scoring(T=15, n=200_000):
         out[objective] = n / dt
     # exactness and the plain-Python ratio on a subset
     tables = _tables_unchecked(belief, lam, 0.1, "shannon", 1.0)
-    m = 2000
+    m = min(m, n)
     sub = paths[:m]
     b_list, l_list, sub_lists = belief.tolist(), lam.tolist(), sub.tolist()
 
@@ -146,16 +146,16 @@ def _request(rows, cols, seed=0, T=15):
     return PlanRequest(grid, belief, np.full(rows * cols, 0.9), 0.1, allowed_cells(grid, None, base), base, T, 5, 100)
 
 
-def bench_plans():
+def bench_plans(repeat=30):
     req = _request(10, 10)
     out = {}
     for name in ("std_itp", "sig", "tid"):
         planner = make_planner(make_config(name, beam_width=64), np.random.default_rng(0))
-        out[name] = _median_time(lambda: planner.plan(req), 30)
+        out[name] = _median_time(lambda: planner.plan(req), repeat)
     return out
 
 
-def bench_team_round():
+def bench_team_round(repeat=5):
     """One fig5 round: 15 tid robots on 20x20 (each in its sector), T = 15, on a mid-mission belief."""
     from bapp import team
     from bapp.mission import initial_belief
@@ -178,10 +178,10 @@ def bench_team_round():
                               base_flat, 15, 0, 600)
             planner.plan(req)
 
-    return _median_time(one_round, 5)
+    return _median_time(one_round, repeat)
 
 
-def bench_first_call():
+def bench_first_call(labels=("cold", "warm")):
     """Seconds to import bapp and plan once in a fresh process: cold (empty numba cache) and warm."""
     code = ("import time; t=time.perf_counter(); import numpy as np; from bapp.registry import make_config;"
             "from bapp.planners import make_planner; from benchmarks.run import _request;"
@@ -190,11 +190,72 @@ def bench_first_call():
     root = Path(__file__).resolve().parent.parent
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for label in ("cold", "warm"):
-            env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        for label in labels:
+            # warm without cold first: the cache this process uses (the tiny run of the test)
+            env = dict(os.environ, NUMBA_CACHE_DIR=tmp) if "cold" in labels else dict(os.environ)
             out = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True)
             res[label] = float(out.stdout.strip().splitlines()[-1]) if out.returncode == 0 else math.nan
     return res
+
+
+def fig3_tid_trial(trials=3, rounds=100) -> dict:
+    """Seconds of one fig3 TID trial in this process (10x10, T = 15, one explorer, beam 64,
+    7 alphas, 100 deployments), wall and CPU, median of ``trials`` trials after a warm-up
+    trial, at both fig3 lethalities (issue 22's target: <= 0.3 s)."""
+    from bapp.mission import simulate
+
+    out = {}
+    for lam in (0.7, 0.9):
+        cfg = MissionConfig.from_dict({"planner": {"name": "tid"}, "lethality": lam, "rounds": rounds})
+        simulate(cfg, 0, 0)
+        wall, cpu = [], []
+        for trial in range(1, trials + 1):
+            t, c = time.perf_counter(), time.process_time()
+            simulate(cfg, 0, trial)
+            wall.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
+        out[f"lethality={lam}"] = {"wall": statistics.median(wall), "cpu": statistics.median(cpu),
+                                   "wall_runs": wall, "cpu_runs": cpu}
+    out["wall"] = statistics.mean(v["wall"] for v in out.values())
+    out["cpu"] = statistics.mean(v["cpu"] for k, v in out.items() if k.startswith("lethality"))
+    return out
+
+
+def bench_extensions(n=200_000, repeat=5) -> dict:
+    """Candidate extensions scored per second on one core (issue 22): whole T = 15 paths through
+    score_flat (what every beam step cost before incremental scoring)."""
+    rng = np.random.default_rng(1)
+    belief = rng.uniform(0.05, 0.95, 100)
+    tables = _tables_unchecked(belief, np.full(100, 0.9), 0.1, "shannon", 1.0)
+    paths = candidate_paths(n, 15)
+    lengths = np.full(n, 15, dtype=np.int64)
+    return {"whole_paths_per_s": n / _median_time(lambda: score_flat(tables, paths, lengths), repeat)}
+
+
+def bench_targets(tiny=False) -> dict:
+    """The lines of issue 22's targets table that belong to the beam and the planners, in one run."""
+    return {"extensions": bench_extensions(n=2000 if tiny else 200_000, repeat=1 if tiny else 5),
+            "plans_s": bench_plans(repeat=2 if tiny else 50),
+            "fig3_tid_trial_s": fig3_tid_trial(trials=1 if tiny else 3, rounds=3 if tiny else 100)}
+
+
+def target_rows(t: dict) -> list[tuple[str, str, str]]:
+    e, p, f = t["extensions"], t["plans_s"], t["fig3_tid_trial_s"]
+    rows = [("candidate extensions / s, one core, as whole T = 15 paths (score_flat)",
+             f"{e['whole_paths_per_s']:,.0f}", "")]
+    rows += [("TID plan, 10x10, beam 64, 7 alphas (ms)", f"{p['tid'] * 1e3:.2f}", "<= 1.5"),
+             ("SIG plan (ms)", f"{p['sig'] * 1e3:.2f}", "<= 1"),
+             ("Std-ITP plan (ms)", f"{p['std_itp'] * 1e3:.3f}", "<= 0.25"),
+             ("fig3 TID trial, in process, wall / CPU (s; mean of lethality 0.7 and 0.9)",
+              f"{f['wall']:.3f} / {f['cpu']:.3f}", "<= 0.3")]
+    return rows
+
+
+def print_rows(rows) -> None:
+    w = max(len(r[0]) for r in rows)
+    print(f"{'measure':<{w}}  {'value':>14}  target")
+    for name, val, target in rows:
+        print(f"{name:<{w}}  {val:>14}  {target}")
 
 
 def _peak_rss_of_children(proc, stop) -> int:
@@ -238,7 +299,7 @@ def _timeline(path: str, t0: float, wall: float, workers: int) -> dict:
     }
 
 
-def _timed_run(tmp: str, name: str, workers: int, trials: int) -> dict:
+def _timed_run(tmp: str, name: str, workers: int, trials: int, extra=()) -> dict:
     """One `bapp-run` run of the default experiment: wall seconds, the peak RSS of
     one of its worker processes, and its timeline (see benchmarks._timed)."""
     import threading
@@ -250,7 +311,7 @@ def _timed_run(tmp: str, name: str, workers: int, trials: int) -> dict:
     script = Path(sys.executable).with_name("bapp-run")  # the command of the README
     cmd = [str(script)] if script.exists() else [sys.executable, "-m", "bapp.cli"]
     cmd += [f"trials={trials}", f"workers={workers}",
-           f"results_dir={tmp}/{name}", "runner.progress=false", "runner.trial_fn=benchmarks._timed:simulate"]
+           f"results_dir={tmp}/{name}", "runner.progress=false", "runner.trial_fn=benchmarks._timed:simulate", *extra]
     t0 = time.time()
     t = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -267,7 +328,7 @@ def _timed_run(tmp: str, name: str, workers: int, trials: int) -> dict:
     return {"seconds": wall, "peak_worker_rss_mb": box["peak"] / 2**20, **_timeline(timeline, t0, wall, workers)}
 
 
-def bench_workers(trials=50, pairs=5):
+def bench_workers(trials=50, pairs=5, extra=()):
     """Wall time of the default experiment (sig, 10x10, 100 rounds) with 1 and 2 workers, and
     the peak resident memory of one worker process (at `trials` and at trials // 5).
 
@@ -282,7 +343,7 @@ def bench_workers(trials=50, pairs=5):
         runs = {1: [], 2: []}
         for k in range(pairs):
             for workers in ((1, 2) if k % 2 == 0 else (2, 1)):
-                runs[workers].append(_timed_run(tmp, f"w{workers}n{trials}r{k}", workers, trials))
+                runs[workers].append(_timed_run(tmp, f"w{workers}n{trials}r{k}", workers, trials, extra))
         for workers in (1, 2):
             rs = runs[workers]
             out[f"workers{workers}_trials{trials}"] = {
@@ -291,7 +352,7 @@ def bench_workers(trials=50, pairs=5):
                 "peak_worker_rss_mb": max(r["peak_worker_rss_mb"] for r in rs),
                 "runs": rs}
         few = max(2, trials // 5)
-        out[f"workers2_trials{few}"] = _timed_run(tmp, f"w2n{few}", 2, few)
+        out[f"workers2_trials{few}"] = _timed_run(tmp, f"w2n{few}", 2, few, extra)
     per_pair = [a["seconds"] / b["seconds"] for a, b in zip(runs[1], runs[2])]
     contention = [b["mean_trial_s"] / a["mean_trial_s"] for a, b in zip(runs[1], runs[2])]
     out["speedup_2_vs_1"] = statistics.median(per_pair)
@@ -304,9 +365,10 @@ def bench_workers(trials=50, pairs=5):
     return out
 
 
-def _ceiling_once(procs: int, trials: int) -> float:
+def _ceiling_once(procs: int, trials: int, strict: bool = True) -> float:
     """Seconds from a common start until each of `procs` processes has run trials
-    0 .. trials-1 (the same work in each, so no process waits for a longer share)."""
+    0 .. trials-1 (the same work in each, so no process waits for a longer share).
+    ``strict`` False: a process that warmed up late is timed anyway (the tiny run of the test)."""
     root = Path(__file__).resolve().parent.parent
     start = time.time() + 3.0  # after every process has imported and warmed up
     cmd = [sys.executable, "-m", "benchmarks._ceiling", f"{start:.6f}", str(trials)]
@@ -317,12 +379,12 @@ def _ceiling_once(procs: int, trials: int) -> float:
         if p.returncode != 0:
             raise RuntimeError("benchmarks._ceiling failed")
         spans.append(tuple(float(x) for x in out.split()))
-    if max(b for b, _ in spans) > start + 0.1:  # a late starter would not have run side by side
+    if strict and max(b for b, _ in spans) > start + 0.1:  # a late starter would not have run side by side
         raise RuntimeError("benchmarks._ceiling: a process warmed up for more than 3 s; rerun")
     return max(e for _, e in spans) - start
 
 
-def bench_ceiling(trials=8, pairs=5):
+def bench_ceiling(trials=8, pairs=5, strict=True):
     """What two cores give the trial work itself, with no runner: one process running
     `trials` trials alone, against two processes running them each at the same time. The
     speed-up is 2 x alone / together, per alternating pair (median reported); it bounds what
@@ -330,26 +392,59 @@ def bench_ceiling(trials=8, pairs=5):
     alone, together = [], []
     for k in range(pairs):
         for procs in ((1, 2) if k % 2 == 0 else (2, 1)):
-            (alone if procs == 1 else together).append(_ceiling_once(procs, trials))
+            (alone if procs == 1 else together).append(_ceiling_once(procs, trials, strict))
     ratios = [2 * a / b for a, b in zip(alone, together)]
     return {"trials_per_process": trials, "alone_s": alone, "two_at_once_s": together,
             "speedup_per_pair": ratios, "speedup": statistics.median(ratios)}
 
 
-def main() -> int:
-    if sys.argv[1:] == ["--workers-only"]:  # the 1- vs 2-worker part alone, as JSON on stdout
+USAGE = """usage: python -m benchmarks.run [--tiny OUT_DIR | --targets | --workers-only]
+
+  (no option)     every measure; the table on stdout, outputs/bench.json (make bench)
+  --targets       only the lines of the speed targets (beam scoring, plans, fig3 TID trial), in one run
+  --tiny OUT_DIR  every code path at a tiny size, written to OUT_DIR/bench.json (the bench test;
+                  its numbers mean nothing)
+  --workers-only  the 1- vs 2-worker part alone, as JSON on stdout"""
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--workers-only"]:  # the 1- vs 2-worker part alone, as JSON on stdout
         print(json.dumps({"runner": bench_workers(), "ceiling": bench_ceiling()}, indent=2))
         return 0
+    if argv == ["--targets"]:
+        t = bench_targets()
+        print_rows(target_rows(t))
+        print(json.dumps(t, indent=2))
+        return 0
+    tiny = len(argv) == 2 and argv[0] == "--tiny"
+    if argv and not tiny:
+        print(USAGE, file=sys.stderr)
+        return 2
+    out = Path(argv[1]) if tiny else Path("outputs")
     results = {"machine": {"python": platform.python_version(), "cpus": len(os.sched_getaffinity(0)),
-                           "processor": platform.processor() or platform.machine()}}
-    results["scoring_paths_per_s_T15"] = bench_scoring()
-    results["plan_seconds_10x10_beam64"] = bench_plans()
-    results["team_round_seconds_20x20_15_tid"] = bench_team_round()
-    results["first_call_seconds"] = bench_first_call()
-    results["runner_default_experiment"] = bench_workers()
-    results["two_cores_without_runner"] = bench_ceiling()
-    results["joint_belief"] = bench_joint()
-    results["scaling"] = bench_scaling()
+                           "processor": platform.processor() or platform.machine()}, "tiny": tiny}
+    if tiny:  # the same functions at sizes that take seconds, not minutes
+        results["scoring_paths_per_s_T15"] = bench_scoring(n=400, m=20)
+        results["targets"] = bench_targets(tiny=True)
+        results["plan_seconds_10x10_beam64"] = results["targets"]["plans_s"]
+        results["team_round_seconds_20x20_15_tid"] = bench_team_round(repeat=1)
+        results["first_call_seconds"] = {**bench_first_call(labels=("warm",)), "cold": math.nan}
+        results["runner_default_experiment"] = bench_workers(trials=3, pairs=1, extra=("rounds=2",))
+        results["two_cores_without_runner"] = bench_ceiling(trials=1, pairs=1, strict=False)
+        results["joint_belief"] = bench_joint(tiny=True)
+        results["scaling"] = bench_scaling(sides=(6,), teams=(2,), threads=(1, 2), rounds=1, plan_reps=1,
+                                           plan_sides=(6, 8, 12), figure_path=str(out / "bench_scaling.png"))
+    else:
+        results["scoring_paths_per_s_T15"] = bench_scoring()
+        results["targets"] = bench_targets()
+        results["plan_seconds_10x10_beam64"] = results["targets"]["plans_s"]
+        results["team_round_seconds_20x20_15_tid"] = bench_team_round()
+        results["first_call_seconds"] = bench_first_call()
+        results["runner_default_experiment"] = bench_workers()
+        results["two_cores_without_runner"] = bench_ceiling()
+        results["joint_belief"] = bench_joint()
+        results["scaling"] = bench_scaling()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
@@ -390,14 +485,12 @@ def main() -> int:
     for k in keys[1:]:
         rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
                      "<= 300"))
-    w = max(len(r[0]) for r in rows)
-    print(f"{'measure':<{w}}  {'value':>14}  target")
-    for name, val, target in rows:
-        print(f"{name:<{w}}  {val:>14}  {target}")
-    out = Path("outputs")
-    out.mkdir(exist_ok=True)
+    print_rows(rows)
+    print("\nspeed targets (issue 22), measured in this run:")
+    print_rows(target_rows(results["targets"]))
+    out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
-    print("written outputs/bench.json")
+    print(f"written {out / 'bench.json'}")
     return 0
 
 
