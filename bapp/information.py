@@ -266,6 +266,103 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
     return gain if gain > 0.0 else 0.0
 
 
+# ---------------------------------------------------------------------------- incremental form
+# The beam search appends one cell to a partial path, and the closed form above then loops over
+# every cell again, because each term depends on the S of the whole path. Expanding it in S
+# removes that loop. With f(x) = (1 - x) ln(1 - x) = -x + sum_{k>=2} x^k / (k (k - 1)) and the
+# identity p_i r_i + (1 - p_i) q_i = 1, the objective of :func:`_finish_sa` is
+#
+#     S sum_i KL_i + sum_{k>=2} S^k / (k (k - 1)) sum_i e_k(i),   e_k = p r^k + (1 - p) q^k - 1,
+#
+# where KL_i = -(H(p_i^0) + cterm_i) >= 0 and e_k >= 0 (Jensen: the p-weighted mean of r and q is
+# 1). Every term is non-negative, so no cancellation, and the sums over cells of e_k/(k (k - 1))
+# are coefficients that extend by one row when a cell is appended: O(SERIES_TERMS) per candidate
+# whatever the path length. The series converges like x^k / k^2 with x = S max_i max(r_i, q_i) <= 1;
+# a candidate whose remainder bound (below) is not below SERIES_EPS of its value is scored by the
+# closed form instead, so the series is used only where it agrees with the closed form to
+# rounding. Only the Shannon form (shannon, be_prior) has this expansion: the behavioral entropy
+# of be_literal puts each posterior inside a Prelec function, which has no such power sums.
+SERIES_TERMS = 30  # k = 2 .. 31 (_series_gain takes 2, 6, 14 or 30 of them)
+SERIES_EPS = 1e-15  # largest remainder bound, relative to the value, the series may leave out
+_RHO_MAX = 1e6  # a cell with max(r, q) above this never takes the series (its powers would overflow)
+
+
+@njit(cache=True, nogil=True)
+def _series_row(pc, rc, qc, out):
+    """out[j] = e_{j+2} / ((j + 2)(j + 1)) of one cell; returns max(r, q) (inf: no series).
+
+    e_k = p u_k(r - 1) + (1 - p) u_k(q - 1) with u_k(d) = (1 + d)^k - 1 - k d (the k d terms
+    cancel by the identity), from u_1 = 0, u_{k+1} = (1 + d) u_k + k d^2: no cancellation
+    when r and q are near 1 (a cell the outcome says little about).
+    """
+    rho = rc if rc > qc else qc
+    if not rho <= _RHO_MAX:
+        for j in range(SERIES_TERMS):
+            out[j] = 0.0
+        return math.inf
+    dr = rc - 1.0
+    dq = qc - 1.0
+    ur = 0.0
+    uq = 0.0
+    wr = pc
+    wq = 1.0 - pc
+    for k in range(1, SERIES_TERMS + 1):
+        ur = (1.0 + dr) * ur + k * (dr * dr)
+        uq = (1.0 + dq) * uq + k * (dq * dq)
+        e = 0.0
+        if wr > 0.0:
+            e += wr * ur
+        if wq > 0.0:
+            e += wq * uq
+        out[k - 1] = e / ((k + 1) * k)
+    return rho
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _series_gain(S, lin, coef_a, ia, coef_b, ib, length, rho):
+    """The objective from the expansion: S lin + sum_k S^k (coef_a[ia] + coef_b[ib])[k - 2], or -1.0
+    when the expansion cannot vouch for it (rows by index: a row view per candidate costs more
+    than the sum).
+
+    With x = S rho, the terms from k = P on sum to at most length x^P / (P (P - 1) (1 - x)); the
+    fewest terms are taken (P = 4, 8, 16 or 32) that keep this below SERIES_EPS of the first two
+    terms (a lower bound of the value, every term being >= 0). Late in a path S is small and two
+    to six terms suffice. Fused multiply-adds are allowed here only: this value ranks the beam's
+    candidates, the score a plan reports is the closed form's.
+    """
+    x = S * rho
+    if not x < 0.75:
+        return -1.0
+    S2 = S * S
+    g_low = S * lin + S2 * (coef_a[ia, 0] + coef_b[ib, 0])
+    if not g_low > 0.0:
+        return -1.0
+    lim = SERIES_EPS * g_low * (1.0 - x) / length
+    x2 = x * x
+    x4 = x2 * x2
+    if x4 <= 12.0 * lim:
+        n = 2
+    else:
+        x8 = x4 * x4
+        if x8 <= 56.0 * lim:
+            n = 6
+        else:
+            x16 = x8 * x8
+            if x16 <= 240.0 * lim:
+                n = 14
+            elif x16 * x16 <= 992.0 * lim:
+                n = 30
+            else:
+                return -1.0
+    # even and odd powers in two chains: half the latency of one Horner chain
+    acc_e = 0.0
+    acc_o = 0.0
+    for j in range(n - 2, -1, -2):
+        acc_e = acc_e * S2 + (coef_a[ia, j] + coef_b[ib, j])
+        acc_o = acc_o * S2 + (coef_a[ia, j + 1] + coef_b[ib, j + 1])
+    return S * lin + S2 * (acc_e + S * acc_o)
+
+
 @njit(cache=True, nogil=True)
 def _closed_form(path, length, log_path, log_s1, ent_p0, cterm, p, r, q):
     """:func:`_finish_sa` of a self-avoiding path given whole (the beam search extends the sums instead)."""

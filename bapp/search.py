@@ -23,13 +23,17 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .information import CellTables, _finish_sa, _score_path
+from .information import SERIES_TERMS, CellTables, _finish_sa, _score_path, _series_gain, _series_row
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
 # True: self-avoiding Shannon-form scores use the closed form of information._finish_sa;
 # False: the direct formula. Both agree to ~1e-15; the switch exists so tests can check that
 # the fast path changes no decision.
 CLOSED_FORM = [True]
+# True: self-avoiding Shannon-form beams score each candidate from its parent's running state
+# (bapp.information._series_gain, O(1) in the path length) and select with _select_fast; False:
+# the full-path kernel _beam_kernel, kept as the reference the tests and the bench compare with.
+INCREMENTAL = [True]
 TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 
@@ -205,6 +209,244 @@ def _select(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
 
 
 @njit(cache=True, nogil=True)
+def _walk_groups(order, n_o, c_score, c_hash, tol, noise_t, c_key, sel, sel_hash, W, complete):
+    """Keep candidates from ``order[:n_o]`` (sorted best first) group by group, as _select does.
+
+    Returns the number kept, or -1 when a group reaches the end of ``order`` before W are kept
+    and ``complete`` is False (``order`` is then only the best part of the candidates, and the
+    group may go on past it).
+    """
+    n_new = 0
+    group = 0
+    g0 = 0
+    while g0 < n_o and n_new < W:
+        leader = c_score[order[g0]]
+        g1 = g0 + 1
+        while g1 < n_o and not (leader - c_score[order[g1]] > tol):
+            g1 += 1
+        if g1 == n_o and not complete:
+            return -1
+        for jj in range(g0, g1):
+            j = order[jj]
+            c_key[j] = group + noise_t[j % noise_t.shape[0]] * 0.5
+        if g1 - g0 > 16:  # a large group: sort its keys
+            sub = order[g0:g1].copy()
+            keys = np.empty(g1 - g0)
+            for jj in range(g1 - g0):
+                keys[jj] = c_key[sub[jj]]
+            by_key = np.argsort(keys)
+            for jj in range(g1 - g0):
+                order[g0 + jj] = sub[by_key[jj]]
+        else:  # insertion sort
+            for jj in range(g0 + 1, g1):
+                j = order[jj]
+                kj = c_key[j]
+                ii = jj - 1
+                while ii >= g0 and c_key[order[ii]] > kj:
+                    order[ii + 1] = order[ii]
+                    ii -= 1
+                order[ii + 1] = j
+        for jj in range(g0, g1):
+            j = order[jj]
+            h = c_hash[j]
+            dup = False
+            for qq in range(n_new):
+                if sel_hash[qq] == h:
+                    dup = True
+                    break
+            if dup:
+                continue
+            sel[n_new] = j
+            sel_hash[n_new] = h
+            n_new += 1
+            if n_new == W:
+                break
+        group += 1
+        g0 = g1
+    if n_new < W and not complete:
+        return -1
+    return n_new
+
+
+@njit(cache=True, nogil=True)
+def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
+    """:func:`_select` with less sorting: the same kept candidates in the same order.
+
+    _select sorts every candidate by key = group + noise / 2, i.e. by tie group (groups in
+    score order), then by noise inside a group, and keeps the first W distinct hashes. Here
+    only the best 2W candidates by score are sorted (all of them if a group or the
+    de-duplication reaches past those), the groups are walked in score order, only a group of
+    two or more is ordered by its keys (the same numbers), and the walk stops at the W-th kept
+    candidate. Which candidates form a group depends only on the scores, not on how equal
+    scores are ordered, so the groups are _select's.
+    """
+    scale = 0.0
+    for j in range(n_c):
+        a = abs(c_score[j])
+        if a > scale:
+            scale = a
+    tol = tie_rel * scale
+    L = 2 * W
+    if L < n_c:
+        neg = np.empty(n_c)
+        for j in range(n_c):
+            neg[j] = -c_score[j]
+        theta = -np.partition(neg, L - 1)[L - 1]  # the L-th best score
+        top = np.empty(n_c, dtype=np.int64)
+        n_top = 0
+        for j in range(n_c):
+            if c_score[j] >= theta:
+                top[n_top] = j
+                n_top += 1
+        tneg = np.empty(n_top)
+        for jj in range(n_top):
+            tneg[jj] = -c_score[top[jj]]
+        by = np.argsort(tneg)
+        order = np.empty(n_top, dtype=np.int64)
+        for jj in range(n_top):
+            order[jj] = top[by[jj]]
+        n_new = _walk_groups(order, n_top, c_score, c_hash, tol, noise_t, c_key, sel, sel_hash, W, n_top == n_c)
+        if n_new >= 0:
+            return n_new
+    order = np.argsort(-c_score[:n_c])
+    return _walk_groups(order, n_c, c_score, c_hash, tol, noise_t, c_key, sel, sel_hash, W, True)
+
+
+@njit(cache=True, nogil=True)
+def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_path, log_s1, ent_p0, r, q, cterm):
+    """:func:`_beam_kernel` for self-avoiding Shannon-form objectives, each candidate scored from
+    its parent's running state (log S, the sums of H(p^0) and cterm, max(r, q) and the series
+    coefficients of bapp.information._series_gain); a candidate the series cannot score to
+    SERIES_EPS gets the closed form over its path, as in the reference kernel. The returned
+    score is the closed form of the best path from the same running sums as the reference's."""
+    M = SERIES_TERMS
+    n_cells = p.shape[0]
+    K = nbrs.shape[1]
+    max_cand = max(W * K, first.shape[0])
+    beam = np.empty((W, T), dtype=np.int64)
+    beam_hash = np.empty(W, dtype=np.int64)
+    beam_score = np.empty(W)
+    nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel = _step_arrays(W, T, max_cand)
+    # running state per beam entry, and the next beam's
+    st = np.empty((W, 4))  # log S, sum H(p^0), sum cterm, max(r, q)
+    coef = np.empty((W, M))
+    nst = np.empty((W, 4))
+    ncoef = np.empty((W, M))
+    # series rows of the cells met, filled on first use (slot -1: not yet)
+    slot = np.full(n_cells, -1, dtype=np.int32)
+    cap = 64
+    rows = np.empty((cap, M))
+    rhos = np.empty(cap)
+    n_rows = 0
+    buf = np.empty(1, dtype=np.int64)
+    n_beam = 0
+    length = 0
+    for t in range(T):
+        n_c = 0
+        if t == 0:
+            for j in range(first.shape[0]):
+                c = first[j]
+                buf[0] = c
+                c_parent[n_c] = -1
+                c_cell[n_c] = c
+                c_hash[n_c] = hkeys[0, c] + hkeys[1, c]
+                c_score[n_c] = _finish_sa(buf, 1, log_path + log_s1[c], ent_p0[c], cterm[c], p, r, q)
+                n_c += 1
+        else:
+            for b in range(n_beam):
+                last = beam[b, t - 1]
+                ls_b = st[b, 0]
+                s0_b = st[b, 1]
+                sc_b = st[b, 2]
+                rho_b = st[b, 3]
+                for k in range(K):
+                    c = nbrs[last, k]
+                    if not _can_step(beam, b, t, c, allowed, False):
+                        continue
+                    if slot[c] < 0:
+                        if n_rows == cap:
+                            cap *= 2
+                            grown = np.empty((cap, M))
+                            grown[:n_rows] = rows[:n_rows]
+                            rows = grown
+                            grown_r = np.empty(cap)
+                            grown_r[:n_rows] = rhos[:n_rows]
+                            rhos = grown_r
+                        rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
+                        slot[c] = n_rows
+                        n_rows += 1
+                    sl = slot[c]
+                    l_s = ls_b + log_s1[c]
+                    s0 = s0_b + ent_p0[c]
+                    sc = sc_b + cterm[c]
+                    if l_s == -math.inf or l_s == 0.0:
+                        s = 0.0
+                    else:
+                        rho = rhos[sl]
+                        if rho_b > rho:
+                            rho = rho_b
+                        s = _series_gain(math.exp(l_s), -(s0 + sc), coef, b, rows, sl, t + 1, rho)
+                        if s < 0.0:  # the series cannot vouch for this one: the closed form
+                            beam[b, t] = c
+                            s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
+                        elif s <= 0.0:
+                            s = 0.0
+                    c_parent[n_c] = b
+                    c_cell[n_c] = c
+                    c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
+                    c_score[n_c] = s
+                    n_c += 1
+        if n_c == 0:
+            break
+        n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        # the kept candidates' state: their parent's plus their cell's
+        for kept in range(n_new):
+            j = sel[kept]
+            c = c_cell[j]
+            if slot[c] < 0:  # a first cell (t = 0) has no row yet
+                if n_rows == cap:
+                    cap *= 2
+                    grown = np.empty((cap, M))
+                    grown[:n_rows] = rows[:n_rows]
+                    rows = grown
+                    grown_r = np.empty(cap)
+                    grown_r[:n_rows] = rhos[:n_rows]
+                    rhos = grown_r
+                rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
+                slot[c] = n_rows
+                n_rows += 1
+            sl = slot[c]
+            par = c_parent[j]
+            if par < 0:
+                nst[kept, 0] = log_path + log_s1[c]
+                nst[kept, 1] = ent_p0[c]
+                nst[kept, 2] = cterm[c]
+                nst[kept, 3] = rhos[sl]
+                for m in range(M):
+                    ncoef[kept, m] = rows[sl, m]
+            else:
+                nst[kept, 0] = st[par, 0] + log_s1[c]
+                nst[kept, 1] = st[par, 1] + ent_p0[c]
+                nst[kept, 2] = st[par, 2] + cterm[c]
+                nst[kept, 3] = max(st[par, 3], rhos[sl])
+                for m in range(M):
+                    ncoef[kept, m] = coef[par, m] + rows[sl, m]
+        _advance(sel, n_new, t, c_parent, c_cell, c_score, beam, beam_hash, beam_score, nb_beam, nb_hash)
+        for kept in range(n_new):
+            for m in range(4):
+                st[kept, m] = nst[kept, m]
+            for m in range(M):
+                coef[kept, m] = ncoef[kept, m]
+        n_beam = n_new
+        length = t + 1
+    if n_beam == 0:
+        return np.empty(0, dtype=np.int64), 0.0
+    # the beam is sorted best first; its score as the reference kernel computes it
+    best = beam[0, :length].copy()
+    return best, _finish_sa(best, length, st[0, 0], st[0, 1], st[0, 2], p, r, q)
+
+
+@njit(cache=True, nogil=True)
 def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, noise, hkeys,
                  p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_cells = p.shape[0]
@@ -321,6 +563,10 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     first, nbrs, noise = setup
     hkeys = _hash_keys(grid)
     t = tables
+    if INCREMENTAL[0] and CLOSED_FORM[0] and t.ent_code == 0 and not allow_revisit:
+        path, score = _beam_kernel_inc(int(T), int(beam_width), TIE_REL, first, nbrs, allowed, noise, hkeys,
+                                       t.p, t.log_path, t.log_s1, t.ent_p0, t.r, t.q, t.cterm)
+        return path, float(score)
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
                                first, nbrs, allowed, noise, hkeys,
                                t.p, t.log1m_lam, t.log1m_gamma, t.log_path, t.log_s1, t.ent_p, t.ent_p0,
