@@ -209,63 +209,21 @@ def _select(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
 
 
 @njit(cache=True, nogil=True)
-def _walk_groups(order, n_o, c_score, c_hash, tol, noise_t, c_key, sel, sel_hash, W, complete):
-    """Keep candidates from ``order[:n_o]`` (sorted best first) group by group, as _select does.
-
-    Returns the number kept, or -1 when a group reaches the end of ``order`` before W are kept
-    and ``complete`` is False (``order`` is then only the best part of the candidates, and the
-    group may go on past it).
-    """
-    n_new = 0
-    group = 0
-    g0 = 0
-    while g0 < n_o and n_new < W:
-        leader = c_score[order[g0]]
-        g1 = g0 + 1
-        while g1 < n_o and not (leader - c_score[order[g1]] > tol):
-            g1 += 1
-        if g1 == n_o and not complete:
-            return -1
-        for jj in range(g0, g1):
-            j = order[jj]
-            c_key[j] = group + noise_t[j % noise_t.shape[0]] * 0.5
-        if g1 - g0 > 16:  # a large group: sort its keys
-            sub = order[g0:g1].copy()
-            keys = np.empty(g1 - g0)
-            for jj in range(g1 - g0):
-                keys[jj] = c_key[sub[jj]]
-            by_key = np.argsort(keys)
-            for jj in range(g1 - g0):
-                order[g0 + jj] = sub[by_key[jj]]
-        else:  # insertion sort
-            for jj in range(g0 + 1, g1):
-                j = order[jj]
-                kj = c_key[j]
-                ii = jj - 1
-                while ii >= g0 and c_key[order[ii]] > kj:
-                    order[ii + 1] = order[ii]
-                    ii -= 1
-                order[ii + 1] = j
-        for jj in range(g0, g1):
-            j = order[jj]
-            h = c_hash[j]
-            dup = False
-            for qq in range(n_new):
-                if sel_hash[qq] == h:
-                    dup = True
-                    break
-            if dup:
-                continue
-            sel[n_new] = j
-            sel_hash[n_new] = h
-            n_new += 1
-            if n_new == W:
-                break
-        group += 1
-        g0 = g1
-    if n_new < W and not complete:
-        return -1
-    return n_new
+def _sift_down(hp, n, i, c_score):
+    """Restore the max-heap of candidate indices ``hp[:n]`` (by score) below position i."""
+    j = hp[i]
+    v = c_score[j]
+    while True:
+        child = 2 * i + 1
+        if child >= n:
+            break
+        if child + 1 < n and c_score[hp[child + 1]] > c_score[hp[child]]:
+            child += 1
+        if not c_score[hp[child]] > v:
+            break
+        hp[i] = hp[child]
+        i = child
+    hp[i] = j
 
 
 @njit(cache=True, nogil=True)
@@ -273,12 +231,12 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
     """:func:`_select` with less sorting: the same kept candidates in the same order.
 
     _select sorts every candidate by key = group + noise / 2, i.e. by tie group (groups in
-    score order), then by noise inside a group, and keeps the first W distinct hashes. Here
-    only the best 2W candidates by score are sorted (all of them if a group or the
-    de-duplication reaches past those), the groups are walked in score order, only a group of
-    two or more is ordered by its keys (the same numbers), and the walk stops at the W-th kept
-    candidate. Which candidates form a group depends only on the scores, not on how equal
-    scores are ordered, so the groups are _select's.
+    score order), then by noise inside a group, and keeps the first W distinct hashes. Here the
+    candidates come off a max-heap by score, one tie group at a time (a group is complete when
+    the next score is more than the tolerance below its leader, so which candidates form a
+    group depends only on the scores, as in _select), a group of two or more is ordered by its
+    keys (the same numbers), duplicates are found in a small hash table, and it stops at the
+    W-th kept candidate: about W log(n) steps instead of two sorts of n.
     """
     scale = 0.0
     for j in range(n_c):
@@ -286,30 +244,70 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
         if a > scale:
             scale = a
     tol = tie_rel * scale
-    L = 2 * W
-    if L < n_c:
-        neg = np.empty(n_c)
-        for j in range(n_c):
-            neg[j] = -c_score[j]
-        theta = -np.partition(neg, L - 1)[L - 1]  # the L-th best score
-        top = np.empty(n_c, dtype=np.int64)
-        n_top = 0
-        for j in range(n_c):
-            if c_score[j] >= theta:
-                top[n_top] = j
-                n_top += 1
-        tneg = np.empty(n_top)
-        for jj in range(n_top):
-            tneg[jj] = -c_score[top[jj]]
-        by = np.argsort(tneg)
-        order = np.empty(n_top, dtype=np.int64)
-        for jj in range(n_top):
-            order[jj] = top[by[jj]]
-        n_new = _walk_groups(order, n_top, c_score, c_hash, tol, noise_t, c_key, sel, sel_hash, W, n_top == n_c)
-        if n_new >= 0:
-            return n_new
-    order = np.argsort(-c_score[:n_c])
-    return _walk_groups(order, n_c, c_score, c_hash, tol, noise_t, c_key, sel, sel_hash, W, True)
+    hp = np.empty(n_c, dtype=np.int64)
+    for j in range(n_c):
+        hp[j] = j
+    for i in range(n_c // 2 - 1, -1, -1):
+        _sift_down(hp, n_c, i, c_score)
+    size = 16
+    while size < 4 * W:
+        size *= 2
+    mask = size - 1
+    table = np.zeros(size, dtype=np.int64)  # kept index + 1 by hash slot; 0 = empty
+    gbuf = np.empty(n_c, dtype=np.int64)
+    n_heap = n_c
+    n_new = 0
+    group = 0
+    while n_heap > 0 and n_new < W:
+        leader = c_score[hp[0]]
+        n_g = 0
+        while n_heap > 0 and not (leader - c_score[hp[0]] > tol):
+            gbuf[n_g] = hp[0]
+            n_g += 1
+            n_heap -= 1
+            if n_heap > 0:
+                hp[0] = hp[n_heap]
+                _sift_down(hp, n_heap, 0, c_score)
+        for jj in range(n_g):
+            j = gbuf[jj]
+            c_key[j] = group + noise_t[j % noise_t.shape[0]] * 0.5
+        if n_g > 16:  # a large group: sort its keys
+            keys = np.empty(n_g)
+            for jj in range(n_g):
+                keys[jj] = c_key[gbuf[jj]]
+            by_key = np.argsort(keys)
+            sub = gbuf[:n_g].copy()
+            for jj in range(n_g):
+                gbuf[jj] = sub[by_key[jj]]
+        else:  # insertion sort
+            for jj in range(1, n_g):
+                j = gbuf[jj]
+                kj = c_key[j]
+                ii = jj - 1
+                while ii >= 0 and c_key[gbuf[ii]] > kj:
+                    gbuf[ii + 1] = gbuf[ii]
+                    ii -= 1
+                gbuf[ii + 1] = j
+        for jj in range(n_g):
+            j = gbuf[jj]
+            h = c_hash[j]
+            slot = (h ^ (h >> 29)) & mask
+            dup = False
+            while table[slot] != 0:
+                if sel_hash[table[slot] - 1] == h:
+                    dup = True
+                    break
+                slot = (slot + 1) & mask
+            if dup:
+                continue
+            table[slot] = n_new + 1
+            sel[n_new] = j
+            sel_hash[n_new] = h
+            n_new += 1
+            if n_new == W:
+                break
+        group += 1
+    return n_new
 
 
 @njit(cache=True, nogil=True)
@@ -332,12 +330,16 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
     coef = np.empty((W, M))
     nst = np.empty((W, 4))
     ncoef = np.empty((W, M))
-    # series rows of the cells met, filled on first use (slot -1: not yet)
+    # series rows of the cells met, filled on first use (slot -1: not yet); no more cells can be
+    # met than candidates are made
     slot = np.full(n_cells, -1, dtype=np.int32)
-    cap = 64
+    cap = min(n_cells, W * K * T + first.shape[0])
     rows = np.empty((cap, M))
     rhos = np.empty(cap)
+    s_cell = np.empty(cap)  # s_c = exp(ln s_c) of each row's cell
     n_rows = 0
+    on_path = np.full(n_cells, -1, dtype=np.int64)
+    tag = -1
     buf = np.empty(1, dtype=np.int64)
     n_beam = 0
     length = 0
@@ -356,41 +358,39 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
             for b in range(n_beam):
                 last = beam[b, t - 1]
                 ls_b = st[b, 0]
+                rho_b = st[b, 3]
+                S_b = math.exp(ls_b)
+                tag += 1  # the parent's cells, marked: a revisit is one look-up, not a scan of the path
+                for j in range(t):
+                    on_path[beam[b, j]] = tag
                 s0_b = st[b, 1]
                 sc_b = st[b, 2]
-                rho_b = st[b, 3]
                 for k in range(K):
                     c = nbrs[last, k]
-                    if not _can_step(beam, b, t, c, allowed, False):
+                    if c < 0 or not allowed[c] or on_path[c] == tag:
                         continue
-                    if slot[c] < 0:
-                        if n_rows == cap:
-                            cap *= 2
-                            grown = np.empty((cap, M))
-                            grown[:n_rows] = rows[:n_rows]
-                            rows = grown
-                            grown_r = np.empty(cap)
-                            grown_r[:n_rows] = rhos[:n_rows]
-                            rhos = grown_r
-                        rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
-                        slot[c] = n_rows
-                        n_rows += 1
                     sl = slot[c]
+                    if sl < 0:
+                        rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
+                        s_cell[n_rows] = math.exp(log_s1[c])
+                        slot[c] = n_rows
+                        sl = n_rows
+                        n_rows += 1
                     l_s = ls_b + log_s1[c]
                     s0 = s0_b + ent_p0[c]
                     sc = sc_b + cterm[c]
                     if l_s == -math.inf or l_s == 0.0:
-                        s = 0.0
+                        s = 0.0  # as the closed form: a certain failure or return tells nothing
                     else:
                         rho = rhos[sl]
                         if rho_b > rho:
                             rho = rho_b
-                        s = _series_gain(math.exp(l_s), -(s0 + sc), coef, b, rows, sl, t + 1, rho)
+                        # S of the candidate as S_parent s_c: within 2 ulp of exp(log S), and
+                        # one product instead of an exp (the closed form below takes exp(log S))
+                        s = _series_gain(S_b * s_cell[sl], -(s0 + sc), coef, b, rows, sl, t + 1, rho)
                         if s < 0.0:  # the series cannot vouch for this one: the closed form
                             beam[b, t] = c
                             s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
-                        elif s <= 0.0:
-                            s = 0.0
                     c_parent[n_c] = b
                     c_cell[n_c] = c
                     c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
@@ -403,19 +403,13 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
         for kept in range(n_new):
             j = sel[kept]
             c = c_cell[j]
-            if slot[c] < 0:  # a first cell (t = 0) has no row yet
-                if n_rows == cap:
-                    cap *= 2
-                    grown = np.empty((cap, M))
-                    grown[:n_rows] = rows[:n_rows]
-                    rows = grown
-                    grown_r = np.empty(cap)
-                    grown_r[:n_rows] = rhos[:n_rows]
-                    rhos = grown_r
-                rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
-                slot[c] = n_rows
-                n_rows += 1
             sl = slot[c]
+            if sl < 0:  # a first cell (t = 0) has no row yet
+                rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
+                s_cell[n_rows] = math.exp(log_s1[c])
+                slot[c] = n_rows
+                sl = n_rows
+                n_rows += 1
             par = c_parent[j]
             if par < 0:
                 nst[kept, 0] = log_path + log_s1[c]

@@ -3,8 +3,10 @@
     python -m benchmarks.same_decisions OLD_TREE NEW_TREE [trials]
 
 runs 4 planners x 4 configurations (default 10x10 at lethality 0.9 and 0.7, 15 robots on
-20x20, the be_prior objective) for `trials` trials each, and two large maps (100x100 with 40
-robots, 300x300 with 120 relocating robots) for one or two trials, in both source trees (each in its own
+20x20, the be_prior objective) for `trials` trials each, three large maps (100x100 with 40
+robots, 300x300 with 120 relocating robots, the large preset's 1000x1000 with 500) for one or
+two trials, and the joint posterior (TID, and Std-ITP's mutual_info objective) for up to three,
+in both source trees (each in its own
 process, so each uses its own code and numba cache), then compares every deployment: the
 path, the outcome and the entropy after the round must be identical, and it reports the
 largest difference of the planned gain. Exit code 1 when any deployment differs.
@@ -37,6 +39,15 @@ LARGE = [
      "relocate_every": 1}, "rounds": 3, "trials": 1},
 ]
 CONFIGS += LARGE
+# the large preset's map and team (1000x1000, 500 relocating TID robots), two rounds; the joint
+# posterior (exact enumeration and Gibbs) with TID and with Std-ITP's mutual_info objective
+CONFIGS += [
+    {"planner": {"name": "tid"}, "grid": {"rows": 1000, "cols": 1000}, "team": {"explorers": 500, "relocate": True},
+     "rounds": 2, "trials": 1},
+    {"planner": {"name": "tid"}, "belief": {"model": "joint"}, "rounds": 40, "trials": 3},
+    {"planner": {"name": "std_itp", "objective": "mutual_info"}, "belief": {"model": "joint"}, "lethality": 0.7,
+     "rounds": 40, "trials": 3},
+]
 
 _CHILD = """
 import pickle, sys
