@@ -445,6 +445,8 @@ def main(argv=None) -> int:
         results["two_cores_without_runner"] = bench_ceiling()
         results["joint_belief"] = bench_joint()
         results["scaling"] = bench_scaling()
+        from benchmarks.calibration import bench_calibration  # A/A verdicts (issue 19)
+        results["calibration"] = bench_calibration()
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
@@ -485,6 +487,10 @@ def main(argv=None) -> int:
     for k in keys[1:]:
         rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
                      "<= 300"))
+    if "calibration" in results:  # not in the tiny run: its pool is 1600 trials (it has a slow test of its own)
+        from benchmarks.calibration import calibration_rows
+
+        rows += calibration_rows(results["calibration"])
     print_rows(rows)
     print("\nspeed targets (issue 22), measured in this run:")
     print_rows(target_rows(results["targets"]))
