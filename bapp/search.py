@@ -32,8 +32,14 @@ _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 
 CLOSED_FORM = [True]
 # True: self-avoiding Shannon-form beams score each candidate from its parent's running state
 # (bapp.information._series_gain, O(1) in the path length) and select with _select_fast; False:
-# the full-path kernel _beam_kernel, kept as the reference the tests and the bench compare with.
-INCREMENTAL = [True]
+# the full-path kernel _beam_kernel, the reference the tests and the bench compare with.
+# Off by default: the series agrees with the closed form to ~1e-14 relative, but over a fig3
+# mission's millions of candidates that still moved one tie of the beam (benchmarks/
+# same_decisions.py: 1 of 13,997 deployments, TID at lethality 0.9, gains equal to 2e-15), and
+# results must not change without a model version. Switching it on needs the selection to
+# verify each tie-group boundary against the candidates' error bounds (closed form where a
+# boundary is closer than that), which is not done yet.
+INCREMENTAL = [False]
 TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 

@@ -29,13 +29,13 @@ from benchmarks.bench_joint import bench_joint
 from benchmarks.bench_scaling import bench_scaling
 
 
-def _median_time(fn, repeat: int) -> float:
+def _median_time(fn, repeat: int, clock=time.perf_counter) -> float:
     fn()
     times = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return statistics.median(times)
 
 
@@ -152,6 +152,7 @@ def bench_plans(repeat=30):
     for name in ("std_itp", "sig", "tid"):
         planner = make_planner(make_config(name, beam_width=64), np.random.default_rng(0))
         out[name] = _median_time(lambda: planner.plan(req), repeat)
+        out[f"{name}_cpu"] = _median_time(lambda: planner.plan(req), repeat, clock=time.process_time)
     return out
 
 
@@ -221,33 +222,199 @@ def fig3_tid_trial(trials=3, rounds=100) -> dict:
     return out
 
 
-def bench_extensions(n=200_000, repeat=5) -> dict:
-    """Candidate extensions scored per second on one core (issue 22): whole T = 15 paths through
-    score_flat (what every beam step cost before incremental scoring)."""
+def _extension_set(n_parents: int, T: int = 15, seed: int = 2):
+    """Beam-like parents on the bench's 10x10 belief (self-avoiding walks from the centre cut at
+    1 .. T-1 cells) with their running state, and every feasible one-cell extension of each."""
+    from bapp.information import SERIES_TERMS, _series_row
+
+    rng = np.random.default_rng(seed)
+    belief = rng.uniform(0.05, 0.95, 100)
+    belief[55] = 0.0
+    tables = _tables_unchecked(belief, np.full(100, 0.9), 0.1, "shannon", 1.0)
+    t = tables
+    rows = np.zeros((100, SERIES_TERMS))
+    rhos = np.array([_series_row(t.p[c], t.r[c], t.q[c], rows[c]) for c in range(100)])
+    walks = candidate_paths(n_parents, T, seed=seed)
+    grid = Grid(10, 10)
+    nbrs = grid.neighbours
+    par_cells = np.zeros((n_parents, T), dtype=np.int64)
+    par_len = np.zeros(n_parents, dtype=np.int64)
+    par_state = np.zeros((n_parents, 4))
+    par_coef = np.zeros((n_parents, SERIES_TERMS))
+    ext_par, ext_cell = [], []
+    for i, w in enumerate(walks):
+        L = int(rng.integers(1, T))
+        path = w[:L]
+        par_cells[i, :L] = path
+        par_len[i] = L
+        par_state[i] = (t.log_s1[path].sum(), t.ent_p0[path].sum(), t.cterm[path].sum(), rhos[path].max())
+        par_coef[i] = rows[path].sum(axis=0)
+        for c in nbrs[path[-1]]:
+            if c >= 0 and c != 55 and c not in path:
+                ext_par.append(i)
+                ext_cell.append(int(c))
+    return (tables, rows, rhos, par_cells, par_len, par_state, par_coef,
+            np.array(ext_par, dtype=np.int64), np.array(ext_cell, dtype=np.int64))
+
+
+def _extension_kernels():
+    from numba import njit
+
+    from bapp.information import _finish_sa, _series_gain
+
+    @njit(cache=False, nogil=True)
+    def full(par_cells, par_len, par_state, ext_par, ext_cell, p, r, q, log_s1, ent_p0, cterm):
+        """The reference beam's work per candidate: its path copied out, the closed form over it."""
+        buf = np.empty(par_cells.shape[1] + 1, dtype=np.int64)
+        tot = 0.0
+        for e in range(ext_par.shape[0]):
+            b = ext_par[e]
+            c = ext_cell[e]
+            L = par_len[b]
+            for j in range(L):
+                buf[j] = par_cells[b, j]
+            buf[L] = c
+            tot += _finish_sa(buf, L + 1, par_state[b, 0] + log_s1[c], par_state[b, 1] + ent_p0[c],
+                              par_state[b, 2] + cterm[c], p, r, q)
+        return tot
+
+    @njit(cache=False, nogil=True)
+    def incremental(par_cells, par_len, par_state, par_coef, ext_par, ext_cell, rows, rhos, p, r, q, log_s1,
+                    ent_p0, cterm, s_cell, out_declined):
+        """The incremental beam's work per candidate: the series from the parent's state (the
+        closed form where the series declines)."""
+        buf = np.empty(par_cells.shape[1] + 1, dtype=np.int64)
+        tot = 0.0
+        declined = 0
+        for e in range(ext_par.shape[0]):
+            b = ext_par[e]
+            c = ext_cell[e]
+            L = par_len[b]
+            l_s = par_state[b, 0] + log_s1[c]
+            s0 = par_state[b, 1] + ent_p0[c]
+            sc = par_state[b, 2] + cterm[c]
+            rho = max(par_state[b, 3], rhos[c])
+            s = _series_gain(math.exp(par_state[b, 0]) * s_cell[c], -(s0 + sc), par_coef, b, rows, c, L + 1, rho)
+            if s < 0.0:
+                declined += 1
+                for j in range(L):
+                    buf[j] = par_cells[b, j]
+                buf[L] = c
+                s = _finish_sa(buf, L + 1, l_s, s0, sc, p, r, q)
+            tot += s
+        out_declined[0] = declined
+        return tot
+
+    return full, incremental
+
+
+def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
+    """Candidate extensions scored per second on one core (issue 22), in this run:
+
+    * whole T = 15 paths through score_flat (what the issue's "now" counts);
+    * the reference beam's per-candidate work: a parent's path plus one cell, closed form over it;
+    * the incremental beam's: the series from the parent's running state (closed form where the
+      series declines), on the same parents and extensions, timed in alternation with the
+      reference (median of per-pair ratios; this machine is shared).
+    """
     rng = np.random.default_rng(1)
     belief = rng.uniform(0.05, 0.95, 100)
     tables = _tables_unchecked(belief, np.full(100, 0.9), 0.1, "shannon", 1.0)
     paths = candidate_paths(n, 15)
     lengths = np.full(n, 15, dtype=np.int64)
-    return {"whole_paths_per_s": n / _median_time(lambda: score_flat(tables, paths, lengths), repeat)}
+    out = {"whole_paths_per_s": n / _median_time(lambda: score_flat(tables, paths, lengths), repeat)}
+    t, rows, rhos, pc, pl, ps, pcoef, ep, ec = _extension_set(n_parents)
+    s_cell = np.exp(t.log_s1)
+    full, incremental = _extension_kernels()
+    declined = np.zeros(1, dtype=np.int64)
+    ref_args = (pc, pl, ps, ep, ec, t.p, t.r, t.q, t.log_s1, t.ent_p0, t.cterm)
+    inc_args = (pc, pl, ps, pcoef, ep, ec, rows, rhos, t.p, t.r, t.q, t.log_s1, t.ent_p0, t.cterm, s_cell, declined)
+    a, b = full(*ref_args), incremental(*inc_args)
+    pairs = []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        full(*ref_args)
+        t1 = time.perf_counter()
+        incremental(*inc_args)
+        t2 = time.perf_counter()
+        pairs.append((t1 - t0, t2 - t1))
+    m = ep.shape[0]
+    out.update({
+        "extensions": int(m),
+        "full_path_extensions_per_s": m / statistics.median(x for x, _ in pairs),
+        "incremental_extensions_per_s": m / statistics.median(y for _, y in pairs),
+        "incremental_vs_full_per_pair": [x / y for x, y in pairs],
+        "incremental_vs_full": statistics.median(x / y for x, y in pairs),
+        "declined_share": float(declined[0]) / m,
+        "sum_rel_diff": abs(a - b) / abs(a),
+    })
+    return out
+
+
+def plans_both(repeat=30, pairs=3) -> dict:
+    """Plan times (wall and CPU, medians) with the incremental beam and with the reference
+    full-path kernel (search.INCREMENTAL off), alternating in this run."""
+    from bapp import search
+
+    out = {"incremental": {}, "reference": {}}
+    for k in range(pairs):
+        for mode in (("incremental", "reference") if k % 2 == 0 else ("reference", "incremental")):
+            was = search.INCREMENTAL[0]
+            search.INCREMENTAL[0] = mode == "incremental"
+            try:
+                res = bench_plans(repeat)
+            finally:
+                search.INCREMENTAL[0] = was
+            for name, v in res.items():
+                out[mode].setdefault(name, []).append(v)
+    for mode in out:
+        out[mode] = {name: statistics.median(v) for name, v in out[mode].items()}
+    return out
+
+
+def fig3_both(trials=3, rounds=100, pairs=2) -> dict:
+    """fig3_tid_trial with the incremental beam and with the reference kernel, alternating."""
+    from bapp import search
+
+    out = {"incremental": [], "reference": []}
+    for k in range(pairs):
+        for mode in (("incremental", "reference") if k % 2 == 0 else ("reference", "incremental")):
+            was = search.INCREMENTAL[0]
+            search.INCREMENTAL[0] = mode == "incremental"
+            try:
+                out[mode].append(fig3_tid_trial(trials, rounds))
+            finally:
+                search.INCREMENTAL[0] = was
+    return {mode: {"wall": statistics.median(r["wall"] for r in rs), "cpu": statistics.median(r["cpu"] for r in rs),
+                   "runs": rs} for mode, rs in out.items()}
 
 
 def bench_targets(tiny=False) -> dict:
-    """The lines of issue 22's targets table that belong to the beam and the planners, in one run."""
-    return {"extensions": bench_extensions(n=2000 if tiny else 200_000, repeat=1 if tiny else 5),
-            "plans_s": bench_plans(repeat=2 if tiny else 50),
-            "fig3_tid_trial_s": fig3_tid_trial(trials=1 if tiny else 3, rounds=3 if tiny else 100)}
+    """The lines of issue 22's targets table that belong to the beam and the planners, in one run,
+    each beside the reference full-path kernel (search.INCREMENTAL off) of the same run."""
+    plans = plans_both(repeat=2 if tiny else 40, pairs=1 if tiny else 3)
+    return {"extensions": bench_extensions(n=2000 if tiny else 200_000, repeat=1 if tiny else 7,
+                                           n_parents=200 if tiny else 20_000),
+            "plans_s": plans["incremental"], "plans_reference_s": plans["reference"],
+            "fig3_tid_trial_s": fig3_both(trials=1 if tiny else 3, rounds=3 if tiny else 100, pairs=1 if tiny else 2)}
 
 
 def target_rows(t: dict) -> list[tuple[str, str, str]]:
-    e, p, f = t["extensions"], t["plans_s"], t["fig3_tid_trial_s"]
+    e, p, r, f = t["extensions"], t["plans_s"], t["plans_reference_s"], t["fig3_tid_trial_s"]
+    fi, fr = f["incremental"], f["reference"]
     rows = [("candidate extensions / s, one core, as whole T = 15 paths (score_flat)",
-             f"{e['whole_paths_per_s']:,.0f}", "")]
-    rows += [("TID plan, 10x10, beam 64, 7 alphas (ms)", f"{p['tid'] * 1e3:.2f}", "<= 1.5"),
-             ("SIG plan (ms)", f"{p['sig'] * 1e3:.2f}", "<= 1"),
-             ("Std-ITP plan (ms)", f"{p['std_itp'] * 1e3:.3f}", "<= 0.25"),
-             ("fig3 TID trial, in process, wall / CPU (s; mean of lethality 0.7 and 0.9)",
-              f"{f['wall']:.3f} / {f['cpu']:.3f}", "<= 0.3")]
+             f"{e['whole_paths_per_s'] / 1e6:.1f} M", ""),
+            ("candidate extensions / s, one core, full-path reference (parent's path + 1 cell)",
+             f"{e['full_path_extensions_per_s'] / 1e6:.1f} M", ""),
+            (f"candidate extensions / s, one core, incremental ({100 * e['declined_share']:.0f} % left to the "
+             f"closed form; {e['incremental_vs_full']:.1f}x the reference, median of pairs)",
+             f"{e['incremental_extensions_per_s'] / 1e6:.1f} M", ">= 40 M")]
+    for name, label, target in (("tid", "TID plan, 10x10, beam 64, 7 alphas", "<= 1.5"), ("sig", "SIG plan", "<= 1"),
+                                ("std_itp", "Std-ITP plan", "<= 0.25")):
+        rows.append((f"{label}, wall / CPU ms (reference kernel: {r[name] * 1e3:.2f} / {r[name + '_cpu'] * 1e3:.2f})",
+                     f"{p[name] * 1e3:.2f} / {p[name + '_cpu'] * 1e3:.2f}", target))
+    rows.append((f"fig3 TID trial in process, wall / CPU s, mean of lethality 0.7 and 0.9 (reference kernel: "
+                 f"{fr['wall']:.2f} / {fr['cpu']:.2f})", f"{fi['wall']:.2f} / {fi['cpu']:.2f}", "<= 0.3"))
     return rows
 
 

@@ -1,7 +1,8 @@
 """Incremental beam scoring (issue 22) against the full-path kernel it replaces.
 
-The beam search of self-avoiding Shannon-form objectives (shannon, be_prior) scores each
-candidate from its parent's running state: the closed form of ``information._finish_sa``
+With ``search.INCREMENTAL[0]`` on (off by default, see bapp.search), the beam search of
+self-avoiding Shannon-form objectives (shannon, be_prior) scores each candidate from its
+parent's running state: the closed form of ``information._finish_sa``
 expanded in S (``_series_row``, ``_series_gain``), and selects with ``_select_fast``. The
 full-path kernel (``search.INCREMENTAL[0] = False``) is the reference: the series must agree
 with the closed form to 1e-12 relative wherever it is used, the selection must keep the same
@@ -98,13 +99,14 @@ def test_select_fast_keeps_what_select_keeps(seed):
 
 
 def _plan_both(grid, t, base, allowed, T, W, seed):
+    was = search.INCREMENTAL[0]
     search.INCREMENTAL[0] = True
     try:
         fast = beam_search(grid, t, base, allowed, T, W, np.random.default_rng(seed))
         search.INCREMENTAL[0] = False
         ref = beam_search(grid, t, base, allowed, T, W, np.random.default_rng(seed))
     finally:
-        search.INCREMENTAL[0] = True
+        search.INCREMENTAL[0] = was
     return fast, ref
 
 
@@ -145,8 +147,9 @@ def test_incremental_kernel_is_the_one_used():
     base = grid.flat((3, 3))
     t = _tables_unchecked(np.full(36, 0.4), np.full(36, 0.8), 0.1, "shannon", 1.0)
     calls = []
-    original = search._beam_kernel
+    original, was = search._beam_kernel, search.INCREMENTAL[0]
     search._beam_kernel = lambda *a: calls.append(1) or original(*a)
+    search.INCREMENTAL[0] = True
     try:
         beam_search(grid, t, base, allowed_cells(grid, None, base), 6, 8, np.random.default_rng(0))
         assert not calls
@@ -154,3 +157,9 @@ def test_incremental_kernel_is_the_one_used():
         assert calls  # revisits take the general kernel
     finally:
         search._beam_kernel = original
+        search.INCREMENTAL[0] = was
+
+
+def test_reference_kernel_is_the_default():
+    """Until tie boundaries are verified against the series' error bound, plans use the reference."""
+    assert search.INCREMENTAL[0] is False

@@ -45,7 +45,7 @@ def test_every_bench_path_runs_tiny(tmp_path):
     t = res["targets"]
     assert all(0 < v < 60 for v in t["plans_s"].values())
     assert all(v > 0 for k, v in t["extensions"].items() if k.endswith("_per_s"))
-    assert 0 < t["fig3_tid_trial_s"]["wall"] < 600
+    assert all(0 < t["fig3_tid_trial_s"][m]["wall"] < 600 for m in ("incremental", "reference"))
     joint = res["joint_belief"]["trial_seconds_fig3_joint"]
     assert set(joint) == {"std_itp lethality=0.7", "std_itp lethality=0.9", "tid lethality=0.7", "tid lethality=0.9",
                           "std_itp mutual_info lethality=0.9"}
