@@ -16,12 +16,16 @@ import sys
 if __name__ == "__main__":
     # `python -m bapp.cli` is bapp-run's console entry; it becomes __main__, so that spawned
     # workers (which re-import __main__) do not import Hydra through this file
-    from bapp import _entry
-    sys.modules["__main__"] = _entry
-    _entry.console()
+    # (by name, through runpy: bapp._entry imports this module, not the other way round)
+    import runpy
+    runpy.run_module("bapp._entry", run_name="__main__", alter_sys=True)
+    raise SystemExit(0)  # not reached: the console exits
 
+import contextlib
+import logging
 import os
 import shlex
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -29,10 +33,10 @@ import hydra
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from . import interrupts, launchers, runner, sweep
+from . import interrupts, launchers, registry, runner, sweep
 from .appconfig import CONFIG_MODULE, CONFIG_NAME
 from .config import ConfigError
-from .errors import PROG, error_line, first_line, log_traceback, one_line_warnings
+from .errors import PROG, debug_enabled, error_line, first_line, full_traceback, log_traceback, one_line_warnings
 from .interrupts import BAD_INPUT, FAILED
 
 
@@ -45,12 +49,42 @@ class _Session:
         self.reports: list[runner.RunReport] = []
         self.interrupted = False
         self.in_process = False  # jobs run in this process (not by a submitit/joblib launcher)
+        self.notes: list[str] = []  # notes printed before the jobs; each job's bapp.log repeats them
         self.held = interrupts.Deferred()  # Ctrl-C held while Hydra composes (in its code it
         # could surface as another exception, with a traceback): it lands at the next run
 
     def fail(self, code: int, line: str) -> None:
         print(f"{PROG}: {line}", file=sys.stderr)
+        run_log().error(line)
         self.exit_code = max(self.exit_code, code)
+
+
+def run_log() -> logging.Logger:
+    """A logger that writes to the run folder's ``bapp.log`` only (Hydra's job log file; the
+    console gets its own copy of each line from print): the run's summary, notes and warnings.
+    Outside a Hydra job it writes nowhere."""
+    log = logging.getLogger("bapp.run")
+    log.propagate = False
+    log.setLevel(logging.INFO)
+    files = [h for h in logging.getLogger().handlers if isinstance(h, logging.FileHandler)]
+    log.handlers = files or [logging.NullHandler()]
+    return log
+
+
+@contextlib.contextmanager
+def _warnings_to_run_log():
+    """Copy every warning shown while a job runs into ``bapp.log``, as one line."""
+    shown = warnings.showwarning
+
+    def tee(message, category, filename, lineno, file=None, line=None):
+        run_log().warning(f"{category.__name__}: {message}")
+        shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = tee
+    try:
+        yield
+    finally:
+        warnings.showwarning = shown
 
 
 _session = _Session([])
@@ -69,24 +103,34 @@ def _task(cfg: DictConfig) -> Optional[float]:
     try:
         job = sweep.build_job(cfg)
     except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
+        if debug_enabled():
+            print(full_traceback(exc), file=sys.stderr)
         return s.fail(BAD_INPUT, f"error: {error_line(exc)}")
     try:
         log: Optional[Path] = Path(HydraConfig.get().runtime.output_dir) / "failed-trials.log"
     except Exception:  # noqa: BLE001 - no Hydra run directory
         log = None
+    for note in s.notes:
+        run_log().warning(note)
     try:
         s.held.release()  # a Ctrl-C held back while Hydra composed this job lands here
-        report = runner.run(job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
-                            results_dir=job.results_dir, options=job.options, results_options=job.results_options,
-                            hazard_map=job.hazard_map, resolved_config=job.resolved, error_log=log,
-                            keep_pool=s.in_process)
-    except ConfigError as exc:
-        return s.fail(BAD_INPUT, f"error: {exc}")
+        with _warnings_to_run_log():
+            report = runner.run(job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
+                                results_dir=job.results_dir, options=job.options,
+                                results_options=job.results_options, hazard_map=job.hazard_map,
+                                resolved_config=job.resolved, error_log=log,
+                                keep_pool=s.in_process)
+    except ConfigError as exc:  # every key was checked before the first job: the disk changed since
+        s.fail(BAD_INPUT, f"error: {exc}")
+        raise SystemExit(BAD_INPUT)  # a sweep stops here: its next job would meet the same disk
     except OSError as exc:  # e.g. the disk filled up while writing a chunk
-        return s.fail(BAD_INPUT, f"error: results_dir={str(job.results_dir)!r}: cannot write results "
-                                 f"({type(exc).__name__}: {exc}); the trials written so far are kept")
+        s.fail(BAD_INPUT, f"error: results_dir={str(job.results_dir)!r}: cannot write results "
+                          f"({type(exc).__name__}: {exc}); the trials written so far are kept")
+        raise SystemExit(BAD_INPUT)
     except Exception as exc:  # noqa: BLE001 - a bug of ours: one line here, the traceback in the log
         where = log_traceback(log, f"--- internal error in config {job.resolved.get('experiment')}")
+        if debug_enabled():
+            print(full_traceback(exc), file=sys.stderr)
         return s.fail(FAILED, f"error: internal error ({type(exc).__name__}: {first_line(str(exc))}); the trials "
                               "written so far are kept" + (f"; traceback in {where}" if where else ""))
     except KeyboardInterrupt as exc:
@@ -99,6 +143,7 @@ def _task(cfg: DictConfig) -> Optional[float]:
         s.held.hold()
     s.reports.append(report)
     _print_reports([report])
+    run_log().info("summary of this job:\n" + _format_reports([report]))
     if report.failed:
         s.fail(FAILED, f"{len(report.failed)} of {report.trials} trials of config {report.config_hash} failed "
                        f"(trials {', '.join(str(t) for t, _ in report.failed)})"
@@ -107,9 +152,13 @@ def _task(cfg: DictConfig) -> Optional[float]:
     return results.stored_objective(report, job.tune.objective, job.tune.weight) if job.tune.objective else None
 
 
-def _print_reports(reports: list[runner.RunReport], stored_only: bool = False) -> None:
+def _format_reports(reports: list[runner.RunReport], stored_only: bool = False) -> str:
     from . import results  # pyarrow and pandas: only once results are read
-    print(results.format_reports(reports, stored_only=stored_only))
+    return results.format_reports(reports, stored_only=stored_only)
+
+
+def _print_reports(reports: list[runner.RunReport], stored_only: bool = False) -> None:
+    print(_format_reports(reports, stored_only=stored_only))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,15 +185,36 @@ def main(argv: list[str] | None = None) -> int:
         interrupts.restore(handlers)
 
 
+def version() -> str:
+    """What ``bapp-run --version`` prints: bapp's version, the model version and the commit."""
+    from . import MODEL_VERSION, __version__
+    from .provenance import git_state
+
+    commit, dirty = git_state()
+    where = (f"git commit {commit[:12]}{' (with uncommitted changes)' if dirty else ''}" if commit
+             else "git commit unknown (an installed package, not a git checkout)")
+    return f"bapp {__version__}, model version {MODEL_VERSION}, {where}"
+
+
 def _run(argv: list[str]) -> int:
     s = _session
+    if "--version" in argv:  # Hydra's own flag would print Hydra's version
+        print(version())
+        return interrupts.OK
+    if "--help" in argv or "-h" in argv:
+        # every planner plug-in is tried now, so that the planner group lists only those that
+        # load and the footer names the others with their reason
+        registry.planner_problems()
     try:
         plan = sweep.compose_jobs(argv)
         if plan.note:
             print(plan.note, file=sys.stderr)
+            s.notes.append(plan.note)
         problem = launchers.check(plan.launcher if plan.multirun else None, {j.workers for j in plan.jobs})
     except sweep.Refused as exc:
         problem = str(exc)
+        if debug_enabled():
+            print(full_traceback(exc), file=sys.stderr)
     if problem is not None:
         print(f"{PROG}: error: {problem}", file=sys.stderr)
         return BAD_INPUT

@@ -20,6 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
+from . import registry
+from .base import ConfigError, PlannerConfig  # noqa: F401  (re-exported: bapp.config.ConfigError)
+
 OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives of SIG and TID (SPEC 4)
 STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (SPEC 11)
 BELIEF_MODELS = ("mean_field", "joint")
@@ -36,8 +39,6 @@ MAX_ROUNDS = 1_000_000
 MAX_PATH = 10_000
 
 
-class ConfigError(ValueError):
-    """A configuration value is out of range; the message names key, value and what is allowed."""
 
 
 @dataclass
@@ -93,23 +94,6 @@ class BeliefConfig:
     # robot keeps robots.hifi_malfunction (docs/model.md). The world keeps its own values.
     lethality: Optional[float] = None
     malfunction: Optional[float] = None
-
-
-@dataclass
-class PlannerConfig:
-    """What every planner's config holds: its registered name. Each planner subclasses it.
-
-    A subclass lists only the keys its planner reads (so the config hash of a planner covers
-    only them), holds their defaults, and checks them in :meth:`validate`. It is tied to its
-    planner by :func:`bapp.registry.register_planner`.
-    """
-
-    name: str = ""  # the planner's registered name (bapp.registry.planner_names())
-
-    def validate(self, prefix: str = "planner") -> "PlannerConfig":
-        """Raise ConfigError on the first out-of-range key (named ``prefix.key``); return self."""
-        _str(self.name, f"{prefix}.name")
-        return self
 
 
 @dataclass
@@ -389,10 +373,10 @@ class MissionConfig:
             _prob(b.malfunction, "belief.malfunction", open_right=True)
 
         p = self.planner
-        spec = _registry().planner_spec(p.name) if isinstance(p, PlannerConfig) else None
+        spec = registry.planner_spec(p.name) if isinstance(p, PlannerConfig) else None
         if spec is None or not isinstance(p, spec.config):
             raise ConfigError(f"planner={p!r}: must be the config class the planner's name is registered "
-                              f"with; allowed: {_registry().describe_configs()}")
+                              f"with; allowed: {registry.describe_configs()}")
         p.validate("planner")
         if getattr(p, "objective", None) == "mutual_info" and b.model != "joint":
             raise ConfigError(
@@ -422,16 +406,53 @@ class MissionConfig:
                     f"budget.energy={self.budget.energy}: too small for one step per robot with "
                     f"team.explorers={t.explorers}; allowed: budget.energy >= team.explorers"
                 )
+        _check_assumptions(self)
         return self
 
 
+# ---------------------------------------------------------------------- assumed vs true model
+def _check_assumptions(cfg: "MissionConfig") -> None:
+    """Refuse an assumed model (belief.lethality, belief.malfunction) under which outcomes the
+    world can produce have probability zero: the belief update cannot absorb them, and the
+    mission would stop with ImpossibleOutcome in the middle of a trial.
+
+    With assumed malfunction gamma = 0 an explorer fails only on a hazard. Then
+    * assumed lethality 1: a return proves every cell of the path safe (belief 0), so a later
+      failure there is impossible -- and the world produces one if its explorers malfunction
+      (gamma > 0) or if a robot can walk over a hazard and come back (lethality < 1);
+    * assumed lethality 0: no failure is possible at all -- yet the world fails explorers when
+      gamma > 0, or when its hazards are lethal (lethality > 0).
+    For 0 < assumed lethality < 1 (or gamma > 0) every outcome keeps a positive probability.
+    """
+    b, w = cfg.belief, cfg.world
+    if b.lethality is None and b.malfunction is None:
+        return  # the world's own model: whatever it produces has positive probability under it
+    lows = (w.lethality_low, w.lethality_high) if w.lethality_low is not None else (cfg.lethality, cfg.lethality)
+    true_min, true_max = min(lows), max(lows)
+    if b.lethality is not None:
+        lam_min = lam_max = float(b.lethality)
+    elif w.lethality_low is not None and not w.lethality_known:
+        lam_min = lam_max = (w.lethality_low + w.lethality_high) / 2
+    else:
+        lam_min, lam_max = true_min, true_max
+    gamma = cfg.robots.explorer_malfunction if b.malfunction is None else float(b.malfunction)
+    true_gamma = cfg.robots.explorer_malfunction
+    if gamma != 0:
+        return
+    names = ", ".join(f"{k}={v}" for k, v in (("belief.lethality", b.lethality), ("belief.malfunction", b.malfunction))
+                      if v is not None)
+    if lam_min == 1 and (true_gamma > 0 or true_min < 1):
+        why = (f"an explorer can fail on cells proven safe (robots.explorer_malfunction={true_gamma})" if true_gamma > 0
+               else f"a robot can cross a hazard and return (true lethality {true_min} < 1), making it 'safe'")
+        raise ConfigError(f"{names}: this assumed model gives probability zero to outcomes the world produces: {why}; "
+                          "allowed: belief.malfunction > 0, or belief.lethality < 1")
+    if lam_max == 0 and (true_gamma > 0 or true_max > 0):
+        raise ConfigError(f"{names}: this assumed model says an explorer never fails, but the world fails explorers "
+                          f"(lethality {true_max}, robots.explorer_malfunction={true_gamma}); "
+                          "allowed: belief.malfunction > 0, or belief.lethality > 0")
+
+
 # ---------------------------------------------------------------------- helpers
-def _registry():
-    from . import registry  # the registry imports the planners, which import this module
-
-    return registry
-
-
 def planner_config(value: Any, prefix: str = "planner") -> PlannerConfig:
     """A planner's typed config from a mapping with its ``name`` (default ``sig``), or as given.
 
@@ -443,11 +464,11 @@ def planner_config(value: Any, prefix: str = "planner") -> PlannerConfig:
     if not isinstance(value, dict):
         raise ConfigError(f"{prefix}={value!r}: must be a mapping with the planner's name and keys")
     name = value.get("name", "sig")
-    spec = _registry().planner_spec(name, key=f"{prefix}.name")
+    spec = registry.planner_spec(name, key=f"{prefix}.name")
     allowed = [f.name for f in dataclasses.fields(spec.config)]
     for key, v in value.items():
         if key not in allowed:
-            other = [s.name for s in _registry().planner_specs() if set(value) == set(s.keys)]
+            other = [s.name for s in registry.planner_specs() if set(value) == set(s.keys)]
             hint = (f" (these are the keys of planner {other[0]}: on the command line choose a planner "
                     f"with planner={name}, not planner.name={name})") if other else ""
             raise ConfigError(f"{prefix}.{key}={v!r}: unknown key for planner {name}; "
@@ -528,3 +549,43 @@ def _bool(v, key):
 def _str(v, key):
     if not isinstance(v, str) or not v:
         raise ConfigError(f"{key}={v!r}: must be a non-empty string")
+
+
+# ---------------------------------------------------------------------- keys a config does not read
+#: (keys, why unread, condition): each key is not read by a mission when the condition holds
+#: (checked by tests/model/test_config_hash.py, which runs both values and compares the rows)
+_UNREAD = (
+    (("team.relocate_every", "team.search_radius", "team.explore_radius", "team.tau_safe", "team.relocation_score"),
+     "team.relocate=false", lambda c: not c.team.relocate),
+    (("world.count", "world.radius"), "world.hazard is not clusters", lambda c: c.world.hazard != "clusters"),
+    (("world.file",), "world.hazard is not file", lambda c: c.world.hazard != "file"),
+    (("world.density",), "world.hazard is not bernoulli and belief.prior is not density",
+     lambda c: c.world.hazard != "bernoulli" and c.belief.prior != "density"),
+    (("world.lethality_known",), "world.lethality_low/high are not set", lambda c: c.world.lethality_low is None),
+    (("belief.exact_max", "belief.samples", "belief.burn_in", "belief.thin"),
+     "no joint belief (belief.model=mean_field, belief.track_joint=false)",
+     lambda c: c.belief.model != "joint" and not c.belief.track_joint),
+    (("belief.mi_samples",), "planner.objective is not mutual_info",
+     lambda c: getattr(c.planner, "objective", None) != "mutual_info"),
+    (("path_length",), "budget.energy sets the path length", lambda c: c.budget.energy is not None),
+)
+
+
+def unread_keys(cfg: "MissionConfig") -> dict[str, str]:
+    """The keys ``cfg`` does not read, each with the reason (see :data:`_UNREAD`)."""
+    return {k: why for keys, why, unread in _UNREAD if unread(cfg) for k in keys}
+
+
+def hashed_dict(cfg: "MissionConfig") -> dict[str, Any]:
+    """``cfg.to_dict()`` with every key it does not read put back to its default: what the
+    config hash covers, so that two configs differing only in such a key (with identical
+    rows) are one dataset. A config whose unread keys hold their defaults keeps its hash."""
+    data = cfg.to_dict()
+    default = MissionConfig().to_dict()
+    for key in unread_keys(cfg):
+        *path, last = key.split(".")
+        here, base = data, default
+        for p in path:
+            here, base = here[p], base[p]
+        here[last] = base[last]
+    return data

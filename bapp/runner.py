@@ -34,8 +34,8 @@ from typing import Any, Callable, Iterator, Optional, TextIO
 
 import numpy as np
 
-from . import MODEL_VERSION, io
-from .config import ConfigError, MissionConfig
+from . import MODEL_VERSION, interrupts, io, resources
+from .config import ConfigError, MissionConfig, hashed_dict
 from .interrupts import Deferred, sigint_ignored
 from .provenance import describe, provenance
 from .schema import REQUIRED
@@ -163,7 +163,8 @@ def plan_threads(threads: Optional[int], workers: int, cpus: Optional[int] = Non
     or 1 by default; never more than the CPUs allow beside the workers (workers x threads <=
     CPUs). The default is 1 even for a lone trial: on the 2-core reference machine a second
     thread did not shorten a round (README "Large maps": the plans' kernels are short and the
-    Python around them holds the GIL)."""
+    Python around them holds the GIL). The bound is checked with the others, before anything
+    is written, by :func:`bapp.resources.check` (here again for direct callers)."""
     cpus = default_workers() if cpus is None else cpus
     if threads is None:
         return 1
@@ -190,9 +191,11 @@ def config_hash(mission: MissionConfig, seed: int, hazard_map: np.ndarray | None
     run with more trials extends (resumes) the same dataset. The model version is left out
     too: every part file records it, and :func:`check_stored_versions` refuses to resume
     from rows of another one, with a message saying so (a changed hash would silently start
-    a second dataset next to the stale one instead).
+    a second dataset next to the stale one instead). Mission keys the config does not read
+    (:func:`bapp.config.unread_keys`, e.g. team.tau_safe without relocation) count as their
+    defaults, as a planner's config holds only the keys it reads.
     """
-    payload: dict[str, Any] = {"mission": mission.to_dict(), "seed": int(seed)}
+    payload: dict[str, Any] = {"mission": hashed_dict(mission), "seed": int(seed)}
     if hazard_map is not None:
         payload["hazard_map_sha256"] = io.array_digest(hazard_map)
     if trial_fn != DEFAULT_TRIAL_FN:
@@ -241,7 +244,12 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
     ``payload`` is plain data, (mission dict, hazard map or None, "module:function", extra
     columns, planning threads); ``key`` identifies it, so each worker builds the
     MissionConfig once per job. The trial function gets ``threads=`` only when it is above 1.
+
+    A Ctrl-C or SIGTERM during the trial propagates as an interrupt, never as a failed trial,
+    even when it comes back from a compiled kernel wrapped in a SystemError or was caught in
+    the trial function (:func:`bapp.interrupts.behind`): the trial is recomputed on resume.
     """
+    since = interrupts.arrivals()
     try:
         cfg, hazard_map, fn, extra, threads = _job(key, payload)
         kwargs = {} if hazard_map is None else {"hazard_map": hazard_map}
@@ -257,9 +265,14 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
         bad = {int(r["trial"]) for r in records} - {trial}
         if bad:
             raise ValueError(f"records of trial {trial} carry trial numbers {sorted(bad)}")
-        return trial, records, None, None
     except Exception as exc:  # noqa: BLE001 - reported per trial by the parent
+        stop = interrupts.behind(exc, since)
+        if stop is not None:
+            raise stop from None
         return trial, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+    if interrupts.arrivals() != since:  # an interrupt the trial function swallowed: its rows are suspect
+        raise interrupts.interrupt()
+    return trial, records, None, None
 
 
 def _warm(trial_fn: str) -> None:
@@ -415,10 +428,10 @@ class ChunkWriter:
 def check_stored_versions(results_dir: Path, chash: str, reuse: str = "same") -> None:
     """Refuse (ConfigError, one line) to add rows to a config whose stored rows were written
     by another model version, unless ``reuse == "any"``."""
-    from . import results
-
-    if reuse == "any":
+    if reuse == "any" or not (Path(results_dir) / chash).is_dir():
         return
+    from . import results  # pyarrow: only when there are rows to read
+
     for meta in results.stored_provenance(results_dir, chash):
         if meta.get("model_version") != MODEL_VERSION:
             raise ConfigError(
@@ -430,10 +443,12 @@ def check_stored_versions(results_dir: Path, chash: str, reuse: str = "same") ->
 
 # ---------------------------------------------------------------------- running
 def _trial_outcomes(todo: list[int], key: str, payload: tuple, seed: int, workers: int,
-                    options: RunnerOptions) -> Iterator[Optional[tuple]]:
+                    options: RunnerOptions, pending: Optional[dict] = None) -> Iterator[Optional[tuple]]:
     """Yield ``(trial, records, error line, traceback)`` for each trial of ``todo`` as it
     finishes, in this process or in the worker pool; ``None`` when ``chunk_seconds`` pass
-    with no trial finishing (so the caller can write what waits)."""
+    with no trial finishing (so the caller can write what waits). ``pending`` (a dict the
+    caller holds) receives the futures not yielded yet: after an interrupt the caller keeps
+    those already done (:func:`_harvest`)."""
     if options.executor == "local" and (workers == 1 or len(todo) == 1):
         for t in todo:
             yield _run_one(key, payload, seed, t)
@@ -442,8 +457,9 @@ def _trial_outcomes(todo: list[int], key: str, payload: tuple, seed: int, worker
     pool = _get_pool(options, workers)
     # workers are spawned lazily, on submit: with 1 thread each, and deaf to Ctrl-C from birth
     # (the parent handles it and terminates them)
+    pending = {} if pending is None else pending
     with _single_threaded_env(), sigint_ignored():
-        pending: dict[Future, int] = {pool.submit(_run_one, key, payload, seed, t): t for t in todo}
+        pending.update({pool.submit(_run_one, key, payload, seed, t): t for t in todo})
     # the parent needs pandas (pyarrow imports it at the first chunk write, the summary reads
     # with it): 0.4 s, best spent while the workers are busy with their first trials
     import pandas  # noqa: F401
@@ -509,11 +525,13 @@ def run(
     validate_run_keys(trials, seed, workers, results_dir)
     if mission.world.hazard == "file" and hazard_map is None:
         raise ConfigError("world.hazard=file: the runner needs the loaded hazard map (bapp.io.load_hazard_map)")
-    root = io.check_writable(results_dir)
+    # every refusal before the first file is written (results_dir, manifest, lock)
+    resources.check(mission, trials, workers, options.executor, options.threads)
     check_trial_fn(options.trial_fn)  # fail before any work when it cannot be imported
-    workers = default_workers() if workers is None else workers
     chash = config_hash(mission, seed, hazard_map, options.trial_fn)
-    check_stored_versions(root, chash, reuse)
+    check_stored_versions(Path(results_dir).expanduser(), chash, reuse)
+    root = io.check_writable(results_dir)
+    workers = default_workers() if workers is None else workers
 
     made_by = provenance()
     mission_dict = mission.to_dict()
@@ -542,10 +560,11 @@ def run(
                unit="trial", disable=None if options.progress else True, file=sys.stderr, dynamic_ncols=True)
     payload = (mission_dict, hazard_map, options.trial_fn,
                {"config_hash": chash, "bapp_version": made_by["bapp_version"], "model_version": MODEL_VERSION},
-               plan_threads(options.threads, min(workers, len(todo))))
+               plan_threads(options.threads, min(workers, trials)))
+    pending: dict[Future, int] = {}
     try:
         for outcome in _trial_outcomes(todo, f"{chash}-{os.getpid()}-{time.monotonic_ns()}", payload,
-                                       seed, workers, options):
+                                       seed, workers, options, pending):
             if outcome is None:
                 writer.tick()
                 continue
@@ -557,6 +576,7 @@ def run(
         # interrupted (or a write failed): stop the running trials now, they are recomputed on
         # resume; the finished ones are written below, and a second Ctrl-C waits for that
         with Deferred():
+            _harvest(pending, writer)
             shutdown_pool(wait=False, terminate=True)
         report.interrupted = isinstance(exc, KeyboardInterrupt)
         raise
@@ -564,6 +584,20 @@ def run(
         bar.close()
         writer.close()
     return report
+
+
+def _harvest(pending: dict, writer: ChunkWriter) -> None:
+    """Hand the writer every trial that finished in a worker but was not taken in yet (an
+    interrupt can land before the parent reads a result, e.g. while it imports pandas on a
+    loaded machine: those trials were lost). Failed or unfinished ones are left for resume."""
+    for fut in [f for f in pending if f.done() and not f.cancelled()]:
+        try:
+            outcome = fut.result(timeout=0)
+        except BaseException:  # noqa: BLE001 - a dead worker: recomputed on resume
+            continue
+        if outcome[1] is not None:
+            writer.accept(*outcome)
+    pending.clear()
 
 
 def _now() -> str:

@@ -76,7 +76,7 @@ report:                    # how the report and bapp-decide read a paired compar
     robots_lost: 1.0       # robots lost per trial: one robot
     rounds_to_half: 0.05   # rounds to 50 % entropy: 5 % of the rounds run (a share, scaled by rounds)
 
-decide:                    # bapp-decide: run trials in batches until every comparison is decided (bapp.decide)
+decide:                    # bapp-decide: run trials in batches until every comparison is decided (bapp.figures.decide)
   max_trials: 400          # trials per configuration at most: the last look
   first_trials: null       # the first look; null = the preset's trials; looks double up to max_trials
   spending: obf            # alpha spent per look: obf (O'Brien-Fleming-shaped, most at the last look) | pocock (equal)
@@ -106,6 +106,6 @@ hydra:
         bapp-run -m +experiment=fig3                a paper figure's sweep (fig3, fig5a, fig5b, smoke)
         bapp-run --cfg job +experiment=fig5b        print the composed config, run nothing
     footer: |
-      Read results with bapp.results.load(results_dir, planner=..., lethality=...).
+      ${bapp_unavailable_planners:}Read results with bapp.results.load(results_dir, planner=..., lethality=...).
       Use --hydra-help to view Hydra specific help.
 

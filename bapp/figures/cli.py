@@ -23,7 +23,8 @@ import sys
 import time
 from pathlib import Path
 
-from bapp.figures.data import MissingDataError, RunnerFailed, attach_config, load, run_experiment
+from bapp.figures.data import (MissingDataError, RunnerFailed, attach_config, companions, folder_summary, load,
+                               run_experiment)
 from bapp.figures.registry import Context, figures
 
 #: the reduced scale of ``--quick`` (make figures-quick, under 3 minutes on 2 cores), per
@@ -77,7 +78,13 @@ def expected(presets, results_dir, quick: bool, extra: list[str]) -> dict:
 
 
 def load_expected(results_dir, jobs: dict):
-    """The rows of exactly the expected config hashes and their first ``trials`` trials."""
+    """The rows of exactly the expected config hashes and their first ``trials`` trials, and
+    those of every other registered planner run in the same cells (a plug-in's, see
+    :func:`bapp.figures.data.companions`)."""
+    more, notes = companions(results_dir, jobs)
+    for note in notes:
+        _log(f"note: {note}")
+    jobs = {**jobs, **more}
     df = load(results_dir, config_hash=sorted(jobs))
     if df.empty:
         return df
@@ -113,7 +120,23 @@ def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str
                                "configurations complete on disk" + tail)
 
 
+def _number(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def main(argv=None) -> int:
+    """bapp-figures: a damaged or foreign file under --results is one named warning line each,
+    worded as bapp-run words it."""
+    from bapp.errors import one_line_warnings
+
+    with one_line_warnings("bapp-figures"):
+        return _main(argv)
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="reduced scale into outputs/figures-quick")
     ap.add_argument("--out", default=None, help="figure folder (default outputs/figures[-quick])")
@@ -140,6 +163,14 @@ def main(argv=None) -> int:
     unknown = [s for s in only if s not in names]
     if unknown:
         ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
+    try:  # report.margins.<metric>=<value> among the overrides: the report's margins too (SPEC 13)
+        from bapp.verdicts import check_margins
+
+        margins = check_margins({o.split("=", 1)[0][len("report.margins."):]: _number(o.split("=", 1)[1])
+                                 for o in args.overrides if o.startswith("report.margins.") and "=" in o})
+    except ValueError as exc:
+        print(f"bapp-figures: error: {exc}", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
 
@@ -171,6 +202,9 @@ def main(argv=None) -> int:
                   "first (bapp-figures without --no-run does)", file=sys.stderr)
             return 1
         df = load(results) if args.all_rows else load_expected(results, expected(presets, results, args.quick, args.overrides))
+        from bapp.results import report_strays
+
+        report_strays(results)  # files under --results that are not part of the dataset
         from bapp.figures.data import CONFIG_COLUMNS
 
         shown = [c for c in report.CONFIG_KEYS if c in CONFIG_COLUMNS]  # the report's config tables
@@ -182,6 +216,8 @@ def main(argv=None) -> int:
         try:
             drawn[f.name] = f.draw(ctx)
         except MissingDataError as exc:
+            if df is not None and f.presets and "no results for the cell" in str(exc):
+                exc = MissingDataError(f"{exc}; the folder {results} holds {folder_summary(results)}")
             failures.append(f"{f.name}: {exc}")
             _log(f"{f.name}: MISSING DATA: {exc}")
             continue
@@ -191,7 +227,7 @@ def main(argv=None) -> int:
     if df is not None:
         extra += report.failure_context(df)
         extra += report.modulation_context(df)
-        from bapp.decide import calibration_lines, _calibration
+        from bapp.figures.decide import calibration_lines, _calibration
 
         extra += ["", "## How often these verdicts are wrong", ""] + calibration_lines(_calibration())
     if on_demand_notes:
@@ -203,7 +239,7 @@ def main(argv=None) -> int:
         # only on-demand figures chosen (the atlas): their sections, not the paper claims as missing data
         paper = any(n in only for n in ("fig3", "fig4", "fig5", "fig5_long"))
         claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None,
-                                     df if "fig5_long" in only else None) if paper else []
+                                     df if "fig5_long" in only else None, margins=margins) if paper else []
         if paper:
             extra = report.changes_section(claims, df) + extra
         report.write_report(out / "REPORT.md", claims, extra)
