@@ -22,7 +22,7 @@ from typing import Any, List, Optional
 
 OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives of SIG and TID (SPEC 4)
 STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (SPEC 11)
-BELIEF_MODELS = ("mean_field", "joint")
+BELIEF_MODELS = ("mean_field", "joint")  # the built-in ones; bapp.beliefs.belief_names() adds plug-ins
 HAZARD_MODELS = ("bernoulli", "clusters", "file")
 FAILURE_MODELS = ("per_step", "per_path")  # how a robot malfunctions (SPEC 1, 10); as bapp.belief.FAILURE_MODELS
 SELECTIONS = ("shannon", "own")
@@ -80,8 +80,13 @@ class BeliefConfig:
     # initial P(hazard) of every cell but the base (SPEC 2), or the word "density": the
     # world's hazard density (world.hazard=bernoulli only) (SPEC 10)
     prior: Any = 0.5
-    model: str = "mean_field"  # belief the planners see: mean_field (SPEC 2) | joint (exact posterior, SPEC 11)
-    track_joint: bool = False  # keep the joint (or, under model=joint, the mean-field) belief beside; adds columns (SPEC 11-12)
+    # belief the planners see: mean_field (SPEC 2) | joint (exact posterior, SPEC 11) | a plug-in's name
+    model: str = "mean_field"
+    # a second model kept beside it, fed the same outcomes, changing no decision; adds its
+    # columns (bapp.beliefs.MissionBeliefs). null = none
+    track: Optional[str] = None
+    # SPEC 11's spelling: track=joint (under model=joint: track=mean_field)
+    track_joint: bool = False
     exact_max: int = 20  # joint: components of at most this many cells are enumerated exactly (SPEC 11)
     samples: int = 500  # joint: Gibbs sweeps kept per round of the chain (SPEC 11)
     burn_in: int = 50  # joint: Gibbs sweeps discarded at the start (SPEC 11)
@@ -282,9 +287,21 @@ class MissionConfig:
         return float(self.world.density if self.belief.prior == "density" else self.belief.prior)
 
     @property
+    def tracked_model(self) -> Optional[str]:
+        """The belief model kept beside the planners' one: belief.track, or the one
+        belief.track_joint names (the joint, or the mean-field one under model=joint)."""
+        b = self.belief
+        if b.track is not None:
+            return b.track
+        return self.tracked_model_of_track_joint() if b.track_joint is True else None
+
+    @property
     def robot_pool(self) -> int:
         """r_total of BAPP-SIG."""
         return self.team.pool if self.team.pool is not None else self.team.explorers * self.rounds
+
+    def tracked_model_of_track_joint(self) -> str:
+        return "mean_field" if self.belief.model == "joint" else "joint"
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -376,8 +393,17 @@ class MissionConfig:
         elif not _is_num(self.belief.prior) or not 0.0 < self.belief.prior < 1.0:
             raise ConfigError(f"belief.prior={self.belief.prior!r}: must be a probability in (0, 1) or density")
         b = self.belief
-        _choice(b.model, "belief.model", BELIEF_MODELS)
+        model_cls = _belief_model(b.model, "belief.model")
         _bool(b.track_joint, "belief.track_joint")
+        if b.track is not None:
+            _belief_model(b.track, "belief.track")
+            if b.track == b.model:
+                others = [n for n in _beliefs().belief_names() if n != b.model]
+                raise ConfigError(f"belief.track={b.track}: is the planners' model already (belief.model={b.model}); "
+                                  f"allowed: {', '.join(others + ['null'])}")
+            if b.track_joint is True and b.track != self.tracked_model_of_track_joint():
+                raise ConfigError(f"belief.track_joint=true: tracks {self.tracked_model_of_track_joint()} beside "
+                                  f"belief.model={b.model}, but belief.track={b.track}; allowed: one of the two")
         _int(b.exact_max, "belief.exact_max", 0, 26)
         _int(b.samples, "belief.samples", 20, MAX_ROUNDS)
         _int(b.burn_in, "belief.burn_in", 0, MAX_ROUNDS)
@@ -394,10 +420,10 @@ class MissionConfig:
             raise ConfigError(f"planner={p!r}: must be the config class the planner's name is registered "
                               f"with; allowed: {_registry().describe_configs()}")
         p.validate("planner")
-        if getattr(p, "objective", None) == "mutual_info" and b.model != "joint":
+        if getattr(p, "objective", None) == "mutual_info" and not model_cls.samples():
             raise ConfigError(
-                f"planner.objective=mutual_info: needs belief.model=joint (got belief.model={b.model}); "
-                "the mutual information is computed on samples of the joint posterior"
+                f"planner.objective=mutual_info: needs belief.model=joint or another model that draws posterior "
+                f"samples (got belief.model={b.model}); the mutual information is computed on samples of the posterior"
             )
 
         t = self.team
@@ -513,6 +539,20 @@ def _prob(v, key, open_right=False):
     if not _is_num(v) or v < 0 or v > 1 or (open_right and v == 1):
         allowed = "[0, 1)" if open_right else "[0, 1]"
         raise ConfigError(f"{key}={v!r}: must be a probability in {allowed}")
+
+
+def _beliefs():
+    from . import beliefs  # imported when a config is validated, not with this module (numba)
+
+    return beliefs
+
+
+def _belief_model(name, key) -> type:
+    """The class of the belief model `name` (a built-in one or a plug-in's entry point)."""
+    try:
+        return _beliefs().model_class(name, key)
+    except _beliefs().BeliefModelError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _choice(v, key, allowed):

@@ -6,9 +6,12 @@ against the ground truth, and then the outcomes update the belief one after anot
 (SPEC section 7). The trial is a pure function of (config, seed, trial index): the three
 random streams — the world (hazard map, lethality), the execution (failure draws) and the
 planner (tie-breaks, random walks) — are children of ``SeedSequence(seed, spawn_key=(trial,))``,
-so in trial i every planner faces the same hazard map. A fourth child, spawned after them so that
-they stay the same, drives the Gibbs sampler and the posterior samples of the joint belief
-(``belief.model=joint`` or ``belief.track_joint``, SPEC section 11).
+so in trial i every planner faces the same hazard map. Two more children, spawned after them so
+that they stay the same, are the belief streams: the first goes to the first belief model of the
+mission that draws random numbers (the joint belief's Gibbs sampler and posterior samples under
+``belief.model=joint`` or ``belief.track=joint``, SPEC section 11), the second to a second one.
+
+The belief models sit behind :mod:`bapp.beliefs`; this loop reads the same for every model.
 """
 
 from __future__ import annotations
@@ -18,12 +21,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import belief as _belief
-from . import joint as _joint
 from . import team as _team
 from . import world as _world
+from .beliefs import MissionBeliefs
 from .config import MissionConfig
-from .entropy import shannon
 from .planners import PlanRequest
 from .registry import make_planner, planner_names
 from .search import Grid
@@ -54,11 +55,13 @@ def streams(seed: int, trial: int) -> dict[str, np.random.Generator]:
     ss = np.random.SeedSequence(int(seed), spawn_key=(int(trial),))
     world_ss, exec_ss, plan_ss = ss.spawn(3)
     (joint_ss,) = ss.spawn(1)
+    (tracked_ss,) = ss.spawn(1)
     return {
         "world": np.random.Generator(np.random.PCG64(world_ss)),
         "execution": np.random.Generator(np.random.PCG64(exec_ss)),
         "planner": np.random.Generator(np.random.PCG64(plan_ss)),
         "joint": np.random.Generator(np.random.PCG64(joint_ss)),
+        "tracked": np.random.Generator(np.random.PCG64(tracked_ss)),
     }
 
 
@@ -75,132 +78,120 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     `threads`: the robots of a round are planned on this many threads; the records are the
     same for any count (see :func:`bapp.team.plan_round`).
 
-    Keys: experiment, planner, lethality, rows, cols, path_length, n_robots, trial, round,
+    Keys: experiment, planner, lethality, rows, cols, path_length, n_robots, trial, seed, round,
     robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
     path_len, failed, entropy (normalised, after the round), robots_lost (cumulative, after
-    the round), brier, logloss (SPEC 12), seed, base_row, base_col, malfunction, gain (planned
-    Shannon gain), alpha_decisive (SPEC 12; None for planners without an alpha sweep). With ``belief.track_joint`` also entropy_joint, brier_joint, logloss_joint (of
-    the joint posterior's marginals), mf_gap (mean |B_mean_field - B_joint| over the map) and
-    joint_stderr (mean Monte Carlo standard error of the joint marginals, 0 when all exact).
-
-    ``belief.model=joint``: the planners see the marginals of :class:`bapp.joint.JointBelief`,
-    recomputed from all outcomes after every round; ``belief.track_joint`` keeps the other belief
-    beside the planners' one, on its own random stream, so no decision changes.
+    the round), brier, base_row, base_col, malfunction, gain (planned Shannon gain),
+    alpha_decisive (SPEC 12; None for planners without an alpha sweep), logloss (SPEC 12), then
+    the belief models' columns (:class:`bapp.beliefs.MissionBeliefs`): with ``belief.track``
+    (or ``belief.track_joint``) entropy_joint, brier_joint, logloss_joint, mf_gap (mean
+    |B_mean_field - B_joint| over the map), and the joint model's joint_stderr (mean Monte
+    Carlo standard error of its marginals, 0 when all exact) whenever it runs.
     """
+    _check(cfg, threads)
+    rng = streams(seed, trial)
+    world = _world.generate(cfg, rng["world"], hazard_map)
+    planner = make_planner(cfg.planner, rng["planner"])
+    trip = _Trip(cfg, world)
+    beliefs = MissionBeliefs(cfg.belief.model, cfg.tracked_model, initial_belief(cfg), world.truth, cfg.belief,
+                             [rng["joint"], rng["tracked"]])
+    base, lost, hifi_left, history, records = cfg.base_cell, 0, cfg.team.hifi_pool, [1.0], []
+    for rnd in range(1, cfg.rounds + 1):
+        n_deploy = min(cfg.team.explorers, cfg.robot_pool - lost)
+        if n_deploy <= 0:
+            break  # the robot pool is exhausted: the mission ends
+        base = trip.base(rnd, base, beliefs)
+        labels = _team.round_sectors(trip.shape, base, trip.n, cfg.team.partition_offset, trip.mode, beliefs.belief)
+        triggered = trip.hifi(labels, n_deploy, beliefs) if hifi_left > 0 and planner.wants_hifi(rnd, history) else -1
+        hifi_left -= triggered >= 0
+        kinds = ["hifi" if j == triggered else "explorer" for j in range(n_deploy)]
+        plans = trip.plan(planner, beliefs, labels, base, kinds, lost, threads)
+        gammas = [_world.malfunction_of(k, cfg) for k in kinds]  # the world's
+        failed = [_world.execute(world, p.cells, g, rng["execution"], failure_model=trip.fm)
+                  for p, g in zip(plans, gammas)]
+        beliefs.observe([p.cells for p in plans], failed, trip.lam, [model_malfunction(k, cfg) for k in kinds], trip.fm)
+        lost += int(sum(failed))
+        if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:
+            hifi_left += 1  # the high-fidelity robot came back and can be sent again
+        history.append(beliefs.entropy)
+        records += trip.rows(trial, seed, rnd, plans, kinds, gammas, failed, triggered, base, lost, beliefs)
+        if observer is not None:
+            observer(RoundState(round=rnd, belief=beliefs.belief.copy(), truth=world.truth.copy(), base=base,
+                                sectors=labels, paths=[trip.grid.rc(p.cells) for p in plans], failed=list(failed),
+                                kinds=list(kinds), alphas=[float(p.alpha) for p in plans], entropy=beliefs.entropy))
+    return records
+
+
+def _check(cfg, threads) -> None:
     if not isinstance(cfg, MissionConfig):
         raise ValueError(f"cfg must be a MissionConfig; got {type(cfg).__name__}")
     cfg.validate()
     if not (isinstance(threads, (int, np.integer)) and not isinstance(threads, bool) and threads >= 1):
         raise ValueError(f"threads must be an integer >= 1; got {threads!r}")
-    rng = streams(seed, trial)
-    world = _world.generate(cfg, rng["world"], hazard_map)
-    planner = make_planner(cfg.planner, rng["planner"])
 
-    rows, cols = cfg.grid.rows, cfg.grid.cols
-    grid = Grid(rows, cols, cfg.grid.allow_stay)
-    n = cfg.team.explorers
-    mode = cfg.team.partition
-    T = cfg.effective_path_length
-    r_total = cfg.robot_pool
-    lam = model_lethality(cfg, world)
-    fm = cfg.world.failure_model  # the world's, the update's and the planners' (SPEC 10)
-    lam_flat = np.ascontiguousarray(lam.ravel())
-    truth_f = world.truth.astype(np.float64)
 
-    bc = cfg.belief
-    use_joint = bc.model == "joint"
-    joint_on = use_joint or bc.track_joint
-    mf_on = not use_joint or bc.track_joint
-    belief = initial_belief(cfg)  # the belief the planners see
-    mf = joint = belief
-    jb = None
-    if joint_on:
-        jb = _joint.JointBelief(belief, exact_max=bc.exact_max, samples=bc.samples, burn_in=bc.burn_in, thin=bc.thin)
-    want_samples = use_joint and getattr(cfg.planner, "objective", None) == "mutual_info"
-    h0 = float(np.sum(shannon(belief)))
-    history = [1.0]
-    base = cfg.base_cell
-    lost = 0
-    hifi_left = cfg.team.hifi_pool
-    records: list[dict] = []
-    common = {
-        "experiment": cfg.experiment, "planner": cfg.planner.name, "lethality": float(cfg.lethality),
-        "rows": rows, "cols": cols, "path_length": T, "n_robots": n, "trial": int(trial), "seed": int(seed),
-    }
+class _Trip:
+    """What a trial fixes before its first round, and the steps of a round that read it: the
+    base's move, the high-fidelity robot's sector, the robots' plans and their rows."""
 
-    for rnd in range(1, cfg.rounds + 1):
-        available = r_total - lost
-        if available <= 0:
-            break  # the robot pool is exhausted: the mission ends
-        if cfg.team.relocate and rnd > 1 and (rnd - 1) % cfg.team.relocate_every == 0:
-            base = _team.relocate(belief, base, n, cfg.team.search_radius, cfg.team.explore_radius,
-                                  cfg.team.tau_safe, cfg.team.partition_offset, mode, cfg.team.relocation_score)
-        labels = _team.round_sectors((rows, cols), base, n, cfg.team.partition_offset, mode, belief)
-        n_deploy = min(n, available)
-        kinds = ["explorer"] * n_deploy
-        triggered = -1
-        if hifi_left > 0 and planner.wants_hifi(rnd, history):
-            if mode == "none" or n_deploy == 1:
-                triggered = 0
-            else:
-                triggered = int(np.argmax(_team.sector_entropy(belief, labels, n)[:n_deploy]))
-            kinds[triggered] = "hifi"
-            hifi_left -= 1
+    def __init__(self, cfg: MissionConfig, world: "_world.World"):
+        self.cfg = cfg
+        self.shape = (cfg.grid.rows, cfg.grid.cols)
+        self.grid = Grid(cfg.grid.rows, cfg.grid.cols, cfg.grid.allow_stay)
+        self.n, self.mode, self.T = cfg.team.explorers, cfg.team.partition, cfg.effective_path_length
+        self.lam = model_lethality(cfg, world)
+        self.lam_flat = np.ascontiguousarray(self.lam.ravel())
+        self.fm = cfg.world.failure_model  # the world's, the update's and the planners' (SPEC 10)
+        self.want_samples = getattr(cfg.planner, "objective", None) == "mutual_info"
+        self.common = {
+            "experiment": cfg.experiment, "planner": cfg.planner.name, "lethality": float(cfg.lethality),
+            "rows": cfg.grid.rows, "cols": cfg.grid.cols, "path_length": self.T, "n_robots": self.n,
+        }
 
-        # the robots plan in the window of the map their paths can reach (the whole map when small)
-        regions = [0 if mode == "none" else j for j in range(n_deploy)]
-        frame = _team.round_frame(grid, labels, base, regions, T)
-        belief_local = frame.local(belief.ravel().copy())
-        lam_local = frame.local(lam_flat)
-        gammas = [_world.malfunction_of(kinds[j], cfg) for j in range(n_deploy)]  # the world's
-        assumed = [model_malfunction(kinds[j], cfg) for j in range(n_deploy)]  # the model's
+    def base(self, rnd: int, base, beliefs: MissionBeliefs):
+        """The base of round `rnd`: relocated every team.relocate_every rounds (paper Alg. 2)."""
+        t = self.cfg.team
+        if t.relocate and rnd > 1 and (rnd - 1) % t.relocate_every == 0:
+            return _team.relocate(beliefs.belief, base, self.n, t.search_radius, t.explore_radius, t.tau_safe,
+                                  t.partition_offset, self.mode, t.relocation_score)
+        return base
+
+    def hifi(self, labels, n_deploy: int, beliefs: MissionBeliefs) -> int:
+        """The robot sent as the high-fidelity one: the one of the sector holding most entropy."""
+        if self.mode == "none" or n_deploy == 1:
+            return 0
+        return int(np.argmax(_team.sector_entropy(beliefs.belief, labels, self.n)[:n_deploy]))
+
+    def plan(self, planner, beliefs: MissionBeliefs, labels, base, kinds, lost: int, threads: int) -> list:
+        """Every robot's plan, each in its sector, in the window of the map paths can reach."""
+        cfg, n_deploy = self.cfg, len(kinds)
+        regions = [0 if self.mode == "none" else j for j in range(n_deploy)]
+        frame = _team.round_frame(self.grid, labels, base, regions, self.T)
+        flat = beliefs.belief.ravel()
+        local = frame.local(flat)
+        if np.may_share_memory(local, flat):  # the model updates its map in place: plan on a copy
+            local = local.copy()
+        lam_local = frame.local(self.lam_flat)
         post = None
-        if want_samples:  # posterior layouts for the mutual_info objective, in the window
-            samples = jb.sample(bc.mi_samples, rng["joint"]).reshape(bc.mi_samples, -1)
+        if self.want_samples:  # posterior layouts for the mutual_info objective, in the window
+            samples = beliefs.sample(cfg.belief.mi_samples).reshape(cfg.belief.mi_samples, -1)
             post = np.stack([frame.local(x) for x in samples])
-        reqs = [PlanRequest(grid=frame.grid, belief=belief_local, lethality=lam_local, malfunction=assumed[j],
-                            allowed=frame.allowed(regions[j]), base=frame.base, path_length=T,
-                            robots_lost=lost, robots_total=r_total, allow_revisit=cfg.grid.allow_revisit,
-                            posterior_samples=post, failure_model=fm)
-                for j in range(n_deploy)]
-        plans = [replace(p, cells=frame.to_map(p.cells)) for p in _team.plan_round(planner, reqs, threads)]
-        failed = [_world.execute(world, p.cells, g, rng["execution"], failure_model=fm) for p, g in zip(plans, gammas)]
-        if mf_on:
-            mf = _team.apply_outcomes(mf, [p.cells for p in plans], failed, lam, assumed, fm)
-        if joint_on:
-            for p, g, f in zip(plans, assumed, failed):
-                if p.cells.size:
-                    jb.observe(grid.rc(p.cells), f, lam, g, failure_model=fm)
-            joint = jb.marginals(rng["joint"])
-        belief = joint if use_joint else mf
-        lost += int(sum(failed))
-        if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:
-            hifi_left += 1  # the high-fidelity robot came back and can be sent again
-        ent = float(np.sum(shannon(belief))) / h0
-        history.append(ent)
-        brier = float(np.mean((belief - truth_f) ** 2))
-        extra = {"logloss": _belief.logloss(belief, truth_f)}
-        if bc.track_joint:
-            extra.update({
-                "entropy_joint": float(np.sum(shannon(joint))) / h0,
-                "brier_joint": float(np.mean((joint - truth_f) ** 2)),
-                "logloss_joint": _belief.logloss(joint, truth_f),
-                "mf_gap": float(np.mean(np.abs(mf - joint))),
-                "joint_stderr": float(np.mean(jb.stderr)),
-            })
-        for j, (p, g, f) in enumerate(zip(plans, gammas, failed)):
-            records.append({
-                **common, "round": rnd, "robot": j, "kind": kinds[j], "alpha": float(p.alpha),
-                "hifi_triggered": j == triggered, "path_cells": [int(c) for c in p.cells],
-                "path_len": int(p.cells.size), "failed": bool(f), "entropy": ent, "robots_lost": lost,
-                "brier": brier, "base_row": int(base[0]), "base_col": int(base[1]), "malfunction": float(g),
-                "gain": float(p.gain), "alpha_decisive": p.alpha_decisive, **extra,
-            })
-        if observer is not None:
-            observer(RoundState(round=rnd, belief=belief.copy(), truth=world.truth.copy(), base=base,
-                                sectors=labels, paths=[grid.rc(p.cells) for p in plans], failed=list(failed),
-                                kinds=list(kinds), alphas=[float(p.alpha) for p in plans], entropy=ent))
-    return records
+        reqs = [PlanRequest(grid=frame.grid, belief=local, lethality=lam_local, malfunction=model_malfunction(k, cfg),
+                            allowed=frame.allowed(regions[j]), base=frame.base, path_length=self.T, robots_lost=lost,
+                            robots_total=cfg.robot_pool, allow_revisit=cfg.grid.allow_revisit,
+                            posterior_samples=post, failure_model=self.fm)
+                for j, k in enumerate(kinds)]
+        return [replace(p, cells=frame.to_map(p.cells)) for p in _team.plan_round(planner, reqs, threads)]
+
+    def rows(self, trial, seed, rnd, plans, kinds, gammas, failed, triggered, base, lost, beliefs) -> list[dict]:
+        common = {**self.common, "trial": int(trial), "seed": int(seed)}
+        ent, brier, extra = beliefs.entropy, beliefs.scores[0].brier, beliefs.columns()
+        return [{**common, "round": rnd, "robot": j, "kind": kinds[j], "alpha": float(p.alpha),
+                 "hifi_triggered": j == triggered, "path_cells": [int(c) for c in p.cells],
+                 "path_len": int(p.cells.size), "failed": bool(f), "entropy": ent, "robots_lost": lost,
+                 "brier": brier, "base_row": int(base[0]), "base_col": int(base[1]), "malfunction": float(g),
+                 "gain": float(p.gain), "alpha_decisive": p.alpha_decisive, **extra}
+                for j, (p, g, f) in enumerate(zip(plans, gammas, failed))]
 
 
 def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from . import belief as _belief
+from .beliefs import mean_field_round
 from .config import RELOCATION_SCORES
 from .entropy import shannon
 from .search import Grid, allowed_cells, start_cells
@@ -293,24 +293,12 @@ def apply_outcomes(belief: np.ndarray, paths, failed, lethality: np.ndarray, mal
     """The belief after the round's outcomes, applied one after another (SPEC section 7).
 
     The same arithmetic as :func:`bapp.belief.update` path by path, on one copy of the map
-    instead of one per robot. Paths are flat cells; an empty path changes nothing.
+    instead of one per robot (:func:`bapp.beliefs.mean_field_round`). Paths are flat cells; an
+    empty path changes nothing.
     """
     new = np.array(belief, dtype=np.float64, copy=True)
-    flat_b = new.ravel()
-    flat_lam = np.asarray(lethality, dtype=np.float64).ravel()
-    for cells, f, g in zip(paths, failed, malfunctions):
-        if cells.size == 0:
-            continue
-        uniq, n = _belief.visit_counts(np.asarray(cells, dtype=np.int64))
-        _, log_S, post0, post1 = _belief.posteriors(flat_b[uniq], flat_lam[uniq], g, n.astype(np.float64),
-                                                    failure_model)
-        post = post1 if f else post0
-        if np.isnan(post).any():
-            what = "failure" if f else "return"
-            raise _belief.ImpossibleOutcome(
-                f"a {what} has probability zero under this belief (P(return) = {np.exp(log_S):.3g})"
-            )
-        flat_b[uniq] = post
+    mean_field_round(new.ravel(), paths, failed, np.asarray(lethality, dtype=np.float64).ravel(), malfunctions,
+                     failure_model)
     return new
 
 

@@ -46,10 +46,13 @@ robots:
 belief:
   prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2);
                            #   or density: the world's hazard density (bernoulli worlds; SPEC §10)
-  model: mean_field        # the belief the planners see: mean_field (per-cell marginals, SPEC §2) or
-                           #   joint (marginals of the exact posterior over layouts, SPEC §11)
-  track_joint: false       # keep the other belief beside the mission's own without changing a decision;
-                           #   rows gain entropy_joint, brier_joint, logloss_joint, mf_gap (SPEC §11, §12)
+  model: mean_field        # the belief the planners see: mean_field (per-cell marginals, SPEC §2),
+                           #   joint (marginals of the exact posterior over layouts, SPEC §11), or the
+                           #   name a package declares in the entry-point group bapp.beliefs (docs/extending.md)
+  track: null              # a second model kept beside it, fed the same outcomes, changing no decision;
+                           #   track=joint: rows gain entropy_joint, brier_joint, logloss_joint, mf_gap,
+                           #   joint_stderr (SPEC §11, §12); null = none
+  track_joint: false       # SPEC §11's spelling of track=joint (under model=joint: of track=mean_field)
   exact_max: 20            # joint: components of <= exact_max cells are enumerated exactly (SPEC §11)
   samples: 500             # joint: Gibbs sweeps kept per round of the chain for larger components (SPEC §11)
   burn_in: 50              # joint: Gibbs sweeps discarded at the start of the chain (SPEC §11)
