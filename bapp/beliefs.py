@@ -39,10 +39,12 @@ from typing import TYPE_CHECKING, Callable, Optional, Sequence
 import numpy as np
 
 from . import belief as _belief
-from .scores import MapScores, PairwiseSum
 
 if TYPE_CHECKING:
     from .config import BeliefConfig
+
+# The score kernels (bapp.scores: numba) are imported where a mission starts, so that validating
+# a config (which lists the models) does not load numba: the parent of a pool run never plans.
 
 ENTRY_POINT_GROUP = "bapp.beliefs"
 REFERENCE = "mean_field"  # the paper's model: its scores are the plain columns, it names no columns of its own
@@ -264,6 +266,8 @@ class MissionBeliefs:
 
     def __init__(self, model: str, track: Optional[str], prior: np.ndarray, truth: np.ndarray, cfg: "BeliefConfig",
                  rngs: Sequence[np.random.Generator]):
+        from .scores import MapScores, PairwiseSum
+
         names = [model] if track is None else [model, track]
         streams = iter(rngs)
         self.models = [make_belief(n, prior, cfg, next(streams) if model_class(n).stochastic else None) for n in names]

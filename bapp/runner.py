@@ -138,7 +138,7 @@ def resolve_trial_fn(spec: str) -> Callable[..., list[dict]]:
     module, _, attr = spec.partition(":")
     try:
         fn = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as exc:
+    except (ImportError, AttributeError, ValueError) as exc:  # ValueError: an empty module name
         raise ConfigError(
             f"runner.trial_fn={spec!r}: cannot import it ({type(exc).__name__}: {exc}); "
             "allowed: an importable 'module:function'"
