@@ -153,14 +153,15 @@ class _Trip:
         t = self.cfg.team
         if t.relocate and rnd > 1 and (rnd - 1) % t.relocate_every == 0:
             return _team.relocate(beliefs.belief, base, self.n, t.search_radius, t.explore_radius, t.tau_safe,
-                                  t.partition_offset, self.mode, t.relocation_score)
+                                  t.partition_offset, self.mode, t.relocation_score, beliefs.cell_entropy)
         return base
 
     def hifi(self, labels, n_deploy: int, beliefs: MissionBeliefs) -> int:
         """The robot sent as the high-fidelity one: the one of the sector holding most entropy."""
         if self.mode == "none" or n_deploy == 1:
             return 0
-        return int(np.argmax(_team.sector_entropy(beliefs.belief, labels, self.n)[:n_deploy]))
+        h = _team.sector_entropy(beliefs.belief, labels, self.n, beliefs.cell_entropy)
+        return int(np.argmax(h[:n_deploy]))
 
     def plan(self, planner, beliefs: MissionBeliefs, labels, base, kinds, lost: int, threads: int) -> list:
         """Every robot's plan, each in its sector, in the window of the map paths can reach."""

@@ -94,12 +94,27 @@ def round_sectors(shape, base, n: int, offset: float = 0.0, mode: str = "radial"
     return labels
 
 
-def sector_entropy(belief, labels, n: int) -> np.ndarray:
-    """Total Shannon entropy of each sector's cells."""
-    h = np.asarray(shannon(belief), dtype=np.float64)
+def sector_entropy(belief, labels, n: int, cell_entropy: np.ndarray | None = None) -> np.ndarray:
+    """Total Shannon entropy of each sector's cells, summed in the order of the cells.
+
+    ``cell_entropy``: the per-cell entropy of `belief` when the caller keeps it (a mission's
+    :class:`bapp.scores.MapScores` does), so that no logarithm of the map is taken again.
+    """
+    h = np.asarray(shannon(belief) if cell_entropy is None else cell_entropy, dtype=np.float64).ravel()
+    lab = np.ascontiguousarray(labels, dtype=np.int64).ravel()
+    if h.shape != lab.shape:
+        raise ValueError(f"labels must be shaped like the belief; got {np.shape(labels)} and {np.shape(belief)}")
+    return _sector_sums(h, lab, int(n))
+
+
+@njit(cache=True, nogil=True)
+def _sector_sums(h, labels, n):
+    # one pass in cell order: the additions of numpy.add.at(out, labels[labels >= 0], h[labels >= 0])
     out = np.zeros(n)
-    mask = labels >= 0
-    np.add.at(out, labels[mask], h[mask])
+    for c in range(h.shape[0]):
+        k = labels[c]
+        if k >= 0:
+            out[k] += h[c]
     return out
 
 
@@ -151,17 +166,21 @@ def relocation_score(belief, candidate, n: int, explore_radius: float, offset: f
 
 
 def relocate(belief, base, n: int, search_radius: int, explore_radius: float, tau_safe: float,
-             offset: float = 0.0, mode: str = "radial", score: str = "all_sectors") -> tuple[int, int]:
+             offset: float = 0.0, mode: str = "radial", score: str = "all_sectors",
+             cell_entropy: np.ndarray | None = None) -> tuple[int, int]:
     """Paper Alg. 2: the best safe, safely reachable cell within Chebyshev r_s of the base.
 
     Candidates are scanned row by row; the first best score wins. The base stays when no
-    candidate qualifies.
+    candidate qualifies. ``cell_entropy``: the per-cell entropy of `belief` when the caller
+    keeps it (see :func:`sector_entropy`).
     """
     b = np.asarray(belief)
     rows, cols = b.shape
     reach = safe_reachable(b, base, tau_safe)
     local = mode in ("radial", "none") or n == 1  # sectors seen from a candidate depend on its neighbourhood only
-    h = np.asarray(shannon(b), dtype=np.float64) if local else None
+    h = None
+    if local:
+        h = np.asarray(shannon(b) if cell_entropy is None else cell_entropy, dtype=np.float64).reshape(b.shape)
     best, best_score = (int(base[0]), int(base[1])), -math.inf
     for dr in range(-search_radius, search_radius + 1):
         for dc in range(-search_radius, search_radius + 1):
@@ -221,6 +240,23 @@ def _nearest_of_each(labels, cols, br, bc, n):
     return cell
 
 
+_NEAREST: tuple = (None, None, None)  # (labels, (cols, base row, base col, n), nearest cells)
+
+
+def _nearest(labels, cols, br, bc, n):
+    """:func:`_nearest_of_each` of `labels`, kept for the last read-only labels asked (those of
+    :func:`round_sectors`, the same array for every round the base stays): a pass over the map
+    once per base, not once per round."""
+    global _NEAREST
+    key = (int(cols), br, bc, int(n))
+    cached, ckey, cell = _NEAREST
+    if cached is labels and ckey == key and not labels.flags.writeable:
+        return cell
+    cell = _nearest_of_each(np.ascontiguousarray(labels, dtype=np.int64).ravel(), cols, br, bc, n)
+    _NEAREST = (labels, key, cell)  # one tuple: threads see the old entry or the new one whole
+    return cell
+
+
 @dataclass(frozen=True)
 class RoundFrame:
     """The part of the map the paths of one round can reach, and the robots' regions in it.
@@ -265,10 +301,9 @@ def round_frame(grid: Grid, labels: np.ndarray, base, regions, T: int) -> RoundF
     (sector labels) around `base`: one pass over the map, then nothing that grows with it."""
     rows, cols = grid.rows, grid.cols
     br, bc = int(base[0]), int(base[1])
-    flat_labels = np.ascontiguousarray(labels, dtype=np.int64).ravel()
     wanted = sorted(set(int(k) for k in regions))
     n_lab = max(wanted) + 1 if wanted else 0
-    nearest = _nearest_of_each(flat_labels, cols, br, bc, n_lab)
+    nearest = _nearest(labels, cols, br, bc, n_lab)
     r_lo, r_hi, c_lo, c_hi = br - 1, br + 1, bc - 1, bc + 1
     reach = max(int(T) - 1, 0)
     for k in wanted:

@@ -66,3 +66,36 @@ def test_mission_rows_carry_the_scores_of_the_whole_map(over):
         assert r["entropy"] == float(np.sum(shannon(b))) / h0
         assert r["brier"] == float(np.mean((b - x) ** 2))
         assert r["logloss"] == logloss(b, x)
+
+
+def test_a_round_evaluates_no_term_of_the_whole_map(monkeypatch):
+    """Past the first round's set-up, the scores, the high-fidelity robot's sector and the base's
+    move read only the cells that changed: no per-cell term is computed for the whole map again."""
+    from bapp import scores, team
+
+    sizes: list = []
+    for name in ("entropy_terms", "brier_terms", "logloss_terms"):
+        real = getattr(scores, name)
+        monkeypatch.setattr(scores, name, lambda *a, _f=real: sizes.append(np.size(a[0])) or _f(*a))
+    real_shannon = team.shannon
+    monkeypatch.setattr(team, "shannon", lambda p: sizes.append(np.size(p)) or real_shannon(p))
+    cfg = mission_config({"rounds": 12, "path_length": 6}, planner={"name": "tid", "tau": 1, "theta_early": 1.0},
+                         grid={"rows": 40, "cols": 40},
+                         team={"explorers": 5, "relocate": True, "relocate_every": 2, "hifi_reusable": True})
+    rows = simulate(cfg, 0, 0)
+    assert any(r["hifi_triggered"] for r in rows) and len({(r["base_row"], r["base_col"]) for r in rows}) > 1
+    assert sorted(sizes)[-3:] == [1600] * 3  # the three terms of the initial map, once
+    assert sorted(sizes)[-4] < 1600 // 4
+
+
+def test_sector_entropy_from_kept_cell_entropy_is_the_same_sum():
+    from bapp import team
+
+    rng = np.random.default_rng(3)
+    b = rng.random((37, 41))
+    labels = team.sectors(b.shape, (18, 20), 7)
+    h = shannon(b).ravel()
+    want = np.zeros(7)
+    np.add.at(want, labels[labels >= 0], shannon(b)[labels >= 0])
+    np.testing.assert_array_equal(team.sector_entropy(b, labels, 7, h), want)
+    np.testing.assert_array_equal(team.sector_entropy(b, labels, 7), want)
