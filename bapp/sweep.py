@@ -49,8 +49,12 @@ class Job:
         return runner.config_hash(self.mission, self.seed, self.hazard_map, self.options.trial_fn)
 
 
-def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
-    """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors."""
+def build_job(cfg: DictConfig, check_files: bool = True, here: bool = True) -> Job:
+    """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors.
+
+    ``here``: the job runs on this machine, so its CPU and memory bounds are checked against
+    it (:func:`bapp.resources.check`); a job another launcher sends to other machines (SLURM)
+    is checked where it runs, before its first trial."""
     data = _tidy_floats(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
     assert isinstance(data, dict)
     data.pop("hydra", None)
@@ -64,11 +68,12 @@ def build_job(cfg: DictConfig, check_files: bool = True) -> Job:
     options = build_section(runner.RunnerOptions, data.pop("runner", {}), "runner").validate()
     results_options = build_section(runner.ResultsOptions, data.pop("results", {}), "results").validate()
     tune = build_section(TuneConfig, data.pop("tune", {}), "tune").validate()
-    data.pop("report", None)  # read by the report and bapp-decide (bapp.decide), not by a trial
+    data.pop("report", None)  # read by the report and bapp-decide (bapp.figures.decide), not by a trial
     data.pop("decide", None)
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
-    resources.check(mission, run["trials"], run["workers"], options.executor, options.threads)
+    if here:
+        resources.check(mission, run["trials"], run["workers"], options.executor, options.threads)
     results_dir = Path(run["results_dir"]).expanduser()
     if not results_dir.is_absolute():
         results_dir = Path.cwd() / results_dir
@@ -208,6 +213,9 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                     raise Refused(error_line(exc)) from None
             jobs: list[Job] = []
             checked_dirs: set[Path] = set()
+            from . import launchers
+
+            here = not args.multirun or launchers.in_process(launcher)
             quick = _QuickCompose(compose, config_name) if len(job_lines) > MAX_PREFLIGHT_JOBS else None
             for lines in job_lines:
                 try:
@@ -216,7 +224,7 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                 except Exception as exc:  # noqa: BLE001
                     raise Refused(error_line(exc, guess_override(exc, list(lines)))) from None
                 try:
-                    j = build_job(cfg, check_files=False)
+                    j = build_job(cfg, check_files=False, here=here)
                     if check_dirs and j.results_dir not in checked_dirs:
                         io.check_writable(j.results_dir, create=False)  # created once every job passed
                         checked_dirs.add(j.results_dir)
@@ -283,7 +291,7 @@ def _check_group_options(overrides) -> None:
             values = list(o.sweep_string_iterator())
         else:
             values = [o.get_value_element_as_str()]
-        odd = [v for v in values if not (v is None or v == "null" or (_OPTION_NAME.fullmatch(v) and ".." not in v))]
+        odd = [v for v in values if v is None or v == "null" or not (_OPTION_NAME.fullmatch(v) and ".." not in v)]
         if not odd:
             continue
         if groups is None:  # listing the groups takes a while: only for a value that is no plain name
@@ -295,6 +303,9 @@ def _check_group_options(overrides) -> None:
 
             names = sorted(n for n in GlobalHydra.instance().config_loader().get_group_options(key)
                            if not n.endswith("_schema"))
+            if v is None or v == "null":  # Hydra's own words named neither the group nor a way out
+                raise Refused(f"{key}=null: a {key} option must be named; allowed: {', '.join(names)}"
+                              f"{f', or ~{key} to choose none' if key in ('experiment', 'tuned') else ''}")
             shown = f"{key}={v}" if len(v) <= 80 else f"{key}={v[:40]}...({len(v)} chars)"
             raise Refused(f"{shown}: not a {key} option (options are plain names, without '/' or '..'); "
                           f"allowed: {', '.join(names) or 'none is installed'}")
