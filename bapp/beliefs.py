@@ -86,8 +86,9 @@ class BeliefModel:
         raise NotImplementedError
 
     def diagnostics(self) -> dict:
-        """The model's own row columns after the round (name -> float), e.g. a Monte Carlo
-        error. Written in every row of a mission the model runs in; empty by default."""
+        """The model's own row columns after the round (name -> a float, int or bool, kept as
+        given), e.g. a Monte Carlo error or whether a sampler converged. Written in every row of
+        a mission the model runs in; empty by default."""
         return {}
 
     def sample(self, n: int) -> np.ndarray:
@@ -330,5 +331,5 @@ class MissionBeliefs:
             if clash:
                 raise BeliefModelError(f"belief model {m.name}: diagnostics column {sorted(clash)[0]!r} "
                                        "is already a column of the row; allowed: a name of its own")
-            out.update({k: float(v) for k, v in extra.items()})
+            out.update({k: v.item() if isinstance(v, np.generic) else v for k, v in extra.items()})
         return out

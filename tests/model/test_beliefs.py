@@ -146,6 +146,19 @@ def test_a_diagnostics_column_may_not_shadow_a_row_column(frozen):
         del beliefs._BUILTIN["loud_test"]
 
 
+def test_diagnostics_columns_keep_their_type(frozen):
+    class Flagged(_Frozen):
+        def diagnostics(self):
+            return {"flag_converged": np.bool_(True), "flag_sweeps": np.int64(3), "flag_err": 0.5}
+
+    register_belief("flagged_test")(Flagged)
+    try:
+        row = simulate(_cfg(belief={"model": "flagged_test"}), 0, 0)[0]
+    finally:
+        del beliefs._BUILTIN["flagged_test"]
+    assert [type(row[k]) for k in ("flag_converged", "flag_sweeps", "flag_err")] == [bool, int, float]
+
+
 def test_only_belief_models_register():
     with pytest.raises(TypeError, match="is not a subclass of bapp.beliefs.BeliefModel"):
         register_belief("bad")(dict)
