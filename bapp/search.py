@@ -23,13 +23,23 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .information import CellTables, _finish_sa, _score_path
+from .information import SERIES_TERMS, CellTables, _finish_sa, _score_path, _series_gain, _series_row
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
 # True: self-avoiding Shannon-form scores use the closed form of information._finish_sa;
 # False: the direct formula. Both agree to ~1e-15; the switch exists so tests can check that
 # the fast path changes no decision.
 CLOSED_FORM = [True]
+# True: self-avoiding Shannon-form beams score each candidate from its parent's running state
+# (bapp.information._series_gain, O(1) in the path length) and select with _select_fast; False:
+# the full-path kernel _beam_kernel, the reference the tests and the bench compare with.
+# Off by default: the series agrees with the closed form to ~1e-14 relative, but over a fig3
+# mission's millions of candidates that still moved one tie of the beam (benchmarks/
+# same_decisions.py: 1 of 13,997 deployments, TID at lethality 0.9, gains equal to 2e-15), and
+# results must not change without a model version. Switching it on needs the selection to
+# verify each tie-group boundary against the candidates' error bounds (closed form where a
+# boundary is closer than that), which is not done yet.
+INCREMENTAL = [False]
 TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 
@@ -205,6 +215,238 @@ def _select(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
 
 
 @njit(cache=True, nogil=True)
+def _sift_down(hp, n, i, c_score):
+    """Restore the max-heap of candidate indices ``hp[:n]`` (by score) below position i."""
+    j = hp[i]
+    v = c_score[j]
+    while True:
+        child = 2 * i + 1
+        if child >= n:
+            break
+        if child + 1 < n and c_score[hp[child + 1]] > c_score[hp[child]]:
+            child += 1
+        if not c_score[hp[child]] > v:
+            break
+        hp[i] = hp[child]
+        i = child
+    hp[i] = j
+
+
+@njit(cache=True, nogil=True)
+def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
+    """:func:`_select` with less sorting: the same kept candidates in the same order.
+
+    _select sorts every candidate by key = group + noise / 2, i.e. by tie group (groups in
+    score order), then by noise inside a group, and keeps the first W distinct hashes. Here the
+    candidates come off a max-heap by score, one tie group at a time (a group is complete when
+    the next score is more than the tolerance below its leader, so which candidates form a
+    group depends only on the scores, as in _select), a group of two or more is ordered by its
+    keys (the same numbers), duplicates are found in a small hash table, and it stops at the
+    W-th kept candidate: about W log(n) steps instead of two sorts of n.
+    """
+    scale = 0.0
+    for j in range(n_c):
+        a = abs(c_score[j])
+        if a > scale:
+            scale = a
+    tol = tie_rel * scale
+    hp = np.empty(n_c, dtype=np.int64)
+    for j in range(n_c):
+        hp[j] = j
+    for i in range(n_c // 2 - 1, -1, -1):
+        _sift_down(hp, n_c, i, c_score)
+    size = 16
+    while size < 4 * W:
+        size *= 2
+    mask = size - 1
+    table = np.zeros(size, dtype=np.int64)  # kept index + 1 by hash slot; 0 = empty
+    gbuf = np.empty(n_c, dtype=np.int64)
+    n_heap = n_c
+    n_new = 0
+    group = 0
+    while n_heap > 0 and n_new < W:
+        leader = c_score[hp[0]]
+        n_g = 0
+        while n_heap > 0 and not (leader - c_score[hp[0]] > tol):
+            gbuf[n_g] = hp[0]
+            n_g += 1
+            n_heap -= 1
+            if n_heap > 0:
+                hp[0] = hp[n_heap]
+                _sift_down(hp, n_heap, 0, c_score)
+        for jj in range(n_g):
+            j = gbuf[jj]
+            c_key[j] = group + noise_t[j % noise_t.shape[0]] * 0.5
+        if n_g > 16:  # a large group: sort its keys
+            keys = np.empty(n_g)
+            for jj in range(n_g):
+                keys[jj] = c_key[gbuf[jj]]
+            by_key = np.argsort(keys)
+            sub = gbuf[:n_g].copy()
+            for jj in range(n_g):
+                gbuf[jj] = sub[by_key[jj]]
+        else:  # insertion sort
+            for jj in range(1, n_g):
+                j = gbuf[jj]
+                kj = c_key[j]
+                ii = jj - 1
+                while ii >= 0 and c_key[gbuf[ii]] > kj:
+                    gbuf[ii + 1] = gbuf[ii]
+                    ii -= 1
+                gbuf[ii + 1] = j
+        for jj in range(n_g):
+            j = gbuf[jj]
+            h = c_hash[j]
+            slot = (h ^ (h >> 29)) & mask
+            dup = False
+            while table[slot] != 0:
+                if sel_hash[table[slot] - 1] == h:
+                    dup = True
+                    break
+                slot = (slot + 1) & mask
+            if dup:
+                continue
+            table[slot] = n_new + 1
+            sel[n_new] = j
+            sel_hash[n_new] = h
+            n_new += 1
+            if n_new == W:
+                break
+        group += 1
+    return n_new
+
+
+@njit(cache=True, nogil=True)
+def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_path, log_s1, ent_p0, r, q, cterm):
+    """:func:`_beam_kernel` for self-avoiding Shannon-form objectives, each candidate scored from
+    its parent's running state (log S, the sums of H(p^0) and cterm, max(r, q) and the series
+    coefficients of bapp.information._series_gain); a candidate the series cannot score to
+    SERIES_EPS gets the closed form over its path, as in the reference kernel. The returned
+    score is the closed form of the best path from the same running sums as the reference's."""
+    M = SERIES_TERMS
+    n_cells = p.shape[0]
+    K = nbrs.shape[1]
+    max_cand = max(W * K, first.shape[0])
+    beam = np.empty((W, T), dtype=np.int64)
+    beam_hash = np.empty(W, dtype=np.int64)
+    beam_score = np.empty(W)
+    nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel = _step_arrays(W, T, max_cand)
+    # running state per beam entry, and the next beam's
+    st = np.empty((W, 4))  # log S, sum H(p^0), sum cterm, max(r, q)
+    coef = np.empty((W, M))
+    nst = np.empty((W, 4))
+    ncoef = np.empty((W, M))
+    # series rows of the cells met, filled on first use (slot -1: not yet); no more cells can be
+    # met than candidates are made
+    slot = np.full(n_cells, -1, dtype=np.int32)
+    cap = min(n_cells, W * K * T + first.shape[0])
+    rows = np.empty((cap, M))
+    rhos = np.empty(cap)
+    s_cell = np.empty(cap)  # s_c = exp(ln s_c) of each row's cell
+    n_rows = 0
+    on_path = np.full(n_cells, -1, dtype=np.int64)
+    tag = -1
+    buf = np.empty(1, dtype=np.int64)
+    n_beam = 0
+    length = 0
+    for t in range(T):
+        n_c = 0
+        if t == 0:
+            for j in range(first.shape[0]):
+                c = first[j]
+                buf[0] = c
+                c_parent[n_c] = -1
+                c_cell[n_c] = c
+                c_hash[n_c] = hkeys[0, c] + hkeys[1, c]
+                c_score[n_c] = _finish_sa(buf, 1, log_path + log_s1[c], ent_p0[c], cterm[c], p, r, q)
+                n_c += 1
+        else:
+            for b in range(n_beam):
+                last = beam[b, t - 1]
+                ls_b = st[b, 0]
+                rho_b = st[b, 3]
+                S_b = math.exp(ls_b)
+                tag += 1  # the parent's cells, marked: a revisit is one look-up, not a scan of the path
+                for j in range(t):
+                    on_path[beam[b, j]] = tag
+                s0_b = st[b, 1]
+                sc_b = st[b, 2]
+                for k in range(K):
+                    c = nbrs[last, k]
+                    if c < 0 or not allowed[c] or on_path[c] == tag:
+                        continue
+                    sl = slot[c]
+                    if sl < 0:
+                        rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
+                        s_cell[n_rows] = math.exp(log_s1[c])
+                        slot[c] = n_rows
+                        sl = n_rows
+                        n_rows += 1
+                    l_s = ls_b + log_s1[c]
+                    s0 = s0_b + ent_p0[c]
+                    sc = sc_b + cterm[c]
+                    if l_s == -math.inf or l_s == 0.0:
+                        s = 0.0  # as the closed form: a certain failure or return tells nothing
+                    else:
+                        rho = rhos[sl]
+                        if rho_b > rho:
+                            rho = rho_b
+                        # S of the candidate as S_parent s_c: within 2 ulp of exp(log S), and
+                        # one product instead of an exp (the closed form below takes exp(log S))
+                        s = _series_gain(S_b * s_cell[sl], -(s0 + sc), coef, b, rows, sl, t + 1, rho)
+                        if s < 0.0:  # the series cannot vouch for this one: the closed form
+                            beam[b, t] = c
+                            s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
+                    c_parent[n_c] = b
+                    c_cell[n_c] = c
+                    c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
+                    c_score[n_c] = s
+                    n_c += 1
+        if n_c == 0:
+            break
+        n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        # the kept candidates' state: their parent's plus their cell's
+        for kept in range(n_new):
+            j = sel[kept]
+            c = c_cell[j]
+            sl = slot[c]
+            if sl < 0:  # a first cell (t = 0) has no row yet
+                rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
+                s_cell[n_rows] = math.exp(log_s1[c])
+                slot[c] = n_rows
+                sl = n_rows
+                n_rows += 1
+            par = c_parent[j]
+            if par < 0:
+                nst[kept, 0] = log_path + log_s1[c]
+                nst[kept, 1] = ent_p0[c]
+                nst[kept, 2] = cterm[c]
+                nst[kept, 3] = rhos[sl]
+                for m in range(M):
+                    ncoef[kept, m] = rows[sl, m]
+            else:
+                nst[kept, 0] = st[par, 0] + log_s1[c]
+                nst[kept, 1] = st[par, 1] + ent_p0[c]
+                nst[kept, 2] = st[par, 2] + cterm[c]
+                nst[kept, 3] = max(st[par, 3], rhos[sl])
+                for m in range(M):
+                    ncoef[kept, m] = coef[par, m] + rows[sl, m]
+        _advance(sel, n_new, t, c_parent, c_cell, c_score, beam, beam_hash, beam_score, nb_beam, nb_hash)
+        for kept in range(n_new):
+            for m in range(4):
+                st[kept, m] = nst[kept, m]
+            for m in range(M):
+                coef[kept, m] = ncoef[kept, m]
+        n_beam = n_new
+        length = t + 1
+    if n_beam == 0:
+        return np.empty(0, dtype=np.int64), 0.0
+    # the beam is sorted best first; its score as the reference kernel computes it
+    best = beam[0, :length].copy()
+    return best, _finish_sa(best, length, st[0, 0], st[0, 1], st[0, 2], p, r, q)
+
+
+@njit(cache=True, nogil=True)
 def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, noise, hkeys,
                  p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_cells = p.shape[0]
@@ -321,6 +563,10 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     first, nbrs, noise = setup
     hkeys = _hash_keys(grid)
     t = tables
+    if INCREMENTAL[0] and CLOSED_FORM[0] and t.ent_code == 0 and not allow_revisit:
+        path, score = _beam_kernel_inc(int(T), int(beam_width), TIE_REL, first, nbrs, allowed, noise, hkeys,
+                                       t.p, t.log_path, t.log_s1, t.ent_p0, t.r, t.q, t.cterm)
+        return path, float(score)
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
                                first, nbrs, allowed, noise, hkeys,
                                t.p, t.log1m_lam, t.log1m_gamma, t.log_path, t.log_s1, t.ent_p, t.ent_p0,
