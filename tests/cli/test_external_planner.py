@@ -30,7 +30,8 @@ SMALL = ["trials=2", "rounds=3", "workers=1", "runner.progress=false"]
 def walkthrough() -> tuple[dict[str, str], list[str]]:
     """The files (path -> text) and the shell commands of the planner walkthrough."""
     text = (REPO / "docs" / "extending.md").read_text()
-    section = text[text.index("## A new planner"):text.index("## A new hazard map")]
+    start = text.index("## A new planner")
+    section = text[start:text.index("\n## ", start + 1)]  # up to the next section (belief models)
     files, commands = {}, []
     pieces = section.split("```")
     for prose, block in zip(pieces[0::2], pieces[1::2]):
