@@ -76,6 +76,7 @@ def test_submitit_slurm_composes_and_notes_cpus_per_task(capsys, monkeypatch):
     assert "hydra.launcher.cpus_per_task is not set" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # 15-50 s: make test's 5-minute budget; CI runs it (make test-cluster / test-slow)
 @pytest.mark.parametrize("start_method", ["spawn", "forkserver"])
 def test_joblib_launcher_nested_pool_runs_every_trial(tmp_path, start_method):
     """Each joblib job runs a 2-process pool inside a loky worker. Without the start-method
@@ -93,6 +94,7 @@ def test_joblib_launcher_nested_pool_runs_every_trial(tmp_path, start_method):
     assert results.load(tmp_path / "res").groupby("planner")["trial"].nunique().tolist() == [4, 4]
 
 
+@pytest.mark.slow  # 15-50 s: make test's 5-minute budget; CI runs it (make test-cluster / test-slow)
 def test_the_atlas_slurm_launcher_sets_the_per_job_limits_for_every_atlas_preset(monkeypatch):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     here = launchers.shutil.which("srun")  # is this machine a SLURM node? (CI's is not)

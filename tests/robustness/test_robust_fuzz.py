@@ -291,6 +291,7 @@ def _last_value(argv: list[str], key: str, default: str) -> str:
     return value
 
 
+@pytest.mark.slow  # 15-50 s: make test's 5-minute budget; CI runs it (make test-cluster / test-slow)
 def test_fuzz_300_command_lines_in_process(tmp_path, monkeypatch):
     stats = fuzz(tmp_path, monkeypatch, n=300, seed=20261213, run_accepted=3)
     # the grammar really exercises both outcomes

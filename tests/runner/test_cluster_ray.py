@@ -125,6 +125,7 @@ def test_a_trial_killing_its_ray_worker_fails_alone(tmp_path, local_ray):
     assert sorted(results.load(tmp_path)["trial"].unique()) == [0, 2]
 
 
+@pytest.mark.slow  # 15-50 s: make test's 5-minute budget; CI runs it (make test-cluster / test-slow)
 def test_bapp_run_runner_ray_starts_and_stops_its_own_runtime(tmp_path):
     """The CLI path: a local runtime with `workers` CPUs, started and shut down by the job."""
     args = ["+experiment=smoke", "trials=3", "workers=2"]
