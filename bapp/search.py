@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .information import SERIES_TERMS, CellTables, _finish_sa, _score_path, _series_gain, _series_row
+from .information import SERIES_EPS, SERIES_TERMS, CellTables, _finish_sa, _score_path, _series_gain, _series_row
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
 # True: self-avoiding Shannon-form scores use the closed form of information._finish_sa;
@@ -32,14 +32,15 @@ _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 
 CLOSED_FORM = [True]
 # True: self-avoiding Shannon-form beams score each candidate from its parent's running state
 # (bapp.information._series_gain, O(1) in the path length) and select with _select_fast; False:
-# the full-path kernel _beam_kernel, the reference the tests and the bench compare with.
-# Off by default: the series agrees with the closed form to ~1e-14 relative, but over a fig3
-# mission's millions of candidates that still moved one tie of the beam (benchmarks/
-# same_decisions.py: 1 of 13,997 deployments, TID at lethality 0.9, gains equal to 2e-15), and
-# results must not change without a model version. Switching it on needs the selection to
-# verify each tie-group boundary against the candidates' error bounds (closed form where a
-# boundary is closer than that), which is not done yet.
-INCREMENTAL = [False]
+# the full-path kernel _beam_kernel, the reference the tests and the bench compare with. The
+# two choose the same paths: the series is within _score_error of the closed form, and a step
+# whose tie grouping depends on a difference smaller than that (a candidate within the error of
+# the edge of its tie group) is scored again with the closed form, the reference's own scores,
+# before it selects. Without that guard, rounding moved one tie in 13,997 fig3 deployments.
+INCREMENTAL = [True]
+# steps the incremental beam has selected, and those it scored again with the closed form
+# (a diagnostic for the bench; threads planning at once may lose a count)
+RESCORED = np.zeros(2, dtype=np.int64)
 TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 
@@ -233,7 +234,7 @@ def _sift_down(hp, n, i, c_score):
 
 
 @njit(cache=True, nogil=True)
-def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
+def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W, band=-1.0):
     """:func:`_select` with less sorting: the same kept candidates in the same order.
 
     _select sorts every candidate by key = group + noise / 2, i.e. by tie group (groups in
@@ -243,6 +244,12 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
     group depends only on the scores, as in _select), a group of two or more is ordered by its
     keys (the same numbers), duplicates are found in a small hash table, and it stops at the
     W-th kept candidate: about W log(n) steps instead of two sorts of n.
+
+    ``band`` >= 0 guards scores that carry an error: every grouping decision it takes (a
+    candidate within the tolerance of its group's leader, the first one past it) must clear the
+    tolerance by more than ``band``, else it returns -1 and keeps nothing. When every score is
+    within band / 4 of the one another kernel would compute, a result other than -1 is then
+    the one that kernel's scores give (see _beam_kernel_inc). A negative band checks nothing.
     """
     scale = 0.0
     for j in range(n_c):
@@ -268,12 +275,16 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
         leader = c_score[hp[0]]
         n_g = 0
         while n_heap > 0 and not (leader - c_score[hp[0]] > tol):
+            if tol - (leader - c_score[hp[0]]) < band:
+                return -1  # a member too near the edge of its group
             gbuf[n_g] = hp[0]
             n_g += 1
             n_heap -= 1
             if n_heap > 0:
                 hp[0] = hp[n_heap]
                 _sift_down(hp, n_heap, 0, c_score)
+        if n_heap > 0 and (leader - c_score[hp[0]]) - tol < band:
+            return -1  # the first candidate past the group too near its edge
         for jj in range(n_g):
             j = gbuf[jj]
             c_key[j] = group + noise_t[j % noise_t.shape[0]] * 0.5
@@ -316,8 +327,41 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
     return n_new
 
 
+_U = 2.0 ** -53  # unit roundoff of a double
+
+
 @njit(cache=True, nogil=True)
-def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_path, log_s1, ent_p0, r, q, cterm):
+def _score_error(S, s, s0, sc, n):
+    """A bound on how far a series score ``s`` of an n-cell path (survival S, sums s0 of H(p^0)
+    and sc of cterm) can be from the closed form :func:`bapp.information._finish_sa` computes.
+
+    The closed form adds terms of at most S (t + 1), S (t + 1) and S (|s0| + |sc|) in magnitude
+    (by (1 - x) |ln(1 - x)| <= x and p r + (1 - p) q = 1), with a few ulp each and n + 8 roundings
+    in a row at most: 8 (n + 8) u times their sum bounds its rounding, with room to spare. The
+    series leaves out at most SERIES_EPS of its value and rounds positive terms (100 u of it)."""
+    return 8.0 * (n + 8) * _U * S * (2.0 * n + abs(s0) + abs(sc)) + (SERIES_EPS + 100.0 * _U) * abs(s)
+
+
+@njit(cache=True, nogil=True)
+def _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q, c_score, buf):
+    """The closed form of every candidate of step t >= 1 (parent beam entry, cell), from the
+    parents' running sums: the scores the reference kernel gives them, bit for bit."""
+    for j in range(n_c):
+        b = c_parent[j]
+        c = c_cell[j]
+        for k in range(t):
+            buf[k] = beam[b, k]
+        buf[t] = c
+        l_s = st[b, 0] + log_s1[c]
+        if l_s == -math.inf or l_s == 0.0:
+            c_score[j] = 0.0
+        else:
+            c_score[j] = _finish_sa(buf, t + 1, l_s, st[b, 1] + ent_p0[c], st[b, 2] + cterm[c], p, r, q)
+
+
+@njit(cache=True, nogil=True)
+def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_path, log_s1, ent_p0, r, q, cterm,
+                     counts):
     """:func:`_beam_kernel` for self-avoiding Shannon-form objectives, each candidate scored from
     its parent's running state (log S, the sums of H(p^0) and cterm, max(r, q) and the series
     coefficients of bapp.information._series_gain); a candidate the series cannot score to
@@ -347,10 +391,12 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
     on_path = np.full(n_cells, -1, dtype=np.int64)
     tag = -1
     buf = np.empty(1, dtype=np.int64)
+    buf_path = np.empty(T, dtype=np.int64)
     n_beam = 0
     length = 0
     for t in range(T):
         n_c = 0
+        err = 0.0  # the largest error bound of a series score of this step (closed forms: 0)
         if t == 0:
             for j in range(first.shape[0]):
                 c = first[j]
@@ -393,10 +439,15 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
                             rho = rho_b
                         # S of the candidate as S_parent s_c: within 2 ulp of exp(log S), and
                         # one product instead of an exp (the closed form below takes exp(log S))
-                        s = _series_gain(S_b * s_cell[sl], -(s0 + sc), coef, b, rows, sl, t + 1, rho)
+                        S_c = S_b * s_cell[sl]
+                        s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
                         if s < 0.0:  # the series cannot vouch for this one: the closed form
                             beam[b, t] = c
                             s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
+                        else:
+                            e = _score_error(S_c, s, s0, sc, t + 1)
+                            if e > err:
+                                err = e
                     c_parent[n_c] = b
                     c_cell[n_c] = c
                     c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
@@ -404,7 +455,14 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
                     n_c += 1
         if n_c == 0:
             break
-        n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W, 4.0 * err)
+        counts[0] += 1
+        if n_new < 0:
+            counts[1] += 1
+            # a grouping decision is closer to the tie tolerance than the series can vouch for:
+            # this step's candidates get the closed form, the reference kernel's own scores
+            _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q, c_score, buf_path)
+            n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
         # the kept candidates' state: their parent's plus their cell's
         for kept in range(n_new):
             j = sel[kept]
@@ -565,7 +623,7 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     t = tables
     if INCREMENTAL[0] and CLOSED_FORM[0] and t.ent_code == 0 and not allow_revisit:
         path, score = _beam_kernel_inc(int(T), int(beam_width), TIE_REL, first, nbrs, allowed, noise, hkeys,
-                                       t.p, t.log_path, t.log_s1, t.ent_p0, t.r, t.q, t.cterm)
+                                       t.p, t.log_path, t.log_s1, t.ent_p0, t.r, t.q, t.cterm, RESCORED)
         return path, float(score)
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
                                first, nbrs, allowed, noise, hkeys,

@@ -1,12 +1,13 @@
 """Incremental beam scoring (issue 22) against the full-path kernel it replaces.
 
-With ``search.INCREMENTAL[0]`` on (off by default, see bapp.search), the beam search of
+With ``search.INCREMENTAL[0]`` on (the default, see bapp.search), the beam search of
 self-avoiding Shannon-form objectives (shannon, be_prior) scores each candidate from its
 parent's running state: the closed form of ``information._finish_sa``
 expanded in S (``_series_row``, ``_series_gain``), and selects with ``_select_fast``. The
 full-path kernel (``search.INCREMENTAL[0] = False``) is the reference: the series must agree
-with the closed form to 1e-12 relative wherever it is used, the selection must keep the same
-candidates in the same order, and every plan must be the same path with the same score.
+with the closed form within the error bound ``search._score_error`` the selection guards its
+tie boundaries with, the selection must keep the same candidates in the same order, and every
+plan must be the same path with the same score.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import pytest
 
 from bapp import search
 from bapp.information import SERIES_TERMS, _closed_form, _series_gain, _series_row, _tables_unchecked
-from bapp.search import Grid, _select, _select_fast, allowed_cells, beam_search, random_walk
+from bapp.search import Grid, _score_error, _select, _select_fast, allowed_cells, beam_search, random_walk
 
 
 def _series_score(t, path):
@@ -61,6 +62,71 @@ def test_series_equals_closed_form(objective, alpha, failure_model):
             worst = max(worst, abs(s - ref) / max(abs(ref), 1e-300))
     assert worst <= 1e-12, worst
     assert used >= 100  # the series does score most of the longer paths
+
+
+@pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
+def test_score_error_bounds_series_against_closed_form(failure_model):
+    """What the guarded selection relies on: wherever the series scores a path, it is within
+    _score_error of the closed form (hard maps included: near-certain cells, equal beliefs,
+    lethality near 1, long paths), and the bound is not so loose that it would send every
+    step to the closed form (it stays far below the tie tolerance of typical scores)."""
+    rng = np.random.default_rng(5)
+    worst, used, loose = 0.0, 0, []
+    for case in range(120):
+        n = 100
+        belief = rng.uniform(0, 1, n)
+        if case % 4 == 1:
+            belief = np.where(rng.random(n) < 0.8, rng.choice([1e-6, 1e-3, 0.999], n), belief)
+        if case % 4 == 2:
+            belief = np.round(belief, 1)
+        if case % 4 == 3:
+            belief = 0.5 * (1.0 + 1e-9 * rng.integers(0, 3, n))
+        lam = rng.uniform(0.05, 1.0, n) if case % 2 else np.full(n, float(rng.choice([0.3, 0.9, 0.999])))
+        t = _tables_unchecked(belief, lam, float(rng.uniform(0.001, 0.3)), "shannon", 1.0, failure_model)
+        for T in (2, 5, 10, 20, 40):
+            path = rng.choice(n, size=T, replace=False)
+            ref = _closed_form(path, T, t.log_path, t.log_s1, t.ent_p0, t.cterm, t.p, t.r, t.q)
+            s = _series_score(t, path)
+            if s < 0.0:
+                continue
+            used += 1
+            S = float(np.exp(t.log_s1[path].sum() + t.log_path))
+            bound = _score_error(S, s, t.ent_p0[path].sum(), t.cterm[path].sum(), T)
+            worst = max(worst, abs(s - ref) / bound)
+            loose.append(bound / max(abs(ref), 1e-300))
+    assert used >= 200
+    assert worst <= 1.0, worst
+    assert np.median(loose) < 1e-11  # 4 x the bound is the band: 1 % of TIE_REL at most for a median path
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_guarded_select_is_exact_or_declines(seed):
+    """Scores known only to within E of the true ones, selected with band 4 E: either the
+    selection declines (-1) or it keeps what the true scores keep, in the same order."""
+    rng = np.random.default_rng(500 + seed)
+    n, W = int(rng.integers(2, 600)), int(rng.integers(1, 70))
+    tol_step = search.TIE_REL
+    if seed % 3 == 0:  # gaps spread around the tolerance: many decisions near the edge
+        true = 1.0 - np.cumsum(rng.uniform(0.5 * tol_step, 1.5 * tol_step, n))[rng.permutation(n)]
+    elif seed % 3 == 1:
+        true = rng.integers(0, 5, n) * 0.2 + rng.uniform(-1e-12, 1e-12, n)
+    else:
+        true = rng.random(n)
+    E = float(rng.choice([1e-13, 1e-11, 1e-10]))
+    seen = rng.uniform(-E, E, n) + true
+    hashes = rng.integers(0, 2**62, n)
+    hashes[rng.random(n) < 0.2] = 7  # duplicates
+    noise = rng.random(max(n, 8))
+    key_a, key_b = np.empty(n), np.empty(n)
+    sel_a, sel_b = np.empty(W, dtype=np.int64), np.empty(W, dtype=np.int64)
+    h_a, h_b = np.empty(W, dtype=np.int64), np.empty(W, dtype=np.int64)
+    na = _select(true, hashes, n, search.TIE_REL, noise, key_a, sel_a, h_a, W)
+    nb = _select_fast(seen, hashes, n, search.TIE_REL, noise, key_b, sel_b, h_b, W, 4.0 * E)
+    if nb >= 0:
+        assert na == nb
+        assert (sel_a[:na] == sel_b[:nb]).all()
+    elif seed % 3 == 2:
+        pytest.fail("uniform scores put no decision within the band of the tolerance")
 
 
 def test_series_declines_where_it_cannot_vouch():
@@ -125,6 +191,8 @@ def test_incremental_plans_are_the_reference_plans(seed):
             belief = np.where(rng.random(rows * cols) < 0.6, rng.uniform(0, 0.02, rows * cols), belief)
         if case % 3 == 1:
             belief = np.round(belief, 1)  # equal beliefs: many tied candidates
+        if case % 6 == 2:  # beliefs a few 1e-9 apart: gains that differ by about the tie tolerance
+            belief = 0.5 * (1.0 + 1e-9 * rng.integers(0, 4, rows * cols))
         belief[base] = 0.0
         lam = rng.uniform(0.3, 1.0, rows * cols) if case % 2 else np.full(rows * cols, 0.9)
         fm = "per_path" if case % 4 == 0 else "per_step"
@@ -160,6 +228,6 @@ def test_incremental_kernel_is_the_one_used():
         search.INCREMENTAL[0] = was
 
 
-def test_reference_kernel_is_the_default():
-    """Until tie boundaries are verified against the series' error bound, plans use the reference."""
-    assert search.INCREMENTAL[0] is False
+def test_incremental_is_the_default():
+    """The guarded incremental beam plans by default (it gives the reference's plans)."""
+    assert search.INCREMENTAL[0] is True
