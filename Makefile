@@ -21,8 +21,11 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 run: $(STAMP)
 	$(VENV)/bin/bapp-run
 
+# the tests in TEST_JOBS processes (pytest-xdist; auto = one per core): make test's budget is
+# 5 minutes on 2 cores. TEST_JOBS=0 runs them in this process (for pdb, or to read their order).
+TEST_JOBS ?= auto
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_JOBS)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow

@@ -495,7 +495,7 @@ def _timed_run(tmp: str, name: str, workers: int, trials: int, extra=()) -> dict
     return {"seconds": wall, "peak_worker_rss_mb": box["peak"] / 2**20, **_timeline(timeline, t0, wall, workers)}
 
 
-def bench_workers(trials=50, pairs=5, extra=()):
+def bench_workers(trials=50, pairs=5, extra=(), few_run=True):
     """Wall time of the default experiment (sig, 10x10, 100 rounds) with 1 and 2 workers, and
     the peak resident memory of one worker process (at `trials` and at trials // 5).
 
@@ -518,8 +518,9 @@ def bench_workers(trials=50, pairs=5, extra=()):
                 "runs_seconds": [r["seconds"] for r in rs],
                 "peak_worker_rss_mb": max(r["peak_worker_rss_mb"] for r in rs),
                 "runs": rs}
-        few = max(2, trials // 5)
-        out[f"workers2_trials{few}"] = _timed_run(tmp, f"w2n{few}", 2, few, extra)
+        if few_run:  # the peak memory at fewer trials (not in the tiny run: the same code path)
+            few = max(2, trials // 5)
+            out[f"workers2_trials{few}"] = _timed_run(tmp, f"w2n{few}", 2, few, extra)
     per_pair = [a["seconds"] / b["seconds"] for a, b in zip(runs[1], runs[2])]
     contention = [b["mean_trial_s"] / a["mean_trial_s"] for a, b in zip(runs[1], runs[2])]
     out["speedup_2_vs_1"] = statistics.median(per_pair)
@@ -532,12 +533,12 @@ def bench_workers(trials=50, pairs=5, extra=()):
     return out
 
 
-def _ceiling_once(procs: int, trials: int, strict: bool = True) -> float:
+def _ceiling_once(procs: int, trials: int, strict: bool = True, delay: float = 3.0) -> float:
     """Seconds from a common start until each of `procs` processes has run trials
     0 .. trials-1 (the same work in each, so no process waits for a longer share).
     ``strict`` False: a process that warmed up late is timed anyway (the tiny run of the test)."""
     root = Path(__file__).resolve().parent.parent
-    start = time.time() + 3.0  # after every process has imported and warmed up
+    start = time.time() + delay  # after every process has imported and warmed up
     cmd = [sys.executable, "-m", "benchmarks._ceiling", f"{start:.6f}", str(trials)]
     running = [subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, text=True) for _ in range(procs)]
     spans = []
@@ -547,11 +548,11 @@ def _ceiling_once(procs: int, trials: int, strict: bool = True) -> float:
             raise RuntimeError("benchmarks._ceiling failed")
         spans.append(tuple(float(x) for x in out.split()))
     if strict and max(b for b, _ in spans) > start + 0.1:  # a late starter would not have run side by side
-        raise RuntimeError("benchmarks._ceiling: a process warmed up for more than 3 s; rerun")
+        raise RuntimeError(f"benchmarks._ceiling: a process warmed up for more than {delay:g} s; rerun")
     return max(e for _, e in spans) - start
 
 
-def bench_ceiling(trials=8, pairs=5, strict=True):
+def bench_ceiling(trials=8, pairs=5, strict=True, delay=3.0):
     """What two cores give the trial work itself, with no runner: one process running
     `trials` trials alone, against two processes running them each at the same time. The
     speed-up is 2 x alone / together, per alternating pair (median reported); it bounds what
@@ -559,7 +560,7 @@ def bench_ceiling(trials=8, pairs=5, strict=True):
     alone, together = [], []
     for k in range(pairs):
         for procs in ((1, 2) if k % 2 == 0 else (2, 1)):
-            (alone if procs == 1 else together).append(_ceiling_once(procs, trials, strict))
+            (alone if procs == 1 else together).append(_ceiling_once(procs, trials, strict, delay))
     ratios = [2 * a / b for a, b in zip(alone, together)]
     return {"trials_per_process": trials, "alone_s": alone, "two_at_once_s": together,
             "speedup_per_pair": ratios, "speedup": statistics.median(ratios)}
@@ -597,10 +598,10 @@ def main(argv=None) -> int:
         results["plan_seconds_10x10_beam64"] = results["targets"]["plans_s"]
         results["team_round_seconds_20x20_15_tid"] = bench_team_round(repeat=1)
         results["first_call_seconds"] = {**bench_first_call(labels=("warm",)), "cold": math.nan}
-        results["runner_default_experiment"] = bench_workers(trials=3, pairs=1, extra=("rounds=2",))
-        results["two_cores_without_runner"] = bench_ceiling(trials=1, pairs=1, strict=False)
+        results["runner_default_experiment"] = bench_workers(trials=3, pairs=1, extra=("rounds=2",), few_run=False)
+        results["two_cores_without_runner"] = bench_ceiling(trials=1, pairs=1, strict=False, delay=1.0)
         results["joint_belief"] = bench_joint(tiny=True)
-        results["scaling"] = bench_scaling(sides=(6,), teams=(2,), threads=(1, 2), rounds=1, plan_reps=1,
+        results["scaling"] = bench_scaling(sides=(6,), teams=(2,), threads=(2,), rounds=1, plan_reps=1,
                                            plan_sides=(6, 8, 12), figure_path=str(out / "bench_scaling.png"))
     else:
         results["scoring_paths_per_s_T15"] = bench_scoring()

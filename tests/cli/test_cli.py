@@ -51,6 +51,7 @@ def test_smoke_run_writes_spec_rows_and_prints_a_summary(tmp_path):
     assert meta["config"]["experiment"] == "smoke" and meta["config"]["runner"]["start_method"] == "spawn"
 
 
+@pytest.mark.slow  # make test's 5-minute budget; CI runs it in make test-slow
 def test_multirun_module_and_script_agree(tmp_path):
     a = cli(["-m", "+experiment=smoke", "workers=1", "results_dir=a"], cwd=tmp_path, module=True)
     assert a.returncode == 0, a.stderr

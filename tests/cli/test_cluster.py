@@ -24,6 +24,7 @@ from conftest import fake_spec, fake_trial_slow, subprocess_env
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
 
 
+@pytest.mark.slow  # make test's 5-minute budget; CI runs it in make test-slow
 def test_four_concurrent_jobs_store_every_row_exactly_once(tmp_path):
     """4 bapp-run processes with different configs write one part file per trial into the same
     results_dir at the same time: each (config, trial, round, robot) is in exactly one file,

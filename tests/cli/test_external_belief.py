@@ -59,6 +59,7 @@ def _run(args, tmp_path, site):
 SMALL = ["trials=2", "rounds=6", "workers=1", "runner.progress=false"]
 
 
+@pytest.mark.slow  # make test's 5-minute budget; CI runs it in make test-slow
 def test_the_documented_model_runs_through_bapp_run(tmp_path):
     before = _digest(REPO / "bapp")
     site = _site(tmp_path, "stubborn = mybelief:Stubborn")

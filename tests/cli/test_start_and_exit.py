@@ -133,6 +133,7 @@ def test_quick_exit_waits_for_what_is_still_running(tmp_path):
     assert (tmp_path / "finished.txt").read_text() == "done"
 
 
+@pytest.mark.slow  # make test's 5-minute budget; CI runs it in make test-slow
 def test_python_m_bapp_cli_runs_under_cprofile(tmp_path):
     """`python -m cProfile -m bapp.cli` used to fail (NameError) resolving the schema of the
     copy of the CLI module that cProfile executes; that copy now only hands over."""

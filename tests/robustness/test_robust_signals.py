@@ -334,6 +334,7 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
     return stats
 
 
+@pytest.mark.slow  # make test's 5-minute budget; CI runs it in make test-slow
 def test_sigkill_at_random_moments_a_few_times(tmp_path):
     stats = kill_and_resume(tmp_path, kills=3, seed=1, trials=300)
     assert stats["kills"] >= 2, stats
