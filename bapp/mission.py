@@ -215,13 +215,23 @@ def model_malfunction(kind: str, cfg: MissionConfig) -> float:
     return _world.malfunction_of(kind, cfg)
 
 
-def warm_up() -> None:
+def warm_up(everything: bool = False) -> None:
     """Plan a tiny mission with every registered planner, so that this process has loaded the compiled
     kernels (numba's disk cache, about 0.4 s) before its first real trial.
 
     The runner calls it in each worker while the parent is still starting up. It touches no
     state a trial reads: every trial seeds its own generators from (seed, trial).
+    ``everything``: also the joint belief (with Std-ITP's mutual_info objective), the be_literal
+    objective and the per_path failure model, so that numba's cache holds every kernel; the
+    Makefile's install step runs this once (about 45 s on a fresh checkout), so that tests and
+    first runs in several processes do not each compile the same kernels at once.
     """
+    small = {"grid": {"rows": 4, "cols": 4}, "rounds": 2, "path_length": 3}
     for name in planner_names():
-        simulate(MissionConfig.from_dict({"grid": {"rows": 4, "cols": 4}, "rounds": 2, "path_length": 3,
-                                          "team": {"explorers": 2}, "planner": {"name": name}}), seed=0, trial=0)
+        simulate(MissionConfig.from_dict({**small, "team": {"explorers": 2}, "planner": {"name": name}}), seed=0,
+                 trial=0)
+    if everything:
+        for extra in ({"belief": {"model": "joint"}, "planner": {"name": "tid"}},
+                      {"belief": {"model": "joint"}, "planner": {"name": "std_itp", "objective": "mutual_info"}},
+                      {"planner": {"name": "sig", "objective": "be_literal"}, "world": {"failure_model": "per_path"}}):
+            simulate(MissionConfig.from_dict({**small, **extra}), seed=0, trial=0)
