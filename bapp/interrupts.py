@@ -23,6 +23,7 @@ Standard library only, so the console script can use it before anything heavy is
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 from typing import Iterator, Optional
@@ -49,16 +50,41 @@ def exit_code(exc: BaseException) -> int:
 _ARRIVED = [0, signal.SIGINT]  # signals seen by the raising handlers; the last one's number
 
 
-def _raise_terminated(signum, frame):
+def _in_finalizer(frame) -> bool:
+    """Whether ``frame`` runs inside an object's ``__del__`` (at any depth)."""
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _redeliver_later(signum: int) -> None:
+    """Send ``signum`` to this process again in 10 ms, from a helper thread."""
+    timer = threading.Timer(0.01, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
+
+
+def _raise(exc_type, signum, frame):
     _ARRIVED[0] += 1
     _ARRIVED[1] = signum
-    raise Terminated()
+    if _in_finalizer(frame):
+        # Python prints and drops an exception raised in __del__ ("Exception ignored in ..."): a
+        # signal landing while a finalizer runs (numba's LLVM objects are disposed in one) would
+        # leave a traceback on stderr and only the count above. Send it again once the
+        # finalizer has returned (a few bytecodes later), where it is raised as usual.
+        _redeliver_later(signum)
+        return
+    raise exc_type()
+
+
+def _raise_terminated(signum, frame):
+    _raise(Terminated, signum, frame)
 
 
 def _raise_interrupt(signum, frame):
-    _ARRIVED[0] += 1
-    _ARRIVED[1] = signum
-    raise KeyboardInterrupt()
+    _raise(KeyboardInterrupt, signum, frame)
 
 
 def arrivals() -> int:

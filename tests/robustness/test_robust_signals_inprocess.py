@@ -204,3 +204,33 @@ def test_interrupts_again_and_again_then_resume_give_the_uninterrupted_rows(tmp_
     a, b = results.load(tmp_path / "ref", strict=True), results.load(tmp_path / "r", strict=True)
     cols = [c for c in a.columns if c not in ("path_cells",)]
     pd.testing.assert_frame_equal(a[cols].reset_index(drop=True), b[cols].reset_index(drop=True))
+
+
+# ---------------------------------------------------------------------- inside a finalizer
+@pytest.mark.parametrize("sig, exc", [(signal.SIGTERM, interrupts.Terminated), (signal.SIGINT, KeyboardInterrupt)])
+def test_a_signal_inside_a_finalizer_is_raised_after_it(monkeypatch, sig, exc):
+    """Python drops an exception raised in ``__del__`` and prints "Exception ignored in ...": a
+    signal landing while a finalizer runs (numba disposes its LLVM objects in one; a make
+    test-slow run caught SIGTERM there) must neither print that nor be lost, but be raised
+    once the finalizer has returned."""
+    dropped = []
+    monkeypatch.setattr("sys.unraisablehook", dropped.append)
+    ran = []
+
+    class Finalized:
+        def __del__(self):
+            os.kill(os.getpid(), sig)
+            total = 0
+            for k in range(20000):  # bytecodes: the handler runs at one of them, inside __del__
+                total += k
+            ran.append(total)
+
+    with _cli_handlers():
+        before = interrupts.arrivals()
+        with pytest.raises(exc):
+            obj = Finalized()
+            del obj
+            time.sleep(2.0)  # the signal is sent again 10 ms after the finalizer saw it
+    assert ran == [sum(range(20000))]  # the finalizer ran to its end
+    assert dropped == []
+    assert interrupts.arrivals() - before == 2  # seen in the finalizer, then raised
