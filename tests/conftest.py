@@ -9,6 +9,7 @@ workers and by CLI subprocesses as ``<module>:<name>`` (see ``fake_spec``).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import time
@@ -124,3 +125,13 @@ def _signals_as_at_start():
     yield
     for s, h in saved.items():
         signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+def tree_digest(root: Path) -> str:
+    """One hash of every file under ``root`` (names and bytes; __pycache__ left out): a test that
+    installs a plug-in checks with it that bapp's own tree is left as it was."""
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and "__pycache__" not in p.parts:
+            h.update(str(p.relative_to(root)).encode() + p.read_bytes())
+    return h.hexdigest()

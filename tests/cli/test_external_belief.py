@@ -6,7 +6,6 @@ file of ``bapp/``; a broken one breaks only the runs that select it.
 
 from __future__ import annotations
 
-import hashlib
 import re
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from bapp import beliefs, results
 from bapp.config import ConfigError
 from bapp.mission import simulate
 from configs import mission_config
-from conftest import REPO, subprocess_env
+from conftest import REPO, subprocess_env, tree_digest
 
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
 
@@ -42,14 +41,6 @@ def _site(tmp_path: Path, entry: str, module: str = "") -> Path:
     return site
 
 
-def _digest(root: Path) -> str:
-    h = hashlib.sha256()
-    for p in sorted(root.rglob("*")):
-        if p.is_file() and "__pycache__" not in p.parts:
-            h.update(str(p.relative_to(root)).encode() + p.read_bytes())
-    return h.hexdigest()
-
-
 def _run(args, tmp_path, site):
     env = subprocess_env()
     env["PYTHONPATH"] = f"{site}:{env['PYTHONPATH']}"
@@ -61,7 +52,7 @@ SMALL = ["trials=2", "rounds=6", "workers=1", "runner.progress=false"]
 
 @pytest.mark.slow  # make test's 5-minute budget; CI runs it in make test-slow
 def test_the_documented_model_runs_through_bapp_run(tmp_path):
-    before = _digest(REPO / "bapp")
+    before = tree_digest(REPO / "bapp")
     site = _site(tmp_path, "stubborn = mybelief:Stubborn")
     p = _run(["belief.model=stubborn", "results_dir=own", *SMALL], tmp_path, site)
     assert p.returncode == 0, p.stderr
@@ -78,7 +69,7 @@ def test_the_documented_model_runs_through_bapp_run(tmp_path):
     cols = ["trial", "round", "robot", "failed", "entropy", "robots_lost", "brier", "logloss"]
     assert tracked[cols].equals(plain[cols])  # tracking changes no decision
     assert [list(c) for c in tracked["path_cells"]] == [list(c) for c in plain["path_cells"]]
-    assert _digest(REPO / "bapp") == before
+    assert tree_digest(REPO / "bapp") == before
 
 
 def test_a_broken_model_breaks_only_the_runs_that_select_it(tmp_path):

@@ -9,7 +9,6 @@ The others check that a broken plug-in breaks only the commands that select it.
 
 from __future__ import annotations
 
-import hashlib
 import re
 import shlex
 import subprocess
@@ -20,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from bapp import results
-from conftest import REPO, subprocess_env
+from conftest import REPO, subprocess_env, tree_digest
 
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
 BAPP_FIGURES = str(Path(sys.executable).parent / "bapp-figures")
@@ -63,14 +62,6 @@ def _shell(command: str, cwd: Path, site: Path, extra: list[str] = (), **env) ->
     return subprocess.run(argv, cwd=cwd, env=_env(site, **env), capture_output=True, text=True, timeout=600)
 
 
-def _digest(root: Path) -> str:
-    h = hashlib.sha256()
-    for p in sorted(root.rglob("*")):
-        if p.is_file() and "__pycache__" not in p.parts:
-            h.update(str(p.relative_to(root)).encode() + p.read_bytes())
-    return h.hexdigest()
-
-
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """The walkthrough's package, written from the document and installed by its pip command."""
@@ -92,7 +83,7 @@ def installed(tmp_path_factory):
 
 def test_the_walkthrough_installs_a_planner_chosen_by_name_with_its_shipped_defaults(installed):
     root, site, commands = installed
-    before = _digest(REPO / "bapp")
+    before = tree_digest(REPO / "bapp")
     show, run, sweep = commands
     p = _shell(show, root, site)  # bapp-run --cfg job planner=greedy
     assert p.returncode == 0, p.stderr
@@ -106,7 +97,7 @@ def test_the_walkthrough_installs_a_planner_chosen_by_name_with_its_shipped_defa
     p = _shell(run.replace("width=4", "width=0"), root, site, ["results_dir=res", *SMALL])
     assert p.returncode == 2 and p.stderr.strip() == "bapp-run: error: planner.width=0: must be an integer >= 1"
     assert "-m +experiment=fig3 planner=random,std_itp,sig,tid,greedy" in sweep
-    assert _digest(REPO / "bapp") == before
+    assert tree_digest(REPO / "bapp") == before
 
 
 PRESET = """\
