@@ -121,6 +121,10 @@ class ClaimCell:
     last: Optional[object] = None  # the claim at the latest look
     decision: Optional[object] = None  # the sequential decision
     requirements: list = field(default_factory=list)  # with the sequential comparisons
+    # undecided comparisons that no paired trial measures at the latest look (a metric no trial
+    # reached, such as rounds to 50 % entropy when no trial gets there): more trials of the same
+    # settings are not run for them (they stay undecided, "not measurable")
+    unmeasured: set = field(default_factory=set)
 
 
 def _labels(key: str) -> tuple[Optional[float], str, str]:
@@ -207,6 +211,8 @@ def update(cell: ClaimCell, claim, share: float) -> None:
                 comps.append(verdicts.sequential(c, share, cell.frozen.get(c.key)))
         reqs.append(verdicts.Requirement(r.label, tuple(comps), r.mode))
     decision = verdicts.decide(reqs)
+    cell.unmeasured = {c.key for r in claim.requirements for c in r.comparisons
+                       if c.n == 0 and c.key not in cell.decided}
     for r in reqs:
         for c in r.comparisons:
             cell.frozen[c.key] = c
@@ -218,20 +224,23 @@ def update(cell: ClaimCell, claim, share: float) -> None:
 
 
 def needed(cells: list[ClaimCell]) -> set[str]:
-    """Config hashes an undecided comparison needs."""
+    """Config hashes an undecided comparison needs (one that some paired trial measures: with none
+    at this look, the metric is out of reach of these settings, and more trials would only repeat
+    that at a far larger cost)."""
     out = set()
     for cell in cells:
         for r in cell.requirements:
             for c in r.comparisons:
-                if c.key not in cell.decided:
+                if c.key not in cell.decided and c.key not in cell.unmeasured:
                     _, b, a = _labels(c.key)
                     out |= {cell.hash_of(c.key, b), cell.hash_of(c.key, a)}
     return out
 
 
-def undecided_count(cells) -> tuple[int, int]:
+def undecided_count(cells) -> tuple[int, int, int]:
+    """(undecided, all, not measurable) comparisons."""
     total = sum(len(r.comparisons) for c in cells for r in c.requirements)
-    return total - sum(len(c.decided) for c in cells), total
+    return total - sum(len(c.decided) for c in cells), total, sum(len(c.unmeasured) for c in cells)
 
 
 # ---------------------------------------------------------------------- running trials
@@ -310,9 +319,10 @@ def decide_all(p: Plan, run: Callable = run_trials, log: Callable = _log) -> dic
                 cell.fixed = claim
             update(cell, claim, share)
         looks_done = k + 1
-        left, total = undecided_count(cells)
+        left, total, unmeasured = undecided_count(cells)
         active = needed(cells)
-        log(f"look {k + 1}/{len(p.schedule.looks)} at {n} trials: {left} of {total} comparisons still undecided; "
+        log(f"look {k + 1}/{len(p.schedule.looks)} at {n} trials: {left} of {total} comparisons still undecided"
+            + (f" ({unmeasured} not measurable: no paired trial has the metric)" if unmeasured else "") + "; "
             f"{len(active)} of {len(jobs)} configurations continue ({time.time() - t0:.0f} s)")
         done = not active or k + 1 == len(p.schedule.looks)
         doc = document(p, cells, n_of, looks_done, time.time() - t0, complete=done)
@@ -345,6 +355,7 @@ def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -
                               "interval95": [_f(lo), _f(hi)], "interval90": [_f(tlo), _f(thi)],
                               "margin": _f(x.margin), "p_better": _f(x.p_better), "p_worse": _f(x.p_worse),
                               "p_equivalent": _f(x.p_equiv), "outcome": c.decided.get(x.key, verdicts.UNDECIDED),
+                              "measurable": x.key not in c.unmeasured,
                               "half_width": _f(x.half_width), "mde80": _f(x.mde80)})
         verdict = c.decision.verdict
         if c.claim == "scaling":  # the speed-up band is read on the last look's rows (report.claim_scaling)
@@ -419,6 +430,12 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
         row += ["–".join(map(str, (tr[0], tr[-1]))) if len(tr) > 1 else str(tr[0])]
         rows.append(row)
     lines += ["## Verdicts", ""] + _table(rows, head)
+    blind = [c["key"] for e in doc["entries"] for c in e["comparisons"] if not c.get("measurable", True)]
+    if blind:
+        lines += ["", f"Not measurable: {len(blind)} comparison(s) ({', '.join(sorted(set(blind))[:6])}"
+                  + (", …" if len(set(blind)) > 6 else "") + ") had no paired trial with the metric at the "
+                  "trials run (a level no trial reached), so no further trials were run for them; they stay "
+                  "undecided. A longer run (more rounds) is what would measure them, not more trials."]
     if adj:
         decided = sum(e["verdict_adjusted"] != "undecided" for e in doc["entries"])
         lines += ["", f"Decided cells after Benjamini-Hochberg (q = 0.05): {decided} of {len(doc['entries'])}; "
@@ -431,7 +448,7 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
                 lo, hi = c["interval95"]
                 crow.append([c["key"], _g(c["estimate"]) + f" [{_g(lo)}, {_g(hi)}]", f"±{_g(c['margin'])}",
                              str(c["n"]), f"{_g(c['p_better'])} / {_g(c['p_worse'])} / {_g(c['p_equivalent'])}",
-                             c["outcome"]])
+                             c["outcome"] if c.get("measurable", True) else f"{c['outcome']}: not measurable"])
             lines += _table(crow, ["comparison (advantage of the claimed winner)", "estimate [95 % t CI]", "margin δ",
                                    "paired trials", "sequential p: better / worse / equivalent", "outcome"])
     lines += ["", "## How often these verdicts are wrong", ""] + calibration_lines(cal)

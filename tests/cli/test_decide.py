@@ -79,6 +79,30 @@ def test_a_decided_comparison_is_frozen_and_its_configurations_stop():
     assert cell.decided[big.key] == v.BETTER and cell.frozen[big.key] is first
 
 
+def test_a_comparison_no_trial_measures_runs_no_more_trials_and_stays_undecided():
+    from bapp import verdicts as v
+
+    cell = decide.ClaimCell("scaling", {}, None, lambda key, label: label)
+    never = v.compare([], 2.0, key="rounds_to_half:3-15")  # no trial reached the level
+    assert never.n == 0
+
+    class C:
+        requirements = [v.Requirement(never.key, (never,))]
+
+    decide.update(cell, C, share=0.5)
+    assert cell.decided == {} and cell.unmeasured == {never.key}
+    assert decide.needed([cell]) == set()
+    assert decide.undecided_count([cell]) == (1, 1, 1)
+    # some trials reach it at a later look: it is measured, and its configurations continue
+    some = v.compare([3.0, -1.0, 2.0], 2.0, key=never.key)
+
+    class D:
+        requirements = [v.Requirement(some.key, (some,))]
+
+    decide.update(cell, D, share=0.5)
+    assert cell.unmeasured == set() and decide.needed([cell]) == {"3", "15"}
+
+
 def test_groups_cover_exactly_the_active_configurations():
     from types import SimpleNamespace as S
 
@@ -100,3 +124,22 @@ def test_the_report_states_how_often_the_verdicts_are_wrong():
     lines = "\n".join(decide.calibration_lines(cal))
     assert "| tid_fastest | sequential | 3 of 200 | 1.5 % [0.3, 4.3] | 40 |" in lines
     assert "make calibrate" in "\n".join(decide.calibration_lines(None))
+
+
+@pytest.mark.slow
+def test_fig5a_with_too_few_rounds_stops_after_one_look_and_says_why(tmp_path, capsys):
+    # 2 rounds of 3 steps on 8x8: no team gets its map to half its entropy
+    args = ["experiment=fig5a", "rounds=2", "grid.rows=8", "grid.cols=8", "path_length=3", "trials=5",
+            "decide.max_trials=20", "workers=1", f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
+    looks = []
+
+    def run(jobs, n, results_dir):
+        looks.append(n)
+        return decide.run_trials(jobs, n, results_dir)
+
+    doc = decide.decide_all(decide.plan(args), run=run)
+    assert looks == [5]
+    (e,) = doc["entries"]
+    assert e["verdict"] == "undecided" and [c["measurable"] for c in e["comparisons"]] == [False]
+    assert "not measurable" in capsys.readouterr().err
+    assert "undecided: not measurable" in (tmp_path / "out" / "REPORT.md").read_text()
