@@ -81,26 +81,26 @@ def array_digest(arr: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def check_writable(results_dir: str | Path, create: bool = True) -> Path:
+def check_writable(results_dir: str | Path, create: bool = True, key: str = "results_dir") -> Path:
     """Prove that ``results_dir`` can be written: create it if needed (``create``) and write a
     probe file there. With ``create=False`` nothing is created: the directory, or the nearest
     existing folder it would be created in, must be a writable directory (validation before a
     run, which must leave no trace when a later check refuses). Raise ConfigError naming the
-    key otherwise."""
+    key otherwise (``key``: the config key the path came from)."""
     d = Path(results_dir).expanduser()
     try:
         if d.exists() and not d.is_dir():
-            raise ConfigError(f"results_dir={str(results_dir)!r}: exists and is not a directory; "
+            raise ConfigError(f"{key}={str(results_dir)!r}: exists and is not a directory; "
                               "allowed: a writable directory")
         if not create:
             parent = d
             while not parent.exists() and parent != parent.parent:
                 parent = parent.parent
             if not parent.is_dir():
-                raise ConfigError(f"results_dir={str(results_dir)!r}: {str(parent)!r} is not a directory; "
+                raise ConfigError(f"{key}={str(results_dir)!r}: {str(parent)!r} is not a directory; "
                                   "allowed: a writable directory")
             if not os.access(parent, os.W_OK | os.X_OK):
-                raise ConfigError(f"results_dir={str(results_dir)!r}: cannot write in {str(parent)!r} "
+                raise ConfigError(f"{key}={str(results_dir)!r}: cannot write in {str(parent)!r} "
                                   "(permission denied); allowed: a writable directory")
             return d
         d.mkdir(parents=True, exist_ok=True)
@@ -111,7 +111,7 @@ def check_writable(results_dir: str | Path, create: bool = True) -> Path:
         raise
     except OSError as exc:
         raise ConfigError(
-            f"results_dir={str(results_dir)!r}: cannot write there ({exc.strerror or type(exc).__name__}); "
+            f"{key}={str(results_dir)!r}: cannot write there ({exc.strerror or type(exc).__name__}); "
             "allowed: a writable directory"
         ) from None
     return d

@@ -50,6 +50,10 @@ class BadInput(Exception):
     """One line naming the key, the value and what is allowed."""
 
 
+class ReportUnwritable(Exception):
+    """REPORT.md or verdicts.json could not be written after a look (one line)."""
+
+
 def _log(msg: str) -> None:
     print(f"[{PROG}] {msg}", file=sys.stderr, flush=True)
 
@@ -87,6 +91,7 @@ def plan(argv: list[str]) -> Plan:
         raise BadInput(str(exc)) from None
     if not jobs:
         raise BadInput(f"{' '.join(argv)}: composes no job")
+    _check_labels(exps[-1], jobs)
     resolved = jobs[0].resolved
     dec = resolved.get("decide", {}) or {}
     try:
@@ -101,8 +106,35 @@ def plan(argv: list[str]) -> Plan:
         schedule = verdicts.Schedule.doubling(first, max_trials, dec.get("spending", "obf"))
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    out = Path(dec.get("out") or f"outputs/decide/{exps[-1]}")
+    out = Path(dec.get("out") or f"outputs/decide/{exps[-1]}").expanduser()
+    from bapp.errors import ConfigError
+    from bapp.io import check_writable
+
+    try:  # before any trial: a report that cannot be written would waste the whole run
+        check_writable(out, create=True, key="decide.out")
+    except ConfigError as exc:
+        raise BadInput(str(exc)) from None
     return Plan(argv, exps[-1], jobs, schedule, margins, out, jobs[0].results_dir)
+
+
+#: what every cell of an experiment's claims compares: the planners of the Fig. 3 claims, the
+#: team sizes of the Fig. 5 claims (report.claim_scaling, report.claim_budget)
+NEEDED = {"fig3": ("planner", "planner", ("random", "sig", "std_itp", "tid")),
+          "fig5a": ("team.explorers", "explorers", (3, 5, 7, 15)),
+          "fig5b": ("team.explorers", "explorers", (3, 5, 7, 15))}
+
+
+def _check_labels(experiment: str, jobs) -> None:
+    """Refuse, before any trial, a sweep narrowed so that a claim lacks one of its labels."""
+    kind = "fig3" if CLAIM_SETS[experiment][0] not in ("scaling", "budget") else \
+        ("fig5a" if CLAIM_SETS[experiment][0] == "scaling" else "fig5b")
+    key, field_, want = NEEDED[kind]
+    have = {(j.resolved["planner"]["name"] if field_ == "planner" else j.resolved["team"]["explorers"]) for j in jobs}
+    missing = [w for w in want if w not in have]
+    if missing:
+        raise BadInput(f"{key}={','.join(map(str, sorted(have)))}: the claims of experiment={experiment} "
+                       f"compare {key} {', '.join(map(str, want))} in every cell; allowed: a sweep over all of them "
+                       f"(the preset's own; missing: {', '.join(map(str, missing))})")
 
 
 # ---------------------------------------------------------------------- claims on the rows
@@ -390,9 +422,14 @@ def _plain(v):
 def write(p: Plan, doc: dict, cells, quiet: bool = False) -> None:
     from bapp.results import write_json_atomic
 
-    p.out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(p.out / "verdicts.json", doc)
-    (p.out / "REPORT.md").write_text(render(doc), encoding="utf-8")
+    text = render(doc)
+    try:
+        p.out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(p.out / "verdicts.json", doc)
+        (p.out / "REPORT.md").write_text(text, encoding="utf-8")
+    except OSError as exc:  # checked writable before the first trial; the disk filled up or the folder went away
+        raise ReportUnwritable(f"decide.out={str(p.out)!r}: cannot write the report ({exc.strerror or type(exc).__name__}); "
+                               "finished trials are kept; run the same command again") from None
     if not quiet:
         _log(f"wrote {p.out / 'REPORT.md'} and {p.out / 'verdicts.json'}")
 
@@ -486,6 +523,8 @@ def calibration_lines(cal: Optional[dict]) -> list[str]:
 
 
 def main(argv=None) -> int:
+    from bapp.figures.data import MissingDataError
+
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__)
@@ -502,6 +541,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; finished trials are kept; run the same command again to resume", file=sys.stderr)
         return 130
+    except MissingDataError as exc:  # rows a claim needs are not on disk after the runner returned
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except ReportUnwritable as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -18,6 +18,10 @@ TINY = ["experiment=fig3", "rounds=3", "grid.rows=4", "grid.cols=4", "path_lengt
     (["experiment=fig3", "decide.spending=x"], "decide.spending='x': allowed: obf, pocock"),
     (["experiment=fig3", "report.margins.robots_lost=0"], "report.margins.robots_lost=0.0: must be a finite number > 0"),
     ([], "experiment: missing"),
+    (["experiment=fig3", "planner=sig,tid"], "planner=sig,tid: the claims of experiment=fig3 compare planner random, sig"),
+    (["experiment=atlas", "planner=tid"], "(the preset's own; missing: random, sig, std_itp)"),
+    (["experiment=fig5a", "team.explorers=3,15"], "team.explorers=3,15: the claims of experiment=fig5a compare"),
+    (["experiment=fig5b", "team.explorers=15"], "missing: 3, 5, 7)"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, line, capsys, tmp_path):
     assert decide.main([*args, f"results_dir={tmp_path}"]) == 2
@@ -143,3 +147,30 @@ def test_fig5a_with_too_few_rounds_stops_after_one_look_and_says_why(tmp_path, c
     assert e["verdict"] == "undecided" and [c["measurable"] for c in e["comparisons"]] == [False]
     assert "not measurable" in capsys.readouterr().err
     assert "undecided: not measurable" in (tmp_path / "out" / "REPORT.md").read_text()
+
+
+def test_an_unwritable_report_folder_is_refused_before_any_trial(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    for out in (blocker, blocker / "sub"):
+        assert decide.main(["experiment=fig3", f"results_dir={tmp_path / 'r'}", f"decide.out={out}"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"bapp-decide: error: decide.out='{out}'")
+    assert not (tmp_path / "r").exists()  # no trial ran
+
+
+def test_a_report_that_cannot_be_written_after_a_look_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
+    import errno
+
+    from bapp import results
+
+    def full(path, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(results, "write_json_atomic", full)
+    args = [*TINY, "decide.max_trials=5", f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
+    assert decide.main(args) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == (f"bapp-decide: error: decide.out='{tmp_path / 'out'}': cannot write the report "
+                       "(No space left on device); finished trials are kept; run the same command again")
+    assert not any("Traceback" in line for line in err)
