@@ -19,8 +19,10 @@ Exit codes: 0 done, 1 the runner failed, 2 bad input (one line naming the key).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -297,6 +299,33 @@ def _groups(jobs) -> list[list[str]]:
     return [[f"{k}={v}" for k, v in g.items()] for g in groups]
 
 
+def _run_runner(cmd: list) -> subprocess.CompletedProcess:
+    """Run bapp-run and wait for it, also when this process is interrupted.
+
+    subprocess.run kills its child 0.25 s after a Ctrl-C; bapp-run needs longer to write the
+    trials it has finished, so an interrupt is passed on to it (a signal to the process group
+    has already reached it; bapp-run takes a repeated one in its stride) and its exit awaited."""
+    from bapp import interrupts
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
+    try:
+        return subprocess.CompletedProcess(cmd, proc.wait())
+    except KeyboardInterrupt as exc:
+        interrupts.stay_deaf()  # a second Ctrl-C must not cut the wait short
+        with contextlib.suppress(OSError):
+            proc.send_signal(int(getattr(exc, "signum", signal.SIGINT)))
+        try:
+            proc.wait(timeout=_RUNNER_GRACE)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise
+
+
+#: seconds an interrupted bapp-run gets to write its finished trials before it is killed
+_RUNNER_GRACE = 120.0
+
+
 def run_trials(jobs, n: int, results_dir) -> int:
     """Ask the runner for trials 0..n-1 of ``jobs`` (those not on disk); its exit code."""
     from bapp.results import done_trials
@@ -307,7 +336,11 @@ def run_trials(jobs, n: int, results_dir) -> int:
     for lines in _groups(todo):
         cmd = [sys.executable, "-m", "bapp.cli", "-m", *lines, f"trials={n}"]
         _log("running: " + " ".join(cmd[3:]))
-        proc = subprocess.run(cmd, stdout=subprocess.DEVNULL)
+        proc = _run_runner(cmd)
+        if proc.returncode in (130, 143, -2, -15):  # SIGINT / SIGTERM: the runner was interrupted
+            _log(f"interrupted (the runner's exit {proc.returncode}); finished trials are kept; "
+                 "run the same command again to resume")
+            return 130 if proc.returncode in (130, -2) else 143
         if proc.returncode != 0:
             _log(f"the runner failed (exit {proc.returncode}); finished trials are kept; run the same command again")
             return proc.returncode
@@ -534,13 +567,17 @@ def main(argv=None) -> int:
     except BadInput as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    from bapp import interrupts
+
+    interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:
         decide_all(p)
     except SystemExit as exc:
         return int(exc.code or 1)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        interrupts.stay_deaf()
         print(f"{PROG}: interrupted; finished trials are kept; run the same command again to resume", file=sys.stderr)
-        return 130
+        return interrupts.exit_code(exc)
     except MissingDataError as exc:  # rows a claim needs are not on disk after the runner returned
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1

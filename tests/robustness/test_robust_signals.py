@@ -417,3 +417,31 @@ def test_ctrl_c_while_hydra_composes_is_an_interrupt_not_an_error(tmp_path, monk
     assert "interrupted;" in err and "resume with:" in err
     assert "error" not in err and "Traceback" not in err
     assert not results.part_files(tmp_path / "r")  # stopped before any trial
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path, sig, code):
+    """bapp-decide runs its looks through bapp-run; a signal to the group (Ctrl-C at a terminal)
+    stops both, keeps the finished trials, and says so once: no "the runner failed", no traceback."""
+    marks = tmp_path / "done"
+    marks.mkdir()
+    args = ["experiment=fig3", "lethality=0.9", "trials=5", "decide.max_trials=10", "workers=1",
+            f"runner.trial_fn={fake_spec(fake_trial_slow)}", "results_dir=r", "decide.out=out"]
+    proc = subprocess.Popen([str(BIN / "bapp-decide"), *args], cwd=tmp_path,
+                            env=_env(BAPP_FAKE_SLEEP="0.3", BAPP_FAKE_MARK=str(marks)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_as_from_a_terminal)
+    try:
+        assert _wait_for(lambda: len(list(marks.iterdir())) >= 2, 120)
+        os.killpg(proc.pid, sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and "the runner failed" not in err, err
+    assert "interrupted" in err and "run the same command again to resume" in err, err
+    assert "bapp-run: interrupted; finished trials are kept" in err, err  # the runner was not killed first
+    assert not (tmp_path / "out" / "verdicts.json").exists()  # no look was complete
+    done = results.load(tmp_path / "r")
+    assert done["trial"].nunique() >= 1  # the finished trials are on disk
