@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -70,6 +71,7 @@ class Plan:
     margins: dict
     out: Path
     results_dir: Path
+    local: bool = True  # Hydra's basic launcher: the runner is called in this process
 
     @property
     def max_trials(self) -> int:
@@ -88,9 +90,12 @@ def plan(argv: list[str]) -> Plan:
     if exps[-1] not in CLAIM_SETS:
         raise BadInput(f"experiment={exps[-1]}: bapp-decide has no claims for it; allowed: {', '.join(CLAIM_SETS)}")
     try:
-        jobs = compose_jobs(["-m", *argv], every=True).jobs
+        sweep = compose_jobs(["-m", *argv], every=True)
     except Refused as exc:
         raise BadInput(str(exc)) from None
+    from bapp import launchers
+
+    jobs = sweep.jobs
     if not jobs:
         raise BadInput(f"{' '.join(argv)}: composes no job")
     _check_labels(exps[-1], jobs)
@@ -116,7 +121,8 @@ def plan(argv: list[str]) -> Plan:
         check_writable(out, create=True, key="decide.out")
     except ConfigError as exc:
         raise BadInput(str(exc)) from None
-    return Plan(argv, exps[-1], jobs, schedule, margins, out, jobs[0].results_dir)
+    return Plan(argv, exps[-1], jobs, schedule, margins, out, jobs[0].results_dir,
+                local=launchers.in_process(sweep.launcher) and not os.environ.get("BAPP_DECIDE_SUBPROCESS"))
 
 
 #: what every cell of an experiment's claims compares: the planners of the Fig. 3 claims, the
@@ -326,13 +332,22 @@ def _run_runner(cmd: list) -> subprocess.CompletedProcess:
 _RUNNER_GRACE = 120.0
 
 
-def run_trials(jobs, n: int, results_dir) -> int:
-    """Ask the runner for trials 0..n-1 of ``jobs`` (those not on disk); its exit code."""
+def run_trials(jobs, n: int, results_dir, local: bool = True, error_log=None) -> int:
+    """Ask the runner for trials 0..n-1 of ``jobs`` (those not on disk); its exit code.
+
+    ``local`` (Hydra's basic launcher: the jobs would run in this process anyway): call
+    :func:`bapp.runner.run` here, job after job, on one pool of workers kept across the jobs
+    and the looks. Through ``bapp-run -m`` each job costs about 0.8 s of composing and Hydra's
+    job set-up (measured on the atlas: 288 jobs a look) while the workers wait; the trials,
+    their seeds and the files are the same either way. Other launchers (SLURM, Ray, joblib)
+    get ``bapp-run -m`` with the look's overrides."""
     from bapp.results import done_trials
 
     todo = [j for j in jobs if len({t for t in done_trials(j.results_dir, j.config_hash) if t < n}) < n]
     if not todo:
         return 0
+    if local and not any(j.mission.world.hazard == "file" for j in todo):
+        return _run_here(todo, n, error_log)
     for lines in _groups(todo):
         cmd = [sys.executable, "-m", "bapp.cli", "-m", *lines, f"trials={n}"]
         _log("running: " + " ".join(cmd[3:]))
@@ -344,6 +359,35 @@ def run_trials(jobs, n: int, results_dir) -> int:
         if proc.returncode != 0:
             _log(f"the runner failed (exit {proc.returncode}); finished trials are kept; run the same command again")
             return proc.returncode
+    return 0
+
+
+def _run_here(todo, n: int, error_log) -> int:
+    """The jobs' trials 0..n-1 through :func:`bapp.runner.run` in this process (see run_trials)."""
+    from bapp import runner
+    from bapp.config import ConfigError
+
+    failed = 0
+    for j in todo:
+        m = j.mission
+        try:
+            report = runner.run(m, trials=n, seed=j.seed, workers=j.workers, results_dir=j.results_dir,
+                                options=j.options, results_options=j.results_options, hazard_map=j.hazard_map,
+                                resolved_config=dict(j.resolved, trials=n), error_log=error_log, keep_pool=True)
+        except ConfigError as exc:  # every job was checked before the first look: the disk changed since
+            _log(f"error: {exc}")
+            return 2
+        except OSError as exc:
+            _log(f"error: results_dir={str(j.results_dir)!r}: cannot write results ({type(exc).__name__}: {exc}); "
+                 "the trials written so far are kept")
+            return 2
+        if report.failed:
+            failed += 1
+            _log(f"{len(report.failed)} of {n} trials of config {report.config_hash} (planner={m.planner.name} "
+                 f"lethality={m.lethality}) failed" + (f"; tracebacks in {error_log}" if error_log else ""))
+    if failed:
+        _log(f"the trials of {failed} configuration(s) failed; finished trials are kept; run the same command again")
+        return 1
     return 0
 
 
@@ -360,8 +404,15 @@ def load_rows(results_dir, jobs, n_of: dict, experiment: str):
 
 
 # ---------------------------------------------------------------------- the command
-def decide_all(p: Plan, run: Callable = run_trials, log: Callable = _log) -> dict:
-    """Run the looks of ``p``; returns the verdicts document (also written to disk)."""
+def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) -> dict:
+    """Run the looks of ``p``; returns the verdicts document (also written to disk).
+
+    ``run(jobs, n, results_dir)`` computes the missing trials 0..n-1 of ``jobs`` and returns an
+    exit code; default :func:`run_trials` (in this process under the basic launcher)."""
+    from functools import partial
+
+    if run is None:
+        run = partial(run_trials, local=p.local, error_log=p.out / "failed-trials.log")
     t0 = time.time()
     jobs = {j.config_hash: j for j in p.jobs}
     n_of = {h: 0 for h in jobs}
@@ -569,6 +620,8 @@ def main(argv=None) -> int:
         return 2
     from bapp import interrupts
 
+    from bapp import runner
+
     interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:
         decide_all(p)
@@ -584,6 +637,8 @@ def main(argv=None) -> int:
     except ReportUnwritable as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1
+    finally:
+        runner.shutdown_pool(terminate=True)  # the workers kept across the looks are idle now
     return 0
 
 

@@ -174,3 +174,24 @@ def test_a_report_that_cannot_be_written_after_a_look_is_one_line_and_exit_1(tmp
     assert err[-1] == (f"bapp-decide: error: decide.out='{tmp_path / 'out'}': cannot write the report "
                        "(No space left on device); finished trials are kept; run the same command again")
     assert not any("Traceback" in line for line in err)
+
+
+def test_the_runner_in_process_writes_the_rows_bapp_run_writes(tmp_path, capsys):
+    """Under the basic launcher the looks call bapp.runner.run here; through bapp-run -m (any
+    other launcher) the same trials give the same rows and the same verdicts."""
+    from bapp import results
+
+    docs, rows = [], []
+    for local in (True, False):
+        args = [*TINY, f"results_dir={tmp_path / str(local) / 'r'}", f"decide.out={tmp_path / str(local) / 'out'}"]
+        p = decide.plan(args)
+        assert p.local  # the default launcher
+        p.local = local
+        docs.append(decide.decide_all(p))
+        df = results.load(tmp_path / str(local) / "r", strict=True)
+        rows.append(df.sort_values(["config_hash", "trial", "round", "robot"]).reset_index(drop=True))
+    assert len(rows[0]) > 0
+    import pandas.testing as pdt
+
+    pdt.assert_frame_equal(rows[0], rows[1])
+    assert docs[0]["entries"] == docs[1]["entries"]

@@ -420,15 +420,19 @@ def test_ctrl_c_while_hydra_composes_is_an_interrupt_not_an_error(tmp_path, monk
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path, sig, code):
+@pytest.mark.parametrize("launcher", ["basic", "subprocess"])
+def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path, sig, code, launcher):
     """bapp-decide runs its looks through bapp-run; a signal to the group (Ctrl-C at a terminal)
     stops both, keeps the finished trials, and says so once: no "the runner failed", no traceback."""
     marks = tmp_path / "done"
     marks.mkdir()
+    # basic: the runner in bapp-decide's process; subprocess: through bapp-run -m, as under any
+    # other launcher (BAPP_DECIDE_SUBPROCESS=1 forces that path with the basic launcher)
     args = ["experiment=fig3", "lethality=0.9", "trials=5", "decide.max_trials=10", "workers=1",
             f"runner.trial_fn={fake_spec(fake_trial_slow)}", "results_dir=r", "decide.out=out"]
+    extra = {"BAPP_DECIDE_SUBPROCESS": "1"} if launcher == "subprocess" else {}
     proc = subprocess.Popen([str(BIN / "bapp-decide"), *args], cwd=tmp_path,
-                            env=_env(BAPP_FAKE_SLEEP="0.3", BAPP_FAKE_MARK=str(marks)),
+                            env=_env(BAPP_FAKE_SLEEP="0.3", BAPP_FAKE_MARK=str(marks), **extra),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=_as_from_a_terminal)
     try:
@@ -441,7 +445,8 @@ def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path
     assert proc.returncode == code, err
     assert "Traceback" not in err and "the runner failed" not in err, err
     assert "interrupted" in err and "run the same command again to resume" in err, err
-    assert "bapp-run: interrupted; finished trials are kept" in err, err  # the runner was not killed first
     assert not (tmp_path / "out" / "verdicts.json").exists()  # no look was complete
     done = results.load(tmp_path / "r")
     assert done["trial"].nunique() >= 1  # the finished trials are on disk
+    if launcher == "subprocess":  # bapp-run was not killed before it had written them
+        assert "bapp-run: interrupted; finished trials are kept" in err, err
