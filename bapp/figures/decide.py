@@ -4,9 +4,10 @@
     bapp-decide experiment=atlas decide.max_trials=400
     bapp-decide experiment=fig5a workers=2 results_dir=outputs/results
 
-It takes the overrides of ``bapp-run`` (launchers included: each batch goes through the runner,
-``python -m bapp.cli -m ...``, so trial i stays trial i, finished trials are reused and a
-SLURM/Ray launcher applies). Looks are fixed in advance (:class:`bapp.verdicts.Schedule`):
+It takes the overrides of ``bapp-run`` (launchers included). Each batch goes through the runner,
+so trial i stays trial i and finished trials are reused: under Hydra's basic launcher through
+:func:`bapp.runner.run` in this process, under any other (SLURM, Ray, joblib) through
+``python -m bapp.cli -m ...`` with that launcher. Looks are fixed in advance (:class:`bapp.verdicts.Schedule`):
 the preset's trials (or ``decide.first_trials``), doubling up to ``decide.max_trials``. After
 each look it recomputes every claim's comparisons with sequential p-values (alpha spending,
 ``decide.spending``), freezes those that are decided, and runs the next look only for the
@@ -14,7 +15,11 @@ configurations an undecided comparison needs. It stops when none is undecided or
 look, and writes ``REPORT.md`` and ``verdicts.json`` to ``decide.out`` (default
 ``outputs/decide/<experiment>``). Run again, it finds every trial on disk and computes nothing.
 
-Exit codes: 0 done, 1 the runner failed, 2 bad input (one line naming the key).
+A comparison that no paired trial measures at a look (a level no trial reached) runs no more
+trials; it stays undecided, marked not measurable.
+
+Exit codes: 0 done, 1 trials failed or the report could not be written, 2 bad input (one line
+naming the key), 130 / 143 interrupted by SIGINT / SIGTERM (finished trials are kept).
 """
 
 from __future__ import annotations
@@ -114,7 +119,7 @@ def plan(argv: list[str]) -> Plan:
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     out = Path(dec.get("out") or f"outputs/decide/{exps[-1]}").expanduser()
-    from bapp.errors import ConfigError
+    from bapp.config import ConfigError
     from bapp.io import check_writable
 
     try:  # before any trial: a report that cannot be written would waste the whole run
