@@ -167,8 +167,10 @@ def test_a_report_that_cannot_be_written_after_a_look_is_one_line_and_exit_1(tmp
     def full(path, data):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(results, "write_json_atomic", full)
     args = [*TINY, "decide.max_trials=5", f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
+    assert decide.main(args) == 0  # the trials on disk: the runner writes nothing the second time
+    capsys.readouterr()
+    monkeypatch.setattr(results, "write_json_atomic", full)
     assert decide.main(args) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == (f"bapp-decide: error: decide.out='{tmp_path / 'out'}': cannot write the report "
