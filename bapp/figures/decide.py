@@ -130,19 +130,17 @@ def plan(argv: list[str]) -> Plan:
                 local=launchers.in_process(sweep.launcher) and not os.environ.get("BAPP_DECIDE_SUBPROCESS"))
 
 
-#: what every cell of an experiment's claims compares: the planners of the Fig. 3 claims, the
-#: team sizes of the Fig. 5 claims (report.claim_scaling, report.claim_budget)
-NEEDED = {"fig3": ("planner", "planner", ("random", "sig", "std_itp", "tid")),
-          "fig5a": ("team.explorers", "explorers", (3, 5, 7, 15)),
-          "fig5b": ("team.explorers", "explorers", (3, 5, 7, 15))}
+#: what every cell of a claim set compares (by its first claim): the planners of the Fig. 3
+#: claims, the team sizes of the Fig. 5 claims (report.claim_scaling, report.claim_budget)
+_TEAMS = ("team.explorers", lambda j: j.resolved["team"]["explorers"], (3, 5, 7, 15))
+NEEDED = {"tid_fastest": ("planner", lambda j: j.resolved["planner"]["name"], ("random", "sig", "std_itp", "tid")),
+          "scaling": _TEAMS, "budget": _TEAMS}
 
 
 def _check_labels(experiment: str, jobs) -> None:
     """Refuse, before any trial, a sweep narrowed so that a claim lacks one of its labels."""
-    kind = "fig3" if CLAIM_SETS[experiment][0] not in ("scaling", "budget") else \
-        ("fig5a" if CLAIM_SETS[experiment][0] == "scaling" else "fig5b")
-    key, field_, want = NEEDED[kind]
-    have = {(j.resolved["planner"]["name"] if field_ == "planner" else j.resolved["team"]["explorers"]) for j in jobs}
+    key, label_of, want = NEEDED[CLAIM_SETS[experiment][0]]
+    have = {label_of(j) for j in jobs}
     missing = [w for w in want if w not in have]
     if missing:
         raise BadInput(f"{key}={','.join(map(str, sorted(have)))}: the claims of experiment={experiment} "
@@ -310,6 +308,10 @@ def _groups(jobs) -> list[list[str]]:
     return [[f"{k}={v}" for k, v in g.items()] for g in groups]
 
 
+#: seconds an interrupted bapp-run gets to write its finished trials before it is killed
+_RUNNER_GRACE = 120.0
+
+
 def _run_runner(cmd: list) -> subprocess.CompletedProcess:
     """Run bapp-run and wait for it, also when this process is interrupted.
 
@@ -331,10 +333,6 @@ def _run_runner(cmd: list) -> subprocess.CompletedProcess:
             proc.kill()
             proc.wait()
         raise
-
-
-#: seconds an interrupted bapp-run gets to write its finished trials before it is killed
-_RUNNER_GRACE = 120.0
 
 
 def run_trials(jobs, n: int, results_dir, local: bool = True, error_log=None) -> int:
@@ -612,20 +610,17 @@ def calibration_lines(cal: Optional[dict]) -> list[str]:
 
 
 def main(argv=None) -> int:
-    from bapp.figures.data import MissingDataError
-
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__)
         return 0
+    from bapp.figures.data import MissingDataError  # pandas: not for --help
     try:
         p = plan(argv)
     except BadInput as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
-    from bapp import interrupts
-
-    from bapp import runner
+    from bapp import interrupts, runner
 
     interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:
