@@ -54,9 +54,10 @@ def _argv(preset: str, results_dir, quick: bool, extra: list[str]) -> list[str]:
             *(QUICK.get(preset, []) if quick else []), *extra]
 
 
-def produce(presets, results_dir, quick: bool, extra: list[str]) -> None:
+def produce(presets, results_dir, quick: bool, extra: list[str], error_log=None) -> None:
+    """Run the missing trials of each preset (:func:`bapp.figures.data.run_experiment`)."""
     for preset in presets:
-        run_experiment(preset, results_dir, _argv(preset, results_dir, quick, extra)[3:])
+        run_experiment(preset, results_dir, _argv(preset, results_dir, quick, extra)[3:], error_log=error_log)
 
 
 def expected(presets, results_dir, quick: bool, extra: list[str]) -> dict:
@@ -130,10 +131,21 @@ def _number(text: str):
 def main(argv=None) -> int:
     """bapp-figures: a damaged or foreign file under --results is one named warning line each,
     worded as bapp-run words it."""
+    from bapp import interrupts, runner
     from bapp.errors import one_line_warnings
 
-    with one_line_warnings("bapp-figures"):
-        return _main(argv)
+    handlers = interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
+    try:
+        with one_line_warnings("bapp-figures"):
+            return _main(argv)
+    except KeyboardInterrupt as exc:
+        interrupts.stay_deaf()
+        print("bapp-figures: interrupted; finished trials are kept; run the same command again to resume",
+              file=sys.stderr)
+        return interrupts.exit_code(exc)
+    finally:
+        runner.shutdown_pool(terminate=True)  # the workers kept across the presets' jobs are idle now
+        interrupts.restore(handlers)
 
 
 def _main(argv=None) -> int:
@@ -188,7 +200,8 @@ def _main(argv=None) -> int:
     presets = list(dict.fromkeys(p for f in chosen for p in f.presets))
     if presets and not args.no_run:
         try:
-            produce(list(dict.fromkeys(p for f in ran for p in f.presets)), results, args.quick, args.overrides)
+            produce(list(dict.fromkeys(p for f in ran for p in f.presets)), results, args.quick, args.overrides,
+                    error_log=out / "failed-trials.log")
         except RunnerFailed as exc:  # the runner printed why; nothing is drawn from a half-run sweep
             print(f"bapp-figures: error: {exc}", file=sys.stderr)
             return exc.code

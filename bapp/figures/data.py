@@ -1,17 +1,20 @@
 """Reading result rows for the figures: loading, cell selection, per-trial curves, runner calls.
 
-The figures never import the simulation: they read the Parquet rows written by the runner
-(one row per robot deployment, SPEC section 9) and, when a cell is missing, ask the runner
-for it through a subprocess (``python -m bapp.cli -m +experiment=...``), which only
-computes the trials that are not on disk yet.
+The figures draw only from the Parquet rows written by the runner (one row per robot
+deployment, SPEC section 9), never from the simulation's objects; when a cell is missing they ask the runner
+for it (:func:`run_experiment`: the runner in this process under Hydra's basic launcher, else
+``bapp-run -m +experiment=...``), which only computes the trials that are not on disk yet.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 import pandas as pd
@@ -243,21 +246,114 @@ class RunnerFailed(RuntimeError):
         self.code = code
 
 
-def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), *, quiet: bool = False) -> None:
-    """Ask the runner for the experiment preset (resumable: only missing trials are computed)."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "bapp.cli",
-        "-m",
-        f"+experiment={experiment}",
-        f"results_dir={Path(results_dir).resolve()}",
-        *overrides,
-    ]
-    print("[bapp-figures] running:", " ".join(cmd[2:]), file=sys.stderr, flush=True)
-    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL if quiet else None)
-    if proc.returncode != 0:
-        raise RunnerFailed(proc.returncode, f"the runner failed (exit {proc.returncode}) on: {' '.join(cmd[2:])}")
+#: seconds an interrupted bapp-run gets to write its finished trials before it is killed
+RUNNER_GRACE = 120.0
+
+
+def run_runner(cmd: list, quiet: bool = True) -> subprocess.CompletedProcess:
+    """Run bapp-run and wait for it, also when this process is interrupted.
+
+    subprocess.run kills its child 0.25 s after a Ctrl-C; bapp-run needs longer to write the
+    trials it has finished, so an interrupt is passed on to it (a signal to the process group
+    has already reached it; bapp-run takes a repeated one in its stride) and its exit awaited
+    (at most :data:`RUNNER_GRACE` seconds)."""
+    from bapp import interrupts
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL if quiet else None)
+    try:
+        return subprocess.CompletedProcess(cmd, proc.wait())
+    except KeyboardInterrupt as exc:
+        interrupts.stay_deaf()  # a second Ctrl-C must not cut the wait short
+        with contextlib.suppress(OSError):
+            proc.send_signal(int(getattr(exc, "signum", signal.SIGINT)))
+        try:
+            proc.wait(timeout=RUNNER_GRACE)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise
+
+
+def runs_here(sweep) -> bool:
+    """Can the jobs of ``sweep`` (a :class:`bapp.sweep.Sweep`) run in this process, as Hydra's
+    basic launcher would run them? Not with another launcher (SLURM, Ray, joblib), not for a
+    tuning sweep (its sweeper reads each job's objective), not for a hazard map read from a
+    file (bapp-run reads it again when the job starts), and not when ``BAPP_SUBPROCESS=1``
+    asks for ``bapp-run -m`` (the tests compare both paths)."""
+    from bapp import launchers
+
+    if os.environ.get("BAPP_SUBPROCESS") or not launchers.in_process(sweep.launcher):
+        return False
+    return not any(j.tune.objective or j.mission.world.hazard == "file" for j in sweep.jobs)
+
+
+def run_jobs(jobs, trials: Optional[int] = None, error_log=None, log: Callable = print,
+             show: bool = False) -> int:
+    """Trials 0..n-1 of each job (n = ``trials``, or the job's own ``trials``) through
+    :func:`bapp.runner.run` in this process; an exit code as bapp-run gives it (0 done, 1 some
+    trials failed, 2 the results cannot be written).
+
+    One pool of worker processes is kept across the jobs (``keep_pool``; the caller calls
+    :func:`bapp.runner.shutdown_pool` when done). Through ``bapp-run -m`` each job costs about
+    0.8 s of composing and Hydra's job set-up while the workers wait; the trials, their seeds
+    and the files are the same either way. ``show`` prints each job's summary as bapp-run
+    does. A Ctrl-C propagates once the runner has written the trials it finished."""
+    from bapp import runner
+    from bapp.config import ConfigError
+
+    failed = 0
+    for j in jobs:
+        m = j.mission
+        n = j.trials if trials is None else trials
+        try:
+            report = runner.run(m, trials=n, seed=j.seed, workers=j.workers, results_dir=j.results_dir,
+                                options=j.options, results_options=j.results_options, hazard_map=j.hazard_map,
+                                resolved_config=dict(j.resolved, trials=n), error_log=error_log, keep_pool=True)
+        except ConfigError as exc:  # every job was checked before the first ran: the disk changed since
+            log(f"error: {exc}")
+            return 2
+        except OSError as exc:
+            log(f"error: results_dir={str(j.results_dir)!r}: cannot write results ({type(exc).__name__}: {exc}); "
+                "the trials written so far are kept")
+            return 2
+        if show:
+            from bapp.results import format_reports
+
+            print(format_reports([report]), flush=True)
+        if report.failed:
+            failed += 1
+            log(f"{len(report.failed)} of {n} trials of config {report.config_hash} (planner={m.planner.name} "
+                f"lethality={m.lethality}) failed" + (f"; tracebacks in {error_log}" if error_log else ""))
+    if failed:
+        log(f"the trials of {failed} configuration(s) failed; finished trials are kept; run the same command again")
+        return 1
+    return 0
+
+
+def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), *, quiet: bool = False,
+                   error_log=None) -> None:
+    """Ask the runner for the experiment preset (resumable: only missing trials are computed).
+
+    Under Hydra's basic launcher the jobs run in this process (:func:`run_jobs`), else through
+    ``bapp-run -m``. Raises :class:`RunnerFailed` with the exit code when trials are missing
+    after it; a Ctrl-C propagates once the finished trials are written."""
+    argv = ["-m", f"+experiment={experiment}", f"results_dir={Path(results_dir).resolve()}", *overrides]
+    print("[bapp-figures] running:", " ".join(argv), file=sys.stderr, flush=True)
+    from bapp.sweep import Refused, compose_jobs
+
+    try:
+        sweep = compose_jobs(argv, every=True)
+    except Refused as exc:
+        raise RunnerFailed(2, f"the runner refuses +experiment={experiment}: {exc}") from None
+    if sweep.jobs and runs_here(sweep):
+        def log(msg):
+            print(f"[bapp-figures] {msg}", file=sys.stderr, flush=True)
+
+        code = run_jobs(sweep.jobs, error_log=error_log, log=log, show=not quiet)
+    else:
+        code = run_runner([sys.executable, "-m", "bapp.cli", *argv], quiet=quiet).returncode
+    if code != 0:
+        raise RunnerFailed(code, f"the runner failed (exit {code}) on: {' '.join(argv)}")
 
 
 # ------------------------------------------------------------------ config columns

@@ -24,12 +24,8 @@ naming the key), 130 / 143 interrupted by SIGINT / SIGTERM (finished trials are 
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import signal
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -98,7 +94,7 @@ def plan(argv: list[str]) -> Plan:
         sweep = compose_jobs(["-m", *argv], every=True)
     except Refused as exc:
         raise BadInput(str(exc)) from None
-    from bapp import launchers
+    from bapp.figures.data import runs_here
 
     jobs = sweep.jobs
     if not jobs:
@@ -127,7 +123,7 @@ def plan(argv: list[str]) -> Plan:
     except ConfigError as exc:
         raise BadInput(str(exc)) from None
     return Plan(argv, exps[-1], jobs, schedule, margins, out, jobs[0].results_dir,
-                local=launchers.in_process(sweep.launcher) and not os.environ.get("BAPP_DECIDE_SUBPROCESS"))
+                local=runs_here(sweep))
 
 
 #: what every cell of a claim set compares (by its first claim): the planners of the Fig. 3
@@ -308,53 +304,27 @@ def _groups(jobs) -> list[list[str]]:
     return [[f"{k}={v}" for k, v in g.items()] for g in groups]
 
 
-#: seconds an interrupted bapp-run gets to write its finished trials before it is killed
-_RUNNER_GRACE = 120.0
-
-
-def _run_runner(cmd: list) -> subprocess.CompletedProcess:
-    """Run bapp-run and wait for it, also when this process is interrupted.
-
-    subprocess.run kills its child 0.25 s after a Ctrl-C; bapp-run needs longer to write the
-    trials it has finished, so an interrupt is passed on to it (a signal to the process group
-    has already reached it; bapp-run takes a repeated one in its stride) and its exit awaited."""
-    from bapp import interrupts
-
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
-    try:
-        return subprocess.CompletedProcess(cmd, proc.wait())
-    except KeyboardInterrupt as exc:
-        interrupts.stay_deaf()  # a second Ctrl-C must not cut the wait short
-        with contextlib.suppress(OSError):
-            proc.send_signal(int(getattr(exc, "signum", signal.SIGINT)))
-        try:
-            proc.wait(timeout=_RUNNER_GRACE)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        raise
-
-
 def run_trials(jobs, n: int, results_dir, local: bool = True, error_log=None) -> int:
     """Ask the runner for trials 0..n-1 of ``jobs`` (those not on disk); its exit code.
 
-    ``local`` (Hydra's basic launcher: the jobs would run in this process anyway): call
-    :func:`bapp.runner.run` here, job after job, on one pool of workers kept across the jobs
-    and the looks. Through ``bapp-run -m`` each job costs about 0.8 s of composing and Hydra's
+    ``local`` (:func:`bapp.figures.data.runs_here`: Hydra's basic launcher, whose jobs would run
+    in this process anyway): :func:`bapp.figures.data.run_jobs` calls :func:`bapp.runner.run`
+    here, job after job, on one pool of workers kept across the jobs and the looks. Through ``bapp-run -m`` each job costs about 0.8 s of composing and Hydra's
     job set-up (measured on the atlas: 288 jobs a look) while the workers wait; the trials,
     their seeds and the files are the same either way. Other launchers (SLURM, Ray, joblib)
     get ``bapp-run -m`` with the look's overrides."""
+    from bapp.figures.data import run_jobs, run_runner
     from bapp.results import done_trials
 
     todo = [j for j in jobs if len({t for t in done_trials(j.results_dir, j.config_hash) if t < n}) < n]
     if not todo:
         return 0
-    if local and not any(j.mission.world.hazard == "file" for j in todo):
-        return _run_here(todo, n, error_log)
+    if local:
+        return run_jobs(todo, n, error_log, log=_log)
     for lines in _groups(todo):
         cmd = [sys.executable, "-m", "bapp.cli", "-m", *lines, f"trials={n}"]
         _log("running: " + " ".join(cmd[3:]))
-        proc = _run_runner(cmd)
+        proc = run_runner(cmd)
         if proc.returncode in (130, 143, -2, -15):  # SIGINT / SIGTERM: the runner was interrupted
             _log(f"interrupted (the runner's exit {proc.returncode}); finished trials are kept; "
                  "run the same command again to resume")
@@ -362,35 +332,6 @@ def run_trials(jobs, n: int, results_dir, local: bool = True, error_log=None) ->
         if proc.returncode != 0:
             _log(f"the runner failed (exit {proc.returncode}); finished trials are kept; run the same command again")
             return proc.returncode
-    return 0
-
-
-def _run_here(todo, n: int, error_log) -> int:
-    """The jobs' trials 0..n-1 through :func:`bapp.runner.run` in this process (see run_trials)."""
-    from bapp import runner
-    from bapp.config import ConfigError
-
-    failed = 0
-    for j in todo:
-        m = j.mission
-        try:
-            report = runner.run(m, trials=n, seed=j.seed, workers=j.workers, results_dir=j.results_dir,
-                                options=j.options, results_options=j.results_options, hazard_map=j.hazard_map,
-                                resolved_config=dict(j.resolved, trials=n), error_log=error_log, keep_pool=True)
-        except ConfigError as exc:  # every job was checked before the first look: the disk changed since
-            _log(f"error: {exc}")
-            return 2
-        except OSError as exc:
-            _log(f"error: results_dir={str(j.results_dir)!r}: cannot write results ({type(exc).__name__}: {exc}); "
-                 "the trials written so far are kept")
-            return 2
-        if report.failed:
-            failed += 1
-            _log(f"{len(report.failed)} of {n} trials of config {report.config_hash} (planner={m.planner.name} "
-                 f"lethality={m.lethality}) failed" + (f"; tracebacks in {error_log}" if error_log else ""))
-    if failed:
-        _log(f"the trials of {failed} configuration(s) failed; finished trials are kept; run the same command again")
-        return 1
     return 0
 
 
@@ -622,7 +563,7 @@ def main(argv=None) -> int:
         return 2
     from bapp import interrupts, runner
 
-    interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
+    handlers = interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:
         decide_all(p)
     except SystemExit as exc:
@@ -639,6 +580,7 @@ def main(argv=None) -> int:
         return 1
     finally:
         runner.shutdown_pool(terminate=True)  # the workers kept across the looks are idle now
+        interrupts.restore(handlers)
     return 0
 
 

@@ -103,7 +103,7 @@ def test_on_demand_figures_join_the_default_report_only_when_their_trials_are_on
     monkeypatch.setattr(cli, "expected", lambda presets, *a: {h: j for p in presets for h, j in jobs[p].items()})
     monkeypatch.setattr(cli, "load_expected", lambda *a: fig3_frame(trials=2, rounds=3))
     ran = []
-    monkeypatch.setattr(cli, "produce", lambda presets, *a: ran.append(list(presets)))
+    monkeypatch.setattr(cli, "produce", lambda presets, *a, **k: ran.append(list(presets)))
 
     def run():
         assert cli.main(["--out", str(tmp_path / "figs"), "--results", str(results)]) == 0
@@ -126,8 +126,45 @@ def test_a_runner_failure_ends_bapp_figures_with_its_exit_code_in_one_line(tmp_p
     rc = cli.main(["--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "r"), "planner.beam_width=-1"])
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err
-    assert "bapp-figures: error: the runner failed (exit 2) on: bapp.cli -m +experiment=fig3" in err
+    # refused before any trial, in one line that names the key, the value and what is allowed
+    assert ("bapp-figures: error: the runner refuses +experiment=fig3: planner.beam_width=-1: unknown key for "
+            "planner random; allowed: name") in err.splitlines()
     assert not (tmp_path / "f" / "REPORT.md").exists()  # nothing drawn from a sweep that did not run
+
+
+@pytest.mark.parametrize("sub", ["", "1"])
+def test_failed_trials_end_bapp_figures_with_the_runners_exit_code_and_draw_nothing(tmp_path, capsys, monkeypatch, sub):
+    """A trial that raises: exit 1 and one line, through either path (in this process under the
+    basic launcher; through bapp-run -m under any other, which BAPP_SUBPROCESS=1 forces)."""
+    from conftest import fake_spec, fake_trial_raising, subprocess_env
+
+    monkeypatch.setenv("BAPP_SUBPROCESS", sub)
+    monkeypatch.setenv("PYTHONPATH", subprocess_env()["PYTHONPATH"])  # the fake, importable in bapp-run
+    rc = cli.main(["--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "r"), "trials=2",
+                   "lethality=0.9", "workers=1", f"runner.trial_fn={fake_spec(fake_trial_raising)}"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err, err
+    assert "bapp-figures: error: the runner failed (exit 1) on: -m +experiment=fig3" in err
+    assert not (tmp_path / "f" / "REPORT.md").exists()
+
+
+def test_the_presets_run_in_process_give_the_rows_bapp_run_gives(tmp_path, monkeypatch):
+    """bapp-figures runs a preset's jobs in its own process under the basic launcher; through
+    bapp-run -m (any other launcher) the same trials give the same rows."""
+    from bapp import results
+    from bapp.figures.data import run_experiment
+
+    rows = []
+    for sub in ("", "1"):
+        monkeypatch.setenv("BAPP_SUBPROCESS", sub)
+        res = tmp_path / (sub or "here")
+        run_experiment("fig3", res, ["trials=2", "rounds=3", "lethality=0.9", "workers=1"], quiet=True)
+        df = results.load(res, strict=True)
+        rows.append(df.sort_values(["config_hash", "trial", "round", "robot"]).reset_index(drop=True))
+    assert len(rows[0]) == 4 * 2 * 3  # four planners, two trials, three rounds of one robot
+    import pandas.testing as pdt
+
+    pdt.assert_frame_equal(rows[0], rows[1])
 
 
 def test_the_note_of_a_missing_on_demand_figure_names_the_command_of_the_scale(tmp_path):
