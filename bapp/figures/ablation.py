@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from bapp.figures import style
 from bapp.figures.data import cell_config, curve_matrix, per_trial, require_columns, select_cell
@@ -94,7 +93,6 @@ def draw_ablation(df, out_path, **kw):
 def report_section(df, *, experiment: str = "ablation", lethality: float = 0.9) -> list[str]:
     cells = _cells(df, experiment, lethality)
     summ = {k: per_trial(c, WHAT).set_index("trial") for k, c in cells.items()}
-    label = {v.key: v.label for v in VARIANTS}
     lines = ["", f"## Ablation (λ = {lethality:g})", ""]
     lines += ["| variant | final entropy | entropy AUC | robots lost |", "|---|---|---|---|"]
     for v in VARIANTS:

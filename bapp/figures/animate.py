@@ -15,7 +15,6 @@ import shutil
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from bapp.figures import style
 from bapp.figures.mission_view import Snapshot, draw_map, legend_handles

@@ -323,7 +323,7 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = ()) -> l
                 f"{_fmt_setting(c.setting)} (±{c.resolution:.2g})" for c in sel)))
         demoted = [c for c in cells if c.adjusted and c.adjusted != c.verdict]
         if demoted:
-            lines.append(f"- decided before the adjustment, undecided after: " + "; ".join(
+            lines.append("- decided before the adjustment, undecided after: " + "; ".join(
                 f"{_fmt_setting(c.setting)} ({c.verdict})" for c in demoted))
     lines += ["", "![atlas.png](atlas.png)"]
     lines += _decisive_lines(decisive)

@@ -431,7 +431,7 @@ def claim_theory(grid) -> Claim:
         f"- point-wise over every (λ, γ, p, α < 1) grid point: positive on **{share_pt:.1%}**",
         _theory_exceptions(grid, low, off_half),
         f"- for α > 1 (averaged): positive on {share_high:.1%}",
-        f"- panel (a), λ = 0.9, γ = 0.1: " + "; ".join(
+        "- panel (a), λ = 0.9, γ = 0.1: " + "; ".join(
             f"α = {a:g}: min {_z(c.min()):+.4f}, max {_z(c.max()):+.4f} nats" for a, c in zip(ci, grid.curves)
         ),
         f"- grid: p = {grid.map_p.size} interior points, α ∈ [{grid.map_alpha.min():g}, "
