@@ -459,6 +459,20 @@ def _read_part(path: Path, columns: Sequence[str] | None) -> tuple[pa.Table | No
     return table, None
 
 
+def _read_part_cached(path: Path, columns: Sequence[str] | None, cache: dict | None):
+    """:func:`_read_part`, remembered in ``cache`` (None: no cache) under the file's identity."""
+    if cache is None:
+        return _read_part(path, columns)
+    try:
+        st = path.stat()
+    except OSError:
+        return _read_part(path, columns)  # gone since it was listed: let the reader say so
+    key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns, None if columns is None else tuple(columns))
+    if key not in cache:
+        cache[key] = _read_part(path, columns)
+    return cache[key]
+
+
 def _kind(t: pa.DataType) -> str:
     if pa.types.is_string(t) or pa.types.is_large_string(t):
         return "string"
@@ -543,7 +557,7 @@ def done_trials(results_dir: str | Path, config_hash: str, strict: bool = False)
 
 # ---------------------------------------------------------------------- reading
 def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: bool = False,
-         **filters: Any) -> pd.DataFrame:
+         cache: dict | None = None, **filters: Any) -> pd.DataFrame:
     """All rows under ``results_dir`` as a pandas DataFrame, optionally filtered.
 
     ``filters`` are column=value pairs; a value may be a scalar or a list (any of). Float
@@ -552,6 +566,11 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: 
     strings, ``path_cells`` as integer arrays. Rows are sorted by (config_hash, trial, round,
     robot), with duplicates (the same trial stored twice by concurrent identical runs) dropped.
     ``columns`` restricts the columns read (the filter and key columns are always read).
+    ``cache`` (a dict the caller keeps between calls) holds what each part file gave, keyed by
+    its path, inode, size and modification time: a part file is written once, under a new
+    name, and never changed, so a later call reads only the files that are new since (the
+    looks of bapp-decide read a growing dataset again and again). The rows are the same as
+    without it.
     ``config_hash=`` (one hash or a list) reads only those configurations; without it, rows
     of one cell (the same :data:`SUMMARY_KEYS`) from several configurations raise a
     :class:`MixedConfigWarning` naming the hashes and the keys that differ.
@@ -574,7 +593,7 @@ def load(results_dir: str | Path, columns: Sequence[str] | None = None, strict: 
         read_cols = list(dict.fromkeys([*columns, *filters, *ROW_KEY]))
     tables = []
     for path in files:
-        t, problem = _read_part(Path(path), read_cols)
+        t, problem = _read_part_cached(Path(path), read_cols, cache)
         if problem is not None:
             _warn_skip(path, problem, strict)
             continue

@@ -24,8 +24,9 @@ class MissingDataError(LookupError):
     """A figure needs an experiment cell (or a column) that the results do not hold."""
 
 
-def load(results_dir, **filters) -> pd.DataFrame:
-    """All result rows under ``results_dir`` (``bapp.results.load``; filters column=value(s))."""
+def load(results_dir, cache: dict | None = None, **filters) -> pd.DataFrame:
+    """All result rows under ``results_dir`` (``bapp.results.load``; filters column=value(s);
+    ``cache``: the part files already read, see there)."""
     import warnings
 
     from bapp.results import MixedConfigWarning
@@ -38,7 +39,7 @@ def load(results_dir, **filters) -> pd.DataFrame:
         # the figures tell cells apart by config columns too (attach_config), and select_cell
         # names a cell that several configurations share: the reader's warning is not for them
         warnings.simplefilter("ignore", MixedConfigWarning)
-        return _load(path, **filters)
+        return _load(path, cache=cache, **filters)
 
 
 def require_columns(df: pd.DataFrame, columns: Iterable[str], what: str) -> None:

@@ -211,23 +211,29 @@ def claim_cells(experiment: str, df, jobs, margins: dict) -> list[ClaimCell]:
     return out
 
 
-def _groupby(df, axes):
-    d = df.copy()
-    if "prior" in d.columns:
-        from bapp.figures.atlas import _prior_label
+def _prior_labels(df):
+    """``df`` with its ``prior`` column as the atlas labels it (:func:`bapp.figures.atlas._prior_label`),
+    computed once per distinct value: a look of the atlas selects 216 cells from millions of rows."""
+    import numpy as np
+    import pandas as pd
 
-        d["prior"] = d["prior"].map(_prior_label)
-    return d.groupby(axes, sort=True)
+    if "prior" not in df.columns or pd.api.types.infer_dtype(df["prior"], skipna=False) == "string":
+        return df
+    from bapp.figures.atlas import _prior_label
+
+    codes, uniques = pd.factorize(df["prior"], use_na_sentinel=True)
+    labels = np.array([_prior_label(u) for u in uniques] + [_prior_label(None)], dtype=object)
+    return df.assign(prior=labels[codes])  # code -1 (a missing value): the last label
+
+
+def _groupby(df, axes):
+    return _prior_labels(df).groupby(axes, sort=True)
 
 
 def _select(df, setting: dict):
     if not setting:
         return df
-    d = df
-    if "prior" in setting:
-        from bapp.figures.atlas import _prior_label
-
-        d = d.assign(prior=d["prior"].map(_prior_label))
+    d = _prior_labels(df) if "prior" in setting else df
     m = None
     for k, v in setting.items():
         mk = d[k] == v
@@ -335,16 +341,17 @@ def run_trials(jobs, n: int, results_dir, local: bool = True, error_log=None) ->
     return 0
 
 
-def load_rows(results_dir, jobs, n_of: dict, experiment: str):
-    """The rows of ``jobs``, each config's first ``n_of[hash]`` trials, with the cell axes."""
+def load_rows(results_dir, jobs, n_of: dict, experiment: str, cache: dict | None = None):
+    """The rows of ``jobs``, each config's first ``n_of[hash]`` trials, with the cell axes
+    (``prior`` as the atlas labels it). ``cache``: see :func:`bapp.results.load`."""
     from bapp.figures.data import attach_config, load
 
-    df = load(results_dir, config_hash=sorted(n_of))
+    df = load(results_dir, cache=cache, config_hash=sorted(n_of))
     if df.empty:
         return df
     df = df[df["trial"] < df["config_hash"].map(n_of)].reset_index(drop=True)
     cols = [c for c in CELL_AXES.get(experiment, ()) if c not in ("lethality",)]
-    return attach_config(df, results_dir, cols)
+    return _prior_labels(attach_config(df, results_dir, cols))
 
 
 # ---------------------------------------------------------------------- the command
@@ -364,13 +371,14 @@ def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) ->
     cells: Optional[list[ClaimCell]] = None
     shares = p.schedule.shares
     looks_done = 0
+    cache: dict = {}  # the part files read at an earlier look (they never change): read once
     for k, (n, share) in enumerate(zip(p.schedule.looks, shares)):
         code = run([jobs[h] for h in sorted(active)], n, p.results_dir)
         if code:
             raise SystemExit(code)
         for h in active:
             n_of[h] = n
-        df = load_rows(p.results_dir, p.jobs, n_of, p.experiment)
+        df = load_rows(p.results_dir, p.jobs, n_of, p.experiment, cache)
         if cells is None:
             cells = claim_cells(p.experiment, df, p.jobs, p.margins)
         for cell in cells:

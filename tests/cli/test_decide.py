@@ -197,3 +197,23 @@ def test_the_runner_in_process_writes_the_rows_bapp_run_writes(tmp_path, capsys)
 
     pdt.assert_frame_equal(rows[0], rows[1])
     assert docs[0]["entries"] == docs[1]["entries"]
+
+
+def test_prior_labels_are_the_atlas_labels_computed_once_per_value():
+    """The looks label the atlas's prior column once per distinct value, as the atlas labels
+    each row: floats as %g, names as they are, a missing value as '?'."""
+    import math
+
+    import pandas as pd
+
+    from bapp.figures.atlas import _prior_label
+
+    col = [0.1, "ring", 0.30000000000000004, float("nan"), None, 0.1, "ring", 0.5]
+    df = pd.DataFrame({"prior": pd.Series(col, dtype=object), "x": range(len(col))})
+    got = decide._prior_labels(df)
+    assert list(got["prior"]) == [_prior_label(v) for v in col] == ["0.1", "ring", "0.3", "?", "?", "0.1", "ring", "0.5"]
+    assert list(got["x"]) == list(range(len(col)))
+    floats = pd.DataFrame({"prior": [0.1, math.nan, 0.25]})
+    assert list(decide._prior_labels(floats)["prior"]) == ["0.1", "?", "0.25"]
+    labelled = decide._prior_labels(df)
+    assert decide._prior_labels(labelled) is labelled  # already labels: left as it is

@@ -92,6 +92,30 @@ def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
         results.load(tmp_path, nope=1)
 
 
+def test_load_with_a_cache_reads_only_new_part_files_and_gives_the_same_rows(tmp_path, monkeypatch):
+    results.write_chunk(tmp_path, "a" * 16, _records([0, 1], "sig", 0.7, "a" * 16), {})
+    cache: dict = {}
+    first = results.load(tmp_path, cache=cache)
+    pd.testing.assert_frame_equal(first, results.load(tmp_path))
+    read = []
+    real = results._read_part
+    monkeypatch.setattr(results, "_read_part", lambda path, cols: read.append(path.name) or real(path, cols))
+    pd.testing.assert_frame_equal(results.load(tmp_path, cache=cache), first)
+    assert read == []  # nothing new: every file from the cache
+    new = results.write_chunk(tmp_path, "a" * 16, _records([2], "sig", 0.7, "a" * 16), {})
+    results.write_chunk(tmp_path, "b" * 16, _records([0], "tid", 0.9, "b" * 16), {})
+    both = results.load(tmp_path, cache=cache, config_hash=["a" * 16, "b" * 16])
+    assert sorted(read) == sorted([new.name, next((tmp_path / ("b" * 16)).glob("part-*")).name])
+    monkeypatch.setattr(results, "_read_part", real)
+    pd.testing.assert_frame_equal(both, results.load(tmp_path, config_hash=["a" * 16, "b" * 16]))
+    assert set(both["trial"][both["config_hash"] == "a" * 16]) == {0, 1, 2}
+    # a damaged file is remembered as damaged, and named again on every read
+    (tmp_path / ("a" * 16) / "part-aaaa-t00009-t00009-1-x.parquet").write_bytes(b"not parquet")
+    for _ in range(2):
+        with pytest.warns(results.ForeignFileWarning, match="not a readable Parquet file"):
+            assert len(results.load(tmp_path, cache=cache, config_hash="a" * 16)) == 9
+
+
 def test_load_of_an_empty_dir_has_the_columns(tmp_path):
     df = results.load(tmp_path)
     assert df.empty and "entropy" in df.columns and df["entropy"].dtype == np.float64
