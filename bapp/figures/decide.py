@@ -355,6 +355,53 @@ def load_rows(results_dir, jobs, n_of: dict, experiment: str, cache: dict | None
 
 
 # ---------------------------------------------------------------------- the command
+#: the modules whose code turns rows into verdicts (paths under the package): a finished report
+#: is reused only when none of them changed since it was written (see :func:`fingerprint`)
+VERDICT_CODE = ("verdicts.py", "stats.py", "figures/decide.py", "figures/report.py", "figures/stats.py",
+                "figures/data.py", "figures/atlas.py")
+
+
+def fingerprint(p: Plan) -> str:
+    """What a finished report depends on besides the rows: the configurations (their hashes carry
+    the model version and every mission key), the looks and their alpha shares, the margins,
+    and the code of :data:`VERDICT_CODE`. Trials 0..n-1 of a configuration are the same rows
+    whenever they are computed, so with this unchanged and the trials on disk the looks would
+    decide the same again."""
+    import hashlib
+
+    import bapp
+
+    h = hashlib.sha256()
+    root = Path(bapp.__file__).parent
+    for rel in VERDICT_CODE:
+        h.update(rel.encode() + b"\0" + (root / rel).read_bytes())
+    h.update(json.dumps({"experiment": p.experiment, "configs": sorted(j.config_hash for j in p.jobs),
+                         "looks": list(p.schedule.looks), "shares": [float(x) for x in p.schedule.shares],
+                         "spending": p.schedule.spending, "margins": {k: float(v) for k, v in p.margins.items()}},
+                        sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def finished(p: Plan) -> Optional[dict]:
+    """The complete verdicts document in ``p.out`` when it still holds: the same
+    :func:`fingerprint`, and every configuration's trials it used still on disk; else None."""
+    from bapp.results import done_trials
+
+    try:
+        doc = json.loads((p.out / "verdicts.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict) or doc.get("complete") is not True or doc.get("fingerprint") != fingerprint(p):
+        return None
+    n_of = doc.get("trials_of")
+    if not isinstance(n_of, dict) or set(n_of) != {j.config_hash for j in p.jobs}:
+        return None
+    for h, n in n_of.items():
+        if not isinstance(n, int) or not set(range(n)) <= done_trials(p.results_dir, h):
+            return None
+    return doc
+
+
 def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) -> dict:
     """Run the looks of ``p``; returns the verdicts document (also written to disk).
 
@@ -364,6 +411,12 @@ def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) ->
 
     if run is None:
         run = partial(run_trials, local=p.local, error_log=p.out / "failed-trials.log")
+    prev = finished(p)
+    if prev is not None:  # the same command again: nothing to run, nothing to recompute
+        log(f"already decided: {p.out / 'verdicts.json'} holds every look of these configurations "
+            f"({prev['trials_total']} trials on disk); nothing to compute")
+        write(p, prev, None)  # REPORT.md again, with the calibration as it is now
+        return prev
     t0 = time.time()
     jobs = {j.config_hash: j for j in p.jobs}
     n_of = {h: 0 for h in jobs}
@@ -438,6 +491,7 @@ def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -
             "shares": list(p.schedule.shares), "margins": dict(verdicts.DEFAULT_MARGINS, **p.margins),
             "looks_run": looks_done, "complete": complete, "seconds": round(seconds, 1),
             "trials_total": int(sum(n_of.values())), "configurations": len(n_of),
+            "trials_of": {h: int(n) for h, n in sorted(n_of.items())}, "fingerprint": fingerprint(p),
             "expected_wrong_decided": fdr.expected_wrong if fdr is not None else None,
             "entries": entries}
 

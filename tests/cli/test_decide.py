@@ -57,6 +57,32 @@ def test_decide_runs_looks_writes_verdicts_and_a_second_run_computes_nothing(tmp
     again = decide.decide_all(decide.plan(args), run=run)
     assert {f.name for f in (tmp_path / "r").rglob("*.parquet")} == before
     assert [e["verdict"] for e in again["entries"]] == [e["verdict"] for e in doc["entries"]]
+    assert calls == []  # the finished report holds: not even a look is replayed
+    assert "already decided" in capsys.readouterr().err
+
+
+def test_a_finished_report_is_recomputed_when_what_it_depends_on_changed(tmp_path, monkeypatch):
+    args = [*TINY, f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
+    first = decide.decide_all(decide.plan(args))
+    assert first["complete"] and decide.finished(decide.plan(args)) == json.loads(json.dumps(first))
+    looks = []
+    real = decide.load_rows
+    monkeypatch.setattr(decide, "load_rows", lambda *a, **k: looks.append(1) or real(*a, **k))
+    # other margins: other verdicts, so the looks are replayed (on the trials on disk)
+    other = decide.decide_all(decide.plan([*args, "report.margins.robots_lost=2"]))
+    assert looks and other["margins"]["robots_lost"] == 2.0 and other["fingerprint"] != first["fingerprint"]
+    looks.clear()
+    # a trial it used is gone from disk: the looks run again and put it back
+    victim = sorted((tmp_path / "r").rglob("part-*.parquet"))[0]
+    victim.unlink()
+    again = decide.decide_all(decide.plan([*args, "report.margins.robots_lost=2"]))
+    assert looks and victim.parent.exists()
+    assert [e["verdict"] for e in again["entries"]] == [e["verdict"] for e in other["entries"]]
+    # the verdict code itself changed (here: its fingerprint)
+    looks.clear()
+    monkeypatch.setattr(decide, "fingerprint", lambda p: "another version of the code")
+    decide.decide_all(decide.plan(args))
+    assert looks
 
 
 def test_a_decided_comparison_is_frozen_and_its_configurations_stop():
