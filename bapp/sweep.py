@@ -225,11 +225,8 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
                     raise Refused(error_line(exc, guess_override(exc, list(lines)))) from None
                 try:
                     j = build_job(cfg, check_files=False, here=here)
-                    if check_dirs and j.results_dir not in checked_dirs:
-                        io.check_writable(j.results_dir, create=False)  # created once every job passed
-                        checked_dirs.add(j.results_dir)
                     if check_dirs:
-                        runner.check_stored_versions(j.results_dir, j.config_hash, j.results_options.reuse)
+                        _check_storage(j, checked_dirs)
                 except (ConfigError, ValueError, TypeError, OmegaConfBaseException) as exc:
                     raise Refused(error_line(exc)) from None
                 j.lines = list(lines)
@@ -371,6 +368,26 @@ def _check_booleans(overrides) -> None:
         for v in values or []:
             if not isinstance(v, bool) and v is not None:
                 raise Refused(f"{key}={v}: must be true or false")
+
+
+def _check_storage(j: Job, checked_dirs: set) -> None:
+    """The job's results_dir is writable (once per folder in ``checked_dirs``; it is created
+    once every job passed) and holds no rows of another model version (ConfigError)."""
+    if j.results_dir not in checked_dirs:
+        io.check_writable(j.results_dir, create=False)
+        checked_dirs.add(j.results_dir)
+    runner.check_stored_versions(j.results_dir, j.config_hash, j.results_options.reuse)
+
+
+def check_storage(jobs: list[Job]) -> None:
+    """What :func:`compose_jobs` checks of the results folders (``check_dirs``), for jobs composed
+    without it: raises :class:`Refused` with the one-line message of the first job that fails."""
+    checked: set = set()
+    for j in jobs:
+        try:
+            _check_storage(j, checked)
+        except (ConfigError, ValueError) as exc:
+            raise Refused(error_line(exc)) from None
 
 
 def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:

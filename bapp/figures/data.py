@@ -340,13 +340,16 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
     after it; a Ctrl-C propagates once the finished trials are written."""
     argv = ["-m", f"+experiment={experiment}", f"results_dir={Path(results_dir).resolve()}", *overrides]
     print("[bapp-figures] running:", " ".join(argv), file=sys.stderr, flush=True)
-    from bapp.sweep import Refused, compose_jobs
+    from bapp.sweep import Refused, check_storage, compose_jobs
 
-    try:
-        sweep = compose_jobs(argv, every=True)
+    try:  # the folders are checked only for jobs run here: bapp-run checks them itself
+        sweep = compose_jobs(argv, every=True, check_dirs=False)
+        here = bool(sweep.jobs) and runs_here(sweep)
+        if here:
+            check_storage(sweep.jobs)
     except Refused as exc:
         raise RunnerFailed(2, f"the runner refuses +experiment={experiment}: {exc}") from None
-    if sweep.jobs and runs_here(sweep):
+    if here:
         def log(msg):
             print(f"[bapp-figures] {msg}", file=sys.stderr, flush=True)
 

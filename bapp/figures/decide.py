@@ -314,11 +314,9 @@ def run_trials(jobs, n: int, results_dir, local: bool = True, error_log=None) ->
     """Ask the runner for trials 0..n-1 of ``jobs`` (those not on disk); its exit code.
 
     ``local`` (:func:`bapp.figures.data.runs_here`: Hydra's basic launcher, whose jobs would run
-    in this process anyway): :func:`bapp.figures.data.run_jobs` calls :func:`bapp.runner.run`
-    here, job after job, on one pool of workers kept across the jobs and the looks. Through ``bapp-run -m`` each job costs about 0.8 s of composing and Hydra's
-    job set-up (measured on the atlas: 288 jobs a look) while the workers wait; the trials,
-    their seeds and the files are the same either way. Other launchers (SLURM, Ray, joblib)
-    get ``bapp-run -m`` with the look's overrides."""
+    in this process anyway): :func:`bapp.figures.data.run_jobs` runs them here, on one pool of
+    workers kept across the jobs and the looks (288 jobs a look on the atlas). Other launchers
+    (SLURM, Ray, joblib) get ``bapp-run -m`` with the look's overrides."""
     from bapp.figures.data import run_jobs, run_runner
     from bapp.results import done_trials
 

@@ -148,6 +148,31 @@ def test_failed_trials_end_bapp_figures_with_the_runners_exit_code_and_draw_noth
     assert not (tmp_path / "f" / "REPORT.md").exists()
 
 
+def test_rows_of_another_model_version_refuse_the_whole_preset_before_any_job(tmp_path, capsys, monkeypatch):
+    """In process, the preset's results folders are checked before its first job, as bapp-run
+    checks a sweep: one line, exit 2, and not one more trial of any configuration."""
+    import bapp
+    from bapp import provenance, results, runner
+    from conftest import fake_spec, fake_trial
+
+    args = ["--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "r"), "lethality=0.9",
+            "workers=1", f"runner.trial_fn={fake_spec(fake_trial)}"]
+    from bapp.figures.data import run_experiment
+
+    run_experiment("fig3", tmp_path / "r", [*args[6:], "trials=2"], quiet=True)
+    before = sorted(p.name for p in (tmp_path / "r").rglob("part-*.parquet"))
+    assert len(before) == 4  # one chunk per planner
+    capsys.readouterr()
+    for mod in (runner, provenance):
+        monkeypatch.setattr(mod, "MODEL_VERSION", bapp.MODEL_VERSION + 1)
+    assert cli.main([*args, "trials=3"]) == 2
+    err = capsys.readouterr().err
+    line = [x for x in err.splitlines() if x.startswith("bapp-figures: error:")]
+    assert len(line) == 1 and "the runner refuses +experiment=fig3:" in line[0] and "model version" in line[0], err
+    assert sorted(p.name for p in (tmp_path / "r").rglob("part-*.parquet")) == before
+    assert set(results.load(tmp_path / "r")["trial"]) == {0, 1}
+
+
 def test_the_presets_run_in_process_give_the_rows_bapp_run_gives(tmp_path, monkeypatch):
     """bapp-figures runs a preset's jobs in its own process under the basic launcher; through
     bapp-run -m (any other launcher) the same trials give the same rows."""
