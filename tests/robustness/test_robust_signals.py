@@ -419,20 +419,17 @@ def test_ctrl_c_while_hydra_composes_is_an_interrupt_not_an_error(tmp_path, monk
     assert not results.part_files(tmp_path / "r")  # stopped before any trial
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-@pytest.mark.parametrize("launcher", ["basic", "subprocess"])
-def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path, sig, code, launcher):
-    """bapp-decide runs its looks through bapp-run; a signal to the group (Ctrl-C at a terminal)
-    stops both, keeps the finished trials, and says so once: no "the runner failed", no traceback."""
+def _signal_mid_run(tmp_path, command: str, args: list, sig, launcher: str) -> tuple[int, str]:
+    """Start ``command`` on slow fake trials in a session of its own, as from a terminal; once two
+    trials have finished, send ``sig`` to its process group; its exit code and stderr.
+
+    launcher basic: the runner in the command's own process; subprocess: through bapp-run -m,
+    as under any other launcher (BAPP_SUBPROCESS=1 forces that path with the basic launcher)."""
     marks = tmp_path / "done"
     marks.mkdir()
-    # basic: the runner in bapp-decide's process; subprocess: through bapp-run -m, as under any
-    # other launcher (BAPP_SUBPROCESS=1 forces that path with the basic launcher)
-    args = ["experiment=fig3", "lethality=0.9", "trials=5", "decide.max_trials=10", "workers=1",
-            f"runner.trial_fn={fake_spec(fake_trial_slow)}", "results_dir=r", "decide.out=out"]
     extra = {"BAPP_SUBPROCESS": "1"} if launcher == "subprocess" else {}
-    proc = subprocess.Popen([str(BIN / "bapp-decide"), *args], cwd=tmp_path,
-                            env=_env(BAPP_FAKE_SLEEP="0.3", BAPP_FAKE_MARK=str(marks), **extra),
+    proc = subprocess.Popen([str(BIN / command), *args, f"runner.trial_fn={fake_spec(fake_trial_slow)}"],
+                            cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.3", BAPP_FAKE_MARK=str(marks), **extra),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=_as_from_a_terminal)
     try:
@@ -442,7 +439,17 @@ def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == code, err
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("launcher", ["basic", "subprocess"])
+def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path, sig, code, launcher):
+    """bapp-decide runs its looks through bapp-run; a signal to the group (Ctrl-C at a terminal)
+    stops both, keeps the finished trials, and says so once: no "the runner failed", no traceback."""
+    rc, err = _signal_mid_run(tmp_path, "bapp-decide", ["experiment=fig3", "lethality=0.9", "trials=5",
+                              "decide.max_trials=10", "workers=1", "results_dir=r", "decide.out=out"], sig, launcher)
+    assert rc == code, err
     assert "Traceback" not in err and "the runner failed" not in err, err
     assert "interrupted" in err and "run the same command again to resume" in err, err
     assert not (tmp_path / "out" / "verdicts.json").exists()  # no look was complete
@@ -458,24 +465,12 @@ def test_a_signal_to_bapp_figures_mid_run_stops_it_with_one_resume_line(tmp_path
     """bapp-figures asks the runner for a preset's trials (in its own process under the basic
     launcher, else through bapp-run -m); a signal to the group keeps the finished trials, draws
     nothing, and says so once: no traceback, no report from a half-run sweep."""
-    marks = tmp_path / "done"
-    marks.mkdir()
-    args = ["--only", "fig3", "--out", "figs", "--results", "r", "trials=5", "workers=1", "lethality=0.9",
-            f"runner.trial_fn={fake_spec(fake_trial_slow)}"]
-    extra = {"BAPP_SUBPROCESS": "1"} if launcher == "subprocess" else {}
-    proc = subprocess.Popen([str(BIN / "bapp-figures"), *args], cwd=tmp_path,
-                            env=_env(BAPP_FAKE_SLEEP="0.3", BAPP_FAKE_MARK=str(marks), **extra),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=_as_from_a_terminal)
-    try:
-        assert _wait_for(lambda: len(list(marks.iterdir())) >= 2, 120)
-        os.killpg(proc.pid, sig)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == code, err
+    rc, err = _signal_mid_run(tmp_path, "bapp-figures", ["--only", "fig3", "--out", "figs", "--results", "r",
+                              "trials=5", "workers=1", "lethality=0.9"], sig, launcher)
+    assert rc == code, err
     assert "Traceback" not in err and "the runner failed" not in err, err
     assert "bapp-figures: interrupted; finished trials are kept" in err, err
     assert not (tmp_path / "figs" / "REPORT.md").exists()
     assert results.load(tmp_path / "r")["trial"].nunique() >= 1  # the finished trials are on disk
+    if launcher == "subprocess":  # bapp-run was not killed before it had written them
+        assert "bapp-run: interrupted; finished trials are kept" in err, err
