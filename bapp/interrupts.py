@@ -50,10 +50,18 @@ def exit_code(exc: BaseException) -> int:
 _ARRIVED = [0, signal.SIGINT]  # signals seen by the raising handlers; the last one's number
 
 
+#: a frame of this package is Python that LLVM calls back from native code (llvmlite's binding:
+#: numba's object-cache callbacks); an exception raised there is dropped by ctypes ("Exception
+#: ignored on calling ctypes callback function") and LLVM then reads a buffer that was never
+#: filled: a make test run saw bapp-run die with SIGSEGV from a Ctrl-C that landed there
+_NATIVE_CALLBACKS = f"{os.sep}llvmlite{os.sep}binding{os.sep}"
+
+
 def _in_finalizer(frame) -> bool:
-    """Whether ``frame`` runs inside an object's ``__del__`` (at any depth)."""
+    """Whether ``frame`` runs inside an object's ``__del__``, or inside a callback that native
+    code made into llvmlite's binding (at any depth): where a raised exception is dropped."""
     while frame is not None:
-        if frame.f_code.co_name == "__del__":
+        if frame.f_code.co_name == "__del__" or _NATIVE_CALLBACKS in frame.f_code.co_filename:
             return True
         frame = frame.f_back
     return False
@@ -72,8 +80,9 @@ def _raise(exc_type, signum, frame):
     if _in_finalizer(frame):
         # Python prints and drops an exception raised in __del__ ("Exception ignored in ..."): a
         # signal landing while a finalizer runs (numba's LLVM objects are disposed in one) would
-        # leave a traceback on stderr and only the count above. Send it again once the
-        # finalizer has returned (a few bytecodes later), where it is raised as usual.
+        # leave a traceback on stderr and only the count above; in an LLVM callback it crashes
+        # the process. Send it again once the finalizer or callback has returned (a few
+        # bytecodes later), where it is raised as usual.
         _redeliver_later(signum)
         return
     raise exc_type()

@@ -16,6 +16,7 @@ import contextlib
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 
@@ -207,6 +208,24 @@ def test_interrupts_again_and_again_then_resume_give_the_uninterrupted_rows(tmp_
 
 
 # ---------------------------------------------------------------------- inside a finalizer
+def test_a_signal_inside_an_llvm_callback_is_sent_again_not_raised(monkeypatch):
+    """numba's object-cache callbacks are Python that LLVM calls from native code (llvmlite's
+    binding): an exception raised there is dropped and LLVM reads an unfilled buffer (a make
+    test run died with SIGSEGV so). The handler sends the signal again instead, as for a finalizer."""
+    import llvmlite.binding.executionengine as ee
+
+    resent = []
+    monkeypatch.setattr(interrupts, "_redeliver_later", resent.append)
+    ns: dict = {}
+    exec(compile("import sys\ndef callback():\n    return sys._getframe()\n", ee.__file__, "exec"), ns)
+    frame = ns["callback"]()  # a frame whose code is llvmlite's binding
+    interrupts._raise_interrupt(signal.SIGINT, frame)  # returns: nothing raised
+    assert resent == [signal.SIGINT]
+    with pytest.raises(KeyboardInterrupt):  # anywhere else it is raised at once
+        interrupts._raise_interrupt(signal.SIGINT, sys._getframe())
+    assert resent == [signal.SIGINT]
+
+
 @pytest.mark.parametrize("sig, exc", [(signal.SIGTERM, interrupts.Terminated), (signal.SIGINT, KeyboardInterrupt)])
 def test_a_signal_inside_a_finalizer_is_raised_after_it(monkeypatch, sig, exc):
     """Python drops an exception raised in ``__del__`` and prints "Exception ignored in ...": a
