@@ -190,8 +190,10 @@ def test_a_signal_stops_a_single_process_run_at_once(tmp_path, case):
 @pytest.mark.parametrize("model", ["mean_field", "joint"])
 def test_interrupts_again_and_again_then_resume_give_the_uninterrupted_rows(tmp_path, model):
     """Five interrupts (SIGINT and SIGTERM, process and group), each one a resume of the
-    last; then the resumed dataset equals an uninterrupted run's, trial for trial."""
-    extra = ["trials=8", f"belief.model={model}"]
+    last; then the resumed dataset equals an uninterrupted run's, trial for trial. Each
+    interrupt lets one trial or more through, so the run needs trials to spare: with 8, a CI
+    run had stored 7 before the fifth, and the last one finished before the signal was sent."""
+    extra = ["trials=24", f"belief.model={model}"]
     ref = subprocess.run([BAPP_RUN, *ARGS, *extra, "results_dir=ref", "hydra.run.dir=h0"], cwd=tmp_path,
                          env=_env(), capture_output=True, text=True, timeout=600)
     assert ref.returncode == 0, ref.stderr
