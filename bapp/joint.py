@@ -796,6 +796,10 @@ class JointBelief:
         states = []
         n = 0  # kept sweeps per chain so far
         bpc = max(2, -(-self.batches // C))  # batches per chain
+        # the stopping rule asks after every round; running sums answer in O(k) what the
+        # diagnostics over every draw so far would (see _Diagnostics), unless too close to call
+        rows = self.max_samples // C + per + 1  # the most prefix rows one chain can need
+        diag = _Diagnostics(C, k, rows) if C * rows * k <= _DIAG_MAX else None
         while True:
             if n + per > buf.shape[1]:
                 grown = np.empty((C, 2 * buf.shape[1], k))
@@ -806,16 +810,22 @@ class JointBelief:
                 pi, st, starts[c] = _gibbs(*comp.arrays, starts[c], burns[c], per, self.thin, u)
                 buf[c, n:n + per] = pi
                 states.append(st)
+            if diag is not None:
+                diag.add(buf[:, n:n + per])
             n += per
             kept = n * C
             burns = [0] * C
-            draws = buf[:, :n]  # (C, n, k)
-            err = _batch_stderr(draws, bpc)
-            rh = split_rhat(draws)
-            if err.max() <= self.tolerance and rh.max() <= RHAT_MAX:
+            stop = diag.decide(self.tolerance, bpc) if diag is not None else None
+            if stop is None:
+                draws = buf[:, :n]  # (C, n, k)
+                stop = bool(_batch_stderr(draws, bpc).max() <= self.tolerance and split_rhat(draws).max() <= RHAT_MAX)
+            if stop:
                 break
             if kept + per * C > self.max_samples:
                 break
+        draws = buf[:, :n]  # (C, n, k)
+        err = _batch_stderr(draws, bpc)
+        rh = split_rhat(draws)
         ok = bool(err.max() <= self.tolerance and rh.max() <= RHAT_MAX)
         for c in range(C):
             self._last[c, comp.cells] = starts[c]
@@ -905,6 +915,163 @@ def split_rhat(draws: np.ndarray) -> np.ndarray:
         r = np.sqrt(((m - 1) / m * within + between / m) / within)
     # below 1e-20 a variance of numbers in [0, 1] is the rounding of a constant
     return np.where(within > 1e-20, r, np.where(between > 1e-20, np.inf, 1.0))
+
+
+_EPS = float(np.finfo(float).eps)
+#: largest chains x kept sweeps x cells for which _run_gibbs keeps running sums (two arrays of
+#: that many doubles beside the draws); larger components compute the diagnostics directly
+_DIAG_MAX = 1 << 22
+
+
+@njit(cache=True, nogil=True)
+def _segment(P, Q, shift, c, i, a, b, gam):
+    # mean and variance of draws [a, b) of chain c at cell i, with bounds on their errors
+    L = b - a
+    S = P[c, b, i] - P[c, a, i]
+    Qs = Q[c, b, i] - Q[c, a, i]
+    dS = gam * (math.sqrt(b * Q[c, b, i]) + math.sqrt(a * Q[c, a, i]))  # |sum d| <= sqrt(count sum d^2)
+    mean = shift[c, i] + S / L
+    # this computation's error, plus the direct one's (a sum of at most n numbers in [0, 1])
+    mean_err = dS / L + 2.0 * _EPS * (abs(shift[c, i]) + abs(S / L)) + gam
+    num = Qs - S * S / L
+    num_err = gam * (Q[c, b, i] + Q[c, a, i]) + (2.0 * abs(S) * dS + dS * dS) / L + 4.0 * _EPS * (abs(Qs) + S * S / L)
+    d = max(L - 1, 1)
+    return mean, mean_err, max(num, 0.0) / d, num_err / d
+
+
+@njit(cache=True, nogil=True)
+def _decide(P, Q, shift, n, batches, tolerance, rhat_max):
+    """1: every cell passes both thresholds for certain, 0: some cell fails one for certain,
+    -1: too close to call (see _Diagnostics)."""
+    C, _, k = P.shape
+    gam = 4.0 * (n + 2) * _EPS
+    L = n // batches
+    m = n // 2
+    if L < 1 or m < 2:
+        return -1
+    N = C * batches
+    M = 2 * C
+    mus = np.empty(N)
+    errs = np.empty(N)
+    hm = np.empty(M)
+    hme = np.empty(M)
+    r2 = rhat_max * rhat_max
+    base = (m - 1) / m
+    certain = True
+    for i in range(k):
+        # batch-means standard error, as _batch_stderr
+        j = 0
+        for c in range(C):
+            for b in range(batches):
+                mu, e, _, _ = _segment(P, Q, shift, c, i, b * L, (b + 1) * L, gam)
+                mus[j] = mu
+                errs[j] = e
+                j += 1
+        mbar = mus.sum() / N
+        ss = 0.0
+        for j in range(N):
+            ss += (mus[j] - mbar) ** 2
+        se = math.sqrt(ss / (N - 1)) / math.sqrt(N)
+        se_err = errs.max() * math.sqrt(N / (N - 1)) / math.sqrt(N) + 1e-9 * se + 1e-300
+        if se - se_err > tolerance:
+            return 0
+        if not se + se_err < tolerance:
+            certain = False
+        # split R-hat, as split_rhat: the first and the last m draws of every chain
+        W = 0.0
+        W_err = 0.0
+        j = 0
+        for c in range(C):
+            for a in (0, n - m):
+                mu, e, v, ve = _segment(P, Q, shift, c, i, a, a + m, gam)
+                hm[j] = mu
+                hme[j] = e
+                W += v
+                W_err += ve
+                j += 1
+        W /= M
+        W_err /= M
+        # the direct within-variance's own rounding: its means are off by up to ~n eps
+        W_err += 2.0 * math.sqrt(W + W_err) * gam + gam * gam + 1e-8 * W + 1e-300
+        hbar = hm.sum() / M
+        emax = hme.max()
+        ss = 0.0
+        sb = 0.0
+        for j in range(M):
+            dev = abs(hm[j] - hbar)
+            tot = hme[j] + emax
+            ss += dev * dev
+            sb += 2.0 * dev * tot + tot * tot
+        Bm = ss / (M - 1)  # B / m
+        Bm_err = sb / (M - 1) + 1e-8 * Bm + 1e-300
+        W_lo = W - W_err
+        W_hi = W + W_err
+        if W_lo > 1e-20:  # the direct rule takes the ratio for certain
+            if base + max(Bm - Bm_err, 0.0) / W_hi > r2 * (1 + 1e-9):
+                return 0
+            if not base + (Bm + Bm_err) / W_lo < r2 * (1 - 1e-9):
+                certain = False
+        elif W_hi <= 1e-20:  # ... or the constant-column answer for certain
+            if m * (Bm - Bm_err) > 1e-20:
+                return 0
+            if not m * (Bm + Bm_err) <= 1e-20:
+                certain = False
+        else:
+            certain = False
+    return 1 if certain else -1
+
+
+@njit(cache=True, nogil=True)
+def _prefix_add(block, shift, P, Q, n):
+    # P[c, n + t + 1] = P[c, n + t] + (block[c, t] - shift[c]), and Q the same for the squares
+    C, per, k = block.shape
+    for c in range(C):
+        for t in range(per):
+            for i in range(k):
+                d = block[c, t, i] - shift[c, i]
+                P[c, n + t + 1, i] = P[c, n + t, i] + d
+                Q[c, n + t + 1, i] = Q[c, n + t, i] + d * d
+
+
+class _Diagnostics:
+    """Running sums of a Gibbs run's kept draws, answering its stopping rule in O(chains x cells).
+
+    The rule (:meth:`JointBelief._run_gibbs`) is "the largest batch-means standard error is at
+    most the tolerance and the largest split R-hat at most RHAT_MAX", asked after every round of
+    sweeps. Computed from every draw so far (:func:`_batch_stderr`, :func:`split_rhat`), the
+    checks of one run cost O(n^2 k) in all: on the ``meanfield`` preset that was half of a
+    trial's time (measured: 13 of 26 s in a trial whose components ran to max_samples).
+
+    Here prefix sums of each chain's draws and squared draws (shifted by the chain's first draw,
+    which keeps the variance of a near-constant cell free of cancellation) give every half
+    chain's and every batch's mean and variance in O(1). Their rounding differs from the direct
+    computation, so :meth:`decide` also bounds the difference: it answers only when the answer
+    holds for every value within the bound (forward error bounds of recursive summation, widened
+    by the direct computation's own rounding), and returns None when it is too close to call,
+    for the caller to compute the diagnostics directly. So the run stops after exactly the
+    rounds it stopped after before, and the marginals, standard errors and R-hat it reports
+    are computed as before, from the draws.
+    """
+
+    def __init__(self, chains: int, k: int, rows: int):
+        # P[c, j] = sum of the first j shifted draws of chain c, Q the same of their squares
+        # (zeros: the pages are only touched as rows are filled)
+        self.P = np.zeros((chains, rows, k))
+        self.Q = np.zeros((chains, rows, k))
+        self.shift = None
+        self.n = 0
+
+    def add(self, block: np.ndarray) -> None:
+        """Append every chain's next kept draws, block (chains, per, k)."""
+        if self.shift is None:
+            self.shift = np.ascontiguousarray(block[:, 0, :])
+        _prefix_add(block, self.shift, self.P, self.Q, self.n)
+        self.n += block.shape[1]
+
+    def decide(self, tolerance: float, batches: int):
+        """True (stop), False (go on) or None (too close to call from the sums)."""
+        return {1: True, 0: False, -1: None}[_decide(self.P, self.Q, self.shift, self.n, batches,
+                                                     float(tolerance), RHAT_MAX)]
 
 
 def _batch_stderr(x: np.ndarray, batches: int) -> np.ndarray:

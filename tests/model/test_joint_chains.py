@@ -172,3 +172,105 @@ def test_rows_carry_the_convergence_of_the_joint_belief():
             assert r["joint_rhat"] <= RHAT_MAX
     plain = simulate(mission_config({"grid": {"rows": 6, "cols": 6}, "rounds": 3, "path_length": 6}), 0, 0)
     assert not {"joint_rhat", "joint_converged"} & set(plain[0])
+
+
+# ----------------------------------------------------------------------------- the stopping rule's running sums
+def _direct_stop(draws, tol, bpc):
+    from bapp.joint import _batch_stderr
+    return bool(_batch_stderr(draws, bpc).max() <= tol and split_rhat(draws).max() <= RHAT_MAX)
+
+
+def _draw_sets(rng):
+    """Draws (chains, n, k) of the kinds a Gibbs run keeps: mixed, chains apart, drifting, constant
+    columns (in every chain, or per chain), near-constant columns and conditionals near 0 and 1."""
+    for C in (1, 2, 4):
+        n = 300
+        mixed = rng.random((C, n, 3))
+        yield C, mixed
+        yield C, mixed * 1e-9  # near 0
+        yield C, 1.0 - mixed * 1e-12  # near 1, in units of the rounding of 1
+        yield C, np.clip(mixed + np.arange(C)[:, None, None] * 0.05, 0, 1)  # chains apart
+        yield C, np.clip(mixed * 0.2 + np.linspace(0, 0.6, n)[None, :, None], 0, 1)  # drifting
+        const = np.full((C, n, 2), 0.3)
+        yield C, const
+        yield C, const + np.arange(C)[:, None, None] * 0.1  # constant in each chain, not between them
+        yield C, const + rng.random((C, n, 2)) * 1e-14  # constant up to rounding
+        yield C, np.concatenate([mixed, const[:, :, :1], rng.random((C, n, 1)) < 0.02], axis=2).astype(float)
+
+
+def test_running_diagnostics_answer_as_the_direct_ones_or_not_at_all():
+    """_Diagnostics (prefix sums) decides the stopping rule without the draws; whenever it
+    answers, the answer equals split_rhat / _batch_stderr's on every draw so far, and on draws
+    far from the thresholds it answers."""
+    from bapp.joint import _Diagnostics
+    rng = np.random.default_rng(7)
+    asked = answered = 0
+    for C, draws in _draw_sets(rng):
+        k = draws.shape[2]
+        for tol, bpc in ((0.003, 5), (0.02, 2), (0.0, 3)):
+            diag = _Diagnostics(C, k, draws.shape[1] + 1)
+            for n0 in range(0, draws.shape[1], 25):
+                diag.add(np.ascontiguousarray(draws[:, n0:n0 + 25]))
+                got = diag.decide(tol, bpc)
+                asked += tol > 0  # at tolerance 0 a constant column's zero error is too close to call
+                if got is not None:
+                    answered += tol > 0
+                    assert got == _direct_stop(draws[:, :n0 + 25], tol, bpc), (C, tol, bpc, n0)
+    assert answered > 0.9 * asked, (answered, asked)
+
+
+def test_running_diagnostics_do_not_answer_at_the_threshold():
+    """Draws whose largest split R-hat or standard error is the threshold to within rounding:
+    the running sums cannot tell which side it falls, so they leave it to the direct rule."""
+    from bapp.joint import _Diagnostics, _batch_stderr
+    rng = np.random.default_rng(3)
+    base = rng.random((4, 400, 2))
+    offset = np.array([0.0, 0.0, 0.0, 1.0])[:, None, None]
+    lo, hi = 0.0, 0.5
+    for _ in range(200):  # bisect the offset of one chain to R-hat = RHAT_MAX
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if split_rhat(base + mid * offset).max() < RHAT_MAX else (lo, mid)
+    for draws in (base + lo * offset, base + hi * offset):
+        assert abs(split_rhat(draws).max() - RHAT_MAX) < 1e-12
+        diag = _Diagnostics(4, 2, 401)
+        diag.add(draws)
+        assert diag.decide(1.0, 5) is None
+    # the standard error: the tolerance set to the largest one of well-mixed draws
+    diag = _Diagnostics(4, 2, 401)
+    diag.add(base)
+    se = _batch_stderr(base, 5).max()
+    assert split_rhat(base).max() < RHAT_MAX
+    assert diag.decide(float(se), 5) is None
+    assert diag.decide(float(se) * 1.01, 5) is True and diag.decide(float(se) * 0.99, 5) is False
+
+
+def test_the_running_sums_change_no_result_of_the_sampler(monkeypatch):
+    """The same mission with and without the running sums (bapp.joint._DIAG_MAX = 0 turns them
+    off): every row equal, the joint belief's marginals, standard errors and R-hat included.
+    Its Gibbs components stop after various rounds of sweeps, or at the sweep limit."""
+    import bapp.joint as joint
+
+    cfg = mission_config({"experiment": "t", "path_length": 15, "grid": {"rows": 10, "cols": 10}},
+                         planner={"name": "tid"}, rounds=30, lethality=0.7,
+                         belief={"model": "joint", "exact_max": 6, "max_samples": 4000})
+    stops = []
+    real = joint.JointBelief._run_gibbs
+
+    def counted(self, comp, rng):
+        out = real(self, comp, rng)
+        stops.append(comp.states.shape[0])
+        return out
+
+    monkeypatch.setattr(joint.JointBelief, "_run_gibbs", counted)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        with_sums = simulate(cfg, 0, 1)
+        assert len(set(stops)) >= 3, stops  # the rule stopped the chains after different rounds
+        monkeypatch.setattr(joint, "_DIAG_MAX", 0)
+        direct = simulate(cfg, 0, 1)
+    assert len(with_sums) == len(direct) == 30
+    for a, b in zip(with_sums, direct):
+        assert a.keys() == b.keys()
+        for key in a:
+            x, y = np.asarray(a[key]), np.asarray(b[key])
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), key
