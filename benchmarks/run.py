@@ -566,6 +566,52 @@ def bench_ceiling(trials=8, pairs=5, strict=True, delay=3.0):
             "speedup_per_pair": ratios, "speedup": statistics.median(ratios)}
 
 
+def _bapp_run_seconds(args: list[str]) -> float:
+    """Wall seconds of one `bapp-run` command (the README's) in a scratch folder."""
+    script = Path(sys.executable).with_name("bapp-run")
+    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "bapp.cli"]
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        out = subprocess.run([*cmd, *args, "results_dir=r", "hydra.run.dir=h", "runner.progress=false"], cwd=tmp,
+                             capture_output=True, text=True)
+        took = time.perf_counter() - t
+    if out.returncode != 0:
+        raise RuntimeError(f"bapp-run {' '.join(args)} failed: {out.stderr.strip()[-500:]}")
+    return took
+
+
+def bench_mission_ratio(sides=(20, 1000), robots=15, rounds=40, pairs=2) -> dict:
+    """Issue 22's mission: `robots` TID robots (radial sectors), `rounds` rounds, one trial on one
+    worker, through `bapp-run`, on the small and the large map, in alternating pairs. The same
+    command with one round is timed beside it, so the start-up (imports, Hydra, the pool, the
+    kernels' cache) can be taken out: "mission" is the 40-round command minus the 1-round one."""
+    small, big = sides
+    runs: dict = {f"{side}_{n}": [] for side in sides for n in (rounds, 1)}
+    for k in range(pairs):
+        for side in (sides if k % 2 == 0 else sides[::-1]):
+            for n in (rounds, 1):
+                runs[f"{side}_{n}"].append(_bapp_run_seconds(
+                    ["planner=tid", "team=radial", f"team.explorers={robots}", f"grid.rows={side}",
+                     f"grid.cols={side}", f"rounds={n}", "trials=1", "workers=1", "lethality=0.7"]))
+    med = {key: statistics.median(v) for key, v in runs.items()}
+    mission = {side: med[f"{side}_{rounds}"] - med[f"{side}_1"] for side in sides}
+    return {"sides": list(sides), "robots": robots, "rounds": rounds, "runs_s": runs, "median_s": med,
+            "command_ratio": med[f"{big}_{rounds}"] / med[f"{small}_{rounds}"],
+            "mission_s": {str(k): v for k, v in mission.items()},
+            "mission_ratio": mission[big] / mission[small] if mission[small] > 0 else math.nan}
+
+
+def mission_ratio_row(m: dict) -> tuple[str, str, str]:
+    small, big = m["sides"]
+    n = m["rounds"]
+    ms, med = m["mission_s"], m["median_s"]
+    whole_big, whole_small = med[f"{big}_{n}"], med[f"{small}_{n}"]
+    return (f"{n}-round {m['robots']}-robot mission through bapp-run, {big}x{big} vs {small}x{small}: "
+            f"whole command ({whole_big:.1f} vs {whole_small:.1f} s) "
+            f"/ without start-up ({ms[str(big)]:.2f} vs {ms[str(small)]:.2f} s)",
+            f"{m['command_ratio']:.2f}x / {m['mission_ratio']:.2f}x", "<= 1.3x")
+
+
 USAGE = """usage: python -m benchmarks.run [--tiny OUT_DIR | --targets | --workers-only]
 
   (no option)     every measure; the table on stdout, outputs/bench.json (make bench)
@@ -603,6 +649,7 @@ def main(argv=None) -> int:
         results["joint_belief"] = bench_joint(tiny=True)
         results["scaling"] = bench_scaling(sides=(6,), teams=(2,), threads=(2,), rounds=1, plan_reps=1,
                                            plan_sides=(6, 8, 12), figure_path=str(out / "bench_scaling.png"))
+        results["mission_ratio"] = bench_mission_ratio(sides=(6, 12), robots=2, rounds=2, pairs=1)
     else:
         results["scoring_paths_per_s_T15"] = bench_scoring()
         results["targets"] = bench_targets()
@@ -613,6 +660,7 @@ def main(argv=None) -> int:
         results["two_cores_without_runner"] = bench_ceiling()
         results["joint_belief"] = bench_joint()
         results["scaling"] = bench_scaling()
+        results["mission_ratio"] = bench_mission_ratio()
         from benchmarks.calibration import bench_calibration  # A/A verdicts (issue 19)
         results["calibration"] = bench_calibration()
 
@@ -661,7 +709,7 @@ def main(argv=None) -> int:
         rows += calibration_rows(results["calibration"])
     print_rows(rows)
     print("\nspeed targets (issue 22), measured in this run:")
-    print_rows(target_rows(results["targets"]))
+    print_rows(target_rows(results["targets"]) + [mission_ratio_row(results["mission_ratio"])])
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
     print(f"written {out / 'bench.json'}")

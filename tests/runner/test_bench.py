@@ -38,7 +38,7 @@ def test_every_bench_path_runs_tiny(tmp_path):
     res = json.loads((tmp_path / "bench" / "bench.json").read_text())
     for key in ("scoring_paths_per_s_T15", "targets", "plan_seconds_10x10_beam64", "team_round_seconds_20x20_15_tid",
                 "first_call_seconds", "runner_default_experiment", "two_cores_without_runner", "joint_belief",
-                "scaling"):
+                "scaling", "mission_ratio"):
         assert key in res, key
     assert res["tiny"] is True
     # the planners' times, the scoring rates and the trial time are real measurements
@@ -58,6 +58,11 @@ def test_every_bench_path_runs_tiny(tmp_path):
             r.pop("idle_tail_s")
         if isinstance(run, dict):
             run.pop("idle_tail_s", None)
+    # the mission-ratio commands ran; at the tiny size their start-up-free part is within the
+    # noise (it may be negative, its ratio nan), so only the command times are checked here
+    m = res.pop("mission_ratio")
+    assert all(t > 0 for v in m["runs_s"].values() for t in v) and m["command_ratio"] > 0
+    assert "mission through bapp-run" in out.stdout
     assert all(math.isfinite(x) for x in _numbers(res))
     # the table names the targets
     assert "speed targets (issue 22)" in out.stdout and "TID plan, 10x10, beam 64, 7 alphas" in out.stdout
