@@ -108,9 +108,10 @@ class SweepPlanner(Planner):
         return self._cache.get(req.belief, req.lethality, req.malfunction, objective, alpha, req.failure_model)
 
     def plan(self, req: PlanRequest) -> Plan:
-        from .search import TIE_REL, beam_search
+        from .search import TIE_REL, beam_search, start_cells
 
         cfg = self.cfg
+        first = start_cells(req.grid, req.allowed, req.base)  # the same region for every alpha
         shannon = self._tables(req, "shannon", 1.0)
         alphas = self.alphas(req)
         # alpha = 1 outside the sweep (SIG, mostly): its reference plan gets a generator seeded
@@ -124,7 +125,7 @@ class SweepPlanner(Planner):
             else:
                 tables = self._tables(req, cfg.objective, alpha)
             cells, own = beam_search(req.grid, tables, req.base, req.allowed, req.path_length,
-                                     cfg.beam_width, self.rng, req.allow_revisit)
+                                     cfg.beam_width, self.rng, req.allow_revisit, first)
             gain = shannon_gain(req, cells, shannon)
             score = gain if cfg.selection == "shannon" else own
             if alpha == 1.0 and shannon_score is None:
@@ -134,7 +135,7 @@ class SweepPlanner(Planner):
                 best = (score, cells, alpha, gain)
         if shannon_score is None:  # alpha = 1 is not in the sweep: plan it for the column only
             cells, own = beam_search(req.grid, shannon, req.base, req.allowed, req.path_length,
-                                     cfg.beam_width, ref_rng, req.allow_revisit)
+                                     cfg.beam_width, ref_rng, req.allow_revisit, first)
             shannon_score = shannon_gain(req, cells, shannon) if cfg.selection == "shannon" else own
         score, cells, alpha, gain = best
         return Plan(cells, float(alpha), float(gain), len(alphas),

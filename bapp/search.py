@@ -591,15 +591,19 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
     return beam[0, :length].copy(), beam_score[0]
 
 
-def beam_setup(grid: Grid, allowed: np.ndarray, base: int, T: int, beam_width: int, rng: np.random.Generator):
+def beam_setup(grid: Grid, allowed: np.ndarray, base: int, T: int, beam_width: int, rng: np.random.Generator,
+               first: np.ndarray | None = None):
     """What every beam search starts from: ``(first cells, neighbour table, tie-break keys)``,
     or None when the region is empty. The keys, drawn from ``rng`` here, are the same for any
-    objective, so two beam searches of one planner consume its stream alike."""
+    objective, so two beam searches of one planner consume its stream alike. ``first``: the
+    :func:`start_cells` of (grid, allowed, base) when the caller has them (a sweep planner
+    searches the same region once per alpha)."""
     if T < 1:
         raise ValueError(f"path_length must be >= 1; got {T}")
     if beam_width < 1:
         raise ValueError(f"beam_width must be >= 1; got {beam_width}")
-    first = start_cells(grid, allowed, base)
+    if first is None:
+        first = start_cells(grid, allowed, base)
     if first.size == 0:
         return None
     nbrs = grid.neighbours
@@ -608,14 +612,14 @@ def beam_setup(grid: Grid, allowed: np.ndarray, base: int, T: int, beam_width: i
 
 
 def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, T: int, beam_width: int,
-                rng: np.random.Generator, allow_revisit: bool = False):
+                rng: np.random.Generator, allow_revisit: bool = False, first: np.ndarray | None = None):
     """Best path (flat cells, length <= T) under the objective of `tables`, and its score.
 
     `allowed` is the flat mask from :func:`allowed_cells`. Returns ``(cells, score)``; the path
     is shorter than T only when the region holds no feasible path of length T, and empty
-    when the region is empty.
+    when the region is empty. ``first``: as in :func:`beam_setup`.
     """
-    setup = beam_setup(grid, allowed, base, T, beam_width, rng)
+    setup = beam_setup(grid, allowed, base, T, beam_width, rng, first)
     if setup is None:
         return np.empty(0, dtype=np.int64), 0.0
     first, nbrs, noise = setup
