@@ -289,13 +289,13 @@ def _resync_s(X, fptr, fcell, fla, flb, fconst, fin, hard, S, omS):
 
 @njit(cache=True, nogil=True)
 def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, cla, clb,
-           X0, burn_in, samples, thin, u):
+           X0, burn_in, samples, thin, u, pis):
     """Systematic-scan Gibbs sampler over k variables, started at the layout X0.
 
-    Returns (pis, states, X): pis (samples, k) holds P(X_i = 1 | X_-i) at each cell's update in
-    every kept sweep (their average is the Rao-Blackwellised marginal), states (samples, k) the
-    layout after each kept sweep, X the final layout. u holds (burn_in + samples * thin) * k
-    uniforms in [0, 1).
+    Fills pis (samples, k) with P(X_i = 1 | X_-i) at each cell's update in every kept sweep
+    (their average is the Rao-Blackwellised marginal; the caller's buffer, so they are not
+    copied) and returns (states, X): states (samples, k) the layout after each kept sweep, X
+    the final layout. u holds (burn_in + samples * thin) * k uniforms in [0, 1).
 
     Each factor keeps its S and 1 - S; flipping cell i multiplies S by the entry's constant
     exp(la - lb) (or its inverse), so a conditional needs one exponential per cell, not per
@@ -326,7 +326,6 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
     omS = np.empty(m)
     _resync_s(X, fptr, fcell, fla, flb, fconst, fin, hard, S, omS)
     total = burn_in + samples * thin
-    pis = np.empty((samples, k))
     states = np.empty((samples, k), dtype=np.int8)
     kept = 0
     pos = 0
@@ -433,7 +432,7 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
             for i in range(k):
                 states[kept, i] = X[i]
             kept += 1
-    return pis, states, X
+    return states, X
 
 
 # ---------------------------------------------------------------------------- components
@@ -792,13 +791,17 @@ class JointBelief:
         starts, warm = self._starts(comp, rng)
         # a chain resuming from the previous posterior's draw discards a fifth of burn_in
         burns = [self.burn_in // 5 if w else self.burn_in for w in warm]
-        buf = np.empty((C, per, k))  # every chain's kept conditionals, grown by doubling
+        rows = self.max_samples // C + per  # the most kept sweeps one chain can reach
+        # every chain's kept conditionals: allocated once when that is at most _BUF_MAX doubles
+        # (np.empty touches no page before it is written), else grown by doubling
+        buf = np.empty((C, rows if C * rows * k <= _BUF_MAX else per, k))
+        u = np.empty((self.burn_in + per * self.thin) * k)  # each chain call's uniforms
         states = []
         n = 0  # kept sweeps per chain so far
         bpc = max(2, -(-self.batches // C))  # batches per chain
         # the stopping rule asks after every round; running sums answer in O(k) what the
         # diagnostics over every draw so far would (see _Diagnostics), unless too close to call
-        rows = self.max_samples // C + per + 1  # the most prefix rows one chain can need
+        rows += 1  # prefix sums: one row more than draws
         diag = _Diagnostics(C, k, rows) if C * rows * k <= _DIAG_MAX else None
         while True:
             if n + per > buf.shape[1]:
@@ -806,9 +809,9 @@ class JointBelief:
                 grown[:, :n] = buf[:, :n]
                 buf = grown
             for c in range(C):
-                u = rng.random((burns[c] + per * self.thin) * k)
-                pi, st, starts[c] = _gibbs(*comp.arrays, starts[c], burns[c], per, self.thin, u)
-                buf[c, n:n + per] = pi
+                uc = u[:(burns[c] + per * self.thin) * k]
+                rng.random(out=uc)
+                st, starts[c] = _gibbs(*comp.arrays, starts[c], burns[c], per, self.thin, uc, buf[c, n:n + per])
                 states.append(st)
             if diag is not None:
                 diag.add(buf[:, n:n + per])
@@ -921,6 +924,8 @@ _EPS = float(np.finfo(float).eps)
 #: largest chains x kept sweeps x cells for which _run_gibbs keeps running sums (two arrays of
 #: that many doubles beside the draws); larger components compute the diagnostics directly
 _DIAG_MAX = 1 << 22
+#: largest chains x kept sweeps x cells of the draws buffer allocated at once (8 MB x 8)
+_BUF_MAX = 1 << 23
 
 
 @njit(cache=True, nogil=True)
