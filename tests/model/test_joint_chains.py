@@ -274,3 +274,51 @@ def test_the_running_sums_change_no_result_of_the_sampler(monkeypatch):
         for key in a:
             x, y = np.asarray(a[key]), np.asarray(b[key])
             assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), key
+
+
+def test_the_running_sums_change_nothing_on_random_samplers_and_outcomes(monkeypatch):
+    """Random small maps, outcomes (lethality 1, gamma 0 included) and sampler settings (1-4
+    chains, thinning, tolerance 0 to 0.2, a sweep limit of one round or several): marginals,
+    standard errors and R-hat after every outcome are the same with the running sums as without."""
+    import bapp.joint as joint
+
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        rows, cols = int(rng.integers(1, 5)), int(rng.integers(2, 6))
+        prior = rng.uniform(0.02, 0.98, (rows, cols))
+        chains, batches = int(rng.integers(1, 5)), int(rng.integers(2, 9))
+        samples = int(max(chains * max(4, -(-batches // chains)), rng.integers(8, 200)))
+        kw = dict(exact_max=0, samples=samples, burn_in=int(rng.integers(0, 30)), thin=int(rng.integers(1, 3)),
+                  batches=min(batches, samples), tolerance=float(rng.choice([0.0, 0.001, 0.003, 0.02, 0.2])),
+                  max_samples=samples * int(rng.integers(1, 8)), chains=chains)
+        outcomes = []
+        for _ in range(int(rng.integers(1, 6))):
+            cells = rng.choice(rows * cols, int(rng.integers(1, rows * cols + 1)), replace=False)
+            outcomes.append((np.stack([cells // cols, cells % cols], 1), bool(rng.random() < 0.6),
+                             float(rng.choice([0.5, 0.9, 1.0])), float(rng.choice([0.0, 0.05]))))
+
+        def run():
+            jb = JointBelief(prior, **kw)
+            got = []
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                for o in outcomes:
+                    try:
+                        jb.observe(*o)
+                    except ValueError as exc:  # an impossible outcome: refused alike both times
+                        got.append(str(exc))
+                        continue
+                    got.append([jb.marginals(np.random.default_rng(3)), jb.stderr, jb.rhat])
+            return got
+
+        monkeypatch.setattr(joint, "_DIAG_MAX", 1 << 22)
+        with_sums = run()
+        monkeypatch.setattr(joint, "_DIAG_MAX", 0)
+        direct = run()
+        assert len(with_sums) == len(direct)
+        for a, b in zip(with_sums, direct):
+            assert type(a) is type(b)
+            if isinstance(a, str):
+                assert a == b
+            else:
+                assert all(np.array_equal(x, y) for x, y in zip(a, b)), kw
