@@ -466,6 +466,12 @@ def _timeline(path: str, t0: float, wall: float, workers: int) -> dict:
     }
 
 
+def _bapp_run_cmd() -> list[str]:
+    """The README's `bapp-run` beside this interpreter, else the same CLI as a module."""
+    script = Path(sys.executable).with_name("bapp-run")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "bapp.cli"]
+
+
 def _timed_run(tmp: str, name: str, workers: int, trials: int, extra=()) -> dict:
     """One `bapp-run` run of the default experiment: wall seconds, the peak RSS of
     one of its worker processes, and its timeline (see benchmarks._timed)."""
@@ -475,10 +481,8 @@ def _timed_run(tmp: str, name: str, workers: int, trials: int, extra=()) -> dict
     timeline = os.path.join(tmp, f"{name}.timeline")
     env = dict(os.environ, BAPP_BENCH_TIMELINE=timeline,
                PYTHONPATH=os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")])))
-    script = Path(sys.executable).with_name("bapp-run")  # the command of the README
-    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "bapp.cli"]
-    cmd += [f"trials={trials}", f"workers={workers}",
-           f"results_dir={tmp}/{name}", "runner.progress=false", "runner.trial_fn=benchmarks._timed:simulate", *extra]
+    cmd = _bapp_run_cmd() + [f"trials={trials}", f"workers={workers}", f"results_dir={tmp}/{name}",
+                             "runner.progress=false", "runner.trial_fn=benchmarks._timed:simulate", *extra]
     t0 = time.time()
     t = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -568,8 +572,7 @@ def bench_ceiling(trials=8, pairs=5, strict=True, delay=3.0):
 
 def _bapp_run_seconds(args: list[str]) -> float:
     """Wall seconds of one `bapp-run` command (the README's) in a scratch folder."""
-    script = Path(sys.executable).with_name("bapp-run")
-    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "bapp.cli"]
+    cmd = _bapp_run_cmd()
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         out = subprocess.run([*cmd, *args, "results_dir=r", "hydra.run.dir=h", "runner.progress=false"], cwd=tmp,
