@@ -801,8 +801,7 @@ class JointBelief:
         bpc = max(2, -(-self.batches // C))  # batches per chain
         # the stopping rule asks after every round; running sums answer in O(k) what the
         # diagnostics over every draw so far would (see _Diagnostics), unless too close to call
-        rows += 1  # prefix sums: one row more than draws
-        diag = _Diagnostics(C, k, rows) if C * rows * k <= _DIAG_MAX else None
+        diag = _Diagnostics(C, k, rows + 1) if C * (rows + 1) * k <= _DIAG_MAX else None  # prefix rows: one more
         while True:
             if n + per > buf.shape[1]:
                 grown = np.empty((C, 2 * buf.shape[1], k))
