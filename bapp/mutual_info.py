@@ -136,7 +136,7 @@ def beam_search_mi(grid: Grid, samples: np.ndarray, lethality: np.ndarray, malfu
     setup = beam_setup(grid, allowed, base, T, beam_width, rng)
     if setup is None:
         return np.empty(0, dtype=np.int64), 0.0
-    first, nbrs, noise = setup
+    first, nbrs, noise, _ = setup
     terms, c = _step_terms(samples, np.asarray(lethality, dtype=np.float64), float(malfunction), failure_model)
     path, score = _beam_mi_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, first, nbrs, allowed,
                                   noise, _hash_keys(grid), terms, float(c))

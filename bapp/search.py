@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import pcg
 from .information import SERIES_EPS, SERIES_TERMS, CellTables, _finish_sa, _score_path, _series_gain, _series_row
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
@@ -41,6 +42,10 @@ INCREMENTAL = [True]
 # steps the incremental beam has selected, and those it scored again with the closed form
 # (a diagnostic for the bench; threads planning at once may lose a count)
 RESCORED = np.zeros(2, dtype=np.int64)
+# True: beam_search makes its tie-break keys in the kernel from a PCG64 generator's stream
+# (bapp.pcg) instead of drawing the whole block; False: it draws the block (the same keys, the
+# same stream afterwards; the switch exists so tests and the bench can compare the two)
+LAZY_KEYS = [True]
 TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 
@@ -327,6 +332,33 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
     return n_new
 
 
+@njit(cache=True, nogil=True)
+def _keys_start(noise, stream):
+    """The tie-break key source of a beam search: the drawn (T, N) block ``noise`` when
+    ``stream`` is empty; else ``stream`` is the planner's PCG64 state (:func:`bapp.pcg.stream_state`)
+    at the block's start, and ``noise`` one (1, N) row of scratch. Returns the running state
+    (stream state at the current step's row, increment, the jump of N draws), or nothing."""
+    if stream.shape[0] == 0:
+        return np.empty(0, dtype=np.uint64)
+    out = np.empty(8, dtype=np.uint64)
+    out[0], out[1], out[2], out[3] = stream[0], stream[1], stream[2], stream[3]
+    out[4], out[5], out[6], out[7] = pcg.jump(stream[2], stream[3], noise.shape[1])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _keys_step(keys, noise, t, n_c):
+    """Step t's tie-break keys, of which its n_c candidates read the first n_c: row t of the
+    drawn block, or those n_c made from the stream (the doubles the block would hold there),
+    the state then moved to row t + 1."""
+    if keys.shape[0] == 0:
+        return noise[t]
+    row = noise[0]
+    pcg.fill(keys[0], keys[1], keys[2], keys[3], n_c, row)
+    keys[0], keys[1] = pcg.apply_jump(keys[0], keys[1], keys[4], keys[5], keys[6], keys[7])
+    return row
+
+
 _U = 2.0 ** -53  # unit roundoff of a double
 
 
@@ -360,8 +392,8 @@ def _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q,
 
 
 @njit(cache=True, nogil=True)
-def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_path, log_s1, ent_p0, r, q, cterm,
-                     counts):
+def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
+                     cterm, counts):
     """:func:`_beam_kernel` for self-avoiding Shannon-form objectives, each candidate scored from
     its parent's running state (log S, the sums of H(p^0) and cterm, max(r, q) and the series
     coefficients of bapp.information._series_gain); a candidate the series cannot score to
@@ -392,6 +424,7 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
     tag = -1
     buf = np.empty(1, dtype=np.int64)
     buf_path = np.empty(T, dtype=np.int64)
+    keys = _keys_start(noise, stream)
     n_beam = 0
     length = 0
     for t in range(T):
@@ -455,14 +488,15 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
                     n_c += 1
         if n_c == 0:
             break
-        n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W, 4.0 * err)
+        noise_t = _keys_step(keys, noise, t, n_c)
+        n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, nb_hash, W, 4.0 * err)
         counts[0] += 1
         if n_new < 0:
             counts[1] += 1
             # a grouping decision is closer to the tie tolerance than the series can vouch for:
             # this step's candidates get the closed form, the reference kernel's own scores
             _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q, c_score, buf_path)
-            n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+            n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, nb_hash, W)
         # the kept candidates' state: their parent's plus their cell's
         for kept in range(n_new):
             j = sel[kept]
@@ -505,7 +539,7 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, hkeys, p, log_p
 
 
 @njit(cache=True, nogil=True)
-def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, noise, hkeys,
+def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, noise, stream, hkeys,
                  p, log1m_lam, log1m_gamma, log_path, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta):
     n_cells = p.shape[0]
     K = nbrs.shape[1]
@@ -524,6 +558,7 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
     stamp = np.full(n_scratch, -1, dtype=np.int64)
     count = np.zeros(n_scratch, dtype=np.int64)
     distinct = np.empty(T, dtype=np.int64)
+    keys = _keys_start(noise, stream)
     tag = 0
     n_beam = 0
     length = 0
@@ -578,7 +613,7 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
                     n_c += 1
         if n_c == 0:
             break
-        n_new = _select(c_score, c_hash, n_c, tie_rel, noise[t], c_key, sel, nb_hash, W)
+        n_new = _select(c_score, c_hash, n_c, tie_rel, _keys_step(keys, noise, t, n_c), c_key, sel, nb_hash, W)
         _advance(sel, n_new, t, c_parent, c_cell, c_score, beam, beam_hash, beam_score, nb_beam, nb_hash)
         for kept in range(n_new):
             for q3 in range(3):
@@ -591,13 +626,22 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
     return beam[0, :length].copy(), beam_score[0]
 
 
+_NO_STREAM = np.empty(0, dtype=np.uint64)
+
+
 def beam_setup(grid: Grid, allowed: np.ndarray, base: int, T: int, beam_width: int, rng: np.random.Generator,
-               first: np.ndarray | None = None):
-    """What every beam search starts from: ``(first cells, neighbour table, tie-break keys)``,
-    or None when the region is empty. The keys, drawn from ``rng`` here, are the same for any
-    objective, so two beam searches of one planner consume its stream alike. ``first``: the
-    :func:`start_cells` of (grid, allowed, base) when the caller has them (a sweep planner
-    searches the same region once per alpha)."""
+               first: np.ndarray | None = None, lazy: bool = False):
+    """What every beam search starts from: ``(first cells, neighbour table, tie-break keys,
+    stream)``, or None when the region is empty. ``first``: the :func:`start_cells` of
+    (grid, allowed, base) when the caller has them (a sweep planner searches the same region
+    once per alpha).
+
+    The keys are one (T, N) block of ``rng.random`` draws, N = max(W K, start cells), the same
+    for any objective, so two beam searches of one planner consume its stream alike. With
+    ``lazy`` and a PCG64 generator they are not drawn: ``stream`` is the generator's state at
+    the block's start (:mod:`bapp.pcg`), the keys are a (1, N) scratch row the kernel fills
+    with the doubles the block would hold, and ``rng`` is advanced past the block here.
+    Otherwise ``stream`` is empty and the keys are the block."""
     if T < 1:
         raise ValueError(f"path_length must be >= 1; got {T}")
     if beam_width < 1:
@@ -607,8 +651,12 @@ def beam_setup(grid: Grid, allowed: np.ndarray, base: int, T: int, beam_width: i
     if first.size == 0:
         return None
     nbrs = grid.neighbours
-    noise = rng.random((T, max(beam_width * nbrs.shape[1], first.size)))
-    return first, nbrs, noise
+    n_keys = max(beam_width * nbrs.shape[1], first.size)
+    stream = pcg.stream_state(rng) if lazy else None
+    if stream is None:
+        return first, nbrs, rng.random((T, n_keys)), _NO_STREAM
+    rng.bit_generator.advance(T * n_keys)
+    return first, nbrs, np.empty((1, n_keys)), stream
 
 
 def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, T: int, beam_width: int,
@@ -617,20 +665,22 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
 
     `allowed` is the flat mask from :func:`allowed_cells`. Returns ``(cells, score)``; the path
     is shorter than T only when the region holds no feasible path of length T, and empty
-    when the region is empty. ``first``: as in :func:`beam_setup`.
+    when the region is empty. ``first``: as in :func:`beam_setup`. The tie-break keys are made
+    in the kernel from the generator's stream when it is a PCG64 (:mod:`bapp.pcg`): the same
+    keys and the same stream afterwards as drawing them, without the draws no step reads.
     """
-    setup = beam_setup(grid, allowed, base, T, beam_width, rng, first)
+    setup = beam_setup(grid, allowed, base, T, beam_width, rng, first, lazy=LAZY_KEYS[0])
     if setup is None:
         return np.empty(0, dtype=np.int64), 0.0
-    first, nbrs, noise = setup
+    first, nbrs, noise, stream = setup
     hkeys = _hash_keys(grid)
     t = tables
     if INCREMENTAL[0] and CLOSED_FORM[0] and t.ent_code == 0 and not allow_revisit:
-        path, score = _beam_kernel_inc(int(T), int(beam_width), TIE_REL, first, nbrs, allowed, noise, hkeys,
+        path, score = _beam_kernel_inc(int(T), int(beam_width), TIE_REL, first, nbrs, allowed, noise, stream, hkeys,
                                        t.p, t.log_path, t.log_s1, t.ent_p0, t.r, t.q, t.cterm, RESCORED)
         return path, float(score)
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
-                               first, nbrs, allowed, noise, hkeys,
+                               first, nbrs, allowed, noise, stream, hkeys,
                                t.p, t.log1m_lam, t.log1m_gamma, t.log_path, t.log_s1, t.ent_p, t.ent_p0,
                                t.r, t.q, t.cterm, t.ent_code, t.alpha, t.beta)
     return path, float(score)
