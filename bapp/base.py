@@ -93,5 +93,12 @@ class Planner:
     def plan(self, req: PlanRequest) -> Plan:  # pragma: no cover - interface
         raise NotImplementedError
 
+    def plan_many(self, reqs: Sequence[PlanRequest], threads: int = 1) -> list[Plan] | None:
+        """The plans of a round's robots at once, or None (the default): then the round calls
+        :meth:`plan` robot by robot, in order. A planner that returns plans must return
+        ``[self.plan(r) for r in reqs]`` exactly, its generator left where those calls would
+        leave it, for any ``threads`` (planning threads it may use)."""
+        return None
+
     def wants_hifi(self, deployment: int, entropy_history: Sequence[float]) -> bool:
         return False

@@ -20,6 +20,7 @@ by :func:`bapp.registry.register_planner`.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
@@ -140,6 +141,107 @@ class SweepPlanner(Planner):
         score, cells, alpha, gain = best
         return Plan(cells, float(alpha), float(gain), len(alphas),
                     alpha_decisive=bool(_beats(score, shannon_score, TIE_REL)))
+
+
+    def plan_many(self, reqs: Sequence[PlanRequest], threads: int = 1) -> list[Plan] | None:
+        """The plans of a round's robots, ``[self.plan(r) for r in reqs]``, from one kernel call
+        per thread (bapp.search._sweep_batch, which holds no lock), or None when this round
+        must be planned robot by robot.
+
+        Every search reads its tie-break keys from the planner's PCG64 stream at the position
+        the robot-by-robot run would have reached, and the stream ends where that run leaves
+        it, so the plans and the draws are the same for any thread count. Only the common case
+        is batched: the incremental kernel's objectives (shannon, be_prior) without revisits,
+        requests that differ only in region and malfunction, an alpha sweep that holds 1 (SIG
+        plans the alpha = 1 path on another generator otherwise) and a PCG64 generator; the
+        rest returns None."""
+        from . import pcg, search
+        from .search import TIE_REL
+
+        reqs = list(reqs)
+        cfg = self.cfg
+        if type(self).plan is not SweepPlanner.plan or type(self)._tables is not SweepPlanner._tables:
+            return None  # a subclass that plans otherwise: its own plan, robot by robot
+        if not reqs or not (search.INCREMENTAL[0] and search.CLOSED_FORM[0] and search.LAZY_KEYS[0]):
+            return None
+        if cfg.objective not in ("shannon", "be_prior") or cfg.beam_width < 1:
+            return None
+        r0 = reqs[0]
+        T = r0.path_length
+        if not (isinstance(T, (int, np.integer)) and T >= 1):
+            return None
+        alphas = self.alphas(r0)
+        if 1.0 not in alphas:
+            return None
+        for r in reqs:
+            if (r.allow_revisit or r.grid != r0.grid or r.belief is not r0.belief or r.lethality is not r0.lethality
+                    or r.base != r0.base or r.path_length != T or r.failure_model != r0.failure_model
+                    or self.alphas(r) != alphas):
+                return None
+        stream = pcg.stream_state(self.rng)
+        if stream is None:
+            return None
+        # the tables: every robot's Shannon tables and one per alpha of the sweep, by malfunction
+        tables, index = [], {}
+
+        def table(req, objective, alpha):
+            key = (req.malfunction, objective, alpha)
+            if key not in index:
+                index[key] = len(tables)
+                tables.append(self._tables(req, objective, alpha))
+            return index[key]
+
+        A = len(alphas)
+        own_tab = np.empty((len(reqs), A), dtype=np.int64)
+        sh_tab = np.empty(len(reqs), dtype=np.int64)
+        for i, r in enumerate(reqs):
+            sh_tab[i] = table(r, "shannon", 1.0)
+            for k, alpha in enumerate(alphas):
+                own_tab[i, k] = sh_tab[i] if (cfg.objective == "shannon" or alpha == 1.0) else table(r, cfg.objective, alpha)
+        tabs = np.stack([np.stack([t.p, t.log_s1, t.ent_p0, t.r, t.q, t.cterm]) for t in tables])
+        log_paths = np.array([t.log_path for t in tables])
+        grid = r0.grid
+        nbrs = grid.neighbours
+        allowed = np.stack([r.allowed for r in reqs])
+        # each robot's draws: one (T, W K) block per alpha (start cells are at most K, and the
+        # region has one unless it is empty)
+        block = T * cfg.beam_width * nbrs.shape[1]
+        draws = np.where(allowed.any(axis=1), A * block, 0).astype(np.int64)
+        offsets = np.concatenate([[0], np.cumsum(draws)[:-1]]).astype(np.int64)
+        paths = np.empty((len(reqs), A, T), dtype=np.int64)
+        lengths = np.empty((len(reqs), A), dtype=np.int64)
+        own = np.empty((len(reqs), A))
+        gain = np.empty((len(reqs), A))
+        hkeys = search._hash_keys(grid)
+        args = (int(T), int(cfg.beam_width), TIE_REL, nbrs, hkeys)
+
+        def run(lo, hi):
+            search._sweep_batch(*args, allowed[lo:hi], int(r0.base), grid.cols, tabs, log_paths, own_tab[lo:hi],
+                                sh_tab[lo:hi], stream, offsets[lo:hi], paths[lo:hi], lengths[lo:hi], own[lo:hi],
+                                gain[lo:hi], search.RESCORED)
+
+        n_threads = max(1, min(int(threads), len(reqs)))
+        if n_threads == 1:
+            run(0, len(reqs))
+        else:
+            cuts = np.linspace(0, len(reqs), n_threads + 1).round().astype(int)
+            with ThreadPoolExecutor(max_workers=n_threads) as pool:
+                list(pool.map(lambda j: run(cuts[j], cuts[j + 1]), range(n_threads)))
+        self.rng.bit_generator.advance(int(draws.sum()))
+        plans = []
+        for i in range(len(reqs)):
+            best = shannon_score = None
+            for k, alpha in enumerate(alphas):
+                g = float(gain[i, k])
+                score = g if cfg.selection == "shannon" else float(own[i, k])
+                if alpha == 1.0 and shannon_score is None:
+                    shannon_score = score
+                if best is None or _beats(score, best[0], TIE_REL):
+                    best = (score, k, alpha, g)
+            score, k, alpha, g = best
+            plans.append(Plan(paths[i, k, :lengths[i, k]].copy(), float(alpha), g, A,
+                              alpha_decisive=bool(_beats(score, shannon_score, TIE_REL))))
+        return plans
 
 
 def _beats(score: float, other: float, tie_rel: float) -> bool:

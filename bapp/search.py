@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from . import pcg
-from .information import SERIES_EPS, SERIES_TERMS, CellTables, _finish_sa, _score_path, _series_gain, _series_row
+from .information import SERIES_EPS, SERIES_TERMS, CellTables, _closed_form, _finish_sa, _score_path, _series_gain, _series_row
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
 # True: self-avoiding Shannon-form scores use the closed form of information._finish_sa;
@@ -624,6 +624,80 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
         return np.empty(0, dtype=np.int64), 0.0
     # the beam is sorted best first
     return beam[0, :length].copy(), beam_score[0]
+
+
+@njit(cache=True, nogil=True)
+def _start_cells_into(nbrs, allowed, base, cols, out):
+    """:func:`start_cells` of one region written to ``out``; returns how many."""
+    n = 0
+    for k in range(nbrs.shape[1]):
+        c = nbrs[base, k]
+        if c >= 0 and c != base and allowed[c]:
+            j = n  # insertion: ascending, as np.sort
+            while j > 0 and out[j - 1] > c:
+                out[j] = out[j - 1]
+                j -= 1
+            out[j] = c
+            n += 1
+    if n > 0:
+        return n
+    br, bc = base // cols, base % cols
+    best, best_d = -1, 0
+    for c in range(allowed.shape[0]):  # the entry cell: nearest the base, lowest index on ties
+        if allowed[c]:
+            d = (c // cols - br) ** 2 + (c % cols - bc) ** 2
+            if best < 0 or d < best_d:
+                best, best_d = c, d
+    if best < 0:
+        return 0
+    out[0] = best
+    return 1
+
+
+@njit(cache=True, nogil=True)
+def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_paths, own_tab, sh_tab, stream, offsets,
+                 paths, lengths, own, gain, counts):
+    """Every alpha's beam search of robots i = 0 .. R - 1 of a round (one region ``allowed[i]``
+    each) and the Shannon gain of each path: what :meth:`bapp.planners.SweepPlanner.plan`
+    does for one robot, in one call that holds no lock.
+
+    Tables by index into ``tabs`` (G, 6, cells: p, log_s1, ent_p0, r, q, cterm) and
+    ``log_paths`` (G,): search k of robot i under ``own_tab[i, k]``, its gain under
+    ``sh_tab[i]``. Robot i's searches take their tie-break keys from the stream ``stream``
+    (:func:`bapp.pcg.stream_state`) from draw ``offsets[i]`` on, one (T, N) block each in
+    order, as its own planner would draw them (none for an empty region). Writes path k of
+    robot i to ``paths[i, k, :lengths[i, k]]``, its own score to ``own[i, k]`` and its gain to
+    ``gain[i, k]`` (0 for an empty path): the numbers beam_search and shannon_gain return."""
+    R, A = own_tab.shape
+    K = nbrs.shape[1]
+    first_buf = np.empty(K, dtype=np.int64)
+    for i in range(R):
+        nf = _start_cells_into(nbrs, allowed[i], base, cols, first_buf)
+        if nf == 0:
+            for k in range(A):
+                lengths[i, k] = 0
+                own[i, k] = 0.0
+                gain[i, k] = 0.0
+            continue
+        first = first_buf[:nf].copy()
+        n_keys = max(W * K, nf)
+        noise = np.empty((1, n_keys))
+        g0 = sh_tab[i]
+        for k in range(A):
+            st = pcg.advanced(stream, offsets[i] + k * T * n_keys)
+            g = own_tab[i, k]
+            path, s = _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed[i], noise, st, hkeys, tabs[g, 0],
+                                       log_paths[g], tabs[g, 1], tabs[g, 2], tabs[g, 3], tabs[g, 4], tabs[g, 5], counts)
+            n = path.shape[0]
+            lengths[i, k] = n
+            for j in range(n):
+                paths[i, k, j] = path[j]
+            own[i, k] = s
+            if n == 0:
+                gain[i, k] = 0.0
+            else:
+                gain[i, k] = _closed_form(path, n, log_paths[g0], tabs[g0, 1], tabs[g0, 2], tabs[g0, 5], tabs[g0, 0],
+                                          tabs[g0, 3], tabs[g0, 4])
 
 
 _NO_STREAM = np.empty(0, dtype=np.uint64)

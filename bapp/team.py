@@ -376,8 +376,17 @@ def plan_round(planner, requests, threads: int = 1) -> list:
     count. After the round every generator must have drawn exactly what was counted ahead;
     if not (or when draws cannot be counted ahead: the random planner, another bit
     generator), the round is planned sequentially.
+
+    First the planner may plan the whole round itself (:meth:`bapp.base.Planner.plan_many`:
+    the sweep planners' batch kernel, which splits the robots between the threads and holds
+    no lock); the clones above are for the rounds it declines.
     """
     requests = list(requests)
+    many = getattr(planner, "plan_many", None)
+    if callable(many):
+        plans = many(requests, threads)
+        if plans is not None:
+            return plans
     if threads <= 1 or len(requests) < 2:
         return [planner.plan(r) for r in requests]
     bitgen = planner.rng.bit_generator

@@ -57,12 +57,16 @@ def test_two_threads_plan_what_one_thread_plans(data):
 
 
 def test_threads_are_used_for_beam_planners(monkeypatch):
-    """The threaded path really runs (no silent fallback to the sequential plans)."""
-    calls = []
-    real = team.ThreadPoolExecutor
-    monkeypatch.setattr(team, "ThreadPoolExecutor", lambda **kw: calls.append(kw) or real(**kw))
-    simulate(MissionConfig.from_dict(LARGE[0]), 0, 0, threads=2)
-    assert calls and all(kw["max_workers"] == 2 for kw in calls)
+    """The threaded paths really run (no silent fallback to the sequential plans): the sweep
+    planners' batch (bapp.planners) and the per-robot clones (bapp.team) for the rest."""
+    from bapp import planners
+
+    for module, planner in ((planners, "tid"), (team, "std_itp")):
+        calls = []
+        real = module.ThreadPoolExecutor
+        monkeypatch.setattr(module, "ThreadPoolExecutor", lambda real=real, **kw: calls.append(kw) or real(**kw))
+        simulate(MissionConfig.from_dict({**LARGE[0], "planner": {"name": planner}}), 0, 0, threads=2)
+        assert calls and all(kw["max_workers"] == 2 for kw in calls), planner
 
 
 def test_window_is_small_on_a_large_map():

@@ -1,0 +1,163 @@
+"""A sweep planner's whole-round batch (SweepPlanner.plan_many, bapp.search._sweep_batch)
+against planning the robots one by one.
+
+The batch must return ``[planner.plan(r) for r in reqs]`` exactly (cells, alpha, gain,
+candidates, alpha_decisive) and leave the planner's generator where those calls leave it,
+for any thread count; where it cannot promise that, it declines (None) and the round is
+planned robot by robot.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from bapp import search, team
+from bapp.base import PlanRequest
+from bapp.planners import SweepPlanner, TidPlanner, make_planner
+from bapp.registry import make_config
+from bapp.search import Grid
+
+
+def _round(seed, n_robots, rows=12, cols=12, kinds=(0.05,), T=6, objective_lam=None):
+    """The requests of one team round: sectors around a base, mixed malfunctions, some sectors
+    with no cell by the base (an entry cell) or none at all."""
+    rng = np.random.default_rng(seed)
+    grid = Grid(rows, cols)
+    base_rc = (int(rng.integers(0, rows)), int(rng.integers(0, cols)))
+    base = grid.flat(base_rc)
+    labels = team.sectors((rows, cols), base_rc, n_robots)
+    belief = rng.uniform(0, 1, rows * cols) if seed % 3 else np.full(rows * cols, 0.5)
+    belief[base] = 0.0
+    lam = objective_lam if objective_lam is not None else rng.uniform(0.3, 1.0, rows * cols)
+    reqs = []
+    for j in range(n_robots):
+        allowed = search.allowed_cells(grid, labels == j, base)
+        if j % 7 == 6:
+            allowed[:] = False  # an empty region: no path, no draws
+        reqs.append(PlanRequest(grid, belief, lam, float(kinds[j % len(kinds)]), allowed, base, T, 3, 10))
+    return reqs
+
+
+def _twins(name, seed, rng_seed, **keys):
+    cfg = make_config(name, **keys)
+    return make_planner(cfg, np.random.default_rng(rng_seed)), make_planner(cfg, np.random.default_rng(rng_seed))
+
+
+def _same_plans(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert np.array_equal(x.cells, y.cells) and x.cells.dtype == y.cells.dtype
+        assert x.alpha == y.alpha and x.gain == y.gain and x.candidates == y.candidates
+        assert x.alpha_decisive == y.alpha_decisive
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+@pytest.mark.parametrize("name, keys", [
+    ("tid", {}),
+    ("tid", {"selection": "own"}),
+    ("tid", {"objective": "shannon"}),
+    ("tid", {"beam_width": 1}),
+    ("sig", {"alpha_min": 0.9, "alpha_max": 0.9}),  # a sweep around 1: batched
+])
+def test_batch_is_the_robot_by_robot_plans(name, keys, threads):
+    batched = 0
+    for seed in range(6):
+        reqs = _round(seed, n_robots=int(np.random.default_rng(seed).integers(1, 16)), kinds=(0.05, 0.01))
+        a, b = _twins(name, seed, 100 + seed, **keys)
+        many = a.plan_many(reqs, threads)
+        one = [b.plan(r) for r in reqs]
+        assert many is not None
+        batched += 1
+        _same_plans(many, one)
+        assert a.rng.bit_generator.state == b.rng.bit_generator.state
+        assert any(p.cells.size for p in many)
+    assert batched == 6
+
+
+def test_a_round_through_plan_round_is_the_same_for_any_thread_count():
+    reqs = _round(4, n_robots=40, rows=20, cols=20, kinds=(0.05, 0.2, 0.01), T=8)
+    ref = None
+    for threads in (1, 2, 5):
+        planner = make_planner(make_config("tid"), np.random.default_rng(9))
+        plans = team.plan_round(planner, reqs, threads)
+        state = planner.rng.bit_generator.state
+        if ref is None:
+            ref = (plans, state)
+            slow = make_planner(make_config("tid"), np.random.default_rng(9))
+            _same_plans(plans, [slow.plan(r) for r in reqs])
+            assert slow.rng.bit_generator.state == state
+        else:
+            _same_plans(plans, ref[0])
+            assert state == ref[1]
+
+
+def test_batch_declines_what_it_cannot_plan_exactly():
+    reqs = _round(1, n_robots=5)
+    tid = make_planner(make_config("tid"), np.random.default_rng(0))
+    start = tid.rng.bit_generator.state
+
+    def declined(planner, rs):
+        before = copy.deepcopy(planner.rng.bit_generator.state)
+        out = planner.plan_many(rs)
+        same = str(planner.rng.bit_generator.state) == str(before)
+        return out is None and same
+
+    assert declined(make_planner(make_config("tid", objective="be_literal"), np.random.default_rng(0)), reqs)
+    assert declined(make_planner(make_config("sig"), np.random.default_rng(0)), reqs)  # alpha-hat 0.3 +- 0.2: no 1
+    assert declined(make_planner(make_config("tid"), np.random.Generator(np.random.MT19937(0))), reqs)
+    buffered = make_planner(make_config("tid"), np.random.default_rng(0))
+    buffered.rng.integers(0, 5, dtype=np.int32)
+    assert declined(buffered, reqs)
+    revisit = [PlanRequest(**{**r.__dict__, "allow_revisit": True}) for r in reqs]
+    assert declined(tid, revisit)
+    other_belief = reqs[:2] + [PlanRequest(**{**reqs[2].__dict__, "belief": reqs[2].belief.copy()})]
+    assert declined(tid, other_belief)
+    was = search.LAZY_KEYS[0]
+    search.LAZY_KEYS[0] = False
+    try:
+        assert declined(tid, reqs)
+    finally:
+        search.LAZY_KEYS[0] = was
+    assert tid.rng.bit_generator.state == start
+
+    class Custom(TidPlanner):  # plans otherwise: its own plan must run
+        def plan(self, req):
+            return SweepPlanner.plan(self, req)
+
+    assert declined(Custom(make_config("tid"), np.random.default_rng(0)), reqs)
+    assert tid.plan_many([]) is None
+
+
+def test_a_declined_round_is_still_planned_robot_by_robot():
+    reqs = _round(2, n_robots=6)
+    a, b = _twins("sig", 2, 5)  # the default sig sweep holds no alpha = 1: declined
+    assert a.plan_many(reqs) is None
+    _same_plans(team.plan_round(a, reqs, 2), [b.plan(r) for r in reqs])
+
+
+def test_start_cells_in_the_kernel_are_start_cells():
+    """The batch's start cells (bapp.search._start_cells_into) against search.start_cells on
+    random sparse regions, where the nearest-cell fallback meets ties in distance."""
+    rng = np.random.default_rng(8)
+    ties = 0
+    for case in range(400):
+        rows, cols = int(rng.integers(1, 9)), int(rng.integers(1, 9))
+        grid = Grid(rows, cols, allow_stay=bool(case % 5 == 0))
+        base = int(rng.integers(0, rows * cols))
+        region = rng.random((rows, cols)) < rng.choice([0.05, 0.2, 0.6])
+        if case % 2:  # no cell by the base: the nearest-cell fallback
+            br, bc = divmod(base, cols)
+            region[max(br - 1, 0):br + 2, max(bc - 1, 0):bc + 2] = False
+        allowed = search.allowed_cells(grid, region, base)
+        want = search.start_cells(grid, allowed, base)
+        out = np.empty(grid.neighbours.shape[1], dtype=np.int64)
+        n = search._start_cells_into(grid.neighbours, allowed, base, cols, out)
+        assert np.array_equal(out[:n], want), case
+        cand = np.flatnonzero(allowed)
+        if n == 1 and cand.size > 1:
+            d2 = (cand // cols - base // cols) ** 2 + (cand % cols - base % cols) ** 2
+            ties += int((d2 == d2.min()).sum() > 1)
+    assert ties >= 20
