@@ -90,6 +90,12 @@ class StdItpPlanner(Planner):
         return Plan(cells, 1.0, float(score), 1)
 
 
+# True: a sweep planner plans through its batch kernel (SweepPlanner.plan_many) wherever that
+# kernel applies, one robot or a round; False: one beam search per alpha from Python
+# (SweepPlanner._plan_each), the reference the tests compare the batch with
+BATCH = [True]
+
+
 class SweepPlanner(Planner):
     """Plan one path per alpha with the behavioural objective; deploy the best by selection."""
 
@@ -109,6 +115,15 @@ class SweepPlanner(Planner):
         return self._cache.get(req.belief, req.lethality, req.malfunction, objective, alpha, req.failure_model)
 
     def plan(self, req: PlanRequest) -> Plan:
+        if BATCH[0]:
+            plans = self.plan_many([req])
+            if plans is not None:
+                return plans[0]
+        return self._plan_each(req)
+
+    def _plan_each(self, req: PlanRequest) -> Plan:
+        """One beam search per alpha from Python, then the choice among the paths: the
+        reference :meth:`plan_many` reproduces, and the plan of what it declines."""
         from .search import TIE_REL, beam_search, start_cells
 
         cfg = self.cfg

@@ -399,8 +399,29 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, 
     coefficients of bapp.information._series_gain); a candidate the series cannot score to
     SERIES_EPS gets the closed form over its path, as in the reference kernel. The returned
     score is the closed form of the best path from the same running sums as the reference's."""
+    scratch = _inc_scratch(p.shape[0], T, W, nbrs.shape[1], first.shape[0])
+    return _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
+                     cterm, counts, scratch)
+
+
+@njit(cache=True, nogil=True)
+def _inc_scratch(n_cells, T, W, K, n_first):
+    """The per-cell scratch of :func:`_beam_inc` for searches of up to n_first start cells:
+    each cell's series row slot (-1: none), the path marks (tags below the counter never
+    match again), the running tag counter, and the rows (coefficients, max(r, q), s_c and the
+    cell of each). A search leaves the slots and marks as it found them, so one scratch
+    serves every search of a batch without an O(cells) reset each (a 500-robot round on a
+    large map: 3,500 searches of a 36,000-cell window)."""
+    cap = min(n_cells, W * K * T + n_first)
+    return (np.full(n_cells, -1, dtype=np.int32), np.full(n_cells, -1, dtype=np.int64), np.zeros(1, dtype=np.int64),
+            np.empty((cap, SERIES_TERMS)), np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
+              cterm, counts, scratch):
+    """:func:`_beam_kernel_inc` in the caller's scratch (:func:`_inc_scratch`)."""
     M = SERIES_TERMS
-    n_cells = p.shape[0]
     K = nbrs.shape[1]
     max_cand = max(W * K, first.shape[0])
     beam = np.empty((W, T), dtype=np.int64)
@@ -413,15 +434,10 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, 
     nst = np.empty((W, 4))
     ncoef = np.empty((W, M))
     # series rows of the cells met, filled on first use (slot -1: not yet); no more cells can be
-    # met than candidates are made
-    slot = np.full(n_cells, -1, dtype=np.int32)
-    cap = min(n_cells, W * K * T + first.shape[0])
-    rows = np.empty((cap, M))
-    rhos = np.empty(cap)
-    s_cell = np.empty(cap)  # s_c = exp(ln s_c) of each row's cell
+    # met than candidates are made. s_cell: s_c = exp(ln s_c) of each row's cell
+    slot, on_path, tag_box, rows, rhos, s_cell, row_cell = scratch
     n_rows = 0
-    on_path = np.full(n_cells, -1, dtype=np.int64)
-    tag = -1
+    tag = tag_box[0]
     buf = np.empty(1, dtype=np.int64)
     buf_path = np.empty(T, dtype=np.int64)
     keys = _keys_start(noise, stream)
@@ -458,6 +474,7 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, 
                     if sl < 0:
                         rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
                         s_cell[n_rows] = math.exp(log_s1[c])
+                        row_cell[n_rows] = c
                         slot[c] = n_rows
                         sl = n_rows
                         n_rows += 1
@@ -505,6 +522,7 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, 
             if sl < 0:  # a first cell (t = 0) has no row yet
                 rhos[n_rows] = _series_row(p[c], r[c], q[c], rows[n_rows])
                 s_cell[n_rows] = math.exp(log_s1[c])
+                row_cell[n_rows] = c
                 slot[c] = n_rows
                 sl = n_rows
                 n_rows += 1
@@ -531,6 +549,9 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, 
                 coef[kept, m] = ncoef[kept, m]
         n_beam = n_new
         length = t + 1
+    for i in range(n_rows):  # the scratch as it was found
+        slot[row_cell[i]] = -1
+    tag_box[0] = tag
     if n_beam == 0:
         return np.empty(0, dtype=np.int64), 0.0
     # the beam is sorted best first; its score as the reference kernel computes it
@@ -671,6 +692,7 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
     R, A = own_tab.shape
     K = nbrs.shape[1]
     first_buf = np.empty(K, dtype=np.int64)
+    scratch = _inc_scratch(tabs.shape[2], T, W, K, K)  # at most K start cells
     for i in range(R):
         nf = _start_cells_into(nbrs, allowed[i], base, cols, first_buf)
         if nf == 0:
@@ -686,8 +708,8 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
         for k in range(A):
             st = pcg.advanced(stream, offsets[i] + k * T * n_keys)
             g = own_tab[i, k]
-            path, s = _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed[i], noise, st, hkeys, tabs[g, 0],
-                                       log_paths[g], tabs[g, 1], tabs[g, 2], tabs[g, 3], tabs[g, 4], tabs[g, 5], counts)
+            path, s = _beam_inc(T, W, tie_rel, first, nbrs, allowed[i], noise, st, hkeys, tabs[g, 0], log_paths[g],
+                                tabs[g, 1], tabs[g, 2], tabs[g, 3], tabs[g, 4], tabs[g, 5], counts, scratch)
             n = path.shape[0]
             lengths[i, k] = n
             for j in range(n):

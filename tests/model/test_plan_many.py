@@ -14,11 +14,18 @@ import copy
 import numpy as np
 import pytest
 
-from bapp import search, team
+from bapp import planners, search, team
 from bapp.base import PlanRequest
 from bapp.planners import SweepPlanner, TidPlanner, make_planner
 from bapp.registry import make_config
 from bapp.search import Grid
+
+
+@pytest.fixture(autouse=True)
+def _reference_plan(monkeypatch):
+    """``planner.plan`` here is the robot-by-robot reference (planners.BATCH off); the batch
+    is called as plan_many, and as plan_round, which asks for it."""
+    monkeypatch.setattr(planners, "BATCH", [False])
 
 
 def _round(seed, n_robots, rows=12, cols=12, kinds=(0.05,), T=6, objective_lam=None):
@@ -86,7 +93,7 @@ def test_a_round_through_plan_round_is_the_same_for_any_thread_count():
         state = planner.rng.bit_generator.state
         if ref is None:
             ref = (plans, state)
-            slow = make_planner(make_config("tid"), np.random.default_rng(9))
+            slow = make_planner(make_config("tid"), np.random.default_rng(9))  # plan: the reference
             _same_plans(plans, [slow.plan(r) for r in reqs])
             assert slow.rng.bit_generator.state == state
         else:
@@ -161,3 +168,18 @@ def test_start_cells_in_the_kernel_are_start_cells():
             d2 = (cand // cols - base // cols) ** 2 + (cand % cols - base % cols) ** 2
             ties += int((d2 == d2.min()).sum() > 1)
     assert ties >= 20
+
+
+def test_plan_of_one_robot_goes_through_the_batch(monkeypatch):
+    """With BATCH on (the default), plan(req) is the batch's plan of that one robot."""
+    calls = []
+    real = search._sweep_batch
+    monkeypatch.setattr(search, "_sweep_batch", lambda *a: calls.append(1) or real(*a))
+    reqs = _round(5, n_robots=4)
+    a, b = _twins("tid", 5, 3)
+    one = [b.plan(r) for r in reqs]  # BATCH off (the fixture)
+    assert not calls
+    monkeypatch.setattr(planners, "BATCH", [True])
+    _same_plans([a.plan(r) for r in reqs], one)
+    assert len(calls) == len(reqs)
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state
