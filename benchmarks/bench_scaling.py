@@ -25,6 +25,17 @@ ROUNDS = 3
 
 _CHILD = """
 import json, resource, sys, time
+def peak_mb():
+    # VmHWM: this process's own peak. ru_maxrss on Linux keeps the peak of the process that
+    # forked it (a make bench parent of 470 MB made every point read 467 MB)
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 from bapp.config import MissionConfig
 from bapp.mission import simulate
 side, n, threads, rounds = (int(x) for x in sys.argv[1:5])
@@ -42,7 +53,7 @@ rounds_s = [b - a for a, b in zip([t0] + ticks, ticks)]
 cpu_s = [b - a for a, b in zip([c0] + cpu, cpu)]
 deployed = [sum(1 for r in records if r["round"] == k + 1) for k in range(len(ticks))]
 print(json.dumps({"round_s": rounds_s, "round_cpu_s": cpu_s, "deployed": deployed,
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+                  "peak_rss_mb": peak_mb()}))
 """
 
 _PLAN = """
