@@ -107,18 +107,17 @@ def _neighbour_table(rows, cols, allow_stay):
 
 
 def start_cells(grid: Grid, allowed: np.ndarray, base: int) -> np.ndarray:
-    """Cells a path may start with: allowed neighbours of the base, else the entry cell."""
-    nb = grid.neighbours[base]
-    nb = nb[nb >= 0]
-    first = nb[allowed[nb] & (nb != base)]
-    if first.size:
-        return np.sort(first)
-    cand = np.flatnonzero(allowed)
-    if cand.size == 0:
-        return cand
-    br, bc = divmod(base, grid.cols)
-    d2 = (cand // grid.cols - br) ** 2 + (cand % grid.cols - bc) ** 2
-    return cand[[int(np.argmin(d2))]]
+    """Cells a path may start with: allowed neighbours of the base (ascending), else the entry
+    cell (the allowed cell nearest the base, lowest index on ties); empty for an empty region.
+    The kernel :func:`_start_cells_into` computes them, the one the round's batch calls."""
+    allowed = np.asarray(allowed)
+    if allowed.dtype != np.bool_ or allowed.shape != (grid.n_cells,):
+        raise ValueError(f"allowed must be a flat bool mask of {grid.n_cells} cells; got {allowed.dtype} {allowed.shape}")
+    if not 0 <= int(base) < grid.n_cells:
+        raise ValueError(f"base must be a flat cell index in [0, {grid.n_cells}); got {base!r}")
+    nbrs = grid.neighbours
+    out = np.empty(nbrs.shape[1], dtype=np.int64)
+    return out[:_start_cells_into(nbrs, allowed, int(base), grid.cols, out)]
 
 
 def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarray:

@@ -145,9 +145,23 @@ def test_a_declined_round_is_still_planned_robot_by_robot():
     _same_plans(team.plan_round(a, reqs, 2), [b.plan(r) for r in reqs])
 
 
-def test_start_cells_in_the_kernel_are_start_cells():
-    """The batch's start cells (bapp.search._start_cells_into) against search.start_cells on
-    random sparse regions, where the nearest-cell fallback meets ties in distance."""
+def _start_cells_by_definition(grid, allowed, base):
+    """SPEC's start cells from their definition, in plain Python: the allowed neighbours of the
+    base in ascending order, else the allowed cell nearest the base (lowest index on ties)."""
+    br, bc = divmod(base, grid.cols)
+    near = sorted(c for c in range(grid.n_cells) if allowed[c] and c != base
+                  and max(abs(c // grid.cols - br), abs(c % grid.cols - bc)) <= 1)
+    if near:
+        return near
+    cand = [c for c in range(grid.n_cells) if allowed[c]]
+    if not cand:
+        return []
+    return [min(cand, key=lambda c: ((c // grid.cols - br) ** 2 + (c % grid.cols - bc) ** 2, c))]
+
+
+def test_start_cells_are_their_definition():
+    """search.start_cells (the kernel _start_cells_into, which the batch calls) against the
+    definition, on random sparse regions, where the nearest-cell fallback meets ties in distance."""
     rng = np.random.default_rng(8)
     ties = 0
     for case in range(400):
@@ -159,15 +173,26 @@ def test_start_cells_in_the_kernel_are_start_cells():
             br, bc = divmod(base, cols)
             region[max(br - 1, 0):br + 2, max(bc - 1, 0):bc + 2] = False
         allowed = search.allowed_cells(grid, region, base)
-        want = search.start_cells(grid, allowed, base)
-        out = np.empty(grid.neighbours.shape[1], dtype=np.int64)
-        n = search._start_cells_into(grid.neighbours, allowed, base, cols, out)
-        assert np.array_equal(out[:n], want), case
+        got = search.start_cells(grid, allowed, base)
+        assert got.dtype == np.int64
+        assert got.tolist() == _start_cells_by_definition(grid, allowed, base), case
         cand = np.flatnonzero(allowed)
-        if n == 1 and cand.size > 1:
+        if got.size == 1 and cand.size > 1:
             d2 = (cand // cols - base // cols) ** 2 + (cand % cols - base % cols) ** 2
             ties += int((d2 == d2.min()).sum() > 1)
     assert ties >= 20
+
+
+def test_start_cells_refuses_a_bad_mask_or_base():
+    grid = Grid(4, 4)
+    allowed = search.allowed_cells(grid, None, 5)
+    with pytest.raises(ValueError, match="allowed must be a flat bool mask of 16 cells"):
+        search.start_cells(grid, allowed[:10], 5)
+    with pytest.raises(ValueError, match="allowed must be a flat bool mask"):
+        search.start_cells(grid, allowed.astype(int), 5)
+    for base in (-1, 16):
+        with pytest.raises(ValueError, match=r"base must be a flat cell index in \[0, 16\)"):
+            search.start_cells(grid, allowed, base)
 
 
 def test_plan_of_one_robot_goes_through_the_batch(monkeypatch):
