@@ -289,7 +289,7 @@ def _resync_s(X, fptr, fcell, fla, flb, fconst, fin, hard, S, omS):
 
 @njit(cache=True, nogil=True)
 def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, cla, clb,
-           X0, burn_in, samples, thin, u, pis):
+           X0, burn_in, samples, thin, u, pis, soft_ok=True):
     """Systematic-scan Gibbs sampler over k variables, started at the layout X0.
 
     Fills pis (samples, k) with P(X_i = 1 | X_-i) at each cell's update in every kept sweep
@@ -301,24 +301,35 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
     exp(la - lb) (or its inverse), so a conditional needs one exponential per cell, not per
     factor. Entries with a -inf term (lethality 1) take the exact log-space route. A factor
     standing for fmult identical outcomes counts fmult times.
+
+    A component with no -inf entry and only failures (every one _build makes, unless some
+    lethality is 1) is "soft": no factor ever holds a certain death, so each entry's conditional
+    and each flip's update take a short route with the same arithmetic as the general one (the
+    same values, bit for bit; soft_ok=False forces the general route, for the tests).
     """
     k = lp1.shape[0]
     m = fconst.shape[0]
     n_e = cla.shape[0]
     hard_e = np.zeros(n_e, dtype=np.bool_)
-    up_r = np.zeros(n_e)  # S multiplier when the cell turns hazard
-    up_1mr = np.zeros(n_e)  # 1 - up_r
-    dn_r = np.zeros(n_e)  # S multiplier when the cell turns safe
-    dn_1mr = np.zeros(n_e)
+    # per entry, side by side: the S multiplier when the cell turns hazard (r_up), 1 - r_up, the
+    # multiplier when it turns safe (r_dn), 1 - r_dn; column 2 * X_i is the one a flip away from X_i
+    co = np.zeros((n_e, 4))
+    one = np.empty(n_e, dtype=np.bool_)  # the entry's factor has multiplicity 1
+    soft = soft_ok
+    for f in range(m):
+        if not ffailed[f]:
+            soft = False
     for e in range(n_e):
+        one[e] = fmult[cfac[e]] == 1.0
         if cla[e] == -np.inf or clb[e] == -np.inf:
             hard_e[e] = True
+            soft = False
         else:
             dd = cla[e] - clb[e]
-            up_r[e] = math.exp(dd)
-            up_1mr[e] = -math.expm1(dd)
-            dn_r[e] = math.exp(-dd)
-            dn_1mr[e] = -math.expm1(-dd)
+            co[e, 0] = math.exp(dd)
+            co[e, 1] = -math.expm1(dd)
+            co[e, 2] = math.exp(-dd)
+            co[e, 3] = -math.expm1(-dd)
     X = X0.copy()
     fin = np.empty(m)
     hard = np.empty(m, dtype=np.int64)
@@ -340,8 +351,21 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
             logacc = 0.0
             inf_alt = 0
             inf_cur = 0
+            j = 2 if cur else 0
             for e in range(cptr[i], cptr[i + 1]):
                 f = cfac[e]
+                if soft:
+                    o = omS[f]
+                    if o > 0.0:  # the general route's last branch below, without its tests
+                        rho = (o + S[f] * co[e, j + 1]) / o
+                        if rho <= 0.0:
+                            inf_alt += 1
+                            continue
+                        prod *= rho if one[e] else rho ** fmult[f]
+                        if prod > 1e150 or prod < 1e-150:
+                            logacc += math.log(prod)
+                            prod = 1.0
+                        continue
                 if hard_e[e] or hard[f] > 0 or (ffailed[f] and omS[f] <= 0.0):
                     vcur = cla[e] if cur else clb[e]
                     valt = clb[e] if cur else cla[e]
@@ -363,20 +387,14 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                     if lalt > -np.inf and lcur > -np.inf:
                         logacc += (lalt - lcur) * fmult[f]
                     continue
-                if cur:
-                    r = dn_r[e]
-                    omr = dn_1mr[e]
-                else:
-                    r = up_r[e]
-                    omr = up_1mr[e]
                 if ffailed[f]:
-                    rho = (omS[f] + S[f] * omr) / omS[f]
+                    rho = (omS[f] + S[f] * co[e, j + 1]) / omS[f]
                 else:
-                    rho = r
+                    rho = co[e, j]
                 if rho <= 0.0:
                     inf_alt += 1
                     continue
-                prod *= rho if fmult[f] == 1.0 else rho ** fmult[f]
+                prod *= rho if one[e] else rho ** fmult[f]
                 if prod > 1e150 or prod < 1e-150:
                     logacc += math.log(prod)
                     prod = 1.0
@@ -402,6 +420,20 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                 pis[kept, i] = pi
             if new != cur:
                 X[i] = new
+                jn = 0 if new else 2
+                if soft:  # no -inf term: hard[f] stays 0
+                    for e in range(cptr[i], cptr[i + 1]):
+                        f = cfac[e]
+                        fin[f] -= cla[e] if cur else clb[e]
+                        fin[f] += cla[e] if new else clb[e]
+                        omr = co[e, jn + 1]
+                        if omr >= 0.0:
+                            omS[f] += S[f] * omr
+                            S[f] *= co[e, jn]
+                        else:
+                            S[f] = math.exp(fin[f])
+                            omS[f] = -math.expm1(fin[f])
+                    continue
                 for e in range(cptr[i], cptr[i + 1]):
                     f = cfac[e]
                     old_v = cla[e] if cur else clb[e]
@@ -415,13 +447,13 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                     else:
                         fin[f] += new_v
                     if hard[f] == 0:
-                        omr = (up_1mr[e] if new else dn_1mr[e]) if not hard_e[e] else -1.0
+                        omr = co[e, jn + 1] if not hard_e[e] else -1.0
                         if omr >= 0.0:
                             # S shrinks by the entry's factor: 1 - S grows by S (1 - r), a sum of
                             # non-negative terms, so no exponential is needed (the resync every
                             # 16 sweeps bounds the rounding this accumulates)
                             omS[f] += S[f] * omr
-                            S[f] *= up_r[e] if new else dn_r[e]
+                            S[f] *= co[e, jn]
                         else:
                             S[f] = math.exp(fin[f])
                             omS[f] = -math.expm1(fin[f])
@@ -519,6 +551,7 @@ class JointBelief:
         # each chain's last state per flat cell (-1: never sampled): the next call's chains start there
         self._last = np.full((self.chains, p0.size), -1, dtype=np.int8)
         self._warned = False
+        self._scratch: dict[str, np.ndarray] = {}  # _run_gibbs's buffers, kept between calls (see _buffer)
         # feasibility witnesses (see _feasible): cells proven safe, and whether every factor so
         # far has positive likelihood at the all-safe and at the all-hazard witness layout
         self._proven = np.zeros(p0.size, dtype=bool)
@@ -794,14 +827,17 @@ class JointBelief:
         rows = self.max_samples // C + per  # the most kept sweeps one chain can reach
         # every chain's kept conditionals: allocated once when that is at most _BUF_MAX doubles
         # (np.empty touches no page before it is written), else grown by doubling
-        buf = np.empty((C, rows if C * rows * k <= _BUF_MAX else per, k))
+        buf = self._buffer("draws", (C, rows if C * rows * k <= _BUF_MAX else per, k))
         u = np.empty((self.burn_in + per * self.thin) * k)  # each chain call's uniforms
         states = []
         n = 0  # kept sweeps per chain so far
         bpc = max(2, -(-self.batches // C))  # batches per chain
         # the stopping rule asks after every round; running sums answer in O(k) what the
         # diagnostics over every draw so far would (see _Diagnostics), unless too close to call
-        diag = _Diagnostics(C, k, rows + 1) if C * (rows + 1) * k <= _DIAG_MAX else None  # prefix rows: one more
+        diag = None
+        if C * (rows + 1) * k <= _DIAG_MAX:  # prefix rows: one more
+            diag = _Diagnostics(C, k, rows + 1, (self._buffer("sums", (C, rows + 1, k)),
+                                                 self._buffer("squares", (C, rows + 1, k))))
         while True:
             if n + per > buf.shape[1]:
                 grown = np.empty((C, 2 * buf.shape[1], k))
@@ -833,6 +869,19 @@ class JointBelief:
             self._last[c, comp.cells] = starts[c]
         comp.states = np.concatenate(states)
         return draws.reshape(-1, k).mean(axis=0), err, rh, ok
+
+    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """An uninitialised float array of this shape, the same memory on every call with this name.
+
+        Each round of a trial samples its components afresh; new arrays of the sweep limit's size
+        (16 MB each at 10x10) come from the kernel as zeroed pages on every call, and zeroing them
+        cost more than the arithmetic around the sampler (measured on the meanfield preset).
+        """
+        size = math.prod(shape)
+        flat = self._scratch.get(name)
+        if flat is None or flat.size < size:
+            flat = self._scratch[name] = np.empty(size)
+        return flat[:size].reshape(shape)
 
     def _starts(self, comp: _Component, rng: np.random.Generator) -> tuple[list[np.ndarray], list[bool]]:
         """Each chain's first layout, and whether it resumes: where the chain was at the previous
@@ -1057,11 +1106,17 @@ class _Diagnostics:
     are computed as before, from the draws.
     """
 
-    def __init__(self, chains: int, k: int, rows: int):
-        # P[c, j] = sum of the first j shifted draws of chain c, Q the same of their squares
-        # (zeros: the pages are only touched as rows are filled)
-        self.P = np.zeros((chains, rows, k))
-        self.Q = np.zeros((chains, rows, k))
+    def __init__(self, chains: int, k: int, rows: int, buffers: tuple[np.ndarray, np.ndarray] | None = None):
+        # P[c, j] = sum of the first j shifted draws of chain c, Q the same of their squares:
+        # (chains, rows, k) arrays, the caller's (reused between runs) or new ones. Only row 0 is
+        # set here: each add writes the rows after the last one
+        P, Q = buffers if buffers is not None else (np.empty((chains, rows, k)), np.empty((chains, rows, k)))
+        if P.shape != (chains, rows, k) or Q.shape != (chains, rows, k):
+            raise ValueError(f"running-sum buffers of shape {P.shape} and {Q.shape}; need {(chains, rows, k)}")
+        P[:, 0] = 0.0
+        Q[:, 0] = 0.0
+        self.P = P
+        self.Q = Q
         self.shift = None
         self.n = 0
 

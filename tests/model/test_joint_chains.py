@@ -322,3 +322,51 @@ def test_the_running_sums_change_nothing_on_random_samplers_and_outcomes(monkeyp
                 assert a == b
             else:
                 assert all(np.array_equal(x, y) for x, y in zip(a, b)), kw
+
+
+def test_the_soft_route_of_the_sampler_is_the_general_route_bit_for_bit(monkeypatch):
+    """A component without a certain death (no lethality 1) takes the sampler's short route; with
+    soft_ok=False the same call takes the general one. On random maps, outcomes (repeated ones
+    merged into a factor of multiplicity > 1, gamma 0, both failure models) and sampler settings,
+    every call gives the same states, final layout and conditionals both ways, to the last bit."""
+    import bapp.joint as joint
+
+    kernel = joint._gibbs
+    calls = {"soft": 0, "hard": 0}
+
+    def both(*args):
+        cla, clb, ffailed = args[11], args[12], args[7]
+        soft = bool(ffailed.all() and np.isfinite(cla).all() and np.isfinite(clb).all())
+        calls["soft" if soft else "hard"] += 1
+        pis = args[-1]
+        general = np.empty_like(pis)
+        st_g, x_g = kernel(*args[:-1], general, False)
+        st, x = kernel(*args)
+        assert np.array_equal(st, st_g) and np.array_equal(x, x_g)
+        assert np.array_equal(pis.view(np.int64), general.view(np.int64))
+        return st, x
+
+    monkeypatch.setattr(joint, "_gibbs", both)
+    rng = np.random.default_rng(5)
+    flips = 0
+    for _ in range(25):
+        rows, cols = int(rng.integers(2, 6)), int(rng.integers(2, 6))
+        prior = rng.uniform(0.05, 0.95, (rows, cols))
+        jb = JointBelief(prior, exact_max=0, samples=40, burn_in=int(rng.integers(0, 20)),
+                         thin=int(rng.integers(1, 3)), batches=4, max_samples=80, chains=2)
+        model = str(rng.choice(["per_step", "per_path"]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            for _ in range(int(rng.integers(2, 7))):
+                cells = rng.choice(rows * cols, int(rng.integers(2, rows * cols + 1)), replace=False)
+                outcome = (np.stack([cells // cols, cells % cols], 1), bool(rng.random() < 0.7),
+                           float(rng.choice([0.5, 0.9, 1.0])), float(rng.choice([0.0, 0.05])), model)
+                for _ in range(int(rng.integers(1, 3))):  # a repeat merges into one factor
+                    try:
+                        jb.observe(*outcome)
+                    except ValueError:
+                        break
+                m = jb.marginals(np.random.default_rng(1))
+                flips += int(np.sum((m > 0.05) & (m < 0.95)))
+    assert calls["soft"] >= 40 and calls["hard"] >= 5, calls
+    assert flips > 100  # the chains moved: cells with a posterior away from 0 and 1
