@@ -298,8 +298,10 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
     the final layout. u holds (burn_in + samples * thin) * k uniforms in [0, 1).
 
     Each factor keeps its S and 1 - S; flipping cell i multiplies S by the entry's constant
-    exp(la - lb) (or its inverse), so a conditional needs one exponential per cell, not per
-    factor. Entries with a -inf term (lethality 1) take the exact log-space route. A factor
+    exp(la - lb) (or its inverse), so a conditional needs no exponential per factor. The
+    conditional is the ratio of the product of the factors' likelihood ratios and the cell's
+    prior odds, with no logarithm or exponential either, unless the product or the odds are out
+    of range (beyond 1e+-150 and e+-300), where it is taken in logs. Entries with a -inf term (lethality 1) take the exact log-space route. A factor
     standing for fmult identical outcomes counts fmult times.
 
     A component with no -inf entry and only failures (every one _build makes, unless some
@@ -330,6 +332,13 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
             co[e, 1] = -math.expm1(dd)
             co[e, 2] = math.exp(-dd)
             co[e, 3] = -math.expm1(-dd)
+    # each cell's prior odds against a hazard, exp(lp0 - lp1) (0 where out of range: the
+    # log-space route then)
+    odds0 = np.zeros(k)
+    for i in range(k):
+        d0 = lp1[i] - lp0[i]
+        if abs(d0) < 300.0:
+            odds0[i] = math.exp(-d0)
     X = X0.copy()
     fin = np.empty(m)
     hard = np.empty(m, dtype=np.int64)
@@ -361,10 +370,14 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                         if rho <= 0.0:
                             inf_alt += 1
                             continue
-                        prod *= rho if one[e] else rho ** fmult[f]
-                        if prod > 1e150 or prod < 1e-150:
-                            logacc += math.log(prod)
-                            prod = 1.0
+                        t = rho if one[e] else rho ** fmult[f]
+                        if 1e-150 < t < 1e150:
+                            prod *= t
+                            if prod > 1e150 or prod < 1e-150:
+                                logacc += math.log(prod)
+                                prod = 1.0
+                        else:  # one factor out of range (or past overflow): its log, to keep prod finite
+                            logacc += fmult[f] * math.log(rho)
                         continue
                 if hard_e[e] or hard[f] > 0 or (ffailed[f] and omS[f] <= 0.0):
                     vcur = cla[e] if cur else clb[e]
@@ -394,26 +407,34 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                 if rho <= 0.0:
                     inf_alt += 1
                     continue
-                prod *= rho if one[e] else rho ** fmult[f]
-                if prod > 1e150 or prod < 1e-150:
-                    logacc += math.log(prod)
-                    prod = 1.0
-            lr = logacc + math.log(prod)  # log L(alt) - log L(cur)
-            d = lp1[i] - lp0[i]
-            if inf_alt > 0 and inf_cur > 0:
-                pi = float(cur)
-            else:
-                if inf_alt > 0:
-                    pi = float(cur)
-                elif inf_cur > 0:
-                    pi = float(1 - cur)
+                t = rho if one[e] else rho ** fmult[f]
+                if 1e-150 < t < 1e150:
+                    prod *= t
+                    if prod > 1e150 or prod < 1e-150:
+                        logacc += math.log(prod)
+                        prod = 1.0
                 else:
-                    d += lr if cur == 0 else -lr
-                    if d >= 0.0:
-                        pi = 1.0 / (1.0 + math.exp(-d))
-                    else:
-                        ed = math.exp(d)
-                        pi = ed / (1.0 + ed)
+                    logacc += fmult[f] * math.log(rho)
+            if inf_alt > 0:  # the other value is impossible (both impossible: stay)
+                pi = float(cur)
+            elif inf_cur > 0:
+                pi = float(1 - cur)
+            elif logacc == 0.0 and odds0[i] > 0.0:
+                # L(alt) / L(cur) = prod: the logistic of log odds + log prod, without a
+                # logarithm or an exponential (prod and odds0 both within 1e+-150 and e+-300)
+                if cur == 0:
+                    pi = prod / (prod + odds0[i])
+                else:
+                    pi = 1.0 / (1.0 + odds0[i] * prod)
+            else:
+                lr = logacc + math.log(prod)  # log L(alt) - log L(cur)
+                d = lp1[i] - lp0[i]
+                d += lr if cur == 0 else -lr
+                if d >= 0.0:
+                    pi = 1.0 / (1.0 + math.exp(-d))
+                else:
+                    ed = math.exp(d)
+                    pi = ed / (1.0 + ed)
             new = 1 if u[pos] < pi else 0
             pos += 1
             if keep:

@@ -8,8 +8,11 @@ robots, 300x300 with 120 relocating robots, the large preset's 1000x1000 with 50
 two trials, and the joint posterior (TID, and Std-ITP's mutual_info objective) for up to three,
 in both source trees (each in its own
 process, so each uses its own code and numba cache), then compares every deployment: the
-path, the outcome and the entropy after the round must be identical, and it reports the
-largest difference of the planned gain. Exit code 1 when any deployment differs.
+path and the outcome must be identical, and the map's entropy after the round equal within
+ENTROPY_TOL (rounding: the joint belief's marginals are sums of sampled conditionals, whose
+last bits a change of formula moves; a chain that took another draw would move them by its
+Monte Carlo error, 1e-3). It reports the largest differences of the entropy and of the planned
+gain. Exit code 1 when any deployment differs.
 """
 
 from __future__ import annotations
@@ -19,6 +22,9 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+#: largest difference of the normalised entropy after a round that counts as the same
+ENTROPY_TOL = 1e-12
 
 CONFIGS = [
     {"planner": {"name": p}, **extra}
@@ -84,18 +90,19 @@ def main(argv: list[str]) -> int:
         if any(p.wait() != 0 for p in procs):
             return 2
         a, b = (pickle.loads((Path(tmp) / f"{i}.pkl").read_bytes()) for i in range(2))
-    deployments, differing, max_gain = 0, [], 0.0
+    deployments, differing, max_gain, max_entropy = 0, [], 0.0, 0.0
     for key in a:
         for x, y in zip(a[key], b[key]):
             deployments += 1
-            if x[:3] != y[:3]:
+            if x[:2] != y[:2] or not abs(x[2] - y[2]) <= ENTROPY_TOL:
                 differing.append(key)
                 break
             max_gain = max(max_gain, abs(x[3] - y[3]))
+            max_entropy = max(max_entropy, abs(x[2] - y[2]))
         if len(a[key]) != len(b[key]) and key not in differing:
             differing.append(key)
     print(f"{len(a)} trials, {deployments} deployments compared; trials that differ: {len(differing)} "
-          f"{sorted(differing)[:10]}; largest planned-gain difference {max_gain:.1e}")
+          f"{sorted(differing)[:10]}; largest entropy difference {max_entropy:.1e}, planned-gain difference {max_gain:.1e}")
     return 1 if differing else 0
 
 

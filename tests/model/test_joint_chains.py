@@ -4,6 +4,7 @@ keys of the sampler, and what a return does to the factor graph (issue 21 item 7
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -370,3 +371,78 @@ def test_the_soft_route_of_the_sampler_is_the_general_route_bit_for_bit(monkeypa
                 flips += int(np.sum((m > 0.05) & (m < 0.95)))
     assert calls["soft"] >= 40 and calls["hard"] >= 5, calls
     assert flips > 100  # the chains moved: cells with a posterior away from 0 and 1
+
+
+def _conditional_by_hand(arrays, X, i):
+    """P(X_i = 1 | the rest of X) from the component's definition, in plain Python: the prior log
+    terms plus each failure's multiplicity x log(1 - S(X))."""
+    lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult = arrays[:9]
+
+    def log_post(x):
+        terms = [lp1[j] if x[j] else lp0[j] for j in range(len(x))]
+        for f in range(len(fconst)):
+            log_s = math.fsum([fconst[f]] + [fla[e] if x[fcell[e]] else flb[e] for e in range(fptr[f], fptr[f + 1])])
+            assert ffailed[f]
+            terms.append(fmult[f] * (math.log(-math.expm1(log_s)) if log_s > -math.log(2) else math.log1p(-math.exp(log_s))))
+        return math.fsum(terms)
+
+    hi, lo = X.copy(), X.copy()
+    hi[i], lo[i] = 1, 0
+    d = log_post(hi) - log_post(lo)
+    return 1.0 / (1.0 + math.exp(-d)) if d >= 0 else math.exp(d) / (1.0 + math.exp(d)), d - (lp1[i] - lp0[i])
+
+
+_EPS = float(np.finfo(float).eps)
+
+
+def test_every_conditional_the_sampler_reports_is_the_exact_one():
+    """The sampler's P(X_i = 1 | X_-i) at every update of every sweep, against the same conditional
+    written out in plain Python from the component's prior terms and failure factors. The maps mix
+    ordinary priors with ones far out (1e-200, 1 - 1e-12: prior odds beyond e^300, where the
+    sampler works in logs), and outcomes repeated 40 to 400 times (factors whose multiplicities
+    drive the product of likelihood ratios past 1e150, or one ratio past overflow). Agreement within 1e-11 of min(p, 1 - p), past 4 ulps of 1."""
+    import bapp.joint as joint
+
+    rng = np.random.default_rng(8)
+    worst, checked, far, strong = 0.0, 0, 0, 0
+    for case in range(60):
+        rows, cols = 3, int(rng.integers(3, 6))
+        prior = rng.uniform(0.05, 0.95, rows * cols)
+        if case % 3 == 1:
+            prior[rng.choice(prior.size, 2, replace=False)] = [1e-200, 1 - 1e-12]
+        outcomes = []
+        for _ in range(int(rng.integers(2, 5))):
+            cells = rng.choice(prior.size, int(rng.integers(2, 6)), replace=False)
+            repeats = int(rng.choice([40, 90, 400])) if case % 4 == 3 else int(rng.integers(1, 3))
+            outcomes.append((cells, float(rng.choice([0.5, 0.9])), repeats))
+        if case >= 12:  # a hazard nearly impossible a priori (cell 0), which many failures make plausible
+            rows, cols = 1, 3
+            prior = np.array([10.0 ** -float(rng.uniform(150, 300)), 0.5, 0.5])
+            outcomes = [(np.array([0, 1]), 0.9, int(rng.integers(40, 160))),
+                        (np.array([0, 2]), 0.9, int(rng.integers(40, 160)))]
+        jb = JointBelief(prior.reshape(rows, cols), exact_max=0)
+        for cells, lam, repeats in outcomes:
+            for _ in range(repeats):
+                jb.observe(np.stack([cells // cols, cells % cols], 1), True, lam, 0.05)
+        comps, _ = jb._build(jb.factors)
+        for comp in comps:
+            lp1, lp0 = comp.arrays[:2]
+            k = lp1.size
+            far += int(np.sum(np.abs(lp1 - lp0) >= 300))
+            samples = 10
+            u = rng.random(samples * k)
+            pis = np.empty((samples, k))
+            X0 = np.zeros(k, np.int8)
+            states, _ = joint._gibbs(*comp.arrays, X0, 0, samples, 1, u, pis)
+            prev = X0
+            for s in range(samples):
+                for i in range(k):
+                    X = np.concatenate([states[s, :i], prev[i:]]).astype(np.int8)
+                    want, lik = _conditional_by_hand(comp.arrays, X, i)
+                    strong += abs(lik) > math.log(1e150) and 1e-300 < want < 1e-8
+                    # relative to the smaller of p and 1 - p, past the rounding of a number near 1
+                    worst = max(worst, max(abs(pis[s, i] - want) - 4 * _EPS, 0.0) / max(min(want, 1 - want), 1e-300))
+                    checked += 1
+                prev = states[s]
+    assert checked > 500 and far >= 2 and strong >= 8, (checked, far, strong)
+    assert worst < 1e-11, worst
