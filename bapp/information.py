@@ -299,7 +299,7 @@ def _finish_sa(path, length, log_S, sum_ent_p0, sum_cterm, p, r, q):
 # closed form instead, so the series is used only where it agrees with the closed form to
 # rounding. Only the Shannon form (shannon, be_prior) has this expansion: the behavioral entropy
 # of be_literal puts each posterior inside a Prelec function, which has no such power sums.
-SERIES_TERMS = 30  # k = 2 .. 31 (_series_gain takes 2, 6, 14 or 30 of them)
+SERIES_TERMS = 30  # k = 2 .. 31 (_series_gain takes 2, 4, 6, 10, 14, 22 or 30 of them)
 SERIES_EPS = 1e-15  # largest remainder bound, relative to the value, the series may leave out
 _RHO_MAX = 1e6  # a cell with max(r, q) above this never takes the series (its powers would overflow)
 
@@ -342,7 +342,7 @@ def _series_gain(S, lin, coef_a, ia, coef_b, ib, length, rho):
     than the sum).
 
     With x = S rho, the terms from k = P on sum to at most length x^P / (P (P - 1) (1 - x)); the
-    fewest terms are taken (P = 4, 8, 16 or 32) that keep this below SERIES_EPS of the first two
+    fewest terms are taken (P = 4, 6, 8, 12, 16, 24 or 32) that keep this below SERIES_EPS of the first two
     terms (a lower bound of the value, every term being >= 0). Late in a path S is small and two
     to six terms suffice. Fused multiply-adds are allowed here only: this value ranks the beam's
     candidates, the score a plan reports is the closed form's.
@@ -359,14 +359,20 @@ def _series_gain(S, lin, coef_a, ia, coef_b, ib, length, rho):
     x4 = x2 * x2
     if x4 <= 12.0 * lim:
         n = 2
+    elif x4 * x2 <= 30.0 * lim:
+        n = 4
     else:
         x8 = x4 * x4
         if x8 <= 56.0 * lim:
             n = 6
+        elif x8 * x4 <= 132.0 * lim:
+            n = 10
         else:
             x16 = x8 * x8
             if x16 <= 240.0 * lim:
                 n = 14
+            elif x16 * x8 <= 552.0 * lim:
+                n = 22
             elif x16 * x16 <= 992.0 * lim:
                 n = 30
             else:
