@@ -298,11 +298,12 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
     the final layout. u holds (burn_in + samples * thin) * k uniforms in [0, 1).
 
     Each factor keeps its S and 1 - S; flipping cell i multiplies S by the entry's constant
-    exp(la - lb) (or its inverse), so a conditional needs no exponential per factor. The
-    conditional is the ratio of the product of the factors' likelihood ratios and the cell's
-    prior odds, with no logarithm or exponential either, unless the product or the odds are out
-    of range (beyond 1e+-150 and e+-300), where it is taken in logs. Entries with a -inf term (lethality 1) take the exact log-space route. A factor
-    standing for fmult identical outcomes counts fmult times.
+    exp(la - lb) (or its inverse), so a conditional needs no exponential per factor. From the
+    product of the factors' likelihood ratios and the cell's prior odds against a hazard, the
+    conditional is prod / (prod + odds) at a safe cell and 1 / (1 + odds prod) at a hazard: no
+    logarithm or exponential either, unless the product leaves 1e+-150 or the odds e+-300, where
+    it is taken in logs. Entries with a -inf term (lethality 1) take the exact log-space route.
+    A factor standing for fmult identical outcomes counts fmult times.
 
     A component with no -inf entry and only failures (every one _build makes, unless some
     lethality is 1) is "soft": no factor ever holds a certain death, so each entry's conditional
