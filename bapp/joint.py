@@ -287,6 +287,22 @@ def _resync_s(X, fptr, fcell, fla, flb, fconst, fin, hard, S, omS):
         omS[f] = -math.expm1(s) if h == 0 else 1.0
 
 
+@njit(cache=True, nogil=True, inline="always")  # in the sampler's inner loop
+def _times_ratio(prod, logacc, rho, fm, one):
+    """(prod, logacc) after one factor's likelihood ratio rho (to the power fm unless ``one``):
+    the product stays within 1e+-150, its overflow going to the log sum; a ratio beyond that
+    range (or past overflow) goes to the log sum whole, so prod stays finite."""
+    t = rho if one else rho ** fm
+    if 1e-150 < t < 1e150:
+        prod *= t
+        if prod > 1e150 or prod < 1e-150:
+            logacc += math.log(prod)
+            prod = 1.0
+    else:
+        logacc += fm * math.log(rho)
+    return prod, logacc
+
+
 @njit(cache=True, nogil=True)
 def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, cla, clb,
            X0, burn_in, samples, thin, u, pis, soft_ok=True):
@@ -371,14 +387,7 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                         if rho <= 0.0:
                             inf_alt += 1
                             continue
-                        t = rho if one[e] else rho ** fmult[f]
-                        if 1e-150 < t < 1e150:
-                            prod *= t
-                            if prod > 1e150 or prod < 1e-150:
-                                logacc += math.log(prod)
-                                prod = 1.0
-                        else:  # one factor out of range (or past overflow): its log, to keep prod finite
-                            logacc += fmult[f] * math.log(rho)
+                        prod, logacc = _times_ratio(prod, logacc, rho, fmult[f], one[e])
                         continue
                 if hard_e[e] or hard[f] > 0 or (ffailed[f] and omS[f] <= 0.0):
                     vcur = cla[e] if cur else clb[e]
@@ -408,14 +417,7 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                 if rho <= 0.0:
                     inf_alt += 1
                     continue
-                t = rho if one[e] else rho ** fmult[f]
-                if 1e-150 < t < 1e150:
-                    prod *= t
-                    if prod > 1e150 or prod < 1e-150:
-                        logacc += math.log(prod)
-                        prod = 1.0
-                else:
-                    logacc += fmult[f] * math.log(rho)
+                prod, logacc = _times_ratio(prod, logacc, rho, fmult[f], one[e])
             if inf_alt > 0:  # the other value is impossible (both impossible: stay)
                 pi = float(cur)
             elif inf_cur > 0:
@@ -443,7 +445,8 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
             if new != cur:
                 X[i] = new
                 jn = 0 if new else 2
-                if soft:  # no -inf term: hard[f] stays 0
+                if soft:  # the general update below without its -inf bookkeeping (hard[f] stays 0);
+                    # written out here: as a shared helper it cost 4-16 % of the kernel (measured)
                     for e in range(cptr[i], cptr[i + 1]):
                         f = cfac[e]
                         fin[f] -= cla[e] if cur else clb[e]
