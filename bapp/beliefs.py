@@ -171,24 +171,62 @@ def mean_field_round(flat_b: np.ndarray, paths, failed, flat_lam: np.ndarray, ma
     """The mean-field update of a round's outcomes, applied one path after another to the flat
     belief ``flat_b`` in place (SPEC sections 2 and 7); returns the flat cells it changed.
 
-    The arithmetic of :func:`bapp.belief.update`, path by path. An empty path changes nothing.
+    The arithmetic of :func:`bapp.belief.update`, path by path: a compiled kernel
+    (:func:`bapp._round._round_kernel`, the same operations in the same order) takes the common
+    paths, and :func:`_path_update` (numpy) the ones it declines. An empty path changes nothing.
     Raises :class:`bapp.belief.ImpossibleOutcome` when an outcome has probability zero.
     """
-    touched = []
-    for cells, f, g in zip(paths, failed, malfunctions):
-        if cells.size == 0:
-            continue
-        uniq, n = _belief.visit_counts(np.asarray(cells, dtype=np.int64))
-        _, log_S, post0, post1 = _belief.posteriors(flat_b[uniq], flat_lam[uniq], g, n.astype(np.float64),
-                                                    failure_model)
-        post = post1 if f else post0
-        if np.isnan(post).any():
-            what = "failure" if f else "return"
-            raise _belief.ImpossibleOutcome(
-                f"a {what} has probability zero under this belief (P(return) = {np.exp(log_S):.3g})"
-            )
-        flat_b[uniq] = post
-        touched.append(uniq)
+    from ._round import _round_kernel  # numba: not loaded with this module (the runner's parent imports it)
+
+    paths = [np.asarray(c, dtype=np.int64).ravel() for c in paths]
+    failed = np.array([bool(f) for f in failed], dtype=np.bool_)
+    gammas = np.array([float(g) for g in malfunctions], dtype=np.float64)
+    if not (len(paths) == failed.size == gammas.size):
+        raise ValueError(f"mean_field_round: {len(paths)} paths, {failed.size} outcomes and "
+                         f"{gammas.size} malfunctions; they must be as many")
+    lam = np.ascontiguousarray(flat_lam, dtype=np.float64)
+    offs = np.zeros(len(paths) + 1, dtype=np.int64)
+    np.cumsum([c.size for c in paths], out=offs[1:])
+    cells = np.concatenate(paths) if paths else np.empty(0, dtype=np.int64)
+    if not (flat_b.dtype == np.float64 and flat_b.ndim == 1 and flat_b.flags.c_contiguous
+            and flat_b.flags.writeable and lam.shape == flat_b.shape
+            and (cells.size == 0 or (cells.min() >= 0 and cells.max() < flat_b.size))):
+        # what the kernel cannot take (it indexes without bounds checks): numpy, which raises
+        return _mean_field_round_numpy(flat_b, paths, failed, flat_lam, gammas, failure_model)
+    touched = np.empty(cells.size, dtype=np.int64)
+    per_path = failure_model == "per_path"
+    j, w = 0, 0
+    while True:
+        j, w = _round_kernel(flat_b, lam, cells, offs, failed, gammas, per_path, j, touched, w)
+        if j == len(paths):
+            break
+        uniq = _path_update(flat_b, paths[j], bool(failed[j]), lam, float(gammas[j]), failure_model)
+        touched[w:w + uniq.size] = uniq
+        w += uniq.size
+        j += 1
+    return np.unique(touched[:w])
+
+
+def _path_update(flat_b, cells, f, flat_lam, g, failure_model) -> np.ndarray:
+    """One path's update through :func:`bapp.belief.posteriors` (numpy): the reference the
+    kernel follows, and the route of the paths it declines. Returns the path's distinct cells."""
+    uniq, n = _belief.visit_counts(cells)
+    _, log_S, post0, post1 = _belief.posteriors(flat_b[uniq], flat_lam[uniq], g, n.astype(np.float64),
+                                                failure_model)
+    post = post1 if f else post0
+    if np.isnan(post).any():
+        what = "failure" if f else "return"
+        raise _belief.ImpossibleOutcome(
+            f"a {what} has probability zero under this belief (P(return) = {np.exp(log_S):.3g})"
+        )
+    flat_b[uniq] = post
+    return uniq
+
+
+def _mean_field_round_numpy(flat_b, paths, failed, flat_lam, malfunctions, failure_model="per_step"):
+    # every path through the numpy route: what the kernel must reproduce bit for bit (tests)
+    touched = [_path_update(flat_b, np.asarray(c, dtype=np.int64), f, flat_lam, g, failure_model)
+               for c, f, g in zip(paths, failed, malfunctions) if np.asarray(c).size]
     return np.unique(np.concatenate(touched)) if touched else np.empty(0, dtype=np.int64)
 
 
