@@ -148,7 +148,81 @@ def _log_survival(pc, la, lb):
 
 
 @njit(cache=True, nogil=True)
+def _prelec_into(p, alpha, beta, out):
+    """out = bapp.entropy.prelec(p, alpha) for a validated p, with numpy's operations in its
+    order: -ln w = beta (-ln p)^alpha (ln 2 ((-ln p) / ln 2)^alpha once beta overflowed), 0 where
+    -ln p <= 0 and inf where it is inf, then w = exp(-(-ln w)).
+
+    numpy 2 takes a power of 1/2 as a square root and of 2 as a product (the C library's pow
+    differs from both in the last bit now and then); so does this loop."""
+    for c in range(p.shape[0]):
+        nl = -math.log(p[c]) if p[c] > 0.0 else math.inf
+        if nl <= 0.0:
+            nlw = 0.0
+        elif nl == math.inf:
+            nlw = math.inf
+        elif math.isfinite(beta):
+            if alpha == 0.5:
+                nlw = beta * math.sqrt(nl)
+            elif alpha == 2.0:
+                nlw = beta * (nl * nl)
+            else:
+                nlw = beta * nl ** alpha
+        else:
+            nlw = _LN2 * (nl / _LN2) ** alpha
+        out[c] = math.exp(-nlw)
+
+
+@njit(cache=True, nogil=True)
 def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
+    # per cell: _log_survival, _ent(p), _ent of the return posterior and the closed form's term,
+    # with the same operations on the same values; what does not change from cell to cell is
+    # taken once: the terms of gamma, those of a lethality equal to the previous cell's, and
+    # ln p and ln(1 - p), which the entropy and cterm share
+    n = p.shape[0]
+    b = math.exp(log1m_gamma)
+    omb = -math.expm1(log1m_gamma)
+    la_prev = math.nan
+    oma = 0.0
+    a = 0.0
+    for c in range(n):
+        la = log1m_lam[c]
+        if la != la_prev:  # never true for NaN, which validation refuses
+            oma = -math.expm1(la)
+            a = math.exp(la)
+            la_prev = la
+        pc = p[c]
+        lp = math.log(pc) if pc > 0.0 else 0.0
+        lq = math.log1p(-pc) if pc < 1.0 else 0.0
+        # _log_survival(pc, la, log1m_gamma)
+        oms = pc * oma + (1.0 - pc) * omb
+        if oms <= 0.5:
+            log_s1[c] = math.log1p(-oms)
+            s = 1.0 - oms
+        else:
+            s = pc * a + (1.0 - pc) * b
+            log_s1[c] = math.log(s) if s > 0.0 else -math.inf
+        # _ent(pc): _h or _hb, from the logs above
+        if pc <= 0.0 or pc >= 1.0:
+            ent_p[c] = 0.0
+        elif code == 0:
+            ent_p[c] = -(pc * lp + (1.0 - pc) * lq)
+        else:
+            ent_p[c] = _neg_w_log_w(-lp, alpha, beta) + _neg_w_log_w(-lq, alpha, beta)
+        if s > 0.0:
+            ent_p0[c] = _ent(_posterior(pc, pc * a / s), code, alpha, beta)
+            r[c] = a / s
+            q[c] = b / s
+        else:
+            ent_p0[c] = 0.0
+            r[c] = 0.0
+            q[c] = 0.0
+        cterm[c] = pc * r[c] * lp + (1.0 - pc) * q[c] * lq
+
+
+@njit(cache=True, nogil=True)
+def _fill_tables_ref(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
+    # the cell-by-cell form _fill_tables must reproduce bit for bit (tests)
     n = p.shape[0]
     b = math.exp(log1m_gamma)
     for c in range(n):
@@ -183,17 +257,26 @@ def cell_tables(belief, lethality, malfunction, objective: str = "shannon", alph
     return _tables_unchecked(b.ravel(), lam.ravel(), gamma, objective, a, failure_model)
 
 
-def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="per_step") -> CellTables:
+def _log1m_lam(lam_flat) -> np.ndarray:
+    # ln(1 - lambda) per cell; divide: lambda = 1 gives -inf; under: a subnormal lambda gives a
+    # subnormal log, which numpy (2.4 and later) reports as an underflow in log1p
+    with np.errstate(divide="ignore", under="ignore"):
+        return np.log1p(-np.ascontiguousarray(lam_flat, dtype=np.float64))
+
+
+def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="per_step",
+                      log1m_lam=None) -> CellTables:
+    """The tables of :func:`cell_tables` on validated flat inputs; ``log1m_lam``, when given, is
+    ``_log1m_lam(lam_flat)`` (a caller with many tables on one lethality takes it once)."""
     beta = float(_entropy.prelec_beta(alpha))
     if objective == "be_prior" and alpha != 1.0:
-        p = np.ascontiguousarray(_entropy.prelec(p_flat, alpha), dtype=np.float64)
+        p = np.empty(len(p_flat))
+        _prelec_into(np.ascontiguousarray(p_flat, dtype=np.float64), alpha, beta, p)
     else:
         p = np.ascontiguousarray(p_flat, dtype=np.float64)
     code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
-    # divide: lambda = 1 gives -inf; under: a subnormal lambda gives a subnormal log, which
-    # numpy (2.4 and later) reports as an underflow in log1p
-    with np.errstate(divide="ignore", under="ignore"):
-        log1m_lam = np.log1p(-np.ascontiguousarray(lam_flat, dtype=np.float64))
+    if log1m_lam is None:
+        log1m_lam = _log1m_lam(lam_flat)
     if failure_model == "per_path":  # safe cells never fail; S as a whole carries the malfunction
         log1m_gamma, log_path = 0.0, math.log1p(-gamma)
     else:
@@ -210,25 +293,55 @@ class TableCache:
     """Cell tables of one belief for every (gamma, objective, alpha, failure model) asked, shared by threads.
 
     The robots of a team round plan on one belief array: its tables are computed once, on
-    first request, under a lock. A request with another belief or lethality array (by
-    identity: callers build a new array rather than editing one) starts the cache afresh.
+    first request, under a lock, and ln(1 - lambda) once for all of them. A request with
+    another belief or lethality array (by identity: callers build a new array rather than
+    editing one) starts the cache afresh. :meth:`prefetch` computes the tables a round will ask
+    for, on several threads (the arithmetic is numpy and a kernel that releases the GIL).
     """
 
     def __init__(self):
         self._lock = threading.Lock()
         self._for: tuple = (None, None)
         self._tables: dict = {}
+        self._log1m = None
+
+    def _reset(self, belief, lethality):
+        # under the lock: the cache of this (belief, lethality)
+        b, lam = self._for
+        if b is not belief or lam is not lethality:
+            self._for = (belief, lethality)
+            self._tables = {}
+            self._log1m = None
+        if self._log1m is None:
+            self._log1m = _log1m_lam(lethality)
+        return self._log1m
 
     def get(self, belief, lethality, malfunction, objective, alpha, failure_model="per_step") -> CellTables:
         with self._lock:
-            b, lam = self._for
-            if b is not belief or lam is not lethality:
-                self._for = (belief, lethality)
-                self._tables = {}
+            l1 = self._reset(belief, lethality)
             key = (malfunction, objective, alpha, failure_model)
             if key not in self._tables:
-                self._tables[key] = _tables_unchecked(belief, lethality, malfunction, objective, alpha, failure_model)
+                self._tables[key] = _tables_unchecked(belief, lethality, malfunction, objective, alpha, failure_model,
+                                                      log1m_lam=l1)
             return self._tables[key]
+
+    def prefetch(self, belief, lethality, keys, threads: int = 1) -> None:
+        """Compute the tables of ``keys`` ((malfunction, objective, alpha, failure model) each)
+        that are not cached yet, split over ``threads`` threads; :meth:`get` then finds them.
+        The tables are the same whichever thread computes them."""
+        with self._lock:
+            l1 = self._reset(belief, lethality)
+            missing = list(dict.fromkeys(k for k in keys if k not in self._tables))
+        if int(threads) < 2 or len(missing) < 2:
+            return  # get() computes them one by one, as before
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=min(int(threads), len(missing))) as pool:
+            made = list(pool.map(lambda k: _tables_unchecked(belief, lethality, *k, log1m_lam=l1), missing))
+        with self._lock:
+            if self._for[0] is belief and self._for[1] is lethality:
+                for k, t in zip(missing, made):
+                    self._tables.setdefault(k, t)
 
 
 # ---------------------------------------------------------------------------- path kernels

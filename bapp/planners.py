@@ -206,6 +206,13 @@ class SweepPlanner(Planner):
                 tables.append(self._tables(req, objective, alpha))
             return index[key]
 
+        if threads > 1 and type(self)._tables is SweepPlanner._tables:
+            keys = []
+            for r in reqs:
+                keys.append((r.malfunction, "shannon", 1.0, r.failure_model))
+                keys += [(r.malfunction, cfg.objective, a, r.failure_model) for a in alphas
+                         if not (cfg.objective == "shannon" or a == 1.0)]
+            self._cache.prefetch(r0.belief, r0.lethality, keys, threads)
         A = len(alphas)
         own_tab = np.empty((len(reqs), A), dtype=np.int64)
         sh_tab = np.empty(len(reqs), dtype=np.int64)

@@ -1,8 +1,10 @@
-"""Compiled routes give the bits of the numpy code they replace.
+"""Compiled routes give the bits of the numpy or cell-by-cell code they replace.
 
 bapp.beliefs.mean_field_round runs a round's paths through a numba kernel and hands back to the
-numpy route (bapp.belief.posteriors) only the paths it declines. It may not change a result:
-the planners break ties within a relative 1e-9, and a moved last bit could move one.
+numpy route (bapp.belief.posteriors) only the paths it declines; the cell tables' loop takes
+once what does not change from cell to cell; the be_prior tables' Prelec weighting is a loop
+instead of numpy's array operations. None may change a result: the planners break ties within
+a relative 1e-9, and a moved last bit could move one.
 """
 
 from __future__ import annotations
@@ -10,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bapp import beliefs
+from bapp import beliefs, information
 from bapp.belief import ImpossibleOutcome
+from bapp.entropy import prelec, prelec_beta
 
 # numpy has vectorised float64 exp and log only with AVX-512; there its last bits may differ
 # from the C library's, which the kernel calls
@@ -135,3 +138,77 @@ def test_a_round_refuses_mismatched_lists_and_takes_what_the_kernel_cannot():
     assert np.all(big[[0, 2, 4]] > 0.5) and np.all(big[6::2] == 0.5) and np.all(big[1::2] == 0.5)
     with pytest.raises(IndexError):
         beliefs.mean_field_round(np.full(10, 0.5), [np.array([3, 10])], [True], np.full(10, 0.9), [0.0])
+
+
+def test_the_cell_tables_loop_is_the_cell_by_cell_loop_bit_for_bit():
+    rng = np.random.default_rng(7)
+    for it in range(800):
+        n = int(rng.integers(1, 200))
+        p = rng.uniform(0, 1, n)
+        if it % 4 == 1:
+            p = 10.0 ** rng.uniform(-320, 0, n)
+        elif it % 4 == 2:
+            p = 1 - 10.0 ** rng.uniform(-17, 0, n)
+        p[rng.random(n) < 0.1] = 0.0
+        p[rng.random(n) < 0.1] = 1.0
+        # runs of one lethality (the loop reuses its terms) and changes between cells
+        lam = (rng.choice([0.0, 0.7, 0.9, 1.0, 1e-300, 1 - 1e-16], size=n) if it % 2
+               else np.repeat(rng.choice([0.7, 1.0, 0.0], size=3), -(-n // 3))[:n])
+        with np.errstate(divide="ignore", under="ignore"):
+            l1 = np.log1p(-lam)
+        g = float(rng.choice([0.0, 0.01, 0.1, 1e-300, 1 - 1e-12]))
+        lg = float(np.log1p(-g)) if it % 3 else 0.0
+        code = it % 2
+        alpha = float(rng.choice([0.25, 0.5, 1.0, 2.0, 5.0]))
+        beta = float(prelec_beta(alpha))
+        out = []
+        for fill in (information._fill_tables, information._fill_tables_ref):
+            arrays = [np.empty(n) for _ in range(6)]
+            fill(p, l1, lg, code, alpha, beta, *arrays)
+            out.append(np.array(arrays))
+        assert np.array_equal(out[0], out[1], equal_nan=True)
+        assert np.array_equal(np.signbit(out[0]), np.signbit(out[1]))
+
+
+def test_tables_prefetched_on_threads_are_the_tables_get_computes():
+    rng = np.random.default_rng(11)
+    belief = rng.uniform(0.01, 0.99, 400)
+    lam = np.full(400, 0.9)
+    keys = [(g, obj, a, fm) for g in (0.0, 0.05) for obj, a in (("shannon", 1.0), ("be_prior", 0.5), ("be_prior", 2.0))
+            for fm in ("per_step", "per_path")]
+    cache = information.TableCache()
+    cache.prefetch(belief, lam, keys + keys[:3], threads=2)
+    assert len(cache._tables) == len(keys)
+    fresh = information.TableCache()
+    for k in keys:
+        a, b = cache.get(belief, lam, *k), fresh.get(belief, lam, *k)
+        for field in ("p", "log1m_lam", "log_s1", "ent_p", "ent_p0", "r", "q", "cterm"):
+            assert np.array_equal(getattr(a, field), getattr(b, field))
+        assert a is cache.get(belief, lam, *k)  # served from the cache, not computed again
+    # another belief array starts the cache afresh
+    cache.prefetch(belief.copy(), lam, keys[:2], threads=2)
+    assert len(cache._tables) == 2
+
+
+def test_the_prelec_loop_is_numpys_prelec():
+    rng = np.random.default_rng(5)
+    alphas = [0.05, 0.25, 0.5, 0.7, 1.5, 2.0, 3.0, 5.0, 1937.0, 2000.0, 1e4]  # 0.5 and 2: numpy's fast powers
+    for it in range(1200):
+        n = int(rng.integers(1, 300))
+        p = rng.uniform(0, 1, n)
+        if it % 4 == 1:
+            p = 10.0 ** rng.uniform(-323, 0, n)
+        elif it % 4 == 2:
+            p = 1 - 10.0 ** rng.uniform(-17, 0, n)
+        p[rng.random(n) < 0.05] = 0.0
+        p[rng.random(n) < 0.05] = 1.0
+        alpha = float(alphas[it % len(alphas)] if it % 3 else rng.uniform(0.01, 10))
+        out = np.empty(n)
+        information._prelec_into(p, alpha, float(prelec_beta(alpha)), out)
+        _same(out, prelec(p, alpha))
+    # and the tables built on it are the tables built on numpy's weighting
+    p = rng.uniform(0, 1, 500)
+    lam = np.full(500, 0.8)
+    for alpha in (0.5, 2.0, 0.3):
+        t = information._tables_unchecked(p, lam, 0.01, "be_prior", alpha)
+        _same(t.p, prelec(p, alpha))
