@@ -237,33 +237,31 @@ class SweepPlanner(Planner):
         hkeys = search._hash_keys(grid)
         args = (int(T), int(cfg.beam_width), TIE_REL, nbrs, hkeys)
 
-        def run(lo, hi):
+        def run(lo, hi, counts):
             search._sweep_batch(*args, allowed[lo:hi], int(r0.base), grid.cols, tabs, log_paths, own_tab[lo:hi],
                                 sh_tab[lo:hi], stream, offsets[lo:hi], paths[lo:hi], lengths[lo:hi], own[lo:hi],
-                                gain[lo:hi], search.RESCORED)
+                                gain[lo:hi], counts)
 
         n_threads = max(1, min(int(threads), len(reqs)))
         if n_threads == 1:
-            run(0, len(reqs))
+            run(0, len(reqs), search.RESCORED)
         else:
             cuts = np.linspace(0, len(reqs), n_threads + 1).round().astype(int)
+            # a counter of its own per thread: the kernel bumps it every beam step, and one
+            # shared cache line written by both threads cost a fifth of a 500-robot round's
+            # kernel time (and the unsynchronised sums lost counts)
+            counts = np.zeros((n_threads, 8), dtype=np.int64)  # 64 bytes a thread: a line each
             with ThreadPoolExecutor(max_workers=n_threads) as pool:
-                list(pool.map(lambda j: run(cuts[j], cuts[j + 1]), range(n_threads)))
+                list(pool.map(lambda j: run(cuts[j], cuts[j + 1], counts[j, :2]), range(n_threads)))
+            search.RESCORED += counts[:, :2].sum(axis=0)
         self.rng.bit_generator.advance(int(draws.sum()))
-        plans = []
-        for i in range(len(reqs)):
-            best = shannon_score = None
-            for k, alpha in enumerate(alphas):
-                g = float(gain[i, k])
-                score = g if cfg.selection == "shannon" else float(own[i, k])
-                if alpha == 1.0 and shannon_score is None:
-                    shannon_score = score
-                if best is None or _beats(score, best[0], TIE_REL):
-                    best = (score, k, alpha, g)
-            score, k, alpha, g = best
-            plans.append(Plan(paths[i, k, :lengths[i, k]].copy(), float(alpha), g, A,
-                              alpha_decisive=bool(_beats(score, shannon_score, TIE_REL))))
-        return plans
+        # each robot's choice among its alphas: _plan_each's loop over _beats, in one kernel
+        best = np.empty(len(reqs), dtype=np.int64)
+        decisive = np.empty(len(reqs), dtype=np.bool_)
+        search._choose(gain if cfg.selection == "shannon" else own, list(alphas).index(1.0), TIE_REL, best, decisive)
+        return [Plan(paths[i, k, :lengths[i, k]].copy(), float(alphas[k]), float(gain[i, k]), A,
+                     alpha_decisive=bool(decisive[i]))
+                for i, k in enumerate(best.tolist())]
 
 
 def _beats(score: float, other: float, tie_rel: float) -> bool:

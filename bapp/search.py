@@ -721,6 +721,26 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
                                           tabs[g0, 3], tabs[g0, 4])
 
 
+@njit(cache=True, nogil=True)
+def _choose(scores, one, tie_rel, best, decisive):
+    """The alpha sweep's choice for every robot of a batch, as SweepPlanner's loop over
+    :func:`bapp.planners._beats` makes it: ``best[i]`` is the first candidate k whose score
+    ``scores[i, k]`` beats the best so far by more than the relative tie tolerance, and
+    ``decisive[i]`` whether it beats candidate ``one`` (the alpha = 1 path) that way."""
+    R, A = scores.shape
+    for i in range(R):
+        b = 0
+        bs = scores[i, 0]
+        for k in range(1, A):
+            s = scores[i, k]
+            if s - bs > tie_rel * max(abs(s), abs(bs)):
+                b = k
+                bs = s
+        best[i] = b
+        sh = scores[i, one]
+        decisive[i] = bs - sh > tie_rel * max(abs(bs), abs(sh))
+
+
 _NO_STREAM = np.empty(0, dtype=np.uint64)
 
 

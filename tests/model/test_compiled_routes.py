@@ -212,3 +212,31 @@ def test_the_prelec_loop_is_numpys_prelec():
     for alpha in (0.5, 2.0, 0.3):
         t = information._tables_unchecked(p, lam, 0.01, "be_prior", alpha)
         _same(t.p, prelec(p, alpha))
+
+
+def test_the_batch_choice_is_the_sweep_loop_over_beats():
+    from bapp import search
+    from bapp.planners import _beats
+    from bapp.search import TIE_REL
+
+    rng = np.random.default_rng(13)
+    R, A = 400, 7
+    base = rng.choice([0.0, 1.0, -2.0, 3e-7, 5.0], size=(R, 1))
+    # candidates within, at and beyond the tie tolerance of each other, and exact ties
+    rel = rng.choice([0.0, 0.3, 0.999, 1.0, 1.001, 3.0, -0.5, -2.0], size=(R, A)) * TIE_REL
+    scores = base * (1.0 + rel) + np.where(base == 0.0, rel, 0.0)
+    scores[::17] = scores[::17, :1]  # every candidate of a robot the same
+    scores[5::17] = 0.0  # ... and all zero: an exact tie at the tolerance (0 > 0 is false)
+    for one in (0, 3, A - 1):
+        best = np.empty(R, dtype=np.int64)
+        decisive = np.empty(R, dtype=np.bool_)
+        search._choose(scores, one, TIE_REL, best, decisive)
+        for i in range(R):
+            b = None
+            for k in range(A):
+                if b is None or _beats(scores[i, k], scores[i, b], TIE_REL):
+                    b = k
+            assert best[i] == b
+            assert decisive[i] == _beats(scores[i, b], scores[i, one], TIE_REL)
+    assert 0 < decisive.sum() < R and len(set(best.tolist())) > 3  # the cases are mixed
+
