@@ -177,8 +177,9 @@ class _Trip:
         if self.want_samples:  # posterior layouts for the mutual_info objective, in the window
             samples = beliefs.sample(cfg.belief.mi_samples).reshape(cfg.belief.mi_samples, -1)
             post = np.stack([frame.local(x) for x in samples])
+        allowed = frame.allowed_rows(regions)
         reqs = [PlanRequest(grid=frame.grid, belief=local, lethality=lam_local, malfunction=model_malfunction(k, cfg),
-                            allowed=frame.allowed(regions[j]), base=frame.base, path_length=self.T, robots_lost=lost,
+                            allowed=allowed[j], base=frame.base, path_length=self.T, robots_lost=lost,
                             robots_total=cfg.robot_pool, allow_revisit=cfg.grid.allow_revisit,
                             posterior_samples=post, failure_model=self.fm)
                 for j, k in enumerate(kinds)]

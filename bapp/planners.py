@@ -224,7 +224,9 @@ class SweepPlanner(Planner):
         log_paths = np.array([t.log_path for t in tables])
         grid = r0.grid
         nbrs = grid.neighbours
-        allowed = np.stack([r.allowed for r in reqs])
+        allowed = _rows_of_one([r.allowed for r in reqs])
+        if allowed is None:
+            allowed = np.stack([r.allowed for r in reqs])
         # each robot's draws: one (T, W K) block per alpha (start cells are at most K, and the
         # region has one unless it is empty)
         block = T * cfg.beam_width * nbrs.shape[1]
@@ -262,6 +264,21 @@ class SweepPlanner(Planner):
         return [Plan(paths[i, k, :lengths[i, k]].copy(), float(alphas[k]), float(gain[i, k]), A,
                      alpha_decisive=bool(decisive[i]))
                 for i, k in enumerate(best.tolist())]
+
+
+def _rows_of_one(arrays):
+    """The 2-D array whose rows 0, 1, ... these arrays are, in order, or None: a team round's
+    regions come as the rows of one mask (bapp.team.RoundFrame.allowed_rows), which the batch
+    kernel can take as it is instead of a copy."""
+    base = arrays[0].base
+    if not (isinstance(base, np.ndarray) and base.ndim == 2 and base.flags.c_contiguous
+            and base.shape[0] == len(arrays) and base.dtype == arrays[0].dtype):
+        return None
+    start, step = base.ctypes.data, base.strides[0]
+    for j, a in enumerate(arrays):
+        if a.base is not base or a.shape != base.shape[1:] or a.ctypes.data != start + j * step:
+            return None
+    return base
 
 
 def _beats(score: float, other: float, tie_rel: float) -> bool:

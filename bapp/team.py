@@ -287,6 +287,12 @@ class RoundFrame:
         """Flat mask of the window's cells in sector `region`, base excluded."""
         return allowed_cells(self.grid, self.labels == region, self.base)
 
+    def allowed_rows(self, regions) -> np.ndarray:
+        """``allowed(regions[j])`` as row j of one (len(regions), cells) array, in one pass."""
+        rows = self.labels.ravel()[None, :] == np.asarray(regions, dtype=np.int64)[:, None]
+        rows[:, self.base] = False
+        return rows
+
     def to_map(self, cells: np.ndarray) -> np.ndarray:
         """Flat window cells to flat map cells."""
         if self.whole:

@@ -240,3 +240,20 @@ def test_the_batch_choice_is_the_sweep_loop_over_beats():
             assert decisive[i] == _beats(scores[i, b], scores[i, one], TIE_REL)
     assert 0 < decisive.sum() < R and len(set(best.tolist())) > 3  # the cases are mixed
 
+
+def test_a_rounds_regions_are_rows_of_one_mask_the_kernel_takes_as_it_is():
+    from bapp import team
+    from bapp.planners import _rows_of_one
+    from bapp.search import Grid
+
+    grid = Grid(60, 60)
+    labels = team.sectors((60, 60), (30, 30), 12)
+    frame = team.round_frame(grid, labels, (30, 30), range(12), 6)
+    rows = frame.allowed_rows(list(range(12)))
+    for j in range(12):
+        assert np.array_equal(rows[j], frame.allowed(j))
+    assert _rows_of_one([rows[j] for j in range(12)]) is rows
+    assert _rows_of_one([rows[j] for j in (1, 0) + tuple(range(2, 12))]) is None  # out of order
+    assert _rows_of_one([rows[j] for j in range(11)]) is None  # not every row
+    assert _rows_of_one([rows[j].copy() for j in range(12)]) is None
+    assert _rows_of_one([frame.allowed(j) for j in range(12)]) is None
