@@ -265,11 +265,19 @@ def _log1m_lam(lam_flat) -> np.ndarray:
 
 
 def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="per_step",
-                      log1m_lam=None) -> CellTables:
+                      log1m_lam=None, out=None) -> CellTables:
     """The tables of :func:`cell_tables` on validated flat inputs; ``log1m_lam``, when given, is
-    ``_log1m_lam(lam_flat)`` (a caller with many tables on one lethality takes it once)."""
+    ``_log1m_lam(lam_flat)`` (a caller with many tables on one lethality takes it once).
+    ``out``: a C-contiguous (6, cells) array that receives p, log_s1, ent_p0, r, q and cterm
+    (the rows the batch kernel reads), which the tables are then views of."""
     beta = float(_entropy.prelec_beta(alpha))
-    if objective == "be_prior" and alpha != 1.0:
+    if out is not None:
+        p = out[0]
+        if objective == "be_prior" and alpha != 1.0:
+            _prelec_into(np.ascontiguousarray(p_flat, dtype=np.float64), alpha, beta, p)
+        else:
+            p[:] = p_flat
+    elif objective == "be_prior" and alpha != 1.0:
         p = np.empty(len(p_flat))
         _prelec_into(np.ascontiguousarray(p_flat, dtype=np.float64), alpha, beta, p)
     else:
@@ -282,8 +290,12 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="
     else:
         log1m_gamma, log_path = math.log1p(-gamma), 0.0
     n = p.shape[0]
-    log_s1, ent_p, ent_p0 = np.empty(n), np.empty(n), np.empty(n)
-    r, q, cterm = np.empty(n), np.empty(n), np.empty(n)
+    ent_p = np.empty(n)
+    if out is not None:
+        log_s1, ent_p0, r, q, cterm = out[1], out[2], out[3], out[4], out[5]
+    else:
+        log_s1, ent_p0 = np.empty(n), np.empty(n)
+        r, q, cterm = np.empty(n), np.empty(n), np.empty(n)
     _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm)
     return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta,
                       log_path, failure_model)
@@ -295,8 +307,8 @@ class TableCache:
     The robots of a team round plan on one belief array: its tables are computed once, on
     first request, under a lock, and ln(1 - lambda) once for all of them. A request with
     another belief or lethality array (by identity: callers build a new array rather than
-    editing one) starts the cache afresh. :meth:`prefetch` computes the tables a round will ask
-    for, on several threads (the arithmetic is numpy and a kernel that releases the GIL).
+    editing one) starts the cache afresh. :meth:`stacked` gives a round's tables as the one
+    array the batch kernel reads, computed in place, on several threads.
     """
 
     def __init__(self):
@@ -325,23 +337,45 @@ class TableCache:
                                                       log1m_lam=l1)
             return self._tables[key]
 
-    def prefetch(self, belief, lethality, keys, threads: int = 1) -> None:
-        """Compute the tables of ``keys`` ((malfunction, objective, alpha, failure model) each)
-        that are not cached yet, split over ``threads`` threads; :meth:`get` then finds them.
-        The tables are the same whichever thread computes them."""
+    def stacked(self, belief, lethality, keys, threads: int = 1):
+        """The tables of ``keys`` ((malfunction, objective, alpha, failure model) each, no
+        repeats) as the batch kernel reads them: ``(tabs, log_paths)`` with tabs[g] the rows p,
+        log_s1, ent_p0, r, q, cterm of key g, shape (len(keys), 6, cells).
+
+        A table not cached yet is computed straight into its rows (and cached as views of
+        them), on up to ``threads`` threads (numpy and a kernel that release the GIL); a cached
+        one is copied in. The values are those :meth:`get` returns, whichever thread made them.
+        """
+        n = len(belief)
+        tabs = np.empty((len(keys), 6, n))
+        log_paths = np.empty(len(keys))
         with self._lock:
             l1 = self._reset(belief, lethality)
-            missing = list(dict.fromkeys(k for k in keys if k not in self._tables))
-        if int(threads) < 2 or len(missing) < 2:
-            return  # get() computes them one by one, as before
-        from concurrent.futures import ThreadPoolExecutor
+            have = [self._tables.get(k) for k in keys]
+        for g, t in enumerate(have):
+            if t is not None:
+                for j, row in enumerate((t.p, t.log_s1, t.ent_p0, t.r, t.q, t.cterm)):
+                    tabs[g, j] = row
+                log_paths[g] = t.log_path
+        todo = [g for g, t in enumerate(have) if t is None]
 
-        with ThreadPoolExecutor(max_workers=min(int(threads), len(missing))) as pool:
-            made = list(pool.map(lambda k: _tables_unchecked(belief, lethality, *k, log1m_lam=l1), missing))
+        def make(g):
+            return _tables_unchecked(belief, lethality, *keys[g], log1m_lam=l1, out=tabs[g])
+
+        if int(threads) >= 2 and len(todo) >= 2:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=min(int(threads), len(todo))) as pool:
+                made = list(pool.map(make, todo))
+        else:
+            made = [make(g) for g in todo]
         with self._lock:
-            if self._for[0] is belief and self._for[1] is lethality:
-                for k, t in zip(missing, made):
-                    self._tables.setdefault(k, t)
+            same = self._for[0] is belief and self._for[1] is lethality
+            for g, t in zip(todo, made):
+                log_paths[g] = t.log_path
+                if same:
+                    self._tables.setdefault(keys[g], t)
+        return tabs, log_paths
 
 
 # ---------------------------------------------------------------------------- path kernels

@@ -196,23 +196,17 @@ class SweepPlanner(Planner):
         stream = pcg.stream_state(self.rng)
         if stream is None:
             return None
-        # the tables: every robot's Shannon tables and one per alpha of the sweep, by malfunction
-        tables, index = [], {}
+        # the tables: every robot's Shannon tables and one per alpha of the sweep, by malfunction,
+        # numbered in the order the robots first ask for them
+        keys, index = [], {}
 
         def table(req, objective, alpha):
-            key = (req.malfunction, objective, alpha)
+            key = (req.malfunction, objective, alpha, req.failure_model)
             if key not in index:
-                index[key] = len(tables)
-                tables.append(self._tables(req, objective, alpha))
+                index[key] = len(keys)
+                keys.append(key)
             return index[key]
 
-        if threads > 1 and type(self)._tables is SweepPlanner._tables:
-            keys = []
-            for r in reqs:
-                keys.append((r.malfunction, "shannon", 1.0, r.failure_model))
-                keys += [(r.malfunction, cfg.objective, a, r.failure_model) for a in alphas
-                         if not (cfg.objective == "shannon" or a == 1.0)]
-            self._cache.prefetch(r0.belief, r0.lethality, keys, threads)
         A = len(alphas)
         own_tab = np.empty((len(reqs), A), dtype=np.int64)
         sh_tab = np.empty(len(reqs), dtype=np.int64)
@@ -220,8 +214,8 @@ class SweepPlanner(Planner):
             sh_tab[i] = table(r, "shannon", 1.0)
             for k, alpha in enumerate(alphas):
                 own_tab[i, k] = sh_tab[i] if (cfg.objective == "shannon" or alpha == 1.0) else table(r, cfg.objective, alpha)
-        tabs = np.stack([np.stack([t.p, t.log_s1, t.ent_p0, t.r, t.q, t.cterm]) for t in tables])
-        log_paths = np.array([t.log_path for t in tables])
+        # what self._tables would give (a subclass that overrides it was sent away above)
+        tabs, log_paths = self._cache.stacked(r0.belief, r0.lethality, keys, threads)
         grid = r0.grid
         nbrs = grid.neighbours
         allowed = _rows_of_one([r.allowed for r in reqs])

@@ -170,23 +170,32 @@ def test_the_cell_tables_loop_is_the_cell_by_cell_loop_bit_for_bit():
         assert np.array_equal(np.signbit(out[0]), np.signbit(out[1]))
 
 
-def test_tables_prefetched_on_threads_are_the_tables_get_computes():
+@pytest.mark.parametrize("threads", [1, 2])
+def test_stacked_tables_are_the_tables_get_computes(threads):
     rng = np.random.default_rng(11)
     belief = rng.uniform(0.01, 0.99, 400)
     lam = np.full(400, 0.9)
     keys = [(g, obj, a, fm) for g in (0.0, 0.05) for obj, a in (("shannon", 1.0), ("be_prior", 0.5), ("be_prior", 2.0))
             for fm in ("per_step", "per_path")]
+    fields = ("p", "log_s1", "ent_p0", "r", "q", "cterm")
     cache = information.TableCache()
-    cache.prefetch(belief, lam, keys + keys[:3], threads=2)
-    assert len(cache._tables) == len(keys)
+    cached = cache.get(belief, lam, *keys[3])  # one already cached: copied in, not made again
+    tabs, log_paths = cache.stacked(belief, lam, keys, threads=threads)
+    assert tabs.shape == (len(keys), 6, 400) and len(cache._tables) == len(keys)
+    assert cache.get(belief, lam, *keys[3]) is cached
     fresh = information.TableCache()
-    for k in keys:
-        a, b = cache.get(belief, lam, *k), fresh.get(belief, lam, *k)
-        for field in ("p", "log1m_lam", "log_s1", "ent_p", "ent_p0", "r", "q", "cterm"):
-            assert np.array_equal(getattr(a, field), getattr(b, field))
-        assert a is cache.get(belief, lam, *k)  # served from the cache, not computed again
+    for g, k in enumerate(keys):
+        want = fresh.get(belief, lam, *k)
+        for j, field in enumerate(fields):
+            assert np.array_equal(tabs[g, j], getattr(want, field))
+        assert log_paths[g] == want.log_path
+        got = cache.get(belief, lam, *k)  # served from the cache: the stacked rows themselves
+        for field in fields + ("ent_p", "log1m_lam"):
+            assert np.array_equal(getattr(got, field), getattr(want, field))
+        if g != 3:
+            assert np.shares_memory(got.log_s1, tabs)
     # another belief array starts the cache afresh
-    cache.prefetch(belief.copy(), lam, keys[:2], threads=2)
+    cache.stacked(belief.copy(), lam, keys[:2], threads=threads)
     assert len(cache._tables) == 2
 
 
