@@ -117,9 +117,19 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         records += trip.rows(trial, seed, rnd, plans, kinds, gammas, failed, triggered, base, lost, beliefs)
         if observer is not None:
             observer(RoundState(round=rnd, belief=beliefs.belief.copy(), truth=world.truth.copy(), base=base,
-                                sectors=labels, paths=[trip.grid.rc(p.cells) for p in plans], failed=list(failed),
+                                sectors=labels, paths=_per_path(trip.grid.rc, [p.cells for p in plans]),
+                                failed=list(failed),
                                 kinds=list(kinds), alphas=[float(p.alpha) for p in plans], entropy=beliefs.entropy))
     return records
+
+
+def _per_path(fn, paths: list) -> list:
+    """``[fn(c) for c in paths]`` for an elementwise map of flat cells (a grid's rc or a
+    frame's to_map), in one call on the round's cells and split back per path."""
+    if len(paths) < 2:
+        return [fn(c) for c in paths]
+    cells = np.concatenate([np.asarray(c, dtype=np.int64) for c in paths])
+    return np.split(fn(cells), np.cumsum([len(c) for c in paths])[:-1])
 
 
 def _check(cfg, threads) -> None:
@@ -183,7 +193,8 @@ class _Trip:
                             robots_total=cfg.robot_pool, allow_revisit=cfg.grid.allow_revisit,
                             posterior_samples=post, failure_model=self.fm)
                 for j, k in enumerate(kinds)]
-        return [replace(p, cells=frame.to_map(p.cells)) for p in _team.plan_round(planner, reqs, threads)]
+        plans = _team.plan_round(planner, reqs, threads)
+        return [replace(p, cells=c) for p, c in zip(plans, _per_path(frame.to_map, [p.cells for p in plans]))]
 
     def rows(self, trial, seed, rnd, plans, kinds, gammas, failed, triggered, base, lost, beliefs) -> list[dict]:
         common = {**self.common, "trial": int(trial), "seed": int(seed)}

@@ -145,3 +145,18 @@ def test_unknown_lethality_plans_with_the_mean():
     assert np.all(model_lethality(cfg, world) == 0.8) and world.lethality.std() > 0
     known = cfg_of(world={"lethality_low": 0.6, "lethality_high": 1.0})
     assert model_lethality(known, world) is world.lethality
+
+
+def test_per_path_maps_are_the_map_of_each_path():
+    from bapp.mission import _per_path
+    from bapp.search import Grid
+
+    grid = Grid(7, 9)
+    rng = np.random.default_rng(0)
+    for lengths in ([], [0], [5], [3, 0, 4], [0, 0], [1, 6, 2, 0, 9]):
+        paths = [rng.integers(0, 63, size=n) for n in lengths]
+        got = _per_path(grid.rc, paths)
+        want = [grid.rc(c) for c in paths]
+        assert len(got) == len(want)
+        for g, w in zip(got, want):
+            assert g.shape == w.shape and g.dtype == w.dtype and np.array_equal(g, w)
