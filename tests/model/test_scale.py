@@ -104,7 +104,12 @@ def test_apply_outcomes_is_update_after_update():
         if p.size:
             want = _belief.update(want, np.stack([p // 12, p % 12], 1), f, lam, g)
     got = team.apply_outcomes(b, paths, failed, lam, gammas)
-    np.testing.assert_array_equal(got, want)
+    if np._core._multiarray_umath.__cpu_features__.get("AVX512F", False):
+        # numpy's vectorised float64 log/exp there are not the C library's, which the compiled
+        # round calls (tests/model/test_compiled_routes.py)
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-300)
+    else:
+        np.testing.assert_array_equal(got, want)
     assert not np.shares_memory(got, b)
 
 
