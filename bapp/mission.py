@@ -107,8 +107,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         kinds = ["hifi" if j == triggered else "explorer" for j in range(n_deploy)]
         plans = trip.plan(planner, beliefs, labels, base, kinds, lost, threads)
         gammas = [_world.malfunction_of(k, cfg) for k in kinds]  # the world's
-        failed = [_world.execute(world, p.cells, g, rng["execution"], failure_model=trip.fm)
-                  for p, g in zip(plans, gammas)]
+        failed = _world.execute_round(world, [p.cells for p in plans], gammas, rng["execution"], failure_model=trip.fm)
         beliefs.observe([p.cells for p in plans], failed, trip.lam, [model_malfunction(k, cfg) for k in kinds], trip.fm)
         lost += int(sum(failed))
         if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:

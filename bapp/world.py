@@ -75,6 +75,33 @@ def generate(cfg: MissionConfig, rng: np.random.Generator, hazard_map=None) -> W
     return World(truth=truth, lethality=lethality_map(cfg, rng))
 
 
+def execute_round(world: World, paths, malfunctions, rng: np.random.Generator,
+                  failure_model: str = "per_step") -> list[bool]:
+    """``[execute(world, c, g, rng, failure_model) for c, g in zip(paths, malfunctions)]``, with
+    one draw of the round's uniforms and one pass over its cells. A Generator makes its doubles
+    one per 64-bit output, so one draw of the total is the robots' draws one after another."""
+    paths = [np.asarray(c, dtype=np.int64) for c in paths]
+    if not paths:
+        return []
+    per_path = failure_model == "per_path"
+    n = np.array([c.size for c in paths], dtype=np.int64)  # steps of each robot
+    drawn = n + (1 if per_path else 0)  # uniforms each robot takes
+    u = rng.random(int(drawn.sum()))
+    g = np.asarray(malfunctions, dtype=np.float64)
+    cells = np.concatenate(paths)
+    hazard = world.truth.ravel()[cells]
+    p_fail = np.where(hazard, world.lethality.ravel()[cells], 0.0 if per_path else np.repeat(g, n))
+    last = np.cumsum(drawn) - 1  # per_path: each robot's malfunction draw comes after its steps
+    steps_u = np.delete(u, last) if per_path else u
+    hits = np.concatenate([[0], np.cumsum(steps_u < p_fail)])
+    ends = np.cumsum(n)
+    failed = hits[ends] > hits[ends - n]  # a step of the robot failed
+    if per_path:
+        failed |= u[last] < g
+    failed &= n > 0  # an empty path never fails (and still took its draws)
+    return [bool(f) for f in failed]
+
+
 def execute(world: World, cells: np.ndarray, malfunction: float, rng: np.random.Generator,
             failure_model: str = "per_step") -> bool:
     """Walk `cells` (flat indices); True if the robot fails somewhere on the path.

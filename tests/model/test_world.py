@@ -78,3 +78,22 @@ def test_per_path_execution_fails_at_the_rate_of_its_model():
     for model, expected in (("per_step", 1 - 0.8**2 * 0.9**3), ("per_path", 1 - 0.8**2 * 0.9)):
         rate = np.mean([execute(world, cells, 0.1, rng, failure_model=model) for _ in range(n)])
         assert abs(rate - expected) < 4 * np.sqrt(expected * (1 - expected) / n), (model, rate, expected)
+
+
+@pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
+def test_a_round_executed_at_once_is_each_robot_executed_in_turn(failure_model):
+    from bapp.world import World, execute, execute_round
+
+    rng = np.random.default_rng(8)
+    truth = rng.random((9, 9)) < 0.4
+    world = World(truth=truth, lethality=rng.choice([0.0, 0.5, 0.9, 1.0], size=(9, 9)))
+    for _ in range(60):
+        R = int(rng.integers(1, 12))
+        paths = [rng.integers(0, 81, size=int(rng.integers(0, 20))) for _ in range(R)]
+        gammas = rng.choice([0.0, 0.05, 0.5, 0.99], size=R).tolist()
+        seed = int(rng.integers(2**32))
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        want = [execute(world, c, g, a, failure_model=failure_model) for c, g in zip(paths, gammas)]
+        assert execute_round(world, paths, gammas, b, failure_model=failure_model) == want
+        assert a.random() == b.random()  # the stream ends where the robot-by-robot run leaves it
+    assert execute_round(world, [], [], np.random.default_rng(0)) == []
