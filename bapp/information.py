@@ -264,13 +264,19 @@ def _log1m_lam(lam_flat) -> np.ndarray:
         return np.log1p(-np.ascontiguousarray(lam_flat, dtype=np.float64))
 
 
+#: Prelec's beta by alpha, as prelec_beta gives it (a numpy call per table otherwise: 7 us)
+_BETA: dict = {}
+
+
 def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="per_step",
                       log1m_lam=None, out=None) -> CellTables:
     """The tables of :func:`cell_tables` on validated flat inputs; ``log1m_lam``, when given, is
     ``_log1m_lam(lam_flat)`` (a caller with many tables on one lethality takes it once).
     ``out``: a C-contiguous (6, cells) array that receives p, log_s1, ent_p0, r, q and cterm
     (the rows the batch kernel reads), which the tables are then views of."""
-    beta = float(_entropy.prelec_beta(alpha))
+    beta = _BETA.get(alpha)
+    if beta is None:
+        beta = _BETA.setdefault(alpha, float(_entropy.prelec_beta(alpha)))
     if out is not None:
         p = out[0]
         if objective == "be_prior" and alpha != 1.0:
