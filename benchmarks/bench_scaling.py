@@ -3,7 +3,8 @@
 For map sides 20, 100, 300, 1000 at 15 and 500 TID explorers (T = 15, beam 64, 7 alphas), on
 1 and 2 planning threads (500 robots need more than 20x20 cells: that point is left out): seconds per round, seconds per robot-plan (the round divided by its
 robots), the CPU seconds per round of the process (all its threads: on a shared machine
-the steadier number) and the peak memory of the process. Each point runs in a fresh process (its peak RSS
+the steadier number) and the peak memory of the process, as medians over the rounds after
+the first. Each point runs in a fresh process (its peak RSS
 is its own; numba's cache is warmed by a tiny mission first). Also the cost of one plan at
 1000x1000 against the same plan at 20x20. Prints a table, returns a dict (``make bench``
 stores it in bench.json) and draws outputs/bench_scaling.png.
@@ -21,7 +22,9 @@ from pathlib import Path
 SIDES = (20, 100, 300, 1000)
 TEAMS = (15, 500)
 THREADS = (1, 2)
-ROUNDS = 3
+#: rounds per point; its numbers are medians over the rounds after the first, which loads the
+#: window and its tables cold (0.27-0.39 s against about 0.08 s for a 500-robot round)
+ROUNDS = 6
 
 _CHILD = """
 import json, resource, sys, time
@@ -108,10 +111,11 @@ def bench_scaling(sides=SIDES, teams=TEAMS, threads=THREADS, rounds=ROUNDS, plan
             for th in threads:
                 t = time.perf_counter()
                 r = _run(_CHILD, side, n, th, rounds)
-                per_round = statistics.median(r["round_s"])
-                per_plan = statistics.median(s / d for s, d in zip(r["round_s"], r["deployed"]) if d)
+                warm = slice(1, None) if len(r["round_s"]) > 1 else slice(None)  # the first round is cold
+                per_round = statistics.median(r["round_s"][warm])
+                per_plan = statistics.median(s / d for s, d in zip(r["round_s"][warm], r["deployed"][warm]) if d)
                 points.append({"side": side, "robots": n, "threads": th, "round_s": per_round,
-                               "round_cpu_s": statistics.median(r["round_cpu_s"]),
+                               "round_cpu_s": statistics.median(r["round_cpu_s"][warm]),
                                "plan_s": per_plan, "peak_rss_mb": r["peak_rss_mb"], "rounds": r["round_s"],
                                "deployed": r["deployed"], "wall_s": time.perf_counter() - t})
     small, mid, big = (str(x) for x in plan_sides)
