@@ -20,9 +20,12 @@ import math
 import numpy as np
 from numba import njit
 
+from .information import _posterior  # a posterior's fixed points at p = 0 and 1, and clipping
+from .scores import _block_sum  # numpy's pairwise summation of at most 128 values
+
 #: longest path the compiled round takes (its distinct cells are found by a linear scan); a longer
 #: one goes through :func:`bapp.belief.posteriors`
-ROUND_KERNEL_MAX = 64  # at most 128 (see _np_sum_short)
+ROUND_KERNEL_MAX = 64  # at most 128, the longest sum _block_sum takes
 _LOGE2 = 0.693147180559945309417232121458176568  # numpy's NPY_LOGE2
 
 
@@ -37,50 +40,6 @@ def _np_logaddexp(x, y):
     if tmp <= 0:
         return y + math.log1p(math.exp(tmp))
     return tmp
-
-
-@njit(cache=True, nogil=True)
-def _np_sum_short(a, n):
-    # np.sum(a[:n]) with its bits, for n <= 128: numpy's pairwise summation (loops_utils.h) is
-    # a plain loop below 8 terms and eight partial sums up to 128 (longer sums split in halves,
-    # which the round kernel, at most ROUND_KERNEL_MAX cells a path, never needs)
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[i]
-        return 0.0 + res
-    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
-    i = 8
-    m = n - n % 8
-    while i < m:
-        r0 += a[i]
-        r1 += a[i + 1]
-        r2 += a[i + 2]
-        r3 += a[i + 3]
-        r4 += a[i + 4]
-        r5 += a[i + 5]
-        r6 += a[i + 6]
-        r7 += a[i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[i]
-        i += 1
-    return 0.0 + res
-
-
-@njit(cache=True, nogil=True)
-def _clip_post(p, x):
-    # the fixed points and clipping of posteriors(), for one cell (NaN stays NaN)
-    if p == 0.0:
-        return 0.0
-    if p == 1.0:
-        return 1.0
-    if x < 0.0:
-        return 0.0
-    if x > 1.0:
-        return 1.0
-    return x
 
 
 @njit(cache=True, nogil=True)
@@ -140,19 +99,19 @@ def _round_kernel(flat_b, flat_lam, cells, offs, failed, gammas, per_path, j, to
                 post[i] = p * math.exp(la[i]) / s
             else:
                 post[i] = math.exp(log_p + la[i] - ls[i])
-        log_S = _np_sum_short(ls, u) + (lg if per_path else 0.0)
+        log_S = (0.0 + _block_sum(ls, 0, u)) + (lg if per_path else 0.0)  # np.sum: 0 + the pairwise sum
         if failed[j]:
             one_minus_S = -math.expm1(log_S)
             if one_minus_S == 0.0:
                 return j, w
             for i in range(u):
                 p = flat_b[ucell[i]]
-                post[i] = _clip_post(p, p * (-math.expm1(la[i] + (log_S - ls[i]))) / one_minus_S)
+                post[i] = _posterior(p, p * (-math.expm1(la[i] + (log_S - ls[i]))) / one_minus_S)
         else:
             if log_S == -math.inf:
                 return j, w
             for i in range(u):
-                post[i] = _clip_post(flat_b[ucell[i]], post[i])
+                post[i] = _posterior(flat_b[ucell[i]], post[i])
         for i in range(u):
             if math.isnan(post[i]):
                 return j, w

@@ -220,30 +220,6 @@ def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, en
         cterm[c] = pc * r[c] * lp + (1.0 - pc) * q[c] * lq
 
 
-@njit(cache=True, nogil=True)
-def _fill_tables_ref(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
-    # the cell-by-cell form _fill_tables must reproduce bit for bit (tests)
-    n = p.shape[0]
-    b = math.exp(log1m_gamma)
-    for c in range(n):
-        la = log1m_lam[c]
-        pc = p[c]
-        log_s1[c], s = _log_survival(pc, la, log1m_gamma)
-        ent_p[c] = _ent(pc, code, alpha, beta)
-        if s > 0.0:
-            a = math.exp(la)
-            ent_p0[c] = _ent(_posterior(pc, pc * a / s), code, alpha, beta)
-            r[c] = a / s
-            q[c] = b / s
-        else:
-            ent_p0[c] = 0.0
-            r[c] = 0.0
-            q[c] = 0.0
-        lp = math.log(pc) if pc > 0.0 else 0.0
-        lq = math.log1p(-pc) if pc < 1.0 else 0.0
-        cterm[c] = pc * r[c] * lp + (1.0 - pc) * q[c] * lq
-
-
 def cell_tables(belief, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0,
                 failure_model: str = "per_step") -> CellTables:
     """Validate the inputs of an objective and precompute its per-cell tables."""

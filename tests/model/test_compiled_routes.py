@@ -9,8 +9,11 @@ a relative 1e-9, and a moved last bit could move one.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from numba import njit
 
 from bapp import beliefs, information
 from bapp.belief import ImpossibleOutcome
@@ -140,17 +143,48 @@ def test_a_round_refuses_mismatched_lists_and_takes_what_the_kernel_cannot():
         beliefs.mean_field_round(np.full(10, 0.5), [np.array([3, 10])], [True], np.full(10, 0.9), [0.0])
 
 
+def _random_probabilities(rng, n, kind, lowest, certain):
+    """n probabilities: uniform (kind 0, 3), down to 10**lowest (1), within 1e-17 of 1 (2), and
+    a fraction `certain` of exact zeros and of exact ones."""
+    p = rng.uniform(0, 1, n)
+    if kind == 1:
+        p = 10.0 ** rng.uniform(lowest, 0, n)
+    elif kind == 2:
+        p = 1 - 10.0 ** rng.uniform(-17, 0, n)
+    p[rng.random(n) < certain] = 0.0
+    p[rng.random(n) < certain] = 1.0
+    return p
+
+
+@njit(cache=False)
+def _fill_tables_ref(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
+    # the cell-by-cell loop _fill_tables replaced, from the scalar kernels it still shares:
+    # the reference it must reproduce bit for bit
+    b = math.exp(log1m_gamma)
+    for c in range(p.shape[0]):
+        la = log1m_lam[c]
+        pc = p[c]
+        log_s1[c], s = information._log_survival(pc, la, log1m_gamma)
+        ent_p[c] = information._ent(pc, code, alpha, beta)
+        if s > 0.0:
+            a = math.exp(la)
+            ent_p0[c] = information._ent(information._posterior(pc, pc * a / s), code, alpha, beta)
+            r[c] = a / s
+            q[c] = b / s
+        else:
+            ent_p0[c] = 0.0
+            r[c] = 0.0
+            q[c] = 0.0
+        lp = math.log(pc) if pc > 0.0 else 0.0
+        lq = math.log1p(-pc) if pc < 1.0 else 0.0
+        cterm[c] = pc * r[c] * lp + (1.0 - pc) * q[c] * lq
+
+
 def test_the_cell_tables_loop_is_the_cell_by_cell_loop_bit_for_bit():
     rng = np.random.default_rng(7)
     for it in range(800):
         n = int(rng.integers(1, 200))
-        p = rng.uniform(0, 1, n)
-        if it % 4 == 1:
-            p = 10.0 ** rng.uniform(-320, 0, n)
-        elif it % 4 == 2:
-            p = 1 - 10.0 ** rng.uniform(-17, 0, n)
-        p[rng.random(n) < 0.1] = 0.0
-        p[rng.random(n) < 0.1] = 1.0
+        p = _random_probabilities(rng, n, it % 4, lowest=-320, certain=0.1)
         # runs of one lethality (the loop reuses its terms) and changes between cells
         lam = (rng.choice([0.0, 0.7, 0.9, 1.0, 1e-300, 1 - 1e-16], size=n) if it % 2
                else np.repeat(rng.choice([0.7, 1.0, 0.0], size=3), -(-n // 3))[:n])
@@ -162,7 +196,7 @@ def test_the_cell_tables_loop_is_the_cell_by_cell_loop_bit_for_bit():
         alpha = float(rng.choice([0.25, 0.5, 1.0, 2.0, 5.0]))
         beta = float(prelec_beta(alpha))
         out = []
-        for fill in (information._fill_tables, information._fill_tables_ref):
+        for fill in (information._fill_tables, _fill_tables_ref):
             arrays = [np.empty(n) for _ in range(6)]
             fill(p, l1, lg, code, alpha, beta, *arrays)
             out.append(np.array(arrays))
@@ -204,13 +238,7 @@ def test_the_prelec_loop_is_numpys_prelec():
     alphas = [0.05, 0.25, 0.5, 0.7, 1.5, 2.0, 3.0, 5.0, 1937.0, 2000.0, 1e4]  # 0.5 and 2: numpy's fast powers
     for it in range(1200):
         n = int(rng.integers(1, 300))
-        p = rng.uniform(0, 1, n)
-        if it % 4 == 1:
-            p = 10.0 ** rng.uniform(-323, 0, n)
-        elif it % 4 == 2:
-            p = 1 - 10.0 ** rng.uniform(-17, 0, n)
-        p[rng.random(n) < 0.05] = 0.0
-        p[rng.random(n) < 0.05] = 1.0
+        p = _random_probabilities(rng, n, it % 4, lowest=-323, certain=0.05)
         alpha = float(alphas[it % len(alphas)] if it % 3 else rng.uniform(0.01, 10))
         out = np.empty(n)
         information._prelec_into(p, alpha, float(prelec_beta(alpha)), out)
