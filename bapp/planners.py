@@ -236,7 +236,7 @@ class SweepPlanner(Planner):
         def run(lo, hi, counts):
             search._sweep_batch(*args, allowed[lo:hi], int(r0.base), grid.cols, tabs, log_paths, own_tab[lo:hi],
                                 sh_tab[lo:hi], stream, offsets[lo:hi], paths[lo:hi], lengths[lo:hi], own[lo:hi],
-                                gain[lo:hi], counts)
+                                gain[lo:hi], counts, bool(search.PRUNE[0]))
 
         n_threads = max(1, min(int(threads), len(reqs)))
         if n_threads == 1:
@@ -248,8 +248,8 @@ class SweepPlanner(Planner):
             # kernel time (and the unsynchronised sums lost counts)
             counts = np.zeros((n_threads, 8), dtype=np.int64)  # 64 bytes a thread: a line each
             with ThreadPoolExecutor(max_workers=n_threads) as pool:
-                list(pool.map(lambda j: run(cuts[j], cuts[j + 1], counts[j, :2]), range(n_threads)))
-            search.RESCORED += counts[:, :2].sum(axis=0)
+                list(pool.map(lambda j: run(cuts[j], cuts[j + 1], counts[j, :4]), range(n_threads)))
+            search.RESCORED += counts[:, :4].sum(axis=0)
         self.rng.bit_generator.advance(int(draws.sum()))
         # each robot's choice among its alphas: _plan_each's loop over _beats, in one kernel
         best = np.empty(len(reqs), dtype=np.int64)

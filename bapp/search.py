@@ -39,13 +39,19 @@ CLOSED_FORM = [True]
 # the edge of its tie group) is scored again with the closed form, the reference's own scores,
 # before it selects. Without that guard, rounding moved one tie in 13,997 fig3 deployments.
 INCREMENTAL = [True]
-# steps the incremental beam has selected, and those it scored again with the closed form
-# (a diagnostic for the bench; threads planning at once may lose a count)
-RESCORED = np.zeros(2, dtype=np.int64)
+# steps the incremental beam has selected, those it scored again with the closed form, the
+# candidates it made, and those it scored (the rest were pruned by their brackets, see PRUNE):
+# a diagnostic for the bench (threads planning at once may lose a count)
+RESCORED = np.zeros(4, dtype=np.int64)
 # True: beam_search makes its tie-break keys in the kernel from a PCG64 generator's stream
 # (bapp.pcg) instead of drawing the whole block; False: it draws the block (the same keys, the
 # same stream afterwards; the switch exists so tests and the bench can compare the two)
 LAZY_KEYS = [True]
+# True: a step of the incremental beam that makes more candidates than it keeps scores them in
+# two passes: a bracket of each from its series' first two terms, then the series only for
+# those whose bracket reaches the tie group of the last one kept (_bracket, _prune; the same
+# selection). False: every candidate's series at once (the tests compare the two).
+PRUNE = [True]
 TIE_REL = 1e-9  # scores within 1e-9 of the step's largest |score| count as ties
 
 
@@ -219,22 +225,35 @@ def _select(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W):
     return n_new
 
 
+_RANK_MAX = 128  # up to this many candidates, _by_score ranks them by counting (no branches)
+
+
 @njit(cache=True, nogil=True)
-def _sift_down(hp, n, i, c_score):
-    """Restore the max-heap of candidate indices ``hp[:n]`` (by score) below position i."""
-    j = hp[i]
-    v = c_score[j]
-    while True:
-        child = 2 * i + 1
-        if child >= n:
-            break
-        if child + 1 < n and c_score[hp[child + 1]] > c_score[hp[child]]:
-            child += 1
-        if not c_score[hp[child]] > v:
-            break
-        hp[i] = hp[child]
-        i = child
-    hp[i] = j
+def _by_score(c_score, live, n, order, vals):
+    """``order[:n]``: the candidates ``live[:n]`` by score, highest first (equal scores in any
+    order: the selection does not depend on it). Returns False when a score is NaN."""
+    for jj in range(n):
+        v = c_score[live[jj]]
+        if v != v:
+            return False
+        vals[jj] = v
+    if n <= _RANK_MAX:
+        # each candidate's place is the number of higher scores, plus the equal ones before it:
+        # n^2 comparisons in loops the compiler vectorises, cheaper at these sizes than a sort
+        # whose comparisons the processor cannot predict
+        for a in range(n):
+            v = vals[a]
+            above = 0
+            for b in range(n):
+                above += vals[b] > v
+            for b in range(a):
+                above += vals[b] == v
+            order[above] = live[a]
+    else:
+        by = np.argsort(-vals[:n])
+        for jj in range(n):
+            order[jj] = live[by[jj]]
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -243,11 +262,11 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
 
     _select sorts every candidate by key = group + noise / 2, i.e. by tie group (groups in
     score order), then by noise inside a group, and keeps the first W distinct hashes. Here the
-    candidates come off a max-heap by score, one tie group at a time (a group is complete when
+    candidates are walked in score order one tie group at a time (a group is complete when
     the next score is more than the tolerance below its leader, so which candidates form a
     group depends only on the scores, as in _select), a group of two or more is ordered by its
     keys (the same numbers), duplicates are found in a small hash table, and it stops at the
-    W-th kept candidate: about W log(n) steps instead of two sorts of n.
+    W-th kept candidate.
 
     ``band`` >= 0 guards scores that carry an error: every grouping decision it takes (a
     candidate within the tolerance of its group's leader, the first one past it) must clear the
@@ -255,39 +274,48 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
     within band / 4 of the one another kernel would compute, a result other than -1 is then
     the one that kernel's scores give (see _beam_kernel_inc). A negative band checks nothing.
     """
-    scale = 0.0
+    live = np.empty(n_c, dtype=np.int64)
     for j in range(n_c):
-        a = abs(c_score[j])
+        live[j] = j
+    return _select_live(c_score, c_hash, live, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W, band)
+
+
+@njit(cache=True, nogil=True)
+def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, sel_hash, W, band):
+    """:func:`_select_fast` among the candidates ``live[:n_live]`` only: the others' scores are
+    not read. It keeps what _select_fast over all of them keeps when every other candidate is
+    certainly in a tie group after the last one kept (see :func:`_prune`)."""
+    n_c = n_live
+    scale = 0.0
+    for jj in range(n_c):
+        a = abs(c_score[live[jj]])
         if a > scale:
             scale = a
     tol = tie_rel * scale
-    hp = np.empty(n_c, dtype=np.int64)
-    for j in range(n_c):
-        hp[j] = j
-    for i in range(n_c // 2 - 1, -1, -1):
-        _sift_down(hp, n_c, i, c_score)
+    order = np.empty(n_c, dtype=np.int64)
+    if not _by_score(c_score, live, n_c, order, np.empty(n_c)):
+        by = np.argsort(-c_score[live[:n_c]])  # a NaN score: numpy's order, NaN last
+        for jj in range(n_c):
+            order[jj] = live[by[jj]]
     size = 16
     while size < 4 * W:
         size *= 2
     mask = size - 1
     table = np.zeros(size, dtype=np.int64)  # kept index + 1 by hash slot; 0 = empty
     gbuf = np.empty(n_c, dtype=np.int64)
-    n_heap = n_c
+    pos = 0
     n_new = 0
     group = 0
-    while n_heap > 0 and n_new < W:
-        leader = c_score[hp[0]]
+    while pos < n_c and n_new < W:
+        leader = c_score[order[pos]]
         n_g = 0
-        while n_heap > 0 and not (leader - c_score[hp[0]] > tol):
-            if tol - (leader - c_score[hp[0]]) < band:
+        while pos < n_c and not (leader - c_score[order[pos]] > tol):
+            if tol - (leader - c_score[order[pos]]) < band:
                 return -1  # a member too near the edge of its group
-            gbuf[n_g] = hp[0]
+            gbuf[n_g] = order[pos]
             n_g += 1
-            n_heap -= 1
-            if n_heap > 0:
-                hp[0] = hp[n_heap]
-                _sift_down(hp, n_heap, 0, c_score)
-        if n_heap > 0 and (leader - c_score[hp[0]]) - tol < band:
+            pos += 1
+        if pos < n_c and (leader - c_score[order[pos]]) - tol < band:
             return -1  # the first candidate past the group too near its edge
         for jj in range(n_g):
             j = gbuf[jj]
@@ -374,6 +402,113 @@ def _score_error(S, s, s0, sc, n):
 
 
 @njit(cache=True, nogil=True)
+def _bracket(S, x, lin, c2, s0, sc, n, lo, hi, j):
+    """``lo[j] <= closed form <= hi[j]`` for a candidate the series may score (x = S max(r, q)
+    < 0.75): its first two terms S lin + S^2 c2 (every term is >= 0, so a lower bound), the
+    remainder bound of :func:`bapp.information._series_gain` from k = 3 on, and the error
+    bound :func:`_score_error` between series and closed form, twice over."""
+    a = S * lin + S * S * c2
+    tail = 1.001 * n * (x * x * x) / (6.0 * (1.0 - x))
+    e = 2.0 * _score_error(S, abs(a) + tail, s0, sc, n)
+    lo[j] = a - e
+    hi[j] = a + tail + e
+
+
+@njit(cache=True, nogil=True)
+def _count_at_least(a, n, v):
+    """How many of a[:n] are >= v (a branch-free loop)."""
+    k = 0
+    for i in range(n):
+        k += a[i] >= v
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _floor_of_top(a, n, k):
+    """A value theta with at least k of a[:n] >= theta, at most about 1e-6 of their range below
+    the k-th largest (k <= n, the values finite): bisection on the value, each step a count
+    that the processor need not predict, instead of a selection whose every comparison it
+    mispredicts half the time."""
+    lo = a[0]
+    hi = a[0]
+    for i in range(1, n):
+        if a[i] < lo:
+            lo = a[i]
+        if a[i] > hi:
+            hi = a[i]
+    if _count_at_least(a, n, hi) >= k:
+        return hi
+    for _ in range(12):  # count(a >= lo) >= k > count(a >= hi) throughout
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        if _count_at_least(a, n, mid) >= k:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, nogil=True)
+def _repeats(c_hash, c_parent, n_c, shared, table, stamp, tag):
+    """How many candidates of a step repeat the cell set (hash) of an earlier one, looking only
+    at children of ``shared`` parents (no other candidate can repeat a set); ``table`` slots
+    stamped with ``tag`` are filled."""
+    mask = table.shape[0] - 1
+    n = 0
+    for j in range(n_c):
+        if not shared[c_parent[j]]:
+            continue
+        h = c_hash[j]
+        sl = (h ^ (h >> 29)) & mask
+        while stamp[sl] == tag and table[sl] != h:
+            sl = (sl + 1) & mask
+        if stamp[sl] == tag:
+            n += 1
+        else:
+            stamp[sl] = tag
+            table[sl] = h
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _prune(c_lo, c_hi, n_c, W, tie_rel, live, dups):
+    """The candidates of a step that may be kept, into ``live``; returns how many.
+
+    With D candidates whose cell set (hash) repeats another's, at least W distinct cell sets
+    have a lower bound at or above theta, a value at most the (W + D)-th largest lower bound,
+    so the leader of the last tie group the selection keeps is at or above theta too (else
+    those W would all sit in earlier groups and fill the beam first). A candidate whose upper
+    bound is more than the tie tolerance below theta is then in a later group than every kept
+    one: no score of it is needed, and the selection over the rest keeps what it would keep
+    over all (:func:`_select_live`). The tolerance is taken from the largest upper bound, which
+    is at least the step's largest score.
+
+    ``dups`` is at least D (see :func:`_beam_inc`)."""
+    k = W + dups
+    if k >= n_c:
+        for j in range(n_c):
+            live[j] = j
+        return n_c
+    top = 0.0
+    odd = 0
+    for j in range(n_c):
+        odd += not (math.isfinite(c_lo[j]) and not math.isnan(c_hi[j]))
+        top = max(top, c_hi[j])
+    if odd > 0:  # a bound that is not a number: nothing to go by
+        for j in range(n_c):
+            live[j] = j
+        return n_c
+    theta = _floor_of_top(c_lo, n_c, k)
+    cut = (theta - tie_rel * top * (1.0 + 1e-12)) - 1e-15 * abs(theta)
+    n = 0
+    for j in range(n_c):  # without a branch: write j, keep it when it may be kept
+        live[n] = j
+        n += not c_hi[j] < cut
+    return n
+
+
+@njit(cache=True, nogil=True)
 def _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q, c_score, buf):
     """The closed form of every candidate of step t >= 1 (parent beam entry, cell), from the
     parents' running sums: the scores the reference kernel gives them, bit for bit."""
@@ -392,15 +527,20 @@ def _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q,
 
 @njit(cache=True, nogil=True)
 def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
-                     cterm, counts):
+                     cterm, counts, prune=True):
     """:func:`_beam_kernel` for self-avoiding Shannon-form objectives, each candidate scored from
     its parent's running state (log S, the sums of H(p^0) and cterm, max(r, q) and the series
     coefficients of bapp.information._series_gain); a candidate the series cannot score to
     SERIES_EPS gets the closed form over its path, as in the reference kernel. The returned
-    score is the closed form of the best path from the same running sums as the reference's."""
+    score is the closed form of the best path from the same running sums as the reference's.
+
+    With ``prune``, a step that makes more candidates than the beam keeps brackets each one
+    first (:func:`_bracket`) and computes the series only for those :func:`_prune` cannot rule
+    out: the same selection, for about a third of the series (fig3-like plans). ``counts``
+    (four entries, see :data:`RESCORED`) gathers the diagnostics."""
     scratch = _inc_scratch(p.shape[0], T, W, nbrs.shape[1], first.shape[0])
     return _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
-                     cterm, counts, scratch)
+                     cterm, counts, scratch, prune)
 
 
 @njit(cache=True, nogil=True)
@@ -418,14 +558,14 @@ def _inc_scratch(n_cells, T, W, K, n_first):
 
 @njit(cache=True, nogil=True)
 def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
-              cterm, counts, scratch):
-    """:func:`_beam_kernel_inc` in the caller's scratch (:func:`_inc_scratch`)."""
+              cterm, counts, scratch, prune):
+    """:func:`_beam_kernel_inc` in the caller's scratch (:func:`_inc_scratch`); ``prune``: as
+    :data:`PRUNE`."""
     M = SERIES_TERMS
     K = nbrs.shape[1]
     max_cand = max(W * K, first.shape[0])
     beam = np.empty((W, T), dtype=np.int64)
     beam_hash = np.empty(W, dtype=np.int64)
-    beam_score = np.empty(W)
     nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel = _step_arrays(W, T, max_cand)
     # running state per beam entry, and the next beam's
     st = np.empty((W, 4))  # log S, sum H(p^0), sum cterm, max(r, q)
@@ -439,12 +579,35 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
     tag = tag_box[0]
     buf = np.empty(1, dtype=np.int64)
     buf_path = np.empty(T, dtype=np.int64)
+    # two-pass scoring (_bracket, _prune): each candidate's bracket, whether its series is
+    # still to come (with its S and max(r, q) for it), the candidates that may be kept, and a
+    # table of the parents' cell sets (a slot stamped with the step is filled: never cleared)
+    c_lo = np.empty(max_cand)
+    c_hi = np.empty(max_cand)
+    c_wait = np.zeros(max_cand, dtype=np.bool_)
+    c_S = np.empty(max_cand)
+    c_rho = np.empty(max_cand)
+    live = np.empty(max_cand, dtype=np.int64)
+    size = 16
+    while size < 2 * W:
+        size *= 2
+    set_mask = size - 1
+    set_hash = np.empty(size, dtype=np.int64)
+    set_first = np.empty(size, dtype=np.int64)
+    set_stamp = np.zeros(size, dtype=np.int64)
+    shared = np.zeros(W, dtype=np.bool_)
+    size = 16
+    while size < 2 * max_cand:
+        size *= 2
+    child_hash = np.empty(size, dtype=np.int64)
+    child_stamp = np.zeros(size, dtype=np.int64)
     keys = _keys_start(noise, stream)
     n_beam = 0
     length = 0
     for t in range(T):
         n_c = 0
         err = 0.0  # the largest error bound of a series score of this step (closed forms: 0)
+        defer = False
         if t == 0:
             for j in range(first.shape[0]):
                 c = first[j]
@@ -455,8 +618,30 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                 c_score[n_c] = _finish_sa(buf, 1, log_path + log_s1[c], ent_p0[c], cterm[c], p, r, q)
                 n_c += 1
         else:
+            # more candidates than the beam keeps can be made: score them in two passes, a
+            # cheap bracket of each first, the series only for those that may be kept
+            defer = prune and n_beam * K > W
+            # two candidates have the same cell set only when they add the same cell to parents
+            # with the same cells: the parents' sets go into a table (a slot stamped with the
+            # step is filled, so it is never cleared), and only the children of parents that
+            # share a set are looked at for repeats (_repeats)
+            shares = 0
             for b in range(n_beam):
                 last = beam[b, t - 1]
+                if defer:
+                    shared[b] = False
+                    h = beam_hash[b] - hkeys[1, last]
+                    sl = (h ^ (h >> 29)) & set_mask
+                    while set_stamp[sl] == t and set_hash[sl] != h:
+                        sl = (sl + 1) & set_mask
+                    if set_stamp[sl] == t:
+                        shared[b] = True
+                        shared[set_first[sl]] = True
+                        shares += 1
+                    else:
+                        set_stamp[sl] = t
+                        set_hash[sl] = h
+                        set_first[sl] = b
                 ls_b = st[b, 0]
                 rho_b = st[b, 3]
                 S_b = math.exp(ls_b)
@@ -480,6 +665,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                     l_s = ls_b + log_s1[c]
                     s0 = s0_b + ent_p0[c]
                     sc = sc_b + cterm[c]
+                    c_wait[n_c] = False
                     if l_s == -math.inf or l_s == 0.0:
                         s = 0.0  # as the closed form: a certain failure or return tells nothing
                     else:
@@ -489,14 +675,25 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                         # S of the candidate as S_parent s_c: within 2 ulp of exp(log S), and
                         # one product instead of an exp (the closed form below takes exp(log S))
                         S_c = S_b * s_cell[sl]
-                        s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
-                        if s < 0.0:  # the series cannot vouch for this one: the closed form
-                            beam[b, t] = c
-                            s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
+                        x = S_c * rho
+                        if defer and x < 0.75:  # the series may score it: bracket it for now
+                            c_S[n_c] = S_c
+                            c_rho[n_c] = rho
+                            _bracket(S_c, x, -(s0 + sc), coef[b, 0] + rows[sl, 0], s0, sc, t + 1, c_lo, c_hi, n_c)
+                            c_wait[n_c] = True
+                            s = math.nan
                         else:
-                            e = _score_error(S_c, s, s0, sc, t + 1)
-                            if e > err:
-                                err = e
+                            s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
+                            if s < 0.0:  # the series cannot vouch for this one: the closed form
+                                beam[b, t] = c
+                                s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
+                            else:
+                                e = _score_error(S_c, s, s0, sc, t + 1)
+                                if e > err:
+                                    err = e
+                    if not c_wait[n_c]:  # in a deferred step: the closed form (x >= 0.75: no series)
+                        c_lo[n_c] = s
+                        c_hi[n_c] = s
                     c_parent[n_c] = b
                     c_cell[n_c] = c
                     c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
@@ -504,11 +701,44 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                     n_c += 1
         if n_c == 0:
             break
+        n_live = n_c
+        if t > 0 and defer:
+            dups = 0
+            if shares > 0:
+                dups = _repeats(c_hash, c_parent, n_c, shared, child_hash, child_stamp, t)
+            n_live = _prune(c_lo, c_hi, n_c, W, tie_rel, live, dups)
+            for jj in range(n_live):  # the series for the candidates that may be kept
+                j = live[jj]
+                if not c_wait[j]:
+                    continue
+                b = c_parent[j]
+                c = c_cell[j]
+                sl = slot[c]
+                s0 = st[b, 1] + ent_p0[c]
+                sc = st[b, 2] + cterm[c]
+                S_c = c_S[j]
+                s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, c_rho[j])
+                if s < 0.0:
+                    for qq in range(t):
+                        buf_path[qq] = beam[b, qq]
+                    buf_path[t] = c
+                    s = _finish_sa(buf_path, t + 1, st[b, 0] + log_s1[c], s0, sc, p, r, q)
+                else:
+                    e = _score_error(S_c, s, s0, sc, t + 1)
+                    if e > err:
+                        err = e
+                c_score[j] = s
+        else:
+            for j in range(n_c):
+                live[j] = j
         noise_t = _keys_step(keys, noise, t, n_c)
-        n_new = _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, nb_hash, W, 4.0 * err)
+        n_new = _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, nb_hash, W, 4.0 * err)
         counts[0] += 1
+        counts[2] += n_c
+        counts[3] += n_live
         if n_new < 0:
             counts[1] += 1
+            counts[3] += n_c - n_live
             # a grouping decision is closer to the tie tolerance than the series can vouch for:
             # this step's candidates get the closed form, the reference kernel's own scores
             _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q, c_score, buf_path)
@@ -540,12 +770,17 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                 nst[kept, 3] = max(st[par, 3], rhos[sl])
                 for m in range(M):
                     ncoef[kept, m] = coef[par, m] + rows[sl, m]
-        _advance(sel, n_new, t, c_parent, c_cell, c_score, beam, beam_hash, beam_score, nb_beam, nb_hash)
-        for kept in range(n_new):
-            for m in range(4):
-                st[kept, m] = nst[kept, m]
-            for m in range(M):
-                coef[kept, m] = ncoef[kept, m]
+        for kept in range(n_new):  # the next beam's cells and hashes (_advance without copying back)
+            j = sel[kept]
+            par = c_parent[j]
+            for qq in range(t):
+                nb_beam[kept, qq] = beam[par, qq]
+            nb_beam[kept, t] = c_cell[j]
+        # the next beam's arrays become the beam's, and the old ones the next scratch
+        beam, nb_beam = nb_beam, beam
+        beam_hash, nb_hash = nb_hash, beam_hash
+        st, nst = nst, st
+        coef, ncoef = ncoef, coef
         n_beam = n_new
         length = t + 1
     for i in range(n_rows):  # the scratch as it was found
@@ -676,7 +911,7 @@ def _start_cells_into(nbrs, allowed, base, cols, out):
 
 @njit(cache=True, nogil=True)
 def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_paths, own_tab, sh_tab, stream, offsets,
-                 paths, lengths, own, gain, counts):
+                 paths, lengths, own, gain, counts, prune=True):
     """Every alpha's beam search of robots i = 0 .. R - 1 of a round (one region ``allowed[i]``
     each) and the Shannon gain of each path: what :meth:`bapp.planners.SweepPlanner.plan`
     does for one robot, in one call that holds no lock.
@@ -708,7 +943,7 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
             st = pcg.advanced(stream, offsets[i] + k * T * n_keys)
             g = own_tab[i, k]
             path, s = _beam_inc(T, W, tie_rel, first, nbrs, allowed[i], noise, st, hkeys, tabs[g, 0], log_paths[g],
-                                tabs[g, 1], tabs[g, 2], tabs[g, 3], tabs[g, 4], tabs[g, 5], counts, scratch)
+                                tabs[g, 1], tabs[g, 2], tabs[g, 3], tabs[g, 4], tabs[g, 5], counts, scratch, prune)
             n = path.shape[0]
             lengths[i, k] = n
             for j in range(n):
@@ -792,7 +1027,7 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     t = tables
     if INCREMENTAL[0] and CLOSED_FORM[0] and t.ent_code == 0 and not allow_revisit:
         path, score = _beam_kernel_inc(int(T), int(beam_width), TIE_REL, first, nbrs, allowed, noise, stream, hkeys,
-                                       t.p, t.log_path, t.log_s1, t.ent_p0, t.r, t.q, t.cterm, RESCORED)
+                                       t.p, t.log_path, t.log_s1, t.ent_p0, t.r, t.q, t.cterm, RESCORED, PRUNE[0])
         return path, float(score)
     path, score = _beam_kernel(int(T), int(beam_width), bool(allow_revisit), TIE_REL, CLOSED_FORM[0],
                                first, nbrs, allowed, noise, stream, hkeys,
