@@ -351,6 +351,50 @@ def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
     return out
 
 
+def bench_beam_rate(repeat=15) -> dict:
+    """Candidate extensions per second inside the beam itself, one core: the seven searches of
+    the bench's TID plan (10x10, beam 64, T = 15), candidates made over kernel time, with the
+    two-pass scoring (search.PRUNE) and without it, alternating in this run. This counts all
+    the kernel's work per candidate (bracket, pruning, series, selection, keys), which the
+    per-extension lines above leave out."""
+    from bapp import search
+    from bapp.information import TableCache
+
+    req = _request(10, 10)
+    cfg = make_config("tid", beam_width=64)
+    cache = TableCache()
+    tabs = [cache.get(req.belief, req.lethality, req.malfunction, "shannon" if a == 1.0 else cfg.objective, float(a))
+            for a in cfg.alphas]
+    grid, T, W = req.grid, req.path_length, cfg.beam_width
+    first = search.start_cells(grid, req.allowed, req.base)
+    hk = search._hash_keys(grid)
+    rng = np.random.default_rng(0)
+    setups = [search.beam_setup(grid, req.allowed, req.base, T, W, rng, first, lazy=True) for _ in tabs]
+
+    def plan(prune, counts):
+        for t, (f, nbrs, noise, stream) in zip(tabs, setups):
+            search._beam_kernel_inc(T, W, search.TIE_REL, f, nbrs, req.allowed, noise, stream, hk, t.p, t.log_path,
+                                    t.log_s1, t.ent_p0, t.r, t.q, t.cterm, counts, prune)
+
+    out = {}
+    times = {True: [], False: []}
+    for prune in (True, False):
+        counts = np.zeros(4, dtype=np.int64)
+        plan(prune, counts)
+        out["pruned" if prune else "unpruned"] = {"candidates": int(counts[2]), "scored": int(counts[3])}
+    for k in range(max(1, repeat)):
+        for prune in ((True, False) if k % 2 == 0 else (False, True)):
+            counts = np.zeros(4, dtype=np.int64)
+            t0 = time.perf_counter()
+            plan(prune, counts)
+            times[prune].append(time.perf_counter() - t0)
+    for prune, key in ((True, "pruned"), (False, "unpruned")):
+        out[key]["kernel_s"] = statistics.median(times[prune])
+        out[key]["extensions_per_s"] = out[key]["candidates"] / out[key]["kernel_s"]
+    out["scored_share"] = out["pruned"]["scored"] / out["pruned"]["candidates"]
+    return out
+
+
 def plans_both(repeat=30, pairs=3) -> dict:
     """Plan times (wall and CPU, medians) with the incremental beam and with the reference
     full-path kernel (search.INCREMENTAL off), alternating in this run."""
@@ -395,6 +439,7 @@ def bench_targets(tiny=False) -> dict:
     plans = plans_both(repeat=2 if tiny else 40, pairs=1 if tiny else 3)
     return {"extensions": bench_extensions(n=2000 if tiny else 200_000, repeat=1 if tiny else 7,
                                            n_parents=200 if tiny else 20_000),
+            "beam_rate": bench_beam_rate(repeat=1 if tiny else 15),
             "plans_s": plans["incremental"], "plans_reference_s": plans["reference"],
             "fig3_tid_trial_s": fig3_both(trials=1 if tiny else 3, rounds=3 if tiny else 100, pairs=1 if tiny else 2)}
 
@@ -409,6 +454,12 @@ def target_rows(t: dict) -> list[tuple[str, str, str]]:
             (f"candidate extensions / s, one core, incremental ({100 * e['declined_share']:.0f} % left to the "
              f"closed form; {e['incremental_vs_full']:.1f}x the reference, median of pairs)",
              f"{e['incremental_extensions_per_s'] / 1e6:.1f} M", ">= 40 M")]
+    b = t.get("beam_rate")
+    if b is not None:
+        rows.append((f"candidate extensions / s, one core, inside the TID plan's beam (all its work per candidate; "
+                     f"{100 * b['scored_share']:.0f} % scored past the bracket; without pruning "
+                     f"{b['unpruned']['extensions_per_s'] / 1e6:.1f} M)",
+                     f"{b['pruned']['extensions_per_s'] / 1e6:.1f} M", ">= 40 M"))
     for name, label, target in (("tid", "TID plan, 10x10, beam 64, 7 alphas", "<= 1.5"), ("sig", "SIG plan", "<= 1"),
                                 ("std_itp", "Std-ITP plan", "<= 0.25")):
         rows.append((f"{label}, wall / CPU ms (reference kernel: {r[name] * 1e3:.2f} / {r[name + '_cpu'] * 1e3:.2f})",

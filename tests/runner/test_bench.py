@@ -45,6 +45,10 @@ def test_every_bench_path_runs_tiny(tmp_path):
     t = res["targets"]
     assert all(0 < v < 60 for v in t["plans_s"].values())
     assert all(v > 0 for k, v in t["extensions"].items() if k.endswith("_per_s"))
+    rate = t["beam_rate"]  # the beam's own rate, with and without the two-pass scoring
+    assert rate["pruned"]["candidates"] == rate["unpruned"]["candidates"] > 0  # the same searches
+    assert 0 < rate["pruned"]["scored"] < rate["unpruned"]["scored"] == rate["unpruned"]["candidates"]
+    assert all(rate[k]["extensions_per_s"] > 0 for k in ("pruned", "unpruned"))
     assert all(0 < t["fig3_tid_trial_s"][m]["wall"] < 600 for m in ("incremental", "reference"))
     joint = res["joint_belief"]["trial_seconds_fig3_joint"]
     assert set(joint) == {"std_itp lethality=0.7", "std_itp lethality=0.9", "tid lethality=0.7", "tid lethality=0.9",
@@ -66,6 +70,7 @@ def test_every_bench_path_runs_tiny(tmp_path):
     assert all(math.isfinite(x) for x in _numbers(res))
     # the table names the targets
     assert "speed targets (issue 22)" in out.stdout and "TID plan, 10x10, beam 64, 7 alphas" in out.stdout
+    assert "inside the TID plan's beam" in out.stdout
     assert not (tmp_path / "outputs").exists()  # a tiny run writes only where it was told
 
 
