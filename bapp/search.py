@@ -277,14 +277,29 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
     live = np.empty(n_c, dtype=np.int64)
     for j in range(n_c):
         live[j] = j
-    return _select_live(c_score, c_hash, live, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W, band)
+    work = _select_scratch(n_c, W)
+    return _select_live(c_score, c_hash, live, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W, band, work, 1)
 
 
 @njit(cache=True, nogil=True)
-def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, sel_hash, W, band):
+def _select_scratch(n_c, W):
+    """Scratch of :func:`_select_live` for up to n_c candidates: their order and scores, a tie
+    group, and the kept hashes' table (kept index + 1 by slot, with the stamp that marks a slot
+    filled, so one scratch serves every step without clearing)."""
+    size = 16
+    while size < 4 * W:
+        size *= 2
+    return (np.empty(n_c, dtype=np.int64), np.empty(n_c), np.empty(n_c, dtype=np.int64),
+            np.empty(size, dtype=np.int64), np.zeros(size, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, sel_hash, W, band, work, tag):
     """:func:`_select_fast` among the candidates ``live[:n_live]`` only: the others' scores are
     not read. It keeps what _select_fast over all of them keeps when every other candidate is
-    certainly in a tie group after the last one kept (see :func:`_prune`)."""
+    certainly in a tie group after the last one kept (see :func:`_prune`). ``work``: a
+    :func:`_select_scratch` for at least n_live candidates; ``tag``: a number this scratch has
+    not been given before."""
     n_c = n_live
     scale = 0.0
     for jj in range(n_c):
@@ -292,17 +307,13 @@ def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, se
         if a > scale:
             scale = a
     tol = tie_rel * scale
-    order = np.empty(n_c, dtype=np.int64)
-    if not _by_score(c_score, live, n_c, order, np.empty(n_c)):
+    order, vals, gbuf, table, stamp = work
+    if not _by_score(c_score, live, n_c, order, vals):
         by = np.argsort(-c_score[live[:n_c]])  # a NaN score: numpy's order, NaN last
         for jj in range(n_c):
             order[jj] = live[by[jj]]
-    size = 16
-    while size < 4 * W:
-        size *= 2
-    mask = size - 1
-    table = np.zeros(size, dtype=np.int64)  # kept index + 1 by hash slot; 0 = empty
-    gbuf = np.empty(n_c, dtype=np.int64)
+    mask = table.shape[0] - 1
+    n_noise = noise_t.shape[0]
     pos = 0
     n_new = 0
     group = 0
@@ -319,7 +330,7 @@ def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, se
             return -1  # the first candidate past the group too near its edge
         for jj in range(n_g):
             j = gbuf[jj]
-            c_key[j] = group + noise_t[j % noise_t.shape[0]] * 0.5
+            c_key[j] = group + noise_t[j if j < n_noise else j % n_noise] * 0.5
         if n_g > 16:  # a large group: sort its keys
             keys = np.empty(n_g)
             for jj in range(n_g):
@@ -342,14 +353,15 @@ def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, se
             h = c_hash[j]
             slot = (h ^ (h >> 29)) & mask
             dup = False
-            while table[slot] != 0:
-                if sel_hash[table[slot] - 1] == h:
+            while stamp[slot] == tag:
+                if sel_hash[table[slot]] == h:
                     dup = True
                     break
                 slot = (slot + 1) & mask
             if dup:
                 continue
-            table[slot] = n_new + 1
+            stamp[slot] = tag
+            table[slot] = n_new
             sel[n_new] = j
             sel_hash[n_new] = h
             n_new += 1
@@ -561,6 +573,8 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
               cterm, counts, scratch, prune):
     """:func:`_beam_kernel_inc` in the caller's scratch (:func:`_inc_scratch`); ``prune``: as
     :data:`PRUNE`."""
+    if counts.shape[0] < 4:  # the kernel writes four counters (numba does not check bounds)
+        raise ValueError("counts must hold 4 entries (see bapp.search.RESCORED)")
     M = SERIES_TERMS
     K = nbrs.shape[1]
     max_cand = max(W * K, first.shape[0])
@@ -588,6 +602,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
     c_S = np.empty(max_cand)
     c_rho = np.empty(max_cand)
     live = np.empty(max_cand, dtype=np.int64)
+    sel_work = _select_scratch(max_cand, W)
     size = 16
     while size < 2 * W:
         size *= 2
@@ -628,9 +643,9 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
             shares = 0
             for b in range(n_beam):
                 last = beam[b, t - 1]
+                h = beam_hash[b] - hkeys[1, last]  # the parent's cell set
                 if defer:
                     shared[b] = False
-                    h = beam_hash[b] - hkeys[1, last]
                     sl = (h ^ (h >> 29)) & set_mask
                     while set_stamp[sl] == t and set_hash[sl] != h:
                         sl = (sl + 1) & set_mask
@@ -650,6 +665,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                     on_path[beam[b, j]] = tag
                 s0_b = st[b, 1]
                 sc_b = st[b, 2]
+                c2_b = coef[b, 0]
                 for k in range(K):
                     c = nbrs[last, k]
                     if c < 0 or not allowed[c] or on_path[c] == tag:
@@ -665,7 +681,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                     l_s = ls_b + log_s1[c]
                     s0 = s0_b + ent_p0[c]
                     sc = sc_b + cterm[c]
-                    c_wait[n_c] = False
+                    wait = False
                     if l_s == -math.inf or l_s == 0.0:
                         s = 0.0  # as the closed form: a certain failure or return tells nothing
                     else:
@@ -679,8 +695,8 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                         if defer and x < 0.75:  # the series may score it: bracket it for now
                             c_S[n_c] = S_c
                             c_rho[n_c] = rho
-                            _bracket(S_c, x, -(s0 + sc), coef[b, 0] + rows[sl, 0], s0, sc, t + 1, c_lo, c_hi, n_c)
-                            c_wait[n_c] = True
+                            _bracket(S_c, x, -(s0 + sc), c2_b + rows[sl, 0], s0, sc, t + 1, c_lo, c_hi, n_c)
+                            wait = True
                             s = math.nan
                         else:
                             s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
@@ -691,12 +707,13 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                                 e = _score_error(S_c, s, s0, sc, t + 1)
                                 if e > err:
                                     err = e
-                    if not c_wait[n_c]:  # in a deferred step: the closed form (x >= 0.75: no series)
+                    c_wait[n_c] = wait
+                    if not wait:  # in a deferred step: the closed form (x >= 0.75: no series)
                         c_lo[n_c] = s
                         c_hi[n_c] = s
                     c_parent[n_c] = b
                     c_cell[n_c] = c
-                    c_hash[n_c] = beam_hash[b] - hkeys[1, last] + hkeys[0, c] + hkeys[1, c]
+                    c_hash[n_c] = h + hkeys[0, c] + hkeys[1, c]
                     c_score[n_c] = s
                     n_c += 1
         if n_c == 0:
@@ -732,7 +749,8 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
             for j in range(n_c):
                 live[j] = j
         noise_t = _keys_step(keys, noise, t, n_c)
-        n_new = _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, nb_hash, W, 4.0 * err)
+        n_new = _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, nb_hash, W, 4.0 * err,
+                             sel_work, t + 1)
         counts[0] += 1
         counts[2] += n_c
         counts[3] += n_live

@@ -15,7 +15,7 @@ import pytest
 from bapp import search
 from bapp.information import SERIES_TERMS, _closed_form, _series_row, _tables_unchecked
 from bapp.search import (Grid, _bracket, _by_score, _floor_of_top, _prune, _repeats, _select_fast, _select_live,
-                         allowed_cells, beam_search)
+                         _select_scratch, allowed_cells, beam_search)
 
 
 def _select_all(score, hashes, W, noise):
@@ -28,7 +28,8 @@ def _select_all(score, hashes, W, noise):
 def _select_some(score, hashes, live, n_live, W, noise):
     n = score.shape[0]
     sel, sh = np.empty(W, dtype=np.int64), np.empty(W, dtype=np.int64)
-    k = _select_live(score, hashes, live, n_live, search.TIE_REL, noise, np.empty(n), sel, sh, W, -1.0)
+    k = _select_live(score, hashes, live, n_live, search.TIE_REL, noise, np.empty(n), sel, sh, W, -1.0,
+                     _select_scratch(n, W), 1)
     return sel[:k].copy(), sh[:k].copy()
 
 
