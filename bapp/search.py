@@ -48,7 +48,7 @@ RESCORED = np.zeros(4, dtype=np.int64)
 # same stream afterwards; the switch exists so tests and the bench can compare the two)
 LAZY_KEYS = [True]
 # True: a step of the incremental beam that makes more candidates than it keeps scores them in
-# two passes: a bracket of each from its series' first two terms, then the series only for
+# two passes: a bracket of each from its series' first eight terms, then the series only for
 # those whose bracket reaches the tie group of the last one kept (_bracket, _prune; the same
 # selection). False: every candidate's series at once (the tests compare the two).
 PRUNE = [True]
@@ -290,7 +290,82 @@ def _select_scratch(n_c, W):
     while size < 4 * W:
         size *= 2
     return (np.empty(n_c, dtype=np.int64), np.empty(n_c), np.empty(n_c, dtype=np.int64),
-            np.empty(size, dtype=np.int64), np.zeros(size, dtype=np.int64))
+            np.empty(size, dtype=np.int64), np.zeros(size, dtype=np.int64), np.empty(n_c, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _sift_down(hp, n, i, c_score):
+    """Restore the max-heap of candidate indices ``hp[:n]`` (by score) below position i."""
+    j = hp[i]
+    v = c_score[j]
+    while True:
+        child = 2 * i + 1
+        if child >= n:
+            break
+        if child + 1 < n and c_score[hp[child + 1]] > c_score[hp[child]]:
+            child += 1
+        if not c_score[hp[child]] > v:
+            break
+        hp[i] = hp[child]
+        i = child
+    hp[i] = j
+
+
+@njit(cache=True, nogil=True)
+def _pop_until(hp, c_score, order, filled, n_c, upto):
+    """Move the heap's best entries to ``order[filled:upto]`` (the heap holds the n_c - filled
+    candidates not yet in ``order``); returns the new ``filled``."""
+    while filled < upto and filled < n_c:
+        order[filled] = hp[0]
+        filled += 1
+        n_heap = n_c - filled
+        if n_heap > 0:
+            hp[0] = hp[n_heap]
+            _sift_down(hp, n_heap, 0, c_score)
+    return filled
+
+
+@njit(cache=True, nogil=True)
+def _group_rest(hp, c_score, order, filled, n_c, leader, tol):
+    """Move every candidate still on the heap that belongs to the tie group of ``leader`` (within
+    ``tol`` below it) to ``order[filled:]``, in one pass over the heap instead of one sift-down
+    each, and make a heap of the others again; returns the new ``filled``. The group's members
+    are then ordered by their keys, so the order they are moved in does not matter."""
+    n_heap = n_c - filled
+    keep = 0
+    for i in range(n_heap):
+        j = hp[i]
+        if leader - c_score[j] > tol:
+            hp[keep] = j
+            keep += 1
+        else:
+            order[filled] = j
+            filled += 1
+    for i in range(keep // 2 - 1, -1, -1):
+        _sift_down(hp, keep, i, c_score)
+    return filled
+
+
+@njit(cache=True, nogil=True)
+def _bucket_by_key(gbuf, n_g, c_key, group):
+    """Reorder ``gbuf[:n_g]`` by bucket of key: the keys of one tie group are group + u / 2 with
+    u uniform in [0, 1), so n_g equal buckets hold about one each, and the insertion sort that
+    follows has almost nothing to move (numpy's sort of a few hundred keys cost more than the
+    rest of the step's selection). Stable; only the buckets' order, the sort decides."""
+    count = np.zeros(n_g + 1, dtype=np.int64)
+    where = np.empty(n_g, dtype=np.int64)
+    for jj in range(n_g):
+        b = int((c_key[gbuf[jj]] - group) * (2.0 * n_g))
+        b = min(max(b, 0), n_g - 1)
+        where[jj] = b
+        count[b + 1] += 1
+    for b in range(n_g):
+        count[b + 1] += count[b]
+    sub = gbuf[:n_g].copy()
+    for jj in range(n_g):
+        b = where[jj]
+        gbuf[count[b]] = sub[jj]
+        count[b] += 1
 
 
 @njit(cache=True, nogil=True)
@@ -307,47 +382,60 @@ def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, se
         if a > scale:
             scale = a
     tol = tie_rel * scale
-    order, vals, gbuf, table, stamp = work
-    if not _by_score(c_score, live, n_c, order, vals):
-        by = np.argsort(-c_score[live[:n_c]])  # a NaN score: numpy's order, NaN last
+    order, vals, gbuf, table, stamp, hp = work
+    # the candidates in score order: ranked at once when few; else off a max-heap as the walk
+    # reaches them (many ties, as on a map still at its prior, keep hundreds live, and the
+    # walk stops after the W-th kept). A NaN score goes the heap's way, as it always did.
+    if n_c <= _RANK_MAX and _by_score(c_score, live, n_c, order, vals):
+        filled = n_c
+    else:
         for jj in range(n_c):
-            order[jj] = live[by[jj]]
+            hp[jj] = live[jj]
+        for i in range(n_c // 2 - 1, -1, -1):
+            _sift_down(hp, n_c, i, c_score)
+        filled = 0
     mask = table.shape[0] - 1
     n_noise = noise_t.shape[0]
     pos = 0
     n_new = 0
     group = 0
     while pos < n_c and n_new < W:
+        if pos >= filled:
+            filled = _pop_until(hp, c_score, order, filled, n_c, pos + 1)
         leader = c_score[order[pos]]
         n_g = 0
-        while pos < n_c and not (leader - c_score[order[pos]] > tol):
+        while pos < n_c:
+            if pos >= filled:
+                if n_g >= 32:  # a large group off the heap: take the rest of it in one pass
+                    filled = _group_rest(hp, c_score, order, filled, n_c, leader, tol)
+                    if filled > pos and tol - (leader - c_score[order[pos]]) < band:
+                        return -1
+                if pos >= filled:
+                    filled = _pop_until(hp, c_score, order, filled, n_c, pos + 1)
+            if leader - c_score[order[pos]] > tol:
+                break
             if tol - (leader - c_score[order[pos]]) < band:
                 return -1  # a member too near the edge of its group
             gbuf[n_g] = order[pos]
             n_g += 1
             pos += 1
+        if pos < n_c and pos >= filled:
+            filled = _pop_until(hp, c_score, order, filled, n_c, pos + 1)
         if pos < n_c and (leader - c_score[order[pos]]) - tol < band:
             return -1  # the first candidate past the group too near its edge
         for jj in range(n_g):
             j = gbuf[jj]
             c_key[j] = group + noise_t[j if j < n_noise else j % n_noise] * 0.5
-        if n_g > 16:  # a large group: sort its keys
-            keys = np.empty(n_g)
-            for jj in range(n_g):
-                keys[jj] = c_key[gbuf[jj]]
-            by_key = np.argsort(keys)
-            sub = gbuf[:n_g].copy()
-            for jj in range(n_g):
-                gbuf[jj] = sub[by_key[jj]]
-        else:  # insertion sort
-            for jj in range(1, n_g):
-                j = gbuf[jj]
-                kj = c_key[j]
-                ii = jj - 1
-                while ii >= 0 and c_key[gbuf[ii]] > kj:
-                    gbuf[ii + 1] = gbuf[ii]
-                    ii -= 1
-                gbuf[ii + 1] = j
+        if n_g > 16:  # a large group (a map still at its prior ties hundreds): bucket its keys first
+            _bucket_by_key(gbuf, n_g, c_key, group)
+        for jj in range(1, n_g):  # insertion sort (after the buckets, moves within a bucket only)
+            j = gbuf[jj]
+            kj = c_key[j]
+            ii = jj - 1
+            while ii >= 0 and c_key[gbuf[ii]] > kj:
+                gbuf[ii + 1] = gbuf[ii]
+                ii -= 1
+            gbuf[ii + 1] = j
         for jj in range(n_g):
             j = gbuf[jj]
             h = c_hash[j]
@@ -413,14 +501,26 @@ def _score_error(S, s, s0, sc, n):
     return 8.0 * (n + 8) * _U * S * (2.0 * n + abs(s0) + abs(sc)) + (SERIES_EPS + 100.0 * _U) * abs(s)
 
 
+_BRACKET_TERMS = 8  # the series' terms k = 1 .. 8 make a candidate's bracket (see _bracket)
+
+
 @njit(cache=True, nogil=True)
-def _bracket(S, x, lin, c2, s0, sc, n, lo, hi, j):
+def _bracket(S, x, lin, coef_a, ia, coef_b, ib, s0, sc, n, lo, hi, j):
     """``lo[j] <= closed form <= hi[j]`` for a candidate the series may score (x = S max(r, q)
-    < 0.75): its first two terms S lin + S^2 c2 (every term is >= 0, so a lower bound), the
-    remainder bound of :func:`bapp.information._series_gain` from k = 3 on, and the error
-    bound :func:`_score_error` between series and closed form, twice over."""
-    a = S * lin + S * S * c2
-    tail = 1.001 * n * (x * x * x) / (6.0 * (1.0 - x))
+    < 0.75): the series' first :data:`_BRACKET_TERMS` terms, S lin + sum_k S^k (coef_a[ia] +
+    coef_b[ib])[k - 2] for k <= 8 (every term is >= 0, so a lower bound), the remainder bound of
+    :func:`bapp.information._series_gain` from k = 9 on, and twice the error bound
+    :func:`_score_error` between series and closed form. Eight terms: on fig3 missions (maps
+    near their prior, x often near 1/2) two terms left three quarters of the candidates in
+    reach of the beam; eight cost about half a series and rule out most of them."""
+    a = S * lin
+    Sk = S
+    for m in range(_BRACKET_TERMS - 1):
+        Sk *= S
+        a += Sk * (coef_a[ia, m] + coef_b[ib, m])
+    x3 = x * x * x
+    x9 = x3 * x3 * x3
+    tail = 1.001 * n * x9 / (72.0 * (1.0 - x))
     e = 2.0 * _score_error(S, abs(a) + tail, s0, sc, n)
     lo[j] = a - e
     hi[j] = a + tail + e
@@ -619,6 +719,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
     keys = _keys_start(noise, stream)
     n_beam = 0
     length = 0
+    next_try = 0  # the first step that may score in two passes again (the order of work only)
     for t in range(T):
         n_c = 0
         err = 0.0  # the largest error bound of a series score of this step (closed forms: 0)
@@ -635,7 +736,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
         else:
             # more candidates than the beam keeps can be made: score them in two passes, a
             # cheap bracket of each first, the series only for those that may be kept
-            defer = prune and n_beam * K > W
+            defer = prune and n_beam * K > W and t >= next_try
             # two candidates have the same cell set only when they add the same cell to parents
             # with the same cells: the parents' sets go into a table (a slot stamped with the
             # step is filled, so it is never cleared), and only the children of parents that
@@ -665,7 +766,6 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                     on_path[beam[b, j]] = tag
                 s0_b = st[b, 1]
                 sc_b = st[b, 2]
-                c2_b = coef[b, 0]
                 for k in range(K):
                     c = nbrs[last, k]
                     if c < 0 or not allowed[c] or on_path[c] == tag:
@@ -695,7 +795,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                         if defer and x < 0.75:  # the series may score it: bracket it for now
                             c_S[n_c] = S_c
                             c_rho[n_c] = rho
-                            _bracket(S_c, x, -(s0 + sc), c2_b + rows[sl, 0], s0, sc, t + 1, c_lo, c_hi, n_c)
+                            _bracket(S_c, x, -(s0 + sc), coef, b, rows, sl, s0, sc, t + 1, c_lo, c_hi, n_c)
                             wait = True
                             s = math.nan
                         else:
@@ -707,10 +807,11 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                                 e = _score_error(S_c, s, s0, sc, t + 1)
                                 if e > err:
                                     err = e
-                    c_wait[n_c] = wait
-                    if not wait:  # in a deferred step: the closed form (x >= 0.75: no series)
-                        c_lo[n_c] = s
-                        c_hi[n_c] = s
+                    if defer:
+                        c_wait[n_c] = wait
+                        if not wait:  # the closed form (x >= 0.75: no series)
+                            c_lo[n_c] = s
+                            c_hi[n_c] = s
                     c_parent[n_c] = b
                     c_cell[n_c] = c
                     c_hash[n_c] = h + hkeys[0, c] + hkeys[1, c]
@@ -724,6 +825,8 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
             if shares > 0:
                 dups = _repeats(c_hash, c_parent, n_c, shared, child_hash, child_stamp, t)
             n_live = _prune(c_lo, c_hi, n_c, W, tie_rel, live, dups)
+            if 4 * n_live > 3 * n_c:  # it ruled out less than a quarter: score the next steps at once
+                next_try = t + 4
             for jj in range(n_live):  # the series for the candidates that may be kept
                 j = live[jj]
                 if not c_wait[j]:

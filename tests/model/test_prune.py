@@ -1,7 +1,7 @@
 """Two-pass scoring of a beam step (issue 22): brackets, pruning, and the selection over what
 is left (bapp.search._bracket, _prune, _floor_of_top, _repeats, _by_score, _select_live).
 
-The incremental beam brackets each candidate from the first two terms of its series, rules
+The incremental beam brackets each candidate from the first eight terms of its series, rules
 out those that cannot reach the tie group of the last candidate kept, and computes the series
 for the rest only. Each piece is checked here against a brute-force or reference version, and
 the beam with pruning against the beam without it and against the full-path kernel.
@@ -178,9 +178,10 @@ def test_repeats_counts_repeated_cell_sets_of_shared_parents():
 @pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
 def test_bracket_holds_the_closed_form(failure_model):
     """lo <= closed form <= hi for one-cell extensions of random paths on hard maps (known
-    cells, equal beliefs, lethality near 1), wherever the series may score them (x < 0.75)."""
+    cells, equal beliefs, lethality near 1), wherever the series may score them (x < 0.75),
+    and the bracket is tight where the series converges fast (what makes pruning pay)."""
     rng = np.random.default_rng(21)
-    used = 0
+    used, tight = 0, []
     for case in range(80):
         n = 100
         belief = rng.uniform(0, 1, n)
@@ -206,11 +207,14 @@ def test_bracket_holds_the_closed_form(failure_model):
                 continue
             s0, sc = t.ent_p0[path].sum(), t.cterm[path].sum()
             lo, hi = np.empty(1), np.empty(1)
-            _bracket(S, x, -(s0 + sc), rows[par, 0].sum() + rows[c, 0], s0, sc, T + 1, lo, hi, 0)
+            _bracket(S, x, -(s0 + sc), rows[par].sum(axis=0)[None, :], 0, rows, c, s0, sc, T + 1, lo, hi, 0)
             ref = _closed_form(path, T + 1, t.log_path, t.log_s1, t.ent_p0, t.cterm, t.p, t.r, t.q)
             assert lo[0] <= ref <= hi[0], (case, T, lo[0], ref, hi[0])
             used += 1
+            if x < 0.3 and ref > 1e-6:
+                tight.append((hi[0] - lo[0]) / ref)
     assert used >= 150
+    assert len(tight) >= 30 and np.median(tight) < 1e-4
 
 
 def _plans(grid, t, base, allowed, T, W, seed, prune):
