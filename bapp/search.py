@@ -230,29 +230,24 @@ _RANK_MAX = 128  # up to this many candidates, _by_score ranks them by counting 
 
 @njit(cache=True, nogil=True)
 def _by_score(c_score, live, n, order, vals):
-    """``order[:n]``: the candidates ``live[:n]`` by score, highest first (equal scores in any
-    order: the selection does not depend on it). Returns False when a score is NaN."""
+    """``order[:n]``: the candidates ``live[:n]`` (n <= :data:`_RANK_MAX`) by score, highest
+    first (equal scores in any order: the selection does not depend on it). Each one's place is
+    the number of higher scores plus the equal ones before it: n^2 comparisons in loops the
+    compiler vectorises, cheaper at these sizes than a sort whose comparisons the processor
+    cannot predict. Returns False when a score is NaN."""
     for jj in range(n):
         v = c_score[live[jj]]
         if v != v:
             return False
         vals[jj] = v
-    if n <= _RANK_MAX:
-        # each candidate's place is the number of higher scores, plus the equal ones before it:
-        # n^2 comparisons in loops the compiler vectorises, cheaper at these sizes than a sort
-        # whose comparisons the processor cannot predict
-        for a in range(n):
-            v = vals[a]
-            above = 0
-            for b in range(n):
-                above += vals[b] > v
-            for b in range(a):
-                above += vals[b] == v
-            order[above] = live[a]
-    else:
-        by = np.argsort(-vals[:n])
-        for jj in range(n):
-            order[jj] = live[by[jj]]
+    for a in range(n):
+        v = vals[a]
+        above = 0
+        for b in range(n):
+            above += vals[b] > v
+        for b in range(a):
+            above += vals[b] == v
+        order[above] = live[a]
     return True
 
 
@@ -284,8 +279,8 @@ def _select_fast(c_score, c_hash, n_c, tie_rel, noise_t, c_key, sel, sel_hash, W
 @njit(cache=True, nogil=True)
 def _select_scratch(n_c, W):
     """Scratch of :func:`_select_live` for up to n_c candidates: their order and scores, a tie
-    group, and the kept hashes' table (kept index + 1 by slot, with the stamp that marks a slot
-    filled, so one scratch serves every step without clearing)."""
+    group, the kept hashes' table (kept index by slot, and the stamp that marks a slot filled,
+    so one scratch serves every step without clearing) and the heap."""
     size = 16
     while size < 4 * W:
         size *= 2
@@ -408,8 +403,6 @@ def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, se
             if pos >= filled:
                 if n_g >= 32:  # a large group off the heap: take the rest of it in one pass
                     filled = _group_rest(hp, c_score, order, filled, n_c, leader, tol)
-                    if filled > pos and tol - (leader - c_score[order[pos]]) < band:
-                        return -1
                 if pos >= filled:
                     filled = _pop_until(hp, c_score, order, filled, n_c, pos + 1)
             if leader - c_score[order[pos]] > tol:
@@ -537,8 +530,8 @@ def _count_at_least(a, n, v):
 
 @njit(cache=True, nogil=True)
 def _floor_of_top(a, n, k):
-    """A value theta with at least k of a[:n] >= theta, at most about 1e-6 of their range below
-    the k-th largest (k <= n, the values finite): bisection on the value, each step a count
+    """A value theta with at least k of a[:n] >= theta, at most 1/4096 of their range below the
+    k-th largest (k <= n, the values finite): bisection on the value, each step a count
     that the processor need not predict, instead of a selection whose every comparison it
     mispredicts half the time."""
     lo = a[0]
@@ -621,6 +614,18 @@ def _prune(c_lo, c_hi, n_c, W, tie_rel, live, dups):
 
 
 @njit(cache=True, nogil=True)
+def _series_or_closed(beam, b, t, c, sl, S, rho, l_s, s0, sc, coef, rows, p, r, q):
+    """A candidate's score (parent beam entry b, cell c in series row sl, step t) and the error
+    bound it carries: the series where it can vouch for the value, else the closed form over
+    the path (error 0). Writes c into beam[b, t] for that, a slot the next beam overwrites."""
+    s = _series_gain(S, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
+    if s < 0.0:
+        beam[b, t] = c
+        return _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q), 0.0
+    return s, _score_error(S, s, s0, sc, t + 1)
+
+
+@njit(cache=True, nogil=True)
 def _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q, c_score, buf):
     """The closed form of every candidate of step t >= 1 (parent beam entry, cell), from the
     parents' running sums: the scores the reference kernel gives them, bit for bit."""
@@ -648,7 +653,8 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, 
 
     With ``prune``, a step that makes more candidates than the beam keeps brackets each one
     first (:func:`_bracket`) and computes the series only for those :func:`_prune` cannot rule
-    out: the same selection, for about a third of the series (fig3-like plans). ``counts``
+    out: the same selection, with the series of about a quarter of the candidates on the bench's
+    TID plan. ``counts``
     (four entries, see :data:`RESCORED`) gathers the diagnostics."""
     scratch = _inc_scratch(p.shape[0], T, W, nbrs.shape[1], first.shape[0])
     return _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
@@ -799,14 +805,8 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                             wait = True
                             s = math.nan
                         else:
-                            s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
-                            if s < 0.0:  # the series cannot vouch for this one: the closed form
-                                beam[b, t] = c
-                                s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
-                            else:
-                                e = _score_error(S_c, s, s0, sc, t + 1)
-                                if e > err:
-                                    err = e
+                            s, e = _series_or_closed(beam, b, t, c, sl, S_c, rho, l_s, s0, sc, coef, rows, p, r, q)
+                            err = max(err, e)
                     if defer:
                         c_wait[n_c] = wait
                         if not wait:  # the closed form (x >= 0.75: no series)
@@ -820,7 +820,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
         if n_c == 0:
             break
         n_live = n_c
-        if t > 0 and defer:
+        if defer:
             dups = 0
             if shares > 0:
                 dups = _repeats(c_hash, c_parent, n_c, shared, child_hash, child_stamp, t)
@@ -833,20 +833,9 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                     continue
                 b = c_parent[j]
                 c = c_cell[j]
-                sl = slot[c]
-                s0 = st[b, 1] + ent_p0[c]
-                sc = st[b, 2] + cterm[c]
-                S_c = c_S[j]
-                s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, c_rho[j])
-                if s < 0.0:
-                    for qq in range(t):
-                        buf_path[qq] = beam[b, qq]
-                    buf_path[t] = c
-                    s = _finish_sa(buf_path, t + 1, st[b, 0] + log_s1[c], s0, sc, p, r, q)
-                else:
-                    e = _score_error(S_c, s, s0, sc, t + 1)
-                    if e > err:
-                        err = e
+                s, e = _series_or_closed(beam, b, t, c, slot[c], c_S[j], c_rho[j], st[b, 0] + log_s1[c],
+                                         st[b, 1] + ent_p0[c], st[b, 2] + cterm[c], coef, rows, p, r, q)
+                err = max(err, e)
                 c_score[j] = s
         else:
             for j in range(n_c):

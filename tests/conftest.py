@@ -135,3 +135,25 @@ def tree_digest(root: Path) -> str:
         if p.is_file() and "__pycache__" not in p.parts:
             h.update(str(p.relative_to(root)).encode() + p.read_bytes())
     return h.hexdigest()
+
+
+def _hard_map(rng: np.random.Generator, case: int, n: int):
+    """Beliefs and lethalities of n cells that stress the series and its error bounds, by case:
+    uniform beliefs; mostly near-certain cells (1e-6, 1e-3, 0.999); beliefs rounded to 0.1
+    (equal values); beliefs a few 1e-9 apart. Odd cases draw each cell's lethality, even ones
+    give all cells one of 0.3, 0.9 and 0.999."""
+    belief = rng.uniform(0, 1, n)
+    if case % 4 == 1:
+        belief = np.where(rng.random(n) < 0.8, rng.choice([1e-6, 1e-3, 0.999], n), belief)
+    if case % 4 == 2:
+        belief = np.round(belief, 1)
+    if case % 4 == 3:
+        belief = 0.5 * (1.0 + 1e-9 * rng.integers(0, 3, n))
+    lam = rng.uniform(0.05, 1.0, n) if case % 2 else np.full(n, float(rng.choice([0.3, 0.9, 0.999])))
+    return belief, lam
+
+
+@pytest.fixture
+def hard_map():
+    """The hard-map generator of the series tests (tests/model/test_incremental.py, test_prune.py)."""
+    return _hard_map

@@ -65,7 +65,7 @@ def test_series_equals_closed_form(objective, alpha, failure_model):
 
 
 @pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
-def test_score_error_bounds_series_against_closed_form(failure_model):
+def test_score_error_bounds_series_against_closed_form(failure_model, hard_map):
     """What the guarded selection relies on: wherever the series scores a path, it is within
     _score_error of the closed form (hard maps included: near-certain cells, equal beliefs,
     lethality near 1, long paths), and the bound is not so loose that it would send every
@@ -74,14 +74,7 @@ def test_score_error_bounds_series_against_closed_form(failure_model):
     worst, used, loose = 0.0, 0, []
     for case in range(120):
         n = 100
-        belief = rng.uniform(0, 1, n)
-        if case % 4 == 1:
-            belief = np.where(rng.random(n) < 0.8, rng.choice([1e-6, 1e-3, 0.999], n), belief)
-        if case % 4 == 2:
-            belief = np.round(belief, 1)
-        if case % 4 == 3:
-            belief = 0.5 * (1.0 + 1e-9 * rng.integers(0, 3, n))
-        lam = rng.uniform(0.05, 1.0, n) if case % 2 else np.full(n, float(rng.choice([0.3, 0.9, 0.999])))
+        belief, lam = hard_map(rng, case, n)
         t = _tables_unchecked(belief, lam, float(rng.uniform(0.001, 0.3)), "shannon", 1.0, failure_model)
         for T in (2, 5, 10, 20, 40):
             path = rng.choice(n, size=T, replace=False)

@@ -14,7 +14,7 @@ import pytest
 
 from bapp import search
 from bapp.information import SERIES_TERMS, _closed_form, _series_row, _tables_unchecked
-from bapp.search import (Grid, _bracket, _by_score, _floor_of_top, _prune, _repeats, _select_fast, _select_live,
+from bapp.search import (_RANK_MAX, Grid, _bracket, _by_score, _floor_of_top, _prune, _repeats, _select_fast, _select_live,
                          _select_scratch, allowed_cells, beam_search)
 
 
@@ -142,7 +142,7 @@ def test_floor_of_top(seed):
 @pytest.mark.parametrize("seed", range(12))
 def test_by_score_orders_highest_first(seed):
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, 300))  # both routes: counting up to 128, a sort above
+    n = int(rng.integers(1, _RANK_MAX + 1))
     c = rng.random(600)
     if seed % 3 == 0:
         c = np.round(c, 1)  # ties
@@ -176,7 +176,7 @@ def test_repeats_counts_repeated_cell_sets_of_shared_parents():
 
 
 @pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
-def test_bracket_holds_the_closed_form(failure_model):
+def test_bracket_holds_the_closed_form(failure_model, hard_map):
     """lo <= closed form <= hi for one-cell extensions of random paths on hard maps (known
     cells, equal beliefs, lethality near 1), wherever the series may score them (x < 0.75),
     and the bracket is tight where the series converges fast (what makes pruning pay)."""
@@ -184,14 +184,7 @@ def test_bracket_holds_the_closed_form(failure_model):
     used, tight = 0, []
     for case in range(80):
         n = 100
-        belief = rng.uniform(0, 1, n)
-        if case % 4 == 1:
-            belief = np.where(rng.random(n) < 0.8, rng.choice([1e-6, 1e-3, 0.999], n), belief)
-        if case % 4 == 2:
-            belief = np.round(belief, 1)
-        if case % 4 == 3:
-            belief = 0.5 * (1.0 + 1e-9 * rng.integers(0, 3, n))
-        lam = rng.uniform(0.05, 1.0, n) if case % 2 else np.full(n, float(rng.choice([0.3, 0.9, 0.999])))
+        belief, lam = hard_map(rng, case, n)
         objective = "be_prior" if case % 3 == 0 else "shannon"
         t = _tables_unchecked(belief, lam, float(rng.uniform(0.001, 0.3)), objective, float(rng.uniform(0.4, 2)),
                               failure_model)
