@@ -614,18 +614,6 @@ def _prune(c_lo, c_hi, n_c, W, tie_rel, live, dups):
 
 
 @njit(cache=True, nogil=True)
-def _series_or_closed(beam, b, t, c, sl, S, rho, l_s, s0, sc, coef, rows, p, r, q):
-    """A candidate's score (parent beam entry b, cell c in series row sl, step t) and the error
-    bound it carries: the series where it can vouch for the value, else the closed form over
-    the path (error 0). Writes c into beam[b, t] for that, a slot the next beam overwrites."""
-    s = _series_gain(S, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
-    if s < 0.0:
-        beam[b, t] = c
-        return _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q), 0.0
-    return s, _score_error(S, s, s0, sc, t + 1)
-
-
-@njit(cache=True, nogil=True)
 def _rescore(beam, t, n_c, c_parent, c_cell, st, log_s1, ent_p0, cterm, p, r, q, c_score, buf):
     """The closed form of every candidate of step t >= 1 (parent beam entry, cell), from the
     parents' running sums: the scores the reference kernel gives them, bit for bit."""
@@ -805,8 +793,14 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                             wait = True
                             s = math.nan
                         else:
-                            s, e = _series_or_closed(beam, b, t, c, sl, S_c, rho, l_s, s0, sc, coef, rows, p, r, q)
-                            err = max(err, e)
+                            s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, rho)
+                            if s < 0.0:  # the series cannot vouch for this one: the closed form
+                                beam[b, t] = c
+                                s = _finish_sa(beam[b], t + 1, l_s, s0, sc, p, r, q)
+                            else:
+                                e = _score_error(S_c, s, s0, sc, t + 1)
+                                if e > err:
+                                    err = e
                     if defer:
                         c_wait[n_c] = wait
                         if not wait:  # the closed form (x >= 0.75: no series)
@@ -833,9 +827,20 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
                     continue
                 b = c_parent[j]
                 c = c_cell[j]
-                s, e = _series_or_closed(beam, b, t, c, slot[c], c_S[j], c_rho[j], st[b, 0] + log_s1[c],
-                                         st[b, 1] + ent_p0[c], st[b, 2] + cterm[c], coef, rows, p, r, q)
-                err = max(err, e)
+                sl = slot[c]
+                s0 = st[b, 1] + ent_p0[c]
+                sc = st[b, 2] + cterm[c]
+                S_c = c_S[j]
+                s = _series_gain(S_c, -(s0 + sc), coef, b, rows, sl, t + 1, c_rho[j])
+                if s < 0.0:
+                    for qq in range(t):
+                        buf_path[qq] = beam[b, qq]
+                    buf_path[t] = c
+                    s = _finish_sa(buf_path, t + 1, st[b, 0] + log_s1[c], s0, sc, p, r, q)
+                else:
+                    e = _score_error(S_c, s, s0, sc, t + 1)
+                    if e > err:
+                        err = e
                 c_score[j] = s
         else:
             for j in range(n_c):
