@@ -31,6 +31,22 @@ def _same(a, b):
         assert np.array_equal(a, b, equal_nan=True)
 
 
+def _same_weight(a, b, alpha):
+    """As _same, for Prelec weights w = exp(-y), y = beta (-ln p)^alpha. With AVX-512 numpy's
+    log, power and exp each round differently from the C library's; the power scales the
+    relative error of -ln p by alpha and exp turns y's relative error into w's, times y = -ln w.
+    So the two may differ by a few ulp times (alpha + 2) (1 + |ln w|) (512 ulp seen at
+    w = 8e-212), not by a fixed 1e-13."""
+    if not _AVX512:
+        assert np.array_equal(a, b, equal_nan=True)
+        return
+    assert np.isfinite(a).all() and np.isfinite(b).all()
+    with np.errstate(divide="ignore"):
+        y = np.where(b > 0, -np.log(np.where(b > 0, b, 1.0)), 0.0)
+    tol = 4 * np.finfo(float).eps * (1 + (alpha + 2) * y) * b
+    np.testing.assert_array_less(np.abs(a - b), tol + 1e-300)
+
+
 def _random_round(rng, it):
     n = int(rng.integers(4, 60))
     kind = it % 5
@@ -242,13 +258,13 @@ def test_the_prelec_loop_is_numpys_prelec():
         alpha = float(alphas[it % len(alphas)] if it % 3 else rng.uniform(0.01, 10))
         out = np.empty(n)
         information._prelec_into(p, alpha, float(prelec_beta(alpha)), out)
-        _same(out, prelec(p, alpha))
+        _same_weight(out, prelec(p, alpha), alpha)
     # and the tables built on it are the tables built on numpy's weighting
     p = rng.uniform(0, 1, 500)
     lam = np.full(500, 0.8)
     for alpha in (0.5, 2.0, 0.3):
         t = information._tables_unchecked(p, lam, 0.01, "be_prior", alpha)
-        _same(t.p, prelec(p, alpha))
+        _same_weight(t.p, prelec(p, alpha), alpha)
 
 
 def test_the_batch_choice_is_the_sweep_loop_over_beats():
