@@ -92,7 +92,8 @@ figures-quick: $(STAMP)
 # The claims atlas (issue 13; not part of `make figures`): runs the missing trials of the presets
 # atlas, atlas_fig5a and atlas_fig5b (resumable), then draws outputs/atlas/atlas.png/.pdf and the
 # "Where the claims hold" section in outputs/atlas/REPORT.md (and, from then on, in the REPORT.md of
-# make figures, which includes an on-demand figure once its trials are on disk). 12-20 min on 2 cores;
+# make figures, which includes an on-demand figure once its trials are on disk). At full length
+# (fig3's 100 rounds, 25 trials in every part) about 20 min on 2 cores (README);
 # ATLAS_ARGS passes runner overrides, e.g. make atlas ATLAS_ARGS="trials=100".
 atlas: $(STAMP)
 	$(VENV)/bin/bapp-figures --only atlas --out outputs/atlas --results outputs/results $(ATLAS_ARGS)

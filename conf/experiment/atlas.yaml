@@ -9,10 +9,10 @@
 # 2 x 3 x 3 x 2 x 2 lambda = 72 cells x 4 planners = 288 configurations, 25 trials each by
 # default (the paper's count; trials=100 raises it for a cluster run). A separate, labelled
 # configuration (experiment=atlas): the paper presets keep their own settings.
-# Reduced to meet `make atlas` <= 30 min on 2 cores: 20 rounds, not fig3's 100. At 100 rounds
-# this product would take about 60 min on 2 cores (per-trial times measured on a sample of
-# cells, extrapolated; README "The claims atlas"). So the atlas compares the first fifth of the
-# fig3 missions (entropy AUC and robots lost over 20 rounds); rounds=100 gives the fig3 length.
+# Full length: fig3's 100 rounds, 25 trials. `make atlas` (with the team parts at 25 trials)
+# took 19 min 23 s on 2 cores at e47715f (README "The claims atlas"); before issue 22's faster
+# kernels it was cut to 20 rounds to fit 30 min, and rounds=20 still gives that shorter atlas
+# (the first fifth of each fig3 mission), e.g. for `bapp-decide`.
 # A cluster: one job per configuration; pass hydra.launcher.timeout_min=30 (README).
 # Run it with `make atlas` (resumable), or `bapp-run -m +experiment=atlas`.
 defaults:
@@ -20,7 +20,7 @@ defaults:
 
 experiment: atlas
 path_length: 15            # T (SPEC §8)
-rounds: 20                 # deployments per trial: fig3 has 100; reduced for the 30-min budget (above)
+rounds: 100                # deployments per trial, as in fig3 (SPEC §8)
 trials: 25                 # Monte Carlo trials per configuration (the paper's count)
 grid:
   rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)

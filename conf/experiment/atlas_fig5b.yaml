@@ -9,7 +9,7 @@ defaults:
   - _self_
 
 experiment: atlas_fig5b
-trials: 8                  # fig5b has 25; 8 keep `make atlas` within 30 min on 2 cores (README); trials= raises it
+trials: 25                 # as fig5b (the paper's count); trials= changes it
 
 hydra:
   sweeper:
