@@ -326,8 +326,18 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
     and each flip's update take a short route with the same arithmetic as the general one (the
     same values, bit for bit; soft_ok=False forces the general route, for the tests).
     """
+    hard_e, co, one, odds0, soft = _gibbs_consts(lp1, lp0, ffailed, fmult, cfac, cla, clb, soft_ok)
+    return _gibbs_core(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, cla, clb,
+                       hard_e, co, one, odds0, soft, X0, burn_in, samples, thin, u, pis)
+
+
+@njit(cache=True, nogil=True)
+def _gibbs_consts(lp1, lp0, ffailed, fmult, cfac, cla, clb, soft_ok=True):
+    """The constants :func:`_gibbs` derives from a component before its sweeps: (hard_e, co,
+    one, odds0, soft), the same for every call on that component, so a run computes them once
+    (:meth:`JointBelief._run_gibbs`; they cost exp and expm1 four times per entry)."""
     k = lp1.shape[0]
-    m = fconst.shape[0]
+    m = ffailed.shape[0]
     n_e = cla.shape[0]
     hard_e = np.zeros(n_e, dtype=np.bool_)
     # per entry, side by side: the S multiplier when the cell turns hazard (r_up), 1 - r_up, the
@@ -356,6 +366,15 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
         d0 = lp1[i] - lp0[i]
         if abs(d0) < 300.0:
             odds0[i] = math.exp(-d0)
+    return hard_e, co, one, odds0, soft
+
+
+@njit(cache=True, nogil=True)
+def _gibbs_core(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, cla, clb,
+                hard_e, co, one, odds0, soft, X0, burn_in, samples, thin, u, pis):
+    """:func:`_gibbs`'s sweeps, from the constants of :func:`_gibbs_consts`."""
+    k = lp1.shape[0]
+    m = fconst.shape[0]
     X = X0.copy()
     fin = np.empty(m)
     hard = np.empty(m, dtype=np.int64)
@@ -490,6 +509,11 @@ def _gibbs(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, cfac, 
                 states[kept, i] = X[i]
             kept += 1
     return states, X
+
+
+#: what JointBelief._run_gibbs calls for each chain's sweeps: a name of its own, so that a test can
+#: wrap it without touching the global _gibbs compiles against
+_sweeps = _gibbs_core
 
 
 # ---------------------------------------------------------------------------- components
@@ -847,6 +871,9 @@ class JointBelief:
         C = self.chains
         per = self.samples // C
         starts, warm = self._starts(comp, rng)
+        # the sampler's per-entry constants, once for the run (each call of _gibbs would redo them)
+        lp1, lp0, _, _, _, _, _, ffailed, fmult, _, cfac, cla, clb = comp.arrays
+        consts = _gibbs_consts(lp1, lp0, ffailed, fmult, cfac, cla, clb, True)
         # a chain resuming from the previous posterior's draw discards a fifth of burn_in
         burns = [self.burn_in // 5 if w else self.burn_in for w in warm]
         rows = self.max_samples // C + per  # the most kept sweeps one chain can reach
@@ -871,7 +898,8 @@ class JointBelief:
             for c in range(C):
                 uc = u[:(burns[c] + per * self.thin) * k]
                 rng.random(out=uc)
-                st, starts[c] = _gibbs(*comp.arrays, starts[c], burns[c], per, self.thin, uc, buf[c, n:n + per])
+                st, starts[c] = _sweeps(*comp.arrays, *consts, starts[c], burns[c], per, self.thin, uc,
+                                        buf[c, n:n + per])
                 states.append(st)
             if diag is not None:
                 diag.add(buf[:, n:n + per])
@@ -887,13 +915,12 @@ class JointBelief:
             if kept + per * C > self.max_samples:
                 break
         draws = buf[:, :n]  # (C, n, k)
-        err = _batch_stderr(draws, bpc)
-        rh = split_rhat(draws)
+        mean, err, rh = _final_summaries(draws, bpc)
         ok = bool(err.max() <= self.tolerance and rh.max() <= RHAT_MAX)
         for c in range(C):
             self._last[c, comp.cells] = starts[c]
         comp.states = np.concatenate(states)
-        return draws.reshape(-1, k).mean(axis=0), err, rh, ok
+        return mean, err, rh, ok
 
     def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """An uninitialised float array of this shape, the same memory on every call with this name.
@@ -1165,6 +1192,105 @@ def _batch_stderr(x: np.ndarray, batches: int) -> np.ndarray:
     m = n // batches * batches
     means = x[:, :m].reshape(C, batches, -1, k).mean(axis=2).reshape(C * batches, k)
     return means.std(axis=0, ddof=1) / math.sqrt(C * batches)
+
+
+@njit(cache=True, nogil=True)
+def _summaries(draws, batches, mean, err, rh):
+    """The mean over every draw, :func:`_batch_stderr` and :func:`split_rhat` of draws
+    (chains, n, k) in one pass each, without their copies, bit for bit: numpy reduces an axis
+    that is not the innermost one element by element in index order (k > 1), and divides sums
+    by counts; the same operations in the same order give the same values (tested against
+    numpy on random draws). Fills mean, err and rh (k,)."""
+    C, n, k = draws.shape
+    # the mean over every chain's draws: draws.reshape(-1, k).mean(axis=0)
+    for i in range(k):
+        mean[i] = 0.0
+    for c in range(C):
+        for t in range(n):
+            for i in range(k):
+                mean[i] += draws[c, t, i]
+    for i in range(k):
+        mean[i] = mean[i] / (C * n)
+    # batch means: the first n // batches * batches draws of a chain in `batches` batches
+    L = n // batches
+    nb = C * batches
+    bm = np.empty((nb, k))
+    for c in range(C):
+        for b in range(batches):
+            row = c * batches + b
+            for i in range(k):
+                bm[row, i] = 0.0
+            for l in range(L):
+                for i in range(k):
+                    bm[row, i] += draws[c, b * L + l, i]
+            for i in range(k):
+                bm[row, i] = bm[row, i] / L
+    scale = math.sqrt(nb)
+    for i in range(k):
+        mu = 0.0
+        for row in range(nb):
+            mu += bm[row, i]
+        mu = mu / nb
+        ss = 0.0
+        for row in range(nb):
+            d = bm[row, i] - mu
+            ss += d * d
+        err[i] = math.sqrt(ss / (nb - 1)) / scale
+    # split R-hat: halves s = c (the first m draws of chain c) and C + c (its last m)
+    m = n // 2
+    S2 = 2 * C
+    cm = np.empty((S2, k))
+    var = np.empty((S2, k))
+    for s in range(S2):
+        c = s % C
+        t0 = 0 if s < C else n - m
+        for i in range(k):
+            cm[s, i] = 0.0
+        for t in range(m):
+            for i in range(k):
+                cm[s, i] += draws[c, t0 + t, i]
+        for i in range(k):
+            cm[s, i] = cm[s, i] / m
+            var[s, i] = 0.0
+        for t in range(m):
+            for i in range(k):
+                d = draws[c, t0 + t, i] - cm[s, i]
+                var[s, i] += d * d
+        for i in range(k):
+            var[s, i] = var[s, i] / (m - 1)
+    f = (m - 1) / m
+    for i in range(k):
+        w = 0.0
+        for s in range(S2):
+            w += var[s, i]
+        w = w / S2
+        mu = 0.0
+        for s in range(S2):
+            mu += cm[s, i]
+        mu = mu / S2
+        v = 0.0
+        for s in range(S2):
+            d = cm[s, i] - mu
+            v += d * d
+        between = m * (v / (S2 - 1))
+        if w > 1e-20:
+            rh[i] = math.sqrt((f * w + between / m) / w)
+        elif between > 1e-20:
+            rh[i] = math.inf
+        else:
+            rh[i] = 1.0
+
+
+def _final_summaries(draws: np.ndarray, batches: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean over every draw, :func:`_batch_stderr`, :func:`split_rhat`) of draws (chains, n, k):
+    compiled (:func:`_summaries`) when k > 1, else numpy's (with one column numpy sums along the
+    contiguous axis, pairwise, in another order)."""
+    C, n, k = draws.shape
+    if k < 2 or n < 4 or n // batches < 1 or C * batches < 2:
+        return draws.reshape(-1, k).mean(axis=0), _batch_stderr(draws, batches), split_rhat(draws)
+    mean, err, rh = np.empty(k), np.empty(k), np.empty(k)
+    _summaries(draws, batches, mean, err, rh)
+    return mean, err, rh
 
 
 def _factor_ll_py(f: Factor, X: np.ndarray) -> float:

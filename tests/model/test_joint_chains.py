@@ -329,25 +329,33 @@ def test_the_soft_route_of_the_sampler_is_the_general_route_bit_for_bit(monkeypa
     """A component without a certain death (no lethality 1) takes the sampler's short route; with
     soft_ok=False the same call takes the general one. On random maps, outcomes (repeated ones
     merged into a factor of multiplicity > 1, gamma 0, both failure models) and sampler settings,
-    every call gives the same states, final layout and conditionals both ways, to the last bit."""
+    every call gives the same states, final layout and conditionals both ways, to the last bit,
+    and the same as _gibbs with its constants made in the call (a run makes them once)."""
     import bapp.joint as joint
 
-    kernel = joint._gibbs
+    core, kernel = joint._gibbs_core, joint._gibbs
     calls = {"soft": 0, "hard": 0}
 
     def both(*args):
-        cla, clb, ffailed = args[11], args[12], args[7]
+        # a run's call: the 13 component arrays, the 5 constants it computed once
+        # (_gibbs_consts), then the start, burn-in, samples, thin, uniforms and output
+        arrays, rest = args[:13], args[18:]
+        cla, clb, ffailed = arrays[11], arrays[12], arrays[7]
         soft = bool(ffailed.all() and np.isfinite(cla).all() and np.isfinite(clb).all())
+        assert bool(args[17]) == soft
         calls["soft" if soft else "hard"] += 1
-        pis = args[-1]
-        general = np.empty_like(pis)
-        st_g, x_g = kernel(*args[:-1], general, False)
-        st, x = kernel(*args)
-        assert np.array_equal(st, st_g) and np.array_equal(x, x_g)
+        pis = rest[-1]
+        general, fresh = np.empty_like(pis), np.empty_like(pis)
+        st_g, x_g = kernel(*arrays, *rest[:-1], general, False)  # the general route
+        st_f, x_f = kernel(*arrays, *rest[:-1], fresh)  # the constants made afresh in the call
+        st, x = core(*args)
+        for a, b in ((st_g, x_g), (st_f, x_f)):
+            assert np.array_equal(st, a) and np.array_equal(x, b)
         assert np.array_equal(pis.view(np.int64), general.view(np.int64))
+        assert np.array_equal(pis.view(np.int64), fresh.view(np.int64))
         return st, x
 
-    monkeypatch.setattr(joint, "_gibbs", both)
+    monkeypatch.setattr(joint, "_sweeps", both)
     rng = np.random.default_rng(5)
     flips = 0
     for _ in range(25):
