@@ -1195,6 +1195,23 @@ def _batch_stderr(x: np.ndarray, batches: int) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
+def _column_var(a, i):
+    """``a[:, i].var(ddof=1)`` as numpy computes it for a column of a 2-d array reduced over
+    axis 0: the rows' sum in order over the count, then the squared deviations' sum over the
+    count less one."""
+    R = a.shape[0]
+    mu = 0.0
+    for r in range(R):
+        mu += a[r, i]
+    mu = mu / R
+    ss = 0.0
+    for r in range(R):
+        d = a[r, i] - mu
+        ss += d * d
+    return ss / (R - 1)
+
+
+@njit(cache=True, nogil=True)
 def _summaries(draws, batches, mean, err, rh):
     """The mean over every draw, :func:`_batch_stderr` and :func:`split_rhat` of draws
     (chains, n, k) in one pass each, without their copies, bit for bit: numpy reduces an axis
@@ -1227,15 +1244,7 @@ def _summaries(draws, batches, mean, err, rh):
                 bm[row, i] = bm[row, i] / L
     scale = math.sqrt(nb)
     for i in range(k):
-        mu = 0.0
-        for row in range(nb):
-            mu += bm[row, i]
-        mu = mu / nb
-        ss = 0.0
-        for row in range(nb):
-            d = bm[row, i] - mu
-            ss += d * d
-        err[i] = math.sqrt(ss / (nb - 1)) / scale
+        err[i] = math.sqrt(_column_var(bm, i)) / scale
     # split R-hat: halves s = c (the first m draws of chain c) and C + c (its last m)
     m = n // 2
     S2 = 2 * C
@@ -1264,15 +1273,7 @@ def _summaries(draws, batches, mean, err, rh):
         for s in range(S2):
             w += var[s, i]
         w = w / S2
-        mu = 0.0
-        for s in range(S2):
-            mu += cm[s, i]
-        mu = mu / S2
-        v = 0.0
-        for s in range(S2):
-            d = cm[s, i] - mu
-            v += d * d
-        between = m * (v / (S2 - 1))
+        between = m * _column_var(cm, i)
         if w > 1e-20:
             rh[i] = math.sqrt((f * w + between / m) / w)
         elif between > 1e-20:
