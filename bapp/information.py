@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from . import entropy as _entropy
+from ._scratch import Reusable
 from .belief import _check_belief, check_cells, check_failure_model, check_lethality, check_malfunction
 
 OBJECTIVES = ("shannon", "be_prior", "be_literal")
@@ -148,14 +149,16 @@ def _log_survival(pc, la, lb):
 
 
 @njit(cache=True, nogil=True)
-def _prelec_into(p, alpha, beta, out):
+def _prelec_into(p, alpha, beta, out, cells=None):
     """out = bapp.entropy.prelec(p, alpha) for a validated p, with numpy's operations in its
     order: -ln w = beta (-ln p)^alpha (ln 2 ((-ln p) / ln 2)^alpha once beta overflowed), 0 where
     -ln p <= 0 and inf where it is inf, then w = exp(-(-ln w)).
 
     numpy 2 takes a power of 1/2 as a square root and of 2 as a product (the C library's pow
-    differs from both in the last bit now and then); so does this loop."""
-    for c in range(p.shape[0]):
+    differs from both in the last bit now and then); so does this loop. ``cells``: only these
+    cells (every cell when None)."""
+    for i in range(p.shape[0] if cells is None else cells.shape[0]):
+        c = i if cells is None else cells[i]
         nl = -math.log(p[c]) if p[c] > 0.0 else math.inf
         if nl <= 0.0:
             nlw = 0.0
@@ -174,18 +177,18 @@ def _prelec_into(p, alpha, beta, out):
 
 
 @njit(cache=True, nogil=True)
-def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm):
+def _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm, cells=None):
     # per cell: _log_survival, _ent(p), _ent of the return posterior and the closed form's term,
     # with the same operations on the same values; what does not change from cell to cell is
     # taken once: the terms of gamma, those of a lethality equal to the previous cell's, and
-    # ln p and ln(1 - p), which the entropy and cterm share
-    n = p.shape[0]
+    # ln p and ln(1 - p), which the entropy and cterm share. cells: only these (None: all)
     b = math.exp(log1m_gamma)
     omb = -math.expm1(log1m_gamma)
     la_prev = math.nan
     oma = 0.0
     a = 0.0
-    for c in range(n):
+    for i in range(p.shape[0] if cells is None else cells.shape[0]):
+        c = i if cells is None else cells[i]
         la = log1m_lam[c]
         if la != la_prev:  # never true for NaN, which validation refuses
             oma = -math.expm1(la)
@@ -245,18 +248,22 @@ _BETA: dict = {}
 
 
 def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="per_step",
-                      log1m_lam=None, out=None) -> CellTables:
+                      log1m_lam=None, out=None, cells=None) -> CellTables:
     """The tables of :func:`cell_tables` on validated flat inputs; ``log1m_lam``, when given, is
     ``_log1m_lam(lam_flat)`` (a caller with many tables on one lethality takes it once).
     ``out``: a C-contiguous (6, cells) array that receives p, log_s1, ent_p0, r, q and cterm
-    (the rows the batch kernel reads), which the tables are then views of."""
+    (the rows the batch kernel reads), which the tables are then views of. ``cells`` (with
+    ``out``): an int64 array of the only cells computed; the others are left as they were, so
+    such tables are for a reader that reads nothing else (the batch kernel)."""
+    if cells is not None and out is None:
+        raise ValueError("cells needs out: tables of some cells only are written into a caller's rows")
     beta = _BETA.get(alpha)
     if beta is None:
         beta = _BETA.setdefault(alpha, float(_entropy.prelec_beta(alpha)))
     if out is not None:
         p = out[0]
         if objective == "be_prior" and alpha != 1.0:
-            _prelec_into(np.ascontiguousarray(p_flat, dtype=np.float64), alpha, beta, p)
+            _prelec_into(np.ascontiguousarray(p_flat, dtype=np.float64), alpha, beta, p, cells)
         else:
             p[:] = p_flat
     elif objective == "be_prior" and alpha != 1.0:
@@ -278,7 +285,7 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="
     else:
         log_s1, ent_p0 = np.empty(n), np.empty(n)
         r, q, cterm = np.empty(n), np.empty(n), np.empty(n)
-    _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm)
+    _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm, cells)
     return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta,
                       log_path, failure_model)
 
@@ -298,6 +305,7 @@ class TableCache:
         self._for: tuple = (None, None)
         self._tables: dict = {}
         self._log1m = None
+        self._stack = Reusable()  # the memory stacked() fills
 
     def _reset(self, belief, lethality):
         # under the lock: the cache of this (belief, lethality)
@@ -319,7 +327,7 @@ class TableCache:
                                                       log1m_lam=l1)
             return self._tables[key]
 
-    def stacked(self, belief, lethality, keys, threads: int = 1):
+    def stacked(self, belief, lethality, keys, threads: int = 1, cells=None):
         """The tables of ``keys`` ((malfunction, objective, alpha, failure model) each, no
         repeats) as the batch kernel reads them: ``(tabs, log_paths)`` with tabs[g] the rows p,
         log_s1, ent_p0, r, q, cterm of key g, shape (len(keys), 6, cells).
@@ -327,13 +335,17 @@ class TableCache:
         A table not cached yet is computed straight into its rows (and cached as views of
         them), on up to ``threads`` threads (numpy and a kernel that release the GIL); a cached
         one is copied in. The values are those :meth:`get` returns, whichever thread made them.
+        ``cells`` (an int64 array): the tables not cached are computed at these cells only, for
+        a kernel that reads no other (a team round's robots reach a twelfth of their window),
+        and are not cached.
         """
         n = len(belief)
-        tabs = np.empty((len(keys), 6, n))
         log_paths = np.empty(len(keys))
         with self._lock:
             l1 = self._reset(belief, lethality)
             have = [self._tables.get(k) for k in keys]
+        # the last round's buffer once its tables are gone (bapp._scratch: no fresh pages a round)
+        tabs = self._stack.take((len(keys), 6, n), np.float64)
         for g, t in enumerate(have):
             if t is not None:
                 for j, row in enumerate((t.p, t.log_s1, t.ent_p0, t.r, t.q, t.cterm)):
@@ -342,7 +354,7 @@ class TableCache:
         todo = [g for g, t in enumerate(have) if t is None]
 
         def make(g):
-            return _tables_unchecked(belief, lethality, *keys[g], log1m_lam=l1, out=tabs[g])
+            return _tables_unchecked(belief, lethality, *keys[g], log1m_lam=l1, out=tabs[g], cells=cells)
 
         if int(threads) >= 2 and len(todo) >= 2:
             from concurrent.futures import ThreadPoolExecutor
@@ -355,7 +367,7 @@ class TableCache:
             same = self._for[0] is belief and self._for[1] is lethality
             for g, t in zip(todo, made):
                 log_paths[g] = t.log_path
-                if same:
+                if same and cells is None:  # tables of some cells only are not for get()
                     self._tables.setdefault(keys[g], t)
         return tabs, log_paths
 

@@ -25,9 +25,9 @@ from . import team as _team
 from . import world as _world
 from .beliefs import MissionBeliefs
 from .config import MissionConfig
-from .planners import PlanRequest
+from .planners import Plan, PlanRequest
 from .registry import make_planner, planner_names
-from .search import Grid
+from .search import Grid, region_row_views
 
 
 @dataclass(frozen=True)
@@ -106,9 +106,9 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
         hifi_left -= triggered >= 0
         kinds = ["hifi" if j == triggered else "explorer" for j in range(n_deploy)]
         plans = trip.plan(planner, beliefs, labels, base, kinds, lost, threads)
-        gammas = [_world.malfunction_of(k, cfg) for k in kinds]  # the world's
+        gammas = [trip.world_gamma[k] for k in kinds]  # the world's
         failed = _world.execute_round(world, [p.cells for p in plans], gammas, rng["execution"], failure_model=trip.fm)
-        beliefs.observe([p.cells for p in plans], failed, trip.lam, [model_malfunction(k, cfg) for k in kinds], trip.fm)
+        beliefs.observe([p.cells for p in plans], failed, trip.lam, [trip.model_gamma[k] for k in kinds], trip.fm)
         lost += int(sum(failed))
         if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:
             hifi_left += 1  # the high-fidelity robot came back and can be sent again
@@ -127,8 +127,9 @@ def _per_path(fn, paths: list) -> list:
     frame's to_map), in one call on the round's cells and split back per path."""
     if len(paths) < 2:
         return [fn(c) for c in paths]
-    cells = np.concatenate([np.asarray(c, dtype=np.int64) for c in paths])
-    return np.split(fn(cells), np.cumsum([len(c) for c in paths])[:-1])
+    cells = fn(np.concatenate([np.asarray(c, dtype=np.int64) for c in paths]))
+    ends = np.cumsum([len(c) for c in paths]).tolist()
+    return [cells[a:b] for a, b in zip([0] + ends[:-1], ends)]  # np.split's pieces, without its overhead
 
 
 def _check(cfg, threads) -> None:
@@ -152,6 +153,9 @@ class _Trip:
         self.lam_flat = np.ascontiguousarray(self.lam.ravel())
         self.fm = cfg.world.failure_model  # the world's, the update's and the planners' (SPEC 10)
         self.want_samples = getattr(cfg.planner, "objective", None) == "mutual_info"
+        # each kind's gamma, in the world and as the model assumes it (once, not once per robot)
+        self.world_gamma = {k: _world.malfunction_of(k, cfg) for k in _world.KINDS}
+        self.model_gamma = {k: model_malfunction(k, cfg) for k in _world.KINDS}
         self.common = {
             "experiment": cfg.experiment, "planner": cfg.planner.name, "lethality": float(cfg.lethality),
             "rows": cfg.grid.rows, "cols": cfg.grid.cols, "path_length": self.T, "n_robots": self.n,
@@ -187,19 +191,24 @@ class _Trip:
             samples = beliefs.sample(cfg.belief.mi_samples).reshape(cfg.belief.mi_samples, -1)
             post = np.stack([frame.local(x) for x in samples])
         allowed = frame.allowed_rows(regions)
-        reqs = [PlanRequest(grid=frame.grid, belief=local, lethality=lam_local, malfunction=model_malfunction(k, cfg),
+        allowed = region_row_views(allowed) or list(allowed)  # the row objects a batch recognises
+        gamma = self.model_gamma
+        reqs = [PlanRequest(grid=frame.grid, belief=local, lethality=lam_local, malfunction=gamma[k],
                             allowed=allowed[j], base=frame.base, path_length=self.T, robots_lost=lost,
                             robots_total=cfg.robot_pool, allow_revisit=cfg.grid.allow_revisit,
                             posterior_samples=post, failure_model=self.fm)
                 for j, k in enumerate(kinds)]
         plans = _team.plan_round(planner, reqs, threads)
-        return [replace(p, cells=c) for p, c in zip(plans, _per_path(frame.to_map, [p.cells for p in plans]))]
+        cells = _per_path(frame.to_map, [p.cells for p in plans])
+        # a Plan made afresh costs a third of dataclasses.replace; a subclass keeps its own fields
+        return [Plan(c, p.alpha, p.gain, p.candidates, p.alpha_decisive) if type(p) is Plan else replace(p, cells=c)
+                for p, c in zip(plans, cells)]
 
     def rows(self, trial, seed, rnd, plans, kinds, gammas, failed, triggered, base, lost, beliefs) -> list[dict]:
         common = {**self.common, "trial": int(trial), "seed": int(seed)}
         ent, brier, extra = beliefs.entropy, beliefs.scores[0].brier, beliefs.columns()
         return [{**common, "round": rnd, "robot": j, "kind": kinds[j], "alpha": float(p.alpha),
-                 "hifi_triggered": j == triggered, "path_cells": [int(c) for c in p.cells],
+                 "hifi_triggered": j == triggered, "path_cells": np.asarray(p.cells).astype(np.int64).tolist(),
                  "path_len": int(p.cells.size), "failed": bool(f), "entropy": ent, "robots_lost": lost,
                  "brier": brier, "base_row": int(base[0]), "base_col": int(base[1]), "malfunction": float(g),
                  "gain": float(p.gain), "alpha_decisive": p.alpha_decisive, **extra}

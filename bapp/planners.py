@@ -210,21 +210,30 @@ class SweepPlanner(Planner):
         A = len(alphas)
         own_tab = np.empty((len(reqs), A), dtype=np.int64)
         sh_tab = np.empty(len(reqs), dtype=np.int64)
+        by_gamma: dict = {}  # a robot's table numbers depend on its malfunction only
         for i, r in enumerate(reqs):
-            sh_tab[i] = table(r, "shannon", 1.0)
-            for k, alpha in enumerate(alphas):
-                own_tab[i, k] = sh_tab[i] if (cfg.objective == "shannon" or alpha == 1.0) else table(r, cfg.objective, alpha)
-        # what self._tables would give (a subclass that overrides it was sent away above)
-        tabs, log_paths = self._cache.stacked(r0.belief, r0.lethality, keys, threads)
+            row = by_gamma.get(r.malfunction)
+            if row is None:
+                sh = table(r, "shannon", 1.0)
+                row = by_gamma[r.malfunction] = (sh, [sh if (cfg.objective == "shannon" or alpha == 1.0)
+                                                      else table(r, cfg.objective, alpha) for alpha in alphas])
+            sh_tab[i] = row[0]
+            own_tab[i] = row[1]
         grid = r0.grid
         nbrs = grid.neighbours
         allowed = _rows_of_one([r.allowed for r in reqs])
         if allowed is None:
             allowed = np.stack([r.allowed for r in reqs])
+        starts = search.known_starts(allowed)  # the mask's start cells, when the round's frame found them
+        # what self._tables would give (a subclass that overrides it was sent away above); with
+        # the start cells known, only at the cells the robots' paths can reach
+        reach = None if starts is None else search._reach_cells(allowed, starts[0], starts[1], grid.cols, int(T))
+        tabs, log_paths = self._cache.stacked(r0.belief, r0.lethality, keys, threads, cells=reach)
         # each robot's draws: one (T, W K) block per alpha (start cells are at most K, and the
         # region has one unless it is empty)
         block = T * cfg.beam_width * nbrs.shape[1]
-        draws = np.where(allowed.any(axis=1), A * block, 0).astype(np.int64)
+        nonempty = allowed.any(axis=1) if starts is None else starts[1] > 0
+        draws = np.where(nonempty, A * block, 0).astype(np.int64)
         offsets = np.concatenate([[0], np.cumsum(draws)[:-1]]).astype(np.int64)
         paths = np.empty((len(reqs), A, T), dtype=np.int64)
         lengths = np.empty((len(reqs), A), dtype=np.int64)
@@ -236,7 +245,8 @@ class SweepPlanner(Planner):
         def run(lo, hi, counts):
             search._sweep_batch(*args, allowed[lo:hi], int(r0.base), grid.cols, tabs, log_paths, own_tab[lo:hi],
                                 sh_tab[lo:hi], stream, offsets[lo:hi], paths[lo:hi], lengths[lo:hi], own[lo:hi],
-                                gain[lo:hi], counts, bool(search.PRUNE[0]))
+                                gain[lo:hi], counts, bool(search.PRUNE[0]),
+                                *(() if starts is None else (starts[0][lo:hi], starts[1][lo:hi])))
 
         n_threads = max(1, min(int(threads), len(reqs)))
         if n_threads == 1:
@@ -255,24 +265,41 @@ class SweepPlanner(Planner):
         best = np.empty(len(reqs), dtype=np.int64)
         decisive = np.empty(len(reqs), dtype=np.bool_)
         search._choose(gain if cfg.selection == "shannon" else own, list(alphas).index(1.0), TIE_REL, best, decisive)
-        return [Plan(paths[i, k, :lengths[i, k]].copy(), float(alphas[k]), float(gain[i, k]), A,
-                     alpha_decisive=bool(decisive[i]))
-                for i, k in enumerate(best.tolist())]
+        rr = np.arange(len(reqs))
+        chosen = paths[rr, best]  # each robot's chosen path, in one new array: its rows are the plans' cells
+        n_cells = lengths[rr, best].tolist()
+        g = gain[rr, best].tolist()
+        a = [float(alphas[k]) for k in best.tolist()]
+        dec = decisive.tolist()
+        return [Plan(chosen[i, :n_cells[i]], a[i], g[i], A, alpha_decisive=dec[i]) for i in range(len(reqs))]
 
 
 def _rows_of_one(arrays):
     """The 2-D array whose rows 0, 1, ... these arrays are, in order, or None: a team round's
     regions come as the rows of one mask (bapp.team.RoundFrame.allowed_rows), which the batch
     kernel can take as it is instead of a copy."""
-    base = arrays[0].base
-    if not (isinstance(base, np.ndarray) and base.ndim == 2 and base.flags.c_contiguous
-            and base.shape[0] == len(arrays) and base.dtype == arrays[0].dtype):
-        return None
-    start, step = base.ctypes.data, base.strides[0]
+    from .search import _REGIONS
+
+    known = getattr(_REGIONS, "starts", None)  # this thread's last region mask and its row views
+    if known is not None and len(arrays) == len(known[3]) and all(a is v for a, v in zip(arrays, known[3])):
+        return known[0]
+    for mask in (arrays[0].base,) + ((known[0],) if known is not None else ()):
+        if _is_rows(mask, arrays):
+            return mask
+    return None
+
+
+def _is_rows(mask, arrays) -> bool:
+    """Whether ``arrays`` are rows 0, 1, ... of the C-contiguous 2-D array ``mask``, by their memory."""
+    if not (isinstance(mask, np.ndarray) and mask.ndim == 2 and mask.flags.c_contiguous
+            and mask.shape[0] == len(arrays) and mask.dtype == arrays[0].dtype):
+        return False
+    owner = mask if mask.base is None else mask.base  # what a view of mask names as its base
+    start, step = mask.ctypes.data, mask.strides[0]
     for j, a in enumerate(arrays):
-        if a.base is not base or a.shape != base.shape[1:] or a.ctypes.data != start + j * step:
-            return None
-    return base
+        if a.base is not owner or a.shape != mask.shape[1:] or a.ctypes.data != start + j * step:
+            return False
+    return True
 
 
 def _beats(score: float, other: float, tie_rel: float) -> bool:

@@ -18,12 +18,14 @@ far below differences that matter.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from . import pcg
+from ._scratch import ZeroedMask
 from .information import SERIES_EPS, SERIES_TERMS, CellTables, _closed_form, _finish_sa, _score_path, _series_gain, _series_row
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
@@ -137,6 +139,174 @@ def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarra
         allowed = region.ravel().copy()
     allowed[base] = False
     return allowed
+
+
+
+#: per thread: ``starts``, the last mask :func:`region_rows` made there, its rows' start cells
+#: and its row views, (mask, first, counts, views); ``mask``, the memory it fills (bapp._scratch)
+_REGIONS = threading.local()
+
+
+def region_rows(grid: Grid, labels: np.ndarray, regions, base: int) -> np.ndarray:
+    """``allowed_cells(grid, labels == regions[j], base)`` as row j of one read-only
+    (len(regions), cells) mask, and every row's :func:`start_cells`, in one pass over the cells.
+
+    A round's robots each plan in their own sector, so a row is mostly False: the mask is kept
+    between rounds (:class:`bapp._scratch.ZeroedMask`), and a round clears the cells the last
+    one set and sets its own, instead of writing all 18 MB of a 500-robot round on 1000x1000.
+    The entry cells (the region's cells nearest the base) are found in the same pass, rather
+    than by a scan of the whole window per robot in the batch kernel (10 of its 23 ms in that
+    round). :func:`known_starts` gives the start cells back for the mask just made.
+    """
+    lab = np.array(labels, dtype=np.int64).ravel()  # a copy: clearing its cells later reads it
+    reg = np.array(regions, dtype=np.int64).ravel()
+    if lab.shape != (grid.n_cells,):
+        raise ValueError(f"labels must hold the grid's {grid.n_cells} cells; got {np.shape(labels)}")
+    if not 0 <= int(base) < grid.n_cells:
+        raise ValueError(f"base must be a flat cell index in [0, {grid.n_cells}); got {base!r}")
+    nbrs = grid.neighbours
+    base, n, R = int(base), lab.size, reg.size
+    local = _REGIONS
+    local.starts = None  # the last mask's memory may be handed out again once nothing else holds it
+    if getattr(local, "mask", None) is None:
+        local.mask = ZeroedMask()
+    first = np.empty((R, nbrs.shape[1]), dtype=np.int64)
+    counts = np.zeros(R, dtype=np.int64)
+    if R:
+        uniq, slot = np.unique(reg, return_inverse=True)
+        slot = slot.astype(np.int64).ravel()
+        order = np.argsort(slot, kind="stable").astype(np.int64)  # robots by region
+        ptr = np.zeros(uniq.size + 1, dtype=np.int64)
+        np.cumsum(np.bincount(slot, minlength=uniq.size), out=ptr[1:])
+        entry = np.full(uniq.size, -1, dtype=np.int64)
+        cols = grid.cols
+        # the next call clears what this one sets, from the same (copied) description
+        flat = local.mask.take(R * n, lambda buf: _region_mark(lab, uniq, order, ptr, base, cols, n, buf, False, entry))
+        _region_mark(lab, uniq, order, ptr, base, cols, n, flat, True, entry)
+        local.mask.seal()
+        _region_starts(lab, reg, slot, entry, nbrs, base, first, counts)
+    else:
+        flat = np.zeros(0, dtype=np.bool_)
+    rows = flat.reshape(R, n)
+    rows.flags.writeable = False
+    local.starts = (rows, first, counts, list(rows))
+    return rows
+
+
+@njit(cache=True, nogil=True)
+def _region_mark(labels, uniq, order, ptr, base, cols, n, flat, value, entry):
+    """Set ``flat[j * n + c] = value`` for every cell c other than the base labelled with robot
+    j's region (robots ``order[ptr[s]:ptr[s + 1]]`` have region ``uniq[s]``, ascending and
+    distinct). Setting (value True) also finds each region's entry cell, ``entry[s]`` (-1 on
+    entry): its lowest cell of least squared distance to the base, as _start_cells_into scans
+    for it."""
+    n_u = uniq.shape[0]
+    lo, hi = uniq[0], uniq[n_u - 1]
+    span = hi - lo + 1
+    dense = span <= 4 * (n_u + labels.shape[0])
+    lut = np.full(span if dense else 0, -1, dtype=np.int64)
+    if dense:
+        for s in range(n_u):
+            lut[uniq[s] - lo] = s
+    best_d = np.zeros(n_u, dtype=np.int64)
+    br, bc = base // cols, base % cols
+    for c in range(labels.shape[0]):
+        v = labels[c]
+        if v < lo or v > hi or c == base:
+            continue
+        if dense:
+            s = lut[v - lo]
+        else:  # labels too spread out for a table: a binary search
+            s = np.searchsorted(uniq, v)
+            if uniq[s] != v:
+                s = -1
+        if s < 0:
+            continue
+        for idx in range(ptr[s], ptr[s + 1]):
+            flat[order[idx] * n + c] = value
+        if value:
+            d = (c // cols - br) ** 2 + (c % cols - bc) ** 2
+            if entry[s] < 0 or d < best_d[s]:
+                entry[s] = c
+                best_d[s] = d
+
+
+@njit(cache=True, nogil=True)
+def _region_starts(labels, regions, slot, entry, nbrs, base, first, counts):
+    """Each robot's start cells (:func:`start_cells` of its row): the region's neighbours of
+    the base, ascending, else the region's entry cell ``entry[slot[j]]`` if it has one."""
+    for j in range(regions.shape[0]):
+        r = regions[j]
+        n = 0
+        for k in range(nbrs.shape[1]):
+            c = nbrs[base, k]
+            if c >= 0 and c != base and labels[c] == r:
+                i = n
+                while i > 0 and first[j, i - 1] > c:
+                    first[j, i] = first[j, i - 1]
+                    i -= 1
+                first[j, i] = c
+                n += 1
+        if n == 0 and entry[slot[j]] >= 0:
+            first[j, 0] = entry[slot[j]]
+            n = 1
+        counts[j] = n
+
+
+def region_row_views(mask: np.ndarray) -> list | None:
+    """The rows of the mask :func:`region_rows` made last on this thread, as one list of views
+    kept with it (a batch recognises its requests' masks as these very objects), or None when
+    ``mask`` is not that mask."""
+    starts = getattr(_REGIONS, "starts", None)
+    if starts is None or mask is not starts[0]:
+        return None
+    return starts[3]
+
+
+def known_starts(mask: np.ndarray):
+    """``(first, counts)`` of the mask :func:`region_rows` made last when ``mask`` is that very
+    (read-only) array: row j's start cells are ``first[j, :counts[j]]``; else None."""
+    starts = getattr(_REGIONS, "starts", None)
+    if starts is None:
+        return None
+    rows, first, counts = starts[:3]
+    if mask is not rows or mask.flags.writeable:
+        return None
+    return first, counts
+
+
+@njit(cache=True, nogil=True)
+def _reach_cells(allowed, first, counts, cols, T):
+    """The cells, ascending, that a path of T cells of robot i can enter: those of its region
+    (``allowed[i]``) within Chebyshev distance T - 1 of one of its start cells
+    (``first[i, :counts[i]]``), over every robot. A beam search reads its cell tables there only."""
+    R, n = allowed.shape
+    rows = n // cols
+    reach = max(T - 1, 0)
+    mark = np.zeros(n, dtype=np.bool_)
+    for i in range(R):
+        if counts[i] == 0:
+            continue
+        r_lo, r_hi = rows, -1
+        c_lo, c_hi = cols, -1
+        for j in range(counts[i]):
+            r, c = first[i, j] // cols, first[i, j] % cols
+            r_lo, r_hi = min(r_lo, r), max(r_hi, r)
+            c_lo, c_hi = min(c_lo, c), max(c_hi, c)
+        for r in range(max(0, r_lo - reach), min(rows, r_hi + reach + 1)):
+            for c in range(max(0, c_lo - reach), min(cols, c_hi + reach + 1)):
+                if allowed[i, r * cols + c]:
+                    mark[r * cols + c] = True
+    n_mark = 0
+    for c in range(n):
+        n_mark += mark[c]
+    out = np.empty(n_mark, dtype=np.int64)
+    k = 0
+    for c in range(n):
+        if mark[c]:
+            out[k] = c
+            k += 1
+    return out
 
 
 # ---------------------------------------------------------------------------- beam search
@@ -1026,7 +1196,7 @@ def _start_cells_into(nbrs, allowed, base, cols, out):
 
 @njit(cache=True, nogil=True)
 def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_paths, own_tab, sh_tab, stream, offsets,
-                 paths, lengths, own, gain, counts, prune=True):
+                 paths, lengths, own, gain, counts, prune=True, starts=None, n_starts=None):
     """Every alpha's beam search of robots i = 0 .. R - 1 of a round (one region ``allowed[i]``
     each) and the Shannon gain of each path: what :meth:`bapp.planners.SweepPlanner.plan`
     does for one robot, in one call that holds no lock.
@@ -1037,13 +1207,20 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
     (:func:`bapp.pcg.stream_state`) from draw ``offsets[i]`` on, one (T, N) block each in
     order, as its own planner would draw them (none for an empty region). Writes path k of
     robot i to ``paths[i, k, :lengths[i, k]]``, its own score to ``own[i, k]`` and its gain to
-    ``gain[i, k]`` (0 for an empty path): the numbers beam_search and shannon_gain return."""
+    ``gain[i, k]`` (0 for an empty path): the numbers beam_search and shannon_gain return.
+    ``starts``, ``n_starts``: robot i's start cells ``starts[i, :n_starts[i]]`` when known
+    (:func:`known_starts`); else the kernel finds them in ``allowed[i]``."""
     R, A = own_tab.shape
     K = nbrs.shape[1]
     first_buf = np.empty(K, dtype=np.int64)
     scratch = _inc_scratch(tabs.shape[2], T, W, K, K)  # at most K start cells
     for i in range(R):
-        nf = _start_cells_into(nbrs, allowed[i], base, cols, first_buf)
+        if n_starts is None:
+            nf = _start_cells_into(nbrs, allowed[i], base, cols, first_buf)
+        else:
+            nf = n_starts[i]
+            for j in range(nf):
+                first_buf[j] = starts[i, j]
         if nf == 0:
             for k in range(A):
                 lengths[i, k] = 0

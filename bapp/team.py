@@ -20,7 +20,7 @@ from numba import njit
 from .beliefs import mean_field_round
 from .config import RELOCATION_SCORES
 from .entropy import shannon
-from .search import Grid, allowed_cells, start_cells
+from .search import Grid, allowed_cells, region_rows, start_cells
 
 TWO_PI = 2.0 * math.pi
 
@@ -288,10 +288,9 @@ class RoundFrame:
         return allowed_cells(self.grid, self.labels == region, self.base)
 
     def allowed_rows(self, regions) -> np.ndarray:
-        """``allowed(regions[j])`` as row j of one (len(regions), cells) array, in one pass."""
-        rows = self.labels.ravel()[None, :] == np.asarray(regions, dtype=np.int64)[:, None]
-        rows[:, self.base] = False
-        return rows
+        """``allowed(regions[j])`` as row j of one read-only (len(regions), cells) array; the
+        rows' start cells are found on the way (:func:`bapp.search.region_rows`)."""
+        return region_rows(self.grid, self.labels, regions, self.base)
 
     def to_map(self, cells: np.ndarray) -> np.ndarray:
         """Flat window cells to flat map cells."""
@@ -307,20 +306,20 @@ def round_frame(grid: Grid, labels: np.ndarray, base, regions, T: int) -> RoundF
     (sector labels) around `base`: one pass over the map, then nothing that grows with it."""
     rows, cols = grid.rows, grid.cols
     br, bc = int(base[0]), int(base[1])
-    wanted = sorted(set(int(k) for k in regions))
-    n_lab = max(wanted) + 1 if wanted else 0
+    wanted = np.unique(np.asarray(regions, dtype=np.int64))
+    n_lab = int(wanted[-1]) + 1 if wanted.size else 0
     nearest = _nearest(labels, cols, br, bc, n_lab)
     r_lo, r_hi, c_lo, c_hi = br - 1, br + 1, bc - 1, bc + 1
     reach = max(int(T) - 1, 0)
-    for k in wanted:
-        # the start cells are the region's neighbours of the base, else its entry cell: all
-        # lie within the box of the base's neighbours, or are the entry cell
-        if nearest[k] < 0:
-            continue
-        er, ec = divmod(int(nearest[k]), cols)
-        for r, c in ((br - 1, bc - 1), (br + 1, bc + 1), (er, ec)):
-            r_lo, r_hi = min(r_lo, r - reach), max(r_hi, r + reach)
-            c_lo, c_hi = min(c_lo, c - reach), max(c_hi, c + reach)
+    # the start cells are the region's neighbours of the base, else its entry cell: all lie
+    # within the box of the base's neighbours, or are the entry cell; a region with an entry
+    # cell widens the window by the reach around both
+    entry = nearest[wanted[wanted >= 0]] if wanted.size else nearest[:0]
+    entry = entry[entry >= 0]
+    if entry.size:
+        er, ec = np.divmod(entry, cols)
+        r_lo, r_hi = min(br - 1, int(er.min())) - reach, max(br + 1, int(er.max())) + reach
+        c_lo, c_hi = min(bc - 1, int(ec.min())) - reach, max(bc + 1, int(ec.max())) + reach
     r0, r1 = max(0, r_lo), min(rows, r_hi + 1)
     c0, c1 = max(0, c_lo), min(cols, c_hi + 1)
     if (r0, r1, c0, c1) == (0, rows, 0, cols):
