@@ -821,65 +821,74 @@ def _beam_kernel_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, 
 
 @njit(cache=True, nogil=True)
 def _inc_scratch(n_cells, T, W, K, n_first):
-    """The per-cell scratch of :func:`_beam_inc` for searches of up to n_first start cells:
-    each cell's series row slot (-1: none), the path marks (tags below the counter never
-    match again), the running tag counter, and the rows (coefficients, max(r, q), s_c and the
-    cell of each). A search leaves the slots and marks as it found them, so one scratch
+    """The scratch of :func:`_beam_inc` for searches of up to n_first start cells.
+
+    Per cell: each cell's series row slot (-1: none), the path marks (tags below the counter
+    never match again), the running tag counter, and the rows (coefficients, max(r, q), s_c and
+    the cell of each). A search leaves the slots and marks as it found them, so one scratch
     serves every search of a batch without an O(cells) reset each (a 500-robot round on a
-    large map: 3,500 searches of a 36,000-cell window)."""
+    large map: 3,500 searches of a 36,000-cell window). Then the per-search arrays
+    (:func:`_beam_work`), made once: the 30-odd arrays a search used to allocate were half of
+    such a round's kernel time, and their allocations did not shorten on two threads (measured)."""
     cap = min(n_cells, W * K * T + n_first)
     return (np.full(n_cells, -1, dtype=np.int32), np.full(n_cells, -1, dtype=np.int64), np.zeros(1, dtype=np.int64),
-            np.empty((cap, SERIES_TERMS)), np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64))
+            np.empty((cap, SERIES_TERMS)), np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64),
+            _beam_work(T, W, K, n_first))
+
+
+@njit(cache=True, nogil=True)
+def _beam_work(T, W, K, n_first):
+    """The arrays one beam search of :func:`_beam_inc` works in, for up to n_first start cells:
+    the beam and the next one (cells, hashes, running state, series coefficients), the
+    candidates (_step_arrays, the two-pass brackets, _select_scratch), and the tables of the
+    parents' and children's cell sets. A search sets every value it reads; the stamped tables,
+    c_wait and shared, which it reads before it sets them, it clears first."""
+    M = SERIES_TERMS
+    max_cand = max(W * K, n_first)
+    size_set = 16
+    while size_set < 2 * W:
+        size_set *= 2
+    size_child = 16
+    while size_child < 2 * max_cand:
+        size_child *= 2
+    nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel = _step_arrays(W, T, max_cand)
+    return (np.empty((W, T), dtype=np.int64), np.empty(W, dtype=np.int64), nb_beam, nb_hash, c_parent, c_cell,
+            c_hash, c_score, c_key, sel, np.empty((W, 4)), np.empty((W, M)), np.empty((W, 4)), np.empty((W, M)),
+            np.empty(1, dtype=np.int64), np.empty(T, dtype=np.int64), np.empty(max_cand), np.empty(max_cand),
+            np.zeros(max_cand, dtype=np.bool_), np.empty(max_cand), np.empty(max_cand),
+            np.empty(max_cand, dtype=np.int64), _select_scratch(max_cand, W), np.empty(size_set, dtype=np.int64),
+            np.empty(size_set, dtype=np.int64), np.zeros(size_set, dtype=np.int64), np.zeros(W, dtype=np.bool_),
+            np.empty(size_child, dtype=np.int64), np.zeros(size_child, dtype=np.int64))
 
 
 @njit(cache=True, nogil=True)
 def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_path, log_s1, ent_p0, r, q,
               cterm, counts, scratch, prune):
-    """:func:`_beam_kernel_inc` in the caller's scratch (:func:`_inc_scratch`); ``prune``: as
-    :data:`PRUNE`."""
+    """:func:`_beam_kernel_inc` in the caller's scratch (:func:`_inc_scratch`, made for at
+    least ``first.shape[0]`` start cells and these T and W); ``prune``: as :data:`PRUNE`."""
     if counts.shape[0] < 4:  # the kernel writes four counters (numba does not check bounds)
         raise ValueError("counts must hold 4 entries (see bapp.search.RESCORED)")
     M = SERIES_TERMS
     K = nbrs.shape[1]
-    max_cand = max(W * K, first.shape[0])
-    beam = np.empty((W, T), dtype=np.int64)
-    beam_hash = np.empty(W, dtype=np.int64)
-    nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel = _step_arrays(W, T, max_cand)
-    # running state per beam entry, and the next beam's
-    st = np.empty((W, 4))  # log S, sum H(p^0), sum cterm, max(r, q)
-    coef = np.empty((W, M))
-    nst = np.empty((W, 4))
-    ncoef = np.empty((W, M))
     # series rows of the cells met, filled on first use (slot -1: not yet); no more cells can be
     # met than candidates are made. s_cell: s_c = exp(ln s_c) of each row's cell
-    slot, on_path, tag_box, rows, rhos, s_cell, row_cell = scratch
+    slot, on_path, tag_box, rows, rhos, s_cell, row_cell, work = scratch
+    (beam, beam_hash, nb_beam, nb_hash, c_parent, c_cell, c_hash, c_score, c_key, sel,
+     st, coef, nst, ncoef, buf, buf_path, c_lo, c_hi, c_wait, c_S, c_rho, live, sel_work,
+     set_hash, set_first, set_stamp, shared, child_hash, child_stamp) = work
+    # st, nst: the running state per beam entry, and the next beam's (log S, sum H(p^0), sum
+    # cterm, max(r, q)); coef, ncoef: their series coefficients. Two-pass scoring (_bracket,
+    # _prune): each candidate's bracket, whether its series is still to come (with its S and
+    # max(r, q) for it), the candidates that may be kept, and a table of the parents' cell sets
+    # (a slot stamped with the step is filled): the stamps and flags start cleared
+    c_wait[:] = False
+    set_stamp[:] = 0
+    shared[:] = False
+    child_stamp[:] = 0
+    sel_work[4][:] = 0
     n_rows = 0
     tag = tag_box[0]
-    buf = np.empty(1, dtype=np.int64)
-    buf_path = np.empty(T, dtype=np.int64)
-    # two-pass scoring (_bracket, _prune): each candidate's bracket, whether its series is
-    # still to come (with its S and max(r, q) for it), the candidates that may be kept, and a
-    # table of the parents' cell sets (a slot stamped with the step is filled: never cleared)
-    c_lo = np.empty(max_cand)
-    c_hi = np.empty(max_cand)
-    c_wait = np.zeros(max_cand, dtype=np.bool_)
-    c_S = np.empty(max_cand)
-    c_rho = np.empty(max_cand)
-    live = np.empty(max_cand, dtype=np.int64)
-    sel_work = _select_scratch(max_cand, W)
-    size = 16
-    while size < 2 * W:
-        size *= 2
-    set_mask = size - 1
-    set_hash = np.empty(size, dtype=np.int64)
-    set_first = np.empty(size, dtype=np.int64)
-    set_stamp = np.zeros(size, dtype=np.int64)
-    shared = np.zeros(W, dtype=np.bool_)
-    size = 16
-    while size < 2 * max_cand:
-        size *= 2
-    child_hash = np.empty(size, dtype=np.int64)
-    child_stamp = np.zeros(size, dtype=np.int64)
+    set_mask = set_hash.shape[0] - 1
     keys = _keys_start(noise, stream)
     n_beam = 0
     length = 0
@@ -1214,6 +1223,7 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
     K = nbrs.shape[1]
     first_buf = np.empty(K, dtype=np.int64)
     scratch = _inc_scratch(tabs.shape[2], T, W, K, K)  # at most K start cells
+    noise_buf = np.empty((1, max(W * K, K)))  # a search's row of tie-break keys
     for i in range(R):
         if n_starts is None:
             nf = _start_cells_into(nbrs, allowed[i], base, cols, first_buf)
@@ -1227,9 +1237,9 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
                 own[i, k] = 0.0
                 gain[i, k] = 0.0
             continue
-        first = first_buf[:nf].copy()
-        n_keys = max(W * K, nf)
-        noise = np.empty((1, n_keys))
+        first = first_buf[:nf]
+        n_keys = max(W * K, nf)  # W K: a region has at most K start cells
+        noise = noise_buf
         g0 = sh_tab[i]
         for k in range(A):
             st = pcg.advanced(stream, offsets[i] + k * T * n_keys)
