@@ -173,12 +173,7 @@ def region_rows(grid: Grid, labels: np.ndarray, regions, base: int) -> np.ndarra
     first = np.empty((R, nbrs.shape[1]), dtype=np.int64)
     counts = np.zeros(R, dtype=np.int64)
     if R:
-        uniq, slot = np.unique(reg, return_inverse=True)
-        slot = slot.astype(np.int64).ravel()
-        order = np.argsort(slot, kind="stable").astype(np.int64)  # robots by region
-        ptr = np.zeros(uniq.size + 1, dtype=np.int64)
-        np.cumsum(np.bincount(slot, minlength=uniq.size), out=ptr[1:])
-        entry = np.full(uniq.size, -1, dtype=np.int64)
+        uniq, slot, order, ptr, entry = _region_index(reg)
         cols = grid.cols
         # the next call clears what this one sets, from the same (copied) description
         flat = local.mask.take(R * n, lambda buf: _region_mark(lab, uniq, order, ptr, base, cols, n, buf, False, entry))
@@ -191,6 +186,36 @@ def region_rows(grid: Grid, labels: np.ndarray, regions, base: int) -> np.ndarra
     rows.flags.writeable = False
     local.starts = (rows, first, counts, list(rows))
     return rows
+
+
+@njit(cache=True, nogil=True)
+def _region_index(regions):
+    """The distinct regions ascending (uniq), each robot's index among them (slot), the robots
+    by region (order: robots ``order[ptr[s]:ptr[s + 1]]`` have region ``uniq[s]``, in robot
+    order), and each region's entry cell, -1 until :func:`_region_mark` finds it."""
+    R = regions.shape[0]
+    by = np.argsort(regions, kind="mergesort")  # stable: robots in order within a region
+    n_u = 0
+    for i in range(R):
+        if i == 0 or regions[by[i]] != regions[by[i - 1]]:
+            n_u += 1
+    uniq = np.empty(n_u, dtype=np.int64)
+    slot = np.empty(R, dtype=np.int64)
+    ptr = np.zeros(n_u + 1, dtype=np.int64)
+    s = -1
+    for i in range(R):
+        j = by[i]
+        if i == 0 or regions[j] != regions[by[i - 1]]:
+            s += 1
+            uniq[s] = regions[j]
+        slot[j] = s
+        ptr[s + 1] += 1
+    for s in range(n_u):
+        ptr[s + 1] += ptr[s]
+    order = np.empty(R, dtype=np.int64)
+    for i in range(R):
+        order[i] = by[i]
+    return uniq, slot, order, ptr, np.full(n_u, -1, dtype=np.int64)
 
 
 @njit(cache=True, nogil=True)
