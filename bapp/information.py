@@ -290,6 +290,37 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="
                       log_path, failure_model)
 
 
+def _key_terms(gamma, objective, alpha, failure_model):
+    """What _tables_unchecked derives from a key before its loops: (prelec, code, alpha, beta,
+    ln(1 - gamma) per step, log_path)."""
+    beta = _BETA.get(alpha)
+    if beta is None:
+        beta = _BETA.setdefault(alpha, float(_entropy.prelec_beta(alpha)))
+    code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
+    if failure_model == "per_path":
+        log1m_gamma, log_path = 0.0, math.log1p(-gamma)
+    else:
+        log1m_gamma, log_path = math.log1p(-gamma), 0.0
+    return objective == "be_prior" and alpha != 1.0, code, float(alpha), beta, log1m_gamma, log_path
+
+
+@njit(cache=True, nogil=True)
+def _stack_into(p_flat, log1m_lam, prelec, codes, alphas, betas, log1m_gammas, keys, tabs, cells):
+    """The tables of keys ``keys`` (indices into the per-key arrays and rows of ``tabs``) at
+    ``cells``, as _tables_unchecked(out=tabs[g], cells=cells) writes them, in one call."""
+    ent_p = np.empty(p_flat.shape[0])
+    for i in range(keys.shape[0]):
+        g = keys[i]
+        p = tabs[g, 0]
+        if prelec[g]:
+            _prelec_into(p_flat, alphas[g], betas[g], p, cells)
+        else:
+            for c in range(p_flat.shape[0]):
+                p[c] = p_flat[c]
+        _fill_tables(p, log1m_lam, log1m_gammas[g], codes[g], alphas[g], betas[g], tabs[g, 1], ent_p, tabs[g, 2],
+                     tabs[g, 3], tabs[g, 4], tabs[g, 5], cells)
+
+
 class TableCache:
     """Cell tables of one belief for every (gamma, objective, alpha, failure model) asked, shared by threads.
 
@@ -352,6 +383,26 @@ class TableCache:
                     tabs[g, j] = row
                 log_paths[g] = t.log_path
         todo = [g for g, t in enumerate(have) if t is None]
+        if cells is not None:  # not cached: one compiled call per thread, no per-key Python
+            terms = [_key_terms(*k) for k in keys]
+            arrays = [np.array([t[j] for t in terms], dtype=dt)
+                      for j, dt in enumerate((np.bool_, np.int64, np.float64, np.float64, np.float64))]
+            for g in todo:
+                log_paths[g] = terms[g][5]
+            p_flat = np.ascontiguousarray(belief, dtype=np.float64)
+            parts = np.array_split(np.asarray(todo, dtype=np.int64), max(1, min(int(threads), len(todo))))
+
+            def run(part):
+                _stack_into(p_flat, l1, *arrays, part, tabs, cells)
+
+            if len(parts) >= 2:
+                from concurrent.futures import ThreadPoolExecutor
+
+                with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+                    list(pool.map(run, parts))
+            else:
+                run(parts[0])
+            return tabs, log_paths
 
         def make(g):
             return _tables_unchecked(belief, lethality, *keys[g], log1m_lam=l1, out=tabs[g], cells=cells)
