@@ -55,14 +55,23 @@ _ARRIVED = [0, signal.SIGINT]  # signals seen by the raising handlers; the last 
 #: ignored on calling ctypes callback function") and LLVM then reads a buffer that was never
 #: filled: a make test run saw bapp-run die with SIGSEGV from a Ctrl-C that landed there
 _NATIVE_CALLBACKS = f"{os.sep}llvmlite{os.sep}binding{os.sep}"
+#: the standard library's weak containers, whose clean-up callbacks run when a key or value dies
+#: (concurrent.futures keeps its worker threads in a WeakKeyDictionary: each planning pool's
+#: threads are removed from it in such a callback, often on the main thread)
+_WEAK_CALLBACKS = {f"{os.sep}weakref.py": ("remove", "_remove", "__call__"), f"{os.sep}_weakrefset.py": ("_remove",)}
 
 
 def _in_finalizer(frame) -> bool:
-    """Whether ``frame`` runs inside an object's ``__del__``, or inside a callback that native
-    code made into llvmlite's binding (at any depth): where a raised exception is dropped."""
+    """Whether ``frame`` runs inside an object's ``__del__``, a weak container's clean-up
+    callback, or a callback that native code made into llvmlite's binding (at any depth):
+    where a raised exception is dropped."""
     while frame is not None:
-        if frame.f_code.co_name == "__del__" or _NATIVE_CALLBACKS in frame.f_code.co_filename:
+        code = frame.f_code
+        if code.co_name == "__del__" or _NATIVE_CALLBACKS in code.co_filename:
             return True
+        for tail, names in _WEAK_CALLBACKS.items():
+            if code.co_filename.endswith(tail) and code.co_name in names:
+                return True
         frame = frame.f_back
     return False
 
@@ -78,8 +87,9 @@ def _raise(exc_type, signum, frame):
     _ARRIVED[0] += 1
     _ARRIVED[1] = signum
     if _in_finalizer(frame):
-        # Python prints and drops an exception raised in __del__ ("Exception ignored in ..."): a
-        # signal landing while a finalizer runs (numba's LLVM objects are disposed in one) would
+        # Python prints and drops an exception raised in __del__ or a weakref callback
+        # ("Exception ignored in ..."): a signal landing while a finalizer runs (numba's LLVM
+        # objects are disposed in one; a thread pool's threads leave a WeakKeyDictionary in one) would
         # leave a traceback on stderr and only the count above; in an LLVM callback it crashes
         # the process. Send it again once the finalizer or callback has returned (a few
         # bytecodes later), where it is raised as usual.

@@ -255,3 +255,45 @@ def test_a_signal_inside_a_finalizer_is_raised_after_it(monkeypatch, sig, exc):
     assert ran == [sum(range(20000))]  # the finalizer ran to its end
     assert dropped == []
     assert interrupts.arrivals() - before == 2  # seen in the finalizer, then raised
+
+
+
+@pytest.mark.parametrize("container", ["WeakKeyDictionary", "WeakSet"])
+def test_a_signal_inside_a_weak_containers_callback_is_sent_again_not_raised(monkeypatch, container):
+    """A thread pool's worker threads leave concurrent.futures' WeakKeyDictionary in a weakref
+    callback, often on the main thread: a SIGINT landing there printed "Exception ignored in
+    <function WeakKeyDictionary...remove>" and a traceback (a threads=2 interrupt test caught
+    it). The handler sends the signal again instead, as in a finalizer."""
+    import weakref
+
+    frames = []
+
+    class Spy(dict):  # the container's storage: its deletion runs inside the clean-up callback
+        def __delitem__(self, k):
+            frames.append(sys._getframe().f_back)
+            super().__delitem__(k)
+
+    class Spyset(set):
+        def discard(self, k):
+            frames.append(sys._getframe().f_back)
+            super().discard(k)
+
+    class Key:
+        pass
+
+    weak = getattr(weakref, container)()
+    key = Key()
+    if container == "WeakSet":
+        weak.data = Spyset()
+        weak.add(key)
+    else:
+        weak.data = Spy()
+        weak[key] = 1
+    del key  # the callback runs now, on this thread
+    assert len(frames) == 1
+    resent = []
+    monkeypatch.setattr(interrupts, "_redeliver_later", resent.append)
+    interrupts._raise_interrupt(signal.SIGINT, frames[0])  # returns: nothing raised
+    assert resent == [signal.SIGINT]
+    with pytest.raises(KeyboardInterrupt):
+        interrupts._raise_interrupt(signal.SIGINT, sys._getframe())
