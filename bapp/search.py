@@ -158,8 +158,12 @@ def region_rows(grid: Grid, labels: np.ndarray, regions, base: int) -> np.ndarra
     than by a scan of the whole window per robot in the batch kernel (10 of its 23 ms in that
     round). :func:`known_starts` gives the start cells back for the mask just made.
     """
-    lab = np.array(labels, dtype=np.int64).ravel()  # a copy: clearing its cells later reads it
-    reg = np.array(regions, dtype=np.int64).ravel()
+    lab_in, reg_in = np.asarray(labels), np.asarray(regions)
+    for key, a in (("labels", lab_in), ("regions", reg_in)):
+        if a.size and not (np.issubdtype(a.dtype, np.integer) or a.dtype == np.bool_):
+            raise ValueError(f"{key} must be integer sector labels; got dtype {a.dtype}")
+    lab = np.array(lab_in, dtype=np.int64).ravel()  # a copy: clearing its cells later reads it
+    reg = np.array(reg_in, dtype=np.int64).ravel()
     if lab.shape != (grid.n_cells,):
         raise ValueError(f"labels must hold the grid's {grid.n_cells} cells; got {np.shape(labels)}")
     if not 0 <= int(base) < grid.n_cells:
@@ -175,9 +179,12 @@ def region_rows(grid: Grid, labels: np.ndarray, regions, base: int) -> np.ndarra
     if R:
         uniq, slot, order, ptr, entry = _region_index(reg)
         cols = grid.cols
+        lo, hi = int(uniq[0]), int(uniq[-1])  # Python ints: no overflow for labels near the int64 ends
+        dense = hi - lo < 4 * (uniq.size + n)  # a table of the labels' span, else a binary search
         # the next call clears what this one sets, from the same (copied) description
-        flat = local.mask.take(R * n, lambda buf: _region_mark(lab, uniq, order, ptr, base, cols, n, buf, False, entry))
-        _region_mark(lab, uniq, order, ptr, base, cols, n, flat, True, entry)
+        flat = local.mask.take(R * n, lambda buf: _region_mark(lab, uniq, order, ptr, base, cols, n, buf, False, entry,
+                                                               dense))
+        _region_mark(lab, uniq, order, ptr, base, cols, n, flat, True, entry, dense)
         local.mask.seal()
         _region_starts(lab, reg, slot, entry, nbrs, base, first, counts)
     else:
@@ -219,17 +226,15 @@ def _region_index(regions):
 
 
 @njit(cache=True, nogil=True)
-def _region_mark(labels, uniq, order, ptr, base, cols, n, flat, value, entry):
+def _region_mark(labels, uniq, order, ptr, base, cols, n, flat, value, entry, dense):
     """Set ``flat[j * n + c] = value`` for every cell c other than the base labelled with robot
     j's region (robots ``order[ptr[s]:ptr[s + 1]]`` have region ``uniq[s]``, ascending and
     distinct). Setting (value True) also finds each region's entry cell, ``entry[s]`` (-1 on
     entry): its lowest cell of least squared distance to the base, as _start_cells_into scans
-    for it."""
+    for it. ``dense``: look the labels up in a table of their span (else a binary search)."""
     n_u = uniq.shape[0]
     lo, hi = uniq[0], uniq[n_u - 1]
-    span = hi - lo + 1
-    dense = span <= 4 * (n_u + labels.shape[0])
-    lut = np.full(span if dense else 0, -1, dtype=np.int64)
+    lut = np.full(hi - lo + 1 if dense else 0, -1, dtype=np.int64)
     if dense:
         for s in range(n_u):
             lut[uniq[s] - lo] = s

@@ -28,8 +28,9 @@ def _labels(rng, rows, cols, kind):
         base = (int(rng.integers(0, rows)), int(rng.integers(0, cols)))
         return team.sectors((rows, cols), base, int(rng.integers(1, 30))), base
     base = (int(rng.integers(0, rows)), int(rng.integers(0, cols)))
-    if kind == "sparse":  # labels far apart: the binary-search route of _region_mark
-        return rng.choice(np.array([-7, 3, 10**9, -(10**9)]), size=(rows, cols)), base
+    if kind == "sparse":  # labels far apart, up to the int64 ends: the binary-search route of _region_mark
+        big = np.iinfo(np.int64)
+        return rng.choice(np.array([-7, 3, 10**9, -(10**9), big.max, big.min]), size=(rows, cols)), base
     return rng.integers(-1, 6, size=(rows, cols)), base
 
 
@@ -211,3 +212,16 @@ def test_tables_at_some_cells_are_the_whole_tables_there_and_are_not_cached():
             assert log_paths[g] == whole.log_path
     with pytest.raises(ValueError, match="cells needs out"):
         _tables_unchecked(belief, lam, 0.05, "shannon", 1.0, cells=cells)
+
+
+def test_region_rows_refuse_labels_and_regions_that_are_not_integers():
+    grid = Grid(4, 4)
+    labels = np.zeros((4, 4), dtype=np.int64)
+    with pytest.raises(ValueError, match="labels must be integer sector labels; got dtype float64"):
+        search.region_rows(grid, labels.astype(float) + 0.5, [0], 5)
+    with pytest.raises(ValueError, match="regions must be integer sector labels; got dtype float64"):
+        search.region_rows(grid, labels, [0.5], 5)
+    with pytest.raises(ValueError, match="labels must hold the grid's 16 cells"):
+        search.region_rows(grid, labels[:3], [0], 5)
+    with pytest.raises(ValueError, match=r"base must be a flat cell index in \[0, 16\)"):
+        search.region_rows(grid, labels, [0], 16)
