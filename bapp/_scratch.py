@@ -9,7 +9,9 @@ buffer avoids both.
 Reuse must never change an array somebody still reads: a caller may keep a request's mask or
 a cached table after the round. So the buffer is handed out again only when no array made
 from it is alive (numpy's views keep a reference to the array that owns their memory, so its
-reference count says so); otherwise a new one is made and the old one is left to its holders.
+reference count says so: the count is compared with the one read when the buffer was made and
+nothing else held it, so no interpreter's own count of references is assumed); otherwise a new
+one is made and the old one is left to its holders.
 """
 
 from __future__ import annotations
@@ -30,17 +32,19 @@ class Reusable:
     def __init__(self):
         self._lock = threading.Lock()
         self._buf: np.ndarray | None = None
+        self._alone = 0  # the buffer's reference count when no view of it is alive
 
     def take(self, shape, dtype) -> np.ndarray:
         dtype = np.dtype(dtype)
         nbytes = math.prod(shape) * dtype.itemsize
         with self._lock:
             buf = self._buf
-            # references when nothing else holds it: self._buf, the name buf, getrefcount's argument
-            if buf is None or buf.nbytes < nbytes or sys.getrefcount(buf) > 3:
+            if buf is None or buf.nbytes < nbytes or sys.getrefcount(buf) > self._alone:
                 # a quarter to spare when it grows: a window a few cells larger fits next time
                 size = nbytes if buf is None or buf.nbytes >= nbytes else nbytes + nbytes // 4
                 buf = self._buf = np.empty(max(size, 1), dtype=np.uint8)
+                # its count now, with nothing else holding it, read the way it is read above
+                self._alone = sys.getrefcount(buf)
             return buf[:nbytes].view(dtype).reshape(shape)
 
 
@@ -58,14 +62,16 @@ class ZeroedMask:
     def __init__(self):
         self._lock = threading.Lock()
         self._buf: np.ndarray | None = None
+        self._alone = 0
         self._undo = None
 
     def take(self, size: int, undo) -> np.ndarray:
         with self._lock:
             buf = self._buf
-            if buf is None or buf.size < size or sys.getrefcount(buf) > 3:
+            if buf is None or buf.size < size or sys.getrefcount(buf) > self._alone:
                 grown = size if buf is None or buf.size >= size else size + size // 4
                 buf = self._buf = np.zeros(max(grown, 1), dtype=np.bool_)
+                self._alone = sys.getrefcount(buf)  # as in Reusable.take
             else:
                 buf.flags.writeable = True
                 if self._undo is not None:
