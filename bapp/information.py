@@ -247,6 +247,21 @@ def _log1m_lam(lam_flat) -> np.ndarray:
 _BETA: dict = {}
 
 
+def _key_terms(gamma, objective, alpha, failure_model):
+    """What a table's key (malfunction, objective, alpha, failure model) sets before its loops:
+    (prelec, code, alpha, beta, ln(1 - gamma) per step, log_path). prelec: p is weighted
+    (be_prior at alpha != 1); code: the entropy of be_literal at alpha != 1, else Shannon's."""
+    beta = _BETA.get(alpha)
+    if beta is None:
+        beta = _BETA.setdefault(alpha, float(_entropy.prelec_beta(alpha)))
+    code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
+    if failure_model == "per_path":  # safe cells never fail; S as a whole carries the malfunction
+        log1m_gamma, log_path = 0.0, math.log1p(-gamma)
+    else:
+        log1m_gamma, log_path = math.log1p(-gamma), 0.0
+    return objective == "be_prior" and alpha != 1.0, code, float(alpha), beta, log1m_gamma, log_path
+
+
 def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="per_step",
                       log1m_lam=None, out=None, cells=None) -> CellTables:
     """The tables of :func:`cell_tables` on validated flat inputs; ``log1m_lam``, when given, is
@@ -257,27 +272,20 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="
     such tables are for a reader that reads nothing else (the batch kernel)."""
     if cells is not None and out is None:
         raise ValueError("cells needs out: tables of some cells only are written into a caller's rows")
-    beta = _BETA.get(alpha)
-    if beta is None:
-        beta = _BETA.setdefault(alpha, float(_entropy.prelec_beta(alpha)))
+    prelec, code, _, beta, log1m_gamma, log_path = _key_terms(gamma, objective, alpha, failure_model)
     if out is not None:
         p = out[0]
-        if objective == "be_prior" and alpha != 1.0:
+        if prelec:
             _prelec_into(np.ascontiguousarray(p_flat, dtype=np.float64), alpha, beta, p, cells)
         else:
             p[:] = p_flat
-    elif objective == "be_prior" and alpha != 1.0:
+    elif prelec:
         p = np.empty(len(p_flat))
         _prelec_into(np.ascontiguousarray(p_flat, dtype=np.float64), alpha, beta, p)
     else:
         p = np.ascontiguousarray(p_flat, dtype=np.float64)
-    code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
     if log1m_lam is None:
         log1m_lam = _log1m_lam(lam_flat)
-    if failure_model == "per_path":  # safe cells never fail; S as a whole carries the malfunction
-        log1m_gamma, log_path = 0.0, math.log1p(-gamma)
-    else:
-        log1m_gamma, log_path = math.log1p(-gamma), 0.0
     n = p.shape[0]
     ent_p = np.empty(n)
     if out is not None:
@@ -288,20 +296,6 @@ def _tables_unchecked(p_flat, lam_flat, gamma, objective, alpha, failure_model="
     _fill_tables(p, log1m_lam, log1m_gamma, code, alpha, beta, log_s1, ent_p, ent_p0, r, q, cterm, cells)
     return CellTables(p, log1m_lam, log1m_gamma, log_s1, ent_p, ent_p0, r, q, cterm, code, alpha, beta,
                       log_path, failure_model)
-
-
-def _key_terms(gamma, objective, alpha, failure_model):
-    """What _tables_unchecked derives from a key before its loops: (prelec, code, alpha, beta,
-    ln(1 - gamma) per step, log_path)."""
-    beta = _BETA.get(alpha)
-    if beta is None:
-        beta = _BETA.setdefault(alpha, float(_entropy.prelec_beta(alpha)))
-    code = _ENT_BEHAVIORAL if (objective == "be_literal" and alpha != 1.0) else _ENT_SHANNON
-    if failure_model == "per_path":
-        log1m_gamma, log_path = 0.0, math.log1p(-gamma)
-    else:
-        log1m_gamma, log_path = math.log1p(-gamma), 0.0
-    return objective == "be_prior" and alpha != 1.0, code, float(alpha), beta, log1m_gamma, log_path
 
 
 @njit(cache=True, nogil=True)

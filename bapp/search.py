@@ -141,7 +141,6 @@ def allowed_cells(grid: Grid, region: np.ndarray | None, base: int) -> np.ndarra
     return allowed
 
 
-
 #: per thread: ``starts``, the last mask :func:`region_rows` made there, its rows' start cells
 #: and its row views, (mask, first, counts, views); ``mask``, the memory it fills (bapp._scratch)
 _REGIONS = threading.local()
@@ -186,10 +185,11 @@ def region_rows(grid: Grid, labels: np.ndarray, regions, base: int) -> np.ndarra
                                                                dense))
         _region_mark(lab, uniq, order, ptr, base, cols, n, flat, True, entry, dense)
         local.mask.seal()
-        _region_starts(lab, reg, slot, entry, nbrs, base, first, counts)
     else:
         flat = np.zeros(0, dtype=np.bool_)
     rows = flat.reshape(R, n)
+    if R:
+        _region_starts(rows, slot, entry, nbrs, base, first, counts)
     rows.flags.writeable = False
     local.starts = (rows, first, counts, list(rows))
     return rows
@@ -262,21 +262,12 @@ def _region_mark(labels, uniq, order, ptr, base, cols, n, flat, value, entry, de
 
 
 @njit(cache=True, nogil=True)
-def _region_starts(labels, regions, slot, entry, nbrs, base, first, counts):
-    """Each robot's start cells (:func:`start_cells` of its row): the region's neighbours of
-    the base, ascending, else the region's entry cell ``entry[slot[j]]`` if it has one."""
-    for j in range(regions.shape[0]):
-        r = regions[j]
-        n = 0
-        for k in range(nbrs.shape[1]):
-            c = nbrs[base, k]
-            if c >= 0 and c != base and labels[c] == r:
-                i = n
-                while i > 0 and first[j, i - 1] > c:
-                    first[j, i] = first[j, i - 1]
-                    i -= 1
-                first[j, i] = c
-                n += 1
+def _region_starts(rows, slot, entry, nbrs, base, first, counts):
+    """Each robot's start cells (:func:`start_cells` of its row ``rows[j]``): the region's
+    neighbours of the base, ascending, else the region's entry cell ``entry[slot[j]]`` if it
+    has one (found by :func:`_region_mark`, not by a scan of the row)."""
+    for j in range(rows.shape[0]):
+        n = _base_neighbours_into(nbrs, rows[j], base, first[j])
         if n == 0 and entry[slot[j]] >= 0:
             first[j, 0] = entry[slot[j]]
             n = 1
@@ -1206,8 +1197,8 @@ def _beam_kernel(T, W, revisit, tie_rel, closed_form, first, nbrs, allowed, nois
 
 
 @njit(cache=True, nogil=True)
-def _start_cells_into(nbrs, allowed, base, cols, out):
-    """:func:`start_cells` of one region written to ``out``; returns how many."""
+def _base_neighbours_into(nbrs, allowed, base, out):
+    """The region's neighbours of the base, ascending, written to ``out``; returns how many."""
     n = 0
     for k in range(nbrs.shape[1]):
         c = nbrs[base, k]
@@ -1218,6 +1209,13 @@ def _start_cells_into(nbrs, allowed, base, cols, out):
                 j -= 1
             out[j] = c
             n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _start_cells_into(nbrs, allowed, base, cols, out):
+    """:func:`start_cells` of one region written to ``out``; returns how many."""
+    n = _base_neighbours_into(nbrs, allowed, base, out)
     if n > 0:
         return n
     br, bc = base // cols, base % cols
