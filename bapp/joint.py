@@ -292,7 +292,14 @@ def _times_ratio(prod, logacc, rho, fm, one):
     """(prod, logacc) after one factor's likelihood ratio rho (to the power fm unless ``one``):
     the product stays within 1e+-150, its overflow going to the log sum; a ratio beyond that
     range (or past overflow) goes to the log sum whole, so prod stays finite."""
-    t = rho if one else rho ** fm
+    if one:
+        t = rho
+    elif fm == 2.0:  # two and three identical outcomes: products, not pow (a sixth of a sweep's time)
+        t = rho * rho
+    elif fm == 3.0:
+        t = rho * rho * rho
+    else:
+        t = rho ** fm
     if 1e-150 < t < 1e150:
         prod *= t
         if prod > 1e150 or prod < 1e-150:
@@ -474,6 +481,13 @@ def _gibbs_core(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, c
                         if omr >= 0.0:
                             omS[f] += S[f] * omr
                             S[f] *= co[e, jn]
+                        elif -(S[f] * omr) <= 0.5 * omS[f]:
+                            # S grows, and 1 - S falls by S (r - 1) to at least half of it: the
+                            # difference then scales the rounding of its terms by at most 3, so
+                            # no exponential is needed either (exp and expm1 here took a tenth
+                            # of the sampler's time); a larger fall is taken afresh from fin
+                            omS[f] += S[f] * omr
+                            S[f] *= co[e, jn]
                         else:
                             S[f] = math.exp(fin[f])
                             omS[f] = -math.expm1(fin[f])
@@ -496,6 +510,11 @@ def _gibbs_core(lp1, lp0, fptr, fcell, fla, flb, fconst, ffailed, fmult, cptr, c
                             # S shrinks by the entry's factor: 1 - S grows by S (1 - r), a sum of
                             # non-negative terms, so no exponential is needed (the resync every
                             # 16 sweeps bounds the rounding this accumulates)
+                            omS[f] += S[f] * omr
+                            S[f] *= co[e, jn]
+                        elif not hard_e[e] and -(S[f] * omr) <= 0.5 * omS[f]:
+                            # S grows by the entry's factor and 1 - S falls by S (r - 1) to at
+                            # least half of it (the soft route's rule, the same arithmetic)
                             omS[f] += S[f] * omr
                             S[f] *= co[e, jn]
                         else:

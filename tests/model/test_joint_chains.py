@@ -454,3 +454,90 @@ def test_every_conditional_the_sampler_reports_is_the_exact_one():
                 prev = states[s]
     assert checked > 500 and far >= 2 and strong >= 8, (checked, far, strong)
     assert worst < 1e-11, worst
+
+
+def test_conditionals_stay_exact_across_many_flips_and_resyncs():
+    """Between its resyncs (every 16 sweeps) the sampler carries each failure's S and 1 - S
+    forward by products at every flip: when S shrinks, and when it grows and 1 - S falls to no
+    less than half (a larger fall is taken afresh from the log sum). Outcomes repeated two and
+    three times take products instead of pow. Over 64 sweeps of chains that flip often (a flip of
+    a cell to safe is where S grows), with malfunctions of 0.05 and 1e-6, every conditional the
+    sampler reports stays within 1e-11 of min(p, 1 - p) of the one written out in plain Python."""
+    import bapp.joint as joint
+
+    rng = np.random.default_rng(21)
+    worst, checked, to_safe, repeated = 0.0, 0, 0, set()
+    for case in range(16):
+        rows, cols = 2, int(rng.integers(3, 5))
+        prior = rng.uniform(0.2, 0.8, rows * cols)
+        jb = JointBelief(prior.reshape(rows, cols), exact_max=0)
+        # a robot that almost never malfunctions: with every cell safe, 1 - S is about 1e-6, so a
+        # flip that makes the last hazard of a failed path safe cuts 1 - S by a factor 1e5 or so,
+        # which no difference could follow (the rule takes such a fall afresh)
+        gamma = 1e-6 if case % 2 else 0.05
+        for _ in range(int(rng.integers(3, 6))):
+            cells = rng.choice(prior.size, int(rng.integers(2, 5)), replace=False)
+            lam = float(rng.choice([0.3, 0.5, 0.9]))
+            repeats = int(rng.integers(1, 4))
+            repeated.add(repeats)
+            for _ in range(repeats):
+                jb.observe(np.stack([cells // cols, cells % cols], 1), True, lam, gamma)
+        comps, _ = jb._build(jb.factors)
+        for comp in comps:
+            k = comp.arrays[0].size
+            samples = 64
+            u = rng.random(samples * k)
+            pis = np.empty((samples, k))
+            X0 = np.ones(k, np.int8)
+            states, _ = joint._gibbs(*comp.arrays, X0, 0, samples, 1, u, pis)
+            prev = X0
+            for s in range(samples):
+                to_safe += int(np.sum((prev == 1) & (states[s] == 0)))
+                for i in range(k):
+                    X = np.concatenate([states[s, :i], prev[i:]]).astype(np.int8)
+                    want, _ = _conditional_by_hand(comp.arrays, X, i)
+                    worst = max(worst, max(abs(pis[s, i] - want) - 4 * _EPS, 0.0) / max(min(want, 1 - want), 1e-300))
+                    checked += 1
+                prev = states[s]
+    assert repeated == {1, 2, 3} and checked > 2000 and to_safe > 500, (repeated, checked, to_safe)
+    assert worst < 1e-11, worst
+
+
+def test_a_flip_to_the_last_safe_cell_of_a_failed_path_keeps_the_conditionals_exact():
+    """A failed path of robots that almost never malfunction (gamma = 1e-6): once its last hazard
+    turns safe, 1 - S falls from about lambda to about 1e-6, a fall the sampler takes afresh from
+    the log sum of the factor. The uniforms force the chains through those flips (u = 1 makes a
+    cell safe whatever its conditional, u = 0 a hazard), and every conditional is checked as
+    above. Here the bound is 2e-9, not 1e-11: the log sum carries the rounding of its terms
+    (about 1e-16 x |ln(1 - lambda)|), which is about 1e-10 of a 1 - S near 1e-6. That is the
+    limit of the sampler's state in this regime, as it was before 1 - S was carried forward
+    (4.4e-10 measured both before and after)."""
+    import bapp.joint as joint
+
+    worst, checked = 0.0, 0
+    for lam in (0.5, 0.9, 0.99):
+        for n_cells in (2, 3, 5):
+            jb = JointBelief(np.full((1, n_cells), 0.5), exact_max=0)
+            cells = np.stack([np.zeros(n_cells, dtype=int), np.arange(n_cells)], 1)
+            jb.observe(cells, True, lam, 1e-6)
+            jb.observe(cells[:2], True, lam, 1e-6)  # a second failure, on part of the path
+            (comp,), _ = jb._build(jb.factors)
+            k = comp.arrays[0].size
+            # sweeps from all hazards: turn every cell safe one by one, then back, twice over
+            pattern = [1.0] * k + [0.0] * k
+            samples = 4 * len(pattern) // k
+            u = np.array(pattern * (samples * k // len(pattern)))
+            pis = np.empty((samples, k))
+            X0 = np.ones(k, np.int8)
+            states, _ = joint._gibbs(*comp.arrays, X0, 0, samples, 1, u, pis)
+            assert states[0].sum() == 0 and states[1].sum() == k  # the flips happened
+            prev = X0
+            for s in range(samples):
+                for i in range(k):
+                    X = np.concatenate([states[s, :i], prev[i:]]).astype(np.int8)
+                    want, _ = _conditional_by_hand(comp.arrays, X, i)
+                    worst = max(worst, max(abs(pis[s, i] - want) - 4 * _EPS, 0.0) / max(min(want, 1 - want), 1e-300))
+                    checked += 1
+                prev = states[s]
+    assert checked >= 100
+    assert worst < 2e-9, worst
