@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence
 
@@ -349,6 +350,7 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
             check_storage(sweep.jobs)
     except Refused as exc:
         raise RunnerFailed(2, f"the runner refuses +experiment={experiment}: {exc}") from None
+    t0 = time.perf_counter()
     if here:
         def log(msg):
             print(f"[bapp-figures] {msg}", file=sys.stderr, flush=True)
@@ -358,6 +360,9 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
         code = run_runner([sys.executable, "-m", "bapp.cli", *argv], quiet=quiet).returncode
     if code != 0:
         raise RunnerFailed(code, f"the runner failed (exit {code}) on: {' '.join(argv)}")
+    # each preset's wall time, so that a slow `make figures` says which preset it spent it on
+    print(f"[bapp-figures] +experiment={experiment}: trials done in {time.perf_counter() - t0:.1f} s",
+          file=sys.stderr, flush=True)
 
 
 # ------------------------------------------------------------------ config columns

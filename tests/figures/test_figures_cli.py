@@ -173,6 +173,31 @@ def test_rows_of_another_model_version_refuse_the_whole_preset_before_any_job(tm
     assert set(results.load(tmp_path / "r")["trial"]) == {0, 1}
 
 
+def test_each_preset_run_reports_its_wall_time_and_a_failed_one_does_not(tmp_path, capsys, monkeypatch):
+    """bapp-figures says how long each preset's trials took (so a slow make figures names the
+    preset it spent its time on), once, after the runner finished; a preset the runner refuses
+    gets its error and no time."""
+    import time
+
+    import bapp
+    from bapp import provenance, runner
+    from bapp.figures.data import RunnerFailed, run_experiment
+    from conftest import fake_spec, fake_trial
+
+    over = ["lethality=0.9", "workers=1", f"runner.trial_fn={fake_spec(fake_trial)}", "trials=2"]
+    t = time.perf_counter()
+    run_experiment("fig3", tmp_path / "r", over, quiet=True)
+    wall = time.perf_counter() - t
+    lines = [x for x in capsys.readouterr().err.splitlines() if "trials done in" in x]
+    assert len(lines) == 1 and lines[0].startswith("[bapp-figures] +experiment=fig3: trials done in "), lines
+    assert 0.0 <= float(lines[0].rsplit(" in ", 1)[1].removesuffix(" s")) <= wall + 0.05
+    for mod in (runner, provenance):
+        monkeypatch.setattr(mod, "MODEL_VERSION", bapp.MODEL_VERSION + 1)
+    with pytest.raises(RunnerFailed):
+        run_experiment("fig3", tmp_path / "r", over[:-1] + ["trials=3"], quiet=True)
+    assert "trials done in" not in capsys.readouterr().err
+
+
 def test_the_presets_run_in_process_give_the_rows_bapp_run_gives(tmp_path, monkeypatch):
     """bapp-figures runs a preset's jobs in its own process under the basic launcher; through
     bapp-run -m (any other launcher) the same trials give the same rows."""
