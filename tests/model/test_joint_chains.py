@@ -403,13 +403,31 @@ def _conditional_by_hand(arrays, X, i):
 _EPS = float(np.finfo(float).eps)
 
 
+def _gibbs_by_hand(arrays, X0, u, samples):
+    """Run the sampler from X0 on the uniforms u; return its kept states and, for every update
+    of every sweep, (its conditional's error relative to min(p, 1 - p), past the rounding of a
+    number near 1; the plain-Python conditional p; its log-likelihood ratio)."""
+    import bapp.joint as joint
+
+    k = X0.size
+    pis = np.empty((samples, k))
+    states, _ = joint._gibbs(*arrays, X0, 0, samples, 1, u, pis)
+    checks, prev = [], X0
+    for s in range(samples):
+        for i in range(k):
+            X = np.concatenate([states[s, :i], prev[i:]]).astype(np.int8)
+            want, lik = _conditional_by_hand(arrays, X, i)
+            checks.append((max(abs(pis[s, i] - want) - 4 * _EPS, 0.0) / max(min(want, 1 - want), 1e-300), want, lik))
+        prev = states[s]
+    return states, checks
+
+
 def test_every_conditional_the_sampler_reports_is_the_exact_one():
     """The sampler's P(X_i = 1 | X_-i) at every update of every sweep, against the same conditional
     written out in plain Python from the component's prior terms and failure factors. The maps mix
     ordinary priors with ones far out (1e-200, 1 - 1e-12: prior odds beyond e^300, where the
     sampler works in logs), and outcomes repeated 40 to 400 times (factors whose multiplicities
     drive the product of likelihood ratios past 1e150, or one ratio past overflow). Agreement within 1e-11 of min(p, 1 - p), past 4 ulps of 1."""
-    import bapp.joint as joint
 
     rng = np.random.default_rng(8)
     worst, checked, far, strong = 0.0, 0, 0, 0
@@ -437,21 +455,11 @@ def test_every_conditional_the_sampler_reports_is_the_exact_one():
             lp1, lp0 = comp.arrays[:2]
             k = lp1.size
             far += int(np.sum(np.abs(lp1 - lp0) >= 300))
-            samples = 10
-            u = rng.random(samples * k)
-            pis = np.empty((samples, k))
-            X0 = np.zeros(k, np.int8)
-            states, _ = joint._gibbs(*comp.arrays, X0, 0, samples, 1, u, pis)
-            prev = X0
-            for s in range(samples):
-                for i in range(k):
-                    X = np.concatenate([states[s, :i], prev[i:]]).astype(np.int8)
-                    want, lik = _conditional_by_hand(comp.arrays, X, i)
-                    strong += abs(lik) > math.log(1e150) and 1e-300 < want < 1e-8
-                    # relative to the smaller of p and 1 - p, past the rounding of a number near 1
-                    worst = max(worst, max(abs(pis[s, i] - want) - 4 * _EPS, 0.0) / max(min(want, 1 - want), 1e-300))
-                    checked += 1
-                prev = states[s]
+            _, checks = _gibbs_by_hand(comp.arrays, np.zeros(k, np.int8), rng.random(10 * k), 10)
+            for err, want, lik in checks:
+                strong += abs(lik) > math.log(1e150) and 1e-300 < want < 1e-8
+                worst = max(worst, err)
+            checked += len(checks)
     assert checked > 500 and far >= 2 and strong >= 8, (checked, far, strong)
     assert worst < 1e-11, worst
 
@@ -463,7 +471,6 @@ def test_conditionals_stay_exact_across_many_flips_and_resyncs():
     three times take products instead of pow. Over 64 sweeps of chains that flip often (a flip of
     a cell to safe is where S grows), with malfunctions of 0.05 and 1e-6, every conditional the
     sampler reports stays within 1e-11 of min(p, 1 - p) of the one written out in plain Python."""
-    import bapp.joint as joint
 
     rng = np.random.default_rng(21)
     worst, checked, to_safe, repeated = 0.0, 0, 0, set()
@@ -485,20 +492,12 @@ def test_conditionals_stay_exact_across_many_flips_and_resyncs():
         comps, _ = jb._build(jb.factors)
         for comp in comps:
             k = comp.arrays[0].size
-            samples = 64
-            u = rng.random(samples * k)
-            pis = np.empty((samples, k))
             X0 = np.ones(k, np.int8)
-            states, _ = joint._gibbs(*comp.arrays, X0, 0, samples, 1, u, pis)
-            prev = X0
-            for s in range(samples):
-                to_safe += int(np.sum((prev == 1) & (states[s] == 0)))
-                for i in range(k):
-                    X = np.concatenate([states[s, :i], prev[i:]]).astype(np.int8)
-                    want, _ = _conditional_by_hand(comp.arrays, X, i)
-                    worst = max(worst, max(abs(pis[s, i] - want) - 4 * _EPS, 0.0) / max(min(want, 1 - want), 1e-300))
-                    checked += 1
-                prev = states[s]
+            states, checks = _gibbs_by_hand(comp.arrays, X0, rng.random(64 * k), 64)
+            before = np.vstack([X0, states[:-1]])
+            to_safe += int(np.sum((before == 1) & (states == 0)))
+            worst = max([worst] + [err for err, _, _ in checks])
+            checked += len(checks)
     assert repeated == {1, 2, 3} and checked > 2000 and to_safe > 500, (repeated, checked, to_safe)
     assert worst < 1e-11, worst
 
@@ -512,7 +511,6 @@ def test_a_flip_to_the_last_safe_cell_of_a_failed_path_keeps_the_conditionals_ex
     (about 1e-16 x |ln(1 - lambda)|), which is about 1e-10 of a 1 - S near 1e-6. That is the
     limit of the sampler's state in this regime, as it was before 1 - S was carried forward
     (4.4e-10 measured both before and after)."""
-    import bapp.joint as joint
 
     worst, checked = 0.0, 0
     for lam in (0.5, 0.9, 0.99):
@@ -527,17 +525,9 @@ def test_a_flip_to_the_last_safe_cell_of_a_failed_path_keeps_the_conditionals_ex
             pattern = [1.0] * k + [0.0] * k
             samples = 4 * len(pattern) // k
             u = np.array(pattern * (samples * k // len(pattern)))
-            pis = np.empty((samples, k))
-            X0 = np.ones(k, np.int8)
-            states, _ = joint._gibbs(*comp.arrays, X0, 0, samples, 1, u, pis)
+            states, checks = _gibbs_by_hand(comp.arrays, np.ones(k, np.int8), u, samples)
             assert states[0].sum() == 0 and states[1].sum() == k  # the flips happened
-            prev = X0
-            for s in range(samples):
-                for i in range(k):
-                    X = np.concatenate([states[s, :i], prev[i:]]).astype(np.int8)
-                    want, _ = _conditional_by_hand(comp.arrays, X, i)
-                    worst = max(worst, max(abs(pis[s, i] - want) - 4 * _EPS, 0.0) / max(min(want, 1 - want), 1e-300))
-                    checked += 1
-                prev = states[s]
+            worst = max([worst] + [err for err, _, _ in checks])
+            checked += len(checks)
     assert checked >= 100
     assert worst < 2e-9, worst
