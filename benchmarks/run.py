@@ -224,7 +224,8 @@ def fig3_tid_trial(trials=3, rounds=100) -> dict:
 
 def _extension_set(n_parents: int, T: int = 15, seed: int = 2):
     """Beam-like parents on the bench's 10x10 belief (self-avoiding walks from the centre cut at
-    1 .. T-1 cells) with their running state, and every feasible one-cell extension of each."""
+    1 .. T-1 cells) with their running state, and every feasible one-cell extension of each,
+    grouped by parent as the beam makes them."""
     from bapp.information import SERIES_TERMS, _series_row
 
     rng = np.random.default_rng(seed)
@@ -286,15 +287,20 @@ def _extension_kernels():
         buf = np.empty(par_cells.shape[1] + 1, dtype=np.int64)
         tot = 0.0
         declined = 0
+        last = -1
+        S_b = 0.0
         for e in range(ext_par.shape[0]):
             b = ext_par[e]
             c = ext_cell[e]
             L = par_len[b]
+            if b != last:  # the beam takes a parent's S once for all its children (search._beam_kernel_inc)
+                S_b = math.exp(par_state[b, 0])
+                last = b
             l_s = par_state[b, 0] + log_s1[c]
             s0 = par_state[b, 1] + ent_p0[c]
             sc = par_state[b, 2] + cterm[c]
             rho = max(par_state[b, 3], rhos[c])
-            s = _series_gain(math.exp(par_state[b, 0]) * s_cell[c], -(s0 + sc), par_coef, b, rows, c, L + 1, rho)
+            s = _series_gain(S_b * s_cell[c], -(s0 + sc), par_coef, b, rows, c, L + 1, rho)
             if s < 0.0:
                 declined += 1
                 for j in range(L):
