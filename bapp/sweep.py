@@ -10,6 +10,7 @@ a sweep that ran elsewhere are incomplete in ``results_dir``. Nothing here print
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 from dataclasses import dataclass, field
@@ -132,6 +133,25 @@ def canonical(argv: list[str]) -> list[str]:
     return [a[1:] if a.startswith(("+experiment=", "+tuned=")) else a for a in argv]
 
 
+_COMPOSED: list[dict] = []  # the memos of the composed_once() blocks entered, innermost last
+
+
+@contextlib.contextmanager
+def composed_once():
+    """Within this block, each command line is composed once by :func:`compose_jobs` without
+    ``check_dirs``; a second call with the same argv gets the first call's jobs (the folders
+    are not looked at by such a call, and the config files are taken as they were then).
+
+    For bapp-figures, which composes every job of its presets to run them, and again to know
+    which config hashes to read: 82 jobs, about 8 s a pass at 0.1 s a job. The hashes it reads
+    are then by construction those it ran."""
+    _COMPOSED.append({})
+    try:
+        yield
+    finally:
+        _COMPOSED.pop()
+
+
 def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) -> Sweep:
     """Compose and validate the job(s) a command line would run.
 
@@ -139,8 +159,21 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     every job is composed whatever its value). Raises :class:`Refused` with one line naming
     the key, the value and what is allowed; a sweep is refused as a whole before its first job
     runs. Hydra's own modes (``--help``, ``--cfg``, ...) and user-supplied config trees give
-    no jobs: Hydra handles them.
+    no jobs: Hydra handles them. Inside :func:`composed_once`, a command line composed before
+    without ``check_dirs`` is not composed again.
     """
+    memo = _COMPOSED[-1] if _COMPOSED and not check_dirs else None
+    key = tuple(argv)
+    if memo is not None and key in memo:
+        s = memo[key]
+        return Sweep(list(s.jobs), s.note, s.multirun, s.launcher)
+    s = _compose_jobs(list(argv), check_dirs)
+    if memo is not None:
+        memo[key] = Sweep(list(s.jobs), s.note, s.multirun, s.launcher)
+    return s
+
+
+def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
     from hydra import compose, initialize_config_module
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra._internal.utils import get_args_parser

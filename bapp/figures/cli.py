@@ -133,10 +133,12 @@ def main(argv=None) -> int:
     worded as bapp-run words it."""
     from bapp import interrupts, runner
     from bapp.errors import one_line_warnings
+    from bapp.sweep import composed_once
 
     handlers = interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:
-        with one_line_warnings("bapp-figures"):
+        # one composition per preset: it runs the jobs, then reads exactly their config hashes
+        with one_line_warnings("bapp-figures"), composed_once():
             return _main(argv)
     except KeyboardInterrupt as exc:
         interrupts.stay_deaf()

@@ -232,3 +232,36 @@ def test_no_run_on_a_results_folder_that_does_not_exist_is_one_line(tmp_path, ca
     err = capsys.readouterr().err
     assert rc == 1 and "Traceback" not in err
     assert f"bapp-figures: error: --results '{tmp_path / 'nope'}' does not exist" in err
+
+
+def test_bapp_figures_composes_each_preset_once_and_reads_the_hashes_it_ran(tmp_path, monkeypatch):
+    """A preset's jobs are composed to run them and again to know which config hashes to read
+    (about 8 s of Hydra for the default presets): inside bapp-figures the second time reuses
+    the first. Outside it, and for a call that checks the folders, Hydra composes anew."""
+    from bapp import results, sweep
+    from conftest import fake_spec, fake_trial
+
+    calls = []
+    real = sweep._compose_jobs
+
+    def counting(argv, check_dirs):
+        calls.append((tuple(argv), check_dirs))
+        return real(argv, check_dirs)
+
+    monkeypatch.setattr(sweep, "_compose_jobs", counting)
+    over = ["workers=1", f"runner.trial_fn={fake_spec(fake_trial)}", "trials=2"]
+    out, res = tmp_path / "f", tmp_path / "r"
+    assert cli.main(["--only", "fig3", "--out", str(out), "--results", str(res), *over]) == 0
+    assert len(calls) == 1 and calls[0][1] is False, calls
+    ran = set(results.load(res)["config_hash"])
+    argv = list(calls[0][0])
+    assert set(sweep.expected_hashes(argv)) == ran  # composed afresh, outside the block
+    assert len(calls) == 2
+    with sweep.composed_once():
+        first = sweep.compose_jobs(argv, every=True, check_dirs=False)
+        again = sweep.compose_jobs(argv, every=True, check_dirs=False)
+        sweep.compose_jobs(argv, every=True)  # checks the folders: never from the memo
+    assert len(calls) == 4
+    assert [j.config_hash for j in again.jobs] == [j.config_hash for j in first.jobs]
+    assert again.jobs is not first.jobs  # a caller's list is its own
+    assert "fig3" in (out / "REPORT.md").read_text()
