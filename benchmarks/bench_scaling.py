@@ -39,24 +39,42 @@ def peak_mb():
     except OSError:
         pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+from bapp import information, search
 from bapp.config import MissionConfig
 from bapp.mission import simulate
 side, n, threads, rounds = (int(x) for x in sys.argv[1:5])
+# on one thread, the time of the two calls a second thread shares (the batch beam kernel and
+# the stacked tables): the rest of the round stays on one thread whatever runner.threads says
+inner = [0.0]
+def timed(fn):
+    def call(*a, **k):
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            inner[0] += time.perf_counter() - t
+    return call
+if threads == 1:
+    search._sweep_batch = timed(search._sweep_batch)
+    information._stack_into = timed(information._stack_into)
 def cfg(rows, n, rounds):
     return MissionConfig.from_dict({"grid": {"rows": rows, "cols": rows}, "team": {"explorers": n}, "rounds": rounds,
                                     "planner": {"name": "tid"}, "lethality": 0.7})
 simulate(cfg(6, 2, 1), 0, 0, threads=threads)  # load the compiled kernels
-ticks, cpu = [], []
+ticks, cpu, shared = [], [], []
 def tick(state):
     ticks.append(time.perf_counter())
     cpu.append(time.process_time())
+    shared.append(inner[0])
+inner[0] = 0.0
 t0, c0 = time.perf_counter(), time.process_time()
 records = simulate(cfg(side, n, rounds), 0, 0, observer=tick, threads=threads)
 rounds_s = [b - a for a, b in zip([t0] + ticks, ticks)]
 cpu_s = [b - a for a, b in zip([c0] + cpu, cpu)]
+shared_s = [b - a for a, b in zip([0.0] + shared, shared)]
 deployed = [sum(1 for r in records if r["round"] == k + 1) for k in range(len(ticks))]
 print(json.dumps({"round_s": rounds_s, "round_cpu_s": cpu_s, "deployed": deployed,
-                  "peak_rss_mb": peak_mb()}))
+                  "shared_s": shared_s if threads == 1 else None, "peak_rss_mb": peak_mb()}))
 """
 
 _PLAN = """
@@ -116,8 +134,11 @@ def bench_scaling(sides=SIDES, teams=TEAMS, threads=THREADS, rounds=ROUNDS, plan
                 per_plan = statistics.median(s / d for s, d in zip(r["round_s"][warm], r["deployed"][warm]) if d)
                 points.append({"side": side, "robots": n, "threads": th, "round_s": per_round,
                                "round_cpu_s": statistics.median(r["round_cpu_s"][warm]),
+                               # one thread: the part of a round two threads can share
+                               "shared_s": None if r["shared_s"] is None else statistics.median(r["shared_s"][warm]),
                                "plan_s": per_plan, "peak_rss_mb": r["peak_rss_mb"], "rounds": r["round_s"],
                                "deployed": r["deployed"], "wall_s": time.perf_counter() - t})
+    _thread_bounds(points)
     small, mid, big = (str(x) for x in plan_sides)
     plan = _run(_PLAN, plan_reps, *plan_sides)
     result = {"points": points, "plan_s_20": plan[small], "plan_s_100": plan[mid], "plan_s_1000": plan[big],
@@ -126,6 +147,21 @@ def bench_scaling(sides=SIDES, teams=TEAMS, threads=THREADS, rounds=ROUNDS, plan
     if figure:
         result["figure"] = str(draw(result, figure_path))
     return result
+
+
+def _thread_bounds(points: list) -> None:
+    """Each multi-thread point's speed-up over the one-thread point of its map and team, and the
+    most it could be: Amdahl's bound from the one-thread round split into the part the threads
+    share (kernel and tables, ``shared_s``) and the rest, which stays on one thread."""
+    one = {(p["side"], p["robots"]): p for p in points if p["threads"] == 1}
+    for p in points:
+        base = one.get((p["side"], p["robots"]))
+        if p["threads"] == 1 or base is None or not base["round_s"] > 0:
+            continue
+        shared = min(base["shared_s"], base["round_s"])
+        p["speedup_vs_1"] = base["round_s"] / p["round_s"]
+        p["shared_share_1"] = shared / base["round_s"]
+        p["amdahl_bound"] = base["round_s"] / (base["round_s"] - shared + shared / p["threads"])
 
 
 def draw(result: dict, path="outputs/bench_scaling.png") -> Path:
@@ -170,6 +206,11 @@ def table(result: dict) -> str:
     for p in result["points"]:
         lines.append(f"| {p['side']}×{p['side']} | {p['robots']} | {p['threads']} | {p['round_s']:.3f} | "
                      f"{p['round_cpu_s']:.3f} | {p['plan_s'] * 1e3:.2f} | {p['peak_rss_mb']:.0f} |")
+    for p in result["points"]:
+        if "amdahl_bound" in p:
+            lines.append(f"\n{p['robots']} robots on {p['side']}x{p['side']}, {p['threads']} threads vs 1: "
+                         f"{p['speedup_vs_1']:.2f}x; the threads share {100 * p['shared_share_1']:.0f} % of the "
+                         f"one-thread round (kernel and tables), so at most {p['amdahl_bound']:.2f}x")
     lines.append(f"\none TID plan from the centre, whole map as region (T 15, beam 64, 7 alphas): "
                  f"20x20 {result['plan_s_20'] * 1e3:.2f} ms, 100x100 {result['plan_s_100'] * 1e3:.2f} ms, "
                  f"1000x1000 {result['plan_s_1000'] * 1e3:.2f} ms; 1000 vs 20: "

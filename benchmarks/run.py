@@ -311,7 +311,28 @@ def _extension_kernels():
         out_declined[0] = declined
         return tot
 
-    return full, incremental
+    @njit(cache=False, nogil=True)
+    def series_part(par_len, par_state, par_coef, ext_par, ext_cell, rows, rhos, ent_p0, cterm, s_cell):
+        """The incremental kernel's work on the candidates its series scores, the others (those
+        left to the closed form) skipped: what the O(1) step alone costs."""
+        tot = 0.0
+        last = -1
+        S_b = 0.0
+        for e in range(ext_par.shape[0]):
+            b = ext_par[e]
+            c = ext_cell[e]
+            if b != last:
+                S_b = math.exp(par_state[b, 0])
+                last = b
+            s0 = par_state[b, 1] + ent_p0[c]
+            sc = par_state[b, 2] + cterm[c]
+            rho = max(par_state[b, 3], rhos[c])
+            s = _series_gain(S_b * s_cell[c], -(s0 + sc), par_coef, b, rows, c, par_len[b] + 1, rho)
+            if s >= 0.0:
+                tot += s
+        return tot
+
+    return full, incremental, series_part
 
 
 def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
@@ -321,7 +342,10 @@ def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
     * the reference beam's per-candidate work: a parent's path plus one cell, closed form over it;
     * the incremental beam's: the series from the parent's running state (closed form where the
       series declines), on the same parents and extensions, timed in alternation with the
-      reference (median of per-pair ratios; this machine is shared).
+      reference (median of per-pair ratios; this machine is shared);
+    * the incremental kernel's series alone: the same extensions, those the series declines
+      skipped instead of given the closed form (an O(T) pass over the path), so that the bench
+      shows what those candidates cost.
     """
     rng = np.random.default_rng(1)
     belief = rng.uniform(0.05, 0.95, 100)
@@ -331,24 +355,30 @@ def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
     out = {"whole_paths_per_s": n / _median_time(lambda: score_flat(tables, paths, lengths), repeat)}
     t, rows, rhos, pc, pl, ps, pcoef, ep, ec = _extension_set(n_parents)
     s_cell = np.exp(t.log_s1)
-    full, incremental = _extension_kernels()
+    full, incremental, series_part = _extension_kernels()
     declined = np.zeros(1, dtype=np.int64)
     ref_args = (pc, pl, ps, ep, ec, t.p, t.r, t.q, t.log_s1, t.ent_p0, t.cterm)
     inc_args = (pc, pl, ps, pcoef, ep, ec, rows, rhos, t.p, t.r, t.q, t.log_s1, t.ent_p0, t.cterm, s_cell, declined)
+    part_args = (pl, ps, pcoef, ep, ec, rows, rhos, t.ent_p0, t.cterm, s_cell)
     a, b = full(*ref_args), incremental(*inc_args)
-    pairs = []
+    series_part(*part_args)
+    pairs, part = [], []
     for _ in range(max(1, repeat)):
         t0 = time.perf_counter()
         full(*ref_args)
         t1 = time.perf_counter()
         incremental(*inc_args)
         t2 = time.perf_counter()
+        series_part(*part_args)
+        part.append(time.perf_counter() - t2)
         pairs.append((t1 - t0, t2 - t1))
     m = ep.shape[0]
     out.update({
         "extensions": int(m),
         "full_path_extensions_per_s": m / statistics.median(x for x, _ in pairs),
         "incremental_extensions_per_s": m / statistics.median(y for _, y in pairs),
+        # the same extensions over the series' time alone: the closed form's share taken out
+        "series_part_extensions_per_s": m / statistics.median(part),
         "incremental_vs_full_per_pair": [x / y for x, y in pairs],
         "incremental_vs_full": statistics.median(x / y for x, y in pairs),
         "declined_share": float(declined[0]) / m,
@@ -459,7 +489,9 @@ def target_rows(t: dict) -> list[tuple[str, str, str]]:
              f"{e['full_path_extensions_per_s'] / 1e6:.1f} M", ""),
             (f"candidate extensions / s, one core, incremental ({100 * e['declined_share']:.0f} % left to the "
              f"closed form; {e['incremental_vs_full']:.1f}x the reference, median of pairs)",
-             f"{e['incremental_extensions_per_s'] / 1e6:.1f} M", ">= 40 M")]
+             f"{e['incremental_extensions_per_s'] / 1e6:.1f} M", ">= 40 M"),
+            ("  the same extensions, timed without those left to the closed form (the series' O(1) step alone)",
+             f"{e['series_part_extensions_per_s'] / 1e6:.1f} M", "")]
     b = t.get("beam_rate")
     if b is not None:
         rows.append((f"candidate extensions / s, one core, inside the TID plan's beam (all its work per candidate; "
@@ -661,6 +693,18 @@ def bench_mission_ratio(sides=(20, 1000), robots=15, rounds=40, pairs=2) -> dict
             "mission_ratio": mission[big] / mission[small] if mission[small] > 0 else math.nan}
 
 
+def threads_rows(scaling: dict) -> list[tuple[str, str, str]]:
+    """The largest team on the largest map, 2 planning threads against 1, beside the most two
+    threads could give (Amdahl, from the one-thread round's split: bench_scaling._thread_bounds)."""
+    pts = [p for p in scaling["points"] if p["threads"] == 2 and "amdahl_bound" in p]
+    if not pts:
+        return []
+    p = max(pts, key=lambda q: (q["robots"], q["side"]))
+    return [(f"2 threads vs 1, {p['robots']} robots on {p['side']}x{p['side']} (the threads share "
+             f"{100 * p['shared_share_1']:.0f} % of a one-thread round: at most {p['amdahl_bound']:.2f}x)",
+             f"{p['speedup_vs_1']:.2f}x", ">= 1.6x")]
+
+
 def mission_ratio_row(m: dict) -> tuple[str, str, str]:
     small, big = m["sides"]
     n = m["rounds"]
@@ -707,7 +751,7 @@ def main(argv=None) -> int:
         results["runner_default_experiment"] = bench_workers(trials=3, pairs=1, extra=("rounds=2",), few_run=False)
         results["two_cores_without_runner"] = bench_ceiling(trials=1, pairs=1, strict=False, delay=1.0)
         results["joint_belief"] = bench_joint(tiny=True)
-        results["scaling"] = bench_scaling(sides=(6,), teams=(2,), threads=(2,), rounds=1, plan_reps=1,
+        results["scaling"] = bench_scaling(sides=(6,), teams=(2,), threads=(1, 2), rounds=1, plan_reps=1,
                                            plan_sides=(6, 8, 12), figure_path=str(out / "bench_scaling.png"))
         results["mission_ratio"] = bench_mission_ratio(sides=(6, 12), robots=2, rounds=2, pairs=1)
     else:
@@ -769,7 +813,8 @@ def main(argv=None) -> int:
         rows += calibration_rows(results["calibration"])
     print_rows(rows)
     print("\nspeed targets (issue 22), measured in this run:")
-    print_rows(target_rows(results["targets"]) + [mission_ratio_row(results["mission_ratio"])])
+    print_rows(target_rows(results["targets"]) + [mission_ratio_row(results["mission_ratio"])]
+               + threads_rows(results["scaling"]))
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
     print(f"written {out / 'bench.json'}")

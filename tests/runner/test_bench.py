@@ -54,6 +54,12 @@ def test_every_bench_path_runs_tiny(tmp_path):
     assert set(joint) == {"std_itp lethality=0.7", "std_itp lethality=0.9", "tid lethality=0.7", "tid lethality=0.9",
                           "std_itp mutual_info lethality=0.9"}
     assert res["scaling"]["points"] and (tmp_path / "bench" / "bench_scaling.png").is_file()
+    # two threads against one, beside Amdahl's bound from the one-thread round's split
+    two = [p for p in res["scaling"]["points"] if p["threads"] == 2]
+    assert two and all(0 < p["shared_share_1"] <= 1 and 1 <= p["amdahl_bound"] <= 2 and p["speedup_vs_1"] > 0
+                       for p in two)
+    assert "2 threads vs 1, 2 robots on 6x6" in out.stdout
+    assert t["extensions"]["series_part_extensions_per_s"] > 0
     # every number but the skipped cold start (nan by design) and the idle tail of a pool that
     # did not reach both workers is finite
     res["first_call_seconds"].pop("cold")
