@@ -35,6 +35,7 @@ from numba import njit
 
 from . import entropy as _entropy
 from ._scratch import Reusable
+from ._split import run_parts
 from .belief import _check_belief, check_cells, check_failure_model, check_lethality, check_malfunction
 
 OBJECTIVES = ("shannon", "be_prior", "be_literal")
@@ -389,23 +390,21 @@ class TableCache:
             def run(part):
                 _stack_into(p_flat, l1, *arrays, part, tabs, cells)
 
-            if len(parts) >= 2:
-                from concurrent.futures import ThreadPoolExecutor
-
-                with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-                    list(pool.map(run, parts))
-            else:
-                run(parts[0])
+            run_parts(lambda j: run(parts[j]), len(parts))
             return tabs, log_paths
 
         def make(g):
             return _tables_unchecked(belief, lethality, *keys[g], log1m_lam=l1, out=tabs[g], cells=cells)
 
-        if int(threads) >= 2 and len(todo) >= 2:
-            from concurrent.futures import ThreadPoolExecutor
+        if int(threads) >= 2 and len(todo) >= 2:  # the keys dealt out in turn, one share a thread
+            share = min(int(threads), len(todo))
+            made = [None] * len(todo)
 
-            with ThreadPoolExecutor(max_workers=min(int(threads), len(todo))) as pool:
-                made = list(pool.map(make, todo))
+            def deal(j):
+                for i in range(j, len(todo), share):
+                    made[i] = make(todo[i])
+
+            run_parts(deal, share)
         else:
             made = [make(g) for g in todo]
         with self._lock:

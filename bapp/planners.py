@@ -20,7 +20,6 @@ by :func:`bapp.registry.register_planner`.
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
@@ -171,6 +170,7 @@ class SweepPlanner(Planner):
         plans the alpha = 1 path on another generator otherwise) and a PCG64 generator; the
         rest returns None."""
         from . import pcg, search
+        from ._split import run_parts
         from .search import TIE_REL
 
         reqs = list(reqs)
@@ -257,8 +257,7 @@ class SweepPlanner(Planner):
             # shared cache line written by both threads cost a fifth of a 500-robot round's
             # kernel time (and the unsynchronised sums lost counts)
             counts = np.zeros((n_threads, 8), dtype=np.int64)  # 64 bytes a thread: a line each
-            with ThreadPoolExecutor(max_workers=n_threads) as pool:
-                list(pool.map(lambda j: run(cuts[j], cuts[j + 1], counts[j, :4]), range(n_threads)))
+            run_parts(lambda j: run(cuts[j], cuts[j + 1], counts[j, :4]), n_threads)
             search.RESCORED += counts[:, :4].sum(axis=0)
         self.rng.bit_generator.advance(int(draws.sum()))
         # each robot's choice among its alphas: _plan_each's loop over _beats, in one kernel

@@ -59,14 +59,27 @@ def test_two_threads_plan_what_one_thread_plans(data):
 def test_threads_are_used_for_beam_planners(monkeypatch):
     """The threaded paths really run (no silent fallback to the sequential plans): the sweep
     planners' batch (bapp.planners) and the per-robot clones (bapp.team) for the rest."""
-    from bapp import planners
+    import threading
 
-    for module, planner in ((planners, "tid"), (team, "std_itp")):
-        calls = []
-        real = module.ThreadPoolExecutor
-        monkeypatch.setattr(module, "ThreadPoolExecutor", lambda real=real, **kw: calls.append(kw) or real(**kw))
-        simulate(MissionConfig.from_dict({**LARGE[0], "planner": {"name": planner}}), 0, 0, threads=2)
-        assert calls and all(kw["max_workers"] == 2 for kw in calls), planner
+    from bapp import _split
+
+    parts, real_parts = [], _split.run_parts
+
+    def counted(fn, n):
+        def part(j):
+            parts.append((n, j, threading.get_ident()))
+            fn(j)
+        real_parts(part, n)
+
+    monkeypatch.setattr(_split, "run_parts", counted)  # the batch's tables and beam kernel (bapp.planners)
+    simulate(MissionConfig.from_dict({**LARGE[0], "planner": {"name": "tid"}}), 0, 0, threads=2)
+    assert parts and all(n == 2 for n, _, _ in parts)
+    assert {j for _, j, _ in parts} == {0, 1} and len({t for _, _, t in parts}) >= 2  # two threads ran parts
+    calls = []
+    real = team.ThreadPoolExecutor
+    monkeypatch.setattr(team, "ThreadPoolExecutor", lambda real=real, **kw: calls.append(kw) or real(**kw))
+    simulate(MissionConfig.from_dict({**LARGE[0], "planner": {"name": "std_itp"}}), 0, 0, threads=2)
+    assert calls and all(kw["max_workers"] == 2 for kw in calls)
 
 
 def test_window_is_small_on_a_large_map():
