@@ -62,13 +62,22 @@ def cfg(rows, n, rounds):
                                     "planner": {"name": "tid"}, "lethality": 0.7})
 simulate(cfg(6, 2, 1), 0, 0, threads=threads)  # load the compiled kernels
 ticks, cpu, shared = [], [], []
-def tick(state):
+def tick():
     ticks.append(time.perf_counter())
     cpu.append(time.process_time())
     shared.append(inner[0])
+# a round ends with its rows; ticking there, not through simulate's observer, keeps out the
+# copies of the map (belief and truth) that an observer is given every round and bapp-run never makes
+from bapp import mission
+rows = mission._Trip.rows
+def ticked(self, *a, **k):
+    out = rows(self, *a, **k)
+    tick()
+    return out
+mission._Trip.rows = ticked
 inner[0] = 0.0
 t0, c0 = time.perf_counter(), time.process_time()
-records = simulate(cfg(side, n, rounds), 0, 0, observer=tick, threads=threads)
+records = simulate(cfg(side, n, rounds), 0, 0, threads=threads)
 rounds_s = [b - a for a, b in zip([t0] + ticks, ticks)]
 cpu_s = [b - a for a, b in zip([c0] + cpu, cpu)]
 shared_s = [b - a for a, b in zip([0.0] + shared, shared)]
