@@ -20,7 +20,6 @@ by :func:`bapp.registry.register_planner`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
@@ -31,13 +30,12 @@ from .registry import make_planner, register_planner
 
 if TYPE_CHECKING:
     from .information import CellTables
-    from .search import Grid
 
 # The kernels (bapp.information, bapp.search: numba) are imported where a plan is made, so
 # importing this module registers the planners without loading numba: the parent of a
 # pool run lists and configures planners but never plans.
 
-__all__ = ["PlanRequest", "Plan", "Planner", "RandomPlanner", "StdItpPlanner", "SweepPlanner", "SigPlanner",
+__all__ = ["PlanRequest", "Plan", "Planner", "PlannerConfig", "RandomPlanner", "StdItpPlanner", "SweepPlanner", "SigPlanner",
            "TidPlanner", "make_planner", "shannon_gain", "sig_alpha_hat", "sig_alphas", "tid_trigger"]
 
 

@@ -238,7 +238,7 @@ def test_a_large_map_is_drawn_downsampled():
     """A million-cell map: a few images of at most MAX_PIXELS a side, no per-cell artists."""
     import matplotlib.pyplot as plt
 
-    from bapp.figures.mission_view import MAX_PIXELS, Snapshot, block_mean, draw_map
+    from bapp.figures.mission_view import MAX_PIXELS, Snapshot, block_mean
 
     rng = np.random.default_rng(0)
     rows, cols = 1000, 999

@@ -3,7 +3,6 @@ names what the results folder holds."""
 
 from __future__ import annotations
 
-import pandas as pd
 import pytest
 
 from bapp import runner

@@ -42,8 +42,7 @@ def test_tid_tied_with_sig_reads_no_difference_larger_than_the_margin():
     assert c.decision.settled["λ=0.9:auc_entropy:random-tid"] == "better"
 
 
-def test_tid_tied_with_sig_on_a_tight_margin_still_reads_no_difference_but_a_noisy_tie_is_undecided():
-    df = fig3_frame(BASE_RATES, BASE_LOSS)
+def test_a_tie_of_tid_and_sig_on_a_margin_far_below_the_noise_is_undecided():
     # SIG and TID draw from the same rate (independent noise): no difference, but 6 trials
     # cannot show equivalence within a margin far below the noise
     same = fig3_frame(dict(BASE_RATES, tid=BASE_RATES["sig"]), BASE_LOSS)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bapp import belief as B
-from bapp.config import ConfigError, MissionConfig
+from bapp.config import ConfigError
 from bapp.information import path_gain
 from bapp.mission import model_malfunction, simulate
 from configs import mission_config

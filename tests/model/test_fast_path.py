@@ -9,7 +9,6 @@ the first deployment where they differ, and there the two deployed paths are equ
 (same Shannon gain within the beam's tie tolerance).
 """
 
-import math
 
 import pytest
 

@@ -3,7 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bapp.config import ConfigError, MissionConfig
+from bapp.config import ConfigError
 from bapp.mission import simulate
 from configs import mission_config
 

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from bapp.config import ConfigError, PlannerConfig, RandomConfig
+from bapp.config import ConfigError, RandomConfig
 from bapp.registry import make_config, planner_spec
 from bapp.planners import (PlanRequest, make_planner, shannon_gain, sig_alpha_hat, sig_alphas, tid_trigger)
 from bapp.search import Grid, allowed_cells

@@ -14,7 +14,6 @@ import pytest
 
 from bapp import entropy, information
 from bapp.belief import update
-from bapp.config import MissionConfig
 from bapp.information import path_gain
 from bapp.mission import simulate
 from configs import mission_config

@@ -83,7 +83,7 @@ def test_a_joint_belief_that_cannot_fit_in_memory_is_refused():
 
 @pytest.mark.parametrize("args, key", [
     (["runner.threads=1000"], "runner.threads=1000"),
-    ([f"workers=2", f"runner.threads={CPUS}"], f"runner.threads={CPUS} with workers=2"),
+    (["workers=2", f"runner.threads={CPUS}"], f"runner.threads={CPUS} with workers=2"),
 ], ids=["threads=1000", "workers x threads > CPUs"])
 def test_threads_beyond_the_cpus_are_refused_before_anything_is_written(tmp_path, capsys, monkeypatch, args, key):
     monkeypatch.chdir(tmp_path)

@@ -10,7 +10,6 @@ the rows of an uninterrupted run.
 from __future__ import annotations
 
 import errno
-import io
 import os
 import shutil
 import warnings
