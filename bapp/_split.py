@@ -18,7 +18,9 @@ from typing import Callable
 def run_parts(fn: Callable[[int], None], n: int) -> None:
     """``fn(0)``, ``fn(1)``, ... ``fn(n - 1)``, on ``n`` threads at once (``fn(0)`` on this one).
 
-    The first exception raised by a part, in part order, is re-raised once every part has ended."""
+    The first exception raised by a part, in part order, is re-raised once every part has ended.
+    A part whose thread cannot be started (a limit on threads or processes) runs on this thread
+    after the first: the parts write separate outputs, so the result is the same."""
     if n <= 1:
         if n == 1:
             fn(0)
@@ -32,10 +34,15 @@ def run_parts(fn: Callable[[int], None], n: int) -> None:
             errors[j] = exc
 
     helpers = [threading.Thread(target=part, args=(j,), name=f"bapp-part-{j}", daemon=True) for j in range(1, n)]
+    here = [0]  # the parts this thread runs: the first, and any whose thread could not start
     try:
-        for t in helpers:
-            t.start()
-        part(0)
+        for j, t in enumerate(helpers, start=1):
+            try:
+                t.start()
+            except RuntimeError:  # "can't start new thread" (a process or thread limit): run it here
+                here.append(j)
+        for j in here:
+            part(j)
     finally:
         _join(helpers)
     for exc in errors:

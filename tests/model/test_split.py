@@ -52,3 +52,35 @@ def test_the_first_failing_part_in_order_is_the_one_raised():
 
     with pytest.raises(RuntimeError, match="one"):
         run_parts(part, 3)
+
+
+def test_a_part_whose_thread_cannot_start_runs_on_the_calling_thread(monkeypatch):
+    """Under a limit on threads (RLIMIT_NPROC, a container's pids limit) Thread.start raises
+    RuntimeError: the part then runs here, and every part still runs once."""
+    seen = []
+    real = threading.Thread.start
+
+    def start(self):
+        if self.name.endswith("-2"):
+            raise RuntimeError("can't start new thread")
+        real(self)
+
+    monkeypatch.setattr(threading.Thread, "start", start)
+    run_parts(lambda j: seen.append((j, threading.get_ident())), 3)
+    assert sorted(j for j, _ in seen) == [0, 1, 2]
+    assert dict(seen)[2] == dict(seen)[0] == threading.get_ident() != dict(seen)[1]
+
+
+def test_a_mission_on_two_threads_that_cannot_start_plans_what_one_thread_plans(monkeypatch):
+    from bapp.config import MissionConfig
+    from bapp.mission import simulate
+
+    cfg = MissionConfig.from_dict({"grid": {"rows": 30, "cols": 30}, "team": {"explorers": 6}, "rounds": 4,
+                                   "planner": {"name": "tid"}})
+    one = simulate(cfg, 2, 0, threads=1)
+
+    def start(self):
+        raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(threading.Thread, "start", start)
+    assert simulate(cfg, 2, 0, threads=2) == one
