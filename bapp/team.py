@@ -11,12 +11,12 @@ from __future__ import annotations
 import copy
 import math
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from . import _split
 from .beliefs import mean_field_round
 from .config import RELOCATION_SCORES
 from .entropy import shannon
@@ -407,8 +407,16 @@ def plan_round(planner, requests, threads: int = 1) -> list:
         clones.append(clone)
     # where each robot's stream must end: where the next one's starts, and the round's end
     ends = [c.rng.bit_generator.state for c in clones[1:]] + [_advanced(state, offsets[-1]).bit_generator.state]
-    with ThreadPoolExecutor(max_workers=min(threads, len(requests))) as pool:
-        plans = list(pool.map(lambda cr: cr[0].plan(cr[1]), zip(clones, requests)))
+    # the robots dealt out in turn, one share a thread (each robot's plan depends on its own
+    # clone only, so which thread plans it changes nothing)
+    share = min(threads, len(requests))
+    plans = [None] * len(requests)
+
+    def deal(j):
+        for i in range(j, len(requests), share):
+            plans[i] = clones[i].plan(requests[i])
+
+    _split.run_parts(deal, share)
     if any(c.rng.bit_generator.state != end for c, end in zip(clones, ends)):
         bitgen.state = state  # a planner drew other than counted: the sequential plans instead
         return [planner.plan(r) for r in requests]

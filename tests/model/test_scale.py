@@ -71,15 +71,12 @@ def test_threads_are_used_for_beam_planners(monkeypatch):
             fn(j)
         real_parts(part, n)
 
-    monkeypatch.setattr(_split, "run_parts", counted)  # the batch's tables and beam kernel (bapp.planners)
-    simulate(MissionConfig.from_dict({**LARGE[0], "planner": {"name": "tid"}}), 0, 0, threads=2)
-    assert parts and all(n == 2 for n, _, _ in parts)
-    assert {j for _, j, _ in parts} == {0, 1} and len({t for _, _, t in parts}) >= 2  # two threads ran parts
-    calls = []
-    real = team.ThreadPoolExecutor
-    monkeypatch.setattr(team, "ThreadPoolExecutor", lambda real=real, **kw: calls.append(kw) or real(**kw))
-    simulate(MissionConfig.from_dict({**LARGE[0], "planner": {"name": "std_itp"}}), 0, 0, threads=2)
-    assert calls and all(kw["max_workers"] == 2 for kw in calls)
+    monkeypatch.setattr(_split, "run_parts", counted)
+    for planner in ("tid", "std_itp"):  # the batch's tables and beam kernel; the per-robot clones
+        parts.clear()
+        simulate(MissionConfig.from_dict({**LARGE[0], "planner": {"name": planner}}), 0, 0, threads=2)
+        assert parts and all(n == 2 for n, _, _ in parts), planner
+        assert {j for _, j, _ in parts} == {0, 1} and len({t for _, _, t in parts}) >= 2, planner  # two threads
 
 
 def test_window_is_small_on_a_large_map():
