@@ -56,8 +56,10 @@ _ARRIVED = [0, signal.SIGINT]  # signals seen by the raising handlers; the last 
 #: filled: a make test run saw bapp-run die with SIGSEGV from a Ctrl-C that landed there
 _NATIVE_CALLBACKS = f"{os.sep}llvmlite{os.sep}binding{os.sep}"
 #: the standard library's weak containers, whose clean-up callbacks run when a key or value dies
-#: (concurrent.futures keeps its worker threads in a WeakKeyDictionary: each planning pool's
-#: threads are removed from it in such a callback, often on the main thread)
+#: (concurrent.futures keeps its threads in a WeakKeyDictionary and removes each from it in
+#: such a callback, often on the main thread: the planning threads used one per round until
+#: bapp._split, the process pool's own thread still does; threading keeps its threads in a
+#: WeakSet too)
 _WEAK_CALLBACKS = {f"{os.sep}weakref.py": ("remove", "_remove", "__call__"), f"{os.sep}_weakrefset.py": ("_remove",)}
 
 
