@@ -35,8 +35,8 @@ if TYPE_CHECKING:
 # importing this module registers the planners without loading numba: the parent of a
 # pool run lists and configures planners but never plans.
 
-__all__ = ["PlanRequest", "Plan", "Planner", "PlannerConfig", "RandomPlanner", "StdItpPlanner", "SweepPlanner", "SigPlanner",
-           "TidPlanner", "make_planner", "shannon_gain", "sig_alpha_hat", "sig_alphas", "tid_trigger"]
+__all__ = ["PlanRequest", "Plan", "Planner", "PlannerConfig", "RandomPlanner", "StdItpPlanner", "SweepPlanner",
+           "SigPlanner", "TidPlanner", "make_planner", "shannon_gain", "sig_alpha_hat", "sig_alphas", "tid_trigger"]
 
 
 def shannon_tables(req: PlanRequest) -> CellTables:
