@@ -281,9 +281,10 @@ def _extension_kernels():
 
     @njit(cache=False, nogil=True)
     def incremental(par_cells, par_len, par_state, par_coef, ext_par, ext_cell, rows, rhos, p, r, q, log_s1,
-                    ent_p0, cterm, s_cell, out_declined):
-        """The incremental beam's work per candidate: the series from the parent's state (the
-        closed form where the series declines)."""
+                    ent_p0, cterm, s_cell, out_declined, closed_form):
+        """The incremental beam's work per candidate: the series from the parent's state, and the
+        closed form where the series declines (``closed_form``; False skips those candidates, so
+        that the series' O(1) step is timed alone)."""
         buf = np.empty(par_cells.shape[1] + 1, dtype=np.int64)
         tot = 0.0
         declined = 0
@@ -303,6 +304,8 @@ def _extension_kernels():
             s = _series_gain(S_b * s_cell[c], -(s0 + sc), par_coef, b, rows, c, L + 1, rho)
             if s < 0.0:
                 declined += 1
+                if not closed_form:
+                    continue
                 for j in range(L):
                     buf[j] = par_cells[b, j]
                 buf[L] = c
@@ -311,28 +314,7 @@ def _extension_kernels():
         out_declined[0] = declined
         return tot
 
-    @njit(cache=False, nogil=True)
-    def series_part(par_len, par_state, par_coef, ext_par, ext_cell, rows, rhos, ent_p0, cterm, s_cell):
-        """The incremental kernel's work on the candidates its series scores, the others (those
-        left to the closed form) skipped: what the O(1) step alone costs."""
-        tot = 0.0
-        last = -1
-        S_b = 0.0
-        for e in range(ext_par.shape[0]):
-            b = ext_par[e]
-            c = ext_cell[e]
-            if b != last:
-                S_b = math.exp(par_state[b, 0])
-                last = b
-            s0 = par_state[b, 1] + ent_p0[c]
-            sc = par_state[b, 2] + cterm[c]
-            rho = max(par_state[b, 3], rhos[c])
-            s = _series_gain(S_b * s_cell[c], -(s0 + sc), par_coef, b, rows, c, par_len[b] + 1, rho)
-            if s >= 0.0:
-                tot += s
-        return tot
-
-    return full, incremental, series_part
+    return full, incremental
 
 
 def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
@@ -355,13 +337,15 @@ def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
     out = {"whole_paths_per_s": n / _median_time(lambda: score_flat(tables, paths, lengths), repeat)}
     t, rows, rhos, pc, pl, ps, pcoef, ep, ec = _extension_set(n_parents)
     s_cell = np.exp(t.log_s1)
-    full, incremental, series_part = _extension_kernels()
+    full, incremental = _extension_kernels()
     declined = np.zeros(1, dtype=np.int64)
     ref_args = (pc, pl, ps, ep, ec, t.p, t.r, t.q, t.log_s1, t.ent_p0, t.cterm)
-    inc_args = (pc, pl, ps, pcoef, ep, ec, rows, rhos, t.p, t.r, t.q, t.log_s1, t.ent_p0, t.cterm, s_cell, declined)
-    part_args = (pl, ps, pcoef, ep, ec, rows, rhos, t.ent_p0, t.cterm, s_cell)
+    inc_args = (pc, pl, ps, pcoef, ep, ec, rows, rhos, t.p, t.r, t.q, t.log_s1, t.ent_p0, t.cterm, s_cell, declined,
+                True)
+    skipped = np.zeros(1, dtype=np.int64)
+    part_args = inc_args[:-2] + (skipped, False)  # the same kernel, the declined candidates skipped
     a, b = full(*ref_args), incremental(*inc_args)
-    series_part(*part_args)
+    incremental(*part_args)
     pairs, part = [], []
     for _ in range(max(1, repeat)):
         t0 = time.perf_counter()
@@ -369,7 +353,7 @@ def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
         t1 = time.perf_counter()
         incremental(*inc_args)
         t2 = time.perf_counter()
-        series_part(*part_args)
+        incremental(*part_args)
         part.append(time.perf_counter() - t2)
         pairs.append((t1 - t0, t2 - t1))
     m = ep.shape[0]
