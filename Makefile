@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test]'
 	@# compile every numba kernel into the cache once, before several processes would each compile them
-	$(PY) -c "from bapp.mission import warm_up; warm_up(everything=True)"
+	$(PY) -c "from bapp.model.mission import warm_up; warm_up(everything=True)"
 	touch $(STAMP)
 
 run: $(STAMP)

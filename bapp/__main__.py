@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import sys
 
-from .config import ConfigError, MissionConfig
+from bapp.model.config import ConfigError, MissionConfig
 
 USAGE = """\
 usage: python -m bapp [PLANNER] [KEY=VALUE ...]
 
-One trial (seed 0) of the default mission of bapp.config.MissionConfig, printed deployment
+One trial (seed 0) of the default mission of bapp.model.config.MissionConfig, printed deployment
 by deployment. PLANNER is a registered planner (default sig); each KEY=VALUE changes a key
 of the mission, dotted for nested keys, the value read as YAML:
 
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
 
 
 def _print_trial(cfg: MissionConfig) -> None:
-    from .mission import simulate
+    from bapp.model.mission import simulate
 
     print(f"one trial: planner={cfg.planner.name}, {cfg.grid.rows}x{cfg.grid.cols}, lethality={cfg.lethality}, "
           f"T={cfg.path_length}, {cfg.rounds} deployments")

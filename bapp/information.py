@@ -20,7 +20,7 @@ the tables carry the per-step safe-cell survival and ``log_path``, the log of th
 failure model puts on S as a whole (0 for per_step, ln(1 - gamma) for per_path).
 
 The numbers are computed by numba kernels (one implementation of the formula, shared by
-:func:`path_gain`, :func:`path_gains` and the beam search of :mod:`bapp.search`); the tests
+:func:`path_gain`, :func:`path_gains` and the beam search of :mod:`bapp.model.search`); the tests
 check them against brute-force Bayes over every hazard layout.
 """
 
@@ -33,10 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from . import entropy as _entropy
-from ._scratch import Reusable
-from ._split import run_parts
-from .belief import _check_belief, check_cells, check_failure_model, check_lethality, check_malfunction
+from bapp import entropy as _entropy
+from bapp._scratch import Reusable
+from bapp._split import run_parts
+from bapp.belief import _check_belief, check_cells, check_failure_model, check_lethality, check_malfunction
 
 OBJECTIVES = ("shannon", "be_prior", "be_literal")
 _ENT_SHANNON = 0

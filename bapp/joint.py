@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 from scipy.special import expit
 
-from .belief import (ImpossibleOutcome, _check_belief, check_cells, check_lethality, check_malfunction,
+from bapp.belief import (ImpossibleOutcome, _check_belief, check_cells, check_lethality, check_malfunction,
                      visit_counts)
 
 _MAX_TABLE = 1 << 23  # largest total size of one component's factor tables (doubles)

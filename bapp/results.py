@@ -19,7 +19,7 @@ each trial), is written under a hidden temporary name and moved into place with
 file holding it exists. Names carry the pid and a random suffix, so concurrent jobs never
 clobber each other. The schema metadata of every part file (key ``bapp``) holds the config
 hash, the provenance (bapp and model version, git commit and dirty flag, see
-:mod:`bapp.provenance`) and the resolved config, as the manifest does.
+:mod:`bapp.run.provenance`) and the resolved config, as the manifest does.
 """
 
 from __future__ import annotations
@@ -38,16 +38,16 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .schema import REQUIRED, ROW_KEY, TUNE_OBJECTIVES, ForeignFileWarning
-from .stats import t975, t_interval  # noqa: F401 - t975 is part of this module's interface (the report's too)  # noqa: F401 - also part of this module's interface
+from bapp.run.schema import REQUIRED, ROW_KEY, TUNE_OBJECTIVES, ForeignFileWarning
+from bapp.verdicts.stats import t975, t_interval  # noqa: F401 - t975 is part of this module's interface (the report's too)  # noqa: F401 - also part of this module's interface
 
 if TYPE_CHECKING:
     import pandas as pd
 
 # pandas (0.4 s to import) is imported by the readers and summaries below, not here, so that
-# a run can hand out its first trials before paying for it (bapp.runner.run imports it then).
+# a run can hand out its first trials before paying for it (bapp.run.runner.run imports it then).
 
-#: Columns of every row (SPEC section 9 plus the extra keys of bapp.mission.simulate),
+#: Columns of every row (SPEC section 9 plus the extra keys of bapp.model.mission.simulate),
 #: with their Parquet types. Keys a trial function adds beyond these are stored with an
 #: inferred type.
 COLUMNS: dict[str, pa.DataType] = {
@@ -267,7 +267,7 @@ def _stored_metadata(root: Path, skip: set[str] = frozenset()) -> dict[str, dict
 
 
 def _index_entry(root: Path, config_hash: str, meta: Mapping[str, Any]) -> dict[str, Any]:
-    """The index entry of a config, from its part files' metadata (as bapp.runner writes it)."""
+    """The index entry of a config, from its part files' metadata (as bapp.run.runner writes it)."""
     mission = meta.get("mission") or {}
     planner = mission.get("planner")
     entry = {"experiment": mission.get("experiment"),
@@ -704,7 +704,7 @@ def final_rows(df: pd.DataFrame) -> pd.DataFrame:
 def summarize(df: pd.DataFrame, by: Sequence[str] = ("planner",)) -> pd.DataFrame:
     """Final normalised entropy and final robots lost per group: mean, 95 % CI half-width, n.
 
-    The CI is :func:`bapp.stats.t_interval` over trials, ``t_{0.975, n-1} * sd / sqrt(n)``
+    The CI is :func:`bapp.verdicts.stats.t_interval` over trials, ``t_{0.975, n-1} * sd / sqrt(n)``
     (NaN for one trial).
     """
     import pandas as pd
@@ -763,7 +763,7 @@ def format_reports(reports: Sequence[Any], stored_only: bool = False) -> str:
     """Where the results of some runs are, and final entropy / robots lost per config
     (mean ± 95 % CI), as printed after ``bapp-run``.
 
-    ``reports`` are :class:`bapp.runner.RunReport`; ``stored_only``: they say only how many
+    ``reports`` are :class:`bapp.run.runner.RunReport`; ``stored_only``: they say only how many
     trials are stored (jobs that ran elsewhere). Only each run's own trials are summarised.
     """
     import pandas as pd
@@ -820,7 +820,7 @@ def tune_objective(df: pd.DataFrame, name: str, weight: float = 1.0) -> float:
 
 
 def stored_objective(report: Any, name: str, weight: float = 1.0) -> float:
-    """:func:`tune_objective` of the stored rows of one run (a :class:`bapp.runner.RunReport`),
+    """:func:`tune_objective` of the stored rows of one run (a :class:`bapp.run.runner.RunReport`),
     over the trials it asked for."""
     df = load(report.results_dir, config_hash=report.config_hash,
               columns=["entropy", "robots_lost", "round", "robot", "trial"])

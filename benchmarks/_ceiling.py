@@ -2,7 +2,7 @@
 
 ``python -m benchmarks._ceiling START COUNT`` warms up (imports, compiled kernels), sleeps
 until the wall-clock time START, runs trials 0 .. COUNT-1 of the default experiment with
-``bapp.mission.simulate`` and prints when it began (START, or later if warming up took
+``bapp.model.mission.simulate`` and prints when it began (START, or later if warming up took
 longer) and when it finished, as wall-clock times. One such
 process alone, against two doing the same from the same instant, gives the speed-up of the
 trial work itself on two cores (no start-up, no pool, no result writing).
@@ -16,8 +16,8 @@ import time
 
 def main(argv: list[str]) -> int:
     start, count = float(argv[0]), int(argv[1])
-    from bapp.config import MissionConfig
-    from bapp.mission import simulate, warm_up
+    from bapp.model.config import MissionConfig
+    from bapp.model.mission import simulate, warm_up
 
     cfg = MissionConfig()
     warm_up()

@@ -1,4 +1,4 @@
-"""A trial function for the worker benchmark: ``bapp.mission.simulate``, plus one line per
+"""A trial function for the worker benchmark: ``bapp.model.mission.simulate``, plus one line per
 trial (pid, trial, start, end in wall-clock seconds) appended to the file named by
 ``BAPP_BENCH_TIMELINE``.
 
@@ -15,7 +15,7 @@ import time
 
 
 def simulate(cfg, seed, trial, **kwargs):
-    from bapp.mission import simulate as real
+    from bapp.model.mission import simulate as real
 
     start = time.time()
     records = real(cfg, seed, trial, **kwargs)
@@ -28,6 +28,6 @@ def simulate(cfg, seed, trial, **kwargs):
 
 
 def warm_up():
-    from bapp.mission import warm_up as real
+    from bapp.model.mission import warm_up as real
 
     real()

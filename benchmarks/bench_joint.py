@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 
-from bapp.config import MissionConfig
+from bapp.model.config import MissionConfig
 from bapp.joint import JointBelief
-from bapp.mission import simulate
+from bapp.model.mission import simulate
 
 
 def _median(fn, repeat):

@@ -39,9 +39,10 @@ def peak_mb():
     except OSError:
         pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-from bapp import information, search
-from bapp.config import MissionConfig
-from bapp.mission import simulate
+from bapp import information
+from bapp.model import search
+from bapp.model.config import MissionConfig
+from bapp.model.mission import simulate
 side, n, threads, rounds = (int(x) for x in sys.argv[1:5])
 # on one thread, the time of the two calls a second thread shares (the batch beam kernel and
 # the stacked tables): the rest of the round stays on one thread whatever runner.threads says
@@ -68,7 +69,7 @@ def tick():
     shared.append(inner[0])
 # a round ends with its rows; ticking there, not through simulate's observer, keeps out the
 # copies of the map (belief and truth) that an observer is given every round and bapp-run never makes
-from bapp import mission
+from bapp.model import mission
 rows = mission._Trip.rows
 def ticked(self, *a, **k):
     out = rows(self, *a, **k)
@@ -89,10 +90,10 @@ print(json.dumps({"round_s": rounds_s, "round_cpu_s": cpu_s, "deployed": deploye
 _PLAN = """
 import json, statistics, sys, time
 import numpy as np
-from bapp import team
-from bapp.planners import PlanRequest, make_planner
-from bapp.registry import make_config
-from bapp.search import Grid
+from bapp.model import team
+from bapp.model.planners import PlanRequest, make_planner
+from bapp.model.registry import make_config
+from bapp.model.search import Grid
 reps = int(sys.argv[1])
 out = {}
 for side in (int(x) for x in sys.argv[2:]):

@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bapp.config import MissionConfig
+from bapp.model.config import MissionConfig
 from bapp.information import _tables_unchecked, score_flat
-from bapp.planners import PlanRequest, make_planner
-from bapp.registry import make_config
-from bapp.search import Grid, allowed_cells, random_walk
+from bapp.model.planners import PlanRequest, make_planner
+from bapp.model.registry import make_config
+from bapp.model.search import Grid, allowed_cells, random_walk
 from benchmarks.bench_joint import bench_joint
 from benchmarks.bench_scaling import bench_scaling
 
@@ -158,8 +158,8 @@ def bench_plans(repeat=30):
 
 def bench_team_round(repeat=5):
     """One fig5 round: 15 tid robots on 20x20 (each in its sector), T = 15, on a mid-mission belief."""
-    from bapp import team
-    from bapp.mission import initial_belief
+    from bapp.model import team
+    from bapp.model.mission import initial_belief
 
     cfg = MissionConfig.from_dict({"grid": {"rows": 20, "cols": 20}, "team": {"explorers": 15},
                                    "planner": {"name": "tid"}, "rounds": 40})
@@ -184,8 +184,8 @@ def bench_team_round(repeat=5):
 
 def bench_first_call(labels=("cold", "warm")):
     """Seconds to import bapp and plan once in a fresh process: cold (empty numba cache) and warm."""
-    code = ("import time; t=time.perf_counter(); import numpy as np; from bapp.registry import make_config;"
-            "from bapp.planners import make_planner; from benchmarks.run import _request;"
+    code = ("import time; t=time.perf_counter(); import numpy as np; from bapp.model.registry import make_config;"
+            "from bapp.model.planners import make_planner; from benchmarks.run import _request;"
             "make_planner(make_config('tid'), np.random.default_rng(0)).plan(_request(10,10));"
             "print(time.perf_counter()-t)")
     root = Path(__file__).resolve().parent.parent
@@ -203,7 +203,7 @@ def fig3_tid_trial(trials=3, rounds=100) -> dict:
     """Seconds of one fig3 TID trial in this process (10x10, T = 15, one explorer, beam 64,
     7 alphas, 100 deployments), wall and CPU, median of ``trials`` trials after a warm-up
     trial, at both fig3 lethalities (issue 22's target: <= 0.3 s)."""
-    from bapp.mission import simulate
+    from bapp.model.mission import simulate
 
     out = {}
     for lam in (0.7, 0.9):
@@ -377,7 +377,7 @@ def bench_beam_rate(repeat=15) -> dict:
     two-pass scoring (search.PRUNE) and without it, alternating in this run. This counts all
     the kernel's work per candidate (bracket, pruning, series, selection, keys), which the
     per-extension lines above leave out."""
-    from bapp import search
+    from bapp.model import search
     from bapp.information import TableCache
 
     req = _request(10, 10)
@@ -418,7 +418,7 @@ def bench_beam_rate(repeat=15) -> dict:
 def plans_both(repeat=30, pairs=3) -> dict:
     """Plan times (wall and CPU, medians) with the incremental beam and with the reference
     full-path kernel (search.INCREMENTAL off), alternating in this run."""
-    from bapp import search
+    from bapp.model import search
 
     out = {"incremental": {}, "reference": {}}
     for k in range(pairs):
@@ -438,7 +438,7 @@ def plans_both(repeat=30, pairs=3) -> dict:
 
 def fig3_both(trials=3, rounds=100, pairs=2) -> dict:
     """fig3_tid_trial with the incremental beam and with the reference kernel, alternating."""
-    from bapp import search
+    from bapp.model import search
 
     out = {"incremental": [], "reference": []}
     for k in range(pairs):

@@ -36,7 +36,7 @@ CONFIGS = [
 for c in CONFIGS[3::4]:
     if c["planner"]["name"] in ("sig", "tid"):  # the planners that read an objective
         c["planner"]["objective"] = "be_prior"
-# large maps, where the robots plan in a window of the map (bapp.team.round_frame): one trial
+# large maps, where the robots plan in a window of the map (bapp.model.team.round_frame): one trial
 # each ("trials" caps the count), relocation every round from the second on
 LARGE = [
     {"planner": {"name": "tid"}, "grid": {"rows": 100, "cols": 100}, "team": {"explorers": 40}, "rounds": 3,
@@ -59,8 +59,12 @@ _CHILD = """
 import pickle, sys
 import numpy as np
 sys.path.insert(0, sys.argv[1])
-from bapp.config import MissionConfig
-from bapp.mission import simulate
+try:  # the layered package (bapp.model), or a tree from before the move
+    from bapp.model.config import MissionConfig
+    from bapp.model.mission import simulate
+except ImportError:
+    from bapp.config import MissionConfig
+    from bapp.mission import simulate
 configs, trials = pickle.loads(bytes.fromhex(sys.argv[2])), int(sys.argv[3])
 out = {}
 for k, d in enumerate(configs):

@@ -1,12 +1,12 @@
 # Primary config of `bapp-run` (SPEC §8-§9). Every key is typed by the schema
-# `bapp.appconfig.AppConfig` (= bapp.config.MissionConfig + the run keys), so Hydra refuses a
+# `bapp.run.appconfig.AppConfig` (= bapp.model.config.MissionConfig + the run keys), so Hydra refuses a
 # misspelt key or a wrongly typed value; `MissionConfig.validate()` then checks ranges
 # before any trial starts.
 #
 # The default experiment: one explorer robot planned by BAPP-SIG at lethality 0.9 on a
 # 10x10 grid, a few trials (SPEC §8 fig3 setting, fewer trials).
 defaults:
-  - bapp_app_schema        # the typed schema, registered by bapp.appconfig in Hydra's ConfigStore
+  - bapp_app_schema        # the typed schema, registered by bapp.run.appconfig in Hydra's ConfigStore
   - planner: sig           # random | std_itp | sig | tid (SPEC §6)
   - world: bernoulli       # ground-truth hazard model (SPEC §1)
   - team: single           # team size, partitioning, base relocation (SPEC §7)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from bapp.config import MissionConfig
+from bapp.model.config import MissionConfig
 
 
 def mission_config(base: dict, **overrides) -> MissionConfig:

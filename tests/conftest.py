@@ -1,6 +1,6 @@
 """Shared fixtures: fake trial functions for the runner-mechanics tests.
 
-The fakes have the signature and record keys of ``bapp.mission.simulate`` and are
+The fakes have the signature and record keys of ``bapp.model.mission.simulate`` and are
 deterministic in (cfg, seed, trial) through the same ``SeedSequence(seed, spawn_key=(trial,))``
 seeding, but cost nothing (or sleep, or raise), so resume, chunking, worker invariance and
 failure reporting can be tested without the real planner. They are importable by spawned
@@ -35,7 +35,7 @@ REPO = TESTS_DIR.parent
 
 
 def fake_trial(cfg, seed, trial, hazard_map=None):
-    """Records shaped like bapp.mission.simulate's, values drawn from the trial's own stream."""
+    """Records shaped like bapp.model.mission.simulate's, values drawn from the trial's own stream."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(trial,)))
     rows, cols = cfg.grid.rows, cfg.grid.cols
     n = cfg.team.explorers

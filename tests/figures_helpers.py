@@ -106,7 +106,7 @@ def fig5_frame(trials=5, rounds=20, rates_a=None, rates_b=None):
 
 
 def fake_state(round_=3, rows=12, cols=12, seed=0):
-    """An object shaped like the observer state of bapp.mission.simulate."""
+    """An object shaped like the observer state of bapp.model.mission.simulate."""
     rng = np.random.default_rng(seed)
     base = (rows // 2, cols // 2)
     rr, cc = np.mgrid[0:rows, 0:cols]

@@ -19,7 +19,7 @@ from conftest import REPO, subprocess_env
 PKG = REPO / "bapp"
 #: the one module of the figure stage that replays a mission by design (Fig. 1, the animation)
 REPLAY = "bapp.figures.mission_view"
-SIMULATION = ("bapp.planners", "bapp.mission", "bapp.team")
+SIMULATION = ("bapp.model.planners", "bapp.model.mission", "bapp.model.team")
 
 
 def _modules() -> dict[str, Path]:
@@ -68,7 +68,7 @@ class _Imports(ast.NodeVisitor):
             base = f"{base}.{node.module}" if node.module else base
         else:
             base = node.module or ""
-        for alias in node.names:  # `from . import registry` imports the module bapp.registry
+        for alias in node.names:  # `from . import registry` imports the module bapp.model.registry
             self._add(f"{base}.{alias.name}" if f"{base}.{alias.name}" in MODULES else base)
 
     def _add(self, name: str) -> None:
@@ -131,22 +131,22 @@ def reachable(graph: dict[str, set[str]], start: str, avoid: str | None = None) 
 
 def test_the_checker_sees_function_level_imports_and_cycles():
     code = "def f():\n    from . import config\n"
-    v = _Imports("bapp.registry", False)
+    v = _Imports("bapp.model.registry", False)
     v.visit(ast.parse(code))
-    assert v.found == {"bapp.config"}
+    assert v.found == {"bapp.model.config"}
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
 
 
 def test_bapp_has_no_import_cycle():
     graph = import_graph()
-    assert len(graph) > 30 and "bapp.config" in graph["bapp.planners"]  # it reads the real tree
+    assert len(graph) > 30 and "bapp.model.config" in graph["bapp.model.planners"]  # it reads the real tree
     assert cycles(graph) == []
 
 
 def test_the_registry_imports_neither_planners_nor_configs():
-    assert import_graph()["bapp.registry"] <= {"bapp.base"}
-    assert not reachable(import_graph(), "bapp.registry") & {"bapp.planners", "bapp.config"}
+    assert import_graph()["bapp.model.registry"] <= {"bapp.model.base"}
+    assert not reachable(import_graph(), "bapp.model.registry") & {"bapp.model.planners", "bapp.model.config"}
 
 
 def test_the_figure_stage_imports_the_simulation_only_through_the_replay_module():

@@ -28,7 +28,7 @@ from bapp.figures import report, style
 from bapp.figures.data import MissingDataError, per_trial, require_columns, select_cell
 from bapp.figures.registry import Context, register_figure
 from bapp.figures.stats import paired_difference
-from bapp.stats import t_interval
+from bapp.verdicts.stats import t_interval
 
 WHAT = "claims atlas"
 PRESETS = ("atlas", "atlas_fig5a", "atlas_fig5b")

@@ -7,7 +7,7 @@
     bapp-figures --only atlas         # the claims atlas: on demand only, never in the default set
 
 Only the rows of the config hashes the current code and presets compute are read
-(``bapp.sweep.expected_hashes``), and of each only the requested number of trials, so stale
+(``bapp.run.sweep.expected_hashes``), and of each only the requested number of trials, so stale
 rows of an older version or of the quick scale never leak into a figure (``--all-rows``
 reads everything).
 
@@ -63,10 +63,10 @@ def produce(presets, results_dir, quick: bool, extra: list[str], error_log=None)
 def expected(presets, results_dir, quick: bool, extra: list[str]) -> dict:
     """config hash -> job info (trials, ...) of the current configs of these presets.
 
-    Through ``bapp.sweep.expected_hashes``: the figures then read exactly these configs' rows,
+    Through ``bapp.run.sweep.expected_hashes``: the figures then read exactly these configs' rows,
     never stale rows of an older code version or of another scale in the same folder.
     """
-    from bapp.sweep import expected_hashes
+    from bapp.run.sweep import expected_hashes
 
     out: dict = {}
     for preset in presets:
@@ -131,9 +131,9 @@ def _number(text: str):
 def main(argv=None) -> int:
     """bapp-figures: a damaged or foreign file under --results is one named warning line each,
     worded as bapp-run words it."""
-    from bapp import interrupts, runner
-    from bapp.errors import one_line_warnings
-    from bapp.sweep import composed_once
+    from bapp.run import interrupts, runner
+    from bapp.run.errors import one_line_warnings
+    from bapp.run.sweep import composed_once
 
     handlers = interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:

@@ -126,14 +126,14 @@ RUN_ONLY_KEYS = ("planner", "results_dir", "trials", "workers", "runner", "resul
 
 def companions(results_dir, jobs: dict, registered=None) -> tuple[dict, list[str]]:
     """The configurations stored under ``results_dir`` that belong beside the expected ``jobs``
-    (config hash -> job info with ``planner`` and ``trials``, :func:`bapp.sweep.expected_hashes`):
+    (config hash -> job info with ``planner`` and ``trials``, :func:`bapp.run.sweep.expected_hashes`):
     those of another registered planner whose config equals an expected one's in every key
     but the planner and the run keys (:data:`RUN_ONLY_KEYS`), such as a plug-in planner run with
     ``bapp-run -m +experiment=fig3 planner=...,greedy``. Returns ({hash: job info of the cell
     it joins, with its own planner}, notes); a planner with several such configurations in one
     cell is left out, with a note naming them.
     """
-    from bapp.registry import look
+    from bapp.model.registry import look
     from bapp.results import iter_configs
 
     registered = registered or (lambda name: look(name) is not None)
@@ -259,7 +259,7 @@ def run_runner(cmd: list, quiet: bool = True) -> subprocess.CompletedProcess:
     trials it has finished, so an interrupt is passed on to it (a signal to the process group
     has already reached it; bapp-run takes a repeated one in its stride) and its exit awaited
     (at most :data:`RUNNER_GRACE` seconds)."""
-    from bapp import interrupts
+    from bapp.run import interrupts
 
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL if quiet else None)
     try:
@@ -277,12 +277,12 @@ def run_runner(cmd: list, quiet: bool = True) -> subprocess.CompletedProcess:
 
 
 def runs_here(sweep) -> bool:
-    """Can the jobs of ``sweep`` (a :class:`bapp.sweep.Sweep`) run in this process, as Hydra's
+    """Can the jobs of ``sweep`` (a :class:`bapp.run.sweep.Sweep`) run in this process, as Hydra's
     basic launcher would run them? Not with another launcher (SLURM, Ray, joblib), not for a
     tuning sweep (its sweeper reads each job's objective), not for a hazard map read from a
     file (bapp-run reads it again when the job starts), and not when ``BAPP_SUBPROCESS=1``
     asks for ``bapp-run -m`` (the tests compare both paths)."""
-    from bapp import launchers
+    from bapp.run import launchers
 
     if os.environ.get("BAPP_SUBPROCESS") or not launchers.in_process(sweep.launcher):
         return False
@@ -292,16 +292,16 @@ def runs_here(sweep) -> bool:
 def run_jobs(jobs, trials: Optional[int] = None, error_log=None, log: Callable = print,
              show: bool = False) -> int:
     """Trials 0..n-1 of each job (n = ``trials``, or the job's own ``trials``) through
-    :func:`bapp.runner.run` in this process; an exit code as bapp-run gives it (0 done, 1 some
+    :func:`bapp.run.runner.run` in this process; an exit code as bapp-run gives it (0 done, 1 some
     trials failed, 2 the results cannot be written).
 
     One pool of worker processes is kept across the jobs (``keep_pool``; the caller calls
-    :func:`bapp.runner.shutdown_pool` when done). Through ``bapp-run -m`` each job costs about
+    :func:`bapp.run.runner.shutdown_pool` when done). Through ``bapp-run -m`` each job costs about
     0.8 s of composing and Hydra's job set-up while the workers wait; the trials, their seeds
     and the files are the same either way. ``show`` prints each job's summary as bapp-run
     does. A Ctrl-C propagates once the runner has written the trials it finished."""
-    from bapp import runner
-    from bapp.config import ConfigError
+    from bapp.run import runner
+    from bapp.model.config import ConfigError
 
     failed = 0
     for j in jobs:
@@ -341,7 +341,7 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
     after it; a Ctrl-C propagates once the finished trials are written."""
     argv = ["-m", f"+experiment={experiment}", f"results_dir={Path(results_dir).resolve()}", *overrides]
     print("[bapp-figures] running:", " ".join(argv), file=sys.stderr, flush=True)
-    from bapp.sweep import Refused, check_storage, compose_jobs
+    from bapp.run.sweep import Refused, check_storage, compose_jobs
 
     try:  # the folders are checked only for jobs run here: bapp-run checks them itself
         sweep = compose_jobs(argv, every=True, check_dirs=False)

@@ -6,7 +6,7 @@
 
 It takes the overrides of ``bapp-run`` (launchers included). Each batch goes through the runner,
 so trial i stays trial i and finished trials are reused: under Hydra's basic launcher through
-:func:`bapp.runner.run` in this process, under any other (SLURM, Ray, joblib) through
+:func:`bapp.run.runner.run` in this process, under any other (SLURM, Ray, joblib) through
 ``python -m bapp.cli -m ...`` with that launcher. Looks are fixed in advance (:class:`bapp.verdicts.Schedule`):
 the preset's trials (or ``decide.first_trials``), doubling up to ``decide.max_trials``. After
 each look it recomputes every claim's comparisons with sequential p-values (alpha spending,
@@ -67,7 +67,7 @@ def _log(msg: str) -> None:
 class Plan:
     argv: list
     experiment: str
-    jobs: list  # bapp.sweep.Job, one per configuration
+    jobs: list  # bapp.run.sweep.Job, one per configuration
     schedule: object  # bapp.verdicts.Schedule
     margins: dict
     out: Path
@@ -82,7 +82,7 @@ class Plan:
 def plan(argv: list[str]) -> Plan:
     """Compose and validate everything before any trial; BadInput with one line otherwise."""
     from bapp import verdicts
-    from bapp.sweep import Refused, canonical, compose_jobs
+    from bapp.run.sweep import Refused, canonical, compose_jobs
 
     argv = [a for a in canonical(list(argv)) if a not in ("-m", "--multirun")]
     exps = [a.split("=", 1)[1] for a in argv if a.startswith("experiment=")]
@@ -115,8 +115,8 @@ def plan(argv: list[str]) -> Plan:
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     out = Path(dec.get("out") or f"outputs/decide/{exps[-1]}").expanduser()
-    from bapp.config import ConfigError
-    from bapp.io import check_writable
+    from bapp.model.config import ConfigError
+    from bapp.run.io import check_writable
 
     try:  # before any trial: a report that cannot be written would waste the whole run
         check_writable(out, create=True, key="decide.out")
@@ -621,7 +621,7 @@ def main(argv=None) -> int:
     except BadInput as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
-    from bapp import interrupts, runner
+    from bapp.run import interrupts, runner
 
     handlers = interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:

@@ -58,7 +58,7 @@ def draw_fig1(snap: Snapshot, out_path, **kw):
 
 
 def mission_config(overrides: dict | None = None):
-    from bapp.config import MissionConfig
+    from bapp.model.config import MissionConfig
 
     data = _merge(FIG1_MISSION, overrides or {})
     return MissionConfig.from_dict(data)

@@ -1,7 +1,7 @@
 """Drawing one mission round: belief map, true hazards, base, sectors and the deployed paths.
 
 Used by Fig. 1 and the animation. A *state* is any object with the attributes the observer
-of ``bapp.mission.simulate`` receives (``round, belief, truth, base, sectors, paths,
+of ``bapp.model.mission.simulate`` receives (``round, belief, truth, base, sectors, paths,
 failed, kinds, alphas, entropy``); :func:`record` runs a real mission and keeps a copy of
 every round's state.
 """
@@ -62,7 +62,7 @@ class Snapshot:
 
 def record(cfg, seed: int = 0, trial: int = 0) -> list[Snapshot]:
     """Run one real mission and return the snapshot of every round (round 1 first)."""
-    from bapp.mission import simulate
+    from bapp.model.mission import simulate
 
     states: list[Snapshot] = []
     simulate(cfg, seed=seed, trial=trial, observer=lambda s: states.append(Snapshot.of(s)))

@@ -1,6 +1,6 @@
 """Summary statistics for the figures and the report: t intervals, paired bootstrap, thresholds.
 
-The t quantile, :class:`Estimate` and :func:`t_interval` come from :mod:`bapp.stats`, which
+The t quantile, :class:`Estimate` and :func:`t_interval` come from :mod:`bapp.verdicts.stats`, which
 the ``bapp-run`` summary uses too, so both print the same interval for the same data. All
 random resampling uses an explicit, seeded ``numpy.random.Generator`` so the report is
 reproducible byte for byte.
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from bapp.stats import MIN_SIGNIFICANT_N, Estimate, finite_sample, t975, t_half_width, t_interval
+from bapp.verdicts.stats import MIN_SIGNIFICANT_N, Estimate, finite_sample, t975, t_half_width, t_interval
 
 __all__ = ["MIN_SIGNIFICANT_N", "Estimate", "t975", "t_interval", "mean_band", "bootstrap_mean",
            "paired_difference", "cluster_share", "ratio_speedup", "first_crossing", "mean_curve_crossing", "crossing_speedup",

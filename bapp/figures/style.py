@@ -11,11 +11,11 @@ matplotlib.use("Agg")  # no display; identical raster output everywhere
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bapp import registry  # noqa: E402  (data only: imports no planner of bapp)
+from bapp.model import registry  # noqa: E402  (data only: imports no planner of bapp)
 from bapp.figures.stats import mean_band  # noqa: E402
 
 #: bapp's own planners, in the order they are drawn and listed, with their colour, label and
-#: abbreviation: data of the registry (bapp.registry.BUILTINS), read without importing a planner
+#: abbreviation: data of the registry (bapp.model.registry.BUILTINS), read without importing a planner
 PLANNERS = tuple(registry.BUILTINS)
 PLANNER_COLORS = {name: look.color for name, (_, look) in registry.BUILTINS.items()}
 PLANNER_LABELS = {name: look.label for name, (_, look) in registry.BUILTINS.items()}

@@ -38,7 +38,7 @@ def conf_dir() -> Path:
     editable install, the wheel's copy otherwise)."""
     import importlib.resources
 
-    from bapp.appconfig import CONFIG_MODULE
+    from bapp.run.appconfig import CONFIG_MODULE
 
     return Path(str(importlib.resources.files(CONFIG_MODULE)))
 
@@ -219,7 +219,7 @@ def tuned_yaml(planner: str, lethality: float, best: dict, best_value: float, st
     ]
     for k in CONSTANTS[planner]:
         v = best[f"planner.{k}"]
-        # 12 significant digits: what the runner uses of any float (bapp.sweep rounds them so)
+        # 12 significant digits: what the runner uses of any float (bapp.run.sweep rounds them so)
         text = f"  {k}: {int(v) if k == 'tau' else format(float(v), '.12g')}"
         lines.append(text.ljust(33) + f" # {DESCRIPTIONS[k]} (SPEC §6: {PAPER_VALUES[k]:g})")
     return "\n".join(lines) + "\n"

@@ -12,5 +12,5 @@ runner:
   chunk_seconds: 60.0      # also write a file when this many seconds passed since the last one
   resume: true             # skip (config hash, trial) pairs already in results_dir
   progress: true           # tqdm progress bar on stderr (shown only on a terminal)
-  trial_fn: bapp.mission:simulate  # module:function run per trial (tests swap in a fake)
+  trial_fn: bapp.model.mission:simulate  # module:function run per trial (tests swap in a fake)
   threads: null            # threads planning one trial's robots (same rows for any count); null = 1; workers x threads <= CPUs

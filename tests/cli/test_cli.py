@@ -15,7 +15,7 @@ import pytest
 
 from bapp import results
 from bapp.cli import main
-from bapp.sweep import expected_hashes
+from bapp.run.sweep import expected_hashes
 
 from conftest import fake_spec, fake_trial_raising, fake_trial_slow, subprocess_env
 
@@ -203,7 +203,7 @@ def test_default_run_finishes_within_a_minute(tmp_path):
 
 def test_a_resume_across_model_versions_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
     import bapp
-    from bapp import provenance, runner
+    from bapp.run import provenance, runner
 
     argv = ["+experiment=smoke", "planner=random", "trials=1", "workers=1", f"results_dir={tmp_path}",
             f"runner.trial_fn={fake_spec(fake_trial_slow)}"]

@@ -17,7 +17,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from bapp import cli, launchers, results
+from bapp import cli, results
+from bapp.run import launchers
 
 from conftest import fake_spec, fake_trial_slow, subprocess_env
 

@@ -11,7 +11,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from bapp import launchers, results, sweep
+from bapp.run import launchers, sweep
+from bapp import results
 
 from conftest import fake_spec, fake_trial, fake_trial_raising, subprocess_env
 

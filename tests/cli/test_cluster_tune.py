@@ -17,7 +17,7 @@ import yaml
 pytest.importorskip("hydra_plugins.hydra_optuna_sweeper")
 
 from bapp import results  # noqa: E402
-from bapp.sweep import expected_hashes  # noqa: E402
+from bapp.run.sweep import expected_hashes  # noqa: E402
 
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
 

@@ -12,9 +12,9 @@ from hydra import compose, initialize_config_module
 from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
-import bapp.appconfig  # noqa: F401  (registers the schema)
-from bapp.sweep import build_job
-from bapp.config import MissionConfig
+import bapp.run.appconfig  # noqa: F401  (registers the schema)
+from bapp.run.sweep import build_job
+from bapp.model.config import MissionConfig
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
@@ -129,7 +129,7 @@ def test_every_number_in_conf_is_explained():
 
 
 def test_each_planner_is_typed_by_its_own_schema(hydra_conf):
-    from bapp.config import RandomConfig, SigConfig
+    from bapp.model.config import RandomConfig, SigConfig
 
     cfg = _compose("planner=sig", "planner.epsilon=0.3")
     assert OmegaConf.get_type(cfg.planner) is SigConfig
@@ -146,7 +146,7 @@ def test_each_planner_is_typed_by_its_own_schema(hydra_conf):
     (["planner=astar"], "planner=astar: no such planner option; allowed: random, sig, std_itp, tid"),
 ])
 def test_a_key_the_planner_does_not_read_is_refused_in_one_line(argv, line, tmp_path):
-    from bapp import sweep
+    from bapp.run import sweep
 
     with pytest.raises(sweep.Refused) as info:
         sweep.compose_jobs([*argv, f"results_dir={tmp_path}"])
@@ -156,18 +156,18 @@ def test_a_key_the_planner_does_not_read_is_refused_in_one_line(argv, line, tmp_
 
 def test_the_planner_group_is_the_registered_config_classes_with_no_yaml_and_no_schema_names():
     """Each option of the planner group is a registered planner's config class under its own
-    name (bapp.planner_source); bapp ships no planner YAML, and no `<name>_schema` option."""
+    name (bapp.run.planner_source); bapp ships no planner YAML, and no `<name>_schema` option."""
     from hydra.core.object_type import ObjectType
 
-    from bapp import registry
-    from bapp.planner_source import PlannerConfigSource
+    from bapp.model import registry
+    from bapp.run.planner_source import PlannerConfigSource
 
     assert not (CONF / "planner").exists()
     source = PlannerConfigSource("bapp", "bapp-planners://")
     assert source.list("planner", ObjectType.CONFIG) == sorted(registry.planner_names())
     from hydra.core.global_hydra import GlobalHydra
 
-    GlobalHydra.instance().clear()  # an earlier test composed through bapp.sweep, which clears it
+    GlobalHydra.instance().clear()  # an earlier test composed through bapp.run.sweep, which clears it
     with initialize_config_module(config_module="bapp.conf", version_base="1.3"):
         for spec in registry.planner_specs():
             assert OmegaConf.get_type(_compose(f"planner={spec.name}").planner) is spec.config

@@ -8,8 +8,8 @@ import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-import bapp.cli  # noqa: F401  (registers the schema)
-from bapp.sweep import build_job
+import bapp.cli.run  # noqa: F401  (registers the schema)
+from bapp.run.sweep import build_job
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from bapp import MODEL_VERSION, __version__, results, runner
-from bapp.config import ConfigError, MissionConfig
+from bapp import MODEL_VERSION, __version__, results
+from bapp.run import runner
+from bapp.model.config import ConfigError, MissionConfig
 from conftest import fake_spec, fake_trial, subprocess_env
 
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
@@ -22,7 +23,7 @@ def _run(argv, cwd, **kw):
 
 
 def test_version_names_bapp_the_model_and_the_commit(tmp_path):
-    from bapp.provenance import git_state
+    from bapp.run.provenance import git_state
 
     p = _run([BAPP_RUN, "--version"], tmp_path)
     assert p.returncode == 0, p.stderr
@@ -34,7 +35,8 @@ def test_version_names_bapp_the_model_and_the_commit(tmp_path):
 
 
 def test_version_of_an_installed_package_without_git_says_so(monkeypatch):
-    from bapp import cli, provenance
+    from bapp.cli import run as cli
+    from bapp.run import provenance
 
     monkeypatch.setattr(provenance, "git_state", lambda: (None, None))
     assert cli.version() == (f"bapp {__version__}, model version {MODEL_VERSION}, git commit unknown "
@@ -114,5 +116,5 @@ def test_a_bad_value_is_one_line_and_the_debug_switch_adds_its_traceback(tmp_pat
     assert plain.returncode == 2 and plain.stderr == "bapp-run: error: lethality=2.0: must be a probability in [0, 1]\n"
     env = subprocess_env(BAPP_DEBUG="1")
     p = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 2 and "Traceback (most recent call last)" in p.stderr and "bapp/config.py" in p.stderr
+    assert p.returncode == 2 and "Traceback (most recent call last)" in p.stderr and "bapp/model/config.py" in p.stderr
     assert p.stderr.splitlines()[-1] == plain.stderr.strip()

@@ -205,7 +205,7 @@ def test_a_report_that_cannot_be_written_after_a_look_is_one_line_and_exit_1(tmp
 
 
 def test_the_runner_in_process_writes_the_rows_bapp_run_writes(tmp_path, capsys):
-    """Under the basic launcher the looks call bapp.runner.run here; through bapp-run -m (any
+    """Under the basic launcher the looks call bapp.run.runner.run here; through bapp-run -m (any
     other launcher) the same trials give the same rows and the same verdicts."""
     from bapp import results
 

@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from bapp import beliefs, results
-from bapp.config import ConfigError
-from bapp.mission import simulate
+from bapp.model import beliefs
+from bapp import results
+from bapp.model.config import ConfigError
+from bapp.model.mission import simulate
 from configs import mission_config
 from conftest import REPO, subprocess_env, tree_digest
 

@@ -162,9 +162,9 @@ def test_the_walkthrough_sweep_is_drawn_in_fig3_and_the_report(installed, tmp_pa
 BROKEN = '''
 from dataclasses import dataclass
 
-from bapp.config import PlannerConfig
-from bapp.planners import Plan, Planner
-from bapp.registry import register_planner
+from bapp.model.config import PlannerConfig
+from bapp.model.planners import Plan, Planner
+from bapp.model.registry import register_planner
 
 
 @dataclass
@@ -225,7 +225,7 @@ def test_help_lists_a_broken_plugin_as_unavailable_with_its_reason(broken, tmp_p
 @pytest.mark.parametrize("name, words", [
     ("walker", ["planner walker", "WalkerConfig.walks", "64.5"]),
     ("crash", ["planner crash", "brokenpkg.crash:Crash", "No module named 'a_module_that_is_not_installed'"]),
-    ("notreg", ["notreg = brokenpkg.other:not_a_planner", "not a class registered with bapp.registry.register_planner"]),
+    ("notreg", ["notreg = brokenpkg.other:not_a_planner", "not a class registered with bapp.model.registry.register_planner"]),
 ])
 def test_selecting_a_broken_plugin_is_one_line_and_a_switch_shows_the_traceback(broken, tmp_path, name, words):
     p = _run([f"planner={name}", "results_dir=res"], tmp_path, broken)

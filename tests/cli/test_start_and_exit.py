@@ -48,12 +48,12 @@ PARENT_OF_A_POOL = textwrap.dedent("""
     import sys
     from bapp import cli
     code = cli.main(["trials=2", "workers=2", "results_dir=res", {small}])
-    print(code, "numba" in sys.modules, "bapp.mission" in sys.modules)
+    print(code, "numba" in sys.modules, "bapp.model.mission" in sys.modules)
 """)
 
 
 def test_parent_of_a_pool_run_never_loads_the_planner(tmp_path):
-    """The parent only hands trials to workers: it needs neither bapp.mission nor numba."""
+    """The parent only hands trials to workers: it needs neither bapp.model.mission nor numba."""
     small = ", ".join(repr(a) for a in SMALL)
     out = subprocess.run([sys.executable, "-c", PARENT_OF_A_POOL.format(small=small)], cwd=tmp_path,
                          env=subprocess_env(), capture_output=True, text=True, timeout=120)
@@ -91,7 +91,7 @@ def test_quick_exit_delivers_redirected_output_and_the_exit_code(tmp_path):
 PROFILED = textwrap.dedent("""
     import cProfile, sys
     sys.argv = ["bapp-run", "trials=1", "workers=1", "results_dir=res", {small}]
-    from bapp._entry import console
+    from bapp.cli._entry import console
     cProfile.run("console()", "prof.out")
 """)
 
@@ -119,7 +119,7 @@ LEFT_RUNNING = textwrap.dedent("""
         return 0
 
     bapp.cli.main = main
-    from bapp._entry import console
+    from bapp.cli._entry import console
     console()
 """)
 

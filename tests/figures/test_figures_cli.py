@@ -44,7 +44,7 @@ def test_unknown_figure_is_refused(tmp_path):
 
 
 def test_config_columns_come_from_the_manifests(tmp_path):
-    from bapp.config import MissionConfig
+    from bapp.model.config import MissionConfig
     from bapp.figures.data import attach_config
     from bapp.results import write_manifest
 
@@ -152,7 +152,8 @@ def test_rows_of_another_model_version_refuse_the_whole_preset_before_any_job(tm
     """In process, the preset's results folders are checked before its first job, as bapp-run
     checks a sweep: one line, exit 2, and not one more trial of any configuration."""
     import bapp
-    from bapp import provenance, results, runner
+    from bapp.run import provenance, runner
+    from bapp import results
     from conftest import fake_spec, fake_trial
 
     args = ["--only", "fig3", "--out", str(tmp_path / "f"), "--results", str(tmp_path / "r"), "lethality=0.9",
@@ -180,7 +181,7 @@ def test_each_preset_run_reports_its_wall_time_and_a_failed_one_does_not(tmp_pat
     import time
 
     import bapp
-    from bapp import provenance, runner
+    from bapp.run import provenance, runner
     from bapp.figures.data import RunnerFailed, run_experiment
     from conftest import fake_spec, fake_trial
 
@@ -238,7 +239,8 @@ def test_bapp_figures_composes_each_preset_once_and_reads_the_hashes_it_ran(tmp_
     """A preset's jobs are composed to run them and again to know which config hashes to read
     (about 8 s of Hydra for the default presets): inside bapp-figures the second time reuses
     the first. Outside it, and for a call that checks the folders, Hydra composes anew."""
-    from bapp import results, sweep
+    from bapp import results
+    from bapp.run import sweep
     from conftest import fake_spec, fake_trial
 
     calls = []

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from bapp import runner
-from bapp.config import MissionConfig
+from bapp.run import runner
+from bapp.model.config import MissionConfig
 from bapp.figures import data
 from conftest import fake_spec, fake_trial
 

@@ -87,7 +87,7 @@ def test_unpaired_experiments_are_refused():
 
 
 def test_the_tuned_preset_pairs_with_fig3_and_differs_only_in_the_constants():
-    from bapp.sweep import compose_jobs
+    from bapp.run.sweep import compose_jobs
 
     fig3 = {(j.mission.planner.name, j.mission.lethality): j for j in compose_jobs(["-m", "experiment=fig3"]).jobs}
     jobs = compose_jobs(["-m", "experiment=fig3_tuned"]).jobs
@@ -108,7 +108,7 @@ def test_the_tuned_preset_pairs_with_fig3_and_differs_only_in_the_constants():
 def test_a_tuned_option_sets_planner_lethality_and_the_studys_constants(arg):
     from omegaconf import OmegaConf
 
-    from bapp.sweep import compose_jobs
+    from bapp.run.sweep import compose_jobs
 
     (job,) = compose_jobs([arg, "results_dir=/tmp/unused"], check_dirs=False).jobs
     m = job.mission
@@ -129,7 +129,7 @@ def test_tuned_yaml_round_trips_the_studys_best_constants(tmp_path):
     from omegaconf import OmegaConf
 
     cfg = OmegaConf.load(f)
-    # written as the runner uses them: 12 significant digits (bapp.sweep._tidy_floats)
+    # written as the runner uses them: 12 significant digits (bapp.run.sweep._tidy_floats)
     assert cfg.lethality == 0.9 and {f"planner.{k}": v for k, v in cfg.planner.items()} == {
         k: (v if isinstance(v, int) else float(f"{v:.12g}")) for k, v in best.items()}
     assert "override /planner: tid" in f.read_text()

@@ -1,15 +1,15 @@
-"""Belief models behind one protocol (bapp.beliefs): selection, tracking, plug-ins."""
+"""Belief models behind one protocol (bapp.model.beliefs): selection, tracking, plug-ins."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from bapp import beliefs
-from bapp.beliefs import BeliefModel, MeanField, belief_names, model_class, register_belief
-from bapp.config import ConfigError
-from bapp.mission import initial_belief, simulate
-from bapp.team import apply_outcomes
+from bapp.model import beliefs
+from bapp.model.beliefs import BeliefModel, MeanField, belief_names, model_class, register_belief
+from bapp.model.config import ConfigError
+from bapp.model.mission import initial_belief, simulate
+from bapp.model.team import apply_outcomes
 from configs import mission_config
 
 
@@ -59,7 +59,7 @@ def test_tracking_changes_no_decision_and_the_gap_is_between_the_two_beliefs():
     last = {r["round"]: r for r in rows}
     # the joint belief of the tracked pair, replayed from the rows on the joint stream
     from bapp.joint import JointBelief
-    from bapp.mission import streams
+    from bapp.model.mission import streams
 
     jb, rng = JointBelief(initial_belief(cfg)), streams(0, 3)["joint"]
     for rnd, mf in enumerate(mf_seen, start=1):
@@ -160,7 +160,7 @@ def test_diagnostics_columns_keep_their_type(frozen):
 
 
 def test_only_belief_models_register():
-    with pytest.raises(TypeError, match="is not a subclass of bapp.beliefs.BeliefModel"):
+    with pytest.raises(TypeError, match="is not a subclass of bapp.model.beliefs.BeliefModel"):
         register_belief("bad")(dict)
-    with pytest.raises(TypeError, match="already registered by bapp.beliefs.MeanField"):
+    with pytest.raises(TypeError, match="already registered by bapp.model.beliefs.MeanField"):
         register_belief("mean_field")(_Frozen)

@@ -1,6 +1,6 @@
 """Compiled routes give the bits of the numpy or cell-by-cell code they replace.
 
-bapp.beliefs.mean_field_round runs a round's paths through a numba kernel and hands back to the
+bapp.model.beliefs.mean_field_round runs a round's paths through a numba kernel and hands back to the
 numpy route (bapp.belief.posteriors) only the paths it declines; the cell tables' loop takes
 once what does not change from cell to cell; the be_prior tables' Prelec weighting is a loop
 instead of numpy's array operations. None may change a result: the planners break ties within
@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from numba import njit
 
-from bapp import beliefs, information
+from bapp.model import beliefs
+from bapp import information
 from bapp.belief import ImpossibleOutcome
 from bapp.entropy import prelec, prelec_beta
 
@@ -268,9 +269,9 @@ def test_the_prelec_loop_is_numpys_prelec():
 
 
 def test_the_batch_choice_is_the_sweep_loop_over_beats():
-    from bapp import search
-    from bapp.planners import _beats
-    from bapp.search import TIE_REL
+    from bapp.model import search
+    from bapp.model.planners import _beats
+    from bapp.model.search import TIE_REL
 
     rng = np.random.default_rng(13)
     R, A = 400, 7
@@ -295,9 +296,9 @@ def test_the_batch_choice_is_the_sweep_loop_over_beats():
 
 
 def test_a_rounds_regions_are_rows_of_one_mask_the_kernel_takes_as_it_is():
-    from bapp import team
-    from bapp.planners import _rows_of_one
-    from bapp.search import Grid
+    from bapp.model import team
+    from bapp.model.planners import _rows_of_one
+    from bapp.model.search import Grid
 
     grid = Grid(60, 60)
     labels = team.sectors((60, 60), (30, 30), 12)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from bapp.config import ConfigError, MissionConfig
+from bapp.model.config import ConfigError, MissionConfig
 
 
 def test_defaults_are_the_spec_defaults():
@@ -67,7 +67,7 @@ def test_a_planner_hashes_only_the_keys_it_reads():
 
 
 def test_prior_density_is_the_worlds_density_for_bernoulli_worlds_only():
-    from bapp.mission import initial_belief
+    from bapp.model.mission import initial_belief
 
     cfg = MissionConfig.from_dict({"belief": {"prior": "density"}, "world": {"density": 0.3}})
     b = initial_belief(cfg)

@@ -14,11 +14,12 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from bapp import config as config_mod
-from bapp import mission, runner, sweep
+from bapp.model import config as config_mod
+from bapp.model import mission
+from bapp.run import runner, sweep
 from bapp.belief import ImpossibleOutcome
 from bapp.cli import main
-from bapp.config import ConfigError, MissionConfig, unread_keys
+from bapp.model.config import ConfigError, MissionConfig, unread_keys
 
 BASE = {"rounds": 6, "path_length": 5, "grid": {"rows": 7, "cols": 7}, "planner": {"name": "tid"}}
 

@@ -16,7 +16,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from bapp import entropy, information, joint, team
+from bapp import entropy, information, joint
+from bapp.model import team
 from bapp.belief import update
 from bapp.information import path_gain
 

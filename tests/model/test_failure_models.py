@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from bapp import belief as B
-from bapp.config import ConfigError
+from bapp.model.config import ConfigError
 from bapp.information import path_gain
-from bapp.mission import model_malfunction, simulate
+from bapp.model.mission import model_malfunction, simulate
 from configs import mission_config
 
 
@@ -117,7 +117,7 @@ def test_joint_belief_follows_the_failure_model():
 
 
 def test_the_mutual_info_planner_scores_under_the_failure_model(monkeypatch):
-    import bapp.mutual_info as mi
+    import bapp.model.mutual_info as mi
 
     seen = []
     original = mi.beam_search_mi

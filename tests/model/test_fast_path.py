@@ -12,9 +12,9 @@ the first deployment where they differ, and there the two deployed paths are equ
 
 import pytest
 
-from bapp import search
-from bapp.config import MissionConfig
-from bapp.mission import simulate
+from bapp.model import search
+from bapp.model.config import MissionConfig
+from bapp.model.mission import simulate
 
 CASES = [
     ({"planner": {"name": "std_itp"}, "lethality": 0.9, "rounds": 25}, 0),

@@ -1,6 +1,6 @@
 """Incremental beam scoring (issue 22) against the full-path kernel it replaces.
 
-With ``search.INCREMENTAL[0]`` on (the default, see bapp.search), the beam search of
+With ``search.INCREMENTAL[0]`` on (the default, see bapp.model.search), the beam search of
 self-avoiding Shannon-form objectives (shannon, be_prior) scores each candidate from its
 parent's running state: the closed form of ``information._finish_sa``
 expanded in S (``_series_row``, ``_series_gain``), and selects with ``_select_fast``. The
@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bapp import search
+from bapp.model import search
 from bapp.information import SERIES_TERMS, _closed_form, _series_gain, _series_row, _tables_unchecked
-from bapp.search import Grid, _score_error, _select, _select_fast, allowed_cells, beam_search, random_walk
+from bapp.model.search import Grid, _score_error, _select, _select_fast, allowed_cells, beam_search, random_walk
 
 
 def _series_score(t, path):

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from bapp.cli import main
-from bapp.config import ConfigError
+from bapp.model.config import ConfigError
 from bapp.joint import RHAT_MAX, ConvergenceWarning, JointBelief, split_rhat
-from bapp.mission import simulate
-from bapp.runner import config_hash
+from bapp.model.mission import simulate
+from bapp.run.runner import config_hash
 from configs import mission_config
 
 

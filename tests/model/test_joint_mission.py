@@ -3,10 +3,10 @@ import itertools
 import numpy as np
 import pytest
 
-from bapp.config import ConfigError, MissionConfig
+from bapp.model.config import ConfigError, MissionConfig
 from bapp.joint import JointBelief
-from bapp.mission import initial_belief, simulate, streams
-from bapp.mutual_info import mutual_info
+from bapp.model.mission import initial_belief, simulate, streams
+from bapp.model.mutual_info import mutual_info
 from configs import mission_config
 
 

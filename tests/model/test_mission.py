@@ -3,8 +3,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bapp.config import ConfigError
-from bapp.mission import simulate
+from bapp.model.config import ConfigError
+from bapp.model.mission import simulate
 from configs import mission_config
 
 SPEC_COLUMNS = {"experiment", "planner", "lethality", "rows", "cols", "path_length", "n_robots", "trial",
@@ -138,8 +138,8 @@ def test_reusable_hifi_robots_return_to_the_pool():
 
 
 def test_unknown_lethality_plans_with_the_mean():
-    from bapp.mission import model_lethality
-    from bapp.world import generate
+    from bapp.model.mission import model_lethality
+    from bapp.model.world import generate
     cfg = cfg_of(world={"lethality_low": 0.6, "lethality_high": 1.0, "lethality_known": False})
     world = generate(cfg, np.random.default_rng(0))
     assert np.all(model_lethality(cfg, world) == 0.8) and world.lethality.std() > 0
@@ -148,8 +148,8 @@ def test_unknown_lethality_plans_with_the_mean():
 
 
 def test_per_path_maps_are_the_map_of_each_path():
-    from bapp.mission import _per_path
-    from bapp.search import Grid
+    from bapp.model.mission import _per_path
+    from bapp.model.search import Grid
 
     grid = Grid(7, 9)
     rng = np.random.default_rng(0)

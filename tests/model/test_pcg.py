@@ -1,4 +1,4 @@
-"""Tie-break keys made in the kernel from the PCG64 stream (bapp.pcg) against drawn ones.
+"""Tie-break keys made in the kernel from the PCG64 stream (bapp.model.pcg) against drawn ones.
 
 A beam search reads its tie-break keys from one (T, N) block of the planner's
 ``rng.random`` draws. With ``search.LAZY_KEYS[0]`` on (the default) the block is not drawn:
@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bapp import pcg, search
+from bapp.model import pcg, search
 from bapp.information import _tables_unchecked
-from bapp.search import Grid, allowed_cells, beam_search
+from bapp.model.search import Grid, allowed_cells, beam_search
 
 _MASK = (1 << 64) - 1
 

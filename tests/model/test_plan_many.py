@@ -1,4 +1,4 @@
-"""A sweep planner's whole-round batch (SweepPlanner.plan_many, bapp.search._sweep_batch)
+"""A sweep planner's whole-round batch (SweepPlanner.plan_many, bapp.model.search._sweep_batch)
 against planning the robots one by one.
 
 The batch must return ``[planner.plan(r) for r in reqs]`` exactly (cells, alpha, gain,
@@ -14,11 +14,11 @@ import copy
 import numpy as np
 import pytest
 
-from bapp import planners, search, team
-from bapp.base import PlanRequest
-from bapp.planners import SweepPlanner, TidPlanner, make_planner
-from bapp.registry import make_config
-from bapp.search import Grid
+from bapp.model import planners, search, team
+from bapp.model.base import PlanRequest
+from bapp.model.planners import SweepPlanner, TidPlanner, make_planner
+from bapp.model.registry import make_config
+from bapp.model.search import Grid
 
 
 @pytest.fixture(autouse=True)

@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from bapp.config import ConfigError, RandomConfig
-from bapp.registry import make_config, planner_spec
-from bapp.planners import (PlanRequest, make_planner, shannon_gain, sig_alpha_hat, sig_alphas, tid_trigger)
-from bapp.search import Grid, allowed_cells
+from bapp.model.config import ConfigError, RandomConfig
+from bapp.model.registry import make_config, planner_spec
+from bapp.model.planners import (PlanRequest, make_planner, shannon_gain, sig_alpha_hat, sig_alphas, tid_trigger)
+from bapp.model.search import Grid, allowed_cells
 
 
 def _request(seed=0, lost=0, total=100, gamma=0.1):
@@ -81,7 +81,7 @@ def test_sweep_deploys_the_best_candidate_by_shannon(name):
     assert min(abs(plan.alpha - a) for a in alphas) < 1e-12 and plan.candidates == len(alphas)
     # re-plan each alpha with the same random stream: the deployed gain is the maximum
     from bapp.information import _tables_unchecked
-    from bapp.search import beam_search
+    from bapp.model.search import beam_search
     rng = np.random.default_rng(4)
     gains = []
     for a in alphas:
@@ -118,7 +118,7 @@ def test_a_planner_gets_only_its_own_config_class():
 
 def _shannon_candidate_gain(req, cfg, rng):
     from bapp.information import _tables_unchecked
-    from bapp.search import beam_search
+    from bapp.model.search import beam_search
 
     t = _tables_unchecked(req.belief, req.lethality, req.malfunction, "shannon", 1.0)
     cells, _ = beam_search(req.grid, t, req.base, req.allowed, req.path_length, cfg.beam_width, rng)
@@ -127,7 +127,7 @@ def _shannon_candidate_gain(req, cfg, rng):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_tid_alpha_decisive_compares_the_deployed_score_with_alpha_one(seed):
-    from bapp.search import TIE_REL
+    from bapp.model.search import TIE_REL
 
     req = _request(seed, lost=10)
     cfg = make_config("tid")
@@ -135,7 +135,7 @@ def test_tid_alpha_decisive_compares_the_deployed_score_with_alpha_one(seed):
     # the alpha = 1 candidate is the sweep's 4th: replay the stream up to it
     rng = np.random.default_rng(seed)
     from bapp.information import _tables_unchecked
-    from bapp.search import beam_search
+    from bapp.model.search import beam_search
     for a in cfg.alphas:
         t = _tables_unchecked(req.belief, req.lethality, req.malfunction, "be_prior" if a != 1.0 else "shannon", a)
         cells, _ = beam_search(req.grid, t, req.base, req.allowed, req.path_length, cfg.beam_width, rng)
@@ -149,8 +149,8 @@ def test_tid_alpha_decisive_compares_the_deployed_score_with_alpha_one(seed):
 
 
 def test_sig_alpha_decisive_uses_its_own_generator():
-    from bapp.planners import _reference_rng
-    from bapp.search import TIE_REL
+    from bapp.model.planners import _reference_rng
+    from bapp.model.search import TIE_REL
 
     req = _request(5, lost=0)  # sweep 0.1..0.5: alpha = 1 is not in it
     cfg = make_config("sig")
@@ -162,7 +162,7 @@ def test_sig_alpha_decisive_uses_its_own_generator():
     plain = np.random.default_rng(7)
     for a in sig_alphas(0, 100, cfg):
         from bapp.information import _tables_unchecked
-        from bapp.search import beam_search
+        from bapp.model.search import beam_search
         t = _tables_unchecked(req.belief, req.lethality, req.malfunction, "be_prior", a)
         beam_search(req.grid, t, req.base, req.allowed, req.path_length, cfg.beam_width, plain)
     assert rng.bit_generator.state == plain.bit_generator.state

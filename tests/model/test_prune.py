@@ -1,5 +1,5 @@
 """Two-pass scoring of a beam step (issue 22): brackets, pruning, and the selection over what
-is left (bapp.search._bracket, _prune, _floor_of_top, _repeats, _by_score, _select_live).
+is left (bapp.model.search._bracket, _prune, _floor_of_top, _repeats, _by_score, _select_live).
 
 The incremental beam brackets each candidate from the first eight terms of its series, rules
 out those that cannot reach the tie group of the last candidate kept, and computes the series
@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bapp import search
+from bapp.model import search
 from bapp.information import SERIES_TERMS, _closed_form, _series_row, _tables_unchecked
-from bapp.search import (_RANK_MAX, Grid, _bracket, _by_score, _floor_of_top, _prune, _repeats, _select_fast, _select_live,
+from bapp.model.search import (_RANK_MAX, Grid, _bracket, _by_score, _floor_of_top, _prune, _repeats, _select_fast, _select_live,
                          _select_scratch, allowed_cells, beam_search)
 
 

@@ -1,4 +1,4 @@
-"""A team round's region mask in one pass (bapp.search.region_rows), the memory it and the
+"""A team round's region mask in one pass (bapp.model.search.region_rows), the memory it and the
 stacked tables keep between rounds (bapp._scratch), and the batch's tables at the cells its
 robots can reach only.
 
@@ -15,12 +15,13 @@ import gc
 import numpy as np
 import pytest
 
-from bapp import _scratch, planners, search, team
-from bapp.base import PlanRequest
+from bapp import _scratch
+from bapp.model import planners, search, team
+from bapp.model.base import PlanRequest
 from bapp.information import TableCache, _tables_unchecked
-from bapp.planners import make_planner
-from bapp.registry import make_config
-from bapp.search import Grid
+from bapp.model.planners import make_planner
+from bapp.model.registry import make_config
+from bapp.model.search import Grid
 
 
 def _labels(rng, rows, cols, kind):

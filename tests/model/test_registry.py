@@ -11,16 +11,16 @@ from typing import List, Optional
 
 import pytest
 
-from bapp import registry
-from bapp.base import ConfigError, Planner, PlannerConfig
+from bapp.model import registry
+from bapp.model.base import ConfigError, Planner, PlannerConfig
 from conftest import subprocess_env
 
 
 def test_listing_names_imports_no_planner_and_one_name_loads_only_it():
-    code = ("import sys; from bapp import registry; names = registry.known_names(); "
-            "assert 'bapp.planners' not in sys.modules, 'listed'; "
-            "print(names, registry.look('tid')); assert 'bapp.planners' not in sys.modules, 'look'; "
-            "registry.planner_spec('tid'); print('bapp.planners' in sys.modules)")
+    code = ("import sys; from bapp.model import registry; names = registry.known_names(); "
+            "assert 'bapp.model.planners' not in sys.modules, 'listed'; "
+            "print(names, registry.look('tid')); assert 'bapp.model.planners' not in sys.modules, 'look'; "
+            "registry.planner_spec('tid'); print('bapp.model.planners' in sys.modules)")
     p = subprocess.run([sys.executable, "-c", code], env=subprocess_env(), capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split("\n")[0].startswith("('random', 'std_itp', 'sig', 'tid'")
@@ -78,7 +78,7 @@ def test_registering_checks_the_class_its_config_and_the_builtin_names():
     class OddConfig(PlannerConfig):
         name: str = "odd"
 
-    with pytest.raises(TypeError, match="not a subclass of bapp.planners.Planner"):
+    with pytest.raises(TypeError, match="not a subclass of bapp.model.planners.Planner"):
         registry.register_planner(name="odd", config=OddConfig, label="O", color="#000", abbrev="O")(object)
     with pytest.raises(TypeError, match="the name of a planner of bapp itself"):
         @dataclass

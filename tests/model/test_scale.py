@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 
 from bapp import belief as _belief
-from bapp import runner, team
-from bapp.config import MissionConfig
+from bapp.run import runner
+from bapp.model import team
+from bapp.model.config import MissionConfig
 from bapp.entropy import shannon
-from bapp.mission import simulate
-from bapp.search import Grid, _neighbour_table
+from bapp.model.mission import simulate
+from bapp.model.search import Grid, _neighbour_table
 
 
 def _whole_map_frame(grid, labels, base, regions, T):
@@ -58,7 +59,7 @@ def test_two_threads_plan_what_one_thread_plans(data):
 
 def test_threads_are_used_for_beam_planners(monkeypatch):
     """The threaded paths really run (no silent fallback to the sequential plans): the sweep
-    planners' batch (bapp.planners) and the per-robot clones (bapp.team) for the rest."""
+    planners' batch (bapp.model.planners) and the per-robot clones (bapp.model.team) for the rest."""
     import threading
 
     from bapp import _split

@@ -7,8 +7,8 @@ import pytest
 
 from bapp.belief import logloss
 from bapp.entropy import shannon
-from bapp.mission import initial_belief, simulate
-from bapp.scores import MapScores, PairwiseSum
+from bapp.model.mission import initial_belief, simulate
+from bapp.model.scores import MapScores, PairwiseSum
 from configs import mission_config
 
 
@@ -71,7 +71,7 @@ def test_mission_rows_carry_the_scores_of_the_whole_map(over):
 def test_a_round_evaluates_no_term_of_the_whole_map(monkeypatch):
     """Past the first round's set-up, the scores, the high-fidelity robot's sector and the base's
     move read only the cells that changed: no per-cell term is computed for the whole map again."""
-    from bapp import scores, team
+    from bapp.model import scores, team
 
     sizes: list = []
     for name in ("entropy_terms", "brier_terms", "logloss_terms"):
@@ -89,7 +89,7 @@ def test_a_round_evaluates_no_term_of_the_whole_map(monkeypatch):
 
 
 def test_sector_entropy_from_kept_cell_entropy_is_the_same_sum():
-    from bapp import team
+    from bapp.model import team
 
     rng = np.random.default_rng(3)
     b = rng.random((37, 41))

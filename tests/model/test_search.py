@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bapp.information import cell_tables, path_gain
-from bapp.search import Grid, allowed_cells, beam_search, random_walk, start_cells
+from bapp.model.search import Grid, allowed_cells, beam_search, random_walk, start_cells
 
 
 def all_self_avoiding(grid, allowed, base, T):

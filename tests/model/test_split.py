@@ -72,8 +72,8 @@ def test_a_part_whose_thread_cannot_start_runs_on_the_calling_thread(monkeypatch
 
 
 def test_a_mission_on_two_threads_that_cannot_start_plans_what_one_thread_plans(monkeypatch):
-    from bapp.config import MissionConfig
-    from bapp.mission import simulate
+    from bapp.model.config import MissionConfig
+    from bapp.model.mission import simulate
 
     cfg = MissionConfig.from_dict({"grid": {"rows": 30, "cols": 30}, "team": {"explorers": 6}, "rounds": 4,
                                    "planner": {"name": "tid"}})

@@ -1,4 +1,4 @@
-"""bapp.stats: the one t quantile and t interval of the run summary and of the report."""
+"""bapp.verdicts.stats: the one t quantile and t interval of the run summary and of the report."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from bapp import stats
+from bapp.verdicts import stats
 from bapp.figures import stats as figure_stats
 
 # t_{0.975, df} from published tables (and scipy.stats.t.ppf), to 4 decimals

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bapp.entropy import shannon
-from bapp.team import relocate, relocation_score, safe_reachable, sector_entropy, sectors
+from bapp.model.team import relocate, relocation_score, safe_reachable, sector_entropy, sectors
 
 BASES = [(0, 0), (0, 9), (9, 0), (9, 9), (5, 5), (2, 7), (4, 0)]
 

@@ -187,7 +187,7 @@ def test_config_margins_are_the_engine_defaults():
 
     import yaml
 
-    from bapp.appconfig import MarginsConfig
+    from bapp.run.appconfig import MarginsConfig
 
     conf = yaml.safe_load((Path(__file__).parents[2] / "conf" / "config.yaml").read_text())
     assert conf["report"]["margins"] == v.DEFAULT_MARGINS == asdict(MarginsConfig())

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from bapp.config import MissionConfig
-from bapp.world import World, execute, generate, hazard_layout, lethality_map
+from bapp.model.config import MissionConfig
+from bapp.model.world import World, execute, generate, hazard_layout, lethality_map
 
 
 def cfg_of(world=None, **kw):
@@ -68,7 +68,7 @@ def test_generate_is_deterministic_in_its_generator():
 
 
 def test_per_path_execution_fails_at_the_rate_of_its_model():
-    from bapp.world import World, execute
+    from bapp.model.world import World, execute
 
     truth = np.array([[1, 0, 1, 0]], dtype=bool)
     world = World(truth=truth, lethality=np.full((1, 4), 0.2))
@@ -82,7 +82,7 @@ def test_per_path_execution_fails_at_the_rate_of_its_model():
 
 @pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
 def test_a_round_executed_at_once_is_each_robot_executed_in_turn(failure_model):
-    from bapp.world import World, execute, execute_round
+    from bapp.model.world import World, execute, execute_round
 
     rng = np.random.default_rng(8)
     truth = rng.random((9, 9)) < 0.4

@@ -8,8 +8,8 @@ import pytest
 
 from bapp import results
 from bapp.cli import main
-from bapp.config import ConfigError
-from bapp.io import load_hazard_map
+from bapp.model.config import ConfigError
+from bapp.run.io import load_hazard_map
 
 MAP = np.array([[0, 1, 0, 0], [0, 0, 0, 1], [1, 0, 0, 0]])
 

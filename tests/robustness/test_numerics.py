@@ -15,7 +15,7 @@ import pytest
 from bapp import entropy, information
 from bapp.belief import update
 from bapp.information import path_gain
-from bapp.mission import simulate
+from bapp.model.mission import simulate
 from configs import mission_config
 
 def run(**kw):

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import pytest
 
-from bapp import resources, results, runner
+from bapp.run import resources, runner
+from bapp import results
 from bapp.cli import main
-from bapp.config import ConfigError, MissionConfig
+from bapp.model.config import ConfigError, MissionConfig
 
 from conftest import fake_spec, fake_trial
 
@@ -125,7 +126,7 @@ def test_a_refusal_from_stored_rows_of_another_model_writes_nothing_new(tmp_path
     """Rows of another model version: refused while validating, before Hydra's run folder,
     the manifest or the lock are touched."""
     import bapp
-    from bapp import provenance
+    from bapp.run import provenance
 
     monkeypatch.chdir(tmp_path)
     assert main([*QUICK, "results_dir=r", "hydra.run.dir=first"]) == 0
@@ -178,7 +179,7 @@ def test_a_group_option_must_be_a_plain_name(tmp_path, capsys, monkeypatch, arg,
 
 
 def test_plain_group_options_and_glob_still_compose():
-    from bapp import sweep
+    from bapp.run import sweep
 
     jobs = sweep.compose_jobs(["tuned=tid_07", "world=clusters"], check_dirs=False).jobs
     assert jobs[0].mission.planner.name == "tid" and jobs[0].mission.world.hazard == "clusters"
@@ -202,7 +203,7 @@ def test_a_big_sweep_composes_each_job_as_hydra_does(monkeypatch):
     """Beyond MAX_PREFLIGHT_JOBS jobs, Hydra composes once per choice of config groups and the
     plain key=value lines are applied to it; every job must come out as Hydra's own compose
     gives it (same resolved config, same hash)."""
-    from bapp import sweep
+    from bapp.run import sweep
 
     argv = ["-m", "planner=sig,tid", "seed=0,1,2", "lethality=0.7,0.9", "planner.beam_width=8,16",
             "grid.base=[1,1]", "+experiment=smoke"]
@@ -228,7 +229,7 @@ def test_every_job_of_a_big_sweep_is_validated_before_the_first_starts(tmp_path,
 def test_a_sweep_sent_to_other_machines_is_not_held_to_this_ones_cpus():
     """workers=64 on a 2-CPU login node is fine for SLURM jobs (checked where they run); the
     same command run here is refused."""
-    from bapp import sweep
+    from bapp.run import sweep
 
     huge = resources.MAX_WORKERS_PER_CPU * CPUS + 1
     with pytest.raises(sweep.Refused, match=f"workers={huge}"):

@@ -20,8 +20,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from bapp import cli, results, runner
-from bapp.config import MissionConfig
+from bapp import cli, results
+from bapp.run import runner
+from bapp.model.config import MissionConfig
 
 from conftest import fake_spec, fake_trial
 

@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bapp import cli, errors, results, sweep
+from bapp import cli, results
+from bapp.run import errors, sweep
 
 from conftest import subprocess_env
 
@@ -54,7 +55,7 @@ UNKNOWN = ["lethalty", "foo", "grid.foo", "planner.beam", "robot.explorer_malfun
            "trials.x", "grid.rows.x", "hydra.foo", "hydra.job.name", "_self_", "1", "λ", "planner.alphas.0",
            "experiment.x", "team.explorers.y", "runner.nope", "budget", "robots"]
 SAFE_DIRS = ["rd2", "./rd3", "rd/sub/deep", "/dev/null", "/proc/no/such", "''", "' '", "rd$x"]
-SAFE_FNS = ["nope:x", "bapp.mission", "bapp.mission:nope", "math:pi", "''", "bapp.mission:simulate", ":", "a:b:c"]
+SAFE_FNS = ["nope:x", "bapp.model.mission", "bapp.model.mission:nope", "math:pi", "''", "bapp.model.mission:simulate", ":", "a:b:c"]
 
 
 
@@ -131,7 +132,7 @@ def cases(n: int, seed: int) -> list[list[str]]:
     """Random command lines on top of _base; the known keys drawn are those of _base's planner
     (sig): a key of another planner is refused like an unknown one, and the planner= group
     choices already exercise those."""
-    from bapp import registry
+    from bapp.model import registry
 
     rng = random.Random(seed)
     known = [k for k in errors.known_keys() if not k.startswith("planner.")]

@@ -23,8 +23,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from bapp import cli, results, runner
-from bapp.config import MissionConfig
+from bapp import cli, results
+from bapp.run import runner
+from bapp.model.config import MissionConfig
 
 from conftest import fake_spec, fake_trial, fake_trial_slow, subprocess_env
 
@@ -192,7 +193,7 @@ ENTRY_THEN_CTRL_C = textwrap.dedent("""
     import os, signal, sys, time
     import bapp.cli
     bapp.cli.main = lambda argv=None: 0  # a run that finished: everything is on disk
-    from bapp import _entry
+    from bapp.cli import _entry
     code = _entry.main()
     os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the program exits
     time.sleep(0.2)
@@ -246,8 +247,8 @@ def test_an_interrupt_during_a_chunk_write_books_the_chunk_once(tmp_path, monkey
 # ---------------------------------------------------------------------- SIGKILL at random moments
 DRIVER = textwrap.dedent("""
     import sys
-    from bapp import runner
-    from bapp.config import MissionConfig
+    from bapp.run import runner
+    from bapp.model.config import MissionConfig
 
     if __name__ == "__main__":
         if len(sys.argv) > 5:  # slow writes: each part file spends 20 ms half-written, so kills land there

@@ -23,8 +23,9 @@ import time
 import pandas as pd
 import pytest
 
-from bapp import interrupts, results, runner
-from bapp.config import MissionConfig
+from bapp.run import interrupts, runner
+from bapp import results
+from bapp.model.config import MissionConfig
 
 from conftest import fake_trial
 from test_robust_signals import BAPP_RUN, _as_from_a_terminal, _env, _wait_for

@@ -15,9 +15,10 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from bapp import results, runner  # noqa: E402
-from bapp.config import MissionConfig  # noqa: E402
-from bapp.executors import RayExecutor  # noqa: E402
+from bapp import results
+from bapp.run import runner  # noqa: E402
+from bapp.model.config import MissionConfig  # noqa: E402
+from bapp.run.executors import RayExecutor  # noqa: E402
 
 from conftest import fake_spec, fake_trial, fake_trial_dying, subprocess_env  # noqa: E402
 

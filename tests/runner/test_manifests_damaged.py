@@ -17,10 +17,11 @@ import pyarrow.parquet as pq
 import pytest
 
 import bapp
-from bapp import results, runner
+from bapp import results
+from bapp.run import runner
 from bapp.cli import main
-from bapp.config import ConfigError, MissionConfig
-from bapp.schema import ForeignFileWarning
+from bapp.model.config import ConfigError, MissionConfig
+from bapp.run.schema import ForeignFileWarning
 
 from conftest import fake_spec, fake_trial
 

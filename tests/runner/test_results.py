@@ -12,8 +12,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from bapp import results, stats
-from bapp.config import MissionConfig
+from bapp import results
+from bapp.verdicts import stats
+from bapp.model.config import MissionConfig
 
 from conftest import fake_trial
 

@@ -8,8 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bapp import provenance, results, runner
-from bapp.config import ConfigError, MissionConfig
+from bapp.run import provenance, runner
+from bapp import results
+from bapp.model.config import ConfigError, MissionConfig
 
 from conftest import fake_spec, fake_trial, fake_trial_raising
 
@@ -231,19 +232,19 @@ def test_a_failing_warm_up_is_left_to_the_trials(monkeypatch):
 
 
 def test_a_worker_does_not_import_pandas_or_pyarrow():
-    """What a worker imports: bapp.runner (to unpickle a task) and the trial function's
+    """What a worker imports: bapp.run.runner (to unpickle a task) and the trial function's
     module. Neither needs pandas or pyarrow; only the parent writes Parquet."""
     import subprocess
     import sys
 
-    code = ("import sys, bapp.runner, bapp.mission; bapp.mission.warm_up(); "
+    code = ("import sys, bapp.run.runner, bapp.model.mission; bapp.model.mission.warm_up(); "
             "print(sorted(m for m in ('pandas', 'pyarrow') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr
 
 
 def test_warm_up_leaves_the_next_trial_unchanged():
-    from bapp import mission
+    from bapp.model import mission
 
     cfg = MissionConfig.from_dict({"rounds": 3, "path_length": 4, "grid": {"rows": 6, "cols": 6},
                                    "planner": {"name": "sig", "beam_width": 4}})

@@ -3,8 +3,9 @@
 import numpy as np
 import pandas as pd
 
-from bapp import results, runner
-from bapp.config import MissionConfig
+from bapp import results
+from bapp.run import runner
+from bapp.model.config import MissionConfig
 
 
 def test_team_mission_is_worker_count_invariant(tmp_path):

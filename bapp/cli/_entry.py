@@ -22,7 +22,7 @@ import atexit
 import os
 import sys
 
-from bapp import interrupts
+from bapp.run import interrupts
 
 
 def main() -> int:

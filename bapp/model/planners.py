@@ -13,8 +13,8 @@ the mission's loss count) into a :class:`Plan`.
 * ``tid``     — BAPP-TID: a broad alpha sweep with the same selection, plus the
                 entropy-progress trigger for high-fidelity deployments.
 
-Each is registered, with its config class (:mod:`bapp.config`) and its look in the figures,
-by :func:`bapp.registry.register_planner`.
+Each is registered, with its config class (:mod:`bapp.model.config`) and its look in the figures,
+by :func:`bapp.model.registry.register_planner`.
 """
 
 from __future__ import annotations
@@ -24,14 +24,14 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from .base import Plan, PlannerConfig, PlanRequest, Planner
-from .config import RandomConfig, SigConfig, StdItpConfig, SweepConfig, TidConfig
-from .registry import make_planner, register_planner
+from bapp.model.base import Plan, PlannerConfig, PlanRequest, Planner
+from bapp.model.config import RandomConfig, SigConfig, StdItpConfig, SweepConfig, TidConfig
+from bapp.model.registry import make_planner, register_planner
 
 if TYPE_CHECKING:
-    from .information import CellTables
+    from bapp.information import CellTables
 
-# The kernels (bapp.information, bapp.search: numba) are imported where a plan is made, so
+# The kernels (bapp.information, bapp.model.search: numba) are imported where a plan is made, so
 # importing this module registers the planners without loading numba: the parent of a
 # pool run lists and configures planners but never plans.
 
@@ -40,13 +40,13 @@ __all__ = ["PlanRequest", "Plan", "Planner", "PlannerConfig", "RandomPlanner", "
 
 
 def shannon_tables(req: PlanRequest) -> CellTables:
-    from .information import _tables_unchecked
+    from bapp.information import _tables_unchecked
 
     return _tables_unchecked(req.belief, req.lethality, req.malfunction, "shannon", 1.0, req.failure_model)
 
 
 def shannon_gain(req: PlanRequest, cells: np.ndarray, tables: CellTables | None = None) -> float:
-    from .information import score_flat
+    from bapp.information import score_flat
 
     if cells.size == 0:
         return 0.0
@@ -59,7 +59,7 @@ class RandomPlanner(Planner):
     cfg: RandomConfig
 
     def plan(self, req: PlanRequest) -> Plan:
-        from .search import random_walk
+        from bapp.model.search import random_walk
 
         cells = random_walk(req.grid, req.base, req.allowed, req.path_length, self.rng, req.allow_revisit)
         return Plan(cells, math.nan, shannon_gain(req, cells), 1)
@@ -70,11 +70,11 @@ class StdItpPlanner(Planner):
     cfg: StdItpConfig
 
     def plan(self, req: PlanRequest) -> Plan:
-        from .search import beam_search
+        from bapp.model.search import beam_search
 
         tables = shannon_tables(req)
         if self.cfg.objective == "mutual_info":
-            from .mutual_info import beam_search_mi
+            from bapp.model.mutual_info import beam_search_mi
 
             if req.posterior_samples is None:
                 raise ValueError("planner.objective=mutual_info needs posterior samples (belief.model=joint)")
@@ -100,7 +100,7 @@ class SweepPlanner(Planner):
 
     def __init__(self, cfg: SweepConfig, rng: np.random.Generator):
         super().__init__(cfg, rng)
-        from .information import TableCache
+        from bapp.information import TableCache
 
         # the robots of a team round share one belief: their per-alpha tables are computed once
         self._cache = TableCache()
@@ -121,7 +121,7 @@ class SweepPlanner(Planner):
     def _plan_each(self, req: PlanRequest) -> Plan:
         """One beam search per alpha from Python, then the choice among the paths: the
         reference :meth:`plan_many` reproduces, and the plan of what it declines."""
-        from .search import TIE_REL, beam_search, start_cells
+        from bapp.model.search import TIE_REL, beam_search, start_cells
 
         cfg = self.cfg
         first = start_cells(req.grid, req.allowed, req.base)  # the same region for every alpha
@@ -157,7 +157,7 @@ class SweepPlanner(Planner):
 
     def plan_many(self, reqs: Sequence[PlanRequest], threads: int = 1) -> list[Plan] | None:
         """The plans of a round's robots, ``[self.plan(r) for r in reqs]``, from one kernel call
-        per thread (bapp.search._sweep_batch, which holds no lock), or None when this round
+        per thread (bapp.model.search._sweep_batch, which holds no lock), or None when this round
         must be planned robot by robot.
 
         Every search reads its tie-break keys from the planner's PCG64 stream at the position
@@ -167,9 +167,9 @@ class SweepPlanner(Planner):
         requests that differ only in region and malfunction, an alpha sweep that holds 1 (SIG
         plans the alpha = 1 path on another generator otherwise) and a PCG64 generator; the
         rest returns None."""
-        from . import pcg, search
-        from ._split import run_parts
-        from .search import TIE_REL
+        from bapp.model import pcg, search
+        from bapp._split import run_parts
+        from bapp.model.search import TIE_REL
 
         reqs = list(reqs)
         cfg = self.cfg
@@ -273,9 +273,9 @@ class SweepPlanner(Planner):
 
 def _rows_of_one(arrays):
     """The 2-D array whose rows 0, 1, ... these arrays are, in order, or None: a team round's
-    regions come as the rows of one mask (bapp.team.RoundFrame.allowed_rows), which the batch
+    regions come as the rows of one mask (bapp.model.team.RoundFrame.allowed_rows), which the batch
     kernel can take as it is instead of a copy."""
-    from .search import _REGIONS
+    from bapp.model.search import _REGIONS
 
     known = getattr(_REGIONS, "starts", None)  # this thread's last region mask and its row views
     if known is not None and len(arrays) == len(known[3]) and all(a is v for a, v in zip(arrays, known[3])):

@@ -2,9 +2,9 @@
 
 :class:`ConfigError`, :class:`PlannerConfig` and the planner interface (:class:`PlanRequest`,
 :class:`Plan`, :class:`Planner`) live here, below all three, so that none of
-:mod:`bapp.config`, :mod:`bapp.registry` and :mod:`bapp.planners` has to import another that
+:mod:`bapp.model.config`, :mod:`bapp.model.registry` and :mod:`bapp.model.planners` has to import another that
 imports it back. Each of those modules re-exports what it always offered
-(``bapp.config.ConfigError``, ``bapp.planners.Planner``, ...): import from there.
+(``bapp.model.config.ConfigError``, ``bapp.model.planners.Planner``, ...): import from there.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 if TYPE_CHECKING:
-    from .information import CellTables  # noqa: F401
-    from .search import Grid
+    from bapp.information import CellTables  # noqa: F401
+    from bapp.model.search import Grid
 
 
 class ConfigError(ValueError):
@@ -29,10 +29,10 @@ class PlannerConfig:
 
     A subclass lists only the keys its planner reads (so the config hash of a planner covers
     only them), holds their defaults, and checks them in :meth:`validate`. It is tied to its
-    planner by :func:`bapp.registry.register_planner`.
+    planner by :func:`bapp.model.registry.register_planner`.
     """
 
-    name: str = ""  # the planner's registered name (bapp.registry.planner_names())
+    name: str = ""  # the planner's registered name (bapp.model.registry.planner_names())
 
     def validate(self, prefix: str = "planner") -> "PlannerConfig":
         """Raise ConfigError on the first out-of-range key (named ``prefix.key``); return self."""
@@ -79,7 +79,7 @@ class Plan:
 class Planner:
     """Base class: `plan` one path; `wants_hifi` is the TID trigger (False elsewhere).
 
-    A subclass is registered with :func:`bapp.registry.register_planner`, which sets ``name``.
+    A subclass is registered with :func:`bapp.model.registry.register_planner`, which sets ``name``.
     """
 
     name = "planner"

@@ -16,11 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from . import _split
-from .beliefs import mean_field_round
-from .config import RELOCATION_SCORES
-from .entropy import shannon
-from .search import Grid, allowed_cells, region_rows, start_cells
+from bapp import _split
+from bapp.model.beliefs import mean_field_round
+from bapp.model.config import RELOCATION_SCORES
+from bapp.entropy import shannon
+from bapp.model.search import Grid, allowed_cells, region_rows, start_cells
 
 TWO_PI = 2.0 * math.pi
 
@@ -98,7 +98,7 @@ def sector_entropy(belief, labels, n: int, cell_entropy: np.ndarray | None = Non
     """Total Shannon entropy of each sector's cells, summed in the order of the cells.
 
     ``cell_entropy``: the per-cell entropy of `belief` when the caller keeps it (a mission's
-    :class:`bapp.scores.MapScores` does), so that no logarithm of the map is taken again.
+    :class:`bapp.model.scores.MapScores` does), so that no logarithm of the map is taken again.
     """
     h = np.asarray(shannon(belief) if cell_entropy is None else cell_entropy, dtype=np.float64).ravel()
     lab = np.ascontiguousarray(labels, dtype=np.int64).ravel()
@@ -289,7 +289,7 @@ class RoundFrame:
 
     def allowed_rows(self, regions) -> np.ndarray:
         """``allowed(regions[j])`` as row j of one read-only (len(regions), cells) array; the
-        rows' start cells are found on the way (:func:`bapp.search.region_rows`)."""
+        rows' start cells are found on the way (:func:`bapp.model.search.region_rows`)."""
         return region_rows(self.grid, self.labels, regions, self.base)
 
     def to_map(self, cells: np.ndarray) -> np.ndarray:
@@ -333,7 +333,7 @@ def apply_outcomes(belief: np.ndarray, paths, failed, lethality: np.ndarray, mal
     """The belief after the round's outcomes, applied one after another (SPEC section 7).
 
     The same arithmetic as :func:`bapp.belief.update` path by path, on one copy of the map
-    instead of one per robot (:func:`bapp.beliefs.mean_field_round`). Paths are flat cells; an
+    instead of one per robot (:func:`bapp.model.beliefs.mean_field_round`). Paths are flat cells; an
     empty path changes nothing.
     """
     new = np.array(belief, dtype=np.float64, copy=True)
@@ -349,7 +349,7 @@ def _draws(planner, req) -> int | None:
     empty region; std_itp runs one search, the sweeps one per alpha; the random walk draws
     as it goes.
     """
-    from .planners import StdItpPlanner, SweepPlanner
+    from bapp.model.planners import StdItpPlanner, SweepPlanner
 
     if isinstance(planner, StdItpPlanner):
         searches = 1
@@ -382,7 +382,7 @@ def plan_round(planner, requests, threads: int = 1) -> list:
     if not (or when draws cannot be counted ahead: the random planner, another bit
     generator), the round is planned sequentially.
 
-    First the planner may plan the whole round itself (:meth:`bapp.base.Planner.plan_many`:
+    First the planner may plan the whole round itself (:meth:`bapp.model.base.Planner.plan_many`:
     the sweep planners' batch kernel, which splits the robots between the threads and holds
     no lock); the clones above are for the rounds it declines.
     """

@@ -8,7 +8,7 @@ S(X) (SPEC sections 1 and 10), and the outcome Z is a coin with that probability
 in nats. Both expectations are averages over layouts drawn from the joint posterior
 (:meth:`bapp.joint.JointBelief.sample`); given the samples the estimate is computed exactly.
 
-:func:`beam_search_mi` is the beam search of :mod:`bapp.search` (same moves, duplicate
+:func:`beam_search_mi` is the beam search of :mod:`bapp.model.search` (same moves, duplicate
 removal and tie-breaking by the planner's random keys) scoring partial paths by this
 estimate; the running log S of every sample is carried along each partial path.
 """
@@ -20,9 +20,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .belief import check_cells, check_lethality, check_malfunction
-from .joint import log_survival_terms
-from .search import TIE_REL, Grid, _advance, _can_step, _hash_keys, _select, _step_arrays, beam_setup
+from bapp.belief import check_cells, check_lethality, check_malfunction
+from bapp.joint import log_survival_terms
+from bapp.model.search import TIE_REL, Grid, _advance, _can_step, _hash_keys, _select, _step_arrays, beam_setup
 
 
 @njit(cache=True, nogil=True)
@@ -130,8 +130,8 @@ def beam_search_mi(grid: Grid, samples: np.ndarray, lethality: np.ndarray, malfu
     """Best path (flat cells, length <= T) by estimated I(X; Z), and that estimate (nats).
 
     samples : (n, cells) bool posterior layouts; lethality : (cells,) flat lethality map;
-    `allowed` the flat mask of :func:`bapp.search.allowed_cells`. Draws the same tie-breaking
-    keys from `rng` as :func:`bapp.search.beam_search`.
+    `allowed` the flat mask of :func:`bapp.model.search.allowed_cells`. Draws the same tie-breaking
+    keys from `rng` as :func:`bapp.model.search.beam_search`.
     """
     setup = beam_setup(grid, allowed, base, T, beam_width, rng)
     if setup is None:

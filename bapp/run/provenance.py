@@ -1,7 +1,7 @@
 """What made a result: the bapp version, the model version and the git state of the source.
 
 Every part file and manifest of a results directory records :func:`provenance`; a resume
-compares the stored model version with :data:`bapp.MODEL_VERSION` (see :mod:`bapp.runner`).
+compares the stored model version with :data:`bapp.MODEL_VERSION` (see :mod:`bapp.run.runner`).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import subprocess
 from pathlib import Path
 from typing import Any, Optional
 
-from . import MODEL_VERSION, __version__
+from bapp import MODEL_VERSION, __version__
 
 
 @functools.lru_cache(maxsize=1)
@@ -22,7 +22,7 @@ def git_state() -> tuple[Optional[str], Optional[bool]]:
     the package's own files must be tracked by git. ``dirty`` is true when tracked files
     differ from the commit. Cached: the source does not change under a running process.
     """
-    here = Path(__file__).resolve().with_name("__init__.py")
+    here = Path(__file__).resolve().parents[1] / "__init__.py"  # the package bapp itself
 
     def git(*args: str) -> str:
         return subprocess.run(["git", *args], cwd=here.parent, capture_output=True, text=True,

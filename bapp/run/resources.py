@@ -1,8 +1,8 @@
 """What one run may ask of the machine: worker processes, planning threads, memory.
 
 Each bound is checked while the command line is validated, before anything is written or
-any trial starts (:func:`check`, called by :func:`bapp.sweep.build_job` and again by
-:func:`bapp.runner.run`). The bounds depend only on the configuration and on the machine
+any trial starts (:func:`check`, called by :func:`bapp.run.sweep.build_job` and again by
+:func:`bapp.run.runner.run`). The bounds depend only on the configuration and on the machine
 (its CPUs and memory), never on what ``results_dir`` already holds: a key that is refused
 is refused whether or not its trials are on disk.
 
@@ -18,7 +18,7 @@ is refused whether or not its trials are on disk.
   ``team.explorers``) must fit in the machine's memory (the physical memory, or the cgroup's
   limit when lower).
 
-The estimates count the arrays the kernels allocate (bapp.search._beam_kernel and
+The estimates count the arrays the kernels allocate (bapp.model.search._beam_kernel and
 bapp.joint); they are lower bounds of the true use, so a refusal is never a false alarm.
 """
 
@@ -29,7 +29,7 @@ import os
 from pathlib import Path
 from typing import Optional
 
-from .config import ConfigError, MissionConfig
+from bapp.model.config import ConfigError, MissionConfig
 
 MAX_WORKERS_PER_CPU = 4
 MAX_RAY_WORKERS = 4096

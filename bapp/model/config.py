@@ -8,7 +8,7 @@ registers them as structured-config schemas and turns the composed config into a
 Every default here is the default of ``SPEC.md`` (section numbers in the comments), and the
 only place it is written: the YAML files of ``conf/`` document keys but repeat no planner
 default. A planner's keys are its own config class (:class:`PlannerConfig` and one subclass
-per planner, tied to it by :func:`bapp.registry.register_planner`), which checks them.
+per planner, tied to it by :func:`bapp.model.registry.register_planner`), which checks them.
 :func:`MissionConfig.validate` raises :class:`ConfigError` naming the key, the value and what
 is allowed, so a bad value is refused before any trial starts.
 """
@@ -20,18 +20,18 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
-from . import registry
-from .base import ConfigError, PlannerConfig  # noqa: F401  (re-exported: bapp.config.ConfigError)
+from bapp.model import registry
+from bapp.model.base import ConfigError, PlannerConfig  # noqa: F401  (re-exported: bapp.model.config.ConfigError)
 
 OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives of SIG and TID (SPEC 4)
 STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (SPEC 11)
-BELIEF_MODELS = ("mean_field", "joint")  # the built-in ones; bapp.beliefs.belief_names() adds plug-ins
+BELIEF_MODELS = ("mean_field", "joint")  # the built-in ones; bapp.model.beliefs.belief_names() adds plug-ins
 HAZARD_MODELS = ("bernoulli", "clusters", "file")
 FAILURE_MODELS = ("per_step", "per_path")  # how a robot malfunctions (SPEC 1, 10); as bapp.belief.FAILURE_MODELS
 SELECTIONS = ("shannon", "own")
 PARTITIONS = ("none", "radial", "entropy_balanced")
 ALPHA_SCHEDULES = ("loss", "fixed")
-RELOCATION_SCORES = ("all_sectors", "nonempty")  # bapp.team.relocation_score (SPEC 7)
+RELOCATION_SCORES = ("all_sectors", "nonempty")  # bapp.model.team.relocation_score (SPEC 7)
 # sanity bounds: far beyond any experiment of the paper, small enough that a typo
 # (rounds=10**18) is refused instead of running for ever or exhausting memory
 MAX_CELLS = 1_000_000
@@ -84,7 +84,7 @@ class BeliefConfig:
     # belief the planners see: mean_field (SPEC 2) | joint (exact posterior, SPEC 11) | a plug-in's name
     model: str = "mean_field"
     # a second model kept beside it, fed the same outcomes, changing no decision; adds its
-    # columns (bapp.beliefs.MissionBeliefs). null = none
+    # columns (bapp.model.beliefs.MissionBeliefs). null = none
     track: Optional[str] = None
     # SPEC 11's spelling: track=joint (under model=joint: track=mean_field)
     track_joint: bool = False
@@ -577,7 +577,7 @@ def _prob(v, key, open_right=False):
 
 
 def _beliefs():
-    from . import beliefs  # imported when a config is validated, not with this module (numba)
+    from bapp.model import beliefs  # imported when a config is validated, not with this module (numba)
 
     return beliefs
 

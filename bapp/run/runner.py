@@ -1,6 +1,6 @@
 """Monte Carlo trials -> worker processes -> Parquet chunks, with resume.
 
-``run()`` takes a validated :class:`bapp.config.MissionConfig` and plain run options (no
+``run()`` takes a validated :class:`bapp.model.config.MissionConfig` and plain run options (no
 Hydra here), works out which trials of this config hash are still missing in
 ``results_dir``, runs them in a process pool, and writes complete trials in chunks from the
 parent process only (see :mod:`bapp.results`). Workers receive plain dicts and numpy arrays,
@@ -34,13 +34,14 @@ from typing import Any, Callable, Iterator, Optional, TextIO
 
 import numpy as np
 
-from . import MODEL_VERSION, interrupts, io, resources
-from .config import ConfigError, MissionConfig, hashed_dict
-from .interrupts import Deferred, sigint_ignored
-from .provenance import describe, provenance
-from .schema import REQUIRED
+from bapp import MODEL_VERSION
+from bapp.run import interrupts, io, resources
+from bapp.model.config import ConfigError, MissionConfig, hashed_dict
+from bapp.run.interrupts import Deferred, sigint_ignored
+from bapp.run.provenance import describe, provenance
+from bapp.run.schema import REQUIRED
 
-DEFAULT_TRIAL_FN = "bapp.mission:simulate"
+DEFAULT_TRIAL_FN = "bapp.model.mission:simulate"
 START_METHODS = ("spawn", "forkserver", "fork")
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 REUSE = ("same", "any")
@@ -56,7 +57,7 @@ class RunnerOptions:
     resume: bool = True  # skip trials already stored for this config hash
     progress: bool = True  # tqdm bar on stderr (tqdm hides it when stderr is not a terminal)
     trial_fn: str = DEFAULT_TRIAL_FN  # "module:function" run per trial
-    executor: str = "local"  # where trials run: "local" (the process pool) or "ray" (bapp.executors)
+    executor: str = "local"  # where trials run: "local" (the process pool) or "ray" (bapp.run.executors)
     ray_address: Optional[str] = None  # executor "ray": None = a local Ray runtime with `workers` CPUs
     threads: Optional[int] = None  # threads planning a trial's robots; None = 1 (see plan_threads)
 
@@ -73,7 +74,7 @@ class RunnerOptions:
             raise ConfigError(f"runner.threads={self.threads!r}: must be an integer >= 1, or null for the default (1)")
         if ":" not in self.trial_fn:
             raise ConfigError(f"runner.trial_fn={self.trial_fn!r}: must be 'module:function'")
-        from .executors import check_executor
+        from bapp.run.executors import check_executor
 
         check_executor(self.executor)
         return self
@@ -164,7 +165,7 @@ def plan_threads(threads: Optional[int], workers: int, cpus: Optional[int] = Non
     CPUs). The default is 1 even for a lone trial: on the 2-core reference machine a second
     thread did not shorten a round (README "Large maps": the plans' kernels are short and the
     Python around them holds the GIL). The bound is checked with the others, before anything
-    is written, by :func:`bapp.resources.check` (here again for direct callers)."""
+    is written, by :func:`bapp.run.resources.check` (here again for direct callers)."""
     cpus = default_workers() if cpus is None else cpus
     if threads is None:
         return 1
@@ -192,7 +193,7 @@ def config_hash(mission: MissionConfig, seed: int, hazard_map: np.ndarray | None
     too: every part file records it, and :func:`check_stored_versions` refuses to resume
     from rows of another one, with a message saying so (a changed hash would silently start
     a second dataset next to the stale one instead). Mission keys the config does not read
-    (:func:`bapp.config.unread_keys`, e.g. team.tau_safe without relocation) count as their
+    (:func:`bapp.model.config.unread_keys`, e.g. team.tau_safe without relocation) count as their
     defaults, as a planner's config holds only the keys it reads.
     """
     payload: dict[str, Any] = {"mission": hashed_dict(mission), "seed": int(seed)}
@@ -247,7 +248,7 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
 
     A Ctrl-C or SIGTERM during the trial propagates as an interrupt, never as a failed trial,
     even when it comes back from a compiled kernel wrapped in a SystemError or was caught in
-    the trial function (:func:`bapp.interrupts.behind`): the trial is recomputed on resume.
+    the trial function (:func:`bapp.run.interrupts.behind`): the trial is recomputed on resume.
     """
     since = interrupts.arrivals()
     try:
@@ -277,7 +278,7 @@ def _run_one(key: str, payload: tuple, seed: int, trial: int
 
 def _warm(trial_fn: str) -> None:
     """A worker's first task when the pool is started ahead of a run: import the trial
-    function, then call ``warm_up()`` of its module if it has one (``bapp.mission.warm_up``
+    function, then call ``warm_up()`` of its module if it has one (``bapp.model.mission.warm_up``
     loads the compiled kernels from numba's disk cache). Nothing a trial reads is changed,
     and a failure here is left for the trials themselves to report."""
     with contextlib.suppress(Exception):
@@ -310,8 +311,8 @@ _POOL: dict[str, Any] = {"key": None, "pool": None}
 
 def _get_pool(options: RunnerOptions, workers: int) -> ProcessPoolExecutor:
     """The executor for (options, size), reused across runs until shut down: the local process
-    pool, or for ``executor="ray"`` a :class:`bapp.executors.RayExecutor` (same submit/shutdown)."""
-    from . import executors
+    pool, or for ``executor="ray"`` a :class:`bapp.run.executors.RayExecutor` (same submit/shutdown)."""
+    from bapp.run import executors
 
     key = (options.executor, options.ray_address, options.start_method, workers)
     if _POOL["pool"] is None or _POOL["key"] != key:
@@ -379,7 +380,7 @@ class ChunkWriter:
         self.last_flush = time.monotonic()
 
     def manifest(self) -> None:
-        from . import results
+        from bapp import results
 
         results.write_manifest(self.root, self.chash,
                                {**self.metadata, "trials_requested": self.trials, "updated": _now()},
@@ -405,7 +406,7 @@ class ChunkWriter:
             self.flush()
 
     def flush(self) -> None:
-        from . import results
+        from bapp import results
 
         if self.buffer:
             rows = [r for t in sorted(self.buffer) for r in self.buffer[t]]
@@ -416,7 +417,7 @@ class ChunkWriter:
         self.last_flush = time.monotonic()
 
     def close(self) -> None:
-        from . import results
+        from bapp import results
 
         with Deferred():  # the finished trials are written even if Ctrl-C is pressed again
             self.flush()
@@ -430,7 +431,7 @@ def check_stored_versions(results_dir: Path, chash: str, reuse: str = "same") ->
     by another model version, unless ``reuse == "any"``."""
     if reuse == "any" or not (Path(results_dir) / chash).is_dir():
         return
-    from . import results  # pyarrow: only when there are rows to read
+    from bapp import results  # pyarrow: only when there are rows to read
 
     for meta in results.stored_provenance(results_dir, chash):
         if meta.get("model_version") != MODEL_VERSION:
@@ -517,14 +518,14 @@ def run(
     Raises ConfigError for a bad value or stored rows of another model version. A
     KeyboardInterrupt writes the trials already finished, then propagates.
     """
-    from . import results  # here, not at the top: workers import this module and never write
+    from bapp import results  # here, not at the top: workers import this module and never write
 
     options = (options or RunnerOptions()).validate()
     reuse = (results_options or ResultsOptions()).validate().reuse
     mission.validate()
     validate_run_keys(trials, seed, workers, results_dir)
     if mission.world.hazard == "file" and hazard_map is None:
-        raise ConfigError("world.hazard=file: the runner needs the loaded hazard map (bapp.io.load_hazard_map)")
+        raise ConfigError("world.hazard=file: the runner needs the loaded hazard map (bapp.run.io.load_hazard_map)")
     # every refusal before the first file is written (results_dir, manifest, lock)
     resources.check(mission, trials, workers, options.executor, options.threads)
     check_trial_fn(options.trial_fn)  # fail before any work when it cannot be imported

@@ -1,6 +1,6 @@
 """The mean-field update of a whole round, compiled (SPEC sections 2 and 7).
 
-:func:`bapp.beliefs.mean_field_round` applies a round's outcomes path after path. Through
+:func:`bapp.model.beliefs.mean_field_round` applies a round's outcomes path after path. Through
 :func:`bapp.belief.posteriors` each path costs a dozen small numpy calls, about 0.1 ms, which a
 500-robot round paid 500 times. :func:`_round_kernel` does the same arithmetic on one path after
 another without leaving compiled code, and leaves to numpy the rare paths it declines.
@@ -20,8 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .information import _posterior  # a posterior's fixed points at p = 0 and 1, and clipping
-from .scores import _block_sum  # numpy's pairwise summation of at most 128 values
+from bapp.information import _posterior  # a posterior's fixed points at p = 0 and 1, and clipping
+from bapp.model.scores import _block_sum  # numpy's pairwise summation of at most 128 values
 
 #: longest path the compiled round takes (its distinct cells are found by a linear scan); a longer
 #: one goes through :func:`bapp.belief.posteriors`

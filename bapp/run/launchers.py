@@ -51,7 +51,7 @@ def missing_plugin_hint(option: str) -> str:
 
 
 def _cpus() -> int:
-    from .runner import default_workers
+    from bapp.run.runner import default_workers
 
     return default_workers()
 

@@ -1,6 +1,6 @@
 """Where the trials of one config run, beyond the local process pool (``runner=ray``).
 
-:func:`bapp.runner.run` drives any object with the ``submit(fn, *args) -> Future`` and
+:func:`bapp.run.runner.run` drives any object with the ``submit(fn, *args) -> Future`` and
 ``shutdown(wait, cancel_futures)`` methods of :class:`concurrent.futures.Executor`, so the
 progress bar, chunked writes, failure reporting and resume are the same code for every
 executor. :class:`RayExecutor` is that object for Ray: each trial is one Ray task (one CPU),
@@ -22,7 +22,7 @@ import threading
 from concurrent.futures import Future
 from typing import Any, Callable, Optional
 
-from .config import ConfigError
+from bapp.model.config import ConfigError
 
 EXECUTORS = ("local", "ray")
 RAY_MISSING = "runner=ray: Ray is not installed here; pip install 'bapp[ray]'"

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import MissionConfig
+from bapp.model.config import MissionConfig
 
 KINDS = ("explorer", "hifi")
 

@@ -11,7 +11,7 @@ that they stay the same, are the belief streams: the first goes to the first bel
 mission that draws random numbers (the joint belief's Gibbs sampler and posterior samples under
 ``belief.model=joint`` or ``belief.track=joint``, SPEC section 11), the second to a second one.
 
-The belief models sit behind :mod:`bapp.beliefs`; this loop reads the same for every model.
+The belief models sit behind :mod:`bapp.model.beliefs`; this loop reads the same for every model.
 """
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import team as _team
-from . import world as _world
-from .beliefs import MissionBeliefs
-from .config import MissionConfig
-from .planners import Plan, PlanRequest
-from .registry import make_planner, planner_names
-from .search import Grid, region_row_views
+from bapp.model import team as _team
+from bapp.model import world as _world
+from bapp.model.beliefs import MissionBeliefs
+from bapp.model.config import MissionConfig
+from bapp.model.planners import Plan, PlanRequest
+from bapp.model.registry import make_planner, planner_names
+from bapp.model.search import Grid, region_row_views
 
 
 @dataclass(frozen=True)
@@ -76,14 +76,14 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     """Run one trial and return one record (dict) per robot deployment.
 
     `threads`: the robots of a round are planned on this many threads; the records are the
-    same for any count (see :func:`bapp.team.plan_round`).
+    same for any count (see :func:`bapp.model.team.plan_round`).
 
     Keys: experiment, planner, lethality, rows, cols, path_length, n_robots, trial, seed, round,
     robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
     path_len, failed, entropy (normalised, after the round), robots_lost (cumulative, after
     the round), brier, base_row, base_col, malfunction, gain (planned Shannon gain),
     alpha_decisive (SPEC 12; None for planners without an alpha sweep), logloss (SPEC 12), then
-    the belief models' columns (:class:`bapp.beliefs.MissionBeliefs`): with ``belief.track``
+    the belief models' columns (:class:`bapp.model.beliefs.MissionBeliefs`): with ``belief.track``
     (or ``belief.track_joint``) entropy_joint, brier_joint, logloss_joint, mf_gap (mean
     |B_mean_field - B_joint| over the map), and the joint model's joint_stderr (mean Monte
     Carlo standard error of its marginals, 0 when all exact) whenever it runs.

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from . import pcg
-from ._scratch import ZeroedMask
-from .information import SERIES_EPS, SERIES_TERMS, CellTables, _closed_form, _finish_sa, _score_path, _series_gain, _series_row
+from bapp.model import pcg
+from bapp._scratch import ZeroedMask
+from bapp.information import SERIES_EPS, SERIES_TERMS, CellTables, _closed_form, _finish_sa, _score_path, _series_gain, _series_row
 
 _HASH_KEYS = np.random.default_rng(0x5EED_BA99).integers(1, 2**63 - 1, size=(2, 1 << 16), dtype=np.int64)
 # True: self-avoiding Shannon-form scores use the closed form of information._finish_sa;
@@ -46,7 +46,7 @@ INCREMENTAL = [True]
 # a diagnostic for the bench (threads planning at once may lose a count)
 RESCORED = np.zeros(4, dtype=np.int64)
 # True: beam_search makes its tie-break keys in the kernel from a PCG64 generator's stream
-# (bapp.pcg) instead of drawing the whole block; False: it draws the block (the same keys, the
+# (bapp.model.pcg) instead of drawing the whole block; False: it draws the block (the same keys, the
 # same stream afterwards; the switch exists so tests and the bench can compare the two)
 LAZY_KEYS = [True]
 # True: a step of the incremental beam that makes more candidates than it keeps scores them in
@@ -64,7 +64,7 @@ class Grid:
     A grid can be a window of a larger map: ``origin`` is the map cell of its top-left cell
     and ``full`` the map's (rows, cols) (None: the grid is the whole map). Planning works in
     the window's own flat indices; only the beam's hash keys are those of the map cells, so
-    a window plans exactly as the whole map would (see :func:`bapp.team.round_frame`).
+    a window plans exactly as the whole map would (see :func:`bapp.model.team.round_frame`).
     """
 
     rows: int
@@ -646,7 +646,7 @@ def _select_live(c_score, c_hash, live, n_live, tie_rel, noise_t, c_key, sel, se
 @njit(cache=True, nogil=True)
 def _keys_start(noise, stream):
     """The tie-break key source of a beam search: the drawn (T, N) block ``noise`` when
-    ``stream`` is empty; else ``stream`` is the planner's PCG64 state (:func:`bapp.pcg.stream_state`)
+    ``stream`` is empty; else ``stream`` is the planner's PCG64 state (:func:`bapp.model.pcg.stream_state`)
     at the block's start, and ``noise`` one (1, N) row of scratch. Returns the running state
     (stream state at the current step's row, increment, the jump of N draws), or nothing."""
     if stream.shape[0] == 0:
@@ -888,7 +888,7 @@ def _beam_inc(T, W, tie_rel, first, nbrs, allowed, noise, stream, hkeys, p, log_
     """:func:`_beam_kernel_inc` in the caller's scratch (:func:`_inc_scratch`, made for at
     least ``first.shape[0]`` start cells and these T and W); ``prune``: as :data:`PRUNE`."""
     if counts.shape[0] < 4:  # the kernel writes four counters (numba does not check bounds)
-        raise ValueError("counts must hold 4 entries (see bapp.search.RESCORED)")
+        raise ValueError("counts must hold 4 entries (see bapp.model.search.RESCORED)")
     M = SERIES_TERMS
     K = nbrs.shape[1]
     # series rows of the cells met, filled on first use (slot -1: not yet); no more cells can be
@@ -1235,13 +1235,13 @@ def _start_cells_into(nbrs, allowed, base, cols, out):
 def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_paths, own_tab, sh_tab, stream, offsets,
                  paths, lengths, own, gain, counts, prune=True, starts=None, n_starts=None):
     """Every alpha's beam search of robots i = 0 .. R - 1 of a round (one region ``allowed[i]``
-    each) and the Shannon gain of each path: what :meth:`bapp.planners.SweepPlanner.plan`
+    each) and the Shannon gain of each path: what :meth:`bapp.model.planners.SweepPlanner.plan`
     does for one robot, in one call that holds no lock.
 
     Tables by index into ``tabs`` (G, 6, cells: p, log_s1, ent_p0, r, q, cterm) and
     ``log_paths`` (G,): search k of robot i under ``own_tab[i, k]``, its gain under
     ``sh_tab[i]``. Robot i's searches take their tie-break keys from the stream ``stream``
-    (:func:`bapp.pcg.stream_state`) from draw ``offsets[i]`` on, one (T, N) block each in
+    (:func:`bapp.model.pcg.stream_state`) from draw ``offsets[i]`` on, one (T, N) block each in
     order, as its own planner would draw them (none for an empty region). Writes path k of
     robot i to ``paths[i, k, :lengths[i, k]]``, its own score to ``own[i, k]`` and its gain to
     ``gain[i, k]`` (0 for an empty path): the numbers beam_search and shannon_gain return.
@@ -1289,7 +1289,7 @@ def _sweep_batch(T, W, tie_rel, nbrs, hkeys, allowed, base, cols, tabs, log_path
 @njit(cache=True, nogil=True)
 def _choose(scores, one, tie_rel, best, decisive):
     """The alpha sweep's choice for every robot of a batch, as SweepPlanner's loop over
-    :func:`bapp.planners._beats` makes it: ``best[i]`` is the first candidate k whose score
+    :func:`bapp.model.planners._beats` makes it: ``best[i]`` is the first candidate k whose score
     ``scores[i, k]`` beats the best so far by more than the relative tie tolerance, and
     ``decisive[i]`` whether it beats candidate ``one`` (the alpha = 1 path) that way."""
     R, A = scores.shape
@@ -1319,7 +1319,7 @@ def beam_setup(grid: Grid, allowed: np.ndarray, base: int, T: int, beam_width: i
     The keys are one (T, N) block of ``rng.random`` draws, N = max(W K, start cells), the same
     for any objective, so two beam searches of one planner consume its stream alike. With
     ``lazy`` and a PCG64 generator they are not drawn: ``stream`` is the generator's state at
-    the block's start (:mod:`bapp.pcg`), the keys are a (1, N) scratch row the kernel fills
+    the block's start (:mod:`bapp.model.pcg`), the keys are a (1, N) scratch row the kernel fills
     with the doubles the block would hold, and ``rng`` is advanced past the block here.
     Otherwise ``stream`` is empty and the keys are the block."""
     if T < 1:
@@ -1346,7 +1346,7 @@ def beam_search(grid: Grid, tables: CellTables, base: int, allowed: np.ndarray, 
     `allowed` is the flat mask from :func:`allowed_cells`. Returns ``(cells, score)``; the path
     is shorter than T only when the region holds no feasible path of length T, and empty
     when the region is empty. ``first``: as in :func:`beam_setup`. The tie-break keys are made
-    in the kernel from the generator's stream when it is a PCG64 (:mod:`bapp.pcg`): the same
+    in the kernel from the generator's stream when it is a PCG64 (:mod:`bapp.model.pcg`): the same
     keys and the same stream afterwards as drawing them, without the draws no step reads.
     """
     setup = beam_setup(grid, allowed, base, T, beam_width, rng, first, lazy=LAZY_KEYS[0])

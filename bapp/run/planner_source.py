@@ -2,7 +2,7 @@
 
 A Hydra config source (scheme ``bapp-planners://``, put on every search path by
 :class:`PlannerSearchPath`) answers for the group ``planner``: its options are the names of
-the planner entry points (:func:`bapp.registry.known_names`, nothing imported), and
+the planner entry points (:func:`bapp.model.registry.known_names`, nothing imported), and
 ``planner=NAME`` loads that entry point only, then hands Hydra the planner's config class as
 its schema (``OmegaConf.structured``), so ``planner=greedy``, ``-m planner=greedy,tid`` and a
 preset's ``planner: greedy`` need no YAML and no search path. A plug-in may ship a YAML that
@@ -25,8 +25,8 @@ from hydra.plugins.config_source import ConfigResult, ConfigSource
 from hydra.plugins.search_path_plugin import SearchPathPlugin
 from omegaconf import OmegaConf
 
-from . import registry
-from .base import ConfigError
+from bapp.model import registry
+from bapp.model.base import ConfigError
 
 GROUP = "planner"
 SCHEME = "bapp-planners"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError
+from bapp.model.config import ConfigError
 
 
 def load_hazard_map(path: str | Path, rows: int, cols: int, key: str = "world.file") -> np.ndarray:

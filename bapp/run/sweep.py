@@ -21,10 +21,10 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from . import io, resources, runner
-from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
-from .config import ConfigError, MissionConfig, build_section
-from .errors import error_line, first_line, guess_override
+from bapp.run import io, resources, runner
+from bapp.run.appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
+from bapp.model.config import ConfigError, MissionConfig, build_section
+from bapp.run.errors import error_line, first_line, guess_override
 
 
 class Refused(Exception):
@@ -54,7 +54,7 @@ def build_job(cfg: DictConfig, check_files: bool = True, here: bool = True) -> J
     """Composed config -> validated plain objects. Raises ConfigError / OmegaConf errors.
 
     ``here``: the job runs on this machine, so its CPU and memory bounds are checked against
-    it (:func:`bapp.resources.check`); a job another launcher sends to other machines (SLURM)
+    it (:func:`bapp.run.resources.check`); a job another launcher sends to other machines (SLURM)
     is checked where it runs, before its first trial."""
     data = _tidy_floats(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
     assert isinstance(data, dict)
@@ -246,7 +246,7 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
                     raise Refused(error_line(exc)) from None
             jobs: list[Job] = []
             checked_dirs: set[Path] = set()
-            from . import launchers
+            from bapp.run import launchers
 
             here = not args.multirun or launchers.in_process(launcher)
             quick = _QuickCompose(compose, config_name) if len(job_lines) > MAX_PREFLIGHT_JOBS else None
@@ -343,8 +343,8 @@ def _check_group_options(overrides) -> None:
 
 def _unread_note(overrides, jobs: list[Job]) -> Optional[str]:
     """A note naming the keys of the command line that no job of it reads (they are left out
-    of the config hash, :func:`bapp.config.hashed_dict`), or None."""
-    from .config import unread_keys
+    of the config hash, :func:`bapp.model.config.hashed_dict`), or None."""
+    from bapp.model.config import unread_keys
 
     given = {o.key_or_group.lstrip("+~") for o in overrides if not o.is_delete()}
     if not jobs or not given:
@@ -362,9 +362,9 @@ def _bool_keys() -> set[str]:
     import dataclasses
     import typing
 
-    from .appconfig import AppConfig
-    from .config import PlannerConfig
-    from . import registry
+    from bapp.run.appconfig import AppConfig
+    from bapp.model.config import PlannerConfig
+    from bapp.model import registry
 
     out: set[str] = set()
 
@@ -517,7 +517,7 @@ def sweep_outcome(argv: list[str]) -> list[JobOutcome]:
     Every job is composed again (no file is touched) to know its config hash and trial
     count; a job is complete when ``results_dir`` holds each of its trials.
     """
-    from . import results  # pyarrow: only once results are read
+    from bapp import results  # pyarrow: only once results are read
 
     out = []
     for j in compose_jobs(list(argv), every=True, check_dirs=False).jobs:

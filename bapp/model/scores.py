@@ -25,7 +25,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from .entropy import shannon
+from bapp.entropy import shannon
 
 _BLOCK = 128  # numpy's PW_BLOCKSIZE: ranges of at most this many values are summed directly
 _CLIP = 1e-12  # the log loss clips beliefs to [1e-12, 1 - 1e-12] (SPEC section 12)

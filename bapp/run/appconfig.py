@@ -1,9 +1,9 @@
 """The schema of the whole config ``bapp-run`` composes, registered with Hydra.
 
-:class:`AppConfig` is the mission (:class:`bapp.config.MissionConfig`) plus the run keys
+:class:`AppConfig` is the mission (:class:`bapp.model.config.MissionConfig`) plus the run keys
 of SPEC section 9 and the runner and results options. Hydra types every key of ``conf/``
 against it, so a misspelt key or a wrongly typed value is refused while composing;
-:func:`bapp.sweep.build_job` then validates ranges.
+:func:`bapp.run.sweep.build_job` then validates ranges.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 
-from . import planner_source
-from .config import ConfigError, MissionConfig, PlannerConfig
-from .runner import ResultsOptions, RunnerOptions
-from .schema import TUNE_OBJECTIVES
+from bapp.run import planner_source
+from bapp.model.config import ConfigError, MissionConfig, PlannerConfig
+from bapp.run.runner import ResultsOptions, RunnerOptions
+from bapp.run.schema import TUNE_OBJECTIVES
 
 CONFIG_MODULE = "bapp.conf"
 CONFIG_NAME = "config"
@@ -91,5 +91,5 @@ ConfigStore.instance().store(name=SCHEMA_NAME, node=AppConfig)
 
 
 # the `planner` group: one config per registered planner, its config class as schema, each
-# loaded only when selected (bapp.planner_source)
+# loaded only when selected (bapp.run.planner_source)
 planner_source.install()

@@ -21,10 +21,11 @@ from typing import Any, Optional
 from hydra.errors import MissingConfigException
 from omegaconf.errors import OmegaConfBaseException
 
-from . import launchers, registry
-from .appconfig import AppConfig
-from .config import ConfigError, PlannerConfig
-from .schema import ForeignFileWarning
+from bapp.run import launchers
+from bapp.model import registry
+from bapp.run.appconfig import AppConfig
+from bapp.model.config import ConfigError, PlannerConfig
+from bapp.run.schema import ForeignFileWarning
 
 PROG = "bapp-run"
 

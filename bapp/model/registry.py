@@ -1,8 +1,8 @@
 """The planner registry: each planner declares its name, class, config class and look once.
 
-    from bapp.config import PlannerConfig
-    from bapp.planners import Planner
-    from bapp.registry import register_planner
+    from bapp.model.config import PlannerConfig
+    from bapp.model.planners import Planner
+    from bapp.model.registry import register_planner
 
     @dataclass
     class GreedyConfig(PlannerConfig):
@@ -13,7 +13,7 @@
         def plan(self, req): ...
 
 Everything that lists planners reads this registry: config validation (``planner.name``),
-the ``planner`` group of ``bapp-run`` (:mod:`bapp.planner_source`), the warm-up of the
+the ``planner`` group of ``bapp-run`` (:mod:`bapp.run.planner_source`), the warm-up of the
 workers, the colours, labels and abbreviations of the figures and the rivals of the report.
 
 Planners are found through entry points, and loaded lazily: bapp's own four are the entry
@@ -24,7 +24,7 @@ entry point only; listing every planner imports them all. A plug-in that cannot 
 recorded with a one-line reason (:func:`planner_problems`) and left out of the lists: it
 breaks only what selects it, which gets :class:`PluginError` (its ``traceback`` holds the
 full one). The registry imports neither the planners nor the configs; the bases both sides
-need live in :mod:`bapp.base`.
+need live in :mod:`bapp.model.base`.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any, Callable, Optional
 
-from .base import ConfigError, Planner, PlannerConfig
+from bapp.model.base import ConfigError, Planner, PlannerConfig
 
 ENTRY_POINT_GROUP = "bapp.planners"
 
@@ -55,10 +55,10 @@ class Look:
 #: bapp's own planners, in the order figures draw them: their entry point and their look,
 #: which the figure stage reads from here without importing the planners
 BUILTINS: dict[str, tuple[str, Look]] = {
-    "random": ("bapp.planners:RandomPlanner", Look("Random walk", "#7f7f7f", "R")),
-    "std_itp": ("bapp.planners:StdItpPlanner", Look("Std-ITP", "#1f77b4", "I")),
-    "sig": ("bapp.planners:SigPlanner", Look("BAPP-SIG", "#2ca02c", "S")),
-    "tid": ("bapp.planners:TidPlanner", Look("BAPP-TID", "#d62728", "T")),
+    "random": ("bapp.model.planners:RandomPlanner", Look("Random walk", "#7f7f7f", "R")),
+    "std_itp": ("bapp.model.planners:StdItpPlanner", Look("Std-ITP", "#1f77b4", "I")),
+    "sig": ("bapp.model.planners:SigPlanner", Look("BAPP-SIG", "#2ca02c", "S")),
+    "tid": ("bapp.model.planners:TidPlanner", Look("BAPP-TID", "#d62728", "T")),
 }
 
 
@@ -67,7 +67,7 @@ class PlannerSpec:
     """One registered planner: what builds it, what configures it, how figures show it."""
 
     name: str  # the value of planner.name and of the `planner` results column
-    planner: type  # a subclass of bapp.planners.Planner, built as planner(config, rng)
+    planner: type  # a subclass of bapp.model.planners.Planner, built as planner(config, rng)
     config: type  # its PlannerConfig subclass: the keys it reads, their defaults and checks
     label: str  # legend and table label, e.g. "BAPP-SIG"
     color: str  # matplotlib colour of its lines and cells
@@ -108,7 +108,7 @@ def register_planner(*, name: str, config: type, label: Optional[str] = None, co
     def register(cls: type) -> type:
         where = f"register_planner(name={name!r})"
         if not (isinstance(cls, type) and issubclass(cls, Planner)):
-            raise TypeError(f"{where}: {cls!r} is not a subclass of bapp.planners.Planner")
+            raise TypeError(f"{where}: {cls!r} is not a subclass of bapp.model.planners.Planner")
         if not (isinstance(config, type) and issubclass(config, PlannerConfig) and dataclasses.is_dataclass(config)):
             raise TypeError(f"{where}: config={config!r} is not a PlannerConfig dataclass")
         check_defaults(name, config)
@@ -241,7 +241,7 @@ def _load(name: str) -> PlannerSpec:
         raise _BROKEN[name] from None
     spec = _SPECS.get(name)
     if spec is None or spec.planner is not obj:
-        _BROKEN[name] = PluginError(f"{where} cannot be loaded: not a class registered with bapp.registry.register_planner"
+        _BROKEN[name] = PluginError(f"{where} cannot be loaded: not a class registered with bapp.model.registry.register_planner"
                                     f"(name={name!r}, ...); allowed: a registered Planner subclass")
         raise _BROKEN[name]
     return spec

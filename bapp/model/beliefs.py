@@ -15,7 +15,7 @@ mean_field / joint).
 
 Writing a model (docs/extending.md, "Writing a belief model")::
 
-    from bapp.beliefs import BeliefModel
+    from bapp.model.beliefs import BeliefModel
 
     class Stubborn(BeliefModel):
         stochastic = False                      # draws nothing from its generator
@@ -34,16 +34,17 @@ for it. Core library: no Hydra, no I/O.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
-from . import belief as _belief
+from bapp import belief as _belief
 
-if TYPE_CHECKING:
-    from .config import BeliefConfig
+# ``cfg`` below is the mission's belief section (bapp.model.config.BeliefConfig), typed here as
+# ``BeliefSection`` so that this module does not import the config module, which imports it.
+BeliefSection = Any
 
-# The score kernels (bapp.scores: numba) are imported where a mission starts, so that validating
+# The score kernels (bapp.model.scores: numba) are imported where a mission starts, so that validating
 # a config (which lists the models) does not load numba: the parent of a pool run never plans.
 
 ENTRY_POINT_GROUP = "bapp.beliefs"
@@ -58,14 +59,14 @@ class BeliefModel:
     """The protocol of a belief model (subclass it; the methods below are the contract).
 
     ``Model(prior, cfg, rng)``: ``prior`` is the (rows, cols) float64 map of initial P(hazard)
-    (0 at the base), ``cfg`` the mission's :class:`bapp.config.BeliefConfig` (read-only), and
+    (0 at the base), ``cfg`` the mission's :class:`bapp.model.config.BeliefConfig` (read-only), and
     ``rng`` the model's own ``numpy.random.Generator`` (or None when ``stochastic`` is False).
     """
 
     name = "belief"  # set by register_belief / the entry point's name
     stochastic = True  # the model draws random numbers from `rng`; False: it gets rng=None
 
-    def __init__(self, prior: np.ndarray, cfg: "BeliefConfig", rng: Optional[np.random.Generator]):
+    def __init__(self, prior: np.ndarray, cfg: BeliefSection, rng: Optional[np.random.Generator]):
         self.prior = prior
 
     def observe(self, paths: Sequence[np.ndarray], failed: Sequence[bool], lethality: np.ndarray,
@@ -112,7 +113,7 @@ def register_belief(name: str) -> Callable[[type], type]:
 
     def register(cls: type) -> type:
         if not (isinstance(cls, type) and issubclass(cls, BeliefModel)):
-            raise TypeError(f"register_belief(name={name!r}): {cls!r} is not a subclass of bapp.beliefs.BeliefModel")
+            raise TypeError(f"register_belief(name={name!r}): {cls!r} is not a subclass of bapp.model.beliefs.BeliefModel")
         old = _BUILTIN.get(name)
         if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
             raise TypeError(f"register_belief(name={name!r}): already registered by {old.__module__}.{old.__qualname__}")
@@ -151,13 +152,13 @@ def model_class(name: str, key: str = "belief.model") -> type:
     except Exception as exc:  # noqa: BLE001 - a broken plug-in is named in one line, not a traceback
         raise BeliefModelError(f"{where}: cannot be imported ({type(exc).__name__}: {exc})") from None
     if not (isinstance(cls, type) and issubclass(cls, BeliefModel)):
-        raise BeliefModelError(f"{where}: {cls!r} is not a subclass of bapp.beliefs.BeliefModel")
+        raise BeliefModelError(f"{where}: {cls!r} is not a subclass of bapp.model.beliefs.BeliefModel")
     cls.name = name
     _LOADED[name] = cls
     return cls
 
 
-def make_belief(name: str, prior: np.ndarray, cfg: "BeliefConfig", rng: Optional[np.random.Generator]) -> BeliefModel:
+def make_belief(name: str, prior: np.ndarray, cfg: BeliefSection, rng: Optional[np.random.Generator]) -> BeliefModel:
     """Build model ``name`` on the (rows, cols) ``prior``; ``rng`` is dropped for models that draw nothing."""
     cls = model_class(name)
     prior = np.array(prior, dtype=np.float64, copy=True)
@@ -172,11 +173,11 @@ def mean_field_round(flat_b: np.ndarray, paths, failed, flat_lam: np.ndarray, ma
     belief ``flat_b`` in place (SPEC sections 2 and 7); returns the flat cells it changed.
 
     The arithmetic of :func:`bapp.belief.update`, path by path: a compiled kernel
-    (:func:`bapp._round._round_kernel`, the same operations in the same order) takes the common
+    (:func:`bapp.model._round._round_kernel`, the same operations in the same order) takes the common
     paths, and :func:`_path_update` (numpy) the ones it declines. An empty path changes nothing.
     Raises :class:`bapp.belief.ImpossibleOutcome` when an outcome has probability zero.
     """
-    from ._round import _round_kernel  # numba: not loaded with this module (the runner's parent imports it)
+    from bapp.model._round import _round_kernel  # numba: not loaded with this module (the runner's parent imports it)
 
     paths = [np.asarray(c, dtype=np.int64).ravel() for c in paths]
     failed = np.array([bool(f) for f in failed], dtype=np.bool_)
@@ -255,7 +256,7 @@ class Joint(BeliefModel):
     interface; its marginals are recomputed from every outcome after each round."""
 
     def __init__(self, prior, cfg, rng):
-        from .joint import JointBelief
+        from bapp.joint import JointBelief
 
         self._jb = JointBelief(prior, exact_max=cfg.exact_max, samples=cfg.samples, burn_in=cfg.burn_in,
                                thin=cfg.thin, chains=cfg.chains, tolerance=cfg.tolerance,
@@ -307,9 +308,9 @@ class MissionBeliefs:
     and last every model's own :meth:`BeliefModel.diagnostics`.
     """
 
-    def __init__(self, model: str, track: Optional[str], prior: np.ndarray, truth: np.ndarray, cfg: "BeliefConfig",
+    def __init__(self, model: str, track: Optional[str], prior: np.ndarray, truth: np.ndarray, cfg: BeliefSection,
                  rngs: Sequence[np.random.Generator]):
-        from .scores import MapScores, PairwiseSum
+        from bapp.model.scores import MapScores, PairwiseSum
 
         names = [model] if track is None else [model, track]
         streams = iter(rngs)

@@ -1,10 +1,10 @@
 """``bapp-run``: compose the config with Hydra, then hand each job to the runner.
 
 :func:`main` composes and validates every job of the command line first
-(:func:`bapp.sweep.compose_jobs`): a bad value ends the program before any trial, in one
+(:func:`bapp.run.sweep.compose_jobs`): a bad value ends the program before any trial, in one
 line naming the key, the value and what is allowed. Hydra then calls the task once per job,
-which builds the job and calls :func:`bapp.runner.run`. Exit codes: see
-:mod:`bapp.interrupts` (0 done, 1 a trial failed, 2 bad input, 130/143 interrupted). With
+which builds the job and calls :func:`bapp.run.runner.run`. Exit codes: see
+:mod:`bapp.run.interrupts` (0 done, 1 a trial failed, 2 bad input, 130/143 interrupted). With
 Hydra's basic launcher the jobs run here and share one worker pool; with another launcher
 (submitit, joblib) they run elsewhere, and the outcome is read back from ``results_dir``.
 """
@@ -12,14 +12,6 @@ Hydra's basic launcher the jobs run here and share one worker pool; with another
 from __future__ import annotations
 
 import sys
-
-if __name__ == "__main__":
-    # `python -m bapp.cli` is bapp-run's console entry; it becomes __main__, so that spawned
-    # workers (which re-import __main__) do not import Hydra through this file
-    # (by name, through runpy: bapp._entry imports this module, not the other way round)
-    import runpy
-    runpy.run_module("bapp._entry", run_name="__main__", alter_sys=True)
-    raise SystemExit(0)  # not reached: the console exits
 
 import contextlib
 import logging
@@ -33,11 +25,12 @@ import hydra
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from . import interrupts, launchers, registry, runner, sweep
-from .appconfig import CONFIG_MODULE, CONFIG_NAME
-from .config import ConfigError
-from .errors import PROG, debug_enabled, error_line, first_line, full_traceback, log_traceback, one_line_warnings
-from .interrupts import BAD_INPUT, FAILED
+from bapp.run import interrupts, launchers, runner, sweep
+from bapp.model import registry
+from bapp.run.appconfig import CONFIG_MODULE, CONFIG_NAME
+from bapp.model.config import ConfigError
+from bapp.run.errors import PROG, debug_enabled, error_line, first_line, full_traceback, log_traceback, one_line_warnings
+from bapp.run.interrupts import BAD_INPUT, FAILED
 
 
 class _Session:
@@ -148,12 +141,12 @@ def _task(cfg: DictConfig) -> Optional[float]:
         s.fail(FAILED, f"{len(report.failed)} of {report.trials} trials of config {report.config_hash} failed "
                        f"(trials {', '.join(str(t) for t, _ in report.failed)})"
                        + (f"; tracebacks in {log}" if log else ""))
-    from . import results  # what a Hydra sweeper that minimises (Optuna) reads:
+    from bapp import results  # what a Hydra sweeper that minimises (Optuna) reads:
     return results.stored_objective(report, job.tune.objective, job.tune.weight) if job.tune.objective else None
 
 
 def _format_reports(reports: list[runner.RunReport], stored_only: bool = False) -> str:
-    from . import results  # pyarrow and pandas: only once results are read
+    from bapp import results  # pyarrow and pandas: only once results are read
     return results.format_reports(reports, stored_only=stored_only)
 
 
@@ -187,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def version() -> str:
     """What ``bapp-run --version`` prints: bapp's version, the model version and the commit."""
-    from . import MODEL_VERSION, __version__
-    from .provenance import git_state
+    from bapp import MODEL_VERSION, __version__
+    from bapp.run.provenance import git_state
 
     commit, dirty = git_state()
     where = (f"git commit {commit[:12]}{' (with uncommitted changes)' if dirty else ''}" if commit
