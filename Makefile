@@ -8,9 +8,9 @@ STAMP  := $(VENV)/.installed
 # dependency cannot break a commit that passed. `make test-latest` tests the newest releases
 # instead (in .venv-latest); `make constraints` writes the newest releases into the file.
 CONSTRAINTS := constraints.txt
-EXTRAS_ALL  := test,slurm,ray,joblib,tune
+EXTRAS_ALL  := test,slurm,ray,joblib,tune,docs
 
-.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate
+.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate docs
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
@@ -113,6 +113,15 @@ tune: $(VENV)/.installed-tune
 	    hydra.sweep.dir=outputs/tune/$$s || exit 1; \
 	done
 	$(PY) -m bapp.figures.tuned $(addprefix outputs/tune/,$(TUNE_STUDIES))
+
+# The documentation site (mkdocs-material; API reference by mkdocstrings) into outputs/site, strict:
+# a broken link, a missing page or a docstring the reference cannot read fails the build.
+$(VENV)/.installed-docs: pyproject.toml $(CONSTRAINTS) $(STAMP)
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,docs]'
+	touch $@
+
+docs: $(VENV)/.installed-docs
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
 clean:
 	rm -rf $(VENV) .venv-latest .venv-constraints build dist *.egg-info

@@ -170,9 +170,17 @@ def update(belief, cells, failed, lethality, malfunction, failure_model="per_ste
         cell (``per_step``), or once per deployment (``per_path``).
     failure_model : ``per_step`` (SPEC section 1) or ``per_path`` (SPEC section 10).
 
-    Returns a new array; cells off the path keep their value. Raises
-    :class:`ImpossibleOutcome` when the outcome has probability zero (e.g. a return over a
-    cell known to be a lethality-1 hazard).
+
+    Returns
+    -------
+    numpy.ndarray
+        A new array shaped like ``belief``; cells off the path keep their value.
+
+    Raises
+    ------
+    ImpossibleOutcome
+        When the outcome has probability zero (e.g. a return over a cell known to be a
+        lethality-1 hazard).
     """
     b = _check_belief(belief)
     flat = check_cells(cells, b.shape)

@@ -800,8 +800,26 @@ def main(argv=None) -> int:
     print_rows(target_rows(results["targets"]) + [mission_ratio_row(results["mission_ratio"])]
                + threads_rows(results["scaling"]))
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
-    print(f"written {out / 'bench.json'}")
+    results["when"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    from bapp.run.provenance import git_state
+
+    results["git_commit"], results["git_dirty"] = git_state()
+    bench = out / "bench.json"
+    try:  # the earlier runs stay in the file, under "history" (the measurement record)
+        earlier = json.loads(bench.read_text()) if bench.exists() else {}
+    except (OSError, ValueError):
+        earlier = {}
+    history = earlier.pop("history", []) if isinstance(earlier, dict) else []
+    results["history"] = history + ([earlier] if earlier else [])
+    bench.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"written {bench} ({len(results['history'])} earlier runs kept under 'history')")
+    if not tiny:  # today's numbers in the user docs: the short table of README and docs/performance.md
+        from benchmarks._tables import replace_between_markers, speed_table
+
+        root = Path(__file__).resolve().parents[1]
+        for page in (root / "README.md", root / "docs" / "performance.md"):
+            if replace_between_markers(page, speed_table(results)):
+                print(f"updated the speed table of {page.relative_to(root)}")
     return 0
 
 
