@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 CONSTRAINTS := constraints.txt
 EXTRAS_ALL  := test,slurm,ray,joblib,tune,docs
 
-.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate docs
+.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate docs findings
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
@@ -119,6 +119,10 @@ tune: $(VENV)/.installed-tune
 $(VENV)/.installed-docs: pyproject.toml $(CONSTRAINTS) $(STAMP)
 	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,docs]'
 	touch $@
+
+# The docs' findings page from the reports on disk (after make figures and, optionally, make decide)
+findings: $(STAMP)
+	$(PY) -m benchmarks.findings
 
 docs: $(VENV)/.installed-docs
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
