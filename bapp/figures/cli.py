@@ -106,7 +106,8 @@ ON_DEMAND_COMMANDS = {"atlas": "make atlas", "fig5_long": "bapp-figures --only f
 
 def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str]:
     """Are all trials of an on-demand figure's presets on disk? And a line saying what is missing."""
-    from bapp.results import done_trials, iter_configs
+    from bapp.results import iter_configs
+    from bapp.run.store import done_trials
 
     cmd = (f"bapp-figures --quick --only {spec.name}" if quick
            else ON_DEMAND_COMMANDS.get(spec.name, f"bapp-figures --only {spec.name}"))
@@ -217,7 +218,7 @@ def _main(argv=None) -> int:
                   "first (bapp-figures without --no-run does)", file=sys.stderr)
             return 1
         df = load(results) if args.all_rows else load_expected(results, expected(presets, results, args.quick, args.overrides))
-        from bapp.results import report_strays
+        from bapp.run.store import report_strays
 
         report_strays(results)  # files under --results that are not part of the dataset
         from bapp.figures.data import CONFIG_COLUMNS

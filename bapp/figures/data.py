@@ -109,7 +109,7 @@ def holding(df: pd.DataFrame, keys: Sequence[str]) -> str:
 def folder_summary(results_dir) -> str:
     """What a results folder holds, from its manifest index (nothing is read but that):
     ``12 configurations: experiment fig3 (planner greedy, tid; lethality 0.7, 0.9)``."""
-    from bapp.results import read_manifest
+    from bapp.run.store import read_manifest
 
     try:
         index = read_manifest(results_dir)
@@ -429,7 +429,7 @@ def attach_config(df: pd.DataFrame, results_dir, columns: Sequence[str]) -> pd.D
     need = [c for c in columns if c not in df.columns]
     if not need or df.empty:
         return df
-    from bapp.results import read_manifest
+    from bapp.run.store import read_manifest
 
     values: dict[str, dict] = {c: {} for c in need}
     for h in pd.unique(df["config_hash"]):

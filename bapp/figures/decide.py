@@ -318,7 +318,7 @@ def run_trials(jobs, n: int, results_dir, local: bool = True, error_log=None) ->
     workers kept across the jobs and the looks (288 jobs a look on the atlas). Other launchers
     (SLURM, Ray, joblib) get ``bapp-run -m`` with the look's overrides."""
     from bapp.figures.data import run_jobs, run_runner
-    from bapp.results import done_trials
+    from bapp.run.store import done_trials
 
     todo = [j for j in jobs if len({t for t in done_trials(j.results_dir, j.config_hash) if t < n}) < n]
     if not todo:
@@ -383,7 +383,7 @@ def fingerprint(p: Plan) -> str:
 def finished(p: Plan) -> Optional[dict]:
     """The complete verdicts document in ``p.out`` when it still holds: the same
     :func:`fingerprint`, and every configuration's trials it used still on disk; else None."""
-    from bapp.results import done_trials
+    from bapp.run.store import done_trials
 
     try:
         doc = json.loads((p.out / "verdicts.json").read_text(encoding="utf-8"))
@@ -508,7 +508,7 @@ def _plain(v):
 
 
 def write(p: Plan, doc: dict, cells, quiet: bool = False) -> None:
-    from bapp.results import write_json_atomic
+    from bapp.run.store import write_json_atomic
 
     text = render(doc)
     try:

@@ -3,7 +3,7 @@
 ``run()`` takes a validated :class:`bapp.model.config.MissionConfig` and plain run options (no
 Hydra here), works out which trials of this config hash are still missing in
 ``results_dir``, runs them in a process pool, and writes complete trials in chunks from the
-parent process only (see :mod:`bapp.results`). Workers receive plain dicts and numpy arrays,
+parent process only (see :mod:`bapp.run.store`). Workers receive plain dicts and numpy arrays,
 never a DictConfig; BLAS/OpenMP/numba threads are pinned to 1 in them. A trial is fully
 determined by (config, seed, trial index): the trial function seeds itself from
 ``SeedSequence(seed, spawn_key=(trial,))``, so the results do not depend on the number of
@@ -380,9 +380,9 @@ class ChunkWriter:
         self.last_flush = time.monotonic()
 
     def manifest(self) -> None:
-        from bapp import results
+        from bapp.run import store
 
-        results.write_manifest(self.root, self.chash,
+        store.write_manifest(self.root, self.chash,
                                {**self.metadata, "trials_requested": self.trials, "updated": _now()},
                                self.index_entry)
 
@@ -406,22 +406,22 @@ class ChunkWriter:
             self.flush()
 
     def flush(self) -> None:
-        from bapp import results
+        from bapp.run import store
 
         if self.buffer:
             rows = [r for t in sorted(self.buffer) for r in self.buffer[t]]
             with Deferred():
-                results.write_chunk(self.root, self.chash, rows, self.metadata)
+                store.write_chunk(self.root, self.chash, rows, self.metadata)
                 self.report.completed += len(self.buffer)
                 self.buffer.clear()
         self.last_flush = time.monotonic()
 
     def close(self) -> None:
-        from bapp import results
+        from bapp.run import store
 
         with Deferred():  # the finished trials are written even if Ctrl-C is pressed again
             self.flush()
-            self.index_entry["trials_done"] = len(results.done_trials(self.root, self.chash))
+            self.index_entry["trials_done"] = len(store.done_trials(self.root, self.chash))
             with contextlib.suppress(OSError):
                 self.manifest()
 
@@ -431,9 +431,9 @@ def check_stored_versions(results_dir: Path, chash: str, reuse: str = "same") ->
     by another model version, unless ``reuse == "any"``."""
     if reuse == "any" or not (Path(results_dir) / chash).is_dir():
         return
-    from bapp import results  # pyarrow: only when there are rows to read
+    from bapp.run import store  # pyarrow: only when there are rows to read
 
-    for meta in results.stored_provenance(results_dir, chash):
+    for meta in store.stored_provenance(results_dir, chash):
         if meta.get("model_version") != MODEL_VERSION:
             raise ConfigError(
                 f"results_dir={str(results_dir)!r}: config {chash} already holds rows of {describe(meta)}, "
@@ -518,7 +518,7 @@ def run(
     Raises ConfigError for a bad value or stored rows of another model version. A
     KeyboardInterrupt writes the trials already finished, then propagates.
     """
-    from bapp import results  # here, not at the top: workers import this module and never write
+    from bapp.run import store  # here, not at the top: workers import this module and never write
 
     options = (options or RunnerOptions()).validate()
     reuse = (results_options or ResultsOptions()).validate().reuse
@@ -548,8 +548,8 @@ def run(
                          err if err is not None else sys.stderr, error_log, what)
     writer.manifest()
 
-    results.remove_stale_temporaries(root, chash)
-    done = results.done_trials(root, chash) if options.resume else set()
+    store.remove_stale_temporaries(root, chash)
+    done = store.done_trials(root, chash) if options.resume else set()
     todo = [t for t in range(trials) if t not in done]
     report.skipped = trials - len(todo)
     if not todo:

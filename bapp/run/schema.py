@@ -1,7 +1,7 @@
 """The row keys every trial record carries (SPEC section 9), and the warning for a file
 in results_dir that is skipped.
 
-Kept apart from :mod:`bapp.results` (which re-exports them) so that a worker process, which
+Kept apart from :mod:`bapp.run.store` (which re-exports them) so that a worker process, which
 only checks records, and the CLI until it reads results do not import pyarrow (nor, through
 it, pandas: about 0.5 s together).
 """

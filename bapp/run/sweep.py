@@ -429,7 +429,7 @@ def expected_hashes(argv: list[str]) -> dict[str, dict[str, Any]]:
     For the figure stage: ``expected_hashes(["-m", "+experiment=fig3"])`` maps each hash of
     the preset's sweep (under the current code and configs) to its job's ``results_dir``,
     ``trials`` and key values, so ``bapp.results.load(d, config_hash=list(hashes))`` reads
-    exactly the current configs' rows and ``bapp.results.done_trials`` tells what is missing.
+    exactly the current configs' rows and ``bapp.run.store.done_trials`` tells what is missing.
     Raises ValueError with the one-line message when the command line is refused.
     """
     try:
@@ -517,11 +517,11 @@ def sweep_outcome(argv: list[str]) -> list[JobOutcome]:
     Every job is composed again (no file is touched) to know its config hash and trial
     count; a job is complete when ``results_dir`` holds each of its trials.
     """
-    from bapp import results  # pyarrow: only once results are read
+    from bapp.run import store  # pyarrow: only once results are read
 
     out = []
     for j in compose_jobs(list(argv), every=True, check_dirs=False).jobs:
         h = j.config_hash
-        done = {t for t in results.done_trials(j.results_dir, h) if t < j.trials}
+        done = {t for t in store.done_trials(j.results_dir, h) if t < j.trials}
         out.append(JobOutcome(j, runner.RunReport(h, j.results_dir, j.trials, skipped=0, completed=len(done))))
     return out

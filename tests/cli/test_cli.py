@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from bapp import results
+from bapp.run import store
 from bapp.cli import main
 from bapp.run.sweep import expected_hashes
 
@@ -47,7 +48,7 @@ def test_smoke_run_writes_spec_rows_and_prints_a_summary(tmp_path):
     # Hydra's own files stay under outputs/hydra of the directory we ran from
     assert (tmp_path / "outputs" / "hydra").is_dir() and not (tmp_path / "outputs" / "results").exists()
     # the resolved config travels with the data
-    meta = results.file_metadata(results.part_files(tmp_path / "res")[0])
+    meta = store.file_metadata(store.part_files(tmp_path / "res")[0])
     assert meta["config"]["experiment"] == "smoke" and meta["config"]["runner"]["start_method"] == "spawn"
 
 
@@ -146,7 +147,7 @@ def test_sigkill_midway_then_resume_gives_exactly_the_uninterrupted_rows(tmp_pat
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and len(results.part_files(tmp_path / "killed")) < 2:
+        while time.monotonic() < deadline and len(store.part_files(tmp_path / "killed")) < 2:
             time.sleep(0.05)
         workers = _children(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)  # the runner itself, mid-way

@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from bapp import cli, results
+from bapp.run import store
 from bapp.run import launchers
 
 from conftest import fake_spec, fake_trial_slow, subprocess_env
@@ -42,7 +43,7 @@ def test_four_concurrent_jobs_store_every_row_exactly_once(tmp_path):
     for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err
     root = tmp_path / "shared"
-    files = results.part_files(root)
+    files = store.part_files(root)
     assert len(files) == 4 * trials  # chunk_trials=1: one file per trial
     # the raw files, not load() (which would hide duplicates)
     keys = Counter()
@@ -62,7 +63,7 @@ def test_four_concurrent_jobs_store_every_row_exactly_once(tmp_path):
         lo, hi = spans.get(h, (m, m))
         spans[h] = (min(lo, m), max(hi, m))
     assert max(lo for lo, _ in spans.values()) < min(hi for _, hi in spans.values())
-    index = results.read_manifest(root)  # read-modify-written under a lock by all four
+    index = store.read_manifest(root)  # read-modify-written under a lock by all four
     assert len(index) == 4 and all(e["trials_done"] == trials for e in index.values())
 
 
@@ -75,7 +76,7 @@ def test_runner_ray_without_ray_is_one_line_naming_the_extra(tmp_path, monkeypat
     assert code == 2 and time.monotonic() - start < 30
     assert err.count("\n") == 0 and "Traceback" not in err
     assert err == "bapp-run: error: runner=ray: Ray is not installed here; pip install 'bapp[ray]'"
-    assert not (tmp_path / "res").exists() or not results.part_files(tmp_path / "res")
+    assert not (tmp_path / "res").exists() or not store.part_files(tmp_path / "res")
 
 
 def test_unknown_executor_names_the_allowed_ones(tmp_path, monkeypatch, capsys):

@@ -17,6 +17,7 @@ import yaml
 pytest.importorskip("hydra_plugins.hydra_optuna_sweeper")
 
 from bapp import results  # noqa: E402
+from bapp.run import store
 from bapp.run.sweep import expected_hashes  # noqa: E402
 
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
@@ -32,7 +33,7 @@ def test_a_three_candidate_study_minimises_the_stored_objective(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     best = yaml.safe_load((sweep_dir / "optimization_results.yaml").read_text())
     # three candidates, three configs stored, each with its two trials on the tuning seed
-    index = results.read_manifest(res)
+    index = store.read_manifest(res)
     assert len(index) == 3
     df = results.load(res)
     assert set(df["seed"]) == {1000} and df.groupby("config_hash")["trial"].nunique().tolist() == [2, 2, 2]

@@ -188,7 +188,7 @@ def test_an_unwritable_report_folder_is_refused_before_any_trial(tmp_path, capsy
 def test_a_report_that_cannot_be_written_after_a_look_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
     import errno
 
-    from bapp import results
+    from bapp.run import store
 
     def full(path, data):
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -196,7 +196,7 @@ def test_a_report_that_cannot_be_written_after_a_look_is_one_line_and_exit_1(tmp
     args = [*TINY, "decide.max_trials=5", f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
     assert decide.main(args) == 0  # the trials on disk: the runner writes nothing the second time
     capsys.readouterr()
-    monkeypatch.setattr(results, "write_json_atomic", full)
+    monkeypatch.setattr(store, "write_json_atomic", full)
     assert decide.main(args) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == (f"bapp-decide: error: decide.out='{tmp_path / 'out'}': cannot write the report "

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from bapp import results
+from bapp.run import store
 from conftest import REPO, subprocess_env, tree_digest
 
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
@@ -93,7 +94,7 @@ def test_the_walkthrough_installs_a_planner_chosen_by_name_with_its_shipped_defa
     df = results.load(root / "res", planner="greedy")
     assert df["trial"].nunique() == 2 and df["path_len"].max() == 15
     (h,) = df["config_hash"].unique()
-    assert results.read_manifest(root / "res", h)["config"]["planner"] == {"name": "greedy", "width": 4}
+    assert store.read_manifest(root / "res", h)["config"]["planner"] == {"name": "greedy", "width": 4}
     p = _shell(run.replace("width=4", "width=0"), root, site, ["results_dir=res", *SMALL])
     assert p.returncode == 2 and p.stderr.strip() == "bapp-run: error: planner.width=0: must be an integer >= 1"
     assert "-m +experiment=fig3 planner=random,std_itp,sig,tid,greedy" in sweep
@@ -132,6 +133,7 @@ def test_a_preset_names_the_installed_planner(installed, tmp_path):
 FIG3 = textwrap.dedent("""
     import sys
     from bapp import results
+    from bapp.run import store
     from bapp.figures import fig3
     fig = fig3.build_fig3(results.load(sys.argv[1]))
     for line in fig.axes[0].get_lines():

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from bapp import results
+from bapp.run import store
 from conftest import fake_spec, fake_trial_modules, subprocess_env
 
 BAPP_RUN = str(Path(sys.executable).parent / "bapp-run")
@@ -68,7 +69,7 @@ def test_a_bad_trial_function_is_still_refused_before_any_work(tmp_path):
                        cwd=tmp_path, env=subprocess_env(), capture_output=True, text=True, timeout=120)
     assert p.returncode == 2
     assert "runner.trial_fn='no_such_module_xyz:simulate': cannot import it" in p.stderr
-    assert not (tmp_path / "res").exists() or not results.part_files(tmp_path / "res")
+    assert not (tmp_path / "res").exists() or not store.part_files(tmp_path / "res")
 
 
 def test_quick_exit_delivers_redirected_output_and_the_exit_code(tmp_path):

@@ -46,7 +46,7 @@ def test_unknown_figure_is_refused(tmp_path):
 def test_config_columns_come_from_the_manifests(tmp_path):
     from bapp.model.config import MissionConfig
     from bapp.figures.data import attach_config
-    from bapp.results import write_manifest
+    from bapp.run.store import write_manifest
 
     df = fig3_frame(trials=1, rounds=2)
     hashes = sorted(df.config_hash.unique())
@@ -89,8 +89,8 @@ def test_expected_hashes_follow_the_overrides(tmp_path):
 
 def test_on_demand_figures_join_the_default_report_only_when_their_trials_are_on_disk(tmp_path, monkeypatch):
     from bapp.figures import registry
-    import bapp.results
-    from bapp.results import write_manifest
+    import bapp.run.store
+    from bapp.run.store import write_manifest
 
     drawn = []
     results = tmp_path / "results"
@@ -112,7 +112,7 @@ def test_on_demand_figures_join_the_default_report_only_when_their_trials_are_on
     text = run()  # nothing on disk: listed as not in the report, not drawn
     assert not drawn and "## Not in this report" in text and "`extra_demo` (presets demo_preset): no trials on disk" in text
     stored = {"feedfacefeedface": {0}}  # trials on disk, as the runner's done_trials reports them
-    monkeypatch.setattr(bapp.results, "done_trials", lambda root, h: stored.get(h, set()))
+    monkeypatch.setattr(bapp.run.store, "done_trials", lambda root, h: stored.get(h, set()))
     write_manifest(results, "feedfacefeedface", {"config_hash": "feedfacefeedface", "config": {"experiment": "demo_preset"}})
     text = run()  # 1 of 2 trials: still not complete
     assert not drawn and "0 of 1 configurations complete on disk" in text

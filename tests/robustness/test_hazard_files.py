@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from bapp import results
+from bapp.run import store
 from bapp.cli import main
 from bapp.model.config import ConfigError
 from bapp.run.io import load_hazard_map
@@ -50,7 +51,7 @@ def test_a_run_on_a_map_file_uses_that_map(tmp_path, monkeypatch, capsys):
     assert main(args) == 0, capsys.readouterr().err
     df = results.load(tmp_path / "r")
     assert len(df) == 4 and (df["rows"] == 6).all()
-    manifest = results.read_manifest(tmp_path / "r", df["config_hash"].iloc[0])
+    manifest = store.read_manifest(tmp_path / "r", df["config_hash"].iloc[0])
     assert manifest["mission"]["world"]["hazard"] == "file" and len(manifest["hazard_map_sha256"]) == 64
     # a different map is a different config (its hash covers the map's content)
     truth[5, :] = 1

@@ -12,7 +12,7 @@ from __future__ import annotations
 import pytest
 
 from bapp.run import resources, runner
-from bapp import results
+from bapp.run import store
 from bapp.cli import main
 from bapp.model.config import ConfigError, MissionConfig
 
@@ -131,7 +131,7 @@ def test_a_refusal_from_stored_rows_of_another_model_writes_nothing_new(tmp_path
     monkeypatch.chdir(tmp_path)
     assert main([*QUICK, "results_dir=r", "hydra.run.dir=first"]) == 0
     capsys.readouterr()
-    index = tmp_path / "r" / results.MANIFEST_DIR / results.MANIFEST
+    index = tmp_path / "r" / store.MANIFEST_DIR / store.MANIFEST
     stamp = index.stat().st_mtime_ns
     monkeypatch.setattr(runner, "MODEL_VERSION", bapp.MODEL_VERSION + 1)
     monkeypatch.setattr(provenance, "MODEL_VERSION", bapp.MODEL_VERSION + 1)

@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from bapp import cli, results
+from bapp.run import store
 from bapp.run import runner
 from bapp.model.config import MissionConfig
 
@@ -49,7 +50,7 @@ def _load_quiet(root, **kw) -> tuple[pd.DataFrame, list[str]]:
 
 
 def _a_part(root: Path, h: str) -> Path:
-    return results.part_files(root, h)[0]
+    return store.part_files(root, h)[0]
 
 
 # each maker puts one bad file into the folder of config h and returns it; trial 7 is never
@@ -97,7 +98,7 @@ def _wrong_types(root, h):  # every column there, but entropy stored as text
 
 def _other_config(root, h):  # a valid part file of another config, copied into h's folder
     other = _dataset(root / "_elsewhere", trials=1, lethality=0.7)
-    src = results.part_files(root / "_elsewhere", other)[0]
+    src = store.part_files(root / "_elsewhere", other)[0]
     bad = root / h / src.name.replace("t00000-t00000", "t00007-t00007")
     shutil.copy(src, bad)
     return bad
@@ -113,10 +114,10 @@ def _other_rows(root, h):  # h's folder, no metadata, but the rows say another c
 
 def _lying_metadata(root, h):  # metadata claims trials the rows do not hold
     t = pq.read_table(_a_part(root, h))
-    meta = results.file_metadata(_a_part(root, h))
+    meta = store.file_metadata(_a_part(root, h))
     meta["trials"] = [0, 7]
     bad = root / h / f"part-{h}-t00000-t00007-1-lie.parquet"
-    pq.write_table(t.replace_schema_metadata({results.METADATA_KEY: results.json.dumps(meta).encode()}), bad)
+    pq.write_table(t.replace_schema_metadata({store.METADATA_KEY: store.json.dumps(meta).encode()}), bad)
     return bad
 
 
@@ -160,7 +161,7 @@ def test_a_bad_file_is_named_and_never_mixed_in(tmp_path, make):
     # resume bookkeeping: the bad file does not make trial 7 (or any other) count as done
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        assert results.done_trials(root, h) == {0, 1, 2}
+        assert store.done_trials(root, h) == {0, 1, 2}
         rep = runner.run(_mission(), trials=8, seed=0, results_dir=root, workers=1, options=FAKE)
     assert (rep.skipped, rep.completed) == (3, 5)
     df, _ = _load_quiet(root)
@@ -192,10 +193,10 @@ def test_hidden_temporary_files_are_neither_read_nor_reported(tmp_path):
 
 # ---------------------------------------------------------------------- a full or unwritable disk
 def _failing_after(n: int, exc: OSError, monkeypatch):
-    """Make results.write_chunk fail (after writing part of its temporary file) from call n+1 on."""
+    """Make store.write_chunk fail (after writing part of its temporary file) from call n+1 on."""
     real_write = pq.write_table
     calls = {"n": 0}
-    real_chunk = results.write_chunk
+    real_chunk = store.write_chunk
 
     def chunk(*a, **kw):
         calls["n"] += 1
@@ -212,7 +213,7 @@ def _failing_after(n: int, exc: OSError, monkeypatch):
         finally:
             monkeypatch.setattr(pq, "write_table", real_write)
 
-    monkeypatch.setattr(results, "write_chunk", chunk)
+    monkeypatch.setattr(store, "write_chunk", chunk)
     return calls
 
 
@@ -227,8 +228,8 @@ def test_a_full_disk_mid_run_keeps_what_was_written_and_resumes(tmp_path, monkey
     assert runner._POOL["pool"] is None  # the workers are gone
     monkeypatch.undo()
     # what was written before the failure is intact and loadable; the failed write left nothing
-    h = results.part_files(root)[0].parent.name
-    assert len(results.part_files(root, h)) == 2
+    h = store.part_files(root)[0].parent.name
+    assert len(store.part_files(root, h)) == 2
     assert not list(root.rglob("*.tmp"))
     df = results.load(root, strict=True)
     assert df["trial"].nunique() == 2 and len(df) == 2 * 3
@@ -301,4 +302,4 @@ def test_a_results_dir_full_of_other_files_gives_a_few_lines_not_a_flood(tmp_pat
         (root / h / f"junk{i}.txt").write_text("x")
     df, warned = _load_quiet(root)
     assert df["trial"].nunique() == 1
-    assert len(warned) == results.MAX_STRAY_WARNINGS + 1 and "and 35 more files" in warned[-1]
+    assert len(warned) == store.MAX_STRAY_WARNINGS + 1 and "and 35 more files" in warned[-1]

@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 
 from bapp import cli, results
+from bapp.run import store
 from bapp.run import errors, sweep
 
 from conftest import subprocess_env
@@ -171,8 +172,8 @@ def check_results_dir(d: Path) -> str | None:
     """Problem with what a case left under its results_dir, or None."""
     if not d.is_dir():
         return None
-    for f in results.part_files(d):
-        _, problem = results.check_part(f)
+    for f in store.part_files(d):
+        _, problem = store.check_part(f)
         if problem:
             return f"{f}: {problem}"
     tmp = [p for p in d.rglob("*.tmp")]
@@ -262,7 +263,7 @@ def fuzz(tmp_path: Path, monkeypatch, n: int, seed: int, run_accepted: int) -> d
             problem = check_refusal(problem_line, argv)
             if problem:
                 failures.append((i, argv, problem))
-            elif any(results.part_files(p) for p in {d, Path(_last_value(argv, "results_dir", str(d)))}
+            elif any(store.part_files(p) for p in {d, Path(_last_value(argv, "results_dir", str(d)))}
                      if p.is_dir()):
                 failures.append((i, argv, "a refused case wrote results"))
             continue

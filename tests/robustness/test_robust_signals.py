@@ -24,6 +24,7 @@ import pandas as pd
 import pytest
 
 from bapp import cli, results
+from bapp.run import store
 from bapp.run import runner
 from bapp.model.config import MissionConfig
 
@@ -103,7 +104,7 @@ def test_ctrl_c_keeps_finished_trials_and_prints_the_command_that_resumes(tmp_pa
     proc = subprocess.Popen([BAPP_RUN, *ARGS, "results_dir=r"], cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.3"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:
-        assert _wait_for(lambda: len(results.part_files(tmp_path / "r")) >= 2, 60)
+        assert _wait_for(lambda: len(store.part_files(tmp_path / "r")) >= 2, 60)
         workers = _children(proc.pid)
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
         t0 = time.monotonic()
@@ -229,19 +230,19 @@ def test_an_interrupt_in_process_keeps_the_finished_trials(tmp_path):
 
 def test_an_interrupt_during_a_chunk_write_books_the_chunk_once(tmp_path, monkeypatch):
     """Ctrl-C landing just after the file is in place must not write the same trials again."""
-    real = results.write_chunk
+    real = store.write_chunk
 
     def write_then_sigint(*a, **kw):
         path = real(*a, **kw)
         os.kill(os.getpid(), signal.SIGINT)  # arrives inside the write's critical section
         return path
 
-    monkeypatch.setattr(results, "write_chunk", write_then_sigint)
+    monkeypatch.setattr(store, "write_chunk", write_then_sigint)
     opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False, chunk_trials=1)
     with pytest.raises(KeyboardInterrupt):
         runner.run(_mission(), trials=4, seed=0, results_dir=tmp_path, workers=1, options=opts)
-    files = results.part_files(tmp_path)
-    assert [results.file_metadata(f)["trials"] for f in files] == [[0]]
+    files = store.part_files(tmp_path)
+    assert [store.file_metadata(f)["trials"] for f in files] == [[0]]
 
 
 # ---------------------------------------------------------------------- SIGKILL at random moments
@@ -298,10 +299,10 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
                                 cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 start_new_session=True, preexec_fn=_as_from_a_terminal)
         try:
-            before = len(results.part_files(root))
+            before = len(store.part_files(root))
             # a random moment: a few during start-up, most while trials run and chunks are written
             if rng.random() < 0.8:
-                _wait_for(lambda: proc.poll() is not None or len(results.part_files(root)) > before, 30, step=0.005)
+                _wait_for(lambda: proc.poll() is not None or len(store.part_files(root)) > before, 30, step=0.005)
             time.sleep(rng.uniform(0.0, 0.25))
             children = _children(proc.pid)
             if proc.poll() is None:
@@ -315,8 +316,8 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
                 os.killpg(proc.pid, signal.SIGKILL)
         assert _wait_for(lambda: not any(_alive(c) for c in children), 10), "orphan workers"
         # whatever the moment, every file the loader sees is a complete part file of whole trials
-        for f in results.part_files(root):
-            assert results.check_part(f)[1] is None, f
+        for f in store.part_files(root):
+            assert store.check_part(f)[1] is None, f
         partial = results.load(root, strict=True)
         _whole_trials_of(partial, reference)
         stats["mid_run"] += 0 < partial["trial"].nunique() < trials
@@ -328,7 +329,7 @@ def kill_and_resume(tmp_path: Path, kills: int, seed: int, trials: int = 60) -> 
     done = subprocess.run([sys.executable, str(driver), str(root), str(trials), "1", "10"], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    held = [t for f in results.part_files(root) for t in results.file_metadata(f)["trials"]]
+    held = [t for f in store.part_files(root) for t in store.file_metadata(f)["trials"]]
     assert sorted(held) == list(range(trials)), "a trial is stored twice or missing"
     final = results.load(root, strict=True)
     pd.testing.assert_frame_equal(reference.drop(columns="path_cells"), final.drop(columns="path_cells"))
@@ -362,7 +363,7 @@ def test_ctrl_c_in_a_multirun_resumes_the_whole_sweep(tmp_path, monkeypatch, cap
     proc = subprocess.Popen([BAPP_RUN, *args, "results_dir=r"], cwd=tmp_path, env=_env(BAPP_FAKE_SLEEP="0.3"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:  # interrupt inside the second job of the sweep
-        assert _wait_for(lambda: len({f.parent for f in results.part_files(tmp_path / "r")}) >= 2, 90)
+        assert _wait_for(lambda: len({f.parent for f in store.part_files(tmp_path / "r")}) >= 2, 90)
         assert proc.poll() is None, "the sweep ended before the interrupt (a loaded machine?)"
         status = [str(signal.getsignal(signal.SIGINT))]
         for _ in range(5):
@@ -417,7 +418,7 @@ def test_ctrl_c_while_hydra_composes_is_an_interrupt_not_an_error(tmp_path, monk
     assert sent and code == 130, err
     assert "interrupted;" in err and "resume with:" in err
     assert "error" not in err and "Traceback" not in err
-    assert not results.part_files(tmp_path / "r")  # stopped before any trial
+    assert not store.part_files(tmp_path / "r")  # stopped before any trial
 
 
 def _signal_mid_run(tmp_path, command: str, args: list, sig, launcher: str) -> tuple[int, str]:

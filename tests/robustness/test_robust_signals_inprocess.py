@@ -25,6 +25,7 @@ import pytest
 
 from bapp.run import interrupts, runner
 from bapp import results
+from bapp.run import store
 from bapp.model.config import MissionConfig
 
 from conftest import fake_trial
@@ -111,7 +112,7 @@ def test_a_garbled_or_swallowed_interrupt_stops_the_run_and_is_recomputed_on_res
         with _cli_handlers(), pytest.raises(KeyboardInterrupt) as caught:
             runner.run(m, trials=3, seed=0, results_dir=root, workers=1, options=opts)
         assert interrupts.exit_code(caught.value) == code
-        held = sorted(results.load(root)["trial"].unique()) if results.part_files(root) else []
+        held = sorted(results.load(root)["trial"].unique()) if store.part_files(root) else []
         assert held == ([] if fn is _garbling_trial else [0])  # the interrupted trial is not stored
         # resuming (no signal this time) computes the interrupted trial like any other
         _SEND[0] = False
@@ -157,8 +158,8 @@ def _interrupt_cli(tmp_path, extra, sig, group, root="r", after=1):
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, preexec_fn=_as_from_a_terminal)
     try:
-        before = len(results.part_files(tmp_path / root))
-        assert _wait_for(lambda: len(results.part_files(tmp_path / root)) >= before + after
+        before = len(store.part_files(tmp_path / root))
+        assert _wait_for(lambda: len(store.part_files(tmp_path / root)) >= before + after
                          or proc.poll() is not None, 120, step=0.01)
         time.sleep(0.05)  # inside the next trial's planning
         assert proc.poll() is None, proc.communicate()

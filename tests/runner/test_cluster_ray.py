@@ -16,6 +16,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from bapp import results
+from bapp.run import store
 from bapp.run import runner  # noqa: E402
 from bapp.model.config import MissionConfig  # noqa: E402
 from bapp.run.executors import RayExecutor  # noqa: E402
@@ -90,7 +91,7 @@ def test_ray_trials_store_the_local_pools_rows(tmp_path, local_ray):
     a, b = results.load(tmp_path / "local"), results.load(tmp_path / "ray")
     pd.testing.assert_frame_equal(a.drop(columns="path_cells"), b.drop(columns="path_cells"))
     assert all((x == y).all() for x, y in zip(a["path_cells"], b["path_cells"]))
-    assert len(results.part_files(tmp_path / "ray")) == 2  # chunking is the runner's, as locally
+    assert len(store.part_files(tmp_path / "ray")) == 2  # chunking is the runner's, as locally
     # resume: nothing is recomputed; more trials compute only the new ones
     again = runner.run(m, trials=6, seed=7, results_dir=tmp_path / "ray", workers=2, options=opts)
     assert (again.skipped, again.completed) == (4, 2)

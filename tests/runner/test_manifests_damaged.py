@@ -18,6 +18,7 @@ import pytest
 
 import bapp
 from bapp import results
+from bapp.run import store
 from bapp.run import runner
 from bapp.cli import main
 from bapp.model.config import ConfigError, MissionConfig
@@ -40,7 +41,7 @@ def _three_configs(root):
 @pytest.mark.parametrize("garbage", ["{not json", "[1, 2]", '{"abc": 3}', ""], ids=["text", "list", "bad-entry", "empty"])
 def test_a_damaged_index_is_named_once_and_rebuilt_complete(tmp_path, garbage):
     hashes = _three_configs(tmp_path)
-    index = tmp_path / results.MANIFEST_DIR / results.MANIFEST
+    index = tmp_path / store.MANIFEST_DIR / store.MANIFEST
     good = json.loads(index.read_text())
     index.write_text(garbage)
     with pytest.warns(ForeignFileWarning) as caught:
@@ -57,19 +58,19 @@ def test_a_damaged_index_is_named_once_and_rebuilt_complete(tmp_path, garbage):
 
 def test_a_lost_index_is_rebuilt_too(tmp_path):
     hashes = _three_configs(tmp_path)
-    (tmp_path / results.MANIFEST_DIR / results.MANIFEST).unlink()
-    assert sorted(results.read_manifest(tmp_path)) == sorted(hashes)  # a reader: in memory
+    (tmp_path / store.MANIFEST_DIR / store.MANIFEST).unlink()
+    assert sorted(store.read_manifest(tmp_path)) == sorted(hashes)  # a reader: in memory
     _run(tmp_path, 0.5)
-    assert sorted(json.loads((tmp_path / results.MANIFEST_DIR / results.MANIFEST).read_text())) == sorted(hashes)
+    assert sorted(json.loads((tmp_path / store.MANIFEST_DIR / store.MANIFEST).read_text())) == sorted(hashes)
 
 
 def test_a_damaged_config_manifest_is_named_and_rebuilt(tmp_path):
     hashes = _three_configs(tmp_path)
-    path = tmp_path / results.MANIFEST_DIR / hashes[0] / results.MANIFEST
+    path = tmp_path / store.MANIFEST_DIR / hashes[0] / store.MANIFEST
     good = json.loads(path.read_text())
     path.write_text("\x00garbage")
     with pytest.warns(ForeignFileWarning, match=f"{hashes[0]}/manifest.json: damaged"):
-        m = results.read_manifest(tmp_path, hashes[0])  # what the figures read
+        m = store.read_manifest(tmp_path, hashes[0])  # what the figures read
     assert m["mission"] == good["mission"] and m["config_hash"] == hashes[0]
     assert m["model_version"] == bapp.MODEL_VERSION
     assert {h for h, _ in results.iter_configs(tmp_path)} == set(hashes)
@@ -84,7 +85,7 @@ def test_bapp_run_names_a_damaged_index_in_one_line(tmp_path, capsys, monkeypatc
     monkeypatch.chdir(tmp_path)
     args = ["+experiment=smoke", "planner=random", "trials=1", "workers=1", "results_dir=r", f"runner.trial_fn={fake_spec(fake_trial)}"]
     assert main(args) == 0
-    (tmp_path / "r" / results.MANIFEST_DIR / results.MANIFEST).write_text("{{{")
+    (tmp_path / "r" / store.MANIFEST_DIR / store.MANIFEST).write_text("{{{")
     capsys.readouterr()
     assert main([*args, "trials=2"]) == 0
     warn = [x for x in capsys.readouterr().err.splitlines() if "warning" in x]
@@ -100,10 +101,10 @@ def _rewrite_column(path, version):
 
 def test_the_model_version_check_reads_the_column_as_well_as_the_metadata(tmp_path):
     h = _run(tmp_path, 0.7).config_hash
-    (part,) = results.part_files(tmp_path, h)
+    (part,) = store.part_files(tmp_path, h)
     _rewrite_column(part, bapp.MODEL_VERSION - 1)
-    assert results.file_metadata(part)["model_version"] == bapp.MODEL_VERSION
-    versions = {p["model_version"] for p in results.stored_provenance(tmp_path, h)}
+    assert store.file_metadata(part)["model_version"] == bapp.MODEL_VERSION
+    versions = {p["model_version"] for p in store.stored_provenance(tmp_path, h)}
     assert versions == {bapp.MODEL_VERSION, bapp.MODEL_VERSION - 1}
     with pytest.raises(ConfigError, match=f"config {h} already holds rows of"):
         _run(tmp_path, 0.7, trials=3)
@@ -119,9 +120,9 @@ def test_figures_no_run_words_warnings_like_bapp_run_and_names_stray_files(tmp_p
     res = tmp_path / "res"
     _three_configs(res)
     (res / "notes.txt").write_text("x")
-    h = results.part_files(res)[0].parent.name
+    h = store.part_files(res)[0].parent.name
     (res / h / "stray.csv").write_text("x")
-    (res / results.MANIFEST_DIR / h / results.MANIFEST).write_text("garbage")
+    (res / store.MANIFEST_DIR / h / store.MANIFEST).write_text("garbage")
     capsys.readouterr()
     fcli.main(["--no-run", "--only", "fig3", "--results", str(res), "--out", str(tmp_path / "fig"), "--all-rows"])
     err = capsys.readouterr().err.splitlines()

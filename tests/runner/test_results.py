@@ -13,6 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from bapp import results
+from bapp.run import store
 from bapp.verdicts import stats
 from bapp.model.config import MissionConfig
 
@@ -31,12 +32,12 @@ def _records(trials, planner="sig", lethality=0.9, chash="h" * 16):
 def test_chunk_is_atomic_sorted_and_carries_metadata(tmp_path):
     recs = _records([2, 0])
     recs.reverse()  # completion order must not matter
-    path = results.write_chunk(tmp_path, "h" * 16, recs, {"config_hash": "h" * 16, "config": {"a": 1}})
+    path = store.write_chunk(tmp_path, "h" * 16, recs, {"config_hash": "h" * 16, "config": {"a": 1}})
     assert path.parent == tmp_path / ("h" * 16)
     # no temporary file is left behind, and the name says which trials it holds
     assert [p.name for p in path.parent.iterdir()] == [path.name]
     assert "-t00000-t00002-" in path.name
-    meta = results.file_metadata(path)
+    meta = store.file_metadata(path)
     assert meta["trials"] == [0, 2] and meta["config"] == {"a": 1}
     table = pq.read_table(path)
     keys = list(zip(*(table.column(c).to_pylist() for c in ("trial", "round", "robot"))))
@@ -46,32 +47,32 @@ def test_chunk_is_atomic_sorted_and_carries_metadata(tmp_path):
 
 
 def test_two_writers_never_clobber(tmp_path):
-    a = results.write_chunk(tmp_path, "h" * 16, _records([0]), {})
-    b = results.write_chunk(tmp_path, "h" * 16, _records([0]), {})
+    a = store.write_chunk(tmp_path, "h" * 16, _records([0]), {})
+    b = store.write_chunk(tmp_path, "h" * 16, _records([0]), {})
     assert a != b and a.exists() and b.exists()
     # the same trial stored twice (concurrent identical runs) is read once
     assert len(results.load(tmp_path)) == 3
 
 
 def test_done_trials_ignores_temporary_and_damaged_files(tmp_path):
-    results.write_chunk(tmp_path, "h" * 16, _records([0, 1]), {})
+    store.write_chunk(tmp_path, "h" * 16, _records([0, 1]), {})
     d = tmp_path / ("h" * 16)
     (d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp").write_bytes(b"half a file")
     (d / "part-hhhh-t00003-t00003-1-abc.parquet").write_bytes(b"not parquet")
     with pytest.warns(results.ForeignFileWarning, match=r"part-hhhh-t00003-t00003-1-abc.parquet: not a readable Parquet file"):
-        assert results.done_trials(tmp_path, "h" * 16) == {0, 1}  # the damaged file is named, and skipped
-    assert results.done_trials(tmp_path, "other") == set()
+        assert store.done_trials(tmp_path, "h" * 16) == {0, 1}  # the damaged file is named, and skipped
+    assert store.done_trials(tmp_path, "other") == set()
     # a fresh temporary file may belong to a concurrent writer: kept; an hour-old one is debris
     fresh = d / ".part-hhhh-t00004-t00004-1-new.parquet.tmp"
     fresh.write_bytes(b"")
     os.utime(d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp", (0, 0))
-    assert results.remove_stale_temporaries(tmp_path, "h" * 16) == 1
+    assert store.remove_stale_temporaries(tmp_path, "h" * 16) == 1
     assert fresh.exists() and not (d / ".part-hhhh-t00002-t00002-1-abc.parquet.tmp").exists()
 
 
 def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
-    results.write_chunk(tmp_path, "a" * 16, _records([0, 1], "sig", 0.7, "a" * 16), {})
-    results.write_chunk(tmp_path, "b" * 16, _records([0], "tid", 0.9, "b" * 16), {})
+    store.write_chunk(tmp_path, "a" * 16, _records([0, 1], "sig", 0.7, "a" * 16), {})
+    store.write_chunk(tmp_path, "b" * 16, _records([0], "tid", 0.9, "b" * 16), {})
     df = results.load(tmp_path)
     assert len(df) == 9
     for col in ("lethality", "entropy", "brier", "alpha", "gain", "malfunction"):
@@ -94,20 +95,20 @@ def test_load_dtypes_are_numbers_and_filters_work(tmp_path):
 
 
 def test_load_with_a_cache_reads_only_new_part_files_and_gives_the_same_rows(tmp_path, monkeypatch):
-    results.write_chunk(tmp_path, "a" * 16, _records([0, 1], "sig", 0.7, "a" * 16), {})
+    store.write_chunk(tmp_path, "a" * 16, _records([0, 1], "sig", 0.7, "a" * 16), {})
     cache: dict = {}
     first = results.load(tmp_path, cache=cache)
     pd.testing.assert_frame_equal(first, results.load(tmp_path))
     read = []
-    real = results._read_part
-    monkeypatch.setattr(results, "_read_part", lambda path, cols: read.append(path.name) or real(path, cols))
+    real = store._read_part
+    monkeypatch.setattr(store, "_read_part", lambda path, cols: read.append(path.name) or real(path, cols))
     pd.testing.assert_frame_equal(results.load(tmp_path, cache=cache), first)
     assert read == []  # nothing new: every file from the cache
-    new = results.write_chunk(tmp_path, "a" * 16, _records([2], "sig", 0.7, "a" * 16), {})
-    results.write_chunk(tmp_path, "b" * 16, _records([0], "tid", 0.9, "b" * 16), {})
+    new = store.write_chunk(tmp_path, "a" * 16, _records([2], "sig", 0.7, "a" * 16), {})
+    store.write_chunk(tmp_path, "b" * 16, _records([0], "tid", 0.9, "b" * 16), {})
     both = results.load(tmp_path, cache=cache, config_hash=["a" * 16, "b" * 16])
     assert sorted(read) == sorted([new.name, next((tmp_path / ("b" * 16)).glob("part-*")).name])
-    monkeypatch.setattr(results, "_read_part", real)
+    monkeypatch.setattr(store, "_read_part", real)
     pd.testing.assert_frame_equal(both, results.load(tmp_path, config_hash=["a" * 16, "b" * 16]))
     assert set(both["trial"][both["config_hash"] == "a" * 16]) == {0, 1, 2}
     # a damaged file is remembered as damaged, and named again on every read
@@ -123,21 +124,21 @@ def test_load_of_an_empty_dir_has_the_columns(tmp_path):
 
 
 def test_manifest_per_hash_and_index(tmp_path):
-    results.write_manifest(tmp_path, "a" * 16, {"config": {"x": 1}}, {"planner": "sig"})
-    results.write_manifest(tmp_path, "b" * 16, {"config": {"x": 2}}, {"planner": "tid"})
-    results.write_manifest(tmp_path, "a" * 16, {"config": {"x": 1}}, {"trials_done": 3})
-    assert results.read_manifest(tmp_path, "b" * 16)["config"] == {"x": 2}
+    store.write_manifest(tmp_path, "a" * 16, {"config": {"x": 1}}, {"planner": "sig"})
+    store.write_manifest(tmp_path, "b" * 16, {"config": {"x": 2}}, {"planner": "tid"})
+    store.write_manifest(tmp_path, "a" * 16, {"config": {"x": 1}}, {"trials_done": 3})
+    assert store.read_manifest(tmp_path, "b" * 16)["config"] == {"x": 2}
     index = json.loads((tmp_path / "_manifests" / "manifest.json").read_text())
     assert index == {"a" * 16: {"planner": "sig", "trials_done": 3}, "b" * 16: {"planner": "tid"}}
-    assert index == results.read_manifest(tmp_path)
+    assert index == store.read_manifest(tmp_path)
     assert [h for h, _ in results.iter_configs(tmp_path)] == ["a" * 16, "b" * 16]
     assert not [p for p in tmp_path.rglob("*.tmp")]
 
 
 def test_results_dir_is_a_plain_parquet_dataset(tmp_path):
     """Manifests and locks are hidden from Parquet readers: pandas reads exactly the rows."""
-    results.write_chunk(tmp_path, "a" * 16, _records([0, 1], chash="a" * 16), {})
-    results.write_manifest(tmp_path, "a" * 16, {"config": {}}, {})
+    store.write_chunk(tmp_path, "a" * 16, _records([0, 1], chash="a" * 16), {})
+    store.write_manifest(tmp_path, "a" * 16, {"config": {}}, {})
     df = pd.read_parquet(tmp_path)
     assert len(df) == 6 and df["entropy"].dtype == np.float64
 
@@ -185,8 +186,8 @@ def test_tune_objective_by_hand():
 def test_alpha_decisive_reads_as_nullable_boolean_whatever_the_rows(tmp_path):
     a = [dict(r, alpha_decisive=None) for r in _records([0], "std_itp", 0.9, "a" * 16)]
     b = [dict(r, alpha_decisive=bool(r["round"] % 2)) for r in _records([0], "tid", 0.9, "b" * 16)]
-    results.write_chunk(tmp_path, "a" * 16, a, {})
-    results.write_chunk(tmp_path, "b" * 16, b, {})
+    store.write_chunk(tmp_path, "a" * 16, a, {})
+    store.write_chunk(tmp_path, "b" * 16, b, {})
     both, only_tid = results.load(tmp_path), results.load(tmp_path, planner="tid")
     assert both["alpha_decisive"].dtype == only_tid["alpha_decisive"].dtype == "boolean"
     assert both["alpha_decisive"].isna().sum() == len(a)

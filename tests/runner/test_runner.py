@@ -10,6 +10,7 @@ import pytest
 
 from bapp.run import provenance, runner
 from bapp import results
+from bapp.run import store
 from bapp.model.config import ConfigError, MissionConfig
 
 from conftest import fake_spec, fake_trial, fake_trial_raising
@@ -41,18 +42,18 @@ def test_run_writes_every_trial_then_resume_computes_nothing(tmp_path):
     more = runner.run(m, trials=6, seed=3, results_dir=tmp_path, workers=1, options=FAKE)
     assert (more.completed, more.skipped) == (2, 4)
     assert len(results.load(tmp_path)) == 6 * 3
-    manifest = results.read_manifest(tmp_path, rep.config_hash)
+    manifest = store.read_manifest(tmp_path, rep.config_hash)
     assert manifest["config_hash"] == rep.config_hash and manifest["seed"] == 3
     assert manifest["mission"]["rounds"] == 3 and manifest["bapp_version"]
-    assert results.read_manifest(tmp_path)[rep.config_hash]["trials_done"] == 6
+    assert store.read_manifest(tmp_path)[rep.config_hash]["trials_done"] == 6
 
 
 def test_chunks_hold_complete_trials(tmp_path):
     opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial), progress=False, chunk_trials=2)
     rep = runner.run(_mission(), trials=5, seed=0, results_dir=tmp_path, workers=1, options=opts)
-    files = results.part_files(tmp_path, rep.config_hash)
+    files = store.part_files(tmp_path, rep.config_hash)
     assert len(files) == 3  # trials {0,1} {2,3} {4}
-    held = [results.file_metadata(f)["trials"] for f in files]
+    held = [store.file_metadata(f)["trials"] for f in files]
     assert sorted(t for h in held for t in h) == [0, 1, 2, 3, 4]
     for f, trials in zip(files, held):
         assert sorted(set(pd.read_parquet(f)["trial"])) == trials
@@ -84,7 +85,7 @@ def test_a_raising_trial_is_reported_and_the_others_kept(tmp_path):
     assert "Traceback" in log.read_text()
     assert sorted(results.load(tmp_path / "r")["trial"].unique()) == [0, 2]
     # the failed trial is not marked done: a re-run tries it again
-    assert results.done_trials(tmp_path / "r", rep.config_hash) == {0, 2}
+    assert store.done_trials(tmp_path / "r", rep.config_hash) == {0, 2}
     again = runner.run(_mission(), trials=3, seed=0, results_dir=tmp_path / "r", workers=1, options=opts,
                        err=io.StringIO())
     assert (again.skipped, [t for t, _ in again.failed]) == (2, [1])
@@ -145,7 +146,7 @@ def test_a_dying_worker_fails_its_trials_and_keeps_the_finished_ones(tmp_path):
     opts = runner.RunnerOptions(trial_fn=fake_spec(fake_trial_dying), progress=False, chunk_trials=1)
     rep = runner.run(_mission(), trials=4, seed=0, results_dir=tmp_path, workers=2, options=opts, err=err)
     failed = {t for t, _ in rep.failed}
-    kept = results.done_trials(tmp_path, rep.config_hash)
+    kept = store.done_trials(tmp_path, rep.config_hash)
     assert 1 in failed and not rep.ok
     assert kept | failed == {0, 1, 2, 3} and not kept & failed
     assert "worker process died" in err.getvalue()
@@ -258,12 +259,12 @@ def test_part_files_and_manifests_record_the_provenance(tmp_path):
     import bapp
 
     rep = runner.run(_mission(), trials=2, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
-    meta = results.file_metadata(results.part_files(tmp_path, rep.config_hash)[0])
-    manifest = results.read_manifest(tmp_path, rep.config_hash)
-    index = results.read_manifest(tmp_path)[rep.config_hash]
+    meta = store.file_metadata(store.part_files(tmp_path, rep.config_hash)[0])
+    manifest = store.read_manifest(tmp_path, rep.config_hash)
+    index = store.read_manifest(tmp_path)[rep.config_hash]
     for where in (meta, manifest, index):
         assert where["model_version"] == bapp.MODEL_VERSION and where["bapp_version"] == bapp.__version__
-        assert set(results.PROVENANCE_KEYS) <= set(where)
+        assert set(store.PROVENANCE_KEYS) <= set(where)
     df = results.load(tmp_path)
     assert set(df["model_version"]) == {bapp.MODEL_VERSION}
 
@@ -284,8 +285,8 @@ def test_a_resume_refuses_rows_of_another_model_version(tmp_path, monkeypatch):
     assert f"this is model version {newer}" in line
     assert "a new results_dir" in line and "results.reuse=any" in line
     # nothing was written by the refused run: the old rows stand alone, the manifest unchanged
-    assert results.done_trials(tmp_path, first.config_hash) == {0, 1}
-    assert results.read_manifest(tmp_path, first.config_hash)["model_version"] == bapp.MODEL_VERSION
+    assert store.done_trials(tmp_path, first.config_hash) == {0, 1}
+    assert store.read_manifest(tmp_path, first.config_hash)["model_version"] == bapp.MODEL_VERSION
     # reuse=any accepts them explicitly and computes only the missing trials
     rep = runner.run(m, trials=4, seed=0, results_dir=tmp_path, workers=1, options=FAKE,
                      results_options=runner.ResultsOptions(reuse="any"))
@@ -300,11 +301,11 @@ def test_rows_without_a_model_version_are_refused_too(tmp_path):
     import pyarrow.parquet as pq
 
     rep = runner.run(_mission(), trials=1, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
-    path = results.part_files(tmp_path, rep.config_hash)[0]
+    path = store.part_files(tmp_path, rep.config_hash)[0]
     table = pq.read_table(path)
-    meta = json.loads(table.schema.metadata[results.METADATA_KEY])
+    meta = json.loads(table.schema.metadata[store.METADATA_KEY])
     del meta["model_version"]  # a file written before bapp recorded model versions
-    pq.write_table(table.replace_schema_metadata({results.METADATA_KEY: json.dumps(meta)}), path)
+    pq.write_table(table.replace_schema_metadata({store.METADATA_KEY: json.dumps(meta)}), path)
     with pytest.raises(ConfigError, match="an unversioned model"):
         runner.run(_mission(), trials=2, seed=0, results_dir=tmp_path, workers=1, options=FAKE)
 
