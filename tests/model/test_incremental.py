@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from bapp.model import search
+from bapp.model.search import beam
 from bapp.information import SERIES_TERMS, _closed_form, _series_gain, _series_row, _tables_unchecked
 from bapp.model.search import Grid, _score_error, _select, _select_fast, allowed_cells, beam_search, random_walk
 
@@ -208,8 +209,9 @@ def test_incremental_kernel_is_the_one_used():
     base = grid.flat((3, 3))
     t = _tables_unchecked(np.full(36, 0.4), np.full(36, 0.8), 0.1, "shannon", 1.0)
     calls = []
-    original, was = search._beam_kernel, search.INCREMENTAL[0]
-    search._beam_kernel = lambda *a: calls.append(1) or original(*a)
+    # beam_search looks its kernels up in its own module, bapp.model.search.beam: patch that one
+    original, was = beam._beam_kernel, search.INCREMENTAL[0]
+    beam._beam_kernel = lambda *a: calls.append(1) or original(*a)
     search.INCREMENTAL[0] = True
     try:
         beam_search(grid, t, base, allowed_cells(grid, None, base), 6, 8, np.random.default_rng(0))
@@ -217,7 +219,7 @@ def test_incremental_kernel_is_the_one_used():
         beam_search(grid, t, base, allowed_cells(grid, None, base), 6, 8, np.random.default_rng(0), allow_revisit=True)
         assert calls  # revisits take the general kernel
     finally:
-        search._beam_kernel = original
+        beam._beam_kernel = original
         search.INCREMENTAL[0] = was
 
 
