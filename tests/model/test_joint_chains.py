@@ -246,10 +246,11 @@ def test_running_diagnostics_do_not_answer_at_the_threshold():
 
 
 def test_the_running_sums_change_no_result_of_the_sampler(monkeypatch):
-    """The same mission with and without the running sums (bapp.joint._DIAG_MAX = 0 turns them
+    """The same mission with and without the running sums (bapp.joint.posterior._DIAG_MAX = 0 turns them
     off): every row equal, the joint belief's marginals, standard errors and R-hat included.
     Its Gibbs components stop after various rounds of sweeps, or at the sweep limit."""
     import bapp.joint as joint
+    from bapp.joint import posterior
 
     cfg = mission_config({"experiment": "t", "path_length": 15, "grid": {"rows": 10, "cols": 10}},
                          planner={"name": "tid"}, rounds=30, lethality=0.7,
@@ -267,7 +268,7 @@ def test_the_running_sums_change_no_result_of_the_sampler(monkeypatch):
         warnings.simplefilter("ignore", ConvergenceWarning)
         with_sums = simulate(cfg, 0, 1)
         assert len(set(stops)) >= 3, stops  # the rule stopped the chains after different rounds
-        monkeypatch.setattr(joint, "_DIAG_MAX", 0)
+        monkeypatch.setattr(posterior, "_DIAG_MAX", 0)
         direct = simulate(cfg, 0, 1)
     assert len(with_sums) == len(direct) == 30
     for a, b in zip(with_sums, direct):
@@ -281,7 +282,7 @@ def test_the_running_sums_change_nothing_on_random_samplers_and_outcomes(monkeyp
     """Random small maps, outcomes (lethality 1, gamma 0 included) and sampler settings (1-4
     chains, thinning, tolerance 0 to 0.2, a sweep limit of one round or several): marginals,
     standard errors and R-hat after every outcome are the same with the running sums as without."""
-    import bapp.joint as joint
+    from bapp.joint import posterior
 
     rng = np.random.default_rng(11)
     for _ in range(30):
@@ -312,9 +313,9 @@ def test_the_running_sums_change_nothing_on_random_samplers_and_outcomes(monkeyp
                     got.append([jb.marginals(np.random.default_rng(3)), jb.stderr, jb.rhat])
             return got
 
-        monkeypatch.setattr(joint, "_DIAG_MAX", 1 << 22)
+        monkeypatch.setattr(posterior, "_DIAG_MAX", 1 << 22)
         with_sums = run()
-        monkeypatch.setattr(joint, "_DIAG_MAX", 0)
+        monkeypatch.setattr(posterior, "_DIAG_MAX", 0)
         direct = run()
         assert len(with_sums) == len(direct)
         for a, b in zip(with_sums, direct):
@@ -332,6 +333,7 @@ def test_the_soft_route_of_the_sampler_is_the_general_route_bit_for_bit(monkeypa
     every call gives the same states, final layout and conditionals both ways, to the last bit,
     and the same as _gibbs with its constants made in the call (a run makes them once)."""
     import bapp.joint as joint
+    from bapp.joint import posterior
 
     core, kernel = joint._gibbs_core, joint._gibbs
     calls = {"soft": 0, "hard": 0}
@@ -355,7 +357,7 @@ def test_the_soft_route_of_the_sampler_is_the_general_route_bit_for_bit(monkeypa
         assert np.array_equal(pis.view(np.int64), fresh.view(np.int64))
         return st, x
 
-    monkeypatch.setattr(joint, "_sweeps", both)
+    monkeypatch.setattr(posterior, "_sweeps", both)
     rng = np.random.default_rng(5)
     flips = 0
     for _ in range(25):

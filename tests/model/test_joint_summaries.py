@@ -63,7 +63,7 @@ def test_one_column_goes_to_numpy():
 
 def test_a_sampled_trial_reports_numpys_summaries(monkeypatch):
     # a whole joint belief: its marginals, stderr and rhat are the same with the numpy route
-    from bapp import joint
+    from bapp.joint import posterior
 
     rng = np.random.default_rng(11)
     prior = np.full((6, 6), 0.3)
@@ -89,7 +89,7 @@ def test_a_sampled_trial_reports_numpys_summaries(monkeypatch):
     from bapp.joint import JointBelief
 
     fast = run()
-    monkeypatch.setattr(joint, "_final_summaries", lambda d, b: _numpy(d, b))
+    monkeypatch.setattr(posterior, "_final_summaries", lambda d, b: _numpy(d, b))
     slow = run()
     for a, b in zip(fast, slow):
         assert np.array_equal(a, b)
