@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 CONSTRAINTS := constraints.txt
 EXTRAS_ALL  := test,slurm,ray,joblib,tune,docs
 
-.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate docs findings
+.PHONY: run lint test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate docs findings
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 
 run: $(STAMP)
 	$(VENV)/bin/bapp-run
+
+# The layer contract of pyproject.toml ([tool.importlinter]): a module imports only the layers below
+# its own, and no two modules of one package import each other in a circle. CI runs it before the tests.
+lint: $(STAMP)
+	$(VENV)/bin/lint-imports
 
 # the tests in TEST_JOBS processes (pytest-xdist; auto = one per core): make test's budget is
 # 5 minutes on 2 cores. TEST_JOBS=0 runs them in this process (for pdb, or to read their order).

@@ -144,6 +144,19 @@ def test_bapp_has_no_import_cycle():
     assert cycles(graph) == []
 
 
+def test_the_runner_writes_through_the_store_and_never_reaches_the_reader():
+    """bapp.results (load, the summaries) sits above bapp.run: the runner and the sweep write and
+    resume through bapp.run.store, and nothing in bapp.run reaches the reader; the model reaches
+    neither (the same rule as the import-linter layer contract of `make lint`, on this graph)."""
+    graph = import_graph()
+    assert "bapp.run.store" in graph["bapp.run.runner"] and "bapp.run.store" in graph["bapp.results"]
+    for module in graph:
+        if module == "bapp.run" or module.startswith(("bapp.run.", "bapp.model", "bapp.joint")):
+            assert "bapp.results" not in reachable(graph, module), module
+        if module.startswith(("bapp.model", "bapp.joint")):
+            assert not {m for m in reachable(graph, module) if m.startswith("bapp.run")}, module
+
+
 def test_the_registry_imports_neither_planners_nor_configs():
     assert import_graph()["bapp.model.registry"] <= {"bapp.model.base"}
     assert not reachable(import_graph(), "bapp.model.registry") & {"bapp.model.planners", "bapp.model.config"}
