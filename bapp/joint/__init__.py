@@ -27,10 +27,7 @@ Probabilities are P(hazard); logarithms are natural.
 The package: the failure models and factors (:mod:`~bapp.joint.factors`), the numba kernels of
 the enumeration and the sampler (:mod:`~bapp.joint.kernels`), the convergence diagnostics
 (:mod:`~bapp.joint.diagnostics`) and :class:`JointBelief` itself (:mod:`~bapp.joint.posterior`).
-The names below are importable from here. A test that replaces a name :class:`JointBelief`
-reads (``_sweeps``, ``_DIAG_MAX``, ``_final_summaries``) patches :mod:`bapp.joint.posterior`,
-where it is looked up; the sampler's limits are therefore not re-exported here, so a patch of
-``bapp.joint._DIAG_MAX`` fails instead of changing nothing.
+The names below are importable from here.
 """
 
 from __future__ import annotations

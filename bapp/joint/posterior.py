@@ -5,7 +5,9 @@ components, each enumerated exactly (at most ``exact_max`` variables) or sampled
 until the diagnostics of :mod:`bapp.joint.diagnostics` say they have converged, with a
 :class:`ConvergenceWarning` when they stop at their sweep limit first. The memory limits of the
 sampler (``_DIAG_MAX``, ``_BUF_MAX``) and the sweep kernel it calls (``_sweeps``) are names of this
-module, so a test that replaces them patches this module.
+module, looked up here at call time, so a test that replaces them (or ``_final_summaries``)
+patches this module. ``bapp.joint`` does not re-export the limits and ``_sweeps``: a patch of
+``bapp.joint._DIAG_MAX`` fails instead of changing nothing.
 """
 
 from __future__ import annotations
