@@ -789,8 +789,31 @@ def format_reports(reports: Sequence[Any], stored_only: bool = False) -> str:
     by = ["planner", "lethality"] if len(reports) == 1 else \
         [k for k in SUMMARY_KEYS if k == "planner" or df[k].nunique() > 1]
     lines.append(format_summary(summarize(df, by=by), by))
-    lines.append(f"load with: bapp.results.load({str(reports[0].results_dir)!r}, planner=..., lethality=...)")
+    lines.extend(load_hints(reports, df))
     return "\n".join(lines)
+
+
+def _plain_values(values) -> list:
+    """Sorted distinct values as plain Python scalars (their repr is what a user types)."""
+    out = sorted({v.item() if hasattr(v, "item") else v for v in values})
+    return [round(v, 12) if isinstance(v, float) else v for v in out]
+
+
+def load_hints(reports: Sequence[Any], df: "pd.DataFrame") -> list[str]:
+    """The ``load with:`` lines printed after a run: one call per results folder that reads
+    back exactly the planners and lethalities of these runs, and runs as pasted (the filters
+    are those of :func:`load`)."""
+    lines = []
+    for folder in dict.fromkeys(str(r.results_dir) for r in reports):
+        hashes = [r.config_hash for r in reports if str(r.results_dir) == folder]
+        rows = df[df["config_hash"].isin(hashes)] if "config_hash" in df.columns else df
+        args = [repr(folder)]
+        for key in ("planner", "lethality"):
+            if key in rows.columns and len(rows):
+                vals = _plain_values(rows[key])
+                args.append(f"{key}={vals[0]!r}" if len(vals) == 1 else f"{key}={vals!r}")
+        lines.append(f"load with: bapp.results.load({', '.join(args)})")
+    return lines
 
 
 def tune_objective(df: pd.DataFrame, name: str, weight: float = 1.0) -> float:

@@ -112,6 +112,7 @@ hydra:
         bapp-run -m +experiment=fig3                a paper figure's sweep (fig3, fig5a, fig5b, smoke)
         bapp-run --cfg job +experiment=fig5b        print the composed config, run nothing
     footer: |
-      ${bapp_unavailable_planners:}Read results with bapp.results.load(results_dir, planner=..., lethality=...).
+      ${bapp_unavailable_planners:}Read results in Python with bapp.results.load('outputs/results') (the default results_dir), filtered
+      if you like: bapp.results.load('outputs/results', planner='sig', lethality=0.9); each run prints its own.
       Use --hydra-help to view Hydra specific help.
 
