@@ -215,7 +215,7 @@ def _run(argv: list[str]) -> int:
     s.in_process = not remote
     if remote:  # the launcher waits for the jobs in this process: Ctrl-C must reach it
         s.held.release()
-    elif plan.jobs and plan.jobs[0].trials > 1:
+    elif plan.jobs and plan.jobs[0].trials > 1 and not plan.dry:
         # the workers start (and load their kernels) while Hydra composes the job again
         runner.prestart_pool(plan.jobs[0].options, plan.jobs[0].workers)
     saved, sys.argv = sys.argv, [sys.argv[0] if sys.argv else PROG, *sweep.canonical(argv)]

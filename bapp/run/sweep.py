@@ -124,6 +124,7 @@ class Sweep:
     note: Optional[str] = None  # a one-line note for stderr
     multirun: bool = False  # --multirun given
     launcher: Optional[dict] = None  # the composed hydra.launcher config
+    dry: bool = False  # --cfg: the job was validated, Hydra prints its config, nothing runs
 
 
 def canonical(argv: list[str]) -> list[str]:
@@ -158,18 +159,19 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     Returns a :class:`Sweep` of every job, each validated (``every`` is kept for callers;
     every job is composed whatever its value). Raises :class:`Refused` with one line naming
     the key, the value and what is allowed; a sweep is refused as a whole before its first job
-    runs. Hydra's own modes (``--help``, ``--cfg``, ...) and user-supplied config trees give
-    no jobs: Hydra handles them. Inside :func:`composed_once`, a command line composed before
-    without ``check_dirs`` is not composed again.
+    runs. A dry run (``--cfg``) is validated the same way (``Sweep.dry``); Hydra's other modes
+    (``--help``, ``--info``, ...) and user-supplied config trees give no jobs: Hydra handles
+    them. Inside :func:`composed_once`, a command line composed before without ``check_dirs``
+    is not composed again.
     """
     memo = _COMPOSED[-1] if _COMPOSED and not check_dirs else None
     key = tuple(argv)
     if memo is not None and key in memo:
         s = memo[key]
-        return Sweep(list(s.jobs), s.note, s.multirun, s.launcher)
+        return Sweep(list(s.jobs), s.note, s.multirun, s.launcher, s.dry)
     s = _compose_jobs(list(argv), check_dirs)
     if memo is not None:
-        memo[key] = Sweep(list(s.jobs), s.note, s.multirun, s.launcher)
+        memo[key] = Sweep(list(s.jobs), s.note, s.multirun, s.launcher, s.dry)
     return s
 
 
@@ -184,9 +186,16 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
         args = get_args_parser().parse_args(canonical(argv))
     except SystemExit:  # argparse already printed its usage line; Hydra will do the same
         return Sweep([])
-    if any(getattr(args, a, None) for a in ("help", "hydra_help", "info", "cfg", "shell_completion",
+    if any(getattr(args, a, None) for a in ("help", "hydra_help", "info", "shell_completion",
                                             "config_path", "config_dir", "experimental_rerun")):
         return Sweep([])
+    dry = bool(args.cfg)  # a dry run (--cfg job|hydra|all) is validated like a run, then printed
+    if dry and args.multirun:  # Hydra's own words for this were a 20-line traceback
+        raise Refused(f"--cfg {args.cfg} with -m (--multirun): --cfg prints the config of one job, not of a "
+                      f"sweep; allowed: one of them (--cfg {args.cfg} without -m and with one value per key "
+                      "shows that job's config; -m alone runs the sweep)")
+    if dry:
+        args.multirun = False
     config_name = args.config_name or CONFIG_NAME
     parser = OverridesParser.create()
     overrides = []
@@ -227,7 +236,7 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
                 job_lines = [first]
             elif not args.multirun:
                 job_lines = [first]
-                if preset_sweeps:
+                if preset_sweeps and not dry:
                     note = (f"bapp-run: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
                             "running one job; add -m to run the whole sweep")
             else:
@@ -272,7 +281,7 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
                     runner.check_trial_fn(spec)
                 except ConfigError as exc:
                     raise Refused(str(exc)) from None
-            return Sweep(jobs, note, bool(args.multirun), launcher)
+            return Sweep(jobs, note, bool(args.multirun), launcher, dry)
     finally:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
