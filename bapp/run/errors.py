@@ -123,12 +123,34 @@ def _error_line(exc: BaseException, override: str | None = None) -> str:
         group, value = m.groups()
         return (f"+{group}={value}: {group} already has a value; allowed: {group}={value} "
                 "(without +) to replace it")
+    m = re.search(r"Could not append to config\. An item is already at '([^']+)'", text)
+    if m:  # `+lethality=0.7`: + adds a key the config lacks; this one has a value already
+        key = m.group(1)
+        value = override.split("=", 1)[1] if override and "=" in override else "..."
+        return f"+{key}={value}: {key} already has a value; allowed: {key}={value} (without +) to replace it"
     m = re.match(r"(\S+) appears more than once in the final defaults list", text)
     if m:
         return f"{m.group(1)}: chosen more than once (e.g. +{m.group(1)}=... twice); allowed: once"
     if override and override not in text:
         text = f"{override}: {text}"
     return text
+
+
+def parse_error_line(line: str, exc: BaseException) -> str:
+    """One line for an override the override grammar cannot parse: the override, what is
+    wrong in words (not the parser's list of expected tokens) and what is allowed."""
+    key, eq, value = line.partition("=")
+    if not eq:
+        return (f"{line}: not a key=value override; allowed: key=value (a space after a comma of a sweep, "
+                "as in planner=random, sig, makes the next value an argument of its own: write planner=random,sig)")
+    if value.rstrip().endswith(","):
+        return (f"{line}: the value ends with a comma; allowed: {key}={value.rstrip().rstrip(',')},<next value> "
+                "with no space after the comma (a space splits the sweep into two arguments), or the whole "
+                "override in quotes")
+    reason = re.sub(r"\s*expecting\s*(\{[^}]*\}|\S+)", "", first_line(str(exc))).strip().rstrip(".")
+    reason = re.sub(r"^Error parsing override '[^']*'\s*", "", reason) or "a syntax error"
+    return (f"{line}: cannot parse this override ({reason}); allowed: key=value, a sweep key=a,b with -m, "
+            "a list key=[a,b]; quote a value with spaces or brackets")
 
 
 def guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:

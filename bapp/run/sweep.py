@@ -24,7 +24,7 @@ from omegaconf.errors import OmegaConfBaseException
 from bapp.run import io, resources, runner
 from bapp.run.appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
 from bapp.model.config import ConfigError, MissionConfig, build_section
-from bapp.run.errors import error_line, first_line, guess_override
+from bapp.run.errors import error_line, first_line, guess_override, parse_error_line
 
 
 class Refused(Exception):
@@ -203,7 +203,7 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
         try:
             overrides.append(parser.parse_override(line))
         except HydraException as exc:
-            raise Refused(f"{line}: cannot parse this override ({first_line(str(exc))})") from None
+            raise Refused(parse_error_line(line, exc)) from None
     sweeps = [o for o in overrides if o.is_sweep_override()]
     if sweeps and not args.multirun:
         raise Refused(f"{sweeps[0].input_line}: several values need --multirun (-m); "
