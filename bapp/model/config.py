@@ -308,7 +308,7 @@ class MissionConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         for key, value in data.items():
             if key not in names:
-                raise ConfigError(f"{key}: unknown key; allowed: {', '.join(sorted(names))}")
+                raise ConfigError(f"{key}: unknown key; allowed: {', '.join(sorted(names))}{did_you_mean(key, names)}")
             if key == "planner":
                 kwargs[key] = planner_config(value)
             elif key in sub:
@@ -512,8 +512,16 @@ def planner_config(value: Any, prefix: str = "planner") -> PlannerConfig:
             hint = (f" (these are the keys of planner {other[0]}: on the command line choose a planner "
                     f"with planner={name}, not planner.name={name})") if other else ""
             raise ConfigError(f"{prefix}.{key}={v!r}: unknown key for planner {name}; "
-                              f"allowed: {', '.join(allowed)}{hint}")
+                              f"allowed: {', '.join(allowed)}{hint or did_you_mean(key, allowed, prefix + '.')}")
     return spec.config(**value)
+
+
+def did_you_mean(key, names, prefix: str = "") -> str:
+    """``; did you mean lethality?`` for a misspelt ``key`` close to one of ``names`` (else "")."""
+    import difflib
+
+    near = difflib.get_close_matches(str(key), sorted(map(str, names)), n=2)
+    return f"; did you mean {' or '.join(prefix + n for n in near)}?" if near else ""
 
 
 def build_section(cls, value, prefix):
@@ -526,7 +534,8 @@ def build_section(cls, value, prefix):
     names = {f.name for f in dataclasses.fields(cls)}
     for key in value:
         if key not in names:
-            raise ConfigError(f"{prefix}.{key}: unknown key; allowed: {', '.join(sorted(names))}")
+            raise ConfigError(f"{prefix}.{key}: unknown key; allowed: {', '.join(sorted(names))}"
+                              f"{did_you_mean(key, names, prefix + '.')}")
     return cls(**value)
 
 
