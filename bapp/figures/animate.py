@@ -5,12 +5,14 @@ sectors, the round's paths (solid + dot = returned, dashed + cross = failed, col
 mode) and, on the right, the normalised map entropy so far.
 
     bapp-animate                                  # default: the Fig. 1 team mission, 20 rounds
-    bapp-animate --out anim.gif --seed 3 planner.name=sig team.explorers=5 rounds=30
+    bapp-animate --out anim.gif --seed 3 planner=sig team.explorers=5 rounds=30
+
+The overrides are those of ``bapp-run``, composed the same way (the same presets and the same
+one-line errors); without any, the mission is that of Fig. 1.
 """
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import sys
 from pathlib import Path
@@ -78,42 +80,80 @@ def write_animation(snaps: list[Snapshot], out_path, *, fps: int = FPS, title: s
     return written
 
 
-def parse_overrides(items) -> dict:
-    """``a.b=value`` strings -> nested dict (values parsed as YAML scalars/lists)."""
-    import yaml
+#: the mission of Fig. 1 (bapp.figures.fig1.FIG1_MISSION) as bapp-run overrides: the defaults
+#: of bapp-animate, each dropped when the command line names its key or group
+FIG1_OVERRIDES = ("planner=tid", "team=relocating", "team.explorers=7", "lethality=0.9", "path_length=8",
+                  "grid.rows=20", "grid.cols=20")
 
-    out: dict = {}
-    for item in items:
-        if "=" not in item:
-            raise SystemExit(f"bapp-animate: override {item!r} must look like key=value (e.g. team.explorers=5)")
-        key, raw = item.split("=", 1)
-        node = out
-        parts = key.split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = yaml.safe_load(raw)
-    return out
+
+def overrides(given, rounds: int) -> list[str]:
+    """The bapp-run command line of the animated mission: the Fig. 1 mission, ``rounds``, then
+    ``given``. A preset (``experiment=``) replaces the Fig. 1 mission; a config group the user
+    names (``team=single``) drops the Fig. 1 keys of that group (``team.explorers=7``)."""
+    keys = {g.split("=", 1)[0].lstrip("+~") for g in given}
+    preset = bool(keys & {"experiment"})
+    base = [] if preset else [o for o in FIG1_OVERRIDES
+                              if o.split("=", 1)[0] not in keys and o.split(".", 1)[0].split("=", 1)[0] not in keys]
+    return [*base, f"rounds={rounds}", *given]
+
+
+def compose_mission(given, rounds: int):
+    """The mission config of ``bapp-animate``'s overrides, composed and validated as bapp-run
+    composes them (Hydra, the same presets and one-line errors); Refused on bad input."""
+    import dataclasses
+
+    from bapp.run.sweep import Refused, compose_jobs
+
+    plan = compose_jobs(overrides(list(given), rounds), check_dirs=False)
+    if not plan.jobs:  # only Hydra's own flags compose to no job, and argparse refuses every flag
+        raise Refused(f"{' '.join(given)}: not a mission; allowed: key=value overrides as bapp-run takes them")
+    job = plan.jobs[0]
+    mission = job.mission
+    if "experiment" not in {g.split("=", 1)[0].lstrip("+~") for g in given}:
+        mission = dataclasses.replace(mission, experiment="animation")
+    return mission, job.hazard_map, plan.note
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="bapp-animate", description=__doc__.split("\n\n")[0])
+    from bapp.run.errors import OneLineArgumentParser
+    from bapp.run.sweep import Refused
+
+    ap = OneLineArgumentParser(prog="bapp-animate", description=__doc__.split("\n\n")[0],
+                               epilog="The overrides are bapp-run's (planner=tid, team=radial, +experiment=fig3, "
+                               "grid.rows=12, ...); without any, the mission of Fig. 1 (BAPP-TID, 7 robots, "
+                               "mobile base, 20x20).")
     ap.add_argument("--out", default="outputs/figures/animation.gif", help="GIF path (MP4 next to it if ffmpeg exists)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--trial", type=int, default=0)
-    ap.add_argument("--rounds", type=int, default=20)
+    ap.add_argument("--rounds", type=int, default=20, help="rounds to record (an override rounds=N wins)")
     ap.add_argument("--fps", type=int, default=FPS)
-    ap.add_argument("overrides", nargs="*", help="mission keys, e.g. planner.name=sig team.explorers=5")
+    ap.add_argument("overrides", nargs="*", help="bapp-run overrides, e.g. planner=sig team.explorers=5")
     args = ap.parse_args(argv)
+    for name in ("seed", "trial", "rounds", "fps"):
+        if getattr(args, name) < (0 if name in ("seed", "trial") else 1):
+            ap.error(f"--{name}={getattr(args, name)}: must be an integer >= {0 if name in ('seed', 'trial') else 1}")
+    try:
+        cfg, hazard_map, note = compose_mission(args.overrides, args.rounds)
+    except Refused as exc:
+        print(f"bapp-animate: error: {exc}", file=sys.stderr)
+        return 2
+    if note:  # the note of a preset's sweep: the first job is the one animated
+        note = note.replace("bapp-run: note:", "bapp-animate: note:")
+        print(note.replace("running one job; add -m to run the whole sweep", "animating its first job"),
+              file=sys.stderr)
+    from bapp.model.mission import simulate
 
-    from bapp.figures.fig1 import mission_config
-    from bapp.figures.mission_view import record
-
-    over = {"experiment": "animation", "rounds": args.rounds}
-    over.update(parse_overrides(args.overrides))
-    cfg = mission_config(over)
-    snaps = record(cfg, seed=args.seed, trial=args.trial)
+    snaps: list[Snapshot] = []
+    simulate(cfg, seed=args.seed, trial=args.trial, hazard_map=hazard_map,
+             observer=lambda s: snaps.append(Snapshot.of(s)))
     title = f"{style.planner_label(cfg.planner.name)}, {cfg.team.explorers} robots"
-    for p in write_animation(snaps, args.out, fps=args.fps, title=title):
+    try:
+        written = write_animation(snaps, args.out, fps=args.fps, title=title)
+    except (OSError, ValueError) as exc:
+        print(f"bapp-animate: error: --out={args.out}: cannot write the animation ({type(exc).__name__}: "
+              f"{' '.join(str(exc).split())})", file=sys.stderr)
+        return 2
+    for p in written:
         print(p)
     return 0
 

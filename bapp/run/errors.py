@@ -7,6 +7,7 @@ tracebacks and several lines; :func:`error_line` turns any of them into the sing
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import dataclasses
 import difflib
@@ -72,6 +73,27 @@ def _allowed(key: str) -> str:
         if name in text or text == f"<class '{name}'>":
             return words + (" or null" if optional else "")
     return text
+
+
+def plain_text(text: str) -> str:
+    """Docstring text as a user reads it in ``--help``: the reStructuredText roles and
+    literals of the API docs (``:func:`x```, double backquotes) become the plain words."""
+    text = re.sub(r":[a-z]+(?::[a-z]+)?:`~?([^`<]*?)\s*(?:<[^>]*>)?`", lambda m: m.group(1).split(".")[-1]
+                  if m.group(0).startswith(":") and "~" in m.group(0) else m.group(1), text)
+    text = re.sub(r"``([^`]*)``", r"\1", text)
+    return re.sub(r"(?<![`\w])`([^`]+)`_?(?![`\w])", r"\1", text)
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line, ``<prog>: error: <what>; see <prog> --help``,
+    exit 2 (argparse's own print the usage block first), and whose description is plain text."""
+
+    def __init__(self, *args, description: Optional[str] = None, **kw) -> None:
+        super().__init__(*args, description=plain_text(description) if description else description, **kw)
+
+    def error(self, message: str):  # noqa: D401 - argparse's hook
+        print(f"{self.prog}: error: {' '.join(message.split())}; see {self.prog} --help", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def first_line(text: str) -> str:

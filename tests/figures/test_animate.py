@@ -31,9 +31,16 @@ def test_frame_shows_entropy_so_far():
     plt.close(fig)
 
 
-def test_overrides_parse_to_nested_dict():
-    assert animate.parse_overrides(["team.explorers=5", "planner.name=sig", "rounds=3"]) == {
-        "team": {"explorers": 5}, "planner": {"name": "sig"}, "rounds": 3
-    }
-    with pytest.raises(SystemExit, match="key=value"):
-        animate.parse_overrides(["oops"])
+def test_the_default_mission_is_fig1s_and_the_overrides_are_bapp_runs():
+    from bapp.figures.fig1 import mission_config
+    from bapp.model.config import hashed_dict
+
+    mission, hazard_map, note = animate.compose_mission([], rounds=20)
+    assert hashed_dict(mission) == hashed_dict(mission_config({"experiment": "animation", "rounds": 20}))
+    assert hazard_map is None and note is None
+    mission, _, _ = animate.compose_mission(["planner=sig", "team=single", "rounds=3"], rounds=20)
+    # a group the user names drops the Fig. 1 keys of that group: team=single is one robot
+    assert (mission.planner.name, mission.team.explorers, mission.rounds, mission.grid.rows) == ("sig", 1, 3, 20)
+    mission, _, note = animate.compose_mission(["+experiment=smoke"], rounds=2)
+    assert (mission.experiment, mission.grid.rows, mission.rounds) == ("smoke", 6, 2)  # the preset's own grid
+    assert "declares a sweep over planner" in note  # smoke sweeps four planners: the first is animated
