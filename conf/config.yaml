@@ -103,7 +103,7 @@ hydra:
   help:
     app_name: bapp-run
     header: |
-      bapp-run: Monte Carlo experiments of behaviour-adaptive path planning (SPEC §8-§9).
+      bapp-run: Monte Carlo experiments of behaviour-adaptive path planning.
       Results go to a Parquet dataset under results_dir; re-running a command resumes it.
 
         bapp-run                                    the default: sig, lethality 0.9, 10x10

@@ -18,7 +18,6 @@ the Parquet rows alone (Fig. 4 is pure theory; Fig. 1 and the animation record o
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -74,7 +73,8 @@ def expected(presets, results_dir, quick: bool, extra: list[str]) -> dict:
         try:
             out.update(expected_hashes(argv))
         except ValueError as exc:
-            raise SystemExit(f"bapp-figures: the runner refuses {' '.join(argv)}: {exc}") from None
+            print(f"bapp-figures: error: the runner refuses {' '.join(argv)}: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
     return out
 
 
@@ -121,6 +121,21 @@ def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str
                                "configurations complete on disk" + tail)
 
 
+def check_overrides(extra: list[str]) -> str | None:
+    """The runner's one-line refusal of the extra overrides on their own (a misspelt key, a
+    value out of range), or None. Checked before anything else, whatever the figures chosen:
+    ``--no-run`` or a figure that reads no preset would otherwise never compose them."""
+    if not extra:
+        return None
+    from bapp.run.sweep import Refused, compose_jobs
+
+    try:
+        compose_jobs(["-m", *extra], check_dirs=False)
+    except Refused as exc:
+        return str(exc)
+    return None
+
+
 def _number(text: str):
     try:
         return float(text)
@@ -151,7 +166,9 @@ def main(argv=None) -> int:
 
 
 def _main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
+    from bapp.run.errors import OneLineArgumentParser
+
+    ap = OneLineArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="reduced scale into outputs/figures-quick")
     ap.add_argument("--out", default=None, help="figure folder (default outputs/figures[-quick])")
     ap.add_argument("--results", default=None, help="results dir (default outputs/results, or <out>/results with --quick)")
@@ -171,6 +188,10 @@ def _main(argv=None) -> int:
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
     args = ap.parse_args(argv)
 
+    problem = check_overrides(args.overrides)
+    if problem:
+        print(f"bapp-figures: error: {problem}", file=sys.stderr)
+        return 2
     out = Path(args.out or ("outputs/figures-quick" if args.quick else "outputs/figures"))
     results = Path(args.results or (out / "results" if args.quick else "outputs/results"))
     only = [s.strip() for s in (args.only or ",".join(default)).split(",") if s.strip()]
