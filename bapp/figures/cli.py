@@ -5,6 +5,7 @@
     bapp-figures --no-run             # draw from the results on disk only
     bapp-figures --only fig3,fig4     # a subset of the registered figures (bapp.figures.registry)
     bapp-figures --only atlas         # the claims atlas: on demand only, never in the default set
+    bapp-figures curves RESULTS_DIR   # entropy and robots-lost curves of any results folder
 
 Only the rows of the config hashes the current code and presets compute are read
 (``bapp.run.sweep.expected_hashes``), and of each only the requested number of trials, so stale
@@ -150,6 +151,12 @@ def main(argv=None) -> int:
     from bapp.run.errors import one_line_warnings
     from bapp.run.sweep import composed_once
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["curves"]:  # the curves of any results folder (bapp.figures.curves): no preset, no run
+        from bapp.figures.curves import main as curves_main
+
+        with one_line_warnings("bapp-figures"):
+            return curves_main(argv[1:])
     handlers = interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:
         # one composition per preset: it runs the jobs, then reads exactly their config hashes
@@ -168,7 +175,10 @@ def main(argv=None) -> int:
 def _main(argv=None) -> int:
     from bapp.run.errors import OneLineArgumentParser
 
-    ap = OneLineArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
+    ap = OneLineArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0],
+                               epilog="bapp-figures curves RESULTS_DIR [--out DIR] [column=value ...] draws the "
+                               "entropy and robots-lost curves of any results folder, one line per configuration "
+                               "(bapp-figures curves --help).")
     ap.add_argument("--quick", action="store_true", help="reduced scale into outputs/figures-quick")
     ap.add_argument("--out", default=None, help="figure folder (default outputs/figures[-quick])")
     ap.add_argument("--results", default=None, help="results dir (default outputs/results, or <out>/results with --quick)")
