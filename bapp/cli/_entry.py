@@ -82,13 +82,13 @@ def _still_running() -> bool:
     return bool(mp is not None and mp.active_children())
 
 
-def decide() -> None:
-    """The ``bapp-decide`` console script: :func:`bapp.figures.decide.main`, with its help as
-    plain text (the module's docstring is written for the API reference) and a flag it does
-    not know refused in one line (it takes key=value overrides, and -m, which it adds anyway)."""
+def decide_main(argv=None) -> int:
+    """``bapp-decide``: :func:`bapp.figures.decide.main`, with its help as plain text (the
+    module's docstring is written for the API reference) and a flag it does not know refused
+    in one line (it takes key=value overrides, and -m, which it adds anyway)."""
     from bapp.run.errors import plain_text
 
-    argv = sys.argv[1:]
+    argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
         from bapp.figures import decide as module
 
@@ -96,15 +96,20 @@ def decide() -> None:
             print(plain_text(module.__doc__ or "").strip(), flush=True)
         except BrokenPipeError:  # `bapp-decide --help | head`: the reader left
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        _quick_exit(0)
+        return 0
     flags = [a for a in argv if a.startswith("-") and a not in ("-m", "--multirun")]
     if flags:
         print(f"bapp-decide: error: {flags[0]}: not an option of bapp-decide; allowed: -h/--help and the "
               "key=value overrides of bapp-run (bapp-decide --help)", file=sys.stderr)
-        _quick_exit(2)
-    from bapp.figures.decide import main as decide_main
+        return 2
+    from bapp.figures.decide import main as decide_main_
 
-    sys.exit(decide_main(argv))
+    return decide_main_(argv)
+
+
+def decide() -> None:
+    """The ``bapp-decide`` console script: :func:`decide_main`, then exit with its code."""
+    sys.exit(decide_main())
 
 
 if __name__ == "__main__":

@@ -128,7 +128,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=20, help="rounds to record (an override rounds=N wins)")
     ap.add_argument("--fps", type=int, default=FPS)
     ap.add_argument("overrides", nargs="*", help="bapp-run overrides, e.g. planner=sig team.explorers=5")
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
     for name in ("seed", "trial", "rounds", "fps"):
         if getattr(args, name) < (0 if name in ("seed", "trial") else 1):
             ap.error(f"--{name}={getattr(args, name)}: must be an integer >= {0 if name in ('seed', 'trial') else 1}")

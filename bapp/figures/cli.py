@@ -196,7 +196,7 @@ def _main(argv=None) -> int:
                     "which join when their trials are all on disk)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Fig. 1 / animation mission")
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
 
     problem = check_overrides(args.overrides)
     if problem:
