@@ -182,9 +182,15 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
+    parser = get_args_parser()
+
+    def one_line(message: str):  # argparse's own error prints Hydra's 16-line usage block first
+        raise Refused(f"{' '.join(message.split())}; see bapp-run --help")
+
+    parser.error = one_line  # type: ignore[method-assign]
     try:
-        args = get_args_parser().parse_args(canonical(argv))
-    except SystemExit:  # argparse already printed its usage line; Hydra will do the same
+        args = parser.parse_args(canonical(argv))
+    except SystemExit:  # an action that exits by itself (none of Hydra's flags does): Hydra does the same
         return Sweep([])
     if any(getattr(args, a, None) for a in ("help", "hydra_help", "info", "shell_completion",
                                             "config_path", "config_dir", "experimental_rerun")):

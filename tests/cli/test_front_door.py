@@ -61,6 +61,12 @@ def one_error_line(capsys, prog: str) -> str:
     (["workers=-3"], "workers=-3: must be an integer >= 1"),
     (["-m", "planner="], "planner=: not a planner option"),
     (["lethalty=0.7"], "lethalty: unknown config key; did you mean lethality"),
+    (["rounds="], "rounds=: "),
+    (["--cfg", "job", "tuned=tid_99"], "tuned=tid_99: no such tuned option; allowed: "),
+    # Hydra's own flags: argparse printed Hydra's 16-line usage block
+    (["--cfg", "jobs"], "argument --cfg/-c: invalid choice: 'jobs' (choose from 'job', 'hydra', 'all'); "
+                        "see bapp-run --help"),
+    (["--bogus"], "unrecognized arguments: --bogus; see bapp-run --help"),
 ])
 def test_bapp_run_refuses_in_one_line(args, line, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
