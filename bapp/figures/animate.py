@@ -141,11 +141,9 @@ def main(argv=None) -> int:
         note = note.replace("bapp-run: note:", "bapp-animate: note:")
         print(note.replace("running one job; add -m to run the whole sweep", "animating its first job"),
               file=sys.stderr)
-    from bapp.model.mission import simulate
+    from bapp.figures.mission_view import record
 
-    snaps: list[Snapshot] = []
-    simulate(cfg, seed=args.seed, trial=args.trial, hazard_map=hazard_map,
-             observer=lambda s: snaps.append(Snapshot.of(s)))
+    snaps = record(cfg, seed=args.seed, trial=args.trial, hazard_map=hazard_map)
     title = f"{style.planner_label(cfg.planner.name)}, {cfg.team.explorers} robots"
     try:
         written = write_animation(snaps, args.out, fps=args.fps, title=title)

@@ -60,12 +60,13 @@ class Snapshot:
         )
 
 
-def record(cfg, seed: int = 0, trial: int = 0) -> list[Snapshot]:
-    """Run one real mission and return the snapshot of every round (round 1 first)."""
+def record(cfg, seed: int = 0, trial: int = 0, hazard_map=None) -> list[Snapshot]:
+    """Run one real mission and return the snapshot of every round (round 1 first);
+    ``hazard_map``: the ground truth of a ``world=file`` mission (as the runner passes it)."""
     from bapp.model.mission import simulate
 
     states: list[Snapshot] = []
-    simulate(cfg, seed=seed, trial=trial, observer=lambda s: states.append(Snapshot.of(s)))
+    simulate(cfg, seed=seed, trial=trial, hazard_map=hazard_map, observer=lambda s: states.append(Snapshot.of(s)))
     return states
 
 
