@@ -122,18 +122,21 @@ def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str
                                "configurations complete on disk" + tail)
 
 
-def check_overrides(extra: list[str]) -> str | None:
-    """The runner's one-line refusal of the extra overrides on their own (a misspelt key, a
-    value out of range), or None. Checked before anything else, whatever the figures chosen:
-    ``--no-run`` or a figure that reads no preset would otherwise never compose them."""
+def check_overrides(extra: list[str], preset: str | None, results_dir, quick: bool) -> str | None:
+    """The runner's one-line refusal of the extra overrides (a misspelt key, a value out of
+    range), or None: composed with ``preset`` as the figures will compose it (the same command
+    line, so inside :func:`bapp.run.sweep.composed_once` it is composed once), or on their own
+    when no chosen figure reads a preset. Checked before anything else: ``--no-run`` on a
+    missing folder, or a figure that reads no preset, would otherwise never look at them."""
     if not extra:
         return None
     from bapp.run.sweep import Refused, compose_jobs
 
+    argv = _argv(preset, results_dir, quick, extra) if preset else ["-m", *extra]
     try:
-        compose_jobs(["-m", *extra], check_dirs=False)
+        compose_jobs(argv, every=True, check_dirs=False)
     except Refused as exc:
-        return str(exc)
+        return f"the runner refuses +experiment={preset}: {exc}" if preset else str(exc)
     return None
 
 
@@ -198,16 +201,17 @@ def _main(argv=None) -> int:
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
     args = ap.parse_intermixed_args(argv)
 
-    problem = check_overrides(args.overrides)
-    if problem:
-        print(f"bapp-figures: error: {problem}", file=sys.stderr)
-        return 2
     out = Path(args.out or ("outputs/figures-quick" if args.quick else "outputs/figures"))
     results = Path(args.results or (out / "results" if args.quick else "outputs/results"))
     only = [s.strip() for s in (args.only or ",".join(default)).split(",") if s.strip()]
     unknown = [s for s in only if s not in names]
     if unknown:
         ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
+    first = next((p for f in specs if f.name in only for p in f.presets), None)
+    problem = check_overrides(args.overrides, first, results, args.quick)
+    if problem:
+        print(f"bapp-figures: error: {problem}", file=sys.stderr)
+        return 2
     try:  # report.margins.<metric>=<value> among the overrides: the report's margins too (SPEC 13)
         from bapp.verdicts import check_margins
 

@@ -192,14 +192,19 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
         args = parser.parse_args(canonical(argv))
     except SystemExit:  # an action that exits by itself (none of Hydra's flags does): Hydra does the same
         return Sweep([])
-    if any(getattr(args, a, None) for a in ("help", "hydra_help", "info", "shell_completion",
-                                            "config_path", "config_dir", "experimental_rerun")):
+    if any(getattr(args, a, None) for a in ("shell_completion", "config_path", "config_dir", "experimental_rerun")):
         return Sweep([])
-    dry = bool(args.cfg)  # a dry run (--cfg job|hydra|all) is validated like a run, then printed
-    if dry and args.multirun:  # Hydra's own words for this were a 20-line traceback
-        raise Refused(f"--cfg {args.cfg} with -m (--multirun): --cfg prints the config of one job, not of a "
-                      f"sweep; allowed: one of them (--cfg {args.cfg} without -m and with one value per key "
-                      "shows that job's config; -m alone runs the sweep)")
+    shows = args.cfg or args.info or args.help or args.hydra_help
+    if shows and not args.overrides:  # the default config: nothing of the user's to check
+        return Sweep([])
+    # a dry run (--cfg job|hydra|all) and --help/--info with overrides are validated like a
+    # run, then Hydra prints: its own errors there were tracebacks or many lines
+    dry = bool(shows)
+    if (args.cfg or args.info) and args.multirun:  # Hydra's own words for this were a 20-line traceback
+        flag = f"--cfg {args.cfg}" if args.cfg else "--info"
+        raise Refused(f"{flag} with -m (--multirun): {flag} shows the config of one job, not of a sweep; "
+                      f"allowed: one of them ({flag} without -m and with one value per key shows that job's "
+                      "config; -m alone runs the sweep)")
     if dry:
         args.multirun = False
     config_name = args.config_name or CONFIG_NAME

@@ -44,8 +44,11 @@ def one_error_line(capsys, prog: str) -> str:
     (["--cfg", "job", "trials=-1"], "trials=-1: must be an integer in [1, 1000000]"),
     (["--cfg", "hydra", "grid.rows=0"], "grid.rows=0: "),
     # Hydra refuses -m with --cfg: it was a 20-line traceback
-    (["-m", "--cfg", "job", "+experiment=fig3"], "--cfg job with -m (--multirun): --cfg prints the config of one "
-                                                 "job, not of a sweep; allowed: one of them"),
+    (["-m", "--cfg", "job", "+experiment=fig3"], "--cfg job with -m (--multirun): --cfg job shows the config of "
+                                                 "one job, not of a sweep; allowed: one of them"),
+    # --help and --info with overrides: a traceback and a multi-line Hydra error
+    (["--help", "planner=astar"], "planner=astar: no such planner option; allowed: random, sig, std_itp, tid"),
+    (["--info", "all", "lethality=2"], "lethality=2"),
     (["+lethality=0.7"], "+lethality=0.7: lethality already has a value; allowed: lethality=0.7 (without +) "
                          "to replace it"),
     (["+grid.rows=5"], "+grid.rows=5: grid.rows already has a value; allowed: grid.rows=5 (without +)"),
@@ -170,7 +173,8 @@ def test_bapp_figures_refuses_a_misspelt_override_even_with_no_run(capsys, tmp_p
 @pytest.mark.parametrize("args, line", [
     (["--bogus"], "unrecognized arguments: --bogus; see bapp-figures --help"),
     (["--only", "fig9"], "--only: unknown figure(s) fig9; allowed: "),
-    (["--no-run", "trials=-1"], "trials=-1: must be an integer in [1, 1000000]"),
+    # checked first, as the first preset of the figures chosen (fig3) composes them
+    (["--no-run", "trials=-1"], "the runner refuses +experiment=fig3: trials=-1: must be an integer in [1, 1000000]"),
 ])
 def test_bapp_figures_bad_flags_are_one_line(args, line, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
