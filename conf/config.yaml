@@ -103,7 +103,7 @@ hydra:
   help:
     app_name: bapp-run
     header: |
-      bapp-run: Monte Carlo experiments of behaviour-adaptive path planning (SPEC §8-§9).
+      bapp-run: Monte Carlo experiments of behaviour-adaptive path planning.
       Results go to a Parquet dataset under results_dir; re-running a command resumes it.
 
         bapp-run                                    the default: sig, lethality 0.9, 10x10
@@ -112,6 +112,7 @@ hydra:
         bapp-run -m +experiment=fig3                a paper figure's sweep (fig3, fig5a, fig5b, smoke)
         bapp-run --cfg job +experiment=fig5b        print the composed config, run nothing
     footer: |
-      ${bapp_unavailable_planners:}Read results with bapp.results.load(results_dir, planner=..., lethality=...).
+      ${bapp_unavailable_planners:}Read results in Python with bapp.results.load('outputs/results') (the default results_dir), filtered
+      if you like: bapp.results.load('outputs/results', planner='sig', lethality=0.9); each run prints its own.
       Use --hydra-help to view Hydra specific help.
 

@@ -5,6 +5,7 @@
     bapp-figures --no-run             # draw from the results on disk only
     bapp-figures --only fig3,fig4     # a subset of the registered figures (bapp.figures.registry)
     bapp-figures --only atlas         # the claims atlas: on demand only, never in the default set
+    bapp-figures curves RESULTS_DIR   # entropy and robots-lost curves of any results folder
 
 Only the rows of the config hashes the current code and presets compute are read
 (``bapp.run.sweep.expected_hashes``), and of each only the requested number of trials, so stale
@@ -18,7 +19,6 @@ the Parquet rows alone (Fig. 4 is pure theory; Fig. 1 and the animation record o
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -74,7 +74,8 @@ def expected(presets, results_dir, quick: bool, extra: list[str]) -> dict:
         try:
             out.update(expected_hashes(argv))
         except ValueError as exc:
-            raise SystemExit(f"bapp-figures: the runner refuses {' '.join(argv)}: {exc}") from None
+            print(f"bapp-figures: error: the runner refuses {' '.join(argv)}: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
     return out
 
 
@@ -122,6 +123,24 @@ def on_disk(spec, results_dir, quick: bool, extra: list[str]) -> tuple[bool, str
                                "configurations complete on disk" + tail)
 
 
+def check_overrides(extra: list[str], preset: str | None, results_dir, quick: bool) -> str | None:
+    """The runner's one-line refusal of the extra overrides (a misspelt key, a value out of
+    range), or None: composed with ``preset`` as the figures will compose it (the same command
+    line, so inside :func:`bapp.run.sweep.composed_once` it is composed once), or on their own
+    when no chosen figure reads a preset. Checked before anything else: ``--no-run`` on a
+    missing folder, or a figure that reads no preset, would otherwise never look at them."""
+    if not extra:
+        return None
+    from bapp.run.sweep import Refused, compose_jobs
+
+    argv = _argv(preset, results_dir, quick, extra) if preset else ["-m", *extra]
+    try:
+        compose_jobs(argv, every=True, check_dirs=False)
+    except Refused as exc:
+        return f"the runner refuses +experiment={preset}: {exc}" if preset else str(exc)
+    return None
+
+
 def _number(text: str):
     try:
         return float(text)
@@ -136,6 +155,12 @@ def main(argv=None) -> int:
     from bapp.run.errors import one_line_warnings
     from bapp.run.sweep import composed_once
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["curves"]:  # the curves of any results folder (bapp.figures.curves): no preset, no run
+        from bapp.figures.curves import main as curves_main
+
+        with one_line_warnings("bapp-figures"):
+            return curves_main(argv[1:])
     handlers = interrupts.terminate_raises()  # SIGTERM (a scheduler's stop) is handled like Ctrl-C
     try:
         # one composition per preset: it runs the jobs, then reads exactly their config hashes
@@ -152,7 +177,12 @@ def main(argv=None) -> int:
 
 
 def _main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0])
+    from bapp.run.errors import OneLineArgumentParser
+
+    ap = OneLineArgumentParser(prog="bapp-figures", description=__doc__.split("\n\n")[0],
+                               epilog="bapp-figures curves RESULTS_DIR [--out DIR] [column=value ...] draws the "
+                               "entropy and robots-lost curves of any results folder, one line per configuration "
+                               "(bapp-figures curves --help).")
     ap.add_argument("--quick", action="store_true", help="reduced scale into outputs/figures-quick")
     ap.add_argument("--out", default=None, help="figure folder (default outputs/figures[-quick])")
     ap.add_argument("--results", default=None, help="results dir (default outputs/results, or <out>/results with --quick)")
@@ -170,7 +200,7 @@ def _main(argv=None) -> int:
                     "which join when their trials are all on disk)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Fig. 1 / animation mission")
     ap.add_argument("overrides", nargs="*", help="extra runner overrides (e.g. workers=2)")
-    args = ap.parse_args(argv)
+    args = ap.parse_intermixed_args(argv)
 
     out = Path(args.out or ("outputs/figures-quick" if args.quick else "outputs/figures"))
     results = Path(args.results or (out / "results" if args.quick else "outputs/results"))
@@ -178,6 +208,11 @@ def _main(argv=None) -> int:
     unknown = [s for s in only if s not in names]
     if unknown:
         ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
+    first = next((p for f in specs if f.name in only for p in f.presets), None)
+    problem = check_overrides(args.overrides, first, results, args.quick)
+    if problem:
+        print(f"bapp-figures: error: {problem}", file=sys.stderr)
+        return 2
     try:  # report.margins.<metric>=<value> among the overrides: the report's margins too (SPEC 13)
         from bapp.verdicts import check_margins
 

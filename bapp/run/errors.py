@@ -7,6 +7,7 @@ tracebacks and several lines; :func:`error_line` turns any of them into the sing
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import dataclasses
 import difflib
@@ -74,6 +75,27 @@ def _allowed(key: str) -> str:
     return text
 
 
+def plain_text(text: str) -> str:
+    """Docstring text as a user reads it in ``--help``: the reStructuredText roles and
+    literals of the API docs (``:func:`x```, double backquotes) become the plain words."""
+    text = re.sub(r":[a-z]+(?::[a-z]+)?:`~?([^`<]*?)\s*(?:<[^>]*>)?`", lambda m: m.group(1).split(".")[-1]
+                  if m.group(0).startswith(":") and "~" in m.group(0) else m.group(1), text)
+    text = re.sub(r"``([^`]*)``", r"\1", text)
+    return re.sub(r"(?<![`\w])`([^`]+)`_?(?![`\w])", r"\1", text)
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line, ``<prog>: error: <what>; see <prog> --help``,
+    exit 2 (argparse's own print the usage block first), and whose description is plain text."""
+
+    def __init__(self, *args, description: Optional[str] = None, **kw) -> None:
+        super().__init__(*args, description=plain_text(description) if description else description, **kw)
+
+    def error(self, message: str):  # noqa: D401 - argparse's hook
+        print(f"{self.prog}: error: {' '.join(message.split())}; see {self.prog} --help", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def first_line(text: str) -> str:
     for line in str(text).splitlines():
         if line.strip():
@@ -123,12 +145,34 @@ def _error_line(exc: BaseException, override: str | None = None) -> str:
         group, value = m.groups()
         return (f"+{group}={value}: {group} already has a value; allowed: {group}={value} "
                 "(without +) to replace it")
+    m = re.search(r"Could not append to config\. An item is already at '([^']+)'", text)
+    if m:  # `+lethality=0.7`: + adds a key the config lacks; this one has a value already
+        key = m.group(1)
+        value = override.split("=", 1)[1] if override and "=" in override else "..."
+        return f"+{key}={value}: {key} already has a value; allowed: {key}={value} (without +) to replace it"
     m = re.match(r"(\S+) appears more than once in the final defaults list", text)
     if m:
         return f"{m.group(1)}: chosen more than once (e.g. +{m.group(1)}=... twice); allowed: once"
     if override and override not in text:
         text = f"{override}: {text}"
     return text
+
+
+def parse_error_line(line: str, exc: BaseException) -> str:
+    """One line for an override the override grammar cannot parse: the override, what is
+    wrong in words (not the parser's list of expected tokens) and what is allowed."""
+    key, eq, value = line.partition("=")
+    if not eq:
+        return (f"{line}: not a key=value override; allowed: key=value (a space after a comma of a sweep, "
+                "as in planner=random, sig, makes the next value an argument of its own: write planner=random,sig)")
+    if value.rstrip().endswith(","):
+        return (f"{line}: the value ends with a comma; allowed: {key}={value.rstrip().rstrip(',')},<next value> "
+                "with no space after the comma (a space splits the sweep into two arguments), or the whole "
+                "override in quotes")
+    reason = re.sub(r"\s*expecting\s*(\{[^}]*\}|\S+)", "", first_line(str(exc))).strip().rstrip(".")
+    reason = re.sub(r"^Error parsing override '[^']*'\s*", "", reason) or "a syntax error"
+    return (f"{line}: cannot parse this override ({reason}); allowed: key=value, a sweep key=a,b with -m, "
+            "a list key=[a,b]; quote a value with spaces or brackets")
 
 
 def guess_override(exc: BaseException, overrides: list[str]) -> Optional[str]:

@@ -24,7 +24,7 @@ from omegaconf.errors import OmegaConfBaseException
 from bapp.run import io, resources, runner
 from bapp.run.appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, TuneConfig
 from bapp.model.config import ConfigError, MissionConfig, build_section
-from bapp.run.errors import error_line, first_line, guess_override
+from bapp.run.errors import error_line, first_line, guess_override, parse_error_line
 
 
 class Refused(Exception):
@@ -124,6 +124,7 @@ class Sweep:
     note: Optional[str] = None  # a one-line note for stderr
     multirun: bool = False  # --multirun given
     launcher: Optional[dict] = None  # the composed hydra.launcher config
+    dry: bool = False  # --cfg: the job was validated, Hydra prints its config, nothing runs
 
 
 def canonical(argv: list[str]) -> list[str]:
@@ -158,18 +159,19 @@ def compose_jobs(argv: list[str], every: bool = False, check_dirs: bool = True) 
     Returns a :class:`Sweep` of every job, each validated (``every`` is kept for callers;
     every job is composed whatever its value). Raises :class:`Refused` with one line naming
     the key, the value and what is allowed; a sweep is refused as a whole before its first job
-    runs. Hydra's own modes (``--help``, ``--cfg``, ...) and user-supplied config trees give
-    no jobs: Hydra handles them. Inside :func:`composed_once`, a command line composed before
-    without ``check_dirs`` is not composed again.
+    runs. A dry run (``--cfg``) is validated the same way (``Sweep.dry``); Hydra's other modes
+    (``--help``, ``--info``, ...) and user-supplied config trees give no jobs: Hydra handles
+    them. Inside :func:`composed_once`, a command line composed before without ``check_dirs``
+    is not composed again.
     """
     memo = _COMPOSED[-1] if _COMPOSED and not check_dirs else None
     key = tuple(argv)
     if memo is not None and key in memo:
         s = memo[key]
-        return Sweep(list(s.jobs), s.note, s.multirun, s.launcher)
+        return Sweep(list(s.jobs), s.note, s.multirun, s.launcher, s.dry)
     s = _compose_jobs(list(argv), check_dirs)
     if memo is not None:
-        memo[key] = Sweep(list(s.jobs), s.note, s.multirun, s.launcher)
+        memo[key] = Sweep(list(s.jobs), s.note, s.multirun, s.launcher, s.dry)
     return s
 
 
@@ -180,13 +182,31 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
+    parser = get_args_parser()
+
+    def one_line(message: str):  # argparse's own error prints Hydra's 16-line usage block first
+        raise Refused(f"{' '.join(message.split())}; see bapp-run --help")
+
+    parser.error = one_line  # type: ignore[method-assign]
     try:
-        args = get_args_parser().parse_args(canonical(argv))
-    except SystemExit:  # argparse already printed its usage line; Hydra will do the same
+        args = parser.parse_args(canonical(argv))
+    except SystemExit:  # an action that exits by itself (none of Hydra's flags does): Hydra does the same
         return Sweep([])
-    if any(getattr(args, a, None) for a in ("help", "hydra_help", "info", "cfg", "shell_completion",
-                                            "config_path", "config_dir", "experimental_rerun")):
+    if any(getattr(args, a, None) for a in ("shell_completion", "config_path", "config_dir", "experimental_rerun")):
         return Sweep([])
+    shows = args.cfg or args.info or args.help or args.hydra_help
+    if shows and not args.overrides:  # the default config: nothing of the user's to check
+        return Sweep([])
+    # a dry run (--cfg job|hydra|all) and --help/--info with overrides are validated like a
+    # run, then Hydra prints: its own errors there were tracebacks or many lines
+    dry = bool(shows)
+    if (args.cfg or args.info) and args.multirun:  # Hydra's own words for this were a 20-line traceback
+        flag = f"--cfg {args.cfg}" if args.cfg else "--info"
+        raise Refused(f"{flag} with -m (--multirun): {flag} shows the config of one job, not of a sweep; "
+                      f"allowed: one of them ({flag} without -m and with one value per key shows that job's "
+                      "config; -m alone runs the sweep)")
+    if dry:
+        args.multirun = False
     config_name = args.config_name or CONFIG_NAME
     parser = OverridesParser.create()
     overrides = []
@@ -194,7 +214,7 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
         try:
             overrides.append(parser.parse_override(line))
         except HydraException as exc:
-            raise Refused(f"{line}: cannot parse this override ({first_line(str(exc))})") from None
+            raise Refused(parse_error_line(line, exc)) from None
     sweeps = [o for o in overrides if o.is_sweep_override()]
     if sweeps and not args.multirun:
         raise Refused(f"{sweeps[0].input_line}: several values need --multirun (-m); "
@@ -227,7 +247,7 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
                 job_lines = [first]
             elif not args.multirun:
                 job_lines = [first]
-                if preset_sweeps:
+                if preset_sweeps and not dry:
                     note = (f"bapp-run: note: this config declares a sweep over {', '.join(preset_sweeps)}; "
                             "running one job; add -m to run the whole sweep")
             else:
@@ -272,7 +292,7 @@ def _compose_jobs(argv: list[str], check_dirs: bool) -> Sweep:
                     runner.check_trial_fn(spec)
                 except ConfigError as exc:
                     raise Refused(str(exc)) from None
-            return Sweep(jobs, note, bool(args.multirun), launcher)
+            return Sweep(jobs, note, bool(args.multirun), launcher, dry)
     finally:
         if GlobalHydra.instance().is_initialized():
             GlobalHydra.instance().clear()
