@@ -70,6 +70,28 @@ class DecideConfig:
     out: Optional[str] = None  # REPORT.md + verdicts.json go here; null = outputs/decide/<experiment>
 
 
+ENV_REWARDS = ("shannon", "behavioral")
+
+
+@dataclass
+class EnvConfig:
+    """The learning environment's keys (bapp.env): its reward; not part of any trial's config hash."""
+
+    reward: str = "shannon"  # the map entropy whose drop is the reward: shannon | behavioral
+    alpha: float = 1.0  # alpha of the behavioral entropy (reward=behavioral); 1 = Shannon
+    loss_cost: float = 0.0  # subtracted from the reward per robot lost (>= 0)
+
+    def validate(self) -> "EnvConfig":
+        if self.reward not in ENV_REWARDS:
+            raise ConfigError(f"env.reward={self.reward!r}: must be one of {', '.join(ENV_REWARDS)}")
+        for key, value, low in (("alpha", self.alpha, 0.0), ("loss_cost", self.loss_cost, 0.0)):
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            if not ok or value < low or (key == "alpha" and value == 0):
+                allowed = "a finite number > 0" if key == "alpha" else "a finite number >= 0"
+                raise ConfigError(f"env.{key}={value!r}: must be {allowed}")
+        return self
+
+
 @dataclass
 class AppConfig(MissionConfig):
     """Schema of the whole composed config: the mission keys plus the run keys (SPEC section 9)."""
@@ -83,6 +105,7 @@ class AppConfig(MissionConfig):
     tune: TuneConfig = field(default_factory=TuneConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
     decide: DecideConfig = field(default_factory=DecideConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
     # typed by the chosen planner's config class, the option of the planner group (below)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 

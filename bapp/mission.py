@@ -89,37 +89,121 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     Carlo standard error of its marginals, 0 when all exact) whenever it runs.
     """
     _check(cfg, threads)
-    rng = streams(seed, trial)
-    world = _world.generate(cfg, rng["world"], hazard_map)
-    planner = make_planner(cfg.planner, rng["planner"])
-    trip = _Trip(cfg, world)
-    beliefs = MissionBeliefs(cfg.belief.model, cfg.tracked_model, initial_belief(cfg), world.truth, cfg.belief,
-                             [rng["joint"], rng["tracked"]])
-    base, lost, hifi_left, history, records = cfg.base_cell, 0, cfg.team.hifi_pool, [1.0], []
-    for rnd in range(1, cfg.rounds + 1):
-        n_deploy = min(cfg.team.explorers, cfg.robot_pool - lost)
-        if n_deploy <= 0:
-            break  # the robot pool is exhausted: the mission ends
-        base = trip.base(rnd, base, beliefs)
+    mission = Mission(cfg, seed, trial, hazard_map)
+    while True:
+        rnd = mission.begin_round()
+        if rnd is None:
+            return mission.records
+        mission.finish_round(rnd, mission.plan_round(rnd, threads), observer)
+
+
+@dataclass
+class Round:
+    """One round between its set-up and its outcomes: what every robot plans against.
+
+    ``allowed`` holds, per robot, the flat map cells its path may enter (its sector, inside the
+    round's window, never the base); ``frame`` is the window the planners plan in."""
+
+    number: int
+    base: tuple
+    labels: np.ndarray
+    triggered: int  # the robot sent as the high-fidelity one, -1 for none
+    kinds: list
+    frame: "_team.RoundFrame"
+    regions: list
+    _allowed: Optional[list] = None
+
+    def allowed(self, j: int) -> np.ndarray:
+        """Robot j's flat mask of enterable map cells (what its plan may hold)."""
+        if self._allowed is None:
+            self._allowed = [None] * len(self.kinds)
+        if self._allowed[j] is None:
+            f = self.frame
+            mask = self.labels.ravel() == self.regions[j]
+            if not f.whole:
+                r0, r1, c0, c1 = f.window
+                inside = np.zeros(self.labels.shape, dtype=bool)
+                inside[r0:r1, c0:c1] = True
+                mask &= inside.ravel()
+            mask[self.base[0] * self.labels.shape[1] + self.base[1]] = False
+            mask.setflags(write=False)
+            self._allowed[j] = mask
+        return self._allowed[j]
+
+
+class Mission:
+    """One trial as a sequence of rounds, each in three steps: :meth:`begin_round` (the base's
+    move, the sectors, the high-fidelity trigger), the robots' paths (:meth:`plan_round`, or
+    any other source of paths: a learning environment's actions), and :meth:`finish_round`
+    (the world draws the outcomes from the trial's execution stream, the belief updates, the
+    records are written). :func:`simulate` is this loop with the config's planner."""
+
+    def __init__(self, cfg: MissionConfig, seed: int, trial: int, hazard_map=None):
+        cfg.validate()
+        self.cfg, self.seed, self.trial = cfg, seed, trial
+        self.rng = streams(seed, trial)
+        self.world = _world.generate(cfg, self.rng["world"], hazard_map)
+        self.planner = make_planner(cfg.planner, self.rng["planner"])
+        self.trip = _Trip(cfg, self.world)
+        self.beliefs = MissionBeliefs(cfg.belief.model, cfg.tracked_model, initial_belief(cfg), self.world.truth,
+                                      cfg.belief, [self.rng["joint"], self.rng["tracked"]])
+        self.base, self.lost, self.hifi_left = cfg.base_cell, 0, cfg.team.hifi_pool
+        self.history, self.records = [1.0], []
+        self.next_round = 1
+        self.done = False
+
+    def begin_round(self) -> Optional[Round]:
+        """Set up the next round, or None when the mission is over (its rounds run, or the
+        robot pool exhausted)."""
+        cfg, trip = self.cfg, self.trip
+        rnd = self.next_round
+        n_deploy = min(cfg.team.explorers, cfg.robot_pool - self.lost)
+        if rnd > cfg.rounds or n_deploy <= 0:
+            self.done = True
+            return None  # the rounds are run, or the robot pool is exhausted: the mission ends
+        beliefs = self.beliefs
+        self.base = base = trip.base(rnd, self.base, beliefs)
         labels = _team.round_sectors(trip.shape, base, trip.n, cfg.team.partition_offset, trip.mode, beliefs.belief)
-        triggered = trip.hifi(labels, n_deploy, beliefs) if hifi_left > 0 and planner.wants_hifi(rnd, history) else -1
-        hifi_left -= triggered >= 0
+        triggered = (trip.hifi(labels, n_deploy, beliefs)
+                     if self.hifi_left > 0 and self.planner.wants_hifi(rnd, self.history) else -1)
+        self.hifi_left -= triggered >= 0
         kinds = ["hifi" if j == triggered else "explorer" for j in range(n_deploy)]
-        plans = trip.plan(planner, beliefs, labels, base, kinds, lost, threads)
+        regions = [0 if trip.mode == "none" else j for j in range(n_deploy)]
+        frame = _team.round_frame(trip.grid, labels, base, regions, trip.T)
+        self.next_round += 1
+        return Round(rnd, base, labels, triggered, kinds, frame, regions)
+
+    def plan_round(self, rnd: Round, threads: int = 1) -> list:
+        """Every robot's plan by the config's planner (map cells)."""
+        return self.trip.plan(self.planner, self.beliefs, rnd.frame, rnd.regions, rnd.base, rnd.kinds, self.lost,
+                              threads)
+
+    def requests(self, rnd: Round) -> list:
+        """The robots' plan requests of this round (window cells), as the planners get them."""
+        return self.trip.requests(self.beliefs, rnd.frame, rnd.regions, rnd.kinds, self.lost)
+
+    def finish_round(self, rnd: Round, plans: list,
+                     observer: Optional[Callable[[RoundState], None]] = None) -> list[dict]:
+        """Execute the round's plans (map cells) against the world, update the belief, and
+        return the round's records (also appended to :attr:`records`)."""
+        trip, beliefs, kinds, triggered = self.trip, self.beliefs, rnd.kinds, rnd.triggered
         gammas = [trip.world_gamma[k] for k in kinds]  # the world's
-        failed = _world.execute_round(world, [p.cells for p in plans], gammas, rng["execution"], failure_model=trip.fm)
-        beliefs.observe([p.cells for p in plans], failed, trip.lam, [trip.model_gamma[k] for k in kinds], trip.fm)
-        lost += int(sum(failed))
-        if triggered >= 0 and cfg.team.hifi_reusable and not failed[triggered]:
-            hifi_left += 1  # the high-fidelity robot came back and can be sent again
-        history.append(beliefs.entropy)
-        records += trip.rows(trial, seed, rnd, plans, kinds, gammas, failed, triggered, base, lost, beliefs)
+        paths = [p.cells for p in plans]
+        failed = _world.execute_round(self.world, paths, gammas, self.rng["execution"], failure_model=trip.fm)
+        beliefs.observe(paths, failed, trip.lam, [trip.model_gamma[k] for k in kinds], trip.fm)
+        self.lost += int(sum(failed))
+        if triggered >= 0 and self.cfg.team.hifi_reusable and not failed[triggered]:
+            self.hifi_left += 1  # the high-fidelity robot came back and can be sent again
+        self.history.append(beliefs.entropy)
+        rows = trip.rows(self.trial, self.seed, rnd.number, plans, kinds, gammas, failed, triggered, rnd.base,
+                         self.lost, beliefs)
+        self.records += rows
         if observer is not None:
-            observer(RoundState(round=rnd, belief=beliefs.belief.copy(), truth=world.truth.copy(), base=base,
-                                sectors=labels, paths=_per_path(trip.grid.rc, [p.cells for p in plans]),
-                                failed=list(failed),
-                                kinds=list(kinds), alphas=[float(p.alpha) for p in plans], entropy=beliefs.entropy))
-    return records
+            observer(RoundState(round=rnd.number, belief=beliefs.belief.copy(), truth=self.world.truth.copy(),
+                                base=rnd.base, sectors=rnd.labels, paths=_per_path(trip.grid.rc, paths),
+                                failed=list(failed), kinds=list(kinds), alphas=[float(p.alpha) for p in plans],
+                                entropy=beliefs.entropy))
+        return rows
 
 
 def _per_path(fn, paths: list) -> list:
@@ -176,11 +260,9 @@ class _Trip:
         h = _team.sector_entropy(beliefs.belief, labels, self.n, beliefs.cell_entropy)
         return int(np.argmax(h[:n_deploy]))
 
-    def plan(self, planner, beliefs: MissionBeliefs, labels, base, kinds, lost: int, threads: int) -> list:
-        """Every robot's plan, each in its sector, in the window of the map paths can reach."""
-        cfg, n_deploy = self.cfg, len(kinds)
-        regions = [0 if self.mode == "none" else j for j in range(n_deploy)]
-        frame = _team.round_frame(self.grid, labels, base, regions, self.T)
+    def requests(self, beliefs: MissionBeliefs, frame, regions, kinds, lost: int) -> list:
+        """Every robot's plan request, each in its sector, in the window of the map paths can reach."""
+        cfg = self.cfg
         flat = beliefs.belief.ravel()
         local = frame.local(flat)
         if np.may_share_memory(local, flat):  # the model updates its map in place: plan on a copy
@@ -193,11 +275,15 @@ class _Trip:
         allowed = frame.allowed_rows(regions)
         allowed = region_row_views(allowed) or list(allowed)  # the row objects a batch recognises
         gamma = self.model_gamma
-        reqs = [PlanRequest(grid=frame.grid, belief=local, lethality=lam_local, malfunction=gamma[k],
+        return [PlanRequest(grid=frame.grid, belief=local, lethality=lam_local, malfunction=gamma[k],
                             allowed=allowed[j], base=frame.base, path_length=self.T, robots_lost=lost,
                             robots_total=cfg.robot_pool, allow_revisit=cfg.grid.allow_revisit,
                             posterior_samples=post, failure_model=self.fm)
                 for j, k in enumerate(kinds)]
+
+    def plan(self, planner, beliefs: MissionBeliefs, frame, regions, base, kinds, lost: int, threads: int) -> list:
+        """Every robot's plan (map cells), planned in the round's window."""
+        reqs = self.requests(beliefs, frame, regions, kinds, lost)
         plans = _team.plan_round(planner, reqs, threads)
         cells = _per_path(frame.to_map, [p.cells for p in plans])
         # a Plan made afresh costs a third of dataclasses.replace; a subclass keeps its own fields

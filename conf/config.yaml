@@ -88,6 +88,11 @@ decide:                    # bapp-decide: run trials in batches until every comp
   spending: obf            # alpha spent per look: obf (O'Brien-Fleming-shaped, most at the last look) | pocock (equal)
   out: null                # folder of REPORT.md and verdicts.json; null = outputs/decide/<experiment>
 
+env:                       # the learning environment (bapp.env, docs/env.md); read by no trial
+  reward: shannon          # the reward is the drop of this map entropy after each round: shannon | behavioral
+  alpha: 1.0               # alpha of the behavioral entropy (reward=behavioral); 1.0 = Shannon
+  loss_cost: 0.0           # subtracted from the reward for each robot lost (0 = losses cost only information)
+
 budget:
   energy: null             # total steps per round n*T; when set, T = energy // team.explorers (SPEC §8 fig5b)
 

@@ -1,0 +1,112 @@
+"""One robot's path, built move by move: the moves it may make and where they lead.
+
+Shared by the environments (one walk per deployed robot) and the learned planner (a walk on
+the window of its plan request). No gymnasium here: the learned planner runs on the core
+install.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..search import Grid, start_cells
+
+
+def moves(allow_stay: bool) -> tuple:
+    """The actions, in order: (row step, column step) to the 8 neighbours, and stay (0, 0) in
+    the middle when the grid allows it (the planners' move order)."""
+    return tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if allow_stay or (dr, dc) != (0, 0))
+
+
+_TABLES: dict = {}
+
+
+def move_table(rows: int, cols: int, allow_stay: bool) -> np.ndarray:
+    """(cells, actions): the flat cell each action leads to from each cell, -1 off the grid."""
+    key = (int(rows), int(cols), bool(allow_stay))
+    table = _TABLES.get(key)
+    if table is None:
+        rr, cc = np.divmod(np.arange(rows * cols, dtype=np.int64), cols)
+        cols_out = []
+        for dr, dc in moves(allow_stay):
+            r2, c2 = rr + dr, cc + dc
+            ok = (r2 >= 0) & (r2 < rows) & (c2 >= 0) & (c2 < cols)
+            cols_out.append(np.where(ok, r2 * cols + c2, -1))
+        table = np.stack(cols_out, axis=1)
+        table.setflags(write=False)
+        if len(_TABLES) > 16:
+            _TABLES.clear()
+        _TABLES[key] = table
+    return table
+
+
+class Walk:
+    """A path of at most ``T`` cells from ``base`` through the cells of ``allowed`` (flat bool).
+
+    Its first cell is one of the planners' start cells: a neighbour of the base in the region,
+    or, when the region touches no neighbour of the base, its entry cell (the region's cell
+    nearest the base), which the walk takes by itself (no move leads there). The walk ends
+    when it holds T cells or no move is allowed (``done``); a region with no cell gives an
+    empty path, done at once.
+    """
+
+    __slots__ = ("table", "allowed", "revisit", "T", "pos", "path", "visited", "done", "_mask", "base")
+
+    def __init__(self, grid: Grid, allowed: np.ndarray, base: int, T: int, revisit: bool):
+        self.table = move_table(grid.rows, grid.cols, grid.allow_stay)
+        self.allowed = allowed
+        self.revisit = bool(revisit)
+        self.T = int(T)
+        self.base = self.pos = int(base)
+        self.path: list[int] = []
+        self.visited = np.zeros(grid.rows * grid.cols, dtype=bool)
+        self.done = False
+        self._mask = None
+        first = start_cells(grid, allowed, base)
+        if first.size == 0 or self.T < 1:
+            self.done = True
+        elif first.size == 1 and int(first[0]) not in self.table[self.pos]:
+            self._enter(int(first[0]))  # the entry cell: the path starts there
+
+    @property
+    def steps_left(self) -> int:
+        return 0 if self.done else self.T - len(self.path)
+
+    def mask(self) -> np.ndarray:
+        """int8 per action, 1 = allowed (all 0 once the walk is done)."""
+        m = self._mask
+        if m is None:
+            if self.done:
+                m = np.zeros(self.table.shape[1], dtype=np.int8)
+            else:
+                to = self.table[self.pos]
+                safe = np.where(to >= 0, to, 0)
+                ok = (to >= 0) & self.allowed[safe]
+                if not self.revisit:
+                    ok &= ~self.visited[safe]
+                m = ok.astype(np.int8)
+            self._mask = m
+        return m
+
+    def move(self, action: int) -> int:
+        """Take an allowed action; returns the cell entered."""
+        cell = int(self.table[self.pos, action])
+        self._enter(cell)
+        return cell
+
+    def _enter(self, cell: int) -> None:
+        self.path.append(cell)
+        self.visited[cell] = True
+        self.pos = cell
+        self._mask = None
+        if len(self.path) >= self.T or not self.mask().any():
+            self.done = True
+            self._mask = None
+
+    def stop(self) -> None:
+        """End the path here (a planner's path shorter than T)."""
+        self.done = True
+        self._mask = None
+
+    def cells(self) -> np.ndarray:
+        return np.asarray(self.path, dtype=np.int64)
