@@ -22,7 +22,7 @@ from ._walk import Walk
 
 
 class Episode:
-    def __init__(self, composed, seed: int, trial: int):
+    def __init__(self, composed, seed: int, trial: int, round_hook=None):
         cfg = composed.mission
         self.cfg = cfg
         self.env_cfg = composed.env
@@ -33,6 +33,7 @@ class Episode:
         self.walks: list[Walk] = []
         self.adopted: Optional[list] = None  # a planner's plans for this round (PlannerReplay)
         self.last_records: list = []
+        self.round_hook = round_hook  # called with the episode as each round begins (PlannerReplay)
         self._h0 = None
         self._h = None
         if self.env_cfg.reward == "behavioral":
@@ -51,6 +52,8 @@ class Episode:
         grid = m.trip.grid
         base = rnd.base[0] * grid.cols + rnd.base[1]
         self.walks = [Walk(grid, rnd.allowed(j), base, self.T, self.revisit) for j in range(len(rnd.kinds))]
+        if self.round_hook is not None:
+            self.round_hook(self)
         return True
 
     @property
@@ -81,7 +84,6 @@ class Episode:
         cells = [w.cells() for w in self.walks]
         if self.adopted is not None and all(np.array_equal(c, p.cells) for c, p in zip(cells, self.adopted)):
             return self.adopted  # the planner's own plans, walked move for move: its alpha and gain
-        m = self.mission
         gains = self._gains(cells)
         return [Plan(c, math.nan, g, 1) for c, g in zip(cells, gains)]
 

@@ -145,6 +145,7 @@ class HazardMappingEnv(gym.Env):
         self.episode: Optional[Episode] = None
         self._j = 0
         self._pending = 0.0
+        self.round_hook = None  # called with the Episode as each round begins (bapp.env.PlannerReplay)
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
@@ -154,7 +155,7 @@ class HazardMappingEnv(gym.Env):
             self._seed, self._trial = int(seed), 0
         if trial is not None:
             self._trial = trial
-        self.episode = Episode(self.composed, self._seed, self._trial)
+        self.episode = Episode(self.composed, self._seed, self._trial, self.round_hook)
         self.trial = self._trial
         self._trial += 1  # the next reset without a trial: bapp-run's next trial of this seed
         self._pending = 0.0
@@ -164,6 +165,11 @@ class HazardMappingEnv(gym.Env):
         return self._obs(), self._info()
 
     def step(self, action):
+        return self._step(action)
+
+    def _step(self, action, stop: bool = False):
+        """:meth:`step`; ``stop``: the robot's path ends with this move (a planner's path
+        shorter than T, PlannerReplay)."""
         ep = self.episode
         if ep is None:
             raise EpisodeOverError("step() before reset(): call reset() first")
@@ -182,6 +188,8 @@ class HazardMappingEnv(gym.Env):
                                     f"{divmod(walk.pos, self.config.grid.cols)}; allowed: {allowed} "
                                     "(info['action_mask'])")
         walk.move(a)
+        if stop:
+            walk.stop()
         reward, self._pending = self._pending, 0.0
         if walk.done:
             reward += self._advance()
