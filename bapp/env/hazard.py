@@ -237,9 +237,6 @@ class HazardMappingEnv(gym.Env):
         info: dict[str, Any] = {"action_mask": mask, "trial": self.trial, "seed": self._seed,
                                 "round": ep.round.number if ep.round is not None else ep.mission.next_round - 1,
                                 "robot": self._j if walk is not None else -1}
-        if ep.last_records:
-            info["records"] = ep.last_records  # the rows of the last round finished
-            ep.last_records = []
         return info
 
     # ------------------------------------------------------------------ for wrappers
