@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import List, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -92,6 +92,49 @@ class EnvConfig:
         return self
 
 
+TRAIN_LOGS = ("csv", "tensorboard")
+
+
+@dataclass
+class TrainConfig:
+    """bapp-train (bapp.env.train): MaskablePPO on the environment of the composed config."""
+
+    steps: int = 200_000  # environment steps (robot moves) to train for, in all
+    seed: int = 1000  # root seed of the training trials: keep it apart from `seed`, which verdicts use
+    envs: int = 4  # environments stepped side by side (their lethalities cycle through train.lethality)
+    lethality: Optional[List[float]] = None  # lethalities the training environments cycle through; null = lethality
+    out: str = "outputs/train"  # checkpoint.zip, progress.csv, policy.npz, train.json, learning_curve.png
+    resume: bool = True  # go on from <out>/checkpoint.zip when it is there
+    log: str = "csv"  # csv | tensorboard (tensorboard needs the tensorboard package)
+    checkpoint_every: int = 20_000  # steps between checkpoints
+    learning_rate: float = 0.0003
+    n_steps: int = 1024  # steps per environment between updates
+    batch_size: int = 256
+    gamma: float = 0.995  # discount per move (15 moves a round)
+    ent_coef: float = 0.01
+    progress: bool = True  # a progress bar on stderr
+
+    def validate(self) -> "TrainConfig":
+        for key in ("steps", "envs", "checkpoint_every", "n_steps", "batch_size"):
+            v = getattr(self, key)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ConfigError(f"train.{key}={v!r}: must be an integer >= 1")
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
+            raise ConfigError(f"train.seed={self.seed!r}: must be an integer >= 0")
+        if self.log not in TRAIN_LOGS:
+            raise ConfigError(f"train.log={self.log!r}: must be one of {', '.join(TRAIN_LOGS)}")
+        for key in ("learning_rate", "gamma", "ent_coef"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"train.{key}={v!r}: must be a finite number >= 0")
+        if not self.gamma <= 1:
+            raise ConfigError(f"train.gamma={self.gamma!r}: must be in [0, 1]")
+        for i, lam in enumerate(self.lethality or []):
+            if not (isinstance(lam, (int, float)) and 0 <= lam <= 1):
+                raise ConfigError(f"train.lethality[{i}]={lam!r}: must be a probability in [0, 1]")
+        return self
+
+
 @dataclass
 class AppConfig(MissionConfig):
     """Schema of the whole composed config: the mission keys plus the run keys (SPEC section 9)."""
@@ -106,6 +149,7 @@ class AppConfig(MissionConfig):
     report: ReportConfig = field(default_factory=ReportConfig)
     decide: DecideConfig = field(default_factory=DecideConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
     # typed by the chosen planner's config class, the option of the planner group (below)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 

@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from . import io, resources, runner
-from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, EnvConfig, TuneConfig
+from .appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, EnvConfig, TrainConfig, TuneConfig
 from .config import ConfigError, MissionConfig, build_section
 from .errors import error_line, first_line, guess_override
 
@@ -45,6 +45,7 @@ class Job:
     tune: TuneConfig = field(default_factory=TuneConfig)
     lines: list = field(default_factory=list)  # the override lines this job was composed from
     env: EnvConfig = field(default_factory=EnvConfig)  # read by the learning environment (bapp.env) only
+    train: TrainConfig = field(default_factory=TrainConfig)  # read by bapp-train only
 
     @property
     def config_hash(self) -> str:
@@ -73,6 +74,7 @@ def build_job(cfg: DictConfig, check_files: bool = True, here: bool = True) -> J
     data.pop("report", None)  # read by the report and bapp-decide (bapp.figures.decide), not by a trial
     data.pop("decide", None)
     env = build_section(EnvConfig, data.pop("env", {}), "env").validate()  # bapp.env's, not a trial's
+    train = build_section(TrainConfig, data.pop("train", {}), "train").validate()  # bapp-train's
     mission = MissionConfig.from_dict(data)
     runner.validate_run_keys(**run)
     if here:
@@ -87,7 +89,7 @@ def build_job(cfg: DictConfig, check_files: bool = True, here: bool = True) -> J
         io.check_writable(results_dir)
         runner.check_trial_fn(options.trial_fn)
     return Job(mission, run["trials"], run["seed"], run["workers"], results_dir, options, hazard_map, resolved,
-               results_options, tune, env=env)
+               results_options, tune, env=env, train=train)
 
 
 def _check_int64(value: Any, key: str = "") -> None:

@@ -93,6 +93,22 @@ env:                       # the learning environment (bapp.env, docs/env.md); r
   alpha: 1.0               # alpha of the behavioral entropy (reward=behavioral); 1.0 = Shannon
   loss_cost: 0.0           # subtracted from the reward for each robot lost (0 = losses cost only information)
 
+train:                     # bapp-train (bapp.env.train, docs/env.md): MaskablePPO on this config's environment
+  steps: 200000            # environment steps (robot moves) in all
+  seed: 1000               # root seed of the training trials; keep it apart from `seed`, which the verdicts use
+  envs: 4                  # environments stepped side by side
+  lethality: null          # lethalities the training environments cycle through, e.g. [0.7,0.9]; null = lethality
+  out: outputs/train       # checkpoint.zip, progress.csv, policy.npz, train.json, learning_curve.png
+  resume: true             # go on from <out>/checkpoint.zip when it is there
+  log: csv                 # csv | tensorboard (tensorboard needs the tensorboard package)
+  checkpoint_every: 20000  # steps between checkpoints
+  learning_rate: 0.0003    # Adam step size of PPO
+  n_steps: 1024            # steps per environment between two updates
+  batch_size: 256          # minibatch of an update
+  gamma: 0.995             # discount per move (T moves a round)
+  ent_coef: 0.01           # entropy bonus of the policy
+  progress: true           # a progress bar on stderr
+
 budget:
   energy: null             # total steps per round n*T; when set, T = energy // team.explorers (SPEC §8 fig5b)
 
