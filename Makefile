@@ -8,9 +8,9 @@ STAMP  := $(VENV)/.installed
 # dependency cannot break a commit that passed. `make test-latest` tests the newest releases
 # instead (in .venv-latest); `make constraints` writes the newest releases into the file.
 CONSTRAINTS := constraints.txt
-EXTRAS_ALL  := test,slurm,ray,joblib,tune
+EXTRAS_ALL  := test,slurm,ray,joblib,tune,env,rl
 
-.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate
+.PHONY: run test test-slow test-rl test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
@@ -65,6 +65,16 @@ $(VENV)/.installed-cluster: pyproject.toml $(CONSTRAINTS) $(STAMP)
 
 test-cluster: $(VENV)/.installed-cluster
 	$(PY) -m pytest -q -m 'slow or not slow' tests/*/test_cluster*.py
+
+# The training stack (optional extra bapp[rl]: sb3-contrib's MaskablePPO, with torch; about 2.9 GB of
+# wheels from PyPI, 5.5 GB installed, 3.5 min on the 2-core machine) into the same venv, then the
+# tests that train for a few seconds, export, load and run the result (tests/rl).
+$(VENV)/.installed-rl: pyproject.toml $(CONSTRAINTS) $(STAMP)
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,rl]'
+	touch $@
+
+test-rl: $(VENV)/.installed-rl
+	$(PY) -m pytest -q -m rl tests/rl
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run

@@ -709,6 +709,18 @@ USAGE = """usage: python -m benchmarks.run [--tiny OUT_DIR | --targets | --worke
   --workers-only  the 1- vs 2-worker part alone, as JSON on stdout"""
 
 
+def _bench_env(tiny: bool = False):
+    """The learning environments' lines (benchmarks/bench_env.py); None without bapp[env]."""
+    try:
+        import gymnasium  # noqa: F401
+        import pettingzoo  # noqa: F401
+    except ImportError:
+        return None
+    from benchmarks.bench_env import bench_env
+
+    return bench_env(tiny=tiny)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv == ["--workers-only"]:  # the 1- vs 2-worker part alone, as JSON on stdout
@@ -738,6 +750,7 @@ def main(argv=None) -> int:
         results["scaling"] = bench_scaling(sides=(6,), teams=(2,), threads=(1, 2), rounds=1, plan_reps=1,
                                            plan_sides=(6, 8, 12), figure_path=str(out / "bench_scaling.png"))
         results["mission_ratio"] = bench_mission_ratio(sides=(6, 12), robots=2, rounds=2, pairs=1)
+        results["env"] = _bench_env(tiny=True)
     else:
         results["scoring_paths_per_s_T15"] = bench_scoring()
         results["targets"] = bench_targets()
@@ -749,6 +762,7 @@ def main(argv=None) -> int:
         results["joint_belief"] = bench_joint()
         results["scaling"] = bench_scaling()
         results["mission_ratio"] = bench_mission_ratio()
+        results["env"] = _bench_env()
         from benchmarks.calibration import bench_calibration  # A/A verdicts (issue 19)
         results["calibration"] = bench_calibration()
 
@@ -795,6 +809,10 @@ def main(argv=None) -> int:
         from benchmarks.calibration import calibration_rows
 
         rows += calibration_rows(results["calibration"])
+    if results.get("env"):
+        from benchmarks.bench_env import env_rows
+
+        rows += env_rows(results["env"])
     print_rows(rows)
     print("\nspeed targets (issue 22), measured in this run:")
     print_rows(target_rows(results["targets"]) + [mission_ratio_row(results["mission_ratio"])]

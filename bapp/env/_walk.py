@@ -40,6 +40,21 @@ def move_table(rows: int, cols: int, allow_stay: bool) -> np.ndarray:
     return table
 
 
+_LISTS: dict = {}
+
+
+def move_lists(rows: int, cols: int, allow_stay: bool) -> list:
+    """:func:`move_table` as Python lists, one per cell (stepping reads them a cell at a time)."""
+    key = (int(rows), int(cols), bool(allow_stay))
+    lists = _LISTS.get(key)
+    if lists is None:
+        lists = move_table(rows, cols, allow_stay).tolist()
+        if len(_LISTS) > 16:
+            _LISTS.clear()
+        _LISTS[key] = lists
+    return lists
+
+
 class Walk:
     """A path of at most ``T`` cells from ``base`` through the cells of ``allowed`` (flat bool).
 
@@ -50,11 +65,16 @@ class Walk:
     empty path, done at once.
     """
 
-    __slots__ = ("table", "allowed", "revisit", "T", "pos", "path", "visited", "done", "_mask", "base")
+    __slots__ = ("table", "lists", "allowed", "_ok", "revisit", "T", "pos", "path", "visited", "done", "_mask",
+                 "base", "n_actions")
 
     def __init__(self, grid: Grid, allowed: np.ndarray, base: int, T: int, revisit: bool):
         self.table = move_table(grid.rows, grid.cols, grid.allow_stay)
+        self.lists = move_lists(grid.rows, grid.cols, grid.allow_stay)
+        self.n_actions = self.table.shape[1]
         self.allowed = allowed
+        # per cell, 1 while the walk may enter it (allowed, and not visited unless revisits are on)
+        self._ok = bytearray(np.ascontiguousarray(allowed, dtype=np.bool_).tobytes())
         self.revisit = bool(revisit)
         self.T = int(T)
         self.base = self.pos = int(base)
@@ -65,7 +85,7 @@ class Walk:
         first = start_cells(grid, allowed, base)
         if first.size == 0 or self.T < 1:
             self.done = True
-        elif first.size == 1 and int(first[0]) not in self.table[self.pos]:
+        elif first.size == 1 and int(first[0]) not in self.lists[self.pos]:
             self._enter(int(first[0]))  # the entry cell: the path starts there
 
     @property
@@ -73,30 +93,28 @@ class Walk:
         return 0 if self.done else self.T - len(self.path)
 
     def mask(self) -> np.ndarray:
-        """int8 per action, 1 = allowed (all 0 once the walk is done)."""
+        """int8 per action, 1 = allowed (all 0 once the walk is done); do not modify it."""
         m = self._mask
         if m is None:
             if self.done:
-                m = np.zeros(self.table.shape[1], dtype=np.int8)
+                m = bytes(self.n_actions)
             else:
-                to = self.table[self.pos]
-                safe = np.where(to >= 0, to, 0)
-                ok = (to >= 0) & self.allowed[safe]
-                if not self.revisit:
-                    ok &= ~self.visited[safe]
-                m = ok.astype(np.int8)
-            self._mask = m
+                ok = self._ok
+                m = bytes([c >= 0 and ok[c] for c in self.lists[self.pos]])
+            m = self._mask = np.frombuffer(m, dtype=np.int8)
         return m
 
     def move(self, action: int) -> int:
         """Take an allowed action; returns the cell entered."""
-        cell = int(self.table[self.pos, action])
+        cell = self.lists[self.pos][action]
         self._enter(cell)
         return cell
 
     def _enter(self, cell: int) -> None:
         self.path.append(cell)
         self.visited[cell] = True
+        if not self.revisit:
+            self._ok[cell] = 0
         self.pos = cell
         self._mask = None
         if len(self.path) >= self.T or not self.mask().any():

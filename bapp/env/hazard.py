@@ -79,7 +79,7 @@ class ObservationMaker:
             allowed = self._allowed.get(j)
             if allowed is None:
                 allowed = self._allowed[j] = walk.allowed.astype(np.int8).reshape(self.shape)
-            visited = walk.visited.astype(np.int8).reshape(self.shape)
+            visited = walk.visited.view(np.int8).reshape(self.shape).copy()
             pos, steps, kind = walk.pos, walk.steps_left, rnd.kinds[j]
         else:
             allowed = np.zeros(self.shape, dtype=np.int8)

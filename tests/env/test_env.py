@@ -269,3 +269,26 @@ def test_a_masked_action_under_ignore_changes_nothing():
     assert info2["masked"] and r == 0.0 and not term
     for k in obs:
         np.testing.assert_array_equal(obs[k], obs2[k])
+
+
+# ------------------------------------------------------------------ docs/env.md
+def doc_blocks(heading: str) -> list[str]:
+    text = (REPO / "docs" / "env.md").read_text()
+    start = text.index(heading)
+    section = text[start:text.index("\n## ", start + 1) if "\n## " in text[start + 1:] else len(text)]
+    return [b.partition("\n")[2] for b in section.split("```")[1::2] if b.startswith("python")]
+
+
+def test_the_docs_loop_of_your_own_rl_library_runs(capsys):
+    (code,) = doc_blocks("## Bringing your own RL library")
+    exec(compile(code, "docs/env.md", "exec"), {})
+    ret, entropy = (float(x) for x in capsys.readouterr().out.split())
+    assert ret == pytest.approx(1.0 - entropy, abs=1e-12)
+
+
+def test_the_docs_team_loop_runs():
+    (code,) = doc_blocks("## The team: PettingZoo")
+    code = code.replace('"team.explorers=5"]', '"team.explorers=5", "rounds=3"]')
+    scope: dict = {}
+    exec(compile(code, "docs/env.md", "exec"), scope)
+    assert not scope["env"].agents and len(scope["env"].records) == 15

@@ -1,0 +1,129 @@
+"""`make bench`, the learning environments: steps per second and memory (docs/env.md).
+
+    python -m benchmarks.bench_env [--tiny]
+
+- one Gymnasium env, 10x10, T = 15 (the default config), on one core: moves per second, the
+  belief updated once per path (the env's own work and Gymnasium's wrappers; the agent is the
+  cheapest there is, the first allowed move);
+- the same through ``gymnasium.make_vec`` with 2 processes (moves of both per second);
+- the PettingZoo team env, 15 robots on 20x20 (fig5a's largest team): agent-moves per second;
+- memory of one env: the resident set of a fresh process after importing bapp.env, and its
+  growth once an env is made and has run two episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+
+def _first_allowed(mask) -> int:
+    return int(mask.argmax())
+
+
+def single_env(steps: int, repeat: int = 3) -> float:
+    import gymnasium as gym
+
+    import bapp.env  # noqa: F401
+
+    env = gym.make("bapp/HazardMapping-v0", overrides=[])
+    rates = []
+    for r in range(repeat + 1):
+        obs, info = env.reset(seed=r)
+        t = time.perf_counter()
+        for _ in range(steps):
+            obs, rew, term, trunc, info = env.step(_first_allowed(info["action_mask"]))
+            if term:
+                obs, info = env.reset()
+        if r:  # the first pass warms up (numba's cache, Python's)
+            rates.append(steps / (time.perf_counter() - t))
+    return statistics.median(rates)
+
+
+def vec_env(steps: int, n: int = 2) -> float:
+    import gymnasium as gym
+    import numpy as np
+
+    import bapp.env  # noqa: F401
+
+    vec = gym.make_vec("bapp/HazardMapping-v0", num_envs=n, vectorization_mode="async", overrides=[])
+    try:
+        obs, info = vec.reset(seed=list(range(n)))
+        for _ in range(200):
+            obs, r, term, trunc, info = vec.step(np.argmax(info["action_mask"], axis=1))
+        t = time.perf_counter()
+        for _ in range(steps):
+            obs, r, term, trunc, info = vec.step(np.argmax(info["action_mask"], axis=1))
+        return steps * n / (time.perf_counter() - t)
+    finally:
+        vec.close()
+
+
+def team_env(cycles: int, robots: int = 15, side: int = 20) -> float:
+    import bapp.env
+
+    env = bapp.env.parallel_env(["experiment=fig5a", f"team.explorers={robots}", f"grid.rows={side}",
+                                 f"grid.cols={side}"])
+    obs, infos = env.reset(seed=0)
+    moved, t, warm = 0, None, 300
+    for k in range(cycles + warm):
+        if k == warm:
+            moved, t = 0, time.perf_counter()
+        if not env.agents:
+            obs, infos = env.reset()
+        acts = {a: _first_allowed(infos[a]["action_mask"]) for a in env.agents}
+        moved += sum(1 for a in env.agents if infos[a]["action_mask"].any())
+        obs, r, te, tr, infos = env.step(acts)
+    return moved / (time.perf_counter() - t)
+
+
+_MEMORY = """
+import os, json
+def rss():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+import gymnasium as gym, numpy as np, bapp.env
+before = rss()
+env = gym.make("bapp/HazardMapping-v0", overrides=[])
+for s in range(2):
+    obs, info = env.reset(seed=s)
+    term = False
+    while not term:
+        obs, r, term, trunc, info = env.step(int(info["action_mask"].argmax()))
+print(json.dumps({"after_imports_mb": before, "env_growth_mb": rss() - before}))
+"""
+
+
+def memory() -> dict:
+    out = subprocess.run([sys.executable, "-c", _MEMORY], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_env(tiny: bool = False) -> dict:
+    return {"single_env_steps_per_s": single_env(2000 if tiny else 30000, repeat=1 if tiny else 3),
+            "make_vec_2_async_steps_per_s": vec_env(500 if tiny else 10000),
+            "team_15_robots_20x20_agent_steps_per_s": team_env(50 if tiny else 2000),
+            "memory": memory()}
+
+
+def env_rows(e: dict) -> list:
+    m = e["memory"]
+    return [
+        ("env: one Gymnasium env, 10x10, T=15, 1 core (moves/s)", f"{e['single_env_steps_per_s']:,.0f}", ">= 50,000"),
+        ("env: make_vec, 2 processes (moves/s, both)", f"{e['make_vec_2_async_steps_per_s']:,.0f}", ""),
+        ("env: PettingZoo team, 15 robots, 20x20 (agent-moves/s)",
+         f"{e['team_15_robots_20x20_agent_steps_per_s']:,.0f}", ">= 5,000"),
+        ("env: resident set after importing bapp.env (MB)", f"{m['after_imports_mb']:.0f}", ""),
+        ("env: memory of one env beyond that, two episodes run (MB)", f"{m['env_growth_mb']:.1f}", "<= 50"),
+    ]
+
+
+if __name__ == "__main__":
+    res = bench_env(tiny="--tiny" in sys.argv[1:])
+    w = max(len(r[0]) for r in env_rows(res))
+    for name, value, target in env_rows(res):
+        print(f"{name:<{w}}  {value:>14}  {target}")
+    print(json.dumps(res, indent=2))
