@@ -10,6 +10,7 @@ writes. Both environments (one robot at a time, or every robot at once) drive it
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Optional
 
@@ -21,8 +22,13 @@ from ..mission import Mission, Round
 from ._walk import Walk
 
 
+_SERIAL = itertools.count()
+
+
 class Episode:
     def __init__(self, composed, seed: int, trial: int, round_hook=None):
+        self.serial = next(_SERIAL)  # tells episodes apart (an id() may be reused)
+        self.version = 0  # bumped whenever the belief or the round changes
         cfg = composed.mission
         self.cfg = cfg
         self.env_cfg = composed.env
@@ -45,6 +51,7 @@ class Episode:
         """Set up the next round and its robots' walks; False when the mission is over."""
         m = self.mission
         self.round = rnd = m.begin_round()
+        self.version += 1
         self.adopted = None
         if rnd is None:
             self.walks = []
@@ -69,6 +76,7 @@ class Episode:
         before, lost = m.beliefs.entropy, m.lost
         plans = self._plans()
         self.last_records = m.finish_round(rnd, plans)
+        self.version += 1
         if self._h is not None:
             h = self._map_entropy()
             drop = (self._h - h) / self._h0 if self._h0 > 0 else 0.0

@@ -62,7 +62,7 @@ class ObservationMaker:
         self._round_id = None
 
     def _round_arrays(self, ep: Episode):
-        key = (id(ep), ep.round.number if ep.round is not None else -1, ep.mission.lost)
+        key = (ep.serial, ep.version)
         if key != self._round_id:
             m = ep.mission
             self._belief = np.asarray(m.beliefs.belief, dtype=np.float32).reshape(self.shape)

@@ -182,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
                 self.bar.n = self.num_timesteps
                 self.bar.close()
 
+    from ..provenance import git_state
+
+    commit, dirty = git_state()  # the code this run trains with (read now: the tree may change while it runs)
     start = time.time()
     try:
         if todo:
@@ -197,9 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     import stable_baselines3
 
     from .. import MODEL_VERSION
-    from ..provenance import git_state
 
-    commit, dirty = git_state()
     record = {"command": shlex.join([PROG, *argv]), "train_seed": tc.seed, "verdict_seed": job.seed,
               "lethalities": lams, "steps": int(model.num_timesteps), "steps_this_run": int(model.num_timesteps) - done,
               "resumed_from": done if resumed else None, "wall_seconds_this_run": round(wall, 1),
