@@ -40,7 +40,7 @@ def policy_for(path: str, n_actions: int | None = None) -> Policy:
         key = None
     if key is not None and key in _CACHE:
         return _CACHE[key]
-    pol = load_policy(p if path else SHIPPED, n_actions)
+    pol = load_policy(p, n_actions, key=None if path else f"planner.policy='' (the policy shipped with bapp, {p})")
     if key is not None:
         if len(_CACHE) > 8:
             _CACHE.clear()

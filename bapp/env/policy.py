@@ -130,12 +130,13 @@ def save_policy(path, layers, meta: dict) -> Path:
     return path
 
 
-def load_policy(path, n_actions: int | None = None) -> Policy:
-    """Read and check a policy file; :class:`PolicyError` (one line naming it) when it cannot be used."""
+def load_policy(path, n_actions: int | None = None, key: str | None = None) -> Policy:
+    """Read and check a policy file; :class:`PolicyError` (one line naming it) when it cannot be used.
+    ``key``: how the message names the file (default ``planner.policy=<path>``)."""
     from .. import MODEL_VERSION
 
     p = Path(path)
-    where = f"planner.policy={str(path)!r}"
+    where = key or f"planner.policy={str(path)!r}"
     if not p.is_file():
         raise PolicyError(f"{where}: no such file; allowed: a policy file written by bapp-train (.npz), or '' for "
                           "the shipped one")
