@@ -418,6 +418,9 @@ class MissionConfig:
             raise ConfigError(f"planner={p!r}: must be the config class the planner's name is registered "
                               f"with; allowed: {registry.describe_configs()}")
         p.validate("planner")
+        check = getattr(p, "check_mission", None)  # a planner config's checks against the whole mission
+        if callable(check):
+            check(self)
         if getattr(p, "objective", None) == "mutual_info" and not model_cls.samples():
             raise ConfigError(
                 f"planner.objective=mutual_info: needs belief.model=joint or another model that draws posterior "

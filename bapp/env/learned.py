@@ -63,6 +63,13 @@ class LearnedConfig(PlannerConfig):
             raise ConfigError(str(exc).replace("planner.policy=", f"{prefix}.policy=", 1)) from None
         return self
 
+    def check_mission(self, mission) -> None:
+        """The policy must choose among the moves of the mission's grid (grid.allow_stay)."""
+        try:
+            policy_for(self.policy, len(moves(mission.grid.allow_stay)))
+        except PolicyError as exc:
+            raise ConfigError(str(exc)) from None
+
 
 @register_planner(name="learned", config=LearnedConfig, label="Learned (PPO)", color="#9467bd", abbrev="L")
 class LearnedPlanner(Planner):

@@ -143,7 +143,7 @@ def test_each_planner_is_typed_by_its_own_schema(hydra_conf):
     (["planner=std_itp", "planner.alphas=[1.0]"],
      "planner.alphas=[1.0]: unknown key for planner std_itp; allowed: name, beam_width"),
     (["planner=sig", "planner.epsilno=0.3"], "planner.epsilno=0.3: unknown key for planner sig; allowed: name, "),
-    (["planner=astar"], "planner=astar: no such planner option; allowed: random, sig, std_itp, tid"),
+    (["planner=astar"], "planner=astar: no such planner option; allowed: learned, random, sig, std_itp, tid"),
 ])
 def test_a_key_the_planner_does_not_read_is_refused_in_one_line(argv, line, tmp_path):
     from bapp import sweep

@@ -68,7 +68,7 @@ def test_python_m_bapp_prints_usage_and_honours_or_refuses_overrides(tmp_path):
     for args, line in ((["tid", "lethalty=0.7"], "lethalty: unknown key; allowed: "),
                        (["tid", "lethality=2"], "lethality=2: must be a probability"),
                        (["tid", "rounds"], "'rounds': not a KEY=VALUE override"),
-                       (["astar"], "planner.name='astar': must be one of random, std_itp, sig, tid")):
+                       (["astar"], "planner.name='astar': must be one of random, std_itp, sig, tid, learned")):
         p = _run([sys.executable, "-m", "bapp", *args], tmp_path)
         assert p.returncode == 2 and p.stdout == ""
         assert p.stderr.startswith(f"python -m bapp: error: {line}") and p.stderr.count("\n") == 1, p.stderr

@@ -213,7 +213,7 @@ def test_help_lists_a_broken_plugin_as_unavailable_with_its_reason(broken, tmp_p
     p = _run(["--help"], tmp_path, broken)
     assert p.returncode == 0, p.stderr
     group = next(line for line in p.stdout.splitlines() if line.startswith("planner: "))
-    assert group == "planner: random, sig, std_itp, tid"  # no internal schema name, no broken plug-in
+    assert group == "planner: learned, random, sig, std_itp, tid"  # no internal schema name, no broken plug-in
     lines = p.stdout.splitlines()
     assert ("  walker: unavailable (WalkerConfig.walks defaults to 64.5, which is not of its declared type int)"
             in lines)

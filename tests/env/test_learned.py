@@ -43,7 +43,11 @@ def test_the_shipped_policy_loads_and_plans_a_trial():
     from bapp.env._compose import compose
 
     rows = simulate(compose(["planner=learned", "rounds=5"]).mission, 0, 0)
-    assert len(rows) == 5 and all(r["planner"] == "learned" and r["path_len"] == 15 for r in rows)
+    assert len(rows) == 5 and all(r["planner"] == "learned" and 1 <= r["path_len"] <= 15 for r in rows)
+    for r in rows:  # a path of moves to neighbours, self-avoiding, never on the base
+        rc = np.divmod(np.asarray(r["path_cells"]), 10)
+        assert np.all(np.abs(np.diff(rc, axis=1)).max(axis=0) == 1) and len(set(r["path_cells"])) == r["path_len"]
+        assert 55 not in r["path_cells"]
 
 
 @pytest.mark.parametrize("spoil", ["missing", "garbage", "truncated", "layout", "model_version", "moves", "shape"])

@@ -69,7 +69,7 @@ def test_a_broken_entry_point_is_recorded_and_left_out_of_the_lists(monkeypatch)
         registry.planner_spec("ghost")
     assert "a_module_that_is_not_installed" in info.value.traceback
     assert registry.look("ghost") is None
-    with pytest.raises(ConfigError, match=r"planner.name='astar': must be one of random, std_itp, sig, tid$"):
+    with pytest.raises(ConfigError, match=r"planner.name='astar': must be one of random, std_itp, sig, tid, learned$"):
         registry.planner_spec("astar")
 
 
