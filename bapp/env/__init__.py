@@ -31,18 +31,18 @@ def register_envs() -> None:
 
 def parallel_env(overrides=(), **kwargs):
     """The PettingZoo ParallelEnv of the team (:class:`bapp.env.team.TeamEnv`)."""
-    from .team import TeamEnv
+    from bapp.env.team import TeamEnv
 
     return TeamEnv(overrides, **kwargs)
 
 
 def __getattr__(name):
     if name in ("HazardMappingEnv", "InvalidActionError", "MaskedActionError", "EpisodeOverError"):
-        from . import hazard
+        from bapp.env import hazard
 
         return getattr(hazard, name)
     if name == "PlannerReplay":
-        from .replay import PlannerReplay
+        from bapp.env.replay import PlannerReplay
 
         return PlannerReplay
     raise AttributeError(f"module 'bapp.env' has no attribute {name!r}")

@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-from ..appconfig import EnvConfig
-from ..config import MissionConfig
-from ..errors import PROG
+from bapp.run.appconfig import EnvConfig
+from bapp.model.config import MissionConfig
+from bapp.run.errors import PROG
 
 
 class OverrideError(ValueError):
@@ -29,7 +29,7 @@ class Composed:
 
 
 def compose(overrides: Sequence[str] = ()) -> Composed:
-    from .. import sweep
+    from bapp.run import sweep
 
     if isinstance(overrides, str) or not all(isinstance(o, str) for o in overrides):
         raise OverrideError(f"overrides={overrides!r}: must be a list of override strings such as "

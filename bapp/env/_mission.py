@@ -1,9 +1,9 @@
-"""The trial an environment steps through: bapp's own :class:`bapp.mission.Mission`, with its
+"""The trial an environment steps through: bapp's own :class:`bapp.model.mission.Mission`, with its
 rounds' paths built move by move instead of by the config's planner.
 
 :class:`Episode` holds the trial and, for the round under way, one :class:`Walk` per deployed
 robot. When every robot of the round is done it hands the paths to
-:meth:`bapp.mission.Mission.finish_round`: the world draws the outcomes from the trial's
+:meth:`bapp.model.mission.Mission.finish_round`: the world draws the outcomes from the trial's
 execution stream, the belief updates, and the round's records are the rows ``simulate``
 writes. Both environments (one robot at a time, or every robot at once) drive it.
 """
@@ -16,10 +16,10 @@ from typing import Optional
 
 import numpy as np
 
-from ..base import Plan
-from ..entropy import behavioral
-from ..mission import Mission, Round
-from ._walk import Walk
+from bapp.model.base import Plan
+from bapp.entropy import behavioral
+from bapp.model.mission import Mission, Round
+from bapp.env._walk import Walk
 
 
 _SERIAL = itertools.count()
@@ -97,7 +97,7 @@ class Episode:
 
     def _gains(self, cells: list) -> list:
         """The planned (expected) Shannon gain of each path, as the planners report it."""
-        from ..information import _tables_unchecked, score_flat
+        from bapp.information import _tables_unchecked, score_flat
 
         m, trip = self.mission, self.mission.trip
         belief = np.ascontiguousarray(m.beliefs.belief, dtype=np.float64).ravel()

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..search import Grid, start_cells
+from bapp.model.search import Grid, start_cells
 
 
 def moves(allow_stay: bool) -> tuple:

@@ -14,9 +14,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ._compose import compose
-from ._mission import Episode
-from ._walk import moves
+from bapp.env._compose import compose
+from bapp.env._mission import Episode
+from bapp.env._walk import moves
 
 
 class InvalidActionError(ValueError):

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..base import ConfigError, Plan, PlannerConfig, Planner, PlanRequest
-from ..registry import register_planner
-from ._walk import Walk, moves
-from .policy import Policy, PolicyError, features, load_policy
+from bapp.model.base import ConfigError, Plan, PlannerConfig, Planner, PlanRequest
+from bapp.model.registry import register_planner
+from bapp.env._walk import Walk, moves
+from bapp.env.policy import Policy, PolicyError, features, load_policy
 
 #: the policy shipped with bapp (planner.policy='')
 SHIPPED = Path(__file__).resolve().parent / "policies" / "fig3.npz"
@@ -76,7 +76,7 @@ class LearnedPlanner(Planner):
     cfg: LearnedConfig
 
     def plan(self, req: PlanRequest) -> Plan:
-        from ..planners import shannon_gain
+        from bapp.model.planners import shannon_gain
 
         grid = req.grid
         K = len(moves(grid.allow_stay))

@@ -115,7 +115,7 @@ class Policy:
 
 def save_policy(path, layers, meta: dict) -> Path:
     """Write a policy file (the layers as (w, b) pairs, w of shape (in, out))."""
-    from .. import MODEL_VERSION
+    from bapp import MODEL_VERSION
 
     path = Path(path)
     meta = {"format": FORMAT, "features": FEATURES, "n_features": n_features(), "model_version": MODEL_VERSION,
@@ -133,7 +133,7 @@ def save_policy(path, layers, meta: dict) -> Path:
 def load_policy(path, n_actions: int | None = None, key: str | None = None) -> Policy:
     """Read and check a policy file; :class:`PolicyError` (one line naming it) when it cannot be used.
     ``key``: how the message names the file (default ``planner.policy=<path>``)."""
-    from .. import MODEL_VERSION
+    from bapp import MODEL_VERSION
 
     p = Path(path)
     where = key or f"planner.policy={str(path)!r}"

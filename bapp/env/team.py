@@ -21,10 +21,10 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ._compose import compose
-from ._mission import Episode
-from ._walk import moves
-from .hazard import MASKED, EpisodeOverError, InvalidActionError, MaskedActionError, ObservationMaker, \
+from bapp.env._compose import compose
+from bapp.env._mission import Episode
+from bapp.env._walk import moves
+from bapp.env.hazard import MASKED, EpisodeOverError, InvalidActionError, MaskedActionError, ObservationMaker, \
     check_trial, observation_space
 
 

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import first_line
+from bapp.run.errors import first_line
 
 PROG = "bapp-train"
 USAGE = f"""usage: {PROG} [KEY=VALUE ...]
@@ -43,8 +43,8 @@ def make_env(overrides, seed: int):
     import gymnasium as gym
     from stable_baselines3.common.monitor import Monitor
 
-    from . import ENV_ID
-    from .wrappers import PolicyFeatures
+    from bapp.env import ENV_ID
+    from bapp.env.wrappers import PolicyFeatures
 
     env = PolicyFeatures(gym.make(ENV_ID, overrides=list(overrides)))
     env.reset(seed=seed)  # the first reset sets the root seed; the later ones walk its trials
@@ -63,7 +63,7 @@ def export(model, path, meta: dict) -> Path:
     """Write the policy of a MaskablePPO model (an MLP with tanh) as a numpy policy file."""
     import torch.nn as nn
 
-    from .policy import save_policy
+    from bapp.env.policy import save_policy
 
     layers = []
     for mod in list(model.policy.mlp_extractor.policy_net) + [model.policy.action_net]:
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     if "--help" in argv or "-h" in argv:
         print(USAGE)
         return 0
-    from .. import sweep
+    from bapp.run import sweep
 
     try:
         plan = sweep.compose_jobs(argv, check_dirs=False)
@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
                 self.bar.n = self.num_timesteps
                 self.bar.close()
 
-    from ..provenance import git_state
+    from bapp.run.provenance import git_state
 
     commit, dirty = git_state()  # the code this run trains with (read now: the tree may change while it runs)
     start = time.time()
@@ -199,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     import sb3_contrib
     import stable_baselines3
 
-    from .. import MODEL_VERSION
+    from bapp import MODEL_VERSION
 
     record = {"command": shlex.join([PROG, *argv]), "train_seed": tc.seed, "verdict_seed": job.seed,
               "lethalities": lams, "steps": int(model.num_timesteps), "steps_this_run": int(model.num_timesteps) - done,
@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):
             pass
     record.setdefault("wall_seconds_total", round(wall, 1))
-    from ._walk import moves
+    from bapp.env._walk import moves
 
     n_actions = len(moves(job.mission.grid.allow_stay))
     export(model, out / "policy.npz", {"n_actions": n_actions, "allow_stay": job.mission.grid.allow_stay,

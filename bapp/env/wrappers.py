@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .policy import features, n_features
+from bapp.env.policy import features, n_features
 
 
 class PolicyFeatures(gym.ObservationWrapper):

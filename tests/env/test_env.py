@@ -18,10 +18,10 @@ gym = pytest.importorskip("gymnasium")
 pytest.importorskip("pettingzoo")
 
 import bapp.env  # noqa: E402  (registers bapp/HazardMapping-v0)
-from bapp import world as _world  # noqa: E402
+from bapp.model import world as _world  # noqa: E402
 from bapp.env import ENV_ID, EpisodeOverError, InvalidActionError, MaskedActionError, PlannerReplay  # noqa: E402
 from bapp.entropy import behavioral  # noqa: E402
-from bapp.mission import simulate, streams  # noqa: E402
+from bapp.model.mission import simulate, streams  # noqa: E402
 
 from conftest import REPO, subprocess_env  # noqa: E402
 
@@ -220,7 +220,7 @@ def test_shannon_rewards_sum_to_the_records_entropy_drop_less_the_loss_cost():
 def test_behavioral_reward_is_the_drop_of_the_behavioral_map_entropy():
     env = make(["rounds=10", "env.reward=behavioral", "env.alpha=0.5"])
     total, _ = random_episode(env, 4)
-    b0 = float(np.sum(behavioral(np.asarray(bapp.mission.initial_belief(env.unwrapped.config)), 0.5)))
+    b0 = float(np.sum(behavioral(np.asarray(bapp.model.mission.initial_belief(env.unwrapped.config)), 0.5)))
     b1 = float(np.sum(behavioral(env.unwrapped.episode.mission.beliefs.belief, 0.5)))
     assert total == pytest.approx((b0 - b1) / b0, abs=1e-12)
     shannon = make(["rounds=10"])

@@ -10,7 +10,7 @@ import pytest
 
 from bapp.env.learned import SHIPPED, LearnedPlanner
 from bapp.env.policy import FEATURES, PolicyError, load_policy, n_features, save_policy
-from bapp.mission import simulate
+from bapp.model.mission import simulate
 
 
 def random_policy(path, n_actions=8, hidden=16, seed=0, **meta):
@@ -106,7 +106,7 @@ def test_the_planner_makes_the_moves_the_policy_makes_in_the_env(tmp_path, overr
 
 def test_the_learned_planner_draws_nothing_and_plans_within_its_region():
     from bapp.env._compose import compose
-    from bapp.mission import Mission
+    from bapp.model.mission import Mission
 
     m = Mission(compose(["team=radial", "team.explorers=4", "grid.rows=12", "grid.cols=12",
                          "planner=learned"]).mission, 1, 0)
