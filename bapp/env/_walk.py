@@ -7,9 +7,15 @@ install.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from bapp.model.search import Grid, start_cells
+if TYPE_CHECKING:
+    from bapp.model.search import Grid
+
+# bapp.model.search (numba) is imported where a walk starts: the learned planner's module is
+# imported wherever planners are listed, and the parent of a pool run never plans
 
 
 def moves(allow_stay: bool) -> tuple:
@@ -68,7 +74,9 @@ class Walk:
     __slots__ = ("table", "lists", "allowed", "_ok", "revisit", "T", "pos", "path", "visited", "done", "_mask",
                  "base", "n_actions")
 
-    def __init__(self, grid: Grid, allowed: np.ndarray, base: int, T: int, revisit: bool):
+    def __init__(self, grid: "Grid", allowed: np.ndarray, base: int, T: int, revisit: bool):
+        from bapp.model.search import start_cells
+
         self.table = move_table(grid.rows, grid.cols, grid.allow_stay)
         self.lists = move_lists(grid.rows, grid.cols, grid.allow_stay)
         self.n_actions = self.table.shape[1]

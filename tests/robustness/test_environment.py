@@ -57,14 +57,14 @@ def test_make_and_ci_install_through_the_constraints():
     installs = [x for x in make.splitlines() if "pip install" in x and "-e '." in x]
     pinned = [x for x in installs if "-c $(CONSTRAINTS)" in x]
     unpinned = [x for x in installs if x not in pinned]
-    # the stamp of make test, the cluster extras and the tune venv are pinned; only the two
-    # targets that exist to take the newest releases are not
-    assert len(pinned) == 3, installs
+    # the stamp of make test, the cluster extras, the training extra (make test-rl), the tune venv
+    # and the docs venv are pinned; only the two targets that exist to take the newest releases are not
+    assert len(pinned) == 5, installs
     assert all(".venv-latest" in x or ".venv-constraints" in x for x in unpinned), unpinned
     assert re.search(r"^test-latest:", make, re.M) and re.search(r"^test-explore:", make, re.M)
     assert re.search(r"^\$\(STAMP\): pyproject.toml \$\(CONSTRAINTS\)$", make, re.M)  # new pins reinstall
     ci = (REPO / ".ci" / "run").read_text()
-    assert "make test\n" in ci and "make test-cluster" in ci
+    assert "make test\n" in ci and "make test-cluster" in ci and "make test-rl" in ci
 
 
 def test_the_property_tests_are_derandomised_unless_asked_to_explore():
