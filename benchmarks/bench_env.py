@@ -7,8 +7,9 @@
   cheapest there is, the first allowed move);
 - the same through ``gymnasium.make_vec`` with 2 processes (moves of both per second);
 - the PettingZoo team env, 15 robots on 20x20 (fig5a's largest team): agent-moves per second;
-- memory of one env: the resident set of a fresh process after importing bapp.env, and its
-  growth once an env is made and has run two episodes.
+- memory of one env: the resident set of a fresh process after importing bapp.env, what one
+  trial's kernels add (numba; every bapp process that plans loads them), and the growth once
+  an env is made and has run two episodes.
 """
 
 from __future__ import annotations
@@ -86,6 +87,10 @@ def rss():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 import gymnasium as gym, numpy as np, bapp.env
+imports = rss()
+from bapp.model.mission import simulate
+from bapp.model.config import MissionConfig
+simulate(MissionConfig.from_dict({"rounds": 2}), 0, 0)  # the kernels a trial loads (numba), as bapp-run's workers do
 before = rss()
 env = gym.make("bapp/HazardMapping-v0", overrides=[])
 for s in range(2):
@@ -93,7 +98,7 @@ for s in range(2):
     term = False
     while not term:
         obs, r, term, trunc, info = env.step(int(info["action_mask"].argmax()))
-print(json.dumps({"after_imports_mb": before, "env_growth_mb": rss() - before}))
+print(json.dumps({"after_imports_mb": imports, "kernels_mb": before - imports, "env_growth_mb": rss() - before}))
 """
 
 
@@ -117,6 +122,7 @@ def env_rows(e: dict) -> list:
         ("env: PettingZoo team, 15 robots, 20x20 (agent-moves/s)",
          f"{e['team_15_robots_20x20_agent_steps_per_s']:,.0f}", ">= 5,000"),
         ("env: resident set after importing bapp.env (MB)", f"{m['after_imports_mb']:.0f}", ""),
+        ("env: + the kernels one trial loads (numba; any bapp process that plans) (MB)", f"{m['kernels_mb']:.0f}", ""),
         ("env: memory of one env beyond that, two episodes run (MB)", f"{m['env_growth_mb']:.1f}", "<= 50"),
     ]
 
