@@ -40,6 +40,7 @@ nav:
   - The claims atlas: atlas.md
   - The model: model.md
   - Extending bapp: extending.md
+  - A learning environment: env.md
   - Clusters: clusters.md
   - Performance: performance.md
   - API reference: api.md
