@@ -66,7 +66,6 @@ class DecideConfig:
 
     max_trials: int = 400  # trials per configuration at most (the last look)
     first_trials: Optional[int] = None  # the first look; null = the preset's trials
-    spending: str = "obf"  # alpha spending over the looks: obf | pocock (bapp.verdicts.Schedule)
     out: Optional[str] = None  # REPORT.md + verdicts.json go here; null = outputs/decide/<experiment>
 
 

@@ -1,70 +1,109 @@
-"""The verdict engine (SPEC section 13): paired comparisons -> four outcomes, claims -> four
-verdicts, with each false verdict's rate controlled.
+"""The verdict engine: paired comparisons -> outcomes, claims -> verdicts, with each false
+verdict's rate bounded at every number of trials, however often the results are looked at.
 
 Pure functions over per-trial paired differences: no I/O, no figures, no pandas. The report
 (:mod:`bapp.figures.report`), the atlas and ``bapp-decide`` (:mod:`bapp.figures.decide`) call it.
 
-Conventions
------------
-A **comparison** of A against B is given the per-trial paired differences oriented so that a
-*positive* value is in A's favour (for a lower-is-better metric pass ``B - A``). With the
-practical margin ``delta`` of its metric it reads (``alpha`` = 0.05):
+Comparisons: tests by betting
+-----------------------------
+A **comparison** of A against B is given the per-trial paired differences in trial order,
+oriented so that a *positive* value is in A's favour (for a lower-is-better metric pass
+``B - A``), and the known bound ``R`` of those differences (every difference lies in
+``[-R, R]``: 1 for entropy AUC and final entropy, the robots a mission can lose for robots
+lost, the rounds run for rounds to 50 % entropy). Each statement about the true mean
+difference ``mu`` is a one-sided sequential test *by betting* (Waudby-Smith and Ramdas 2023,
+"Estimating means of bounded random variables by betting", JRSSB): to test ``mu <= m`` a
+gambler starts with wealth 1 and stakes, before trial ``i``, a fraction ``lam_i >= 0`` chosen
+from trials ``1..i-1`` only, so her wealth is ``K_n = prod_i (1 + lam_i (x_i - m))``. With
+``lam_i <= c / (m + R)`` (``c < 1``) the wealth stays positive, and if ``mu <= m`` it is a
+nonnegative supermartingale, so by Ville's inequality ``P(sup_n K_n >= 1/a) <= a``: the
+probability that the wealth *ever* reaches ``1/a`` is at most ``a``, whatever the distribution
+of the differences in ``[-R, R]`` (skewed, tied, discrete, constant), at any trial count and
+however many looks. The stakes follow the approximate growth-rate-optimal plug-in rule
+(aGRAPA of the paper) on running, shrunk estimates of the mean and the variance, so the test
+adapts to the variance of the data rather than to the width of their range, within the cap
+``c / (m + R)``. The anytime-valid p-value of the statement is ``1 / max_{n' <= n} K_n'``.
 
-- *better* / *worse*: the one-sided t-test for that side rejects at ``alpha / 2``, i.e. the
-  two-sided ``1 - alpha`` interval excludes 0 on that side;
-- *equivalent within delta*: the two one-sided tests (TOST, ``statsmodels``) reject at
-  ``alpha``, i.e. the ``1 - 2 alpha`` interval lies inside ``(-delta, delta)``;
-- *undecided* otherwise (better/worse take precedence over equivalent, as in SPEC 13).
+The statements and their levels (``alpha`` = 0.05):
 
+- *better*: ``mu <= 0`` rejected at ``alpha / 2``; *worse*: ``mu >= 0`` rejected at ``alpha / 2``;
+- *by more than delta*: ``mu <= delta`` (or ``mu >= -delta``) rejected at ``alpha / 2``;
+- *within delta*: ``mu >= delta`` and ``mu <= -delta`` each rejected at ``alpha`` (the two
+  one-sided tests of equivalence, as TOST, with betting tests in place of t-tests).
+
+The **outcome** of a comparison is read from the statements established so far:
+
+- ``better by more than δ``; ``better by less than δ`` (better and ``mu < delta``); ``better``
+  (magnitude against delta unresolved); the same three for ``worse``;
+- ``equivalent within δ`` (``-delta < mu < delta``, sign unresolved); ``undecided`` otherwise.
+
+Each outcome string starts with better, worse, equivalent or undecided. ``bapp-decide`` stops a
+comparison at the first look where it is not undecided, so a given true effect leads to one
+verdict run after run: the first statement a test can establish is the one whose margin the
+truth clears most widely (0 for a true effect beyond about ``delta / 2``, ``delta`` for a
+smaller one), and the finer wording says which side of delta the truth lies when the data
+also show it. False rates when the truth is at the boundary of the statement: *better* or
+*worse* <= ``alpha / 2`` each at ``mu = 0``; *equivalent* (or *by less than δ*) <= ``alpha``
+at ``mu = ±delta``.
+
+Claims
+------
 A **claim** is a list of :class:`Requirement` s (e.g. "TID beats Std-ITP on entropy AUC"; a
 requirement of mode ``any`` is met by being better on at least one of its comparisons, as in
-"BAPP beats a baseline on entropy AUC or robots lost"). With p-values ``p_better``,
-``p_worse``, ``p_equiv`` per comparison:
+"BAPP beats a baseline on entropy AUC or robots lost"):
 
-- **holds** (intersection-union test): every requirement is better at ``alpha / 2`` (an
-  ``any`` requirement of m comparisons: its smallest ``p_better`` times m, Bonferroni);
+- **holds** (intersection-union, no adjustment): every requirement is met (an ``any``
+  requirement of m comparisons: its smallest ``p_better`` times m);
 - **does not hold**: Holm over all the claim's comparisons' ``p_worse`` rejects one at
   ``alpha / 2``;
-- **no difference larger than delta**: a requirement that is not better has every one of its
-  comparisons equivalent after Holm over all the claim's ``p_equiv`` at ``alpha``;
+- **no difference larger than δ**: every comparison of the claim is within delta
+  (intersection-union at ``alpha``);
+- **missing data**: a comparison of the claim has no paired trial at all;
 - **undecided** otherwise.
 
-When nothing differs, false "holds" <= alpha/2 and false "does not hold" <= alpha/2, so the two
-together stay <= alpha = 5 %. Across the cells of the atlas :func:`fdr_verdicts` applies
-Benjamini-Hochberg (q = 0.05) to the decided verdicts.
+Because every p-value here is anytime-valid, these rules keep their rates at every trial
+count, under any looks and under a later extension of the run.
 
-Sequential looks (``bapp-decide``) use a group-sequential design with Bonferroni-split alpha
-spending over a schedule of looks fixed in advance (:class:`Schedule`): look k may spend the
-share ``s_k`` of alpha (``sum s_k = 1``), and a hypothesis' sequential p-value is
-``min_k p_k / s_k``. By the union bound ``P(min_k p_k / s_k <= a) <= sum_k a s_k = a`` whatever
-the dependence between looks, so the claim rules above apply unchanged to sequential p-values.
-The shares follow the O'Brien-Fleming-shaped spending function of Lan and DeMets by default
-(little spent early, most at the last look) or are equal (Pocock-like). This is conservative
-next to exact group-sequential boundaries (which need the joint law of the looks); chosen
-because it is valid with no distributional assumption across looks and is simple to check.
+Across cells
+------------
+Each test's wealth, frozen when its comparison is decided (a stopping time), is an e-value
+(``E[K_tau] <= 1`` under its null). A claim's e-value for "holds" is the smallest of its
+requirements' (an ``any`` requirement: the mean of its comparisons'), for "does not hold" the
+mean of its comparisons' ``worse`` e-values, for "no difference" the smallest of its
+comparisons' equivalence e-values (each the smaller of the two sides). :func:`ebh_verdicts`
+runs e-BH (Wang and Ramdas 2022) over all three statements of every cell as one family: the
+expected share of wrong verdicts among those kept is at most ``q``, whatever the dependence
+between cells (shared seeds, shared comparisons).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
 
-ALPHA = 0.05  # each claim's false-verdict budget when nothing differs (SPEC 13)
-FDR_Q = 0.05  # Benjamini-Hochberg level across the atlas's cells (SPEC 13)
-#: a comparison with fewer paired trials is never decided (a t-test on 2-4 values says little
-#: and its normal approximation is poor)
-MIN_TRIALS = 5
+ALPHA = 0.05  # each claim's false-verdict budget when nothing differs
+FDR_Q = 0.05  # e-BH level across the atlas's cells
+#: the cap ``c`` of the stakes: ``lam <= c / (m + R)`` keeps every factor ``1 + lam (x - m)``
+#: at least ``1 - c`` > 0 (Waudby-Smith and Ramdas use 1/2 or 3/4; 0.9 bets harder near the cap,
+#: which binds on low-variance metrics such as entropy AUC)
+CAP = 0.9
+#: weight (in trials) of the prior guesses of the running mean (the null value) and the running
+#: variance (a quarter of the squared half-range, the largest a variable in the range can have)
+PRIOR_WEIGHT = 0.05
 
 BETTER, WORSE, EQUIVALENT, UNDECIDED = "better", "worse", "equivalent within δ", "undecided"
-OUTCOMES = (BETTER, WORSE, EQUIVALENT, UNDECIDED)
+MORE, LESS = " by more than δ", " by less than δ"
+OUTCOMES = (BETTER + MORE, BETTER + LESS, BETTER, WORSE + MORE, WORSE + LESS, WORSE, EQUIVALENT, UNDECIDED)
 HOLDS, FAILS, NO_DIFFERENCE, UNDECIDED_CLAIM = "holds", "does not hold", "no difference larger than δ", "undecided"
-VERDICTS = (HOLDS, FAILS, NO_DIFFERENCE, UNDECIDED_CLAIM)
+MISSING = "missing data"
+VERDICTS = (HOLDS, FAILS, NO_DIFFERENCE, UNDECIDED_CLAIM, MISSING)
 
-#: practical margins delta per metric, and why (the config's report.margins repeats them;
-#: docs/model.md "Practical margins"). rounds_to_half is a share of the rounds run.
+#: practical margins delta per metric, and why (the config's report.margins repeats them and is
+#: the one source the report, the atlas and bapp-decide read). rounds_to_half is a share of the
+#: rounds run.
 DEFAULT_MARGINS = {
     "auc_entropy": 0.01,  # 1 % of the initial entropy, averaged over the mission
     "final_entropy": 0.01,  # 1 % of the initial entropy left at the end
@@ -73,7 +112,23 @@ DEFAULT_MARGINS = {
 }
 RELATIVE_MARGINS = ("rounds_to_half",)
 
-_Z975, _Z80 = 1.959963984540054, 0.8416212335729143
+#: the guarantee of a verdict, in one sentence (shown beside the verdicts)
+GUARANTEE = ("each verdict is wrong with probability at most 2.5 % when the claimed difference is absent "
+             "(5 % for \"equivalent within δ\" when the true difference is δ), at any number of trials "
+             "and however often the trials are looked at or extended")
+
+
+def is_better(outcome: str) -> bool:
+    return outcome.startswith(BETTER)
+
+
+def is_worse(outcome: str) -> bool:
+    return outcome.startswith(WORSE)
+
+
+def within(outcome: str) -> bool:
+    """The outcome says the true difference lies within (-delta, delta)."""
+    return outcome == EQUIVALENT or outcome.endswith(LESS)
 
 
 def margin_for(metric: str, margins: Optional[dict] = None, rounds: Optional[float] = None) -> float:
@@ -90,6 +145,20 @@ def margin_for(metric: str, margins: Optional[dict] = None, rounds: Optional[flo
     return d
 
 
+def bound_for(metric: str, *, rounds: float, robots: float = 1.0) -> float:
+    """The bound ``R`` of a paired difference of ``metric`` (every difference in [-R, R]):
+    1 for the normalised entropies, the robots a mission can lose (``robots`` deployed per round
+    times the rounds run) for robots lost, the rounds run for rounds to 50 % entropy (restricted
+    to the rounds run)."""
+    if metric in ("auc_entropy", "final_entropy"):
+        return 1.0
+    if metric == "robots_lost":
+        return float(robots) * float(rounds)
+    if metric == "rounds_to_half":
+        return float(rounds)
+    raise ValueError(f"metric={metric!r}: no known range; allowed: auc_entropy, final_entropy, robots_lost, rounds_to_half")
+
+
 def check_margins(margins: dict) -> dict:
     """``margins`` as floats; ValueError naming the key, the value and what is allowed."""
     out = {}
@@ -102,11 +171,75 @@ def check_margins(margins: dict) -> dict:
     return out
 
 
+# ---------------------------------------------------------------------- the betting tests
+def log_wealth(x, m: float, bound: float, side: int, cap: float = CAP) -> np.ndarray:
+    """Log-wealth paths of the betting test against ``mu <= m`` (``side`` = +1) or ``mu >= m``
+    (``side`` = -1) on differences ``x`` in ``[-bound, bound]`` (last axis: trials in order;
+    leading axes: independent series, computed at once).
+
+    The stake before trial i uses trials before i only (predictable): aGRAPA,
+    ``lam_i = g / (v + g^2)`` with ``g`` the running mean minus ``m`` on the betting side and
+    ``v`` the running variance, both shrunk towards a prior of weight :data:`PRIOR_WEIGHT`,
+    clipped to ``[0, cap / (m + bound)]`` (side +1) or ``[0, cap / (bound - m)]`` (side -1).
+    Values outside the bound are refused."""
+    x = np.asarray(x, dtype=float)
+    if not (bound > 0 and math.isfinite(bound)):
+        raise ValueError(f"bound={bound!r}: must be a finite number > 0")
+    if x.size and (np.nanmax(np.abs(x)) > bound * (1 + 1e-12)):
+        raise ValueError(f"paired differences outside [-{bound:g}, {bound:g}] (largest {np.nanmax(np.abs(x)):g}): "
+                         "the bound must hold for every difference")
+    if not -bound < m < bound:
+        return np.zeros(x.shape)  # nothing to bet on: the null covers (or excludes) the whole range
+    # on the unit scale, oriented so that the bet is always "mean above m"
+    y = (x + bound) / (2 * bound)
+    mm = (m + bound) / (2 * bound)
+    if side < 0:
+        y, mm = 1.0 - y, 1.0 - mm
+    n = y.shape[-1]
+    zero = np.zeros(y.shape[:-1] + (1,))
+    k = np.arange(n, dtype=float)  # trials seen before trial i
+    w = PRIOR_WEIGHT
+    mu = (w * mm + np.concatenate([zero, np.cumsum(y, -1)[..., :-1]], -1)) / (w + k)
+    # the variance of trial i's deviation from the mean predicted before it
+    dev = (y - mu) ** 2
+    var = (w * 0.25 + np.concatenate([zero, np.cumsum(dev, -1)[..., :-1]], -1)) / (w + k)
+    g = mu - mm
+    lam = np.clip(g / (var + g * g), 0.0, cap / mm)
+    return np.cumsum(np.log1p(lam * (y - mm)), -1)
+
+
+def _pmax(lw: np.ndarray) -> np.ndarray:
+    """Anytime-valid p-values ``min(1, 1 / max_{n' <= n} K_n')`` along the last axis."""
+    return np.minimum(1.0, np.exp(-np.maximum.accumulate(lw, -1)))
+
+
+#: the six statements: name -> (null value as a multiple of delta: 0, +1, -1; side)
+TESTS = {"better": (0, +1), "worse": (0, -1), "more": (+1, +1), "more_worse": (-1, -1),
+         "below": (+1, -1), "above": (-1, +1)}
+
+
+def p_paths(x, margin: float, bound: float, cap: float = CAP) -> dict:
+    """{statement: anytime p-value path} of the six tests (:data:`TESTS`) on ``x``."""
+    return {k: _pmax(log_wealth(x, s * margin, bound, side, cap)) for k, (s, side) in TESTS.items()}
+
+
+def read_outcome(p: dict, alpha: float = ALPHA):
+    """Outcomes from p-values of the six statements (scalars or arrays of equal shape)."""
+    a2 = alpha / 2
+    better, worse = p["better"] <= a2, p["worse"] <= a2
+    below, above = p["below"] <= alpha, p["above"] <= alpha
+    out = np.where(better, np.where(p["more"] <= a2, BETTER + MORE, np.where(below, BETTER + LESS, BETTER)),
+          np.where(worse, np.where(p["more_worse"] <= a2, WORSE + MORE, np.where(above, WORSE + LESS, WORSE)),
+          np.where(below & above, EQUIVALENT, UNDECIDED)))
+    return out if out.ndim else str(out)
+
+
 # ---------------------------------------------------------------------- one comparison
 @dataclass(frozen=True)
 class Comparison:
     """One paired comparison "A against B on a metric": the estimate of A's advantage (mean
-    per-trial difference), its intervals, its margin and its three one-sided p-values."""
+    per-trial difference), its margin and bound, and the anytime-valid p-values of its
+    statements (see the module docstring)."""
 
     key: str  # identifies the comparison within its claim (stable across looks)
     metric: str
@@ -116,83 +249,199 @@ class Comparison:
     margin: float
     p_better: float
     p_worse: float
-    p_equiv: float  # TOST: the larger of the two one-sided p-values
+    p_equiv: float  # the larger of the two one-sided p-values of "within delta"
     alpha: float = ALPHA
-
-    def interval(self, level: float) -> tuple[float, float]:
-        """The two-sided Student-t interval of the mean advantage at ``level``."""
-        if self.n < 2 or not math.isfinite(self.sd):
-            return math.nan, math.nan
-        from scipy import stats
-
-        half = float(stats.t.ppf(0.5 + level / 2, self.n - 1)) * self.sd / math.sqrt(self.n)
-        return self.mean - half, self.mean + half
-
-    @property
-    def ci(self) -> tuple[float, float]:
-        """The 1 - alpha interval (better / worse)."""
-        return self.interval(1 - self.alpha)
+    bound: float = math.nan
+    p_more: float = 1.0  # better by more than delta
+    p_more_worse: float = 1.0  # worse by more than delta
+    p_below: float = 1.0  # mu < delta
+    p_above: float = 1.0  # mu > -delta
+    cs: tuple = (math.nan, math.nan)  # the 1 - alpha confidence sequence at n (running intersection)
+    #: the wealth at n of the tests of better, worse and the two sides of within delta: e-values
+    #: when n is a stopping time (a fixed count, or the look where bapp-decide stopped)
+    e: tuple = (1.0, 1.0, 1.0, 1.0)
 
     @property
-    def tost_ci(self) -> tuple[float, float]:
-        """The 1 - 2 alpha interval (equivalence)."""
-        return self.interval(1 - 2 * self.alpha)
-
-    @property
-    def half_width(self) -> float:
-        lo, hi = self.ci
-        return 0.5 * (hi - lo)
-
-    @property
-    def mde80(self) -> float:
-        """Smallest true difference a two-sided 5 % test finds with 80 % power at this n
-        (normal approximation)."""
-        if self.n < 2 or not math.isfinite(self.sd):
-            return math.nan
-        return (_Z975 + _Z80) * self.sd / math.sqrt(self.n)
+    def ps(self) -> dict:
+        return {"better": self.p_better, "worse": self.p_worse, "more": self.p_more,
+                "more_worse": self.p_more_worse, "below": self.p_below, "above": self.p_above}
 
     @property
     def outcome(self) -> str:
         """The comparison on its own (no adjustment within a claim)."""
-        if self.n < MIN_TRIALS:
-            return UNDECIDED
-        if self.p_better <= self.alpha / 2:
-            return BETTER
-        if self.p_worse <= self.alpha / 2:
-            return WORSE
-        if self.p_equiv <= self.alpha:
-            return EQUIVALENT
-        return UNDECIDED
+        return read_outcome(self.ps, self.alpha)
+
+    @property
+    def e_better(self) -> float:
+        return self.e[0]
+
+    @property
+    def e_worse(self) -> float:
+        return self.e[1]
+
+    @property
+    def e_equiv(self) -> float:
+        return min(self.e[2], self.e[3])
+
+    @property
+    def ci(self) -> tuple:
+        """The 1 - alpha confidence sequence of the mean advantage at n (valid at every n)."""
+        return self.cs
+
+    @property
+    def half_width(self) -> float:
+        lo, hi = self.cs
+        return 0.5 * (hi - lo)
 
 
-def compare(diff, margin: float, key: str = "", metric: str = "", alpha: float = ALPHA) -> Comparison:
-    """The comparison of the paired differences ``diff`` (positive = in A's favour; NaN pairs
-    dropped) with practical margin ``margin`` > 0."""
+def confidence_sequence(x, bound: float, alpha: float = ALPHA, cap: float = CAP, tol: float = 1e-6) -> tuple:
+    """The hull of the ``1 - alpha`` betting confidence sequence of the mean of ``x`` at its last
+    trial (running intersection over the trials): the means ``m`` whose one-sided tests, each at
+    ``alpha / 2``, have not rejected by then. Found by bisection on each side."""
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return (-bound, bound)
+    thr = math.log(2 / alpha)
+
+    def rejected(m, side):
+        return float(np.max(log_wealth(x, m, bound, side, cap))) >= thr
+
+    centre = float(np.clip(x.mean(), -bound, bound))
+    ends = []
+    for side, far in ((+1, -bound), (-1, bound)):
+        a, b = far, centre  # rejected at `far` (or the range's end), kept at the centre
+        if not rejected(a + (tol if side > 0 else -tol) * bound, side):
+            ends.append(far)
+            continue
+        while abs(b - a) > tol * bound:
+            mid = 0.5 * (a + b)
+            if rejected(mid, side):
+                a = mid
+            else:
+                b = mid
+        ends.append(0.5 * (a + b))
+    return (ends[0], ends[1])
+
+
+def compare(diff, margin: float, key: str = "", metric: str = "", alpha: float = ALPHA, *,
+            bound: float, with_cs: bool = True) -> Comparison:
+    """The comparison of the paired differences ``diff`` (trial order; positive = in A's
+    favour; NaN pairs dropped) with practical margin ``margin`` > 0 and bound ``bound``
+    (every difference in ``[-bound, bound]``)."""
     d = np.asarray(diff, dtype=float)
     d = d[np.isfinite(d)]
     n = int(d.size)
     if not (margin > 0 and math.isfinite(margin)):
         raise ValueError(f"margin={margin!r}: must be a finite number > 0")
-    if n < 2:
-        mean = float(d[0]) if n else math.nan
-        return Comparison(key, metric, n, mean, math.nan, margin, 1.0, 1.0, 1.0, alpha)
-    mean, sd = float(d.mean()), float(d.std(ddof=1))
-    if sd == 0.0:
-        # every pair differs by the same amount: the t statistics are infinite; the sign of
-        # the mean (and whether it lies inside the margin) is then all the data say
-        return Comparison(key, metric, n, mean, 0.0, margin, float(not mean > 0), float(not mean < 0),
-                          float(not abs(mean) < margin), alpha)
-    from scipy import stats
+    if n == 0:
+        return Comparison(key, metric, 0, math.nan, math.nan, margin, 1.0, 1.0, 1.0, alpha, bound)
+    lw = {k: log_wealth(d, s * margin, bound, side) for k, (s, side) in TESTS.items()}
+    p = {k: float(_pmax(v)[-1]) for k, v in lw.items()}
+    e = tuple(float(np.exp(lw[k][-1])) for k in ("better", "worse", "below", "above"))
+    sd = float(d.std(ddof=1)) if n > 1 else math.nan
+    cs = confidence_sequence(d, bound, alpha) if with_cs else (math.nan, math.nan)
+    return Comparison(key, metric, n, float(d.mean()), sd, margin, p["better"], p["worse"],
+                      max(p["below"], p["above"]), alpha, bound, p["more"], p["more_worse"], p["below"],
+                      p["above"], cs, e)
 
-    # The three one-sided t-tests in one scipy call. statsmodels' ttost_paired / ttest_1samp
-    # give the same p-values (tests/model/test_verdicts.py checks) but cost ~1.8 ms per
-    # comparison against ~0.1 ms here, which the A/A calibration (tens of thousands of
-    # comparisons) feels.
-    se = sd / math.sqrt(n)
-    t = np.array([mean / se, -mean / se, (mean + margin) / se, (margin - mean) / se])
-    p_better, p_worse, p_low, p_up = (float(x) for x in stats.t.sf(t, n - 1))
-    p_equiv = max(p_low, p_up)
-    return Comparison(key, metric, n, mean, sd, margin, p_better, p_worse, p_equiv, alpha)
+
+# ---------------------------------------------------------------------- looks and replay
+@dataclass(frozen=True)
+class Schedule:
+    """Looks after ``looks[k]`` trials (increasing). The tests are anytime-valid, so looks cost
+    nothing in error rate; they only set when ``bapp-decide`` reads the results and may stop."""
+
+    looks: tuple
+
+    @classmethod
+    def doubling(cls, first: int, max_trials: int) -> "Schedule":
+        """Looks at first, 2 first, 4 first, ... and max_trials last."""
+        if isinstance(first, bool) or not (isinstance(first, int) and first >= 1):
+            raise ValueError(f"decide.first_trials={first!r}: must be null or an integer >= 1")
+        if isinstance(max_trials, bool) or not (isinstance(max_trials, int) and max_trials >= first):
+            raise ValueError(f"decide.max_trials={max_trials!r}: must be an integer >= the first look ({first})")
+        looks, n = [], first
+        while n < max_trials:
+            looks.append(n)
+            n *= 2
+        looks.append(max_trials)
+        return cls(tuple(looks))
+
+    def __post_init__(self):
+        if not self.looks or any(b <= a for a, b in zip(self.looks, self.looks[1:])) or self.looks[0] < 1:
+            raise ValueError(f"looks={self.looks!r}: must be increasing positive integers")
+
+
+#: bapp-decide's defaults (conf/config.yaml decide.*): the first look at the presets' 25 trials
+DECIDE_FIRST, DECIDE_MAX = 25, 400
+
+
+def default_looks(n: int) -> tuple:
+    """bapp-decide's looks for a run of ``n`` trials: 25, 50, 100, ... doubling, and ``n`` last."""
+    if n < 1:
+        return ()
+    return Schedule.doubling(min(DECIDE_FIRST, n), n).looks
+
+
+def stop_index(outcomes: np.ndarray) -> np.ndarray:
+    """Index of the first look whose outcome is not undecided (the last look if none)."""
+    decided = outcomes != UNDECIDED
+    first = np.argmax(decided, axis=-1)
+    return np.where(decided.any(-1), first, outcomes.shape[-1] - 1)
+
+
+def replay(diffs, *, margin: float, looks: Optional[Sequence[int]] = None, alpha: float = ALPHA,
+           bound: Optional[float] = None) -> list:
+    """The comparison as ``bapp-decide`` reads it at each look.
+
+    Parameters
+    ----------
+    diffs : array_like
+        Paired differences in trial order (trial i of A minus trial i of B on the metric's
+        favourable side: positive means in A's favour). NaN entries are dropped.
+    margin : float
+        The practical margin delta > 0: differences smaller than delta are "equivalent".
+    looks : sequence of int, optional
+        Trial counts at which the results are read. Default: ``bapp-decide``'s for
+        ``len(diffs)`` (25, 50, 100, ... doubling, and ``len(diffs)`` last). ``(25,)`` is the
+        report's fixed rule. Looks beyond the available trials are ignored.
+    alpha : float, default 0.05
+        The error budget: ``alpha / 2`` for a false "better" or "worse", ``alpha`` for a false
+        "equivalent" at a true difference of delta.
+    bound : float, optional
+        Every difference lies in ``[-bound, bound]`` (the metric's range). Default: the largest
+        absolute difference observed, which is only valid if the range is known to be no wider;
+        pass the metric's real bound (:func:`bound_for`) for a guarantee.
+
+    Returns
+    -------
+    list of (int, str)
+        ``(n, outcome)`` per look; the outcome starts with ``better``, ``worse``,
+        ``equivalent`` or ``undecided``. Once decided, a comparison stays as it was first
+        decided (``bapp-decide`` stops it there).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.random.default_rng(0).normal(0.04, 0.07, 400).clip(-1, 1)
+    >>> replay(d, margin=0.01, bound=1.0)[-1][1].startswith("better")
+    True
+    """
+    d = np.asarray(diffs, dtype=float)
+    d = d[np.isfinite(d)]
+    if looks is None:
+        looks = default_looks(d.size)
+    looks = [int(k) for k in looks if 1 <= int(k) <= d.size]
+    if not looks:
+        return []
+    if bound is None:
+        bound = float(np.max(np.abs(d))) or 1.0
+    p = p_paths(d, margin, bound)
+    idx = np.asarray(looks) - 1
+    out = read_outcome({k: v[idx] for k, v in p.items()}, alpha)
+    out = np.atleast_1d(out)
+    s = int(stop_index(out))
+    return [(n, str(out[min(i, s)])) for i, n in enumerate(looks)]
 
 
 # ---------------------------------------------------------------------- claims
@@ -209,20 +458,17 @@ class Requirement:
 @dataclass(frozen=True)
 class Decision:
     """A claim's verdict, the p-value behind each possible verdict, and, per comparison key,
-    what the claim-level tests make of it (better / worse / equivalent / undecided)."""
+    what the claim-level tests make of it."""
 
     verdict: str
-    p_holds: float  # IUT: compare with alpha/2
+    p_holds: float  # intersection-union: compare with alpha/2
     p_fails: float  # Holm's smallest adjusted p_worse: compare with alpha/2
-    p_nodiff: float  # smallest over unmet requirements of the adjusted p_equiv: compare with alpha
+    p_nodiff: float  # intersection-union over every comparison's p_equiv: compare with alpha
     settled: dict = field(default_factory=dict)  # comparison key -> claim-level outcome
     alpha: float = ALPHA
-
-    @property
-    def p_directional(self) -> float:
-        """One p-value for "holds or does not hold" (Bonferroni over the two sides, on the
-        alpha scale): the cell's p-value for Benjamini-Hochberg."""
-        return min(1.0, 2.0 * min(self.p_holds, self.p_fails))
+    e_holds: float = 1.0  # e-values of the three statements (for e-BH across cells)
+    e_fails: float = 1.0
+    e_nodiff: float = 1.0
 
     @property
     def undecided(self) -> list:
@@ -230,12 +476,8 @@ class Decision:
 
 
 def _holm(p: Sequence[float]) -> np.ndarray:
-    """Holm's step-down adjusted p-values.
-
-    Written out (six lines) instead of ``statsmodels.stats.multitest.multipletests(method=
-    "holm")``, which gives the same values (tests/model/test_verdicts.py checks) but runs a full
-    ``gc.collect()`` on every call: 0.26 s per call measured here, against microseconds; the
-    A/A calibration adjusts tens of thousands of claims."""
+    """Holm's step-down adjusted p-values (the same values as statsmodels' ``multipletests(
+    method="holm")``, which runs a full garbage collection on every call)."""
     p = np.clip(np.asarray(p, dtype=float), 0.0, 1.0)
     m = p.size
     if m == 0:
@@ -248,155 +490,115 @@ def _holm(p: Sequence[float]) -> np.ndarray:
 
 
 def _req_better(r: Requirement) -> float:
-    ps = [c.p_better if c.n >= MIN_TRIALS else 1.0 for c in r.comparisons]
+    ps = [c.p_better for c in r.comparisons]
     if r.mode == "any":
         return min(1.0, len(ps) * min(ps))
     return max(ps)
 
 
-def decide(requirements: Sequence[Requirement], alpha: float = ALPHA) -> Decision:
-    """The claim's verdict from its requirements (see the module docstring)."""
+def _req_e(r: Requirement) -> float:
+    es = [c.e_better for c in r.comparisons]
+    return float(np.mean(es)) if r.mode == "any" else float(min(es))
+
+
+def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool = True) -> Decision:
+    """The claim's verdict from its requirements (see the module docstring). ``holm=False``
+    drops the adjustment of "does not hold" (a mutation for the calibration, never the rule)."""
     comps = [c for r in requirements for c in r.comparisons]
     if not comps:
-        return Decision(UNDECIDED_CLAIM, 1.0, 1.0, 1.0, {}, alpha)
-    ok = np.array([c.n >= MIN_TRIALS for c in comps])
-    worse = np.where(ok, _holm([c.p_worse for c in comps]), 1.0)
-    equiv = np.where(ok, _holm([c.p_equiv for c in comps]), 1.0)
+        return Decision(MISSING, 1.0, 1.0, 1.0, {}, alpha)
+    pw = np.array([c.p_worse for c in comps])
+    worse = _holm(pw) if holm else pw
     adj_w = {c.key: float(w) for c, w in zip(comps, worse)}
-    adj_e = {c.key: float(e) for c, e in zip(comps, equiv)}
     p_fails = float(worse.min())
     p_holds = max(_req_better(r) for r in requirements)
-    p_nodiff = 1.0
-    for r in requirements:
-        if _req_better(r) > alpha / 2:
-            p_nodiff = min(p_nodiff, max(adj_e[c.key] for c in r.comparisons))
+    p_nodiff = max(c.p_equiv for c in comps)
     settled = {}
     for r in requirements:
         m = len(r.comparisons) if r.mode == "any" else 1
         for c in r.comparisons:
-            if c.n >= MIN_TRIALS and c.p_better <= alpha / 2 / m:
-                settled[c.key] = BETTER
+            own = c.outcome
+            if is_better(own) and c.p_better <= alpha / 2 / m:
+                settled[c.key] = own
             elif adj_w[c.key] <= alpha / 2:
-                settled[c.key] = WORSE
-            elif adj_e[c.key] <= alpha:
-                settled[c.key] = EQUIVALENT
+                settled[c.key] = own if is_worse(own) else WORSE
+            elif within(own) and not is_better(own) and not is_worse(own):
+                settled[c.key] = own
+            elif is_better(own) or is_worse(own):
+                # better alone, but not after the claim's adjustment: the margin reading may remain
+                settled[c.key] = EQUIVALENT if c.p_equiv <= alpha else UNDECIDED
             else:
                 settled[c.key] = UNDECIDED
-    if p_fails <= alpha / 2:
+    e_holds = min(_req_e(r) for r in requirements)
+    e_fails = float(np.mean([c.e_worse for c in comps]))
+    e_nodiff = float(min(c.e_equiv for c in comps))
+    if any(c.n == 0 for c in comps):
+        verdict = MISSING
+    elif p_fails <= alpha / 2:
         verdict = FAILS
     elif p_holds <= alpha / 2:
-        verdict = HOLDS
+        verdict = HOLDS + (", by less than δ" if p_nodiff <= alpha else "")
     elif p_nodiff <= alpha:
         verdict = NO_DIFFERENCE
     else:
         verdict = UNDECIDED_CLAIM
-    return Decision(verdict, p_holds, p_fails, p_nodiff, settled, alpha)
+    return Decision(verdict, p_holds, p_fails, p_nodiff, settled, alpha, e_holds, e_fails, e_nodiff)
 
 
-def claim_p(decision: Decision) -> float:
-    """The p-value (alpha scale) behind a decided verdict (1 for undecided)."""
-    if decision.verdict in (HOLDS, FAILS):
-        return decision.p_directional
-    if decision.verdict == NO_DIFFERENCE:
-        return decision.p_nodiff
-    return 1.0
+def verdict_word(verdict: str) -> str:
+    """The verdict's kind: holds, does not hold, no difference larger than δ, undecided or
+    missing data (a finer wording such as "holds, by less than δ" keeps its first word)."""
+    return HOLDS if verdict.startswith(HOLDS) else verdict
 
 
 # ---------------------------------------------------------------------- across cells
 @dataclass(frozen=True)
 class FdrResult:
-    verdicts: list  # adjusted verdict per cell (demoted cells read undecided)
+    verdicts: list  # verdict per cell after e-BH (a verdict not kept reads undecided)
     decided: int  # decided cells after the adjustment
-    expected_wrong: float  # q x decided: Benjamini-Hochberg's bound on the expected false decisions
-
-
-def fdr_verdicts(decisions: Sequence[Decision], q: float = FDR_Q) -> FdrResult:
-    """Benjamini-Hochberg at ``q`` across cells, in two families: the directional verdicts
-    (holds / does not hold, p = :attr:`Decision.p_directional` of every cell) and the
-    equivalence verdicts (no difference, p = ``p_nodiff`` of every cell). A decided cell keeps
-    its verdict if its family's BH rejects it; otherwise it reads undecided. Each family's
-    false discovery rate is <= q, so the decided cells hold about q x decided wrong ones at most."""
-    if not decisions:
-        return FdrResult([], 0, 0.0)
-    from scipy.stats import false_discovery_control
-
-    dir_ok = false_discovery_control([d.p_directional for d in decisions], method="bh") <= q
-    eq_ok = false_discovery_control([min(1.0, d.p_nodiff) for d in decisions], method="bh") <= q
-    out = []
-    for d, a, b in zip(decisions, dir_ok, eq_ok):
-        if d.verdict in (HOLDS, FAILS) and a:
-            out.append(d.verdict)
-        elif d.verdict == NO_DIFFERENCE and b:
-            out.append(d.verdict)
-        else:
-            out.append(UNDECIDED_CLAIM)
-    decided = sum(v != UNDECIDED_CLAIM for v in out)
-    return FdrResult(out, decided, q * decided)
-
-
-# ---------------------------------------------------------------------- sequential looks
-SPENDINGS = ("obf", "pocock")
-
-
-@dataclass(frozen=True)
-class Schedule:
-    """Looks after ``looks[k]`` trials (increasing, fixed in advance); look k spends the share
-    ``shares[k]`` of alpha (they sum to 1)."""
-
-    looks: tuple
-    spending: str = "obf"
-
-    @classmethod
-    def doubling(cls, first: int, max_trials: int, spending: str = "obf") -> "Schedule":
-        """Looks at first, 2 first, 4 first, ... and max_trials last."""
-        if not (isinstance(first, int) and first >= MIN_TRIALS):
-            raise ValueError(f"decide.first_trials={first!r}: must be an integer >= {MIN_TRIALS}")
-        if not (isinstance(max_trials, int) and max_trials >= first):
-            raise ValueError(f"decide.max_trials={max_trials!r}: must be an integer >= the first look ({first})")
-        looks, n = [], first
-        while n < max_trials:
-            looks.append(n)
-            n *= 2
-        looks.append(max_trials)
-        return cls(tuple(looks), spending)
-
-    def __post_init__(self):
-        if self.spending not in SPENDINGS:
-            raise ValueError(f"decide.spending={self.spending!r}: allowed: {', '.join(SPENDINGS)}")
-        if not self.looks or any(b <= a for a, b in zip(self.looks, self.looks[1:])):
-            raise ValueError(f"looks={self.looks!r}: must be increasing")
+    statements: int  # the family's size: three statements per cell
+    q: float = FDR_Q
 
     @property
-    def shares(self) -> tuple:
-        k = len(self.looks)
-        if self.spending == "pocock":
-            return tuple([1.0 / k] * k)
-        from scipy.stats import norm
-
-        # Lan-DeMets O'Brien-Fleming-shaped spending f(t) = 2 - 2 Phi(z_{1-alpha/2} / sqrt(t))
-        # at the information fractions t = n_k / n_K, as shares of f(1) = alpha
-        z = norm.isf(ALPHA / 2)
-        t = np.asarray(self.looks, dtype=float) / self.looks[-1]
-        f = 2.0 * norm.sf(z / np.sqrt(t)) / ALPHA
-        f[-1] = 1.0
-        return tuple(np.diff(np.concatenate([[0.0], f])).tolist())
-
-    def look_of(self, n: int) -> Optional[int]:
-        """Index of the look at ``n`` trials (None if none is scheduled there)."""
-        return self.looks.index(n) if n in self.looks else None
+    def bound_text(self) -> str:
+        return (f"e-BH at q = {self.q:g} over one family of {self.statements} statements (holds, does not hold, "
+                f"no difference larger than δ, for each of {self.statements // 3} cells): the expected share of "
+                f"wrong verdicts among the {self.decided} kept is at most {self.q:g}, whatever the dependence "
+                "between cells")
 
 
-def sequential(c: Comparison, share: float, previous: Optional[Comparison] = None) -> Comparison:
-    """Comparison ``c`` of look k with its p-values turned into sequential ones:
-    ``min(previous sequential p, p_k / share_k)`` (capped at 1)."""
-    def p(name):
-        now = min(1.0, getattr(c, name) / share) if share > 0 else 1.0
-        return min(now, getattr(previous, name)) if previous is not None else now
+def ebh(e: Sequence[float], q: float = FDR_Q) -> np.ndarray:
+    """e-BH (Wang and Ramdas 2022): reject the k hypotheses with the largest e-values, k the
+    largest with ``e_(k) >= m / (q k)``. FDR <= q under any dependence between the e-values."""
+    e = np.asarray(e, dtype=float)
+    m = e.size
+    if m == 0:
+        return np.zeros(0, bool)
+    order = np.argsort(-e, kind="stable")
+    ok = e[order] >= m / (q * np.arange(1, m + 1))
+    k = int(np.max(np.nonzero(ok)[0]) + 1) if ok.any() else 0
+    out = np.zeros(m, bool)
+    out[order[:k]] = True
+    return out
 
-    return replace(c, p_better=p("p_better"), p_worse=p("p_worse"), p_equiv=p("p_equiv"))
+
+def ebh_verdicts(decisions: Sequence[Decision], q: float = FDR_Q) -> FdrResult:
+    """e-BH across cells: every cell contributes its three statements' e-values to one family;
+    a decided cell keeps its verdict if e-BH keeps the statement of that verdict."""
+    if not decisions:
+        return FdrResult([], 0, 0, q)
+    e = np.array([[d.e_holds, d.e_fails, d.e_nodiff] for d in decisions]).ravel()
+    kept = ebh(e, q).reshape(-1, 3)
+    out = []
+    for d, (h, f, nd) in zip(decisions, kept):
+        w = verdict_word(d.verdict)
+        keep = (w == HOLDS and h) or (w == FAILS and f) or (w == NO_DIFFERENCE and nd) or w == MISSING
+        out.append(d.verdict if keep else UNDECIDED_CLAIM)
+    decided = sum(verdict_word(v) in (HOLDS, FAILS, NO_DIFFERENCE) for v in out)
+    return FdrResult(out, decided, 3 * len(decisions), q)
 
 
-# ---------------------------------------------------------------------- calibration
+# ---------------------------------------------------------------------- calibration helpers
 def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """Exact binomial interval of k successes in n (statsmodels)."""
     from statsmodels.stats.proportion import proportion_confint

@@ -74,9 +74,9 @@ tune:                      # for a Hydra sweeper that minimises what bapp-run re
   objective: null          # null | entropy_auc | final_entropy | robots_lost | weighted (bapp.results.tune_objective)
   weight: 1.0              # weighted = entropy_auc + weight * (robots lost / robots deployed)
 
-report:                    # how the report and bapp-decide read a paired comparison (SPEC §13)
+report:                    # how the report, the atlas and bapp-decide read a paired comparison (docs/verdicts.md)
   margins:                 # practical margin δ per metric: differences smaller are "equivalent within δ"
-                           #   (docs/model.md "Practical margins"; bapp.verdicts.DEFAULT_MARGINS)
+                           #   (the one source of the report, the atlas and bapp-decide; docs/model.md "Practical margins")
     auc_entropy: 0.01      # mean normalised entropy over rounds: 1 % of the initial entropy, held all mission
     final_entropy: 0.01    # normalised entropy left at the end: 1 % of the initial entropy
     robots_lost: 1.0       # robots lost per trial: one robot
@@ -85,7 +85,6 @@ report:                    # how the report and bapp-decide read a paired compar
 decide:                    # bapp-decide: run trials in batches until every comparison is decided (bapp.figures.decide)
   max_trials: 400          # trials per configuration at most: the last look
   first_trials: null       # the first look; null = the preset's trials; looks double up to max_trials
-  spending: obf            # alpha spent per look: obf (O'Brien-Fleming-shaped, most at the last look) | pocock (equal)
   out: null                # folder of REPORT.md and verdicts.json; null = outputs/decide/<experiment>
 
 budget:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 import pandas as pd
@@ -50,7 +51,7 @@ TEAM_CLAIMS = {
 TEAM_TITLES = {"scaling": "15 robots reach 50 % entropy about 68 % sooner than 3",
                "budget": "15 x 7 is best under the fixed energy budget n·T = 105"}
 VERDICT_COLORS = {report.HOLDS: "#4daf4a", report.FAILS: "#e41a1c", report.NO_DIFFERENCE: "#377eb8",
-                  report.INCONCLUSIVE: "#d9d9d9"}
+                  report.INCONCLUSIVE: "#d9d9d9", engine.MISSING: "#ffffff"}
 #: the claims whose cells are adjusted together (Benjamini-Hochberg): those the engine decides
 #: from paired comparisons alone; the scaling claim's speed-up band is a bootstrap rule of its own
 FDR_CLAIMS = ("tid_fastest", "sig_safest", "bapp_beats_baselines", "budget")
@@ -116,7 +117,7 @@ def _with_prior_label(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def fig3_verdicts(df: pd.DataFrame, experiment: str = "atlas") -> list[CellVerdict]:
+def fig3_verdicts(df: pd.DataFrame, experiment: str = "atlas", margins: Optional[dict] = None) -> list[CellVerdict]:
     """Every fig3 claim in every (failure model, gamma, density, prior, lambda) cell."""
     require_columns(df, ["experiment", *FIG3_AXES], WHAT)
     sub = df[df["experiment"] == experiment]
@@ -132,13 +133,15 @@ def fig3_verdicts(df: pd.DataFrame, experiment: str = "atlas") -> list[CellVerdi
             summ[p] = per_trial(select_cell(cell, WHAT, planner=p), WHAT).set_index("trial")
         hashes = sorted(map(str, pd.unique(cell["config_hash"])))
         for key, (fn, metric, unit) in FIG3_CLAIMS.items():
-            claim = report.safe_claim(fn, cell, lethalities=(lam,), experiment=experiment, title=report.TITLES[key])
+            claim = report.safe_claim(fn, cell, lethalities=(lam,), experiment=experiment, title=report.TITLES[key],
+                                      margins=margins)
             res, n = _resolution(summ, key, metric)
             out.append(CellVerdict(key, setting, claim.verdict, res, unit, n, hashes, claim.decision))
     return out
 
 
-def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b")) -> list[CellVerdict]:
+def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b"),
+                  margins: Optional[dict] = None) -> list[CellVerdict]:
     """The Fig. 5a claim on ``experiments[0]`` and the Fig. 5b claim on ``experiments[1]``,
     per (failure model, gamma) cell; a missing experiment gives no cells."""
     out = []
@@ -151,7 +154,7 @@ def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b")) 
         for values, cell in sub.groupby(list(TEAM_AXES), sort=True):
             setting = dict(zip(TEAM_AXES, values))
             summ = {int(n): per_trial(g, WHAT).set_index("trial") for n, g in cell.groupby("n_robots")}
-            claim = report.safe_claim(fn, cell, experiment=experiment, title=report.TITLES[key])
+            claim = report.safe_claim(fn, cell, experiment=experiment, title=report.TITLES[key], margins=margins)
             res, n = _resolution(summ, key, metric)
             out.append(CellVerdict(key, setting, claim.verdict, res, unit, n,
                                    sorted(map(str, pd.unique(cell["config_hash"]))), claim.decision))
@@ -179,19 +182,20 @@ def decisive_shares(df: pd.DataFrame, experiment: str = "atlas", planners=("sig"
 
 
 def adjust(cells: list[CellVerdict], q: float = engine.FDR_Q) -> engine.FdrResult:
-    """Benjamini-Hochberg at ``q`` across the cells of :data:`FDR_CLAIMS` (sets each one's
-    ``adjusted`` verdict); returns the engine's result (decided cells, expected wrong ones)."""
+    """e-BH at ``q`` across the cells of :data:`FDR_CLAIMS`, one family (sets each one's
+    ``adjusted`` verdict); returns the engine's result."""
     sel = [c for c in cells if c.claim in FDR_CLAIMS and c.decision is not None]
-    r = engine.fdr_verdicts([c.decision for c in sel], q)
+    r = engine.ebh_verdicts([c.decision for c in sel], q)
     for c, a in zip(sel, r.verdicts):
         c.adjusted = a
     return r
 
 
-def atlas_verdicts(df: pd.DataFrame) -> list[CellVerdict]:
+def atlas_verdicts(df: pd.DataFrame, margins: Optional[dict] = None) -> list[CellVerdict]:
     if df is None or df.empty:
         raise MissingDataError(f"{WHAT}: no rows; run `make atlas`")
-    cells = fig3_verdicts(df) + team_verdicts(df)
+    margins = report.conf_margins() if margins is None else margins
+    cells = fig3_verdicts(df, margins=margins) + team_verdicts(df, margins=margins)
     adjust(cells)
     return cells
 
@@ -218,7 +222,7 @@ def _panel(ax, cells: list[CellVerdict], row_axes, col_axes, title):
     cols = sorted({key(c, col_axes) for c in cells}, key=str)
     for c in cells:
         i, j = rows.index(key(c, row_axes)), cols.index(key(c, col_axes))
-        ax.add_patch(mpatches.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor=VERDICT_COLORS[c.shown],
+        ax.add_patch(mpatches.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor=VERDICT_COLORS[engine.verdict_word(c.shown)],
                                         edgecolor="white", gid="cell"))
         text = "±" + (f"{c.resolution:.2g}" if math.isfinite(c.resolution) else "?")
         ax.text(j, i, text, ha="center", va="center", fontsize=6)
@@ -256,9 +260,9 @@ def build_atlas(verdicts: list[CellVerdict]):
     return fig
 
 
-def draw_atlas(df, out_path):
+def draw_atlas(df, out_path, margins: Optional[dict] = None):
     """Draw the atlas; returns (cell verdicts, alpha_decisive shares)."""
-    verdicts = atlas_verdicts(df)
+    verdicts = atlas_verdicts(df, margins)
     fig = build_atlas(verdicts)
     style.save(fig, out_path)
     return verdicts, decisive_shares(df)
@@ -276,7 +280,7 @@ def _decisive_lines(decisive: list[tuple]) -> list[str]:
     return lines
 
 
-def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = ()) -> list[str]:
+def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = (), margins: Optional[dict] = None) -> list[str]:
     """REPORT.md section "Where the claims hold": per claim, the settings where it holds; and,
     when the rows carry it, the share of deployments the modulation decided, per cell."""
     lines = [
@@ -288,26 +292,28 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = ()) -> l
         "paper leaves open. Each cell's verdict is the claim's own rule (above), applied to that cell's "
         "rows alone (SPEC §13: holds / does not hold / no difference larger than δ / undecided). "
         "*Resolution* is the largest half-width of the 95 % paired intervals behind the cell's verdict. "
+        f"Margins δ: {report.margins_text(margins)}. "
         "Across cells the decided verdicts of "
         + ", ".join(f"\"{TEAM_TITLES.get(k, report.TITLES[k])}\"" for k in FDR_CLAIMS)
-        + f" are adjusted together by Benjamini-Hochberg at q = {engine.FDR_Q:g} (directional and "
-        "equivalence verdicts each a family): a decided cell whose evidence does not survive reads "
-        "undecided. The figure shows the adjusted verdicts; the scaling claim's cells are unadjusted "
-        "(its speed-up band is a bootstrap rule, not a p-value).",
+        + f" are adjusted together by e-BH at q = {engine.FDR_Q:g}: each cell contributes the e-values of "
+        "its three statements (holds, does not hold, no difference larger than δ) to one family, and a "
+        "decided cell whose statement e-BH does not keep reads undecided. The figure shows the adjusted "
+        "verdicts; the scaling claim's cells are unadjusted (its speed-up band is a bootstrap rule).",
     ]
     fdr = [c for c in verdicts if c.claim in FDR_CLAIMS and c.adjusted]
     if fdr:
-        decided = sum(c.adjusted != report.INCONCLUSIVE for c in fdr)
-        raw = sum(c.verdict != report.INCONCLUSIVE for c in fdr)
-        lines += ["", f"Decided cells: {raw} of {len(fdr)} before the adjustment, {decided} after; expected "
-                  f"number of wrong decided cells at most about {engine.FDR_Q * decided:.2g} "
-                  f"(q × decided)."]
+        decided = sum(engine.verdict_word(c.adjusted) in (report.HOLDS, report.FAILS, report.NO_DIFFERENCE) for c in fdr)
+        raw = sum(engine.verdict_word(c.verdict) in (report.HOLDS, report.FAILS, report.NO_DIFFERENCE) for c in fdr)
+        lines += ["", f"Decided cells: {raw} of {len(fdr)} before the adjustment, {decided} after. Bound: the "
+                  f"expected share of wrong verdicts among the {decided} kept is at most {engine.FDR_Q:g} "
+                  f"(e-BH over {3 * len(fdr)} statements), whatever the dependence between cells (they share "
+                  "seeds and comparisons)."]
     for k in (*FIG3_CLAIMS, *TEAM_CLAIMS):
         cells = [v for v in verdicts if v.claim == k]
         if not cells:
             continue
         title = TEAM_TITLES.get(k, report.TITLES[k])
-        counts = {v: sum(c.shown == v for c in cells) for v in VERDICT_COLORS}
+        counts = {v: sum(engine.verdict_word(c.shown) == v for c in cells) for v in VERDICT_COLORS}
         res = np.array([c.resolution for c in cells if math.isfinite(c.resolution)])
         lines += ["", f"### {title}", "",
                   f"{counts[report.HOLDS]} of {len(cells)} cells hold, {counts[report.FAILS]} do not hold, "
@@ -318,7 +324,7 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = ()) -> l
                   + (f"median ±{np.median(res):.3g}, range ±{res.min():.3g} to ±{res.max():.3g}" if res.size else "n/a")
                   + f"; fewest paired trials in a comparison: {min(c.trials for c in cells)}.", ""]
         for verdict in (report.HOLDS, report.FAILS, report.NO_DIFFERENCE):
-            sel = [c for c in cells if c.shown == verdict]
+            sel = [c for c in cells if engine.verdict_word(c.shown) == verdict]
             lines.append(f"- **{verdict}**: " + ("none" if not sel else "; ".join(
                 f"{_fmt_setting(c.setting)} (±{c.resolution:.2g})" for c in sel)))
         demoted = [c for c in cells if c.adjusted and c.adjusted != c.verdict]
@@ -333,6 +339,6 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = ()) -> l
 
 
 @register_figure("atlas", presets=PRESETS, columns=("failure_model", "prior", "density", "explorer_malfunction"),
-                 section=lambda result, ctx: report_section(*result), on_demand=True)
+                 section=lambda result, ctx: report_section(*result, margins=ctx.margins), on_demand=True)
 def _figure(ctx: Context):
-    return draw_atlas(ctx.df, ctx.out / "atlas.png")
+    return draw_atlas(ctx.df, ctx.out / "atlas.png", ctx.margins)

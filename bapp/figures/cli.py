@@ -178,10 +178,8 @@ def _main(argv=None) -> int:
     if unknown:
         ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
     try:  # report.margins.<metric>=<value> among the overrides: the report's margins too (SPEC 13)
-        from bapp.verdicts import check_margins
-
-        margins = check_margins({o.split("=", 1)[0][len("report.margins."):]: _number(o.split("=", 1)[1])
-                                 for o in args.overrides if o.startswith("report.margins.") and "=" in o})
+        margins = report.conf_margins({o.split("=", 1)[0][len("report.margins."):]: _number(o.split("=", 1)[1])
+                                       for o in args.overrides if o.startswith("report.margins.") and "=" in o})
     except ValueError as exc:
         print(f"bapp-figures: error: {exc}", file=sys.stderr)
         return 2
@@ -224,7 +222,7 @@ def _main(argv=None) -> int:
 
         shown = [c for c in report.CONFIG_KEYS if c in CONFIG_COLUMNS]  # the report's config tables
         df = attach_config(df, results, list(dict.fromkeys([*(c for f in chosen for c in f.columns), *shown])))
-    ctx = Context(out=out, df=df, quick=args.quick, seed=args.seed)
+    ctx = Context(out=out, df=df, quick=args.quick, seed=args.seed, margins=margins)
     failures, drawn = [], {}
     for f in chosen:
         t = time.time()
@@ -257,7 +255,7 @@ def _main(argv=None) -> int:
                                      df if "fig5_long" in only else None, margins=margins) if paper else []
         if paper:
             extra = report.changes_section(claims, df) + extra
-        report.write_report(out / "REPORT.md", claims, extra)
+        report.write_report(out / "REPORT.md", claims, extra, margins=margins)
         _log(f"wrote {out / 'REPORT.md'}")
     _log(f"all done in {time.time() - t0:.1f} s -> {out}")
     return 1 if failures else 0

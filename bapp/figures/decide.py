@@ -7,10 +7,11 @@
 It takes the overrides of ``bapp-run`` (launchers included). Each batch goes through the runner,
 so trial i stays trial i and finished trials are reused: under Hydra's basic launcher through
 :func:`bapp.runner.run` in this process, under any other (SLURM, Ray, joblib) through
-``python -m bapp.cli -m ...`` with that launcher. Looks are fixed in advance (:class:`bapp.verdicts.Schedule`):
-the preset's trials (or ``decide.first_trials``), doubling up to ``decide.max_trials``. After
-each look it recomputes every claim's comparisons with sequential p-values (alpha spending,
-``decide.spending``), freezes those that are decided, and runs the next look only for the
+``python -m bapp.cli -m ...`` with that launcher. Looks (:class:`bapp.verdicts.Schedule`): the
+preset's trials (or ``decide.first_trials``), doubling up to ``decide.max_trials``. After each
+look it recomputes every claim's comparisons with the engine's anytime-valid tests (tests by
+betting, :mod:`bapp.verdicts`: their error rates hold at any look and under a later, larger
+``decide.max_trials``), freezes those that are decided, and runs the next look only for the
 configurations an undecided comparison needs. It stops when none is undecided or at the last
 look, and writes ``REPORT.md`` and ``verdicts.json`` to ``decide.out`` (default
 ``outputs/decide/<experiment>``). Run again, it finds every trial on disk and computes nothing.
@@ -106,12 +107,7 @@ def plan(argv: list[str]) -> Plan:
         margins = verdicts.check_margins(resolved.get("report", {}).get("margins", {}) or {})
         first = dec.get("first_trials")
         first = jobs[0].trials if first is None else first
-        if isinstance(first, bool) or not isinstance(first, int):
-            raise ValueError(f"decide.first_trials={first!r}: must be null or an integer >= {verdicts.MIN_TRIALS}")
-        max_trials = dec.get("max_trials")
-        if isinstance(max_trials, bool):
-            raise ValueError(f"decide.max_trials={max_trials!r}: must be an integer >= the first look ({first})")
-        schedule = verdicts.Schedule.doubling(first, max_trials, dec.get("spending", "obf"))
+        schedule = verdicts.Schedule.doubling(first, dec.get("max_trials"))
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     out = Path(dec.get("out") or f"outputs/decide/{exps[-1]}").expanduser()
@@ -242,18 +238,15 @@ def _select(df, setting: dict):
 
 
 # ---------------------------------------------------------------------- one look
-def update(cell: ClaimCell, claim, share: float) -> None:
-    """Fold the claim measured at this look into the cell's sequential state."""
+def update(cell: ClaimCell, claim) -> None:
+    """Fold the claim measured at this look into the cell's state: a decided comparison stays as
+    it was at the look that decided it (its tests stop there, so its wealth is an e-value); the
+    others are the engine's anytime-valid comparisons on every trial so far."""
     from bapp import verdicts
 
     reqs = []
     for r in claim.requirements:
-        comps = []
-        for c in r.comparisons:
-            if c.key in cell.decided:
-                comps.append(cell.frozen[c.key])
-            else:
-                comps.append(verdicts.sequential(c, share, cell.frozen.get(c.key)))
+        comps = [cell.frozen[c.key] if c.key in cell.decided else c for c in r.comparisons]
         reqs.append(verdicts.Requirement(r.label, tuple(comps), r.mode))
     decision = verdicts.decide(reqs)
     cell.unmeasured = {c.key for r in claim.requirements for c in r.comparisons
@@ -261,7 +254,7 @@ def update(cell: ClaimCell, claim, share: float) -> None:
     for r in reqs:
         for c in r.comparisons:
             cell.frozen[c.key] = c
-            if c.key not in cell.decided and decision.settled.get(c.key) != verdicts.UNDECIDED:
+            if c.key not in cell.decided and c.n > 0 and decision.settled.get(c.key) != verdicts.UNDECIDED:
                 cell.decided[c.key] = decision.settled[c.key]
     cell.requirements = reqs
     cell.decision = decision
@@ -353,6 +346,9 @@ def load_rows(results_dir, jobs, n_of: dict, experiment: str, cache: dict | None
 
 
 # ---------------------------------------------------------------------- the command
+#: the on-disk format of verdicts.json: 2 = anytime-valid tests by betting (1: t-tests with alpha
+#: spending, whose files are not reused)
+FORMAT = 2
 #: the modules whose code turns rows into verdicts (paths under the package): a finished report
 #: is reused only when none of them changed since it was written (see :func:`fingerprint`)
 VERDICT_CODE = ("verdicts.py", "stats.py", "figures/decide.py", "figures/report.py", "figures/stats.py",
@@ -361,7 +357,7 @@ VERDICT_CODE = ("verdicts.py", "stats.py", "figures/decide.py", "figures/report.
 
 def fingerprint(p: Plan) -> str:
     """What a finished report depends on besides the rows: the configurations (their hashes carry
-    the model version and every mission key), the looks and their alpha shares, the margins,
+    the model version and every mission key), the looks, the format, the margins,
     and the code of :data:`VERDICT_CODE`. Trials 0..n-1 of a configuration are the same rows
     whenever they are computed, so with this unchanged and the trials on disk the looks would
     decide the same again."""
@@ -374,8 +370,8 @@ def fingerprint(p: Plan) -> str:
     for rel in VERDICT_CODE:
         h.update(rel.encode() + b"\0" + (root / rel).read_bytes())
     h.update(json.dumps({"experiment": p.experiment, "configs": sorted(j.config_hash for j in p.jobs),
-                         "looks": list(p.schedule.looks), "shares": [float(x) for x in p.schedule.shares],
-                         "spending": p.schedule.spending, "margins": {k: float(v) for k, v in p.margins.items()}},
+                         "looks": list(p.schedule.looks), "format": FORMAT,
+                         "margins": {k: float(v) for k, v in p.margins.items()}},
                         sort_keys=True).encode())
     return h.hexdigest()
 
@@ -388,6 +384,10 @@ def finished(p: Plan) -> Optional[dict]:
     try:
         doc = json.loads((p.out / "verdicts.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
+        return None
+    if isinstance(doc, dict) and doc.get("format") != FORMAT:
+        _log(f"{p.out / 'verdicts.json'}: written by an older verdict engine (t-tests with alpha spending), "
+             "not reused; the verdicts are recomputed from the trials on disk")
         return None
     if not isinstance(doc, dict) or doc.get("complete") is not True or doc.get("fingerprint") != fingerprint(p):
         return None
@@ -420,10 +420,9 @@ def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) ->
     n_of = {h: 0 for h in jobs}
     active = set(jobs)
     cells: Optional[list[ClaimCell]] = None
-    shares = p.schedule.shares
     looks_done = 0
     cache: dict = {}  # the part files read at an earlier look (they never change): read once
-    for k, (n, share) in enumerate(zip(p.schedule.looks, shares)):
+    for k, n in enumerate(p.schedule.looks):
         code = run([jobs[h] for h in sorted(active)], n, p.results_dir)
         if code:
             raise SystemExit(code)
@@ -436,7 +435,7 @@ def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) ->
             claim = cell.evaluate(df)
             if k == 0:
                 cell.fixed = claim
-            update(cell, claim, share)
+            update(cell, claim)
         looks_done = k + 1
         left, total, unmeasured = undecided_count(cells)
         active = needed(cells)
@@ -460,7 +459,7 @@ def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -
 
     fdr = None
     if p.experiment in CELL_AXES and p.experiment != "atlas_fig5a":
-        fdr = verdicts.fdr_verdicts([c.decision for c in cells])
+        fdr = verdicts.ebh_verdicts([c.decision for c in cells])
     entries = []
     for i, c in enumerate(cells):
         hashes = sorted({c.hash_of(x.key, lab) for r in c.requirements for x in r.comparisons
@@ -469,13 +468,12 @@ def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -
         for r in c.requirements:
             for x in r.comparisons:
                 lo, hi = x.ci
-                tlo, thi = x.tost_ci
                 comps.append({"key": x.key, "metric": x.metric, "n": x.n, "estimate": _f(x.mean),
-                              "interval95": [_f(lo), _f(hi)], "interval90": [_f(tlo), _f(thi)],
-                              "margin": _f(x.margin), "p_better": _f(x.p_better), "p_worse": _f(x.p_worse),
-                              "p_equivalent": _f(x.p_equiv), "outcome": c.decided.get(x.key, verdicts.UNDECIDED),
-                              "measurable": x.key not in c.unmeasured,
-                              "half_width": _f(x.half_width), "mde80": _f(x.mde80)})
+                              "confidence_sequence95": [_f(lo), _f(hi)], "margin": _f(x.margin),
+                              "bound": _f(x.bound), "p_better": _f(x.p_better), "p_worse": _f(x.p_worse),
+                              "p_equivalent": _f(x.p_equiv),
+                              "outcome": c.decided.get(x.key, verdicts.MISSING if x.n == 0 else verdicts.UNDECIDED),
+                              "measurable": x.key not in c.unmeasured})
         verdict = c.decision.verdict
         if c.claim == "scaling":  # the speed-up band is read on the last look's rows (report.claim_scaling)
             verdict = _scaling_verdict(c)
@@ -485,19 +483,19 @@ def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -
             "verdict_adjusted": fdr.verdicts[i] if fdr is not None else None,
             "trials": {h: n_of[h] for h in hashes}, "comparisons": comps,
         })
-    return {"experiment": p.experiment, "looks": list(p.schedule.looks), "spending": p.schedule.spending,
-            "shares": list(p.schedule.shares), "margins": dict(verdicts.DEFAULT_MARGINS, **p.margins),
+    return {"format": FORMAT, "experiment": p.experiment, "looks": list(p.schedule.looks),
+            "margins": dict(verdicts.DEFAULT_MARGINS, **p.margins), "guarantee": verdicts.GUARANTEE,
             "looks_run": looks_done, "complete": complete, "seconds": round(seconds, 1),
             "trials_total": int(sum(n_of.values())), "configurations": len(n_of),
             "trials_of": {h: int(n) for h, n in sorted(n_of.items())}, "fingerprint": fingerprint(p),
-            "expected_wrong_decided": fdr.expected_wrong if fdr is not None else None,
+            "fdr_bound": fdr.bound_text if fdr is not None else None,
             "entries": entries}
 
 
 def _scaling_verdict(c: ClaimCell) -> str:
     from bapp import verdicts
 
-    if c.decision.verdict == verdicts.FAILS or c.decision.verdict == verdicts.NO_DIFFERENCE:
+    if c.decision.verdict in (verdicts.FAILS, verdicts.NO_DIFFERENCE, verdicts.MISSING):
         return c.decision.verdict
     v = c.last.verdict
     return v if v in (verdicts.HOLDS, verdicts.FAILS) else verdicts.UNDECIDED_CLAIM
@@ -524,27 +522,26 @@ def write(p: Plan, doc: dict, cells, quiet: bool = False) -> None:
 
 def render(doc: dict, calibration: Optional[dict] = None) -> str:
     """The decided report of one experiment."""
-    from bapp.figures.report import TITLES, _table
+    from bapp.figures.report import TITLES, _table, margins_text
     from bapp.figures.atlas import TEAM_TITLES
 
     titles = {k: TEAM_TITLES.get(k, TITLES[k]) for k in TITLES if "{" not in TITLES[k] or k in TEAM_TITLES}
     lines = [f"# Decided verdicts: {doc['experiment']}", "",
              "Generated by `bapp-decide`; a separate, labelled report: the paper presets and `make figures` "
              "keep their 25 trials. Each comparison ran until it was better, worse or equivalent within δ, "
-             f"or until {doc['looks'][-1]} trials per configuration. Looks at {', '.join(map(str, doc['looks']))} "
-             f"trials, alpha spent per look ({doc['spending']}): "
-             + ", ".join(f"{s:.3g}" for s in doc["shares"])
-             + " (sequential p-value = min over looks of p / share; Bonferroni-split group-sequential design, "
-             "docs/model.md). Margins δ: " + ", ".join(f"{k} {v:g}" for k, v in doc["margins"].items())
-             + " (rounds_to_half: a share of the rounds run).", "",
+             f"or until {doc['looks'][-1]} trials per configuration; looks at {', '.join(map(str, doc['looks']))} "
+             "trials. The comparisons are sequential tests by betting on the paired differences in their "
+             "known range (docs/verdicts.md), valid at every look and under a later, larger "
+             "`decide.max_trials`. Margins δ (`report.margins`): " + margins_text(doc["margins"]) + ".", "",
+             "Guarantee: " + doc.get("guarantee", ""), "",
              ("" if doc.get("complete", True) else f"**In progress (or interrupted): {doc['looks_run']} of "
               f"{len(doc['looks'])} looks run; undecided comparisons may still be decided by the next looks.** ")
              + f"Looks run: {doc['looks_run']}; trials computed or reused: {doc['trials_total']} over "
              f"{doc['configurations']} configurations; time {doc['seconds']:.0f} s.", ""]
     cal = calibration if calibration is not None else _calibration()
-    adj = doc.get("expected_wrong_decided") is not None
-    head = ["claim", "cell", "verdict at the preset's trials (fixed rule)", "decided verdict"]
-    head += ["after Benjamini-Hochberg"] if adj else []
+    adj = doc.get("fdr_bound") is not None
+    head = ["claim", "cell", "verdict at the first look (the report's fixed rule)", "decided verdict"]
+    head += ["after e-BH across cells"] if adj else []
     head += ["trials per configuration"]
     rows = []
     for e in doc["entries"]:
@@ -559,23 +556,24 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
     if blind:
         lines += ["", f"Not measurable: {len(blind)} comparison(s) ({', '.join(sorted(set(blind))[:6])}"
                   + (", …" if len(set(blind)) > 6 else "") + ") had no paired trial with the metric at the "
-                  "trials run (a level no trial reached), so no further trials were run for them; they stay "
-                  "undecided. A longer run (more rounds) is what would measure them, not more trials."]
+                  "trials run, so no further trials were run for them; they read missing data."]
     if adj:
-        decided = sum(e["verdict_adjusted"] != "undecided" for e in doc["entries"])
-        lines += ["", f"Decided cells after Benjamini-Hochberg (q = 0.05): {decided} of {len(doc['entries'])}; "
-                  f"expected number of wrong decided cells at most about {doc['expected_wrong_decided']:.2g}."]
+        decided = sum(str(e["verdict_adjusted"]).startswith(("holds", "does not hold", "no difference"))
+                      for e in doc["entries"])
+        lines += ["", f"Decided cells after e-BH: {decided} of {len(doc['entries'])}. {doc['fdr_bound']}."]
     if len(doc["entries"]) <= 8:
         for e in doc["entries"]:
             lines += ["", f"### {titles.get(e['claim'], e['claim'])}: **{e['verdict']}**", ""]
             crow = []
             for c in e["comparisons"]:
-                lo, hi = c["interval95"]
-                crow.append([c["key"], _g(c["estimate"]) + f" [{_g(lo)}, {_g(hi)}]", f"±{_g(c['margin'])}",
-                             str(c["n"]), f"{_g(c['p_better'])} / {_g(c['p_worse'])} / {_g(c['p_equivalent'])}",
+                lo, hi = c["confidence_sequence95"]
+                crow.append([c["key"], _g(c["estimate"]) + f" [{_g(lo)}, {_g(hi)}]",
+                             f"±{_g(c['margin'])} (range ±{_g(c['bound'])})", str(c["n"]),
+                             f"{_g(c['p_better'])} / {_g(c['p_worse'])} / {_g(c['p_equivalent'])}",
                              c["outcome"] if c.get("measurable", True) else f"{c['outcome']}: not measurable"])
-            lines += _table(crow, ["comparison (advantage of the claimed winner)", "estimate [95 % t CI]", "margin δ",
-                                   "paired trials", "sequential p: better / worse / equivalent", "outcome"])
+            lines += _table(crow, ["comparison (advantage of the claimed winner)", "estimate [95 % confidence sequence]",
+                                   "margin δ (range)", "paired trials",
+                                   "anytime p: better / worse / equivalent", "outcome"])
     lines += ["", "## How often these verdicts are wrong", ""] + calibration_lines(cal)
     return "\n".join(lines).rstrip() + "\n"
 
@@ -584,30 +582,31 @@ def _g(x) -> str:
     return "n/a" if x is None else f"{x:.3g}"
 
 
-CALIBRATION_FILE = Path("outputs/calibration/aa.json")
+CALIBRATION_FILE = Path("outputs/calibration/verdicts.json")
 
 
 def _calibration() -> Optional[dict]:
     try:
-        return json.loads(CALIBRATION_FILE.read_text())
+        doc = json.loads(CALIBRATION_FILE.read_text())
     except (OSError, ValueError):
         return None
+    return doc if isinstance(doc, dict) and doc.get("format") == FORMAT else None
 
 
 def calibration_lines(cal: Optional[dict]) -> list[str]:
     if not cal:
-        return ["Not measured here: `make calibrate` (or `make bench`) runs the A/A calibration "
-                "(benchmarks/calibration.py) and writes outputs/calibration/aa.json, which this section reads."]
-    lines = [f"A/A calibration: {cal['cells']} null cells, every planner label the same planner "
-             f"({cal['planner']}) on independent seeds; {cal['setting']}. Share of claims that read "
-             "\"holds\" or \"does not hold\" (both wrong here), with its 95 % Clopper-Pearson interval; "
-             "target at most 5 %.", ""]
-    rows = [[r["claim"], r["rule"], f"{r['false']} of {r['cells']}", f"{100 * r['rate']:.1f} % "
-             f"[{100 * r['low']:.1f}, {100 * r['high']:.1f}]", f"{r.get('mean_trials', float('nan')):.0f}"]
-            for r in cal["rows"]]
+        return ["Not measured here: `make calibrate` (benchmarks/calibration.py) measures the false-verdict "
+                "rates on null families built from bapp's own paired differences and synthetic ones, and writes "
+                f"{CALIBRATION_FILE}, which this section reads."]
     from bapp.figures.report import _table
 
-    return lines + _table(rows, ["claim", "rule", "false verdicts", "rate [95 % CI]", "mean trials per configuration"])
+    lines = [f"`make calibrate`: {cal['reps']} runs per family and rule; a rule fails a row when its count of "
+             f"false verdicts exceeds the pass threshold (set so that a true rate of 1.5 x nominal fails with "
+             f"probability >= 0.95). Overall: **{'pass' if cal['passed'] else 'FAIL'}**.", ""]
+    rows = [[r["family"], r["rule"], r["error"], f"{r['count']} of {r['reps']}",
+             f"{100 * r['rate']:.2f} % [{100 * r['low']:.2f}, {100 * r['high']:.2f}]",
+             f"{100 * r['nominal']:.1f} %", "pass" if r["passed"] else "FAIL"] for r in cal["rows"]]
+    return lines + _table(rows, ["family", "rule", "false verdict", "count", "rate [95 % CI]", "nominal", ""])
 
 
 def main(argv=None) -> int:

@@ -32,6 +32,7 @@ class Context:
     df: Any = None  # the rows of every needed preset (pandas.DataFrame), or None
     quick: bool = False
     seed: int = 0
+    margins: Any = None  # the practical margins (report.margins of conf/, overrides applied)
 
 
 @dataclass(frozen=True)

@@ -101,6 +101,8 @@ def _summaries(df, what, cells: dict) -> tuple[dict, dict]:
     for key, values in cells.items():
         cell = select_cell(df, what, **values)
         out[key] = per_trial(cell, what).set_index("trial")
+        if "n_robots" in cell.columns:  # robots deployed per round: the range of robots lost
+            out[key]["n_robots"] = int(cell["n_robots"].max())
         cfg[key] = cell_config(cell, CONFIG_KEYS)
         cfg[key]["rounds"] = int(out[key]["rounds"].max())
     return out, cfg
@@ -141,19 +143,39 @@ def _rounds(summ: dict) -> float:
     return float(max(s["rounds"].max() for s in summ.values()))
 
 
+def _restricted(frame, metric: str, rounds: float):
+    """The metric per trial, rounds to 50 % entropy restricted to the rounds run: a trial that
+    never reaches 50 % counts the rounds run (censored there, never dropped), so the paired
+    difference compares restricted mean times to the event at that horizon."""
+    x = frame[metric]
+    if metric == "rounds_to_half":
+        x = x.fillna(float(rounds)).clip(upper=float(rounds))
+    return x
+
+
 def advantage(summ, a, b, metric, lower_is_better: bool = True) -> np.ndarray:
     """Per-trial paired advantage of ``a`` over ``b`` on ``metric`` (trials both have, in trial
-    order): ``b - a`` for a lower-is-better metric."""
-    x, y = summ[a][metric], summ[b][metric]
+    order): ``b - a`` for a lower-is-better metric. Rounds to 50 % entropy are restricted to the
+    rounds run (:func:`_restricted`)."""
+    rounds = _rounds(summ)
+    x, y = _restricted(summ[a], metric, rounds), _restricted(summ[b], metric, rounds)
     trials = sorted(set(x.index) & set(y.index))
     d = y.loc[trials].to_numpy(float) - x.loc[trials].to_numpy(float)
     return d if lower_is_better else -d
 
 
+def _robots(summ) -> float:
+    return float(max(s["n_robots"].max() if "n_robots" in s.columns else 1 for s in summ.values()))
+
+
 def comparison(summ, a, b, metric, *, key: str, margins=None, lower_is_better: bool = True) -> verdicts.Comparison:
-    """The engine's comparison of ``a`` against ``b`` on ``metric`` with the metric's margin."""
-    delta = verdicts.margin_for(metric, margins, _rounds(summ))
-    return verdicts.compare(advantage(summ, a, b, metric, lower_is_better), delta, key=key, metric=metric)
+    """The engine's comparison of ``a`` against ``b`` on ``metric`` with the metric's margin
+    and range (robots lost: at most the robots deployed per round times the rounds run)."""
+    rounds = _rounds(summ)
+    delta = verdicts.margin_for(metric, margins, rounds)
+    bound = verdicts.bound_for(metric, rounds=rounds, robots=_robots(summ))
+    return verdicts.compare(advantage(summ, a, b, metric, lower_is_better), delta, key=key, metric=metric,
+                            bound=bound)
 
 
 def decide_claim(requirements) -> verdicts.Decision:
@@ -167,19 +189,20 @@ def _g(x: float) -> str:
 
 
 def comparison_cells(c: verdicts.Comparison, outcome: str) -> list[str]:
-    """Table cells of one comparison: estimate [95 % t CI], 90 % CI against ±δ, resolution,
-    outcome (as the claim reads it)."""
+    """Table cells of one comparison: estimate [95 % confidence sequence] (n), margin and
+    range, outcome (as the claim reads it)."""
     lo, hi = c.ci
-    tlo, thi = c.tost_ci
     est = f"{_g(c.mean)} [{_g(lo)}, {_g(hi)}] (n={c.n})" if c.n else "n/a"
-    res = f"±{_g(c.half_width)} / {_g(c.mde80)}" if c.n >= 2 else "n/a"
-    if outcome == verdicts.UNDECIDED and c.n < verdicts.MIN_TRIALS:
-        outcome = f"undecided: too few paired trials (n = {c.n})"
-    return [est, f"[{_g(tlo)}, {_g(thi)}] vs ±{_g(c.margin)}", res, outcome]
+    if c.n == 0:
+        outcome = verdicts.MISSING
+    return [est, f"±{_g(c.margin)} (range ±{_g(c.bound)})", outcome]
 
 
 def _side(outcome: str, a_label: str) -> str:
-    return {verdicts.BETTER: f"{a_label} better", verdicts.WORSE: f"{a_label} worse"}.get(outcome, outcome)
+    for word in (verdicts.BETTER, verdicts.WORSE):
+        if outcome.startswith(word):
+            return f"{a_label} {outcome}"
+    return outcome
 
 
 @dataclass(frozen=True)
@@ -252,8 +275,8 @@ def undecided(d: Estimate) -> str:
     return f"no difference larger than {d.bound:.3g}"
 
 
-DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % t CI]", "90 % CI vs ±δ (TOST)",
-               "resolution: CI half-width / MDE₈₀", "outcome"]
+DIFF_HEADER = ["paired difference (per trial)", "metric", "mean [95 % confidence sequence]", "margin δ (range)",
+               "outcome"]
 
 
 # ---------------------------------------------------------------------- Fig. 3 claims
@@ -385,8 +408,8 @@ def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3", ma
 
 #: the part of every measured claim's rule that the engine (bapp.verdicts) fixes
 RULE_TAIL = ("does not hold if any comparison is worse after Holm over the claim's comparisons; "
-             "no difference larger than δ if a comparison it needs is equivalent within δ (TOST, Holm) "
-             "and none is worse; undecided otherwise (SPEC §13).")
+             "no difference larger than δ if every comparison it needs is within δ and none is worse; "
+             "undecided otherwise; missing data if a comparison has no paired trial.")
 
 
 # ---------------------------------------------------------------------- Fig. 4 claim
@@ -488,7 +511,8 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         + (f"{100 * sp.half_width:.3g} points" if math.isfinite(sp.half_width) else "n/a"),
         f"- per trial: rounds to 50 % entropy n = {large}: {t_interval(r_large).fmt()}, "
         f"n = {small}: {t_interval(r_small).fmt()}; paired difference ({small}) − ({large}): {d.fmt()}, resolution {resolution(d)} "
-        f"(trials that never reached 50 % are left out: n = {large}: {never[large]}, n = {small}: {never[small]})",
+        f"(trials that never reached 50 % are left out of these means: n = {large}: {never[large]}, n = {small}: {never[small]}; "
+        "the paired comparison below counts them at the rounds run)",
     ]
     if not (math.isfinite(rs) and math.isfinite(rf)):
         finals = [float(np.nanmean(curves[n][1], axis=0)[-1]) for n in (small, large)]
@@ -521,7 +545,8 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
     decision = decide_claim(reqs)
     body.append(f"- paired rounds to 50 % entropy, ({small}) − ({large}): "
                 + " | ".join(comparison_cells(comp, _side(decision.settled[key], f"n = {large}")))
-                + " (estimate [95 % t CI] | 90 % CI vs ±δ | resolution | outcome)")
+                + " (estimate [95 % confidence sequence] | margin (range) | outcome; a trial that never reaches "
+                "50 % counts the rounds run: restricted mean time to 50 % at that horizon)")
     if sp.n == 0 or not math.isfinite(sp.low):
         verdict = INCONCLUSIVE
     elif sp.high < SPEEDUP_PAPER - SPEEDUP_TOL or sp.low > SPEEDUP_PAPER + SPEEDUP_TOL or sp.high <= 0:
@@ -543,7 +568,7 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         f"(absolute) of {SPEEDUP_PAPER:.0%}; does not hold if the CI lies entirely outside "
         f"[{SPEEDUP_PAPER - SPEEDUP_TOL:.0%}, {SPEEDUP_PAPER + SPEEDUP_TOL:.0%}] or at or below 0, or if the "
         f"paired rounds to 50 % show the {large}-robot team slower; no difference larger than δ if those "
-        "paired rounds are equivalent within δ (TOST); undecided otherwise.",
+        "paired rounds (restricted to the rounds run) are equivalent within δ; undecided otherwise.",
         body,
         ["fig5.png" if experiment == "fig5a" else f"{experiment.replace('fig5a', 'fig5')}.png"],
         list(cfg.values()),
@@ -599,6 +624,20 @@ def _fmt_value(v) -> str:
     return f"`{v}`" if isinstance(v, str) and v else str(v)
 
 
+def conf_margins(overrides: dict | None = None) -> dict:
+    """The practical margins: ``report.margins`` of conf/config.yaml (the one source the report,
+    the atlas and ``bapp-decide`` read), with ``overrides`` on top; checked
+    (:func:`bapp.verdicts.check_margins`)."""
+    from importlib.resources import files
+
+    from omegaconf import OmegaConf
+
+    base = OmegaConf.to_container(OmegaConf.load(str(files("conf") / "config.yaml")), resolve=False)
+    m = dict((base.get("report") or {}).get("margins") or {})
+    m.update(overrides or {})
+    return verdicts.check_margins(m)
+
+
 def margins_text(margins=None) -> str:
     """The margins in words, e.g. for the report's header."""
     m = dict(verdicts.DEFAULT_MARGINS, **(margins or {}))
@@ -609,38 +648,40 @@ def margins_text(margins=None) -> str:
     return ", ".join(parts)
 
 
-def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reproduction report") -> str:
+def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reproduction report",
+           margins: Optional[dict] = None) -> str:
     lines = [
         f"# {title}",
         "",
         "Generated by `bapp-figures` from the result rows; do not edit by hand.",
         "",
         "Intervals: per-configuration means carry a 95 % Student-t interval over trials. A paired "
-        "comparison (same trial index = same hazard map) of A against B on one metric reads *better* "
-        "or *worse* when the 95 % t interval of the per-trial differences excludes 0 on that side, "
-        "*equivalent within δ* when the 90 % interval lies inside (−δ, δ) (the two one-sided tests, "
-        "TOST), and *undecided* otherwise; δ is the metric's practical margin (`report.margins`, "
-        f"docs/model.md): {margins_text()}. Fewer than {verdicts.MIN_TRIALS} paired trials never decide. "
-        "A claim **holds** when every comparison it needs is better (intersection-union test: each at "
-        "2.5 % one-sided, no adjustment needed), **does not hold** when one is worse after Holm's "
-        "adjustment over the claim's comparisons (2.5 %), reads **no difference larger than δ** (the "
-        "claim as stated is refuted) when a comparison it needs is equivalent within δ after Holm (5 %) "
-        "and none is worse, and is **undecided** otherwise. When nothing differs, false \"holds\" and "
-        "false \"does not hold\" are each at most 2.5 %, together at most 5 % (SPEC §13; measured in "
-        "`make bench`, section \"How often these verdicts are wrong\" of the decided report). Ratios "
-        f"(the Fig. 5a speed-up) carry a 95 % percentile bootstrap interval ({BOOTSTRAP_RESAMPLES} resamples, "
-        f"`numpy.random.default_rng({BOOTSTRAP_SEED})`).",
+        "comparison (same trial index = same hazard map) of A against B on one metric is a set of "
+        "sequential tests by betting on the per-trial differences, which lie in a known range (the "
+        "metric's: entropies in [−1, 1], robots lost within ± the robots a mission can lose, rounds "
+        "within ± the rounds run): *better* or *worse* when the test that the mean difference is on the "
+        "other side of 0 rejects at 2.5 %, with *by more than δ* / *by less than δ* when the data also "
+        "place it beyond or inside the margin, *equivalent within δ* when both one-sided tests against "
+        "±δ reject at 5 %, *undecided* otherwise; the interval shown is the 95 % confidence sequence of "
+        "the mean difference. δ is the metric's practical margin (`report.margins` in conf/config.yaml): "
+        f"{margins_text(margins)}. Rounds to 50 % entropy count a trial that never gets there at the "
+        "rounds run (a restricted mean time to the event). "
+        "A claim **holds** when every comparison it needs is better (intersection-union test, no "
+        "adjustment needed), **does not hold** when one is worse after Holm's adjustment over the claim's "
+        "comparisons, reads **no difference larger than δ** (the claim as stated is refuted) when every "
+        "comparison is within δ, **missing data** when a comparison has no paired trial, and is "
+        "**undecided** otherwise. Guarantee: " + verdicts.GUARANTEE + " (measured by `make calibrate`). "
+        f"Ratios (the Fig. 5a speed-up) carry a 95 % percentile bootstrap interval ({BOOTSTRAP_RESAMPLES} "
+        f"resamples, `numpy.random.default_rng({BOOTSTRAP_SEED})`).",
         "",
-        "Resolution: next to each paired comparison, the half-width of its 95 % interval and the "
-        "minimal detectable effect at 80 % power, MDE₈₀ = (z_0.975 + z_0.8) · sd_diff / √n "
-        "(normal approximation, sd_diff the standard deviation of the per-trial differences): a true "
-        "difference of that size would be found in 80 % of repetitions with this many trials. "
-        "`bapp-decide` runs more trials until each comparison is decided (the decided report).",
+        "`bapp-decide` runs more trials until each comparison is decided (the decided report); its "
+        "verdicts at the first look are the ones here, the same tests read once.",
         "",
         "## Summary",
         "",
     ]
-    lines += _table([[c.title, f"**{c.verdict}**"] for c in claims], ["claim (SPEC §8)", "verdict"])
+    lines += _table([[c.title, f"**{c.verdict}**", _trials_of(c)] for c in claims],
+                    ["claim", "verdict", "paired trials per comparison"])
     for i, c in enumerate(claims, 1):
         lines += ["", f"## {i}. {c.title}: **{c.verdict}**", "", f"Rule: {c.rule}", ""]
         lines += c.body
@@ -650,12 +691,19 @@ def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reprod
     return "\n".join(lines).rstrip() + "\n"
 
 
+def _trials_of(c: Claim) -> str:
+    ns = sorted({x.n for r in c.requirements for x in r.comparisons})
+    if not ns:
+        return "n/a"
+    return str(ns[0]) if len(ns) == 1 else f"{ns[0]}–{ns[-1]}"
+
+
 def safe_claim(fn, *args, title: str, **kw) -> Claim:
     """Run a claim; if its data are missing, report that instead of failing the whole report."""
     try:
         return fn(*args, **kw)
     except MissingDataError as exc:
-        return Claim(title, INCONCLUSIVE, "not measured: the data are missing.", [f"- {exc}"], measured=False)
+        return Claim(title, verdicts.MISSING, "not measured: the data are missing.", [f"- {exc}"], measured=False)
 
 
 def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
@@ -705,10 +753,10 @@ def _missing_title(template: str, values: dict) -> str:
     return "".join(out)
 
 
-def write_report(path, claims: list[Claim], extra: list[str] = ()) -> str:
+def write_report(path, claims: list[Claim], extra: list[str] = (), margins: Optional[dict] = None) -> str:
     from pathlib import Path
 
-    text = render(claims, extra)
+    text = render(claims, extra, margins=margins)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(text, encoding="utf-8")

@@ -1,56 +1,210 @@
-"""The verdict engine (bapp.verdicts, SPEC 13) on synthetic paired differences whose truth is known."""
+"""The verdict engine (bapp.verdicts) on paired differences whose truth is known: the betting
+tests against a plain loop, their exact error rates by enumeration, the outcomes, the claims,
+replay and e-BH."""
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import numpy as np
 import pytest
-from scipy import stats
-from statsmodels.stats.weightstats import ttost_paired
 
 from bapp import verdicts as v
 
 
-def test_p_values_are_the_t_tests_and_statsmodels_tost():
-    rng = np.random.default_rng(1)
-    for n, mu, delta in ((8, 0.0, 0.5), (30, 0.3, 0.2), (200, -0.1, 0.05)):
-        d = rng.normal(mu, 1.0, n)
-        c = v.compare(d, delta)
-        assert c.p_better == pytest.approx(stats.ttest_1samp(d, 0, alternative="greater").pvalue, rel=1e-9)
-        assert c.p_worse == pytest.approx(stats.ttest_1samp(d, 0, alternative="less").pvalue, rel=1e-9)
-        assert c.p_equiv == pytest.approx(ttost_paired(d, np.zeros(n), -delta, delta)[0], rel=1e-9)
+def _loop_wealth(x, m, bound, side, cap=v.CAP, w=v.PRIOR_WEIGHT):
+    """The aGRAPA betting wealth written as the paper states it, one trial at a time."""
+    y = [(xi + bound) / (2 * bound) for xi in x]
+    mm = (m + bound) / (2 * bound)
+    if side < 0:
+        y, mm = [1 - t for t in y], 1 - mm
+    out, logk, s, sd = [], 0.0, 0.0, 0.0
+    for i, yi in enumerate(y):
+        mu = (w * mm + s) / (w + i)
+        var = (w * 0.25 + sd) / (w + i)
+        g = mu - mm
+        lam = min(max(g / (var + g * g), 0.0), cap / mm)
+        logk += math.log1p(lam * (yi - mm))
+        out.append(logk)
+        s += yi
+        sd += (yi - mu) ** 2
+    return np.array(out)
+
+
+def test_the_vectorised_wealth_is_the_loop():
+    rng = np.random.default_rng(0)
+    for bound, m, side in ((1.0, 0.0, 1), (1.0, 0.01, -1), (4.0, -1.0, 1), (100.0, 3.0, -1)):
+        x = np.clip(rng.normal(m / 2, bound / 5, (3, 60)), -bound, bound)
+        got = v.log_wealth(x, m, bound, side)
+        for row, g in zip(x, got):
+            assert g == pytest.approx(_loop_wealth(row, m, bound, side), abs=1e-10)
+
+
+def test_stakes_are_predictable_and_keep_the_wealth_positive():
+    # the first stake is made before any trial: with nothing seen the wealth after trial 1 is
+    # what the prior bets; changing trial k never changes the wealth before k
+    x = np.array([0.3, -0.2, 0.9, -1.0, 1.0, 0.0])
+    base = v.log_wealth(x, 0.0, 1.0, 1)
+    for k in range(len(x)):
+        y = x.copy()
+        y[k] = -y[k] if y[k] else 0.5
+        assert v.log_wealth(y, 0.0, 1.0, 1)[:k] == pytest.approx(base[:k])
+    # the worst case at the cap: every factor is at least 1 - CAP > 0
+    worst = v.log_wealth(np.r_[np.ones(30), -np.ones(30)], 0.0, 1.0, 1)
+    assert np.all(np.isfinite(worst))
+
+
+def test_differences_outside_the_bound_are_refused():
+    with pytest.raises(ValueError, match=r"outside \[-1, 1\]"):
+        v.log_wealth([0.5, 1.5], 0.0, 1.0, 1)
+
+
+def _exact_reject_prob(values, probs, n, m, bound, side, level):
+    """P(the wealth ever reaches 1/level within n trials), by enumerating every sequence."""
+    seqs = np.array(list(itertools.product(range(len(values)), repeat=n)))
+    x = np.asarray(values)[seqs]
+    prob = np.prod(np.asarray(probs)[seqs], axis=1)
+    hit = np.max(v.log_wealth(x, m, bound, side), axis=1) >= math.log(1 / level)
+    assert prob.sum() == pytest.approx(1.0)
+    return float(prob[hit].sum())
+
+
+@pytest.mark.parametrize("values, probs, bound", [
+    ((-1.0, 4.0), (0.8, 0.2), 4.0),  # skewed, discrete: the issue's -1 / +4 null
+    ((-1.0, 1.0), (0.5, 0.5), 1.0),  # the widest null the range allows
+    ((-0.5, 0.0, 1.0), (0.4, 0.4, 0.2), 1.0),  # tied (40 % zeros), skewed
+])
+def test_ville_bound_holds_exactly_on_small_cases(values, probs, bound):
+    # every sequence of 12 trials enumerated: the exact probability that the test of mu <= 0
+    # (true mean exactly 0) ever rejects is at most its level, here a large level so that the
+    # probability is not 0 and the bound is tested, not its trivial side
+    mean = float(np.dot(values, probs))
+    assert mean == pytest.approx(0.0)
+    level = 0.4
+    for side in (1, -1):
+        p = _exact_reject_prob(values, probs, 12, 0.0, bound, side, level)
+        assert 0.0 < p <= level, (side, p)
+
+
+def test_ville_bound_at_a_margin_null_by_enumeration():
+    # truth exactly at +delta: the test of mu >= delta (the upper half of "within delta")
+    values, probs = (0.0, 5.0), (0.8, 0.2)  # robots lost 0 / 5: mean 1 = delta
+    p = _exact_reject_prob(values, probs, 12, 1.0, 5.0, -1, 0.4)
+    assert 0.0 < p <= 0.4
+
+
+def test_outcomes_on_known_cases():
+    rng = np.random.default_rng(2)
+    big = v.compare(np.clip(rng.normal(0.3, 0.1, 200), -1, 1), 0.05, bound=1.0)
+    assert big.outcome == v.BETTER + v.MORE
+    small = v.compare(np.clip(rng.normal(0.02, 0.02, 1500), -1, 1), 0.05, bound=1.0)
+    assert small.outcome == v.BETTER + v.LESS
+    worse = v.compare(np.clip(rng.normal(-0.3, 0.1, 200), -1, 1), 0.05, bound=1.0)
+    assert worse.outcome.startswith(v.WORSE)
+    same = v.compare(np.clip(rng.normal(0.0, 0.02, 800), -1, 1), 0.01, bound=1.0)
+    assert same.outcome == v.EQUIVALENT
+    assert v.compare(rng.normal(0.0, 0.2, 10).clip(-1, 1), 0.01, bound=1.0).outcome == v.UNDECIDED
+    # constant differences: zero is never "better"; a constant inside the margin is equivalent
+    # only once enough trials say so; a constant at delta is never within delta
+    assert v.compare(np.zeros(400), 0.01, bound=1.0).p_better == 1.0
+    assert v.compare(np.zeros(25), 0.01, bound=1.0).outcome == v.UNDECIDED
+    assert v.compare(np.zeros(400), 0.01, bound=1.0).outcome == v.EQUIVALENT
+    assert v.compare(np.full(800, 0.01), 0.01, bound=1.0).p_below == 1.0
+    assert v.compare([0.5] * 40, 0.01, bound=1.0).outcome.startswith(v.BETTER)
+    assert v.compare([], 0.01, bound=1.0).n == 0
+
+
+def test_the_confidence_sequence_agrees_with_the_tests():
+    rng = np.random.default_rng(3)
+    for mu in (0.0, 0.05, -0.08):
+        c = v.compare(np.clip(rng.normal(mu, 0.1, 300), -1, 1), 0.02, bound=1.0)
         lo, hi = c.ci
-        t = stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / np.sqrt(n)
-        assert (lo, hi) == pytest.approx((d.mean() - t, d.mean() + t))
+        assert lo <= c.mean <= hi
+        assert (lo > 0) == (c.p_better <= 0.025) and (hi < 0) == (c.p_worse <= 0.025)
 
 
-def test_holm_and_benjamini_hochberg_match_statsmodels():
+def test_replay_reads_every_look_and_stays_once_decided():
+    rng = np.random.default_rng(4)
+    d = np.clip(rng.normal(0.04, 0.07, 400), -1, 1)
+    out = v.replay(d, margin=0.01, bound=1.0)
+    assert [n for n, _ in out] == [25, 50, 100, 200, 400]
+    words = [o for _, o in out]
+    first = next(i for i, o in enumerate(words) if o != v.UNDECIDED)
+    assert all(o == words[first] for o in words[first:])
+    assert words[-1].startswith("better")
+    # the fixed rule is the same machinery read once, at 25 trials
+    assert v.replay(d, margin=0.01, looks=(25,), bound=1.0) == [out[0]]
+    assert v.replay(d[:30], margin=0.01, bound=1.0)[-1][0] == 30
+    for _, o in out:
+        assert o.split()[0] in ("better", "worse", "equivalent", "undecided")
+
+
+def test_replay_outcomes_do_not_depend_on_later_trials():
+    # what is read at look k uses trials 1..k only: the guarantee of a later extension
+    rng = np.random.default_rng(5)
+    d = np.clip(rng.normal(0.0, 0.05, 800), -1, 1)
+    short = v.replay(d[:400], margin=0.01, bound=1.0)
+    long = v.replay(d, margin=0.01, bound=1.0)
+    assert long[:len(short)] == short
+
+
+def _claim(diffs, margin=0.05, mode="all", bound=1.0):
+    comps = [v.compare(np.clip(d, -bound, bound), margin, key=f"c{i}", bound=bound) for i, d in enumerate(diffs)]
+    if mode == "any":
+        return v.decide([v.Requirement("r", tuple(comps), mode="any")])
+    return v.decide([v.Requirement(c.key, (c,)) for c in comps])
+
+
+def test_claim_rules():
+    rng = np.random.default_rng(6)
+    good = [rng.normal(0.3, 0.1, 200) for _ in range(3)]
+    assert _claim(good).verdict == v.HOLDS
+    assert _claim(good[:2] + [rng.normal(-0.3, 0.1, 200)]).verdict == v.FAILS
+    same = [rng.normal(0.0, 0.02, 600) for _ in range(3)]
+    assert _claim(same).verdict == v.NO_DIFFERENCE
+    # better than two rivals, the same as the third: neither holds nor refuted as a whole
+    assert _claim(good[:2] + [same[0]]).verdict == v.UNDECIDED_CLAIM
+    assert _claim(good[:2] + [rng.normal(0.0, 0.3, 20)]).verdict == v.UNDECIDED_CLAIM
+    assert _claim([good[0], rng.normal(0.0, 0.3, 20)], mode="any").verdict == v.HOLDS
+    # a comparison with no paired trial: missing data, not undecided
+    assert _claim(good[:2] + [np.array([])]).verdict == v.MISSING
+    assert v.decide([]).verdict == v.MISSING
+
+
+def test_holm_matches_statsmodels():
     from statsmodels.stats.multitest import multipletests
 
     p = np.random.default_rng(0).random(17) ** 3
     assert v._holm(p) == pytest.approx(multipletests(p, method="holm")[1])
-    d = [v.Decision(v.HOLDS, x / 2, 1.0, 1.0) for x in p]
-    kept = [x != v.UNDECIDED_CLAIM for x in v.fdr_verdicts(d).verdicts]
-    assert kept == list(multipletests(p, alpha=0.05, method="fdr_bh")[0])
 
 
-def test_the_four_outcomes_on_known_distributions():
-    rng = np.random.default_rng(2)
-    assert v.compare(rng.normal(1.0, 1.0, 40), 0.1).outcome == v.BETTER
-    assert v.compare(rng.normal(-1.0, 1.0, 40), 0.1).outcome == v.WORSE
-    assert v.compare(rng.normal(0.0, 0.1, 400), 0.05).outcome == v.EQUIVALENT  # 90 % CI ±0.008
-    assert v.compare(rng.normal(0.0, 1.0, 10), 0.05).outcome == v.UNDECIDED
-    # too few pairs never decide, however clear
-    assert v.compare([1.0, 1.1, 0.9, 1.2], 0.1).outcome == v.UNDECIDED
-    # identical differences: the sign (and the margin) is all there is
-    assert v.compare([0.0] * 6, 0.01).outcome == v.EQUIVALENT
-    assert v.compare([0.5] * 6, 0.01).outcome == v.BETTER
+def test_ebh_is_the_paper_procedure():
+    # e-BH rejects the k largest e-values, k the largest with e_(k) >= m / (q k)
+    e = np.array([400.0, 90.0, 1.0, 0.5, 35.0, 2.0, 70.0, 0.0])
+    m, q = e.size, 0.05
+    srt = np.sort(e)[::-1]
+    k = max([i for i in range(1, m + 1) if srt[i - 1] >= m / (q * i)], default=0)
+    kept = v.ebh(e, q)
+    assert kept.sum() == k and set(np.nonzero(kept)[0]) == set(np.argsort(-e)[:k])
+    assert not v.ebh(np.ones(10)).any()
 
 
-def test_tost_interval_inside_the_margin_is_equivalence():
-    d = np.random.default_rng(3).normal(0.0, 0.2, 100)
-    c = v.compare(d, 0.1)
-    lo, hi = c.tost_ci
-    assert (c.p_equiv <= 0.05) == (-0.1 < lo and hi < 0.1)
+def test_ebh_across_cells_keeps_strong_cells_and_says_its_bound():
+    rng = np.random.default_rng(7)
+    strong = [_claim([rng.normal(0.3, 0.1, 200)]) for _ in range(5)]
+    null = [_claim([rng.normal(0.0, 0.3, 25)]) for _ in range(40)]
+    r = v.ebh_verdicts(strong + null)
+    assert r.verdicts[:5] == [v.HOLDS] * 5 and all(x == v.UNDECIDED_CLAIM for x in r.verdicts[5:])
+    assert r.statements == 3 * 45 and "at most 0.05" in r.bound_text
+
+
+def test_e_values_are_e_values_under_the_null():
+    # the wealth at a fixed n has mean <= 1 when the null holds (here exactly at mu = 0)
+    rng = np.random.default_rng(8)
+    x = rng.choice([-1.0, 4.0], p=[0.8, 0.2], size=(20000, 25))
+    k = np.exp(v.log_wealth(x, 0.0, 4.0, 1)[:, -1])
+    assert k.mean() <= 1.0 + 4 * k.std() / math.sqrt(k.size)
 
 
 def test_margins_default_scaled_and_refused():
@@ -61,124 +215,16 @@ def test_margins_default_scaled_and_refused():
         v.check_margins({"speed": 0.1})
     with pytest.raises(ValueError, match=r"report.margins.auc_entropy=-1: must be a finite number > 0"):
         v.check_margins({"auc_entropy": -1})
+    assert v.bound_for("robots_lost", rounds=100, robots=1) == 100.0
+    assert v.bound_for("rounds_to_half", rounds=40) == 40.0
 
 
-def _claim(diffs, margin=0.1, mode="all"):
-    comps = [v.compare(d, margin, key=f"c{i}") for i, d in enumerate(diffs)]
-    if mode == "any":
-        return v.decide([v.Requirement("r", tuple(comps), mode="any")])
-    return v.decide([v.Requirement(c.key, (c,)) for c in comps])
-
-
-def test_claim_rules():
-    rng = np.random.default_rng(4)
-    good = [rng.normal(1.0, 1.0, 30) for _ in range(3)]
-    assert _claim(good).verdict == v.HOLDS
-    assert _claim(good[:2] + [rng.normal(-1.0, 1.0, 30)]).verdict == v.FAILS
-    # better than two rivals, the same as the third: refuted as stated
-    same = rng.normal(0.0, 0.05, 60)
-    d = _claim(good[:2] + [same])
-    assert d.verdict == v.NO_DIFFERENCE and d.settled["c2"] == v.EQUIVALENT
-    assert _claim(good[:2] + [rng.normal(0.0, 1.0, 30)]).verdict == v.UNDECIDED
-    # "any" requirement: better on one metric and not worse on the other
-    assert _claim([good[0], rng.normal(0.0, 1.0, 30)], mode="any").verdict == v.HOLDS
-
-
-def _null_rate(reps, k, n, rng, mode="all"):
-    false = 0
-    for _ in range(reps):
-        d = _claim([rng.normal(0.0, 1.0, n) for _ in range(k)], margin=0.01, mode=mode)
-        false += d.verdict in (v.HOLDS, v.FAILS)
-    return false
-
-
-@pytest.mark.parametrize("k, mode", [(1, "all"), (6, "all"), (4, "any")])
-def test_null_false_verdicts_stay_within_five_percent(k, mode):
-    # nothing differs: the share of holds + does not hold must not exceed alpha = 5 %; with
-    # 1500 claims a true rate of 5 % lies below the 99.9 % Clopper-Pearson upper bound of
-    # the measured share, so this fails only if the rate is above 5 %
-    rng = np.random.default_rng(5 + k)
-    reps = 1500
-    false = _null_rate(reps, k, 25, rng, mode)
-    lo, hi = v.clopper_pearson(false, reps, 0.998)
-    assert lo <= 0.05, (false, lo, hi)
-
-
-def test_the_old_rule_would_fail_this_null_check():
-    # any single comparison at 2.5 % per side over 6 comparisons: about 1 - 0.95**6 = 26 %
-    rng = np.random.default_rng(9)
-    reps, hits = 600, 0
-    for _ in range(reps):
-        hits += any(v.compare(rng.normal(0, 1, 25), 0.01).outcome in (v.BETTER, v.WORSE) for _ in range(6))
-    assert v.clopper_pearson(hits, reps, 0.998)[0] > 0.05
-
-
-def test_a_known_effect_is_found():
-    rng = np.random.default_rng(6)
-    holds = sum(_claim([rng.normal(0.8, 1.0, 25) for _ in range(3)]).verdict == v.HOLDS for _ in range(200))
-    assert holds / 200 > 0.8  # power at 0.8 sd, 25 pairs, 3 comparisons (IUT: no adjustment)
-
-
-def test_spending_shares_sum_to_one_and_obf_spends_little_early():
-    s = v.Schedule.doubling(25, 400)
-    assert s.looks == (25, 50, 100, 200, 400)
-    assert sum(s.shares) == pytest.approx(1.0)
-    assert s.shares[0] < 1e-6 < s.shares[-1]
-    assert v.Schedule.doubling(25, 400, "pocock").shares == pytest.approx([0.2] * 5)
+def test_schedule():
+    assert v.Schedule.doubling(25, 400).looks == (25, 50, 100, 200, 400)
+    assert v.default_looks(800) == (25, 50, 100, 200, 400, 800)
+    assert v.default_looks(10) == (10,)
     with pytest.raises(ValueError, match="decide.max_trials=10"):
         v.Schedule.doubling(25, 10)
-    with pytest.raises(ValueError, match="decide.spending='x'"):
-        v.Schedule((5, 10), "x")
-
-
-def _sequential_null(reps, schedule, rng):
-    """Share of null claims (3 comparisons) ending holds / does not hold, looking at every look
-    and stopping once decided."""
-    false = 0
-    for _ in range(reps):
-        data = [rng.normal(0.0, 1.0, schedule.looks[-1]) for _ in range(3)]
-        prev = {}
-        for n, share in zip(schedule.looks, schedule.shares):
-            comps = [v.sequential(v.compare(d[:n], 0.01, key=f"c{i}"), share, prev.get(f"c{i}"))
-                     for i, d in enumerate(data)]
-            prev = {c.key: c for c in comps}
-            dec = v.decide([v.Requirement(c.key, (c,)) for c in comps])
-            if dec.verdict != v.UNDECIDED_CLAIM:
-                break
-        false += dec.verdict in (v.HOLDS, v.FAILS)
-    return false
-
-
-@pytest.mark.parametrize("spending", ["obf", "pocock"])
-def test_repeated_looks_do_not_inflate_the_null_rate(spending):
-    rng = np.random.default_rng(7)
-    reps = 800
-    false = _sequential_null(reps, v.Schedule.doubling(5, 80, spending), rng)
-    assert v.clopper_pearson(false, reps, 0.998)[0] <= 0.05
-
-
-def test_naive_repeated_looks_would_inflate_it():
-    # the same looks at the fixed 2.5 % per side, no spending: the rate climbs above 5 %
-    rng = np.random.default_rng(8)
-    reps, false = 800, 0
-    for _ in range(reps):
-        d = rng.normal(0.0, 1.0, 320)
-        for n in (5, 10, 20, 40, 80, 160, 320):
-            if v.compare(d[:n], 0.001).outcome in (v.BETTER, v.WORSE):
-                false += 1
-                break
-    assert v.clopper_pearson(false, reps, 0.998)[0] > 0.05
-
-
-def test_benjamini_hochberg_across_cells():
-    rng = np.random.default_rng(10)
-    strong = [_claim([rng.normal(1.5, 1.0, 30)]) for _ in range(5)]
-    weak = v.decide([v.Requirement("c", (v.Comparison("c", "m", 30, 0.4, 1.0, 0.1, 0.02, 0.98, 1.0),))])
-    assert weak.verdict == v.HOLDS
-    r = v.fdr_verdicts(strong + [weak] + [_claim([rng.normal(0, 1, 30)]) for _ in range(40)])
-    # the strong cells survive; a cell at p = 0.04 (directional) among 46 does not
-    assert r.verdicts[:5] == [v.HOLDS] * 5 and r.verdicts[5] == v.UNDECIDED_CLAIM
-    assert r.expected_wrong == pytest.approx(0.05 * r.decided)
 
 
 def test_config_margins_are_the_engine_defaults():
