@@ -1,27 +1,29 @@
-"""A/A calibration of the verdicts (SPEC 13, issue 19): how often a claim reads "holds" or
-"does not hold" when nothing differs.
+"""Calibration of the verdicts: how often a comparison or a claim reads a false verdict when the
+truth is known, on null families built from bapp's own paired differences and on synthetic ones
+chosen to be hard (skewed, discrete, tied, constant, at the margin, at the range's ends).
 
-A null cell is the Fig. 3 claim layout (four planner labels x two lethality labels) where
-every label is in truth the *same* planner at the *same* setting on independent seeds, so
-every verdict "holds" or "does not hold" is wrong. The missions are cheap on purpose (the
-rule's error rate is a property of the statistics, not of the planner): Std-ITP on a 6x6
-grid, T = 5, 10 rounds, lambda = 0.9, drawn once as a pool of independent trials by the
-runner (``bapp-run``, resumable). Each null cell takes, for each of its 8 labels, its own
-trials from the pool, without replacement within the cell (a seeded permutation per cell);
-across cells the pool is reused, so the cells are not independent of each other and the
-Clopper-Pearson interval, which assumes they are, is only approximate.
+Families (each with its metric's margin delta and the bound R of its differences):
 
-Both rules are scored with the report's own requirement builder
-(:func:`bapp.figures.report.fig3_requirements`) and the engine:
+- bapp's own differences, centred to mean 0 and resampled with replacement: Fig. 3 rows at 300
+  trials (robots lost random - SIG at lambda 0.9 and random - Std-ITP at 0.7, entropy AUC TID -
+  Std-ITP and SIG - Std-ITP at 0.7) and one atlas cell (per-path failures, gamma 0.03, density
+  0.3, prior = density, lambda 0.9; both metrics); the same AUC pools shifted to +-delta;
+- shifted gamma (skewness 2), the discrete -1 (0.8) / +4 (0.2), a two-point +-R null (the widest
+  the range allows), all zeros (zero variance); robots lost 0 (0.8) / 5 (0.2) (mean = delta = 1)
+  and its mirror at -delta;
+- claims of three comparisons under the global null (SIG against each rival on robots lost,
+  resampled jointly by trial; three independent two-point nulls): false "holds" and false
+  "does not hold" (Holm).
 
-- fixed: the first ``fixed_trials`` trials of each label, one look;
-- old: the report's rule before issue 19 (:func:`old_rule`), for comparison;
-- sequential: ``bapp-decide``'s procedure (:func:`bapp.figures.decide.update`: looks doubling from
-  ``first`` to ``max_trials``, O'Brien-Fleming-shaped alpha spending, decided comparisons
-  frozen, stop when none is undecided).
+Rules: the report's fixed 25 trials, bapp-decide's looks (25 ... 400) and an extended run
+(25 ... 800: a run finished at 400 and continued). A row passes when its count of false verdicts
+is at most the pass threshold, set with scipy.stats.binom so that a true rate of 1.5 x nominal
+fails with probability >= 0.95 and a rate at nominal passes with probability >= 0.95. Mutations
+(twice alpha, t-tests at every look without correction, no Holm, the plain t-test at 25 trials)
+must fail (tests/model/test_calibration.py).
 
-    python -m benchmarks.calibration                # 200 cells -> outputs/calibration/aa.json
-    python -m benchmarks.calibration --cells 40 --pool 400   # a quick look
+    python -m benchmarks.calibration            # -> outputs/calibration/verdicts.json and the table
+    python -m benchmarks.calibration --synthetic-only
 """
 
 from __future__ import annotations
@@ -31,143 +33,362 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Optional
 
 import numpy as np
 
-PLANNER = "std_itp"
-SETTING = ["lethality=0.9", "grid.rows=6", "grid.cols=6", "path_length=5", "rounds=10"]
-SETTING_TEXT = "Std-ITP, 6x6 grid, T = 5, 10 rounds, λ = 0.9 (experiment=fig3 otherwise)"
-LABELS = [(p, lam) for lam in (0.7, 0.9) for p in ("random", "std_itp", "sig", "tid")]
-CLAIMS = ("tid_fastest", "sig_safest", "bapp_beats_baselines")
+from bapp import verdicts as v
+
+FORMAT = 2
+NOMINAL = {"better": v.ALPHA / 2, "worse": v.ALPHA / 2, "within δ": v.ALPHA, "holds": v.ALPHA / 2,
+           "does not hold": v.ALPHA / 2}
+RULES = {"fixed 25": (25,), "bapp-decide 25-400": v.default_looks(400), "extended 25-800": v.default_looks(800)}
+FIG3_ARGS = ["experiment=fig3", "trials=300"]
+ATLAS_ARGS = ["experiment=atlas", "world.failure_model=per_path", "robots.explorer_malfunction=0.03",
+              "world.density=0.3", "belief.prior=density", "lethality=0.9", "trials=300"]
 
 
-def pool(results_dir, trials: int, workers: int = 1) -> "object":
-    """Per-trial summaries (bapp.figures.data.per_trial) of ``trials`` independent null missions."""
+# ---------------------------------------------------------------------- how many repetitions
+def design(p0: float, factor: float = 1.5, power: float = 0.95) -> tuple[int, int]:
+    """(repetitions, pass threshold): the fewest repetitions N with a threshold c such that
+    P(count <= c | rate = factor x p0) <= 1 - power (a bad rule fails) and P(count <= c | rate =
+    p0) >= power (a rule exactly at nominal passes)."""
+    from scipy.stats import binom
+
+    for n in range(100, 100000, 10):
+        c = int(binom.ppf(1 - power, n, factor * p0))
+        while c >= 0 and binom.cdf(c, n, factor * p0) > 1 - power:
+            c -= 1
+        if c >= 0 and binom.cdf(c, n, p0) >= power:
+            return n, c
+    raise ValueError(f"p0={p0}: no design below 100000 repetitions")
+
+
+def threshold(n: int, p0: float, factor: float = 1.5, power: float = 0.95) -> int:
+    from scipy.stats import binom
+
+    c = int(binom.ppf(1 - power, n, factor * p0))
+    while c >= 0 and binom.cdf(c, n, factor * p0) > 1 - power:
+        c -= 1
+    return c
+
+
+# ---------------------------------------------------------------------- families
+@dataclass
+class Family:
+    name: str
+    draw: Callable  # (rng, reps, n) -> (reps, n) differences; or (reps, k, n) for a claim family
+    bound: float
+    margin: float
+    truth: str  # "0", "+delta", "-delta" (comparisons) or "claim0" (claims of k comparisons)
+    source: str = "synthetic"
+
+
+def _resample(pool: np.ndarray, shift: float = 0.0) -> Callable:
+    pool = np.asarray(pool, float)
+    centred = pool - pool.mean(axis=-1, keepdims=True) + shift
+
+    def draw(rng, reps, n):
+        idx = rng.integers(0, centred.shape[-1], size=(reps, n))
+        return centred[idx] if centred.ndim == 1 else np.moveaxis(centred[:, idx], 0, 1)
+
+    return draw
+
+
+def _two_point(lo, hi, p_hi):
+    def draw(rng, reps, n):
+        return np.where(rng.random((reps, n)) < p_hi, hi, lo).astype(float)
+    return draw
+
+
+def _gamma(rng, reps, n):
+    g = np.minimum(rng.gamma(1.0, 1.0, (reps, n)), 11.0)  # skewness 2; capped so the range is known
+    return g - (1.0 - np.exp(-11.0))  # E[min(G, 11)] = 1 - e^-11: mean exactly 0
+
+
+def synthetic_families() -> list[Family]:
+    return [
+        Family("shifted gamma (skew 2)", _gamma, 11.0, 0.5, "0"),
+        Family("discrete -1 (0.8) / +4 (0.2)", _two_point(-1.0, 4.0, 0.2), 4.0, 0.5, "0"),
+        Family("two-point ±1 (the range's ends)", _two_point(-1.0, 1.0, 0.5), 1.0, 0.05, "0"),
+        Family("zero variance (all 0)", lambda rng, reps, n: np.zeros((reps, n)), 1.0, 0.01, "0"),
+        Family("robots lost 0 (0.8) / 5 (0.2), mean = δ = 1", _two_point(0.0, 5.0, 0.2), 5.0, 1.0, "+delta"),
+        Family("robots lost 0 (0.8) / -5 (0.2), mean = -δ", _two_point(0.0, -5.0, 0.2), 5.0, 1.0, "-delta"),
+        Family("claim of 3: two-point ±1 nulls", lambda rng, reps, n: np.where(
+            rng.random((reps, 3, n)) < 0.5, 1.0, -1.0), 1.0, 0.05, "claim0"),
+    ]
+
+
+def _per_trial(results_dir: Path, planner: str, lam: float):
     from bapp.figures.data import load, per_trial
 
-    cmd = [sys.executable, "-m", "bapp.cli", "experiment=fig3", f"planner={PLANNER}", *SETTING,
-           f"trials={trials}", f"workers={workers}", f"results_dir={Path(results_dir).resolve()}"]
+    df = load(results_dir, planner=planner, lethality=lam)
+    if df.empty:
+        raise FileNotFoundError(f"{results_dir}: no rows of planner={planner} lethality={lam}")
+    return per_trial(df, "calibration").set_index("trial").sort_index()
+
+
+def paired(results_dir: Path, a: str, b: str, lam: float, metric: str) -> np.ndarray:
+    """Per-trial advantage of ``a`` over ``b`` (lower metric is better: b - a), in trial order."""
+    x, y = _per_trial(results_dir, a, lam), _per_trial(results_dir, b, lam)
+    t = sorted(set(x.index) & set(y.index))
+    return y.loc[t, metric].to_numpy(float) - x.loc[t, metric].to_numpy(float)
+
+
+def ensure_rows(out: Path, args: list, name: str) -> Path:
+    """The rows of ``args`` under ``out/name`` (bapp-run, resumable: finished trials are kept)."""
+    d = (out / name).resolve()
+    cmd = [sys.executable, "-m", "bapp.cli", "-m", *args, f"results_dir={d}"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    df = load(results_dir, planner=PLANNER)
-    return per_trial(df, "A/A pool").set_index("trial").sort_index()
+    return d
 
 
-def _summaries(pool_df, idx: np.ndarray, n: int) -> dict:
-    """{λ: {planner: frame}} of a null cell: label j gets pool rows idx[j, :n] as trials 0..n-1."""
-    import pandas as pd
+def bapp_families(fig3: Path, atlas: Optional[Path]) -> list[Family]:
+    m_auc, m_rob = v.DEFAULT_MARGINS["auc_entropy"], v.DEFAULT_MARGINS["robots_lost"]
+    fams = []
+    for a, b, lam, metric in (("random", "sig", 0.9, "robots_lost"), ("random", "std_itp", 0.7, "robots_lost"),
+                              ("tid", "std_itp", 0.7, "auc_entropy"), ("sig", "std_itp", 0.7, "auc_entropy")):
+        d = paired(fig3, a, b, lam, metric)
+        bound, margin = (100.0, m_rob) if metric == "robots_lost" else (1.0, m_auc)
+        label = f"fig3 {metric} {a} − {b}, λ {lam:g}, centred"
+        fams.append(Family(label, _resample(d), bound, margin, "0", "bapp"))
+        if metric == "auc_entropy":
+            fams.append(Family(f"fig3 {metric} {a} − {b}, λ {lam:g}, at +δ", _resample(d, margin), bound, margin,
+                               "+delta", "bapp"))
+            fams.append(Family(f"fig3 {metric} {a} − {b}, λ {lam:g}, at −δ", _resample(d, -margin), bound, margin,
+                               "-delta", "bapp"))
+    joint = np.stack([paired(fig3, "sig", b, 0.9, "robots_lost") for b in ("random", "std_itp", "tid")])
+    fams.append(Family("claim of 3: SIG safest at λ 0.9, robots lost, centred", _resample(joint), 100.0, m_rob,
+                       "claim0", "bapp"))
+    if atlas is not None:
+        for a, b, metric in (("sig", "random", "robots_lost"), ("tid", "std_itp", "auc_entropy")):
+            d = paired(atlas, a, b, 0.9, metric)
+            bound, margin = (100.0, m_rob) if metric == "robots_lost" else (1.0, m_auc)
+            fams.append(Family(f"atlas cell {metric} {a} − {b}, centred", _resample(d), bound, margin, "0", "bapp"))
+    return fams
 
-    out: dict = {}
-    for j, (p, lam) in enumerate(LABELS):
-        frame = pool_df.iloc[idx[j, :n]].copy()
-        frame.index = pd.RangeIndex(n, name="trial")
-        out.setdefault(lam, {})[p] = frame
+
+# ---------------------------------------------------------------------- rules (and mutations)
+def engine_outcomes(x, margin, bound, looks, alpha=v.ALPHA):
+    """(outcome at the stop, trials at the stop) per row of ``x`` under the engine's rule."""
+    p = v.p_paths(x, margin, bound)
+    idx = np.asarray(looks) - 1
+    out = v.read_outcome({k: a[:, idx] for k, a in p.items()}, alpha)
+    s = v.stop_index(out)
+    rows = np.arange(x.shape[0])
+    return out[rows, s], np.asarray(looks)[s]
+
+
+def ttest_outcomes(x, margin, bound, looks, alpha=v.ALPHA):
+    """A mutation: the plain t-test / TOST read at every look at the fixed-sample levels (no
+    spending, no anytime correction): the rule bapp used before, without its spending."""
+    from scipy import stats
+
+    outs = []
+    for n in looks:
+        d = x[:, :n]
+        mean, sd = d.mean(1), d.std(1, ddof=1)
+        se = np.where(sd > 0, sd / np.sqrt(n), np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pb = np.where(sd > 0, stats.t.sf(mean / se, n - 1), (mean <= 0).astype(float))
+            pw = np.where(sd > 0, stats.t.sf(-mean / se, n - 1), (mean >= 0).astype(float))
+            pe = np.where(sd > 0, np.maximum(stats.t.sf((mean + margin) / se, n - 1),
+                                             stats.t.sf((margin - mean) / se, n - 1)),
+                          (np.abs(mean) >= margin).astype(float))
+        outs.append(np.where(pb <= alpha / 2, v.BETTER, np.where(pw <= alpha / 2, v.WORSE,
+                                                                  np.where(pe <= alpha, v.EQUIVALENT, v.UNDECIDED))))
+    out = np.stack(outs, 1)
+    s = v.stop_index(out)
+    return out[np.arange(x.shape[0]), s], np.asarray(looks)[s]
+
+
+def claim_verdicts(x3, margin, bound, looks, alpha=v.ALPHA, holm=True, rule="engine"):
+    """Verdicts of claims "A better than each of 3 rivals" (x3: reps x 3 x n): each comparison
+    stops at its own first decided look; the claim is read when all have stopped (or at the
+    last look), with the engine's claim rule (``holm=False``: the mutation)."""
+    reps, k, n = x3.shape
+    fn = engine_outcomes if rule == "engine" else ttest_outcomes
+    stops = [fn(x3[:, j], margin, bound, looks, alpha)[1] for j in range(k)]
+    rows = np.arange(reps)
+    ps, es = [], []
+    for j in range(k):
+        lw = {t: v.log_wealth(x3[:, j], s * margin, bound, side) for t, (s, side) in v.TESTS.items()}
+        at = stops[j] - 1
+        ps.append({t: v._pmax(a)[rows, at] for t, a in lw.items()})
+        es.append({t: np.exp(a[rows, at]) for t, a in lw.items()})
+    verdicts = []
+    for i in range(reps):
+        comps = []
+        for j in range(k):
+            p, e = ps[j], es[j]
+            comps.append(v.Comparison(f"c{j}", "", int(stops[j][i]), 0.0, 0.0, margin, float(p["better"][i]),
+                                      float(p["worse"][i]), float(max(p["below"][i], p["above"][i])), alpha, bound,
+                                      float(p["more"][i]), float(p["more_worse"][i]), float(p["below"][i]),
+                                      float(p["above"][i]), (np.nan, np.nan),
+                                      tuple(float(e[t][i]) for t in ("better", "worse", "below", "above"))))
+        verdicts.append(v.decide([v.Requirement(c.key, (c,)) for c in comps], alpha, holm=holm).verdict)
+    return np.array(verdicts), np.max(np.stack(stops), 0)
+
+
+# ---------------------------------------------------------------------- scoring
+def false_counts(fam: Family, outcomes: np.ndarray) -> dict:
+    """{error: count} of the family's false verdicts."""
+    if fam.truth == "0":
+        return {"better": int(np.char.startswith(outcomes.astype(str), v.BETTER).sum()),
+                "worse": int(np.char.startswith(outcomes.astype(str), v.WORSE).sum())}
+    if fam.truth in ("+delta", "-delta"):
+        within = np.array([v.within(o) for o in outcomes])
+        wrong_side = np.char.startswith(outcomes.astype(str), v.WORSE if fam.truth == "+delta" else v.BETTER)
+        return {"within δ": int(within.sum()), ("worse" if fam.truth == "+delta" else "better"): int(wrong_side.sum())}
+    word = np.array([v.verdict_word(o) for o in outcomes])
+    return {"holds": int((word == v.HOLDS).sum()), "does not hold": int((word == v.FAILS).sum())}
+
+
+def score(families: list[Family], reps: int, seed: int = 0, rules: dict = RULES, alpha: float = v.ALPHA,
+          mutation: Optional[str] = None, log: Callable = lambda s: None) -> dict:
+    """Every family under every rule: rows with count, rate, Clopper-Pearson interval, threshold,
+    pass, and the mean trials at the stop. ``mutation``: "alpha x2", "t-test at every look",
+    "no Holm" (the rule made wrong on purpose; the calibration must then fail)."""
+    rows = []
+    t0 = time.time()
+    a = alpha * 2 if mutation == "alpha x2" else alpha
+    for fi, fam in enumerate(families):
+        nmax = max(max(lk) for lk in rules.values())
+        x = fam.draw(np.random.default_rng([seed, fi]), reps, nmax)
+        for rule, looks in rules.items():
+            if fam.truth == "claim0":
+                out, stop = claim_verdicts(x, fam.margin, fam.bound, looks, a, holm=mutation != "no Holm",
+                                           rule="ttest" if mutation == "t-test at every look" else "engine")
+            elif mutation == "t-test at every look":
+                out, stop = ttest_outcomes(x, fam.margin, fam.bound, looks, a)
+            else:
+                out, stop = engine_outcomes(x, fam.margin, fam.bound, looks, a)
+            for err, k in false_counts(fam, out).items():
+                p0 = NOMINAL[err]
+                c = threshold(reps, p0)
+                lo, hi = v.clopper_pearson(k, reps)
+                rows.append({"family": fam.name, "source": fam.source, "rule": rule, "error": f"false {err}",
+                             "count": k, "reps": reps, "rate": k / reps, "low": lo, "high": hi, "nominal": p0,
+                             "threshold": c, "passed": k <= c, "mean_trials": float(np.mean(stop))})
+        log(f"{fam.name}: {time.time() - t0:.0f} s")
+    return {"format": FORMAT, "reps": reps, "mutation": mutation, "rows": rows,
+            "passed": all(r["passed"] for r in rows), "seconds": round(time.time() - t0, 1)}
+
+
+# ---------------------------------------------------------------------- power and one truth, one verdict
+def power(fig3: Path, reps: int = 2000, seed: int = 1) -> list[dict]:
+    """The issue's power targets on differences resampled from Fig. 3 rows (not centred)."""
+    targets = [("TID − Std-ITP entropy AUC lead, λ 0.7: better within 400", ("tid", "std_itp", 0.7, "auc_entropy"),
+                0, 400, "better", 0.85),
+               ("TID − SIG robots-lost lead, λ 0.9: better within 400", ("tid", "sig", 0.9, "robots_lost"), 0, 400,
+                "better", 0.85),
+               ("SIG − Std-ITP entropy AUC, λ 0.7, centred: equivalent within 800",
+                ("sig", "std_itp", 0.7, "auc_entropy"), 1, 800, "equivalent", 0.75)]
+    out = []
+    for i, (label, (a, b, lam, metric), centre, nmax, want, target) in enumerate(targets):
+        d = paired(fig3, a, b, lam, metric)
+        bound, margin = (100.0, v.DEFAULT_MARGINS["robots_lost"]) if metric == "robots_lost" else \
+            (1.0, v.DEFAULT_MARGINS["auc_entropy"])
+        pool = d - d.mean() if centre else d
+        x = pool[np.random.default_rng([seed, i]).integers(0, pool.size, (reps, nmax))]
+        o, stop = engine_outcomes(x, margin, bound, v.default_looks(nmax))
+        hit = np.char.startswith(o.astype(str), want)
+        out.append({"target": label, "mean": float(d.mean()), "sd": float(d.std(ddof=1)), "n_pool": int(d.size),
+                    "share": float(hit.mean()), "goal": target, "met": bool(hit.mean() >= target),
+                    "mean_trials": float(np.mean(stop)), "reps": reps})
     return out
 
 
-def score(pool_df, cells: int = 200, fixed_trials: int = 25, first: int = 10, max_trials: int = 80,
-          spending: str = "obf", seed: int = 0) -> dict:
-    """The false-verdict share per claim of the fixed and the sequential rule on ``cells`` null cells."""
-    from bapp import verdicts
-    from bapp.figures.decide import ClaimCell, update
-    from bapp.figures.report import fig3_requirements
-
-    schedule = verdicts.Schedule.doubling(first, max_trials, spending)
-    need = len(LABELS) * max(max_trials, fixed_trials)
-    if len(pool_df) < need:
-        raise ValueError(f"--pool {len(pool_df)}: a null cell needs {need} distinct trials")
-    rng = np.random.default_rng(seed)
-    false = {(c, r): 0 for c in CLAIMS for r in ("old", "fixed", "sequential")}
-    trials_used = {c: [] for c in CLAIMS}
-    t0 = time.time()
-    for _ in range(cells):
-        idx = rng.permutation(len(pool_df))[:need].reshape(len(LABELS), -1)
-        summ = _summaries(pool_df, idx, fixed_trials)
-        for c in CLAIMS:
-            reqs = fig3_requirements(c, summ)
-            d = verdicts.decide(reqs)
-            false[(c, "fixed")] += d.verdict in (verdicts.HOLDS, verdicts.FAILS)
-            false[(c, "old")] += old_rule(reqs) in (verdicts.HOLDS, verdicts.FAILS)
-        state = {c: ClaimCell(c, {}, None, None) for c in CLAIMS}
-        live = set(CLAIMS)
-        for n, share in zip(schedule.looks, schedule.shares):
-            summ = _summaries(pool_df, idx, n)
-            for c in sorted(live):
-                cell = state[c]
-
-                class _Claim:
-                    requirements = fig3_requirements(c, summ)
-
-                update(cell, _Claim, share)
-                if not cell.decision.undecided:
-                    live.discard(c)
-                    trials_used[c].append(n)
-            if not live:
-                break
-        for c in live:
-            trials_used[c].append(schedule.looks[-1])
-        for c in CLAIMS:
-            false[(c, "sequential")] += state[c].decision.verdict in (verdicts.HOLDS, verdicts.FAILS)
-    rows = []
-    for (c, rule), k in false.items():
-        lo, hi = verdicts.clopper_pearson(k, cells)
-        name = {"sequential": "sequential", "fixed": f"fixed, {fixed_trials} trials",
-                "old": f"old sign rule, {fixed_trials} trials"}[rule]
-        rows.append({"claim": c, "rule": name,
-                     "false": k, "cells": cells, "rate": k / cells, "low": lo, "high": hi,
-                     "mean_trials": float(np.mean(trials_used[c])) if rule == "sequential" else float(fixed_trials)})
-    return {"cells": cells, "planner": PLANNER, "setting": SETTING_TEXT + f"; pool of {len(pool_df)} trials; "
-            f"sequential looks {', '.join(map(str, schedule.looks))} ({spending})",
-            "seconds": round(time.time() - t0, 1), "rows": rows}
+def one_truth(fig3: Optional[Path], reps: int = 2000, seed: int = 2) -> list[dict]:
+    """Distribution of decided outcomes at true effects 0, 0.3, 0.7, 1.0, 1.5 delta (entropy AUC
+    noise: Fig. 3's TID − Std-ITP at lambda 0.7 centred, or normal sd 0.07 without rows)."""
+    margin = v.DEFAULT_MARGINS["auc_entropy"]
+    if fig3 is not None:
+        d = paired(fig3, "tid", "std_itp", 0.7, "auc_entropy")
+        noise = d - d.mean()
+    else:
+        noise = np.random.default_rng(seed).normal(0.0, 0.07, 300)
+    out = []
+    for rule in ("bapp-decide 25-400", "extended 25-800"):
+        looks = RULES[rule]
+        for i, f in enumerate((0.0, 0.3, 0.7, 1.0, 1.5)):
+            x = noise[np.random.default_rng([seed, i]).integers(0, noise.size, (reps, looks[-1]))] + f * margin
+            o, stop = engine_outcomes(x, margin, 1.0, looks)
+            kinds, counts = np.unique(o, return_counts=True)
+            out.append({"rule": rule, "effect": f, "mean_trials": float(np.mean(stop)),
+                        "outcomes": {str(k): int(c) for k, c in zip(kinds, counts)}, "reps": reps})
+    return out
 
 
-def old_rule(reqs) -> str:
-    """The report's rule before issue 19, for comparison: every comparison on its own at 95 %
-    (here the t interval; it was a bootstrap one), a claim fails as soon as one pair is against
-    ("beats": worse on a metric and better on none), holds when all are for."""
-    from bapp import verdicts
-
-    signs = []
-    for r in reqs:
-        o = [c.outcome for c in r.comparisons]
-        better, worse = verdicts.BETTER in o, verdicts.WORSE in o
-        if r.mode == "any":
-            signs.append(1 if better and not worse else -1 if worse and not better else 0)
-        else:
-            signs.append(1 if better else -1 if worse else 0)
-    if any(x < 0 for x in signs):
-        return verdicts.FAILS
-    return verdicts.HOLDS if all(x > 0 for x in signs) else verdicts.UNDECIDED_CLAIM
+# ---------------------------------------------------------------------- output
+def table(res: dict) -> list[str]:
+    lines = [f"{'family':<58} {'rule':<19} {'false verdict':<19} {'count':>11} {'rate [95 % CI]':>22} "
+             f"{'nominal':>7} {'max':>4} {'trials':>6}"]
+    for r in res["rows"]:
+        lines.append(f"{r['family'][:58]:<58} {r['rule']:<19} {r['error']:<19} {r['count']:>5} / {r['reps']:<4} "
+                     f"{100 * r['rate']:>6.2f} % [{100 * r['low']:.2f}, {100 * r['high']:.2f}] "
+                     f"{100 * r['nominal']:>6.1f}% {r['threshold']:>4} {r['mean_trials']:>6.0f} "
+                     + ("pass" if r["passed"] else "FAIL"))
+    return lines
 
 
-def bench_calibration(cells: int = 200, pool_trials: int = 1600, out="outputs/calibration") -> dict:
-    """The benchmark line: the pool (resumable, under ``out``), the scores, written to aa.json."""
+def bench_calibration(out="outputs/calibration", reps: Optional[int] = None, synthetic_only: bool = False,
+                      log: Callable = print, fig3_dir=None, atlas_dir=None) -> dict:
+    """Rows (bapp-run, resumable, under ``out`` unless ``fig3_dir`` / ``atlas_dir`` name folders
+    that hold them), the scores, power and one-truth tables; written to ``out/verdicts.json``."""
     out = Path(out)
-    p = pool(out / "results", pool_trials)
-    res = score(p, cells=cells, max_trials=min(40, pool_trials // len(LABELS)))
+    n, c = design(v.ALPHA / 2)
+    reps = reps or n
+    log(f"repetitions per family and rule: {reps} (the fewest for which a true rate of 1.5 x 2.5 % fails with "
+        f"probability >= 0.95 while 2.5 % passes with probability >= 0.95: pass if at most {threshold(reps, 0.025)} "
+        f"false at 2.5 %, {threshold(reps, 0.05)} at 5 %; scipy.stats.binom)")
+    fams = synthetic_families()
+    fig3 = atlas = None
+    if not synthetic_only:
+        log("rows: fig3 at 300 trials and one atlas cell (bapp-run, resumable) ...")
+        fig3 = ensure_rows(Path(fig3_dir or out / "fig3-300").parent, FIG3_ARGS, Path(fig3_dir or out / "fig3-300").name)
+        atlas = ensure_rows(Path(atlas_dir or out / "atlas-cell-300").parent, ATLAS_ARGS,
+                            Path(atlas_dir or out / "atlas-cell-300").name)
+        fams = bapp_families(fig3, atlas) + fams
+    res = score(fams, reps, log=log)
+    res["design"] = {"reps": reps, "threshold_2.5%": threshold(reps, 0.025), "threshold_5%": threshold(reps, 0.05)}
+    if fig3 is not None:
+        res["power"] = power(fig3)
+    res["one_truth"] = one_truth(fig3)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "aa.json").write_text(json.dumps(res, indent=2) + "\n")
+    (out / "verdicts.json").write_text(json.dumps(res, indent=2) + "\n")
     return res
 
 
 def calibration_rows(res: dict) -> list[tuple]:
     """(measure, value, target) rows of benchmarks/run.py's table."""
-    return [(f"A/A false holds + does not hold, {r['claim']}, {r['rule']} ({r['cells']} null cells)",
-             f"{100 * r['rate']:.1f} % [{100 * r['low']:.1f}, {100 * r['high']:.1f}]", "<= 5 %")
+    return [(f"false {r['error'][6:]}: {r['family']}, {r['rule']}",
+             f"{100 * r['rate']:.2f} % [{100 * r['low']:.2f}, {100 * r['high']:.2f}]", f"<= {100 * r['nominal']:g} %")
             for r in res["rows"]]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--cells", type=int, default=200)
-    ap.add_argument("--pool", type=int, default=1600, help="independent null trials drawn by the runner")
+    ap.add_argument("--reps", type=int, default=None, help="repetitions per family and rule (default: the design's)")
     ap.add_argument("--out", default="outputs/calibration")
+    ap.add_argument("--synthetic-only", action="store_true", help="skip the families drawn from bapp's rows")
+    ap.add_argument("--fig3", default=None, help="results folder of experiment=fig3 trials=300 (default: under --out)")
+    ap.add_argument("--atlas", default=None, help="results folder of the atlas cell at 300 trials (default: under --out)")
     a = ap.parse_args(argv)
-    res = bench_calibration(a.cells, a.pool, a.out)
-    for name, val, target in calibration_rows(res):
-        print(f"{name:<80} {val:>22}  {target}")
-    print(f"written {Path(a.out) / 'aa.json'} ({res['seconds']:.0f} s of scoring)")
-    return 0
+    res = bench_calibration(a.out, a.reps, a.synthetic_only, fig3_dir=a.fig3, atlas_dir=a.atlas)
+    print("\n".join(table(res)))
+    for p in res.get("power", []):
+        print(f"power: {p['target']}: {100 * p['share']:.1f} % (goal {100 * p['goal']:.0f} %; mean difference "
+              f"{p['mean']:.4g}, sd {p['sd']:.3g}; mean trials at the stop {p['mean_trials']:.0f})")
+    for t in res["one_truth"]:
+        print(f"one truth ({t['rule']}), effect {t['effect']:g} δ: " + ", ".join(
+            f"{k} {100 * c / t['reps']:.1f} %" for k, c in sorted(t["outcomes"].items(), key=lambda kv: -kv[1]))
+            + f"; mean trials {t['mean_trials']:.0f}")
+    print(f"overall: {'pass' if res['passed'] else 'FAIL'}; written {Path(a.out) / 'verdicts.json'} "
+          f"({res['seconds']:.0f} s of scoring)")
+    return 0 if res["passed"] else 1
 
 
 if __name__ == "__main__":

@@ -1,0 +1,61 @@
+"""The calibration of the verdicts (benchmarks/calibration.py) fails when the rule is wrong:
+twice alpha, t-tests read at every look without correction, no Holm, the plain t-test at 25
+trials on skewed data; and passes for the engine on the same families."""
+
+from __future__ import annotations
+
+import pytest
+
+from benchmarks import calibration as cal
+
+FAMS = {f.name: f for f in cal.synthetic_families()}
+DISCRETE, GAMMA = FAMS["discrete -1 (0.8) / +4 (0.2)"], FAMS["shifted gamma (skew 2)"]
+MARGIN, CLAIM = FAMS["robots lost 0 (0.8) / 5 (0.2), mean = δ = 1"], FAMS["claim of 3: two-point ±1 nulls"]
+DECIDE = {"bapp-decide 25-400": cal.RULES["bapp-decide 25-400"]}
+REPS = cal.design(0.025)[0]
+
+
+def _failed(res):
+    return {(r["family"], r["error"]) for r in res["rows"] if not r["passed"]}
+
+
+def test_the_design_detects_one_and_a_half_times_nominal():
+    from scipy.stats import binom
+
+    n, c = cal.design(0.025)
+    assert binom.cdf(c, n, 0.0375) <= 0.05 and binom.cdf(c, n, 0.025) >= 0.95
+    # one fewer repetition-step has no such threshold
+    assert all(binom.cdf(k, n - 10, 0.0375) > 0.05 or binom.cdf(k, n - 10, 0.025) < 0.95 for k in range(n))
+
+
+def test_the_engine_passes_the_families_the_mutations_fail():
+    res = cal.score([DISCRETE, GAMMA, MARGIN], REPS)
+    assert res["passed"], cal.table(res)
+
+
+def test_alpha_doubled_fails():
+    res = cal.score([DISCRETE, MARGIN], REPS, rules=DECIDE, mutation="alpha x2")
+    assert (DISCRETE.name, "false worse") in _failed(res) and (MARGIN.name, "false within δ") in _failed(res)
+
+
+def test_no_anytime_correction_fails():
+    # the t-test read at every look at its fixed-sample levels (no spending)
+    res = cal.score([DISCRETE], REPS, rules=DECIDE, mutation="t-test at every look")
+    assert (DISCRETE.name, "false worse") in _failed(res)
+
+
+def test_the_plain_t_test_on_skewed_data_fails_at_25_trials():
+    res = cal.score([GAMMA], REPS, rules={"fixed 25": (25,)}, mutation="t-test at every look")
+    assert (GAMMA.name, "false worse") in _failed(res)
+
+
+def test_no_holm_fails_and_holm_passes():
+    assert cal.score([CLAIM], REPS, rules=DECIDE)["passed"]
+    res = cal.score([CLAIM], REPS, rules=DECIDE, mutation="no Holm")
+    assert (CLAIM.name, "false does not hold") in _failed(res)
+
+
+@pytest.mark.slow
+def test_every_synthetic_family_passes_under_every_rule():
+    res = cal.score(cal.synthetic_families(), REPS)
+    assert res["passed"], cal.table(res)
