@@ -7,10 +7,18 @@ import pandas as pd
 import pytest
 
 from bapp.figures import fig4, report, stats
-from figures_helpers import fig3_frame, fig5_frame, make_rows, reference_gain
+from figures_helpers import fig3_frame as _fig3_frame, fig5_frame, make_rows, reference_gain
 
 BASE_RATES = {"random": 0.01, "std_itp": 0.02, "sig": 0.03, "tid": 0.06}
 BASE_LOSS = {"random": 0.8, "std_itp": 0.6, "sig": 0.2, "tid": 0.5}
+#: paired trials per configuration: a test by betting on a bounded metric needs a few dozen to
+#: reach its 2.5 % level even for a large difference (6 never can: the wealth grows at most by a
+#: bounded factor per trial)
+TRIALS = 60
+
+
+def fig3_frame(rates=None, losses=None, trials=TRIALS, **kw):
+    return _fig3_frame(rates, losses, trials=trials, **kw)
 
 
 def test_tid_clearly_fastest_holds():
@@ -36,14 +44,26 @@ def _tid_copies_sig():
 
 def test_tid_tied_with_sig_reads_no_difference_larger_than_the_margin():
     # every TID-vs-SIG difference is 0: equivalent within δ, so "TID fastest" is refuted as stated
-    c = report.claim_tid_fastest(_tid_copies_sig())
-    assert c.verdict == report.NO_DIFFERENCE
+    # (a margin of 0.2: zero differences show "within 0.01" only after some 330 trials)
+    c = report.claim_tid_fastest(_tid_copies_sig(), margins={"auc_entropy": 0.2})
+    assert c.verdict == report.UNDECIDED  # better than two rivals, the same as the third
     assert c.decision.settled["λ=0.9:auc_entropy:sig-tid"] == "equivalent within δ"
-    assert c.decision.settled["λ=0.9:auc_entropy:random-tid"] == "better"
+    assert c.decision.settled["λ=0.9:auc_entropy:random-tid"].startswith("better")
+
+
+def test_tid_tied_with_every_rival_reads_no_difference_larger_than_the_margin():
+    df = fig3_frame(dict.fromkeys(BASE_RATES, 0.03), BASE_LOSS)
+    for p in ("random", "std_itp", "tid"):  # every planner's curves copy SIG's
+        for lam in (0.7, 0.9):
+            sig = df[(df.planner == "sig") & (df.lethality == lam)].set_index(["trial", "round"])["entropy"]
+            m = (df.planner == p) & (df.lethality == lam)
+            df.loc[m, "entropy"] = [sig[(t, r)] for t, r in zip(df.loc[m, "trial"], df.loc[m, "round"])]
+    c = report.claim_tid_fastest(df, margins={"auc_entropy": 0.2})
+    assert c.verdict == report.NO_DIFFERENCE
 
 
 def test_a_tie_of_tid_and_sig_on_a_margin_far_below_the_noise_is_undecided():
-    # SIG and TID draw from the same rate (independent noise): no difference, but 6 trials
+    # SIG and TID draw from the same rate (independent noise): no difference, but 60 trials
     # cannot show equivalence within a margin far below the noise
     same = fig3_frame(dict(BASE_RATES, tid=BASE_RATES["sig"]), BASE_LOSS)
     c = report.claim_tid_fastest(same, margins={"auc_entropy": 1e-6})
@@ -70,15 +90,15 @@ def test_bapp_beats_baselines():
      (0.03 / 0.8, report.FAILS)],  # 20 % speed-up
 )
 def test_scaling_speedup_verdict(rate15, verdict):
-    df = fig5_frame(trials=6, rounds=60, rates_a={3: 0.03, 5: 0.05, 7: 0.07, 15: rate15})
+    df = fig5_frame(trials=40, rounds=60, rates_a={3: 0.03, 5: 0.05, 7: 0.07, 15: rate15})
     c = report.claim_scaling(df)
     assert c.verdict == verdict, "\n".join(c.body)
 
 
 def test_budget_verdicts():
-    assert report.claim_budget(fig5_frame(trials=5, rounds=20)).verdict == report.HOLDS
+    assert report.claim_budget(fig5_frame(trials=60, rounds=20)).verdict == report.HOLDS
     worse = {15: 0.04, 7: 0.08, 5: 0.06, 3: 0.05}
-    assert report.claim_budget(fig5_frame(trials=5, rounds=20, rates_b=worse)).verdict == report.FAILS
+    assert report.claim_budget(fig5_frame(trials=60, rounds=20, rates_b=worse)).verdict == report.FAILS
 
 
 def test_theory_claim_from_the_grid():
@@ -134,14 +154,17 @@ def test_resolution_is_the_interval_half_width_and_the_mde_at_80_percent_power()
     assert report.undecided(stats.bootstrap_mean([0.1, 0.2])).startswith("too few paired trials")
 
 
-def test_comparison_rows_give_estimate_tost_interval_margin_resolution_and_outcome():
-    body = "\n".join(report.claim_tid_fastest(_tid_copies_sig()).body)
-    # the TID-vs-SIG rows are tied exactly: both intervals are [0, 0], inside ±δ
-    assert ("| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [0, 0] (n=6) | [0, 0] vs ±0.01 | ±0 / 0 "
-            "| equivalent within δ |") in body
-    assert "resolution: CI half-width / MDE₈₀" in body
+def test_comparison_rows_give_estimate_confidence_sequence_margin_range_and_outcome():
+    c = report.claim_tid_fastest(_tid_copies_sig())
+    body = "\n".join(c.body)
+    # the TID-vs-SIG rows are tied exactly: the estimate is 0, its confidence sequence symmetric
+    # around it, and a margin of 0.01 is far too narrow for 60 zeros on a range of ±1
+    cs = next(x for r in c.requirements for x in r.comparisons if x.key == "λ=0.9:auc_entropy:sig-tid").ci
+    assert cs[0] == pytest.approx(-cs[1]) and 0 < cs[1] < 1
+    assert (f"| BAPP-SIG − BAPP-TID | mean entropy over rounds (AUC) | 0 [{cs[0]:.3g}, {cs[1]:.3g}] (n=60) "
+            "| ±0.01 (range ±1) | undecided |") in body
     wide = report.claim_tid_fastest(_tid_copies_sig(), margins={"auc_entropy": 0.5})
-    assert "[0, 0] vs ±0.5" in "\n".join(wide.body)
+    assert "| ±0.5 (range ±1) | equivalent within δ |" in "\n".join(wide.body)
 
 
 def test_cluster_share_pools_the_trials_and_resamples_them_whole():
@@ -253,5 +276,5 @@ def test_paper_claims_take_the_configured_margins():
     df = fig3_frame(BASE_RATES, BASE_LOSS)
     claims = report.paper_claims(df, None, None, margins={"auc_entropy": 0.5})
     tid = next(c for c in claims if c.key == "tid_fastest")
-    assert "vs ±0.5" in "\n".join(tid.body)
+    assert "| ±0.5 (range ±1) |" in "\n".join(tid.body)
     assert all(c.comparisons[0].margin == 0.5 for c in [r for r in tid.requirements])
