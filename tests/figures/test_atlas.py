@@ -23,7 +23,7 @@ FAST_TID = {"random": 0.01, "std_itp": 0.02, "sig": 0.02, "tid": 0.08}
 LOSS = {"random": 0.5, "std_itp": 0.5, "sig": 0.5, "tid": 0.5}
 
 
-def atlas_frame(cells, trials=12, rounds=30):
+def atlas_frame(cells, trials=60, rounds=30):
     """Fig3-shaped atlas rows: ``cells`` maps a setting (failure_model, gamma, density, prior,
     lambda) to per-planner entropy rates."""
     rows = []
@@ -56,7 +56,7 @@ def test_resolution_is_the_widest_paired_half_width():
     widths = [paired_difference(summ[b]["auc_entropy"].to_dict(), summ["tid"]["auc_entropy"].to_dict()).half_width
               for b in ("random", "std_itp", "sig")]
     assert v.resolution == pytest.approx(max(widths))
-    assert v.trials == 12 and v.metric == "entropy AUC"
+    assert v.trials == 60 and v.metric == "entropy AUC"
 
 
 def test_fewer_trials_mean_coarser_resolution():
@@ -67,7 +67,9 @@ def test_fewer_trials_mean_coarser_resolution():
 
 
 def test_atlas_figure_colours_cells_by_verdict_and_report_lists_where_it_holds(tmp_path):
-    df = atlas_frame({("per_step", 0.1, 0.2, 0.5, 0.9): FAST_TID, ("per_path", 0.1, 0.2, "density", 0.9): SLOW})
+    # 100 trials: with only 2 cells (6 statements) e-BH keeps a verdict whose e-value is >= 60
+    df = atlas_frame({("per_step", 0.1, 0.2, 0.5, 0.9): FAST_TID, ("per_path", 0.1, 0.2, "density", 0.9): SLOW},
+                     trials=100)
     verdicts, decisive = atlas.draw_atlas(df, tmp_path / "atlas.png")
     assert decisive == []  # the synthetic rows carry no alpha_decisive
     assert (tmp_path / "atlas.png").exists() and (tmp_path / "atlas.pdf").exists()
@@ -126,21 +128,32 @@ def test_decisive_share_is_the_mean_of_per_trial_shares():
     assert "share decisive" in text and "BAPP-SIG" in text
 
 
-def test_benjamini_hochberg_across_cells_demotes_weak_decided_cells_and_states_expected_wrong():
+def test_ebh_across_cells_demotes_weak_decided_cells_and_states_its_bound():
     from bapp import verdicts as engine
 
-    def cell(i, p_holds):
-        d = engine.Decision(engine.HOLDS if p_holds <= 0.025 else engine.UNDECIDED_CLAIM, p_holds, 1.0, 1.0)
+    def cell(i, e_holds):
+        d = engine.Decision(engine.HOLDS if e_holds >= 40 else engine.UNDECIDED_CLAIM, 1 / e_holds, 1.0, 1.0,
+                            e_holds=e_holds)
         return atlas.CellVerdict("tid_fastest", {"failure_model": "per_step", "explorer_malfunction": 0.1,
                                                  "density": 0.2, "prior": str(i), "lethality": 0.9},
                                  d.verdict, 0.01, "entropy AUC", 25, [f"h{i}"], d)
 
-    cells = [cell(i, 1e-6) for i in range(3)] + [cell(3, 0.02)] + [cell(4 + i, 0.5) for i in range(20)]
+    cells = [cell(i, 1e6) for i in range(3)] + [cell(3, 50.0)] + [cell(4 + i, 1.0) for i in range(20)]
     r = atlas.adjust(cells)
+    # 72 statements (3 per cell): the 3 strong cells pass m / (q k) = 72 / (0.05 * 3) = 480; the
+    # 4th, at e = 50, would need 72 / (0.05 * 4) = 360
     assert [c.shown for c in cells[:3]] == [report.HOLDS] * 3
-    # p = 0.04 (directional) is 4th of 24: BH needs <= 0.05 * 4 / 24
     assert cells[3].verdict == report.HOLDS and cells[3].shown == report.INCONCLUSIVE
-    assert r.decided == 3
+    assert r.decided == 3 and r.statements == 72
     text = "\n".join(atlas.report_section(cells))
     assert "Decided cells: 4 of 24 before the adjustment, 3 after" in text
-    assert "decided before the adjustment, undecided after" in text
+    assert "at most 0.05" in text and "decided before the adjustment, undecided after" in text
+
+
+def test_the_atlas_reads_the_configured_margins():
+    df = atlas_frame({("per_step", 0.1, 0.2, 0.5, 0.9): FAST_TID})
+    conf = next(v for v in atlas.atlas_verdicts(df) if v.claim == "tid_fastest")
+    wide = next(v for v in atlas.atlas_verdicts(df, margins={"auc_entropy": 0.9}) if v.claim == "tid_fastest")
+    # conf/'s 0.01: TID's leads (0.37-0.48) exceed the margin; a margin of 0.9 is wider than them
+    assert conf.verdict == report.HOLDS and wide.verdict == report.HOLDS + ", by less than δ"
+    assert "mean entropy over rounds (AUC) 0.9" in "\n".join(atlas.report_section([wide], margins={"auc_entropy": 0.9}))
