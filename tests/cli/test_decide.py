@@ -15,7 +15,7 @@ TINY = ["experiment=fig3", "rounds=3", "grid.rows=4", "grid.cols=4", "path_lengt
 @pytest.mark.parametrize("args, line", [
     (["experiment=smoke"], "experiment=smoke: bapp-decide has no claims for it"),
     (["experiment=fig3", "decide.max_trials=3"], "decide.max_trials=3: must be an integer >= the first look (25)"),
-    (["experiment=fig3", "decide.spending=x"], "decide.spending='x': allowed: obf, pocock"),
+    (["experiment=fig3", "decide.first_trials=0"], "decide.first_trials=0: must be null or an integer >= 1"),
     (["experiment=fig3", "report.margins.robots_lost=0"], "report.margins.robots_lost=0.0: must be a finite number > 0"),
     ([], "experiment: missing"),
     (["experiment=fig3", "planner=sig,tid"], "planner=sig,tid: the claims of experiment=fig3 compare planner random, sig"),
@@ -46,10 +46,12 @@ def test_decide_runs_looks_writes_verdicts_and_a_second_run_computes_nothing(tmp
     assert on_disk == json.loads(json.dumps(doc))
     assert {e["claim"] for e in doc["entries"]} == set(decide.CLAIM_SETS["fig3"])
     for e in doc["entries"]:
-        assert e["verdict"] in ("holds", "does not hold", "no difference larger than δ", "undecided")
+        assert e["verdict"].startswith(("holds", "does not hold", "no difference larger than δ", "undecided",
+                                        "missing data"))
         assert set(e["trials"].values()) <= {5, 10}
         for c in e["comparisons"]:
-            assert {"estimate", "interval95", "margin", "outcome", "n"} <= set(c)
+            assert {"estimate", "confidence_sequence95", "margin", "bound", "outcome", "n"} <= set(c)
+    assert on_disk["format"] == decide.FORMAT and "at any number of trials" in on_disk["guarantee"]
     assert "## How often these verdicts are wrong" in (tmp_path / "out" / "REPORT.md").read_text()
     # the same command again: every trial is on disk, the runner is not asked for any
     before = {f.name for f in (tmp_path / "r").rglob("*.parquet")}
@@ -89,47 +91,48 @@ def test_a_decided_comparison_is_frozen_and_its_configurations_stop():
     from bapp import verdicts as v
 
     cell = decide.ClaimCell("tid_fastest", {}, None, lambda key, label: label)
-    big = v.compare([1.0, 1.2, 0.9, 1.1, 1.3, 1.0], 0.1, key="λ=0.9:auc_entropy:random-tid")
-    noisy = v.compare([0.5, -0.4, 0.3, -0.2, 0.1, 0.0], 0.1, key="λ=0.9:auc_entropy:sig-tid")
+    big = v.compare([0.5] * 30, 0.1, key="λ=0.9:auc_entropy:random-tid", bound=1.0)
+    noisy = v.compare([0.5, -0.4, 0.3, -0.2, 0.1, 0.0] * 5, 0.1, key="λ=0.9:auc_entropy:sig-tid", bound=1.0)
 
     class C:
         requirements = [v.Requirement(big.key, (big,)), v.Requirement(noisy.key, (noisy,))]
 
-    decide.update(cell, C, share=1.0)
-    assert cell.decided == {big.key: v.BETTER}
+    decide.update(cell, C)
+    assert cell.decided == {big.key: v.BETTER + v.MORE}
     assert decide.needed([cell]) == {"sig", "tid"}
     first = cell.frozen[big.key]
     # a later look with other numbers for the decided comparison does not move it
-    flipped = v.compare([-1.0] * 6, 0.1, key=big.key)
+    flipped = v.compare([-0.5] * 30, 0.1, key=big.key, bound=1.0)
 
     class D:
         requirements = [v.Requirement(big.key, (flipped,)), v.Requirement(noisy.key, (noisy,))]
 
-    decide.update(cell, D, share=1.0)
-    assert cell.decided[big.key] == v.BETTER and cell.frozen[big.key] is first
+    decide.update(cell, D)
+    assert cell.decided[big.key] == v.BETTER + v.MORE and cell.frozen[big.key] is first
 
 
 def test_a_comparison_no_trial_measures_runs_no_more_trials_and_stays_undecided():
     from bapp import verdicts as v
 
     cell = decide.ClaimCell("scaling", {}, None, lambda key, label: label)
-    never = v.compare([], 2.0, key="rounds_to_half:3-15")  # no trial reached the level
+    never = v.compare([], 2.0, key="rounds_to_half:3-15", bound=40.0)  # no paired trial
     assert never.n == 0
 
     class C:
         requirements = [v.Requirement(never.key, (never,))]
 
-    decide.update(cell, C, share=0.5)
+    decide.update(cell, C)
     assert cell.decided == {} and cell.unmeasured == {never.key}
+    assert cell.decision.verdict == v.MISSING
     assert decide.needed([cell]) == set()
     assert decide.undecided_count([cell]) == (1, 1, 1)
     # some trials reach it at a later look: it is measured, and its configurations continue
-    some = v.compare([3.0, -1.0, 2.0], 2.0, key=never.key)
+    some = v.compare([3.0, -1.0, 2.0], 2.0, key=never.key, bound=40.0)
 
     class D:
         requirements = [v.Requirement(some.key, (some,))]
 
-    decide.update(cell, D, share=0.5)
+    decide.update(cell, D)
     assert cell.unmeasured == set() and decide.needed([cell]) == {"3", "15"}
 
 
@@ -148,11 +151,11 @@ def test_groups_cover_exactly_the_active_configurations():
 
 
 def test_the_report_states_how_often_the_verdicts_are_wrong():
-    cal = {"cells": 200, "planner": "std_itp", "setting": "tiny", "rows": [
-        {"claim": "tid_fastest", "rule": "sequential", "false": 3, "cells": 200, "rate": 0.015, "low": 0.003,
-         "high": 0.043, "mean_trials": 40.0}]}
+    cal = {"format": decide.FORMAT, "reps": 2130, "passed": True, "rows": [
+        {"family": "discrete", "rule": "fixed 25", "error": "false worse", "count": 28, "reps": 2130,
+         "rate": 28 / 2130, "low": 0.0088, "high": 0.0189, "nominal": 0.025, "passed": True}]}
     lines = "\n".join(decide.calibration_lines(cal))
-    assert "| tid_fastest | sequential | 3 of 200 | 1.5 % [0.3, 4.3] | 40 |" in lines
+    assert "| discrete | fixed 25 | false worse | 28 of 2130 | 1.31 % [0.88, 1.89] | 2.5 % | pass |" in lines
     assert "make calibrate" in "\n".join(decide.calibration_lines(None))
 
 
@@ -243,3 +246,12 @@ def test_prior_labels_are_the_atlas_labels_computed_once_per_value():
     assert list(decide._prior_labels(floats)["prior"]) == ["0.1", "?", "0.25"]
     labelled = decide._prior_labels(df)
     assert decide._prior_labels(labelled) is labelled  # already labels: left as it is
+
+
+def test_a_verdicts_file_of_the_old_engine_is_not_reused(tmp_path, capsys):
+    args = [*TINY, f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "verdicts.json").write_text(json.dumps({"complete": True, "spending": "obf"}))
+    assert decide.finished(decide.plan(args)) is None
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "older verdict engine" in err[0] and "not reused" in err[0]
