@@ -177,9 +177,11 @@ def _main(argv=None) -> int:
     unknown = [s for s in only if s not in names]
     if unknown:
         ap.error(f"--only: unknown figure(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
-    try:  # report.margins.<metric>=<value> among the overrides: the report's margins too (SPEC 13)
-        margins = report.conf_margins({o.split("=", 1)[0][len("report.margins."):]: _number(o.split("=", 1)[1])
-                                       for o in args.overrides if o.startswith("report.margins.") and "=" in o})
+    try:  # report.margins of conf/, with report.margins.<metric>=<value> among the overrides on top
+        from bapp.figures.report import conf_margins
+
+        margins = conf_margins({o.split("=", 1)[0][len("report.margins."):]: _number(o.split("=", 1)[1])
+                                for o in args.overrides if o.startswith("report.margins.") and "=" in o})
     except ValueError as exc:
         print(f"bapp-figures: error: {exc}", file=sys.stderr)
         return 2

@@ -156,8 +156,11 @@ def _restricted(frame, metric: str, rounds: float):
 def advantage(summ, a, b, metric, lower_is_better: bool = True) -> np.ndarray:
     """Per-trial paired advantage of ``a`` over ``b`` on ``metric`` (trials both have, in trial
     order): ``b - a`` for a lower-is-better metric. Rounds to 50 % entropy are restricted to the
-    rounds run (:func:`_restricted`)."""
+    rounds run (:func:`_restricted`); when no trial of either reaches 50 %, there is nothing to
+    compare (no pairs: the comparison reads missing data, and bapp-decide marks it not measurable)."""
     rounds = _rounds(summ)
+    if metric == "rounds_to_half" and not (np.isfinite(summ[a][metric]).any() or np.isfinite(summ[b][metric]).any()):
+        return np.zeros(0)  # no trial of either reaches the event: the horizon is too short to compare them
     x, y = _restricted(summ[a], metric, rounds), _restricted(summ[b], metric, rounds)
     trials = sorted(set(x.index) & set(y.index))
     d = y.loc[trials].to_numpy(float) - x.loc[trials].to_numpy(float)
