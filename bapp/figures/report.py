@@ -635,7 +635,9 @@ def conf_margins(overrides: dict | None = None) -> dict:
 
     from omegaconf import OmegaConf
 
-    base = OmegaConf.to_container(OmegaConf.load(str(files("conf") / "config.yaml")), resolve=False)
+    from bapp.appconfig import CONFIG_MODULE
+
+    base = OmegaConf.to_container(OmegaConf.load(str(files(CONFIG_MODULE) / "config.yaml")), resolve=False)
     m = dict((base.get("report") or {}).get("margins") or {})
     m.update(overrides or {})
     return verdicts.check_margins(m)

@@ -13,7 +13,7 @@ RATES = {"random": 0.01, "std_itp": 0.02, "sig": 0.03, "tid": 0.03}
 LOSSES = {"random": 0.8, "std_itp": 0.6, "sig": 0.5, "tid": 0.5}
 
 
-def _frame(experiment, planners, rates, seed_column=0, trials=8, rounds=20, noise=0, **constants):
+def _frame(experiment, planners, rates, seed_column=0, trials=40, rounds=20, noise=0, **constants):
     rows = []
     for i, p in enumerate(planners):
         for j, lam in enumerate((0.7, 0.9)):

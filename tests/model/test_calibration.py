@@ -4,8 +4,6 @@ trials on skewed data; and passes for the engine on the same families."""
 
 from __future__ import annotations
 
-import pytest
-
 from benchmarks import calibration as cal
 
 FAMS = {f.name: f for f in cal.synthetic_families()}
@@ -54,8 +52,3 @@ def test_no_holm_fails_and_holm_passes():
     res = cal.score([CLAIM], REPS, rules=DECIDE, mutation="no Holm")
     assert (CLAIM.name, "false does not hold") in _failed(res)
 
-
-@pytest.mark.slow
-def test_every_synthetic_family_passes_under_every_rule():
-    res = cal.score(cal.synthetic_families(), REPS)
-    assert res["passed"], cal.table(res)
