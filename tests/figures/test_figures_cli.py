@@ -16,13 +16,14 @@ def _write(df, root):
 
 
 def test_no_run_draws_from_disk_and_writes_the_report(tmp_path):
-    _write(fig3_frame(trials=5, rounds=10), tmp_path / "results")
+    _write(fig3_frame(trials=40, rounds=30), tmp_path / "results")  # 40 x 30: enough for a betting test
     out = tmp_path / "figs"
     rc = cli.main(["--no-run", "--all-rows", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
     assert rc == 0
     assert (out / "fig3.png").exists() and (out / "fig3.pdf").exists()
     text = (out / "REPORT.md").read_text()
     assert "BAPP-TID reduces entropy fastest: **holds**" in text
+    assert "robots lost 1" in text and "Guarantee:" in text  # the margins from conf/, and what they promise
     first = (out / "fig3.png").read_bytes()
     cli.main(["--no-run", "--all-rows", "--only", "fig3", "--out", str(out), "--results", str(tmp_path / "results")])
     assert (out / "fig3.png").read_bytes() == first
