@@ -8,16 +8,16 @@ STAMP  := $(VENV)/.installed
 # dependency cannot break a commit that passed. `make test-latest` tests the newest releases
 # instead (in .venv-latest); `make constraints` writes the newest releases into the file.
 CONSTRAINTS := constraints.txt
-EXTRAS_ALL  := test,slurm,ray,joblib,tune
+EXTRAS_ALL  := test,slurm,ray,joblib,tune,docs
 
-.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate
+.PHONY: run test test-slow test-cluster test-latest test-explore constraints bench figures figures-quick atlas tune clean decide calibrate docs findings
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test]'
 	@# compile every numba kernel into the cache once, before several processes would each compile them
-	$(PY) -c "from bapp.mission import warm_up; warm_up(everything=True)"
+	$(PY) -c "from bapp.model.mission import warm_up; warm_up(everything=True)"
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -113,6 +113,19 @@ tune: $(VENV)/.installed-tune
 	    hydra.sweep.dir=outputs/tune/$$s || exit 1; \
 	done
 	$(PY) -m bapp.figures.tuned $(addprefix outputs/tune/,$(TUNE_STUDIES))
+
+# The documentation site (mkdocs-material; API reference by mkdocstrings) into outputs/site, strict:
+# a broken link, a missing page or a docstring the reference cannot read fails the build.
+$(VENV)/.installed-docs: pyproject.toml $(CONSTRAINTS) $(STAMP)
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,docs]'
+	touch $@
+
+# The docs' findings page from the reports on disk (after make figures and, optionally, make decide)
+findings: $(STAMP)
+	$(PY) -m benchmarks.findings
+
+docs: $(VENV)/.installed-docs
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
 clean:
 	rm -rf $(VENV) .venv-latest .venv-constraints build dist *.egg-info

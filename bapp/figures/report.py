@@ -635,7 +635,7 @@ def conf_margins(overrides: dict | None = None) -> dict:
 
     from omegaconf import OmegaConf
 
-    from bapp.appconfig import CONFIG_MODULE
+    from bapp.run.appconfig import CONFIG_MODULE
 
     base = OmegaConf.to_container(OmegaConf.load(str(files(CONFIG_MODULE) / "config.yaml")), resolve=False)
     m = dict((base.get("report") or {}).get("margins") or {})
