@@ -749,8 +749,9 @@ def main(argv=None) -> int:
         results["joint_belief"] = bench_joint()
         results["scaling"] = bench_scaling()
         results["mission_ratio"] = bench_mission_ratio()
-        from benchmarks.calibration import bench_calibration  # A/A verdicts (issue 19)
-        results["calibration"] = bench_calibration()
+        from benchmarks.calibration import bench_calibration  # the verdicts' synthetic null families
+        # (make calibrate adds the families drawn from 300-trial fig3 and atlas rows)
+        results["calibration"] = bench_calibration(synthetic_only=True, log=lambda s: None)
 
     s = results["scoring_paths_per_s_T15"]
     p = results["plan_seconds_10x10_beam64"]
@@ -791,7 +792,7 @@ def main(argv=None) -> int:
     for k in keys[1:]:
         rows.append((f"peak memory of one worker, {k.replace('_', ', ')} (MB)", f"{r[k]['peak_worker_rss_mb']:.0f}",
                      "<= 300"))
-    if "calibration" in results:  # not in the tiny run: its pool is 1600 trials (it has a slow test of its own)
+    if "calibration" in results:  # not in the tiny run (it has a slow test of its own)
         from benchmarks.calibration import calibration_rows
 
         rows += calibration_rows(results["calibration"])
