@@ -1,4 +1,4 @@
-"""The Bayes update of the hazard belief map from one path outcome (SPEC section 2).
+"""The Bayes update of the hazard belief map from one path outcome (docs/model.md §2).
 
 A robot walks a path and either returns or does not; where it failed is unknown. For each
 distinct cell i of the path, visited n_i times, with lethality lambda_i and per-step
@@ -12,7 +12,7 @@ malfunction gamma::
     returned: p_i <- p_i a_i / s_i
     failed:   p_i <- p_i (1 - a_i prod_{j != i} s_j) / (1 - S)
 
-Under the ``per_path`` failure model (SPEC section 10) the robot malfunctions at most once per
+Under the ``per_path`` failure model (docs/model.md §10) the robot malfunctions at most once per
 deployment, with probability gamma: then b_i = 1 and S = (1 - gamma) prod_i s_i, and the failed
 branch uses ``S a_i / s_i`` for the survival of the path given a hazard at i.
 
@@ -78,7 +78,7 @@ def check_malfunction(malfunction) -> float:
     return g
 
 
-#: how a robot malfunctions (SPEC sections 1 and 10): each step with probability gamma, or at
+#: how a robot malfunctions (docs/model.md §1 and §10): each step with probability gamma, or at
 #: most once per deployment
 FAILURE_MODELS = ("per_step", "per_path")
 
@@ -168,7 +168,7 @@ def update(belief, cells, failed, lethality, malfunction, failure_model="per_ste
     lethality : scalar or (rows, cols) array in [0, 1], P(fail | step on a hazard).
     malfunction : the robot's gamma in [0, 1): its failure probability per step on a safe
         cell (``per_step``), or once per deployment (``per_path``).
-    failure_model : ``per_step`` (SPEC section 1) or ``per_path`` (SPEC section 10).
+    failure_model : ``per_step`` (docs/model.md §1) or ``per_path`` (docs/model.md §10).
 
 
     Returns
@@ -205,7 +205,7 @@ def update(belief, cells, failed, lethality, malfunction, failure_model="per_ste
 
 
 def logloss(belief, truth) -> float:
-    """Mean log loss of a belief map against the true layout (SPEC section 12), in nats.
+    """Mean log loss of a belief map against the true layout (docs/model.md §12), in nats.
 
     belief : array of P(hazard); truth : 0/1 (or bool) array of the same shape.
     Returns mean over cells of -(X ln B + (1 - X) ln(1 - B)), with B clipped to

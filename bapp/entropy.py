@@ -4,7 +4,7 @@ All functions are vectorised over numpy arrays (any shape), use natural logarith
 are exact at p = 0 and p = 1 (``0 ln 0 = 0``) and never emit numpy warnings. Inputs are
 never mutated. Scalars in give numpy float64 scalars out.
 
-Reference: SPEC section 3; the behavioral entropy is the paper's eq. (1) with M = 2 outcomes.
+Reference: docs/model.md §3; the behavioral entropy is the paper's eq. (1) with M = 2 outcomes.
 """
 
 from __future__ import annotations
@@ -115,7 +115,7 @@ def behavioral(p, alpha):
     p = _probabilities(p)
     a = check_alpha(alpha)
     total = np.zeros(np.broadcast_shapes(p.shape, a.shape))
-    # w(1 - p) from -ln(1 - p) = -log1p(-p), not from the rounded 1 - p (SPEC section 3)
+    # w(1 - p) from -ln(1 - p) = -log1p(-p), not from the rounded 1 - p (docs/model.md §3)
     for q, nl in ((p, _neg_log(p)), (1.0 - p, _neg_log1m(p))):
         w, nlw = _prelec_log(q, a, nl)
         with np.errstate(invalid="ignore", under="ignore"):

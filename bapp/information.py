@@ -1,4 +1,4 @@
-"""Expected information of a path: the planning objectives of SPEC section 4.
+"""Expected information of a path: the planning objectives of docs/model.md §4.
 
 For a path with distinct cells U the outcome (returned / failed) splits every belief p_i into
 the two posteriors of :mod:`bapp.belief`, p_i^0 (returned, probability S) and p_i^1 (failed,
@@ -11,7 +11,7 @@ probability 1 - S). An objective is the expected drop of a per-cell entropy over
 
 At alpha = 1 both behavioral objectives are ``shannon`` exactly.
 
-Every objective follows the failure model of the world (SPEC section 10). ``per_step``: a safe
+Every objective follows the failure model of the world (docs/model.md §10). ``per_step``: a safe
 cell is survived with 1 - gamma per step, b_i = (1 - gamma)^n_i. ``per_path``: the robot
 malfunctions at most once per deployment, so b_i = 1 and S = (1 - gamma) prod_i s_i. The
 posteriors keep the same form in S and s_i, and so does the closed form of :func:`_finish_sa`
@@ -726,7 +726,7 @@ def score_flat(tables: CellTables, paths: np.ndarray, lengths: np.ndarray) -> np
 # ---------------------------------------------------------------------------- public API
 def path_gain(belief, cells, lethality, malfunction, objective: str = "shannon", alpha: float = 1.0,
               failure_model: str = "per_step") -> float:
-    """Expected information (nats) of one path under `objective` (SPEC section 4).
+    """Expected information (nats) of one path under `objective` (docs/model.md §4).
 
     Parameters
     ----------
@@ -737,7 +737,7 @@ def path_gain(belief, cells, lethality, malfunction, objective: str = "shannon",
         per deployment (``per_path``).
     objective : ``shannon``, ``be_prior`` or ``be_literal``.
     alpha : Prelec parameter (> 0) of the behavioral objectives.
-    failure_model : ``per_step`` (SPEC section 1) or ``per_path`` (SPEC section 10).
+    failure_model : ``per_step`` (docs/model.md §1) or ``per_path`` (docs/model.md §10).
     """
     b = _check_belief(belief)
     flat = check_cells(cells, b.shape)

@@ -1,4 +1,4 @@
-"""Speed and accuracy of the joint posterior (bapp.joint, SPEC section 11).
+"""Speed and accuracy of the joint posterior (bapp.joint, docs/model.md §11).
 
     python -m benchmarks.bench_joint
 

@@ -56,7 +56,7 @@ def candidate_paths(n: int, T: int, rows=10, cols=10, seed=0) -> np.ndarray:
 
 
 def plain_python_shannon(belief, lam, gamma, path):
-    """Reference: the SPEC section 4 Shannon objective in plain Python (no numpy, no numba)."""
+    """Reference: the docs/model.md §4 Shannon objective in plain Python (no numpy, no numba)."""
     def H(p):
         return 0.0 if p <= 0.0 or p >= 1.0 else -(p * math.log(p) + (1 - p) * math.log(1 - p))
 

@@ -1,16 +1,16 @@
-# Primary config of `bapp-run` (SPEC §8-§9). Every key is typed by the schema
+# Primary config of `bapp-run` (docs/model.md §8-§9). Every key is typed by the schema
 # `bapp.run.appconfig.AppConfig` (= bapp.model.config.MissionConfig + the run keys), so Hydra refuses a
 # misspelt key or a wrongly typed value; `MissionConfig.validate()` then checks ranges
 # before any trial starts.
 #
 # The default experiment: one explorer robot planned by BAPP-SIG at lethality 0.9 on a
-# 10x10 grid, a few trials (SPEC §8 fig3 setting, fewer trials).
+# 10x10 grid, a few trials (docs/model.md §8 fig3 setting, fewer trials).
 defaults:
   - bapp_app_schema        # the typed schema, registered by bapp.run.appconfig in Hydra's ConfigStore
-  - planner: sig           # random | std_itp | sig | tid (SPEC §6)
-  - world: bernoulli       # ground-truth hazard model (SPEC §1)
-  - team: single           # team size, partitioning, base relocation (SPEC §7)
-  - runner: default        # trials, seed, workers, results_dir, process pool (SPEC §9)
+  - planner: sig           # random | std_itp | sig | tid (docs/model.md §6)
+  - world: bernoulli       # ground-truth hazard model (docs/model.md §1)
+  - team: single           # team size, partitioning, base relocation (docs/model.md §7)
+  - runner: default        # trials, seed, workers, results_dir, process pool (docs/model.md §9)
   - _self_
   - experiment: null       # a preset of conf/experiment/ (fig3, fig5a, ...): experiment=fig3; after
                            #   _self_, so the preset's values win over the ones below
@@ -18,53 +18,53 @@ defaults:
                            #   after the preset, so its planner and lethality win
 
 experiment: default        # name written into every result row (the presets set fig3, fig5a, ...)
-lethality: 0.9             # lambda = P(robot fails | it steps on a hazard cell) (SPEC §1)
-path_length: 15            # T = cells per path after leaving the base (SPEC §1, §8: T = 15)
-rounds: 100                # rounds per trial; one deployment per robot per round (SPEC §7, §8 fig3: 100)
+lethality: 0.9             # lambda = P(robot fails | it steps on a hazard cell) (docs/model.md §1)
+path_length: 15            # T = cells per path after leaving the base (docs/model.md §1, §8: T = 15)
+rounds: 100                # rounds per trial; one deployment per robot per round (docs/model.md §7, §8 fig3: 100)
 
 grid:
-  rows: 10                 # grid height in cells (SPEC §8 fig3: 10x10)
+  rows: 10                 # grid height in cells (docs/model.md §8 fig3: 10x10)
   cols: 10                 # grid width in cells
-  base: null               # initial base cell [row, col]; null = centre (rows//2, cols//2) (SPEC §1)
-  allow_stay: false        # add the "stay" move to the 8 neighbour moves (SPEC §1)
-  allow_revisit: false     # let a path revisit cells; false = self-avoiding paths (SPEC §5)
+  base: null               # initial base cell [row, col]; null = centre (rows//2, cols//2) (docs/model.md §1)
+  allow_stay: false        # add the "stay" move to the 8 neighbour moves (docs/model.md §1)
+  allow_revisit: false     # let a path revisit cells; false = self-avoiding paths (docs/model.md §5)
 
 world:                     # the hazard model itself is the `world` group (world/*.yaml)
   lethality_low: null      # per-cell lethality ~ U[low, high] when both are set; null = the
-  lethality_high: null     #   scalar `lethality` above for every hazard (SPEC §1)
+  lethality_high: null     #   scalar `lethality` above for every hazard (docs/model.md §1)
   lethality_known: true    # the planner and belief update know each cell's lethality; false =
                            #   they assume the mean (low + high) / 2 everywhere (docs/model.md)
-  failure_model: per_step  # how a robot malfunctions (SPEC §10): per_step = with gamma on every step onto a
-                           #   safe cell (SPEC §1, the paper's reading); per_path = at most once per
+  failure_model: per_step  # how a robot malfunctions (docs/model.md §10): per_step = with gamma on every step onto a
+                           #   safe cell (docs/model.md §1, the paper's reading); per_path = at most once per
                            #   deployment, with gamma, wherever it goes. The belief update and the
                            #   planners' objectives use the same model as the world.
 
 robots:
-  explorer_malfunction: 0.10  # gamma: per-step failure rate of a disposable explorer (SPEC §1)
-  hifi_malfunction: 0.01      # gamma of a high-fidelity robot, used by the TID trigger (SPEC §1)
+  explorer_malfunction: 0.10  # gamma: per-step failure rate of a disposable explorer (docs/model.md §1)
+  hifi_malfunction: 0.01      # gamma of a high-fidelity robot, used by the TID trigger (docs/model.md §1)
 
 belief:
-  prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (SPEC §2);
-                           #   or density: the world's hazard density (bernoulli worlds; SPEC §10)
-  model: mean_field        # the belief the planners see: mean_field (per-cell marginals, SPEC §2),
-                           #   joint (marginals of the exact posterior over layouts, SPEC §11), or the
+  prior: 0.5               # initial P(hazard) of every cell but the base, which is known safe (docs/model.md §2);
+                           #   or density: the world's hazard density (bernoulli worlds; docs/model.md §10)
+  model: mean_field        # the belief the planners see: mean_field (per-cell marginals, docs/model.md §2),
+                           #   joint (marginals of the exact posterior over layouts, docs/model.md §11), or the
                            #   name a package declares in the entry-point group bapp.beliefs (docs/extending.md)
   track: null              # a second model kept beside it, fed the same outcomes, changing no decision;
                            #   track=joint: rows gain entropy_joint, brier_joint, logloss_joint, mf_gap,
-                           #   joint_stderr (SPEC §11, §12); null = none
-  track_joint: false       # SPEC §11's spelling of track=joint (under model=joint: of track=mean_field)
-  exact_max: 20            # joint: components of <= exact_max cells are enumerated exactly (SPEC §11)
-  samples: 500             # joint: Gibbs sweeps kept per round of the chains (split between them) for larger components (SPEC §11)
-  burn_in: 50              # joint: Gibbs sweeps discarded at the start of each chain (SPEC §11)
-  thin: 1                  # joint: keep every thin-th Gibbs sweep (SPEC §11)
+                           #   joint_stderr (docs/model.md §11, §12); null = none
+  track_joint: false       # docs/model.md §11's spelling of track=joint (under model=joint: of track=mean_field)
+  exact_max: 20            # joint: components of <= exact_max cells are enumerated exactly (docs/model.md §11)
+  samples: 500             # joint: Gibbs sweeps kept per round of the chains (split between them) for larger components (docs/model.md §11)
+  burn_in: 50              # joint: Gibbs sweeps discarded at the start of each chain (docs/model.md §11)
+  thin: 1                  # joint: keep every thin-th Gibbs sweep (docs/model.md §11)
   chains: 4                # joint: independent Gibbs chains, whose split R-hat diagnoses convergence
   tolerance: 0.003         # joint: the chains go on while a cell's Monte Carlo standard error exceeds this
   max_samples: 20000       # joint: sweep limit, Gibbs sweeps kept per posterior over all chains (>= samples)
-  mi_samples: 128          # joint: posterior samples behind planner.objective=mutual_info (SPEC §11)
+  mi_samples: 128          # joint: posterior samples behind planner.objective=mutual_info (docs/model.md §11)
   lethality: null          # the lambda the planner and the belief update assume, one scalar for every cell;
-                           #   null = the world's (mismatch studies, SPEC §10); the world keeps its own
+                           #   null = the world's (mismatch studies, docs/model.md §10); the world keeps its own
   malfunction: null        # the explorers' gamma the planner and the belief update assume; null = the
-                           #   world's; the hifi robot keeps robots.hifi_malfunction (SPEC §10, docs/model.md)
+                           #   world's; the hifi robot keeps robots.hifi_malfunction (docs/model.md §10, docs/model.md)
 
 results:
   reuse: same              # rows already in results_dir from another model version (bapp.MODEL_VERSION):
@@ -109,7 +109,7 @@ train:                     # bapp-train (bapp.env.train, docs/env.md): MaskableP
   progress: true           # a progress bar on stderr
 
 budget:
-  energy: null             # total steps per round n*T; when set, T = energy // team.explorers (SPEC §8 fig5b)
+  energy: null             # total steps per round n*T; when set, T = energy // team.explorers (docs/model.md §8 fig5b)
 
 hydra:
   job:

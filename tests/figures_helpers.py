@@ -13,7 +13,7 @@ from bapp.entropy import prelec, shannon
 
 
 def reference_gain(p, lam, gam, objective, alpha):
-    """Closed-form one-cell gain of SPEC section 4 (be_prior = Shannon formula on w(p))."""
+    """Closed-form one-cell gain of docs/model.md §4 (be_prior = Shannon formula on w(p))."""
     if objective == "be_prior":
         p = float(prelec(p, alpha))
     elif objective != "shannon":

@@ -5,7 +5,7 @@ The atlas repeats the Fig. 3 comparison over the readings the paper leaves open 
 explorer gamma, hazard density, prior, at both lambda) and the Fig. 5 team experiments over
 failure model x gamma. Every cell gets the verdict of the report's own claim function
 (:mod:`bapp.figures.report`), called on that cell's rows alone, so the atlas and REPORT.md
-apply one rule (SPEC 13). Across cells the decided verdicts are adjusted by Benjamini-Hochberg
+apply one rule (docs/model.md §13). Across cells the decided verdicts are adjusted by Benjamini-Hochberg
 (:func:`adjust`, q = 0.05); the figure shows the adjusted verdicts. Next to the verdict each
 cell shows its **resolution**: the largest half-width of the 95 % paired intervals behind the
 claim (in the claim's metric), so a cell that is undecided because 25 trials cannot see a
@@ -163,7 +163,7 @@ def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b"),
 
 def decisive_shares(df: pd.DataFrame, experiment: str = "atlas", planners=("sig", "tid")) -> list[tuple]:
     """(setting, planner, Estimate) of the share of deployments in which the behavioral modulation
-    changed the decision (the ``alpha_decisive`` column, SPEC 12), per fig3 atlas cell.
+    changed the decision (the ``alpha_decisive`` column, docs/model.md §12), per fig3 atlas cell.
 
     The interval is the t interval over trials of each trial's share (the deployments of one
     trial share a mission, so they are not independent). Empty when the rows lack the column.
@@ -272,7 +272,7 @@ def draw_atlas(df, out_path, margins: Optional[dict] = None):
 def _decisive_lines(decisive: list[tuple]) -> list[str]:
     lines = ["", "### Does the behavioral modulation decide anything?", ""]
     if not decisive:
-        return lines + ["Not measured: the atlas rows carry no `alpha_decisive` column (SPEC §12)."]
+        return lines + ["Not measured: the atlas rows carry no `alpha_decisive` column (docs/model.md §12)."]
     lines += ["Share of SIG and TID deployments whose deployed candidate beat the α = 1 candidate "
               "(`alpha_decisive`), mean over trials of each trial's share [95 % t CI].", "",
               "| setting | planner | share decisive |", "|---|---|---|"]
@@ -290,7 +290,7 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = (), marg
         "The atlas (`make atlas`; presets `atlas`, `atlas_fig5a`, `atlas_fig5b`: separate, labelled "
         "configurations, not the paper's setting) repeats each claim in every setting of the readings the "
         "paper leaves open. Each cell's verdict is the claim's own rule (above), applied to that cell's "
-        "rows alone (SPEC §13: holds / does not hold / no difference larger than δ / undecided). "
+        "rows alone (docs/model.md §13: holds / does not hold / no difference larger than δ / undecided). "
         "*Resolution* is the largest half-width of the 95 % paired intervals behind the cell's verdict. "
         f"Margins δ: {report.margins_text(margins)}. "
         "Across cells the decided verdicts of "

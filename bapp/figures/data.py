@@ -1,7 +1,7 @@
 """Reading result rows for the figures: loading, cell selection, per-trial curves, runner calls.
 
 The figures draw only from the Parquet rows written by the runner (one row per robot
-deployment, SPEC section 9), never from the simulation's objects; when a cell is missing they ask the runner
+deployment, docs/model.md §9), never from the simulation's objects; when a cell is missing they ask the runner
 for it (:func:`run_experiment`: the runner in this process under Hydra's basic launcher, else
 ``bapp-run -m +experiment=...``), which only computes the trials that are not on disk yet.
 """

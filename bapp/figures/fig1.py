@@ -11,7 +11,7 @@ from bapp.figures import style
 from bapp.figures.mission_view import Snapshot, draw_map, legend_handles, record
 from bapp.figures.registry import Context, register_figure
 
-#: the mission behind Fig. 1 (SPEC 7 team defaults; a 20 x 20 map, 7 explorers, BAPP-TID)
+#: the mission behind Fig. 1 (docs/model.md §7 team defaults; a 20 x 20 map, 7 explorers, BAPP-TID)
 FIG1_MISSION = {
     "experiment": "fig1",
     "lethality": 0.9,

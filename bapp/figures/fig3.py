@@ -1,4 +1,4 @@
-"""Fig. 3: single-robot proof of concept (SPEC section 8, preset ``fig3``).
+"""Fig. 3: single-robot proof of concept (docs/model.md §8, preset ``fig3``).
 
 (a, b) normalised map entropy vs deployment for lethality 0.7 and 0.9; (c, d) cumulative
 robots lost vs deployment; one curve per planner (mean over trials, 95 % t band).

@@ -1,7 +1,7 @@
 """Fig. 4: the single-cell information gain of the behavioral objective (theory, no simulation).
 
 Delta I(p, alpha) = I_B - I_BGS where I_B is the ``be_prior`` path gain (the Shannon gain
-evaluated on the Prelec-distorted prior, SPEC section 4) and I_BGS the ``shannon`` path
+evaluated on the Prelec-distorted prior, docs/model.md §4) and I_BGS the ``shannon`` path
 gain, both of a one-cell path with prior p, lethality lambda and malfunction gamma.
 
 (a) Delta I against p for alpha in {0.3, 0.5, 0.7, 1, 1.5, 2} at lambda = 0.9, gamma = 0.1;

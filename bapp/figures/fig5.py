@@ -1,4 +1,4 @@
-"""Fig. 5: multi-robot BAPP-TID (SPEC section 8, presets ``fig5a`` and ``fig5b``).
+"""Fig. 5: multi-robot BAPP-TID (docs/model.md §8, presets ``fig5a`` and ``fig5b``).
 
 (a) normalised entropy vs round for team sizes n in {3, 5, 7, 15} at T = 15, no relocation;
 (b) the same under a fixed energy budget n * T = 105 (15x7, 7x15, 5x21, 3x35), relocation on.
@@ -26,7 +26,7 @@ def team_colors(sizes) -> dict:
 
 
 def path_length_of(cell) -> int:
-    """T of a cell: the energy budget split over the team when a budget is set (SPEC 8)."""
+    """T of a cell: the energy budget split over the team when a budget is set (docs/model.md §8)."""
     if "budget_energy" in cell.columns and cell["budget_energy"].notna().any():
         return int(cell["budget_energy"].dropna().iloc[0]) // int(cell["n_robots"].iloc[0])
     return int(cell["path_length"].iloc[0])

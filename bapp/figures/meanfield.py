@@ -1,7 +1,7 @@
-"""What the mean-field belief loses (issue 12, SPEC sections 11-12, preset ``meanfield``).
+"""What the mean-field belief loses (issue 12, docs/model.md §11-12, preset ``meanfield``).
 
-Std-ITP and BAPP-TID fly the Fig. 3 setting twice: planning on the mean-field belief of SPEC
-section 2 (``belief.model=mean_field``) and on the marginals of the exact joint posterior
+Std-ITP and BAPP-TID fly the Fig. 3 setting twice: planning on the mean-field belief of
+docs/model.md §2 (``belief.model=mean_field``) and on the marginals of the exact joint posterior
 (``belief.model=joint``). Both kinds of mission track the other belief beside theirs
 (``belief.track_joint``), so every row carries both beliefs of one trajectory.
 
@@ -227,7 +227,7 @@ def gap_growth(data: Meanfield) -> tuple[list[list[str]], list[int]]:
 def report_section(data: Meanfield) -> list[str]:
     lines = ["", "## What the mean-field belief loses", "",
              "Preset `meanfield` (the Fig. 3 world): Std-ITP and BAPP-TID planned on the mean-field belief "
-             "(SPEC §2) and on the marginals of the exact joint posterior (SPEC §11); every mission also "
+             "(docs/model.md §2) and on the marginals of the exact joint posterior (docs/model.md §11); every mission also "
              "tracks the other belief on its own trajectory. Differences are paired per trial (same trial = "
              "same hazard map), with 95 % percentile-bootstrap intervals and the report's rule: a question's "
              "answer is **yes** when every comparison behind it is significantly in its direction, **no** "

@@ -1,4 +1,4 @@
-"""REPORT.md: the paper's claims (SPEC section 8) checked against the measured results.
+"""REPORT.md: the paper's claims (docs/model.md §8) checked against the measured results.
 
 Everything in the report is computed from the result rows (and the Fig. 4 theory grid);
 nothing is typed by hand. Each claim gets its numbers with 95 % intervals, a verdict from a
@@ -6,7 +6,7 @@ stated rule, the figure it belongs to and the configurations (config hashes) beh
 
 Intervals: per-planner means use the Student-t interval over trials; the paired comparisons
 (same trial index = same seed = same hazard map) are decided by the engine of
-:mod:`bapp.verdicts` (SPEC 13: better / worse / equivalent within the metric's margin δ /
+:mod:`bapp.verdicts` (docs/model.md §13: better / worse / equivalent within the metric's margin δ /
 undecided per comparison; holds / does not hold / no difference larger than δ / undecided per
 claim, each false verdict controlled). Ratios (the Fig. 5a speed-up) use a percentile bootstrap
 with ``stats.BOOTSTRAP_RESAMPLES`` resamples drawn from ``numpy.random.default_rng(BOOTSTRAP_SEED)``.
@@ -34,7 +34,7 @@ from bapp.figures.stats import (
     t_interval,
 )
 
-#: the claim verdicts (SPEC 13); INCONCLUSIVE is the engine's "undecided"
+#: the claim verdicts (docs/model.md §13); INCONCLUSIVE is the engine's "undecided"
 HOLDS, FAILS, INCONCLUSIVE = verdicts.HOLDS, verdicts.FAILS, verdicts.UNDECIDED_CLAIM
 NO_DIFFERENCE = verdicts.NO_DIFFERENCE  # refuted as stated: the comparisons it needs are equivalent within δ
 UNDECIDED = INCONCLUSIVE
@@ -183,7 +183,7 @@ def comparison(summ, a, b, metric, *, key: str, margins=None, lower_is_better: b
 
 def decide_claim(requirements) -> verdicts.Decision:
     """The claim's verdict by the engine's rule (intersection-union for holds, Holm for does
-    not hold and for no difference; SPEC 13)."""
+    not hold and for no difference; docs/model.md §13)."""
     return verdicts.decide(requirements)
 
 
@@ -713,7 +713,7 @@ def safe_claim(fn, *args, title: str, **kw) -> Claim:
 
 def paper_claims(df3: Optional[pd.DataFrame], grid, df5: Optional[pd.DataFrame],
                  df5_long: Optional[pd.DataFrame] = None, margins: Optional[dict] = None) -> list[Claim]:
-    """The claims of SPEC section 8, in order; each is measured or marked as missing data.
+    """The claims of docs/model.md §8, in order; each is measured or marked as missing data.
     ``margins`` overrides the practical margins of the paired comparisons (``report.margins``).
 
     The scaling claim on ``fig5a_long`` is an optional run: it is listed only when ``df5_long``
@@ -815,7 +815,7 @@ SETTING_KEYS = ("experiment", "planner", "lethality", "n_robots", "path_length",
 
 def modulation_context(df: pd.DataFrame) -> list[str]:
     """Does behavioural entropy change a decision: the share of sweep-planner deployments whose
-    ``alpha_decisive`` is true (SPEC §12), per configuration, with a trial-cluster bootstrap CI."""
+    ``alpha_decisive`` is true (docs/model.md §12), per configuration, with a trial-cluster bootstrap CI."""
     from bapp.figures.stats import cluster_share
 
     if df is None or df.empty or "alpha_decisive" not in df.columns:
@@ -832,7 +832,7 @@ def modulation_context(df: pd.DataFrame) -> list[str]:
         "",
         "Share of BAPP-SIG and BAPP-TID deployments in which the deployed candidate's selection score "
         "beats the α = 1 (Shannon) candidate's beyond the tie tolerance of the selection "
-        "(`alpha_decisive`, SPEC §12): in the others the planner would have deployed a path as good "
+        "(`alpha_decisive`, docs/model.md §12): in the others the planner would have deployed a path as good "
         "with plain Shannon planning. 95 % interval: percentile bootstrap over trials "
         f"({BOOTSTRAP_RESAMPLES} resamples; a trial's deployments are resampled together, since they "
         "share a map and a belief).",
@@ -864,7 +864,7 @@ PREVIOUS_MODEL = {"model_version": 1, "commit": "82f36ed", "verdicts": {
     "trials": 25, "rounds": {"fig3": 100, "fig5a": 40, "fig5b": 40}}
 #: what each model version changed, in the words of the report's "What changed" section
 MODEL_CHANGES = {
-    2: "Model version 2 fixed two readings (SPEC §6, §7): the random walk now deploys T steps "
+    2: "Model version 2 fixed two readings (docs/model.md §6, §7): the random walk now deploys T steps "
        "whenever its region allows (it restarts when trapped), and a relocating base scores every "
        "sector, an empty one counting 0 (`team.relocation_score=all_sectors`; `nonempty` is the old "
        "reading). Only the random walk's rows and the relocating teams' (fig5b) rows change; Std-ITP's, "
@@ -922,7 +922,7 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
              f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported (commit "
              f"{PREVIOUS_MODEL['commit']}, 25 trials), given by the sign rule of that time (each comparison on "
              "its own at 95 %, no adjustment); its \"inconclusive\" reads \"undecided\" here. Today's verdicts "
-             "follow SPEC §13, so a change in this table may come from the rule as well as from the model.", ""]
+             "follow docs/model.md §13, so a change in this table may come from the rule as well as from the model.", ""]
     lines += _table(rows, ["claim", f"model {PREVIOUS_MODEL['model_version']}", f"model {MODEL_VERSION} (this report)",
                            "changed"])
     lines += ["", "No verdict changed." if not moved else f"{len(moved)} verdict(s) changed.", ""]

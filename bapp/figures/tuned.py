@@ -194,7 +194,7 @@ def _figure(ctx: Context):
 
 
 # ---------------------------------------------------------------------- conf/tuned/ from the studies
-#: SPEC §6 defaults of the tuned constants, quoted in the comments of the written files
+#: docs/model.md §6 defaults of the tuned constants, quoted in the comments of the written files
 PAPER_VALUES = {"alpha_min": 0.3, "alpha_max": 1.5, "epsilon": 0.2, "theta_early": 0.01, "eps_max": 0.01,
                 "kappa": 1e-4, "tau": 3}
 DESCRIPTIONS = {"alpha_min": "alpha-hat with no robot lost", "alpha_max": "alpha-hat with the whole pool lost",
@@ -221,7 +221,7 @@ def tuned_yaml(planner: str, lethality: float, best: dict, best_value: float, st
         v = best[f"planner.{k}"]
         # 12 significant digits: what the runner uses of any float (bapp.run.sweep rounds them so)
         text = f"  {k}: {int(v) if k == 'tau' else format(float(v), '.12g')}"
-        lines.append(text.ljust(33) + f" # {DESCRIPTIONS[k]} (SPEC §6: {PAPER_VALUES[k]:g})")
+        lines.append(text.ljust(33) + f" # {DESCRIPTIONS[k]} (docs/model.md §6: {PAPER_VALUES[k]:g})")
     return "\n".join(lines) + "\n"
 
 

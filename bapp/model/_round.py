@@ -1,4 +1,4 @@
-"""The mean-field update of a whole round, compiled (SPEC sections 2 and 7).
+"""The mean-field update of a whole round, compiled (docs/model.md §2 and §7).
 
 :func:`bapp.model.beliefs.mean_field_round` applies a round's outcomes path after path. Through
 :func:`bapp.belief.posteriors` each path costs a dozen small numpy calls, about 0.1 ms, which a

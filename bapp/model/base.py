@@ -61,7 +61,7 @@ class PlanRequest:
     allow_revisit: bool = False
     # (n, cells) bool layouts drawn from the joint posterior: the mutual_info objective's input
     posterior_samples: np.ndarray | None = None
-    # how the robot malfunctions (world.failure_model, SPEC 10): per_step | per_path
+    # how the robot malfunctions (world.failure_model, docs/model.md §10): per_step | per_path
     failure_model: str = "per_step"
 
 
@@ -72,7 +72,7 @@ class Plan:
     gain: float  # Shannon gain of the path on the true belief (nats)
     candidates: int  # number of candidate paths planned (one per alpha)
     # sig, tid: the deployed candidate's selection score beats the alpha = 1 (Shannon)
-    # candidate's beyond TIE_REL (SPEC section 12); None for planners without an alpha sweep
+    # candidate's beyond TIE_REL (docs/model.md §12); None for planners without an alpha sweep
     alpha_decisive: bool | None = None
 
 

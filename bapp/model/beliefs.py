@@ -3,14 +3,14 @@
 A belief model takes each round's path outcomes and gives the marginals P(hazard) per cell
 that the planners read; the mission loop reads the same for every model. Two are built in:
 
-- ``mean_field`` (SPEC section 2, the paper's): each outcome updates the marginals of the
+- ``mean_field`` (docs/model.md §2, the paper's): each outcome updates the marginals of the
   path's cells one path after another, dropping the correlation a failure creates.
-- ``joint`` (SPEC section 11): the exact posterior over layouts (:class:`bapp.joint.JointBelief`);
+- ``joint`` (docs/model.md §11): the exact posterior over layouts (:class:`bapp.joint.JointBelief`);
   its marginals are enumerated or Gibbs-sampled after every round.
 
 ``belief.model=NAME`` selects the model the planners see; ``belief.track=NAME`` keeps a second
 one beside it, fed the same outcomes, so both are scored on one trajectory without changing a
-decision (``belief.track_joint=true`` is SPEC section 11's spelling of that for the pair
+decision (``belief.track_joint=true`` is docs/model.md §11's spelling of that for the pair
 mean_field / joint).
 
 Writing a model (docs/extending.md, "Writing a belief model")::
@@ -74,7 +74,7 @@ class BeliefModel:
         """Take one round's outcomes: per robot its path (flat cells row * cols + col, in path
         order, a repeated cell is a revisit; may be empty), whether it failed, and the gamma the
         model assumes for it; ``lethality`` is the (rows, cols) map of assumed lambda and
-        ``failure_model`` the world's (SPEC section 10).
+        ``failure_model`` the world's (docs/model.md §10).
 
         Returns the flat indices of the cells whose marginal may have changed (the map's
         scores are then updated from those only), or None when any may have.
@@ -170,7 +170,7 @@ def make_belief(name: str, prior: np.ndarray, cfg: BeliefSection, rng: Optional[
 def mean_field_round(flat_b: np.ndarray, paths, failed, flat_lam: np.ndarray, malfunctions,
                      failure_model: str = "per_step") -> np.ndarray:
     """The mean-field update of a round's outcomes, applied one path after another to the flat
-    belief ``flat_b`` in place (SPEC sections 2 and 7); returns the flat cells it changed.
+    belief ``flat_b`` in place (docs/model.md §2 and §7); returns the flat cells it changed.
 
     The arithmetic of :func:`bapp.belief.update`, path by path: a compiled kernel
     (:func:`bapp.model._round._round_kernel`, the same operations in the same order) takes the common
@@ -233,7 +233,7 @@ def _mean_field_round_numpy(flat_b, paths, failed, flat_lam, malfunctions, failu
 
 @register_belief("mean_field")
 class MeanField(BeliefModel):
-    """SPEC section 2: per-cell marginals, each outcome applied to its path's cells in turn."""
+    """docs/model.md §2: per-cell marginals, each outcome applied to its path's cells in turn."""
 
     stochastic = False
 
@@ -252,7 +252,7 @@ class MeanField(BeliefModel):
 
 @register_belief("joint")
 class Joint(BeliefModel):
-    """SPEC section 11: the exact joint posterior, through :class:`bapp.joint.JointBelief`'s public
+    """docs/model.md §11: the exact joint posterior, through :class:`bapp.joint.JointBelief`'s public
     interface; its marginals are recomputed from every outcome after each round."""
 
     def __init__(self, prior, cfg, rng):

@@ -5,7 +5,7 @@ These plain dataclasses are the contract between the experiment layer (Hydra, in
 registers them as structured-config schemas and turns the composed config into a
 :class:`MissionConfig`; the core only ever sees a validated ``MissionConfig``.
 
-Every default here is the default of ``SPEC.md`` (section numbers in the comments), and the
+Every default here is the default of ``docs/model.md`` (section numbers in the comments), and the
 only place it is written: the YAML files of ``conf/`` document keys but repeat no planner
 default. A planner's keys are its own config class (:class:`PlannerConfig` and one subclass
 per planner, tied to it by :func:`bapp.model.registry.register_planner`), which checks them.
@@ -23,15 +23,15 @@ from typing import Any, List, Optional
 from bapp.model import registry
 from bapp.model.base import ConfigError, PlannerConfig  # noqa: F401  (re-exported: bapp.model.config.ConfigError)
 
-OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives of SIG and TID (SPEC 4)
-STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (SPEC 11)
+OBJECTIVES = ("shannon", "be_prior", "be_literal")  # the behavioural objectives of SIG and TID (docs/model.md §4)
+STD_ITP_OBJECTIVES = ("shannon", "mutual_info")  # mutual_info: under belief.model=joint only (docs/model.md §11)
 BELIEF_MODELS = ("mean_field", "joint")  # the built-in ones; bapp.model.beliefs.belief_names() adds plug-ins
 HAZARD_MODELS = ("bernoulli", "clusters", "file")
-FAILURE_MODELS = ("per_step", "per_path")  # how a robot malfunctions (SPEC 1, 10); as bapp.belief.FAILURE_MODELS
+FAILURE_MODELS = ("per_step", "per_path")  # how a robot malfunctions (docs/model.md §1, 10); as bapp.belief.FAILURE_MODELS
 SELECTIONS = ("shannon", "own")
 PARTITIONS = ("none", "radial", "entropy_balanced")
 ALPHA_SCHEDULES = ("loss", "fixed")
-RELOCATION_SCORES = ("all_sectors", "nonempty")  # bapp.model.team.relocation_score (SPEC 7)
+RELOCATION_SCORES = ("all_sectors", "nonempty")  # bapp.model.team.relocation_score (docs/model.md §7)
 # sanity bounds: far beyond any experiment of the paper, small enough that a typo
 # (rounds=10**18) is refused instead of running for ever or exhausting memory
 MAX_CELLS = 1_000_000
@@ -43,60 +43,60 @@ MAX_PATH = 10_000
 
 @dataclass
 class GridConfig:
-    rows: int = 10  # grid height in cells (SPEC 1)
-    cols: int = 10  # grid width in cells (SPEC 1)
+    rows: int = 10  # grid height in cells (docs/model.md §1)
+    cols: int = 10  # grid width in cells (docs/model.md §1)
     base: Optional[List[int]] = None  # initial base cell [row, col]; None = centre (rows//2, cols//2)
-    allow_stay: bool = False  # add the stay move to the 8 neighbour moves (SPEC 1)
-    allow_revisit: bool = False  # paths may revisit cells (SPEC 5); off = self-avoiding
+    allow_stay: bool = False  # add the stay move to the 8 neighbour moves (docs/model.md §1)
+    allow_revisit: bool = False  # paths may revisit cells (docs/model.md §5); off = self-avoiding
 
 
 @dataclass
 class WorldConfig:
-    hazard: str = "bernoulli"  # ground-truth model: bernoulli | clusters | file (SPEC 1)
-    density: float = 0.2  # bernoulli: P(cell is a hazard) (SPEC 1; unstated in the paper)
+    hazard: str = "bernoulli"  # ground-truth model: bernoulli | clusters | file (docs/model.md §1)
+    density: float = 0.2  # bernoulli: P(cell is a hazard) (docs/model.md §1; unstated in the paper)
     count: int = 3  # clusters: number of disc-shaped blobs
     radius: float = 1.5  # clusters: blob radius in cells
     file: Optional[str] = None  # file: path of a CSV/NPY 0/1 map (read by the CLI, not the core)
     # per-cell lethality drawn uniformly from [lethality_low, lethality_high] when both are set;
-    # otherwise every hazard has the scalar `lethality` of the mission (SPEC 1)
+    # otherwise every hazard has the scalar `lethality` of the mission (docs/model.md §1)
     lethality_low: Optional[float] = None
     lethality_high: Optional[float] = None
     # does the planner (and the belief update) know each cell's lethality? false = it assumes
     # the mean (lethality_low + lethality_high) / 2 everywhere (bapp's choice; docs/model.md)
     lethality_known: bool = True
-    # how a robot malfunctions: per_step = with gamma on every step onto a safe cell (SPEC 1);
-    # per_path = at most once per deployment, with gamma, wherever it goes (SPEC 10). The belief
+    # how a robot malfunctions: per_step = with gamma on every step onto a safe cell (docs/model.md §1);
+    # per_path = at most once per deployment, with gamma, wherever it goes (docs/model.md §10). The belief
     # update and every objective use the same model as the world.
     failure_model: str = "per_step"
 
 
 @dataclass
 class RobotsConfig:
-    explorer_malfunction: float = 0.10  # per-step failure rate gamma of a disposable explorer (SPEC 1)
-    hifi_malfunction: float = 0.01  # per-step failure rate gamma of a high-fidelity robot (SPEC 1)
+    explorer_malfunction: float = 0.10  # per-step failure rate gamma of a disposable explorer (docs/model.md §1)
+    hifi_malfunction: float = 0.01  # per-step failure rate gamma of a high-fidelity robot (docs/model.md §1)
 
 
 @dataclass
 class BeliefConfig:
-    # initial P(hazard) of every cell but the base (SPEC 2), or the word "density": the
-    # world's hazard density (world.hazard=bernoulli only) (SPEC 10)
+    # initial P(hazard) of every cell but the base (docs/model.md §2), or the word "density": the
+    # world's hazard density (world.hazard=bernoulli only) (docs/model.md §10)
     prior: Any = 0.5
-    # belief the planners see: mean_field (SPEC 2) | joint (exact posterior, SPEC 11) | a plug-in's name
+    # belief the planners see: mean_field (docs/model.md §2) | joint (exact posterior, docs/model.md §11) | a plug-in's name
     model: str = "mean_field"
     # a second model kept beside it, fed the same outcomes, changing no decision; adds its
     # columns (bapp.model.beliefs.MissionBeliefs). null = none
     track: Optional[str] = None
-    # SPEC 11's spelling: track=joint (under model=joint: track=mean_field)
+    # docs/model.md §11's spelling: track=joint (under model=joint: track=mean_field)
     track_joint: bool = False
-    exact_max: int = 20  # joint: components of at most this many cells are enumerated exactly (SPEC 11)
-    samples: int = 500  # joint: Gibbs sweeps kept per round of the chains, split between them (SPEC 11)
-    burn_in: int = 50  # joint: Gibbs sweeps discarded at the start of each chain (SPEC 11)
-    thin: int = 1  # joint: keep every thin-th Gibbs sweep (SPEC 11)
+    exact_max: int = 20  # joint: components of at most this many cells are enumerated exactly (docs/model.md §11)
+    samples: int = 500  # joint: Gibbs sweeps kept per round of the chains, split between them (docs/model.md §11)
+    burn_in: int = 50  # joint: Gibbs sweeps discarded at the start of each chain (docs/model.md §11)
+    thin: int = 1  # joint: keep every thin-th Gibbs sweep (docs/model.md §11)
     chains: int = 4  # joint: independent Gibbs chains; their split R-hat diagnoses convergence (docs/model.md)
     tolerance: float = 0.003  # joint: the chains go on while a cell's Monte Carlo standard error exceeds this
     max_samples: int = 20000  # joint: the sweep limit, Gibbs sweeps kept per posterior over all chains
-    mi_samples: int = 128  # joint posterior samples behind the mutual_info objective (SPEC 11)
-    # what the planner and the belief update *assume* (mismatch studies, SPEC 10); null = the
+    mi_samples: int = 128  # joint posterior samples behind the mutual_info objective (docs/model.md §11)
+    # what the planner and the belief update *assume* (mismatch studies, docs/model.md §10); null = the
     # world's values. lethality: one scalar lambda for every cell (replaces the model
     # lethality of world.lethality_known); malfunction: the explorers' gamma only, the hifi
     # robot keeps robots.hifi_malfunction (docs/model.md). The world keeps its own values.
@@ -106,7 +106,7 @@ class BeliefConfig:
 
 @dataclass
 class RandomConfig(PlannerConfig):
-    """Random baseline (SPEC 6): it reads no key."""
+    """Random baseline (docs/model.md §6): it reads no key."""
 
     name: str = "random"
 
@@ -115,7 +115,7 @@ class RandomConfig(PlannerConfig):
 class BeamConfig(PlannerConfig):
     """The key of every planner that plans by beam search."""
 
-    beam_width: int = 64  # partial paths kept per step of the forward search (SPEC 5)
+    beam_width: int = 64  # partial paths kept per step of the forward search (docs/model.md §5)
 
     def validate(self, prefix: str = "planner") -> "BeamConfig":
         super().validate(prefix)
@@ -125,11 +125,11 @@ class BeamConfig(PlannerConfig):
 
 @dataclass
 class StdItpConfig(BeamConfig):
-    """Std-ITP (SPEC 6): beam search on the expected drop of Shannon map entropy, or on the
-    exact mutual information of the path outcome under the joint belief (SPEC 11)."""
+    """Std-ITP (docs/model.md §6): beam search on the expected drop of Shannon map entropy, or on the
+    exact mutual information of the path outcome under the joint belief (docs/model.md §11)."""
 
     name: str = "std_itp"
-    objective: str = "shannon"  # shannon | mutual_info (needs belief.model=joint) (SPEC 4, 11)
+    objective: str = "shannon"  # shannon | mutual_info (needs belief.model=joint) (docs/model.md §4, 11)
 
     def validate(self, prefix: str = "planner") -> "StdItpConfig":
         super().validate(prefix)
@@ -141,8 +141,8 @@ class StdItpConfig(BeamConfig):
 class SweepConfig(BeamConfig):
     """The keys of the planners that plan one path per alpha and deploy the best (SIG, TID)."""
 
-    objective: str = "be_prior"  # behavioural objective: be_prior | be_literal | shannon (SPEC 4)
-    selection: str = "shannon"  # score that picks among the per-alpha paths: shannon | own (SPEC 6)
+    objective: str = "be_prior"  # behavioural objective: be_prior | be_literal | shannon (docs/model.md §4)
+    selection: str = "shannon"  # score that picks among the per-alpha paths: shannon | own (docs/model.md §6)
 
     def validate(self, prefix: str = "planner") -> "SweepConfig":
         super().validate(prefix)
@@ -153,15 +153,15 @@ class SweepConfig(BeamConfig):
 
 @dataclass
 class SigConfig(SweepConfig):
-    """BAPP-SIG, paper Alg. 1 (SPEC 6): alpha-hat = alpha_min + (alpha_max - alpha_min) r_lost / r_total,
+    """BAPP-SIG, paper Alg. 1 (docs/model.md §6): alpha-hat = alpha_min + (alpha_max - alpha_min) r_lost / r_total,
     then one path per alpha of {alpha-hat - epsilon, ..., alpha-hat + epsilon} in steps of delta."""
 
     name: str = "sig"
-    alpha_min: float = 0.3  # alpha-hat when no robot has been lost yet (SPEC 6)
-    alpha_max: float = 1.5  # alpha-hat when every robot of the pool has been lost (SPEC 6)
-    epsilon: float = 0.2  # half-width of the sweep around alpha-hat (SPEC 6)
-    delta: float = 0.1  # step of the sweep (SPEC 6)
-    alpha_floor: float = 0.05  # sweep values are clipped to >= alpha_floor (SPEC 6)
+    alpha_min: float = 0.3  # alpha-hat when no robot has been lost yet (docs/model.md §6)
+    alpha_max: float = 1.5  # alpha-hat when every robot of the pool has been lost (docs/model.md §6)
+    epsilon: float = 0.2  # half-width of the sweep around alpha-hat (docs/model.md §6)
+    delta: float = 0.1  # step of the sweep (docs/model.md §6)
+    alpha_floor: float = 0.05  # sweep values are clipped to >= alpha_floor (docs/model.md §6)
     alpha_schedule: str = "loss"  # loss = alpha-hat follows the losses; fixed = stays at alpha_min (ablation)
 
     def validate(self, prefix: str = "planner") -> "SigConfig":
@@ -183,7 +183,7 @@ class SigConfig(SweepConfig):
 
 @dataclass
 class TidConfig(SweepConfig):
-    """BAPP-TID (SPEC 6): a broad alpha sweep plus entropy-triggered high-fidelity deployments.
+    """BAPP-TID (docs/model.md §6): a broad alpha sweep plus entropy-triggered high-fidelity deployments.
 
     With H_k the normalised map entropy after deployment k and dH = H_{d-1-tau} - H_{d-1},
     deployment d uses a high-fidelity robot when d <= d_T and dH < theta_early, or when
@@ -191,13 +191,13 @@ class TidConfig(SweepConfig):
     """
 
     name: str = "tid"
-    alphas: List[float] = field(default_factory=lambda: [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])  # (SPEC 6)
-    tau: int = 3  # window (deployments) of the entropy-progress test (SPEC 6)
-    d_T: int = 20  # last deployment of the early phase (SPEC 6)
-    theta_early: float = 0.01  # early-phase threshold on the entropy drop (SPEC 6)
-    eps_max: float = 0.01  # the late-phase threshold starts here ... (SPEC 6)
-    eps_min: float = 0.002  # ... never goes below this ... (SPEC 6)
-    kappa: float = 1e-4  # ... and falls by kappa per deployment (SPEC 6)
+    alphas: List[float] = field(default_factory=lambda: [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])  # (docs/model.md §6)
+    tau: int = 3  # window (deployments) of the entropy-progress test (docs/model.md §6)
+    d_T: int = 20  # last deployment of the early phase (docs/model.md §6)
+    theta_early: float = 0.01  # early-phase threshold on the entropy drop (docs/model.md §6)
+    eps_max: float = 0.01  # the late-phase threshold starts here ... (docs/model.md §6)
+    eps_min: float = 0.002  # ... never goes below this ... (docs/model.md §6)
+    kappa: float = 1e-4  # ... and falls by kappa per deployment (docs/model.md §6)
     trigger: bool = True  # entropy-triggered high-fidelity deployments on/off (ablation)
 
     def validate(self, prefix: str = "planner") -> "TidConfig":
@@ -216,21 +216,21 @@ class TidConfig(SweepConfig):
 
 @dataclass
 class TeamConfig:
-    explorers: int = 1  # robots deployed per round (SPEC 7)
-    hifi_pool: int = 20  # high-fidelity robots available to the TID trigger (SPEC 6)
+    explorers: int = 1  # robots deployed per round (docs/model.md §7)
+    hifi_pool: int = 20  # high-fidelity robots available to the TID trigger (docs/model.md §6)
     # false: every triggered deployment uses up one robot of the pool; true: a high-fidelity
     # robot that returns goes back to the pool (bapp's choice; docs/model.md)
     hifi_reusable: bool = False
-    pool: Optional[int] = None  # r_total for SIG; None = explorers * rounds (SPEC 7)
-    partition: str = "radial"  # none | radial | entropy_balanced (SPEC 7)
+    pool: Optional[int] = None  # r_total for SIG; None = explorers * rounds (docs/model.md §7)
+    partition: str = "radial"  # none | radial | entropy_balanced (docs/model.md §7)
     partition_offset: float = 0.0  # angle (radians) where the first sector starts
-    relocate: bool = False  # mobile base relocation (paper Alg. 2, SPEC 7)
+    relocate: bool = False  # mobile base relocation (paper Alg. 2, docs/model.md §7)
     relocate_every: int = 5  # rounds between relocations
     search_radius: int = 3  # r_s: Chebyshev radius of candidate base cells
     explore_radius: float = 8.0  # r_e: Euclidean radius of the entropy score
     tau_safe: float = 0.3  # candidate base cells need belief < tau_safe
     # all_sectors: a candidate's score is the mean over all n sectors, an empty one counting 0;
-    # nonempty: over the non-empty sectors only (drives the base to the map edge) (SPEC 7)
+    # nonempty: over the non-empty sectors only (drives the base to the map edge) (docs/model.md §7)
     relocation_score: str = "all_sectors"
 
 
@@ -243,9 +243,9 @@ class BudgetConfig:
 @dataclass
 class MissionConfig:
     experiment: str = "default"  # name written into every record
-    lethality: float = 0.9  # P(robot fails | steps on a hazard) (SPEC 1)
-    path_length: int = 15  # T, cells per path after leaving the base (SPEC 1)
-    rounds: int = 100  # rounds (deployments of the whole team) per trial (SPEC 7)
+    lethality: float = 0.9  # P(robot fails | steps on a hazard) (docs/model.md §1)
+    path_length: int = 15  # T, cells per path after leaving the base (docs/model.md §1)
+    rounds: int = 100  # rounds (deployments of the whole team) per trial (docs/model.md §7)
     grid: GridConfig = field(default_factory=GridConfig)
     world: WorldConfig = field(default_factory=WorldConfig)
     robots: RobotsConfig = field(default_factory=RobotsConfig)

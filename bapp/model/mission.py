@@ -3,13 +3,13 @@
 A single-robot mission is a team of one: each round is one deployment. In every round each
 robot of the team plans on the round's belief inside its own sector, all paths are executed
 against the ground truth, and then the outcomes update the belief one after another
-(SPEC section 7). The trial is a pure function of (config, seed, trial index): the three
+(docs/model.md §7). The trial is a pure function of (config, seed, trial index): the three
 random streams — the world (hazard map, lethality), the execution (failure draws) and the
 planner (tie-breaks, random walks) — are children of ``SeedSequence(seed, spawn_key=(trial,))``,
 so in trial i every planner faces the same hazard map. Two more children, spawned after them so
 that they stay the same, are the belief streams: the first goes to the first belief model of the
 mission that draws random numbers (the joint belief's Gibbs sampler and posterior samples under
-``belief.model=joint`` or ``belief.track=joint``, SPEC section 11), the second to a second one.
+``belief.model=joint`` or ``belief.track=joint``, docs/model.md §11), the second to a second one.
 
 The belief models sit behind :mod:`bapp.model.beliefs`; this loop reads the same for every model.
 """
@@ -82,7 +82,7 @@ def simulate(cfg: MissionConfig, seed: int, trial: int, hazard_map=None,
     robot, kind, alpha, hifi_triggered, path_cells (flat indices row*cols+col, path order),
     path_len, failed, entropy (normalised, after the round), robots_lost (cumulative, after
     the round), brier, base_row, base_col, malfunction, gain (planned Shannon gain),
-    alpha_decisive (SPEC 12; None for planners without an alpha sweep), logloss (SPEC 12), then
+    alpha_decisive (docs/model.md §12; None for planners without an alpha sweep), logloss (docs/model.md §12), then
     the belief models' columns (:class:`bapp.model.beliefs.MissionBeliefs`): with ``belief.track``
     (or ``belief.track_joint``) entropy_joint, brier_joint, logloss_joint, mf_gap (mean
     |B_mean_field - B_joint| over the map), and the joint model's joint_stderr (mean Monte
@@ -235,7 +235,7 @@ class _Trip:
         self.n, self.mode, self.T = cfg.team.explorers, cfg.team.partition, cfg.effective_path_length
         self.lam = model_lethality(cfg, world)
         self.lam_flat = np.ascontiguousarray(self.lam.ravel())
-        self.fm = cfg.world.failure_model  # the world's, the update's and the planners' (SPEC 10)
+        self.fm = cfg.world.failure_model  # the world's, the update's and the planners' (docs/model.md §10)
         self.want_samples = getattr(cfg.planner, "objective", None) == "mutual_info"
         # each kind's gamma, in the world and as the model assumes it (once, not once per robot)
         self.world_gamma = {k: _world.malfunction_of(k, cfg) for k in _world.KINDS}
@@ -303,7 +303,7 @@ class _Trip:
 
 def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:
     """The lethality map the planner and the belief update use: belief.lethality everywhere when
-    set (a mismatch study, SPEC 10), else the true one when known, else the mean of its range."""
+    set (a mismatch study, docs/model.md §10), else the true one when known, else the mean of its range."""
     if cfg.belief.lethality is not None:
         return np.full(world.lethality.shape, float(cfg.belief.lethality))
     w = cfg.world
@@ -314,7 +314,7 @@ def model_lethality(cfg: MissionConfig, world: "_world.World") -> np.ndarray:
 
 def model_malfunction(kind: str, cfg: MissionConfig) -> float:
     """The gamma the planner and the belief update assume for a robot of `kind`: belief.malfunction
-    for an explorer when set (a mismatch study, SPEC 10), else the robot's own; the hifi robot
+    for an explorer when set (a mismatch study, docs/model.md §10), else the robot's own; the hifi robot
     always keeps robots.hifi_malfunction (docs/model.md)."""
     if kind == "explorer" and cfg.belief.malfunction is not None:
         return float(cfg.belief.malfunction)

@@ -1,7 +1,7 @@
-"""The mutual_info objective: I(X; Z) of a path outcome Z under the joint posterior (SPEC section 11).
+"""The mutual_info objective: I(X; Z) of a path outcome Z under the joint posterior (docs/model.md §11).
 
 For a path with distinct cells visited n_i times, the return probability given a layout X is
-S(X) (SPEC sections 1 and 10), and the outcome Z is a coin with that probability. Then
+S(X) (docs/model.md §1 and §10), and the outcome Z is a coin with that probability. Then
 
     I(X; Z) = H(Z) - E_X[H(Z | X)] = h(E[S(X)]) - E[h(S(X))],   h(s) = -s ln s - (1-s) ln(1-s)
 

@@ -1,4 +1,4 @@
-"""The four planners of the paper behind one interface (SPEC section 6).
+"""The four planners of the paper behind one interface (docs/model.md §6).
 
 A planner is a strategy object that owns an injected ``numpy.random.Generator`` and turns a
 :class:`PlanRequest` (the belief the robot leaves with, its region, its malfunction rate and
@@ -7,7 +7,7 @@ the mission's loss count) into a :class:`Plan`.
 * ``random``  — uniform random self-avoiding walk (baseline);
 * ``std_itp`` — beam search on the Shannon objective (the classical planner), or on the
                 mutual information of the outcome under the joint posterior (objective
-                ``mutual_info``, SPEC section 11);
+                ``mutual_info``, docs/model.md §11);
 * ``sig``     — BAPP-SIG, paper Alg. 1: alpha-hat follows robot losses, a narrow sweep
                 around it, the best candidate by the selection score;
 * ``tid``     — BAPP-TID: a broad alpha sweep with the same selection, plus the
@@ -341,7 +341,7 @@ class SigPlanner(SweepPlanner):
 
 
 def tid_trigger(deployment: int, entropy_history: Sequence[float], cfg: TidConfig) -> bool:
-    """Entropy-progress trigger of BAPP-TID before deployment (or round) d (SPEC section 6).
+    """Entropy-progress trigger of BAPP-TID before deployment (or round) d (docs/model.md §6).
 
     `entropy_history[k]` is the normalised map entropy after deployment k (index 0 is the
     initial 1.0), so it holds at least d values. With dH = H_{d-1-tau} - H_{d-1}: no trigger

@@ -1,4 +1,4 @@
-"""Scores of a belief map kept up to date from the cells that changed (SPEC sections 9 and 12).
+"""Scores of a belief map kept up to date from the cells that changed (docs/model.md §9 and §12).
 
 Every round a mission reports the normalised entropy, the Brier score and the log loss of the
 whole map, although a round changes only the cells its paths visited. Recomputing them costs
@@ -28,7 +28,7 @@ from numba import njit
 from bapp.entropy import shannon
 
 _BLOCK = 128  # numpy's PW_BLOCKSIZE: ranges of at most this many values are summed directly
-_CLIP = 1e-12  # the log loss clips beliefs to [1e-12, 1 - 1e-12] (SPEC section 12)
+_CLIP = 1e-12  # the log loss clips beliefs to [1e-12, 1 - 1e-12] (docs/model.md §12)
 
 
 @njit(cache=True, nogil=True)

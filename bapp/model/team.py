@@ -1,5 +1,5 @@
 """Radial partitioning of the grid around the base, and entropy-aware base relocation
-(SPEC section 7, paper Alg. 2).
+(docs/model.md §7, paper Alg. 2).
 
 Angles are those of cell centres seen from the base centre, measured counter-clockwise from
 the +column axis with rows growing downwards (so "up" on the plotted map is +90 degrees),
@@ -330,7 +330,7 @@ def round_frame(grid: Grid, labels: np.ndarray, base, regions, T: int) -> RoundF
 
 def apply_outcomes(belief: np.ndarray, paths, failed, lethality: np.ndarray, malfunctions,
                    failure_model: str = "per_step") -> np.ndarray:
-    """The belief after the round's outcomes, applied one after another (SPEC section 7).
+    """The belief after the round's outcomes, applied one after another (docs/model.md §7).
 
     The same arithmetic as :func:`bapp.belief.update` path by path, on one copy of the map
     instead of one per robot (:func:`bapp.model.beliefs.mean_field_round`). Paths are flat cells; an
@@ -374,7 +374,7 @@ def _advanced(state: dict, draws: int) -> np.random.Generator:
 def plan_round(planner, requests, threads: int = 1) -> list:
     """Plan every robot of a round; on `threads` threads when that cannot change a plan.
 
-    The robots are independent given the round's belief (SPEC section 7) except for the
+    The robots are independent given the round's belief (docs/model.md §7) except for the
     planner's generator, which they use one after another. Each robot gets its own generator
     started where the sequential run would have left it (the PCG64 stream advanced by the
     draws of the robots before it), so the plans are those of ``threads=1`` for any thread

@@ -1,4 +1,4 @@
-"""Ground truth of one trial and the execution of a path against it (SPEC section 1).
+"""Ground truth of one trial and the execution of a path against it (docs/model.md §1).
 
 The world is the hidden hazard layout ``truth`` (bool, rows x cols) and the per-cell
 lethality map. Robots are of two kinds that differ only in their per-step malfunction rate.
@@ -108,7 +108,7 @@ def execute(world: World, cells: np.ndarray, malfunction: float, rng: np.random.
 
     ``per_step``: each step fails with the cell's lethality on a hazard, else with
     ``malfunction``. ``per_path``: each hazard step fails with its lethality, and the robot
-    malfunctions at most once, with probability ``malfunction``, wherever it goes (SPEC 10).
+    malfunctions at most once, with probability ``malfunction``, wherever it goes (docs/model.md §10).
     One uniform number is drawn per step whatever happens (plus one for the malfunction of
     ``per_path``), so a trial's random stream does not depend on where a robot failed.
     """

@@ -1,7 +1,7 @@
 """The schema of the whole config ``bapp-run`` composes, registered with Hydra.
 
 :class:`AppConfig` is the mission (:class:`bapp.model.config.MissionConfig`) plus the run keys
-of SPEC section 9 and the runner and results options. Hydra types every key of ``conf/``
+of docs/model.md §9 and the runner and results options. Hydra types every key of ``conf/``
 against it, so a misspelt key or a wrongly typed value is refused while composing;
 :func:`bapp.run.sweep.build_job` then validates ranges.
 """
@@ -44,7 +44,7 @@ class TuneConfig:
 
 @dataclass
 class MarginsConfig:
-    """Practical margins δ per metric of the verdicts (SPEC 13; bapp.verdicts.DEFAULT_MARGINS,
+    """Practical margins δ per metric of the verdicts (docs/model.md §13; bapp.verdicts.DEFAULT_MARGINS,
     docs/model.md "Practical margins"). rounds_to_half is a share of the rounds run."""
 
     auc_entropy: float = 0.01
@@ -136,7 +136,7 @@ class TrainConfig:
 
 @dataclass
 class AppConfig(MissionConfig):
-    """Schema of the whole composed config: the mission keys plus the run keys (SPEC section 9)."""
+    """Schema of the whole composed config: the mission keys plus the run keys (docs/model.md §9)."""
 
     trials: int = 5  # Monte Carlo trials, numbered from 0
     seed: int = 0  # root seed; trial i uses SeedSequence(seed, spawn_key=(i,))

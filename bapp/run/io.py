@@ -1,5 +1,5 @@
 """Files of the experiment layer (the simulation core never touches files): the input
-hazard map of ``world.hazard=file`` (SPEC section 1), a CSV or ``.npy`` file of 0/1 shaped
+hazard map of ``world.hazard=file`` (docs/model.md §1), a CSV or ``.npy`` file of 0/1 shaped
 ``grid.rows x grid.cols``, and the check that ``results_dir`` can be written.
 """
 

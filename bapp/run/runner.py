@@ -120,7 +120,7 @@ def _is_int(v) -> bool:
 
 # ---------------------------------------------------------------------- validation
 def validate_run_keys(trials, seed, workers, results_dir) -> None:
-    """Check the run keys of SPEC section 9; raise ConfigError naming key, value, allowed."""
+    """Check the run keys of docs/model.md §9; raise ConfigError naming key, value, allowed."""
     if not _is_int(trials) or not 1 <= trials <= MAX_TRIALS:
         raise ConfigError(f"trials={trials!r}: must be an integer in [1, {MAX_TRIALS}]")
     if not _is_int(seed) or not 0 <= seed <= MAX_SEED:
@@ -502,7 +502,7 @@ def run(
     Parameters
     ----------
     mission : the validated mission config (re-validated here).
-    trials, seed, workers, results_dir : the SPEC section 9 run keys (``workers=None``: every
+    trials, seed, workers, results_dir : the docs/model.md §9 run keys (``workers=None``: every
         CPU this process may use; ``1`` runs in this process).
     options : executor, chunking, resume and progress options.
     results_options : whether rows of another model version may be reused.

@@ -1,4 +1,4 @@
-"""The row keys every trial record carries (SPEC section 9), and the warning for a file
+"""The row keys every trial record carries (docs/model.md §9), and the warning for a file
 in results_dir that is skipped.
 
 Kept apart from :mod:`bapp.run.store` (which re-exports them) so that a worker process, which
@@ -6,7 +6,7 @@ only checks records, and the CLI until it reads results do not import pyarrow (n
 it, pandas: about 0.5 s together).
 """
 
-#: Columns SPEC section 9 requires in every row (the runner refuses a trial without them).
+#: Columns docs/model.md §9 requires in every row (the runner refuses a trial without them).
 REQUIRED = (
     "config_hash", "experiment", "planner", "lethality", "rows", "cols", "path_length",
     "n_robots", "trial", "round", "robot", "kind", "alpha", "hifi_triggered", "path_cells",

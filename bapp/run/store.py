@@ -46,7 +46,7 @@ import pyarrow.parquet as pq
 
 from bapp.run.schema import REQUIRED, ROW_KEY, ForeignFileWarning
 
-#: Columns of every row (SPEC section 9 plus the extra keys of bapp.model.mission.simulate),
+#: Columns of every row (docs/model.md §9 plus the extra keys of bapp.model.mission.simulate),
 #: with their Parquet types. Keys a trial function adds beyond these are stored with an
 #: inferred type.
 COLUMNS: dict[str, pa.DataType] = {
@@ -83,7 +83,7 @@ COLUMNS: dict[str, pa.DataType] = {
     "base_col": pa.int64(),
     "malfunction": pa.float64(),
     "gain": pa.float64(),
-    "alpha_decisive": pa.bool_(),  # null for planners without an alpha sweep (SPEC section 12)
+    "alpha_decisive": pa.bool_(),  # null for planners without an alpha sweep (docs/model.md §12)
     "bapp_version": pa.string(),
     "model_version": pa.int64(),
 }

@@ -132,7 +132,7 @@ class Sweep:
 
 
 def canonical(argv: list[str]) -> list[str]:
-    """The command line as Hydra is given it: ``+experiment=X`` (SPEC section 9) means
+    """The command line as Hydra is given it: ``+experiment=X`` (docs/model.md §9) means
     ``experiment=X``, since the defaults list already holds the (empty) experiment group; the
     same for ``+tuned=X`` (conf/tuned/)."""
     return [a[1:] if a.startswith(("+experiment=", "+tuned=")) else a for a in argv]

@@ -1,11 +1,11 @@
 # @package _global_
-# The claims atlas, fig3 part (issue 13): the Fig. 3 comparison (SPEC §8: one explorer, 10x10,
+# The claims atlas, fig3 part (issue 13): the Fig. 3 comparison (docs/model.md §8: one explorer, 10x10,
 # T = 15, the four planners at lambda = 0.7 and 0.9) over the readings the paper leaves open
 # or states ambiguously:
-#   - world.failure_model: per_step (SPEC §1) or per_path (SPEC §10);
+#   - world.failure_model: per_step (docs/model.md §1) or per_path (docs/model.md §10);
 #   - robots.explorer_malfunction: gamma = 0.01, 0.03, 0.1 (the paper says 10 %);
-#   - world.density: 0.1, 0.2, 0.3 (unstated in the paper; SPEC §1 default 0.2);
-#   - belief.prior: 0.5 (SPEC §2) or density (the world's density, SPEC §10).
+#   - world.density: 0.1, 0.2, 0.3 (unstated in the paper; docs/model.md §1 default 0.2);
+#   - belief.prior: 0.5 (docs/model.md §2) or density (the world's density, docs/model.md §10).
 # 2 x 3 x 3 x 2 x 2 lambda = 72 cells x 4 planners = 288 configurations, 25 trials each by
 # default (the paper's count; trials=100 raises it for a cluster run). A separate, labelled
 # configuration (experiment=atlas): the paper presets keep their own settings.
@@ -19,14 +19,14 @@ defaults:
   - override /team: single
 
 experiment: atlas
-path_length: 15            # T (SPEC §8)
-rounds: 100                # deployments per trial, as in fig3 (SPEC §8)
+path_length: 15            # T (docs/model.md §8)
+rounds: 100                # deployments per trial, as in fig3 (docs/model.md §8)
 trials: 25                 # Monte Carlo trials per configuration (the paper's count)
 grid:
-  rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)
+  rows: 10                 # the Fig. 3 grid (docs/model.md §8: 10x10)
   cols: 10                 # grid width in cells
 team:
-  explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
+  explorers: 1             # a single robot, as in Fig. 3 (docs/model.md §8)
 
 hydra:
   sweeper:

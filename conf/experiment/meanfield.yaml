@@ -1,5 +1,5 @@
 # @package _global_
-# What the mean-field belief loses (issue 12, SPEC §11-§12), on the Fig. 3 world (10x10, one
+# What the mean-field belief loses (issue 12, docs/model.md §11-§12), on the Fig. 3 world (10x10, one
 # explorer, T = 15, 100 deployments, 25 trials, lambda = 0.7 and 0.9).
 #   - Std-ITP and TID planned on the mean-field belief (belief.model=mean_field) and on the
 #     marginals of the exact joint posterior (belief.model=joint). belief.track_joint=true keeps
@@ -13,16 +13,16 @@ defaults:
   - override /team: single
 
 experiment: meanfield
-path_length: 15            # T (SPEC §8)
-rounds: 100                # deployments per trial (SPEC §8 fig3)
-trials: 25                 # Monte Carlo trials (SPEC §8 fig3)
+path_length: 15            # T (docs/model.md §8)
+rounds: 100                # deployments per trial (docs/model.md §8 fig3)
+trials: 25                 # Monte Carlo trials (docs/model.md §8 fig3)
 grid:
-  rows: 10                 # the Fig. 3 grid (SPEC §8: 10x10)
+  rows: 10                 # the Fig. 3 grid (docs/model.md §8: 10x10)
   cols: 10                 # grid width in cells
 team:
-  explorers: 1             # a single robot, as in Fig. 3 (SPEC §8)
+  explorers: 1             # a single robot, as in Fig. 3 (docs/model.md §8)
 belief:
-  track_joint: true        # both beliefs on every trajectory (SPEC §11)
+  track_joint: true        # both beliefs on every trajectory (docs/model.md §11)
 
 hydra:
   sweeper:

@@ -6,7 +6,7 @@ defaults:
   - override /team: single
 
 experiment: smoke
-lethality: 0.9             # lambda (SPEC §1)
+lethality: 0.9             # lambda (docs/model.md §1)
 path_length: 4             # T, short paths for speed
 rounds: 4                  # rounds per trial
 trials: 2                  # Monte Carlo trials

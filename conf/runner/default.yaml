@@ -1,8 +1,8 @@
 # @package _global_
-# How trials are run and where results go (SPEC §9). None of these keys changes a result
+# How trials are run and where results go (docs/model.md §9). None of these keys changes a result
 # except `seed`: the config hash that keys resume is computed from the mission config and seed.
 trials: 5                  # Monte Carlo trials (independent hazard maps), numbered from 0
-seed: 0                    # root seed; trial i uses SeedSequence(seed, spawn_key=(i,)) (SPEC §9)
+seed: 0                    # root seed; trial i uses SeedSequence(seed, spawn_key=(i,)) (docs/model.md §9)
 workers: null              # worker processes; null = every CPU this process may use (sched_getaffinity)
 results_dir: outputs/results  # Parquet dataset directory, relative to where you ran bapp-run
 

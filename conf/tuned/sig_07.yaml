@@ -8,6 +8,6 @@ defaults:
 
 lethality: 0.7                    # the lethality the constants were tuned at
 planner:
-  alpha_min: 0.947435471197       # alpha-hat with no robot lost (SPEC §6: 0.3)
-  alpha_max: 2.0436966435         # alpha-hat with the whole pool lost (SPEC §6: 1.5)
-  epsilon: 0.236597872996         # half-width of the alpha sweep (SPEC §6: 0.2)
+  alpha_min: 0.947435471197       # alpha-hat with no robot lost (docs/model.md §6: 0.3)
+  alpha_max: 2.0436966435         # alpha-hat with the whole pool lost (docs/model.md §6: 1.5)
+  epsilon: 0.236597872996         # half-width of the alpha sweep (docs/model.md §6: 0.2)

@@ -8,6 +8,6 @@ defaults:
 
 lethality: 0.9                    # the lethality the constants were tuned at
 planner:
-  alpha_min: 0.214588981798       # alpha-hat with no robot lost (SPEC §6: 0.3)
-  alpha_max: 2.05012442098        # alpha-hat with the whole pool lost (SPEC §6: 1.5)
-  epsilon: 0.191268813885         # half-width of the alpha sweep (SPEC §6: 0.2)
+  alpha_min: 0.214588981798       # alpha-hat with no robot lost (docs/model.md §6: 0.3)
+  alpha_max: 2.05012442098        # alpha-hat with the whole pool lost (docs/model.md §6: 1.5)
+  epsilon: 0.191268813885         # half-width of the alpha sweep (docs/model.md §6: 0.2)

@@ -8,7 +8,7 @@ defaults:
 
 lethality: 0.7                    # the lethality the constants were tuned at
 planner:
-  theta_early: 0.00769191688803   # early-phase trigger threshold (SPEC §6: 0.01)
-  eps_max: 0.0314463797239        # late-phase threshold start (SPEC §6: 0.01)
-  kappa: 3.71804544203e-05        # its fall per deployment (SPEC §6: 0.0001)
-  tau: 5                          # window of the progress test (SPEC §6: 3)
+  theta_early: 0.00769191688803   # early-phase trigger threshold (docs/model.md §6: 0.01)
+  eps_max: 0.0314463797239        # late-phase threshold start (docs/model.md §6: 0.01)
+  kappa: 3.71804544203e-05        # its fall per deployment (docs/model.md §6: 0.0001)
+  tau: 5                          # window of the progress test (docs/model.md §6: 3)

@@ -8,7 +8,7 @@ defaults:
 
 lethality: 0.9                    # the lethality the constants were tuned at
 planner:
-  theta_early: 0.0164478498947    # early-phase trigger threshold (SPEC §6: 0.01)
-  eps_max: 0.00335186989532       # late-phase threshold start (SPEC §6: 0.01)
-  kappa: 6.45405412741e-05        # its fall per deployment (SPEC §6: 0.0001)
-  tau: 2                          # window of the progress test (SPEC §6: 3)
+  theta_early: 0.0164478498947    # early-phase trigger threshold (docs/model.md §6: 0.01)
+  eps_max: 0.00335186989532       # late-phase threshold start (docs/model.md §6: 0.01)
+  kappa: 6.45405412741e-05        # its fall per deployment (docs/model.md §6: 0.0001)
+  tau: 2                          # window of the progress test (docs/model.md §6: 3)

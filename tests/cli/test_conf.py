@@ -1,4 +1,4 @@
-"""conf/: every preset and group option composes, validates and says what SPEC §8 says."""
+"""conf/: every preset and group option composes, validates and says what docs/model.md §8 says."""
 
 from __future__ import annotations
 

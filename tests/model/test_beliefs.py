@@ -42,7 +42,7 @@ def test_mean_field_model_is_the_spec_update_in_place():
 
 @pytest.mark.parametrize("planner", ["std_itp", "tid"])
 def test_track_joint_is_track_joint_spelled_generally(planner):
-    """belief.track=joint gives the very rows of SPEC 11's belief.track_joint=true, and under
+    """belief.track=joint gives the very rows of docs/model.md §11's belief.track_joint=true, and under
     model=joint track=mean_field those of model=joint track_joint=true: same random streams."""
     for model, other in (("mean_field", "joint"), ("joint", "mean_field")):
         old = simulate(_cfg(planner={"name": planner}, belief={"model": model, "track_joint": True}), 2, 1)

@@ -1,6 +1,6 @@
 """World, belief update, planners and the joint belief of a mission follow world.failure_model,
 and belief.lethality / belief.malfunction are what the model assumes, not what the world does
-(SPEC section 10)."""
+(docs/model.md §10)."""
 
 import numpy as np
 import pytest

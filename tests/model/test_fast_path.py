@@ -2,7 +2,7 @@
 
 The beam search scores self-avoiding paths with the closed form of
 ``information._finish_sa``; switching it off makes the same kernel use the direct formula of
-SPEC section 4. The two agree to ~1e-13 nats, but the direct formula loses relative precision
+docs/model.md §4. The two agree to ~1e-13 nats, but the direct formula loses relative precision
 when P(return) is tiny (1e-10 relative at T = 15), so on exactly tied candidates the two can
 pick different (equally good) paths. The test: the missions agree record for record up to
 the first deployment where they differ, and there the two deployed paths are equally good

@@ -14,7 +14,7 @@ OBJECTIVES = ("shannon", "be_prior", "be_literal")
 @pytest.mark.parametrize("objective", OBJECTIVES)
 @pytest.mark.parametrize("failure_model", ["per_step", "per_path"])
 def test_path_gain_equals_brute_force(seed, objective, failure_model):
-    """SPEC 2, 4, 10: path_gain (single and batched) equals enumeration over hazard layouts for
+    """docs/model.md §2, 4, 10: path_gain (single and batched) equals enumeration over hazard layouts for
     each failure model, with revisits (every third seed) and per-cell lethality; the drop weighs
     both outcomes."""
     rng = np.random.default_rng(seed)

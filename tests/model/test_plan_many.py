@@ -146,7 +146,7 @@ def test_a_declined_round_is_still_planned_robot_by_robot():
 
 
 def _start_cells_by_definition(grid, allowed, base):
-    """SPEC's start cells from their definition, in plain Python: the allowed neighbours of the
+    """the model page's start cells from their definition, in plain Python: the allowed neighbours of the
     base in ascending order, else the allowed cell nearest the base (lowest index on ties)."""
     br, bc = divmod(base, grid.cols)
     near = sorted(c for c in range(grid.n_cells) if allowed[c] and c != base

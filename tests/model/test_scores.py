@@ -54,7 +54,7 @@ def test_map_scores_equal_the_whole_map_formulas(shape):
     {"planner": {"name": "std_itp"}, "belief": {"model": "joint", "track": "mean_field"}, "grid": {"rows": 6, "cols": 6}},
 ])
 def test_mission_rows_carry_the_scores_of_the_whole_map(over):
-    """Replayed from the observer's maps: the rows' numbers are the formulas of SPEC 9 and 12."""
+    """Replayed from the observer's maps: the rows' numbers are the formulas of docs/model.md §9 and 12."""
     cfg = mission_config({"rounds": 8, "path_length": 5}, **over)
     seen = []
     rows = simulate(cfg, 4, 1, observer=lambda s: seen.append((s.round, s.belief, s.truth)))

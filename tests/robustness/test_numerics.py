@@ -4,7 +4,7 @@ than their region.
 
 For a huge alpha, beta = (ln 2)^(1 - alpha) overflows to +inf (alpha above about 1937) while
 (-ln p)^alpha underflows to 0 for p > 1/e; bapp then uses the equal form
-ln 2 ((-ln p)/ln 2)^alpha, so w(0.5) = 0.5 holds for every alpha (SPEC section 3).
+ln 2 ((-ln p)/ln 2)^alpha, so w(0.5) = 0.5 holds for every alpha (docs/model.md §3).
 """
 
 import math
