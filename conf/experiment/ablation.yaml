@@ -1,5 +1,5 @@
 # @package _global_
-# Ablation of BAPP's mechanisms (issue 5) on the Fig. 3 world (10x10, one explorer, T = 15,
+# Ablation of BAPP's mechanisms on the Fig. 3 world (10x10, one explorer, T = 15,
 # 100 deployments, lambda = 0.9, 25 trials). This file holds the world of both halves; each
 # half is its own preset, because a planner accepts only the keys it reads:
 #   - ablation_tid: BAPP-TID = broad alpha sweep + entropy-triggered high-fidelity robots, a

@@ -1,5 +1,5 @@
 # @package _global_
-# The claims atlas, fig3 part (issue 13): the Fig. 3 comparison (docs/model.md §8: one explorer, 10x10,
+# The claims atlas, fig3 part: the Fig. 3 comparison (docs/model.md §8: one explorer, 10x10,
 # T = 15, the four planners at lambda = 0.7 and 0.9) over the readings the paper leaves open
 # or states ambiguously:
 #   - world.failure_model: per_step (docs/model.md §1) or per_path (docs/model.md §10);

@@ -1,5 +1,5 @@
 # @package _global_
-# What the mean-field belief loses (issue 12, docs/model.md §11-§12), on the Fig. 3 world (10x10, one
+# What the mean-field belief loses (docs/model.md §11-§12), on the Fig. 3 world (10x10, one
 # explorer, T = 15, 100 deployments, 25 trials, lambda = 0.7 and 0.9).
 #   - Std-ITP and TID planned on the mean-field belief (belief.model=mean_field) and on the
 #     marginals of the exact joint posterior (belief.model=joint). belief.track_joint=true keeps

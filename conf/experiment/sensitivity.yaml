@@ -1,5 +1,5 @@
 # @package _global_
-# Sensitivity of the Fig. 3 comparison to two choices the paper leaves open (issue 5):
+# Sensitivity of the Fig. 3 comparison to two choices the paper leaves open:
 #   - world.density: P(cell is a hazard) of the Bernoulli ground truth; unstated in the paper
 #     (docs/model.md §1 default 0.2);
 #   - robots.explorer_malfunction: gamma, the per-step malfunction of an explorer; the paper's
