@@ -71,10 +71,14 @@ class JointBelief:
         ``max_samples`` kept sweeps over all chains.
     chains : number of independent Gibbs chains (their split R-hat is the convergence diagnostic).
 
-    Attributes after :meth:`marginals`: ``is_exact`` (every component was enumerated), ``stderr``
-    ((rows, cols) Monte Carlo standard error, 0 where exact), ``rhat`` ((rows, cols) split R-hat
-    of the sampled cells, 1 where exact) and ``converged`` (every sampled component met
-    both thresholds before the sweep limit; a :class:`ConvergenceWarning` says when one did not).
+
+    Notes
+    -----
+    After :meth:`marginals`: ``is_exact`` is true when every component was enumerated;
+    ``stderr`` is the (rows, cols) Monte Carlo standard error, 0 where exact; ``rhat`` the
+    (rows, cols) split R-hat of the sampled cells, 1 where exact; and ``converged`` is true
+    when every sampled component met both thresholds before the sweep limit (a
+    :class:`ConvergenceWarning` says when one did not).
     """
 
     def __init__(self, prior, *, exact_max: int = 20, samples: int = 500, burn_in: int = 50, thin: int = 1,
