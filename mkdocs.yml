@@ -42,6 +42,7 @@ nav:
   - Extending bapp: extending.md
   - A learning environment: env.md
   - Clusters: clusters.md
+  - Findings: findings.md
   - Performance: performance.md
   - API reference: api.md
   - Changelog: changelog.md
