@@ -126,7 +126,8 @@ def line_labels(df: pd.DataFrame, by: Optional[Sequence[str]] = None, folder: Op
 def _differing(hashes: Sequence[str], folder: Optional[Path]) -> dict[str, str]:
     """hash -> ``key=value, ...`` of the config keys (at most 3) these configurations differ in;
     the hash itself where no manifest says."""
-    from bapp.results import _flat, read_manifest
+    from bapp.results import _flat
+    from bapp.run.store import read_manifest
 
     configs = {}
     for h in hashes:
