@@ -24,7 +24,7 @@ from omegaconf.errors import OmegaConfBaseException
 from bapp.run import io, resources, runner
 from bapp.run.appconfig import CONFIG_MODULE, CONFIG_NAME, RUN_KEYS, EnvConfig, TrainConfig, TuneConfig
 from bapp.model.config import ConfigError, MissionConfig, build_section
-from bapp.run.errors import error_line, first_line, guess_override, parse_error_line
+from bapp.run.errors import error_line, guess_override, parse_error_line
 
 
 class Refused(Exception):
