@@ -83,6 +83,18 @@ def _warnings_to_run_log():
 _session = _Session([])
 
 
+def _slurm_job_signals():
+    """In a submitit SLURM job: SLURM's USR2 stops the trials cleanly (bapp.slurm.job_signals)."""
+    import signal
+
+    h = signal.getsignal(signal.SIGUSR2)
+    if "submitit" not in getattr(h, "__module__", "") and "submitit" not in type(getattr(h, "__self__", None)).__module__:
+        return contextlib.nullcontext()
+    from . import slurm
+
+    return slurm.job_signals()
+
+
 def resume_command(argv: list[str]) -> str:
     """The shell command that resumes this run: the same overrides, from the same directory."""
     return f"cd {shlex.quote(os.getcwd())} && {shlex.join([PROG, *argv])}"
@@ -107,7 +119,7 @@ def _task(cfg: DictConfig) -> Optional[float]:
         run_log().warning(note)
     try:
         s.held.release()  # a Ctrl-C held back while Hydra composed this job lands here
-        with _warnings_to_run_log():
+        with _warnings_to_run_log(), _slurm_job_signals():
             report = runner.run(job.mission, trials=job.trials, seed=job.seed, workers=job.workers,
                                 results_dir=job.results_dir, options=job.options,
                                 results_options=job.results_options, hazard_map=job.hazard_map,
@@ -127,6 +139,10 @@ def _task(cfg: DictConfig) -> Optional[float]:
         return s.fail(FAILED, f"error: internal error ({type(exc).__name__}: {first_line(str(exc))}); the trials "
                               "written so far are kept" + (f"; traceback in {where}" if where else ""))
     except KeyboardInterrupt as exc:
+        if type(exc).__name__ == "Preempted":  # SLURM's USR2 in a submitit job (bapp.slurm)
+            print(f"{PROG}: SLURM signalled this job (USR2: preempted, or its time limit is near); finished "
+                  f"trials are kept in {job.results_dir}; submitit requeues the job or ends it", file=sys.stderr)
+            sys.modules["bapp.slurm"].hand_over(exc)
         interrupts.stay_deaf()
         s.exit_code, s.interrupted = interrupts.exit_code(exc), True
         print(f"{PROG}: interrupted; finished trials are kept in {job.results_dir}; "
@@ -218,6 +234,10 @@ def _run(argv: list[str]) -> int:
     elif plan.jobs and plan.jobs[0].trials > 1:
         # the workers start (and load their kernels) while Hydra composes the job again
         runner.prestart_pool(plan.jobs[0].options, plan.jobs[0].workers)
+    if remote and launchers.target(plan.launcher).endswith("submitit_launcher.SlurmLauncher"):
+        from . import slurm  # submitit's SLURM launcher waits through bapp's wait (bapp.slurm)
+
+        slurm.install()
     saved, sys.argv = sys.argv, [sys.argv[0] if sys.argv else PROG, *sweep.canonical(argv)]
     try:
         _task()
@@ -250,7 +270,11 @@ def _remote_outcome(argv: list[str], launcher: str) -> int:
     """Exit code and summary of a sweep whose jobs ran elsewhere, read from results_dir."""
     outcomes = sweep.sweep_outcome(argv)
     incomplete = [o for o in outcomes if o.missing]
+    ended = _ended_jobs(outcomes)
+    _sacct_note()
     for o in incomplete:
+        if id(o) in ended:
+            continue
         m = o.job.mission
         print(f"{PROG}: config {o.report.config_hash} (experiment={m.experiment} planner={m.planner.name} "
               f"lethality={m.lethality}): {o.missing} of {o.job.trials} trials missing in {o.job.results_dir} "
@@ -260,4 +284,39 @@ def _remote_outcome(argv: list[str], launcher: str) -> int:
               "command to compute only the missing trials", file=sys.stderr)
     print(f"\nsummary of the sweep (read from results_dir; {len(outcomes)} jobs ran through {launcher}):")
     _print_reports([o.report for o in outcomes], stored_only=True)
-    return FAILED if incomplete else interrupts.OK
+    return FAILED if incomplete or ended else interrupts.OK
+
+
+def _ended_jobs(outcomes: list) -> dict:
+    """One line on stderr for each SLURM job of the sweep that ended without a result
+    (:data:`bapp.slurm.ENDED`); returns {id(outcome): record} for those matched to a config."""
+    mod = sys.modules.get("bapp.slurm")
+    records = list(getattr(mod, "ENDED", []) or [])
+    if not records:
+        return {}
+    resume = resume_command(_session.argv)
+    out = {}
+    for r in records:  # the Hydra job number is the job's index in the sweep, as composed here
+        o = outcomes[r.num] if 0 <= r.num < len(outcomes) else None
+        if o is not None:
+            out[id(o)] = r
+            m = o.job.mission
+            what = (f"config {o.report.config_hash} (experiment={m.experiment} planner={m.planner.name} "
+                    f"lethality={m.lethality}): {o.missing} of {o.job.trials} trials missing")
+        else:
+            what = " ".join(r.overrides)
+        hint = "; or raise hydra.launcher.timeout_min" if r.state == "TIMEOUT" else ""
+        print(f"{PROG}: SLURM job {r.job_id} {r.reason}; {what}; resume with: {resume}{hint} (log: {r.log})",
+              file=sys.stderr)
+    mod.ENDED.clear()
+    return out
+
+
+def _sacct_note() -> None:
+    """submitit's per-poll "Bypassing sacct error" warnings, dropped (bapp.slurm.BYPASSED), in one line."""
+    mod = sys.modules.get("bapp.slurm")
+    n = getattr(getattr(mod, "BYPASSED", None), "count", 0)
+    if n:
+        print(f"{PROG}: note: sacct failed {n} times while submitit polled it (no accounting on this cluster?); "
+              "the jobs were followed through squeue and their result files instead", file=sys.stderr)
+        mod.BYPASSED.count = 0
