@@ -74,6 +74,17 @@ def fake_trial_slow(cfg, seed, trial, hazard_map=None):
     return out
 
 
+def fake_trial_counted(cfg, seed, trial, hazard_map=None):
+    """fake_trial_slow that, when done, appends "<planner> <trial>" to the file BAPP_FAKE_COUNT
+    (a test counts how often each trial was computed, across processes and SLURM jobs)."""
+    out = fake_trial_slow(cfg, seed, trial, hazard_map)
+    count = os.environ.get("BAPP_FAKE_COUNT")
+    if count:
+        with open(count, "a") as fh:
+            fh.write(f"{cfg.planner.name} {trial}\n")
+    return out
+
+
 def fake_trial_raising(cfg, seed, trial, hazard_map=None):
     """fake_trial, except that trial 1 raises."""
     if trial == 1:

@@ -109,6 +109,31 @@ def _environ(pid: int) -> dict:
     return dict(x.split("=", 1) for x in raw.decode(errors="replace").split("\0") if "=" in x)
 
 
+def _comm(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip()
+    except OSError:
+        return ""
+
+
+def _parent(pid: int) -> int:
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def _descendants(roots: list[int]) -> list[int]:
+    parents = {int(d.name): _parent(int(d.name)) for d in Path("/proc").iterdir() if d.name.isdigit()}
+    out, todo = [], list(roots)
+    while todo:
+        r = todo.pop()
+        kids = [pid for pid, pp in parents.items() if pp == r]
+        out += kids
+        todo += kids
+    return out
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -195,12 +220,10 @@ SlurmdParameters=config_overrides
 MpiDefault=none
 ReturnToService=2
 # quick reactions for the tests: a lost node is noticed in 10 s, a cancelled job's processes get
-# 3 s between SIGTERM and SIGKILL, a job stays known to squeue for 10 s after it ended, and a job
-# whose node fails is not requeued (it fails, as on clusters that set JobRequeue=0)
+# 3 s between SIGTERM and SIGKILL, a job stays known to squeue for 10 s after it ended
 SlurmdTimeout=10
 KillWait=3
 MinJobAge=10
-JobRequeue=0
 InactiveLimit=0
 {acct}NodeName={self.host} CPUs={self.cpus} RealMemory={max(1024, mem_mb - 1024)} State=UNKNOWN
 PartitionName={PARTITION} Nodes={self.host} Default=YES MaxTime=INFINITE State=UP
@@ -296,7 +319,8 @@ LogFile={r}/log/slurmdbd.log
     def stop_slurmd(self, sig: int = signal.SIGKILL) -> None:
         """The node dies: slurmd and every process of its jobs get ``sig`` (as on a power loss)."""
         p = self.procs.pop("slurmd")
-        victims = [p.pid] + [pid for pid in self._our_pids() if pid != p.pid and pid not in self._daemon_pids()]
+        steps = [pid for pid in self._our_pids() if _comm(pid) == "slurmstepd"]
+        victims = [p.pid, *steps, *_descendants(steps)]
         for pid in victims:
             try:
                 os.kill(pid, sig)

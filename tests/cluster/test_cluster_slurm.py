@@ -1,0 +1,205 @@
+"""bapp-run -m through hydra/launcher=atlas_slurm on a real single-node SLURM without accounting
+(slurm_cluster.py starts it; ``make test-cluster``), and what happens when SLURM does what SLURM
+does: a job cancelled, stopped at its time limit, preempted and requeued, lost with its node;
+two sweeps into one results_dir. Each fault is checked row by row against an uninterrupted
+local run: nothing lost, nothing stored twice, and a resume computes only the missing trials.
+
+The fault runs use conftest's fake_trial_counted (deterministic rows, BAPP_FAKE_SLEEP seconds a
+trial, each computed trial logged), so that a fault lands between trials at a known point.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from bapp import results
+
+from slurm_helpers import (BAPP_RUN, FAKE, SLURM, cluster_fixture, counted, keys_once, run, running_jobs,
+                           same_rows, slurm_lines, start, wait_for)
+
+pytestmark = pytest.mark.slurm
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    c = cluster_fixture(tmp_path_factory, accounting=False)
+    yield c
+    c.stop()
+
+
+@pytest.fixture(autouse=True)
+def _idle_node(cluster):
+    """Each test starts on an idle node with no job left by the one before."""
+    cluster.cancel_all()
+    cluster.wait_idle()
+
+
+def local(args, tmp_path, name="ref"):
+    """The uninterrupted reference: the same command under Hydra's basic launcher, here."""
+    p = run(BAPP_RUN, ["-m", *args, "workers=2", f"results_dir={name}"], cwd=tmp_path, BAPP_FAKE_SLEEP="0")
+    assert p.returncode == 0, p.stderr
+    return tmp_path / name
+
+
+def trials_of(root, planner) -> set:
+    df = results.load(root)
+    return set(df[df["planner"] == planner]["trial"].unique()) if len(df) else set()
+
+
+def test_a_real_sweep_stores_the_rows_of_a_local_run_without_sacct_noise(cluster, tmp_path):
+    args = ["-m", "+experiment=smoke", "planner=random,tid", "trials=2", "rounds=3"]
+    ref = run(BAPP_RUN, [*args, "workers=1", "results_dir=ref"], cwd=tmp_path)
+    assert ref.returncode == 0, ref.stderr
+    p = run(BAPP_RUN, [*args, *SLURM, "results_dir=res"], cwd=tmp_path, cluster=cluster)
+    assert p.returncode == 0, p.stderr
+    same_rows(tmp_path / "ref", tmp_path / "res")
+    assert "2 jobs ran through hydra/launcher=submitit_slurm" in p.stdout
+    assert "Bypassing sacct error" not in p.stdout + p.stderr  # no accounting here: no per-poll warning
+    assert len(list((tmp_path / "outputs").rglob(".submitit/*/*_log.out"))) == 2  # two real SLURM jobs
+
+
+def test_jobs_cancelled_2_s_after_start_end_the_sweep_in_one_line_each_and_resume(cluster, tmp_path):
+    """The sweep used to wait forever: the cancelled jobs left squeue, and without accounting
+    sacct could not say what became of them."""
+    args = [*FAKE, "planner=random,tid", "trials=6"]
+    count = tmp_path / "count"
+    t0 = time.monotonic()
+    p = start(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], tmp_path, cluster, BAPP_FAKE_SLEEP="1",
+              BAPP_FAKE_COUNT=str(count))
+    jobs = wait_for("both jobs running", lambda: (lambda j: j if len(j) == 2 else None)(running_jobs(cluster)))
+    time.sleep(2)
+    cluster.run("scancel", *jobs)
+    out, err = p.communicate(timeout=120)  # a wait that never ends fails here
+    assert p.returncode == 1, err
+    lines = slurm_lines(err)
+    assert len(lines) == 2, err
+    for line in lines:
+        assert "left the queue without a result" in line and "trials missing" in line
+        assert "resume with: cd " in line and " && bapp-run -m +experiment=smoke" in line
+    assert "Traceback" not in err and time.monotonic() - t0 < 120
+    before = {pl: trials_of(tmp_path / "res", pl) for pl in ("random", "tid")}
+    assert all(len(t) < 6 for t in before.values())  # cancelled before the end
+    # the same command resumes and computes only the missing trials
+    again = tmp_path / "count-again"
+    q = run(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], cwd=tmp_path, cluster=cluster,
+            BAPP_FAKE_SLEEP="1", BAPP_FAKE_COUNT=str(again))
+    assert q.returncode == 0, q.stderr
+    assert sorted(counted(again)) == sorted((pl, str(t)) for pl in before for t in range(6) if t not in before[pl])
+    assert set(counted(again).values()) <= {1}
+    same_rows(local(args, tmp_path), tmp_path / "res")
+
+
+def test_scancel_mid_trial_keeps_the_finished_trials_and_the_rerun_computes_the_rest(cluster, tmp_path):
+    args = [*FAKE, "planner=random,tid", "trials=8"]
+    count = tmp_path / "count"
+    p = start(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], tmp_path, cluster, BAPP_FAKE_SLEEP="1.5",
+              BAPP_FAKE_COUNT=str(count))
+    wait_for("3 trials of random done", lambda: sum(1 for k in counted(count) if k[0] == "random") >= 3)
+    # the job of planner=random is the first of the array (Hydra job 0)
+    first = sorted(running_jobs(cluster))[0]
+    time.sleep(0.7)  # mid-trial: its 4th trial is half-way
+    cluster.run("scancel", first)
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 1, err
+    lines = slurm_lines(err)
+    assert len(lines) == 1 and f"SLURM job {first} " in lines[0] and "planner=random" in lines[0], err
+    done = trials_of(tmp_path / "res", "random")
+    assert len(done) >= 3 and len(done) < 8 and trials_of(tmp_path / "res", "tid") == set(range(8))
+    assert done == {int(t) for pl, t in counted(count) if pl == "random"}  # every finished trial is stored
+    again = tmp_path / "count-again"
+    q = run(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], cwd=tmp_path, cluster=cluster,
+            BAPP_FAKE_SLEEP="0.2", BAPP_FAKE_COUNT=str(again))
+    assert q.returncode == 0, q.stderr
+    assert sorted(counted(again)) == [("random", str(t)) for t in range(8) if t not in done]
+    same_rows(local(args, tmp_path), tmp_path / "res")
+
+
+def test_a_job_stopped_at_its_time_limit_is_named_with_the_resume_command(cluster, tmp_path):
+    args = [*FAKE, "planner=random", "trials=50"]
+    p = run(BAPP_RUN, ["-m", *args, *SLURM, "hydra.launcher.timeout_min=1", "results_dir=res"], cwd=tmp_path,
+            cluster=cluster, timeout=240, BAPP_FAKE_SLEEP="1", BAPP_FAKE_COUNT=str(tmp_path / "count"))
+    assert p.returncode == 1, p.stderr
+    lines = slurm_lines(p.stderr)
+    assert len(lines) == 1, p.stderr
+    assert "stopped at its time limit" in lines[0] and "resume with: cd " in lines[0]
+    assert "or raise hydra.launcher.timeout_min" in lines[0]
+    done = trials_of(tmp_path / "res", "random")
+    assert 0 < len(done) < 50
+    # SLURM's warning signal stopped the trials cleanly: no trial was counted as failed
+    logs = "".join(f.read_text() for f in (tmp_path / "outputs").rglob(".submitit/*/*_log.err"))
+    assert "SLURM signalled this job" in logs and "failed:" not in logs
+    again = tmp_path / "count-again"
+    q = run(BAPP_RUN, ["-m", *args, *SLURM, "hydra.launcher.timeout_min=5", "results_dir=res"], cwd=tmp_path,
+            cluster=cluster, BAPP_FAKE_SLEEP="0.2", BAPP_FAKE_COUNT=str(again))
+    assert q.returncode == 0, q.stderr
+    assert sorted(int(t) for _, t in counted(again)) == [t for t in range(50) if t not in done]
+    same_rows(local(args, tmp_path), tmp_path / "res")
+
+
+def test_a_preempted_job_is_requeued_and_finishes_with_each_trial_computed_once(cluster, tmp_path):
+    """Preemption as SLURM announces it (USR2 to the job, submitit's signal): the trials stop,
+    the finished ones are kept, submitit requeues the job, and its second run resumes."""
+    args = [*FAKE, "planner=random", "trials=10"]
+    count = tmp_path / "count"
+    p = start(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], tmp_path, cluster, BAPP_FAKE_SLEEP="1",
+              BAPP_FAKE_COUNT=str(count))
+    wait_for("3 trials done", lambda: len(counted(count)) >= 3)
+    jid = running_jobs(cluster)[0]
+    cluster.run("scancel", "--signal=USR2", jid)
+    # SLURM holds a requeued job for a while (BeginTime); release it now
+    wait_for("the job requeued", lambda: "PENDING" in cluster.run("squeue", "-h", "-j", jid, "-o", "%T",
+                                                                   check=False).stdout, timeout=60)
+    cluster.run("scontrol", "update", f"jobid={jid}", "starttime=now")
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 0, err
+    assert not slurm_lines(err)
+    c = counted(count)
+    assert sorted(int(t) for _, t in c) == list(range(10)) and set(c.values()) == {1}  # each trial computed once
+    logs = "".join(f.read_text() for f in (tmp_path / "outputs").rglob(".submitit/*/*_log.err"))
+    assert "SLURM signalled this job" in logs and "DUE TO JOB REQUEUE" in logs
+    same_rows(local(args, tmp_path), tmp_path / "res")
+
+
+def test_a_job_whose_node_fails_is_reported_in_one_line_and_resumes(cluster, tmp_path):
+    """The node dies under a running job (slurmd and the job's processes killed): SLURM marks the
+    job NODE_FAIL (not requeued: --no-requeue), bapp-run names it, the rerun computes the rest."""
+    args = [*FAKE, "planner=random", "trials=10"]
+    norequeue = "+hydra.launcher.additional_parameters.no_requeue=true"
+    count = tmp_path / "count"
+    p = start(BAPP_RUN, ["-m", *args, *SLURM, norequeue, "results_dir=res"], tmp_path, cluster,
+              BAPP_FAKE_SLEEP="1", BAPP_FAKE_COUNT=str(count))
+    wait_for("2 trials done", lambda: len(counted(count)) >= 2)
+    cluster.stop_slurmd()
+    try:
+        out, err = p.communicate(timeout=180)
+    finally:
+        cluster.start_slurmd()
+    assert p.returncode == 1, err
+    lines = slurm_lines(err)
+    assert len(lines) == 1 and "NODE_FAIL" in lines[0] and "resume with: cd " in lines[0], err
+    done = trials_of(tmp_path / "res", "random")
+    assert 2 <= len(done) < 10
+    again = tmp_path / "count-again"
+    q = run(BAPP_RUN, ["-m", *args, *SLURM, norequeue, "results_dir=res"], cwd=tmp_path, cluster=cluster,
+            BAPP_FAKE_SLEEP="0.2", BAPP_FAKE_COUNT=str(again))
+    assert q.returncode == 0, q.stderr
+    assert sorted(int(t) for _, t in counted(again)) == [t for t in range(10) if t not in done]
+    same_rows(local(args, tmp_path), tmp_path / "res")
+
+
+def test_two_sweeps_into_one_results_dir_at_once_store_each_trial_once(cluster, tmp_path):
+    common = [*FAKE, "trials=6"]
+    a = start(BAPP_RUN, ["-m", *common, "planner=random,sig", *SLURM, "results_dir=shared"], tmp_path, cluster,
+              BAPP_FAKE_SLEEP="0.5")
+    b = start(BAPP_RUN, ["-m", *common, "planner=std_itp,tid", *SLURM, "results_dir=shared"], tmp_path, cluster,
+              BAPP_FAKE_SLEEP="0.5")
+    for p in (a, b):
+        out, err = p.communicate(timeout=240)
+        assert p.returncode == 0, err
+    keys = keys_once(tmp_path / "shared")
+    assert len({h for h, *_ in keys}) == 4 and set(keys.values()) == {1}
+    index = results.read_manifest(tmp_path / "shared")  # written by four SLURM jobs under one lock
+    assert len(index) == 4 and all(e["trials_done"] == 6 for e in index.values())
+    same_rows(local([*common, "planner=random,sig,std_itp,tid"], tmp_path), tmp_path / "shared")
