@@ -63,8 +63,11 @@ $(VENV)/.installed-cluster: pyproject.toml $(CONSTRAINTS) $(STAMP)
 	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[$(EXTRAS_ALL)]'
 	touch $@
 
+# tests/cluster/ starts two throwaway single-node SLURM clusters (slurm_cluster.py; as root, apt-get
+# installs slurm-wlm, munge, slurmdbd, mariadb-server when missing): -rs names a skip's reason,
+# --durations the time of each fault test and of the clusters' start
 test-cluster: $(VENV)/.installed-cluster
-	$(PY) -m pytest -q -m 'slow or not slow' tests/*/test_cluster*.py
+	$(PY) -m pytest -q -rs --durations=12 -m 'slow or not slow' tests/*/test_cluster*.py
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run

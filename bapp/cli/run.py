@@ -84,13 +84,13 @@ _session = _Session([])
 
 
 def _slurm_job_signals():
-    """In a submitit SLURM job: SLURM's USR2 stops the trials cleanly (bapp.slurm.job_signals)."""
+    """In a submitit SLURM job: SLURM's USR2 stops the trials cleanly (bapp.run.slurm.job_signals)."""
     import signal
 
     h = signal.getsignal(signal.SIGUSR2)
     if "submitit" not in getattr(h, "__module__", "") and "submitit" not in type(getattr(h, "__self__", None)).__module__:
         return contextlib.nullcontext()
-    from . import slurm
+    from bapp.run import slurm
 
     return slurm.job_signals()
 
@@ -139,10 +139,10 @@ def _task(cfg: DictConfig) -> Optional[float]:
         return s.fail(FAILED, f"error: internal error ({type(exc).__name__}: {first_line(str(exc))}); the trials "
                               "written so far are kept" + (f"; traceback in {where}" if where else ""))
     except KeyboardInterrupt as exc:
-        if type(exc).__name__ == "Preempted":  # SLURM's USR2 in a submitit job (bapp.slurm)
+        if type(exc).__name__ == "Preempted":  # SLURM's USR2 in a submitit job (bapp.run.slurm)
             print(f"{PROG}: SLURM signalled this job (USR2: preempted, or its time limit is near); finished "
                   f"trials are kept in {job.results_dir}; submitit requeues the job or ends it", file=sys.stderr)
-            sys.modules["bapp.slurm"].hand_over(exc)
+            sys.modules["bapp.run.slurm"].hand_over(exc)
         interrupts.stay_deaf()
         s.exit_code, s.interrupted = interrupts.exit_code(exc), True
         print(f"{PROG}: interrupted; finished trials are kept in {job.results_dir}; "
@@ -235,7 +235,7 @@ def _run(argv: list[str]) -> int:
         # the workers start (and load their kernels) while Hydra composes the job again
         runner.prestart_pool(plan.jobs[0].options, plan.jobs[0].workers)
     if remote and launchers.target(plan.launcher).endswith("submitit_launcher.SlurmLauncher"):
-        from . import slurm  # submitit's SLURM launcher waits through bapp's wait (bapp.slurm)
+        from bapp.run import slurm  # submitit's SLURM launcher waits through bapp's wait (bapp.run.slurm)
 
         slurm.install()
     saved, sys.argv = sys.argv, [sys.argv[0] if sys.argv else PROG, *sweep.canonical(argv)]
@@ -289,8 +289,8 @@ def _remote_outcome(argv: list[str], launcher: str) -> int:
 
 def _ended_jobs(outcomes: list) -> dict:
     """One line on stderr for each SLURM job of the sweep that ended without a result
-    (:data:`bapp.slurm.ENDED`); returns {id(outcome): record} for those matched to a config."""
-    mod = sys.modules.get("bapp.slurm")
+    (:data:`bapp.run.slurm.ENDED`); returns {id(outcome): record} for those matched to a config."""
+    mod = sys.modules.get("bapp.run.slurm")
     records = list(getattr(mod, "ENDED", []) or [])
     if not records:
         return {}
@@ -313,8 +313,8 @@ def _ended_jobs(outcomes: list) -> dict:
 
 
 def _sacct_note() -> None:
-    """submitit's per-poll "Bypassing sacct error" warnings, dropped (bapp.slurm.BYPASSED), in one line."""
-    mod = sys.modules.get("bapp.slurm")
+    """submitit's per-poll "Bypassing sacct error" warnings, dropped (bapp.run.slurm.BYPASSED), in one line."""
+    mod = sys.modules.get("bapp.run.slurm")
     n = getattr(getattr(mod, "BYPASSED", None), "count", 0)
     if n:
         print(f"{PROG}: note: sacct failed {n} times while submitit polled it (no accounting on this cluster?); "

@@ -219,7 +219,7 @@ def _init_worker() -> None:
     # so a worker must not die of it with a traceback, or half-way through a result
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # SLURM's warning signal (USR2, sent to every process of a job step before preemption or the
-    # time limit) is the parent's to handle (bapp.slurm): by default it would kill the worker
+    # time limit) is the parent's to handle (bapp.run.slurm): by default it would kill the worker
     signal.signal(signal.SIGUSR2, signal.SIG_IGN)
     parent = os.getppid()
 

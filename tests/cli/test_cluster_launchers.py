@@ -1,6 +1,6 @@
 """bapp-run -m under Hydra's submitit and joblib launchers (``pip install 'bapp[slurm,joblib]'``;
-``make test-cluster``). There is no SLURM here: submitit_local runs the same launcher code
-path, each job a separate local process, as SLURM would run it on a node."""
+``make test-cluster``). submitit_local runs the same launcher code path, each job a separate
+local process, as SLURM would run it on a node; tests/cluster/ runs it on a real SLURM."""
 
 from __future__ import annotations
 

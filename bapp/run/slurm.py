@@ -207,7 +207,9 @@ def _result(job, num: int, overrides: list) -> JobReturn:
 
 
 def _ended(job, num: int, overrides: list, state: Optional[str]) -> JobReturn:
-    known = _sacct_state(str(job.job_id)) or state
+    # an ended state squeue showed (CANCELLED, TIMEOUT, ...) names how it ended; one it showed
+    # while the job was alive (RUNNING) does not
+    known = _sacct_state(str(job.job_id)) or (state if state and state not in ALIVE else None)
     if known:
         reason = f"left the queue without a result (SLURM state {known})"
     else:
