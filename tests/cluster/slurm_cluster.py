@@ -204,7 +204,8 @@ SlurmdPort={self.ports['slurmd']}
 SlurmUser=root
 SlurmdUser=root
 AuthType=auth/munge
-AuthInfo=socket={self.munge_socket}
+# cred_expire: also how long SLURM holds a requeued job before it may start again (default 120 s)
+AuthInfo=socket={self.munge_socket},cred_expire=10
 CredType=cred/munge
 StateSaveLocation={r}/state
 SlurmdSpoolDir={r}/spool

@@ -60,59 +60,44 @@ def test_a_real_sweep_stores_the_rows_of_a_local_run_without_sacct_noise(cluster
     assert len(list((tmp_path / "outputs").rglob(".submitit/*/*_log.out"))) == 2  # two real SLURM jobs
 
 
-def test_jobs_cancelled_2_s_after_start_end_the_sweep_in_one_line_each_and_resume(cluster, tmp_path):
-    """The sweep used to wait forever: the cancelled jobs left squeue, and without accounting
-    sacct could not say what became of them."""
-    args = [*FAKE, "planner=random,tid", "trials=6"]
+def test_cancelled_jobs_end_the_sweep_in_one_line_each_and_the_rerun_computes_only_the_rest(cluster, tmp_path):
+    """Job 0 (planner=random) is cancelled half-way through its 4th trial, job 1 (tid) 2 s after
+    it started. The sweep used to wait forever for such jobs: they left squeue, and without
+    accounting sacct could not say what became of them."""
+    args = [*FAKE, "planner=random,tid", "trials=8"]
     count = tmp_path / "count"
     t0 = time.monotonic()
-    p = start(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], tmp_path, cluster, BAPP_FAKE_SLEEP="1",
+    p = start(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], tmp_path, cluster, BAPP_FAKE_SLEEP="1.5",
               BAPP_FAKE_COUNT=str(count))
-    jobs = wait_for("both jobs running", lambda: (lambda j: j if len(j) == 2 else None)(running_jobs(cluster)))
+    first, second = wait_for("both jobs running", lambda: (lambda j: sorted(j) if len(j) == 2 else None)(
+        running_jobs(cluster)))  # Hydra's job 0 is the array's task 0
     time.sleep(2)
-    cluster.run("scancel", *jobs)
+    cluster.run("scancel", second)
+    wait_for("3 trials of random done", lambda: sum(1 for k in counted(count) if k[0] == "random") >= 3)
+    time.sleep(0.7)  # mid-trial: the 4th is half-way
+    cluster.run("scancel", first)
     out, err = p.communicate(timeout=120)  # a wait that never ends fails here
     assert p.returncode == 1, err
     lines = slurm_lines(err)
     assert len(lines) == 2, err
+    assert f"SLURM job {first} " in lines[0] + lines[1] and f"SLURM job {second} " in lines[0] + lines[1]
     for line in lines:
         assert "left the queue without a result" in line and "trials missing" in line
         assert "resume with: cd " in line and " && bapp-run -m +experiment=smoke" in line
     assert "Traceback" not in err and time.monotonic() - t0 < 120
     before = {pl: trials_of(tmp_path / "res", pl) for pl in ("random", "tid")}
-    assert all(len(t) < 6 for t in before.values())  # cancelled before the end
+    assert 3 <= len(before["random"]) < 8 and len(before["tid"]) < 8
+    # the trials that finished are stored (all but, at most, one SIGKILLed between its end and its write)
+    for pl in before:
+        finished = {int(t) for q, t in counted(count) if q == pl}
+        assert before[pl] <= finished and len(finished - before[pl]) <= 1
     # the same command resumes and computes only the missing trials
-    again = tmp_path / "count-again"
-    q = run(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], cwd=tmp_path, cluster=cluster,
-            BAPP_FAKE_SLEEP="1", BAPP_FAKE_COUNT=str(again))
-    assert q.returncode == 0, q.stderr
-    assert sorted(counted(again)) == sorted((pl, str(t)) for pl in before for t in range(6) if t not in before[pl])
-    assert set(counted(again).values()) <= {1}
-    same_rows(local(args, tmp_path), tmp_path / "res")
-
-
-def test_scancel_mid_trial_keeps_the_finished_trials_and_the_rerun_computes_the_rest(cluster, tmp_path):
-    args = [*FAKE, "planner=random,tid", "trials=8"]
-    count = tmp_path / "count"
-    p = start(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], tmp_path, cluster, BAPP_FAKE_SLEEP="1.5",
-              BAPP_FAKE_COUNT=str(count))
-    wait_for("3 trials of random done", lambda: sum(1 for k in counted(count) if k[0] == "random") >= 3)
-    # the job of planner=random is the first of the array (Hydra job 0)
-    first = sorted(running_jobs(cluster))[0]
-    time.sleep(0.7)  # mid-trial: its 4th trial is half-way
-    cluster.run("scancel", first)
-    out, err = p.communicate(timeout=180)
-    assert p.returncode == 1, err
-    lines = slurm_lines(err)
-    assert len(lines) == 1 and f"SLURM job {first} " in lines[0] and "planner=random" in lines[0], err
-    done = trials_of(tmp_path / "res", "random")
-    assert len(done) >= 3 and len(done) < 8 and trials_of(tmp_path / "res", "tid") == set(range(8))
-    assert done == {int(t) for pl, t in counted(count) if pl == "random"}  # every finished trial is stored
     again = tmp_path / "count-again"
     q = run(BAPP_RUN, ["-m", *args, *SLURM, "results_dir=res"], cwd=tmp_path, cluster=cluster,
             BAPP_FAKE_SLEEP="0.2", BAPP_FAKE_COUNT=str(again))
     assert q.returncode == 0, q.stderr
-    assert sorted(counted(again)) == [("random", str(t)) for t in range(8) if t not in done]
+    assert sorted(counted(again)) == sorted((pl, str(t)) for pl in before for t in range(8) if t not in before[pl])
+    assert set(counted(again).values()) == {1}
     same_rows(local(args, tmp_path), tmp_path / "res")
 
 
@@ -148,10 +133,9 @@ def test_a_preempted_job_is_requeued_and_finishes_with_each_trial_computed_once(
     wait_for("3 trials done", lambda: len(counted(count)) >= 3)
     jid = running_jobs(cluster)[0]
     cluster.run("scancel", "--signal=USR2", jid)
-    # SLURM holds a requeued job for a while (BeginTime); release it now
+    # the job goes back to the queue (SLURM holds a requeued job for cred_expire, here 10 s)
     wait_for("the job requeued", lambda: "PENDING" in cluster.run("squeue", "-h", "-j", jid, "-o", "%T",
                                                                    check=False).stdout, timeout=60)
-    cluster.run("scontrol", "update", f"jobid={jid}", "starttime=now")
     out, err = p.communicate(timeout=180)
     assert p.returncode == 0, err
     assert not slurm_lines(err)
@@ -191,15 +175,21 @@ def test_a_job_whose_node_fails_is_reported_in_one_line_and_resumes(cluster, tmp
 
 def test_two_sweeps_into_one_results_dir_at_once_store_each_trial_once(cluster, tmp_path):
     common = [*FAKE, "trials=6"]
-    a = start(BAPP_RUN, ["-m", *common, "planner=random,sig", *SLURM, "results_dir=shared"], tmp_path, cluster,
+    a = start(BAPP_RUN, ["-m", *common, "planner=random", *SLURM, "results_dir=shared"], tmp_path, cluster,
               BAPP_FAKE_SLEEP="0.5")
-    b = start(BAPP_RUN, ["-m", *common, "planner=std_itp,tid", *SLURM, "results_dir=shared"], tmp_path, cluster,
+    b = start(BAPP_RUN, ["-m", *common, "planner=tid", *SLURM, "results_dir=shared"], tmp_path, cluster,
               BAPP_FAKE_SLEEP="0.5")
     for p in (a, b):
         out, err = p.communicate(timeout=240)
         assert p.returncode == 0, err
     keys = keys_once(tmp_path / "shared")
-    assert len({h for h, *_ in keys}) == 4 and set(keys.values()) == {1}
-    index = results.read_manifest(tmp_path / "shared")  # written by four SLURM jobs under one lock
-    assert len(index) == 4 and all(e["trials_done"] == 6 for e in index.values())
-    same_rows(local([*common, "planner=random,sig,std_itp,tid"], tmp_path), tmp_path / "shared")
+    assert len({h for h, *_ in keys}) == 2 and set(keys.values()) == {1}
+    index = results.read_manifest(tmp_path / "shared")  # written by both SLURM jobs under one lock
+    assert len(index) == 2 and all(e["trials_done"] == 6 for e in index.values())
+    # and the two really wrote at the same time: their write windows overlap
+    spans = {}
+    for f in results.part_files(tmp_path / "shared"):
+        lo, hi = spans.get(f.parent.name, (f.stat().st_mtime, f.stat().st_mtime))
+        spans[f.parent.name] = (min(lo, f.stat().st_mtime), max(hi, f.stat().st_mtime))
+    assert max(lo for lo, _ in spans.values()) < min(hi for _, hi in spans.values())
+    same_rows(local([*common, "planner=random,tid"], tmp_path), tmp_path / "shared")
