@@ -84,12 +84,8 @@ _session = _Session([])
 
 
 def _slurm_job_signals():
-    """In a submitit SLURM job: SLURM's USR2 stops the trials cleanly (bapp.run.slurm.job_signals)."""
-    import signal
-
-    h = signal.getsignal(signal.SIGUSR2)
-    if "submitit" not in getattr(h, "__module__", "") and "submitit" not in type(getattr(h, "__self__", None)).__module__:
-        return contextlib.nullcontext()
+    """In a submitit SLURM job: SLURM's USR2 stops the trials cleanly (bapp.run.slurm.job_signals;
+    elsewhere it does nothing)."""
     from bapp.run import slurm
 
     return slurm.job_signals()
@@ -139,10 +135,12 @@ def _task(cfg: DictConfig) -> Optional[float]:
         return s.fail(FAILED, f"error: internal error ({type(exc).__name__}: {first_line(str(exc))}); the trials "
                               "written so far are kept" + (f"; traceback in {where}" if where else ""))
     except KeyboardInterrupt as exc:
-        if type(exc).__name__ == "Preempted":  # SLURM's USR2 in a submitit job (bapp.run.slurm)
+        from bapp.run import slurm
+
+        if isinstance(exc, slurm.Preempted):  # SLURM's USR2 in a submitit job
             print(f"{PROG}: SLURM signalled this job (USR2: preempted, or its time limit is near); finished "
                   f"trials are kept in {job.results_dir}; submitit requeues the job or ends it", file=sys.stderr)
-            sys.modules["bapp.run.slurm"].hand_over(exc)
+            slurm.hand_over(exc)  # requeue and exit, or raise submitit's error for the job's result
         interrupts.stay_deaf()
         s.exit_code, s.interrupted = interrupts.exit_code(exc), True
         print(f"{PROG}: interrupted; finished trials are kept in {job.results_dir}; "

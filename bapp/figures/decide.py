@@ -355,8 +355,8 @@ def load_rows(results_dir, jobs, n_of: dict, experiment: str, cache: dict | None
 # ---------------------------------------------------------------------- the command
 #: the modules whose code turns rows into verdicts (paths under the package): a finished report
 #: is reused only when none of them changed since it was written (see :func:`fingerprint`)
-VERDICT_CODE = ("verdicts/__init__.py", "verdicts/stats.py", "figures/decide.py", "figures/report.py", "figures/stats.py",
-                "figures/data.py", "figures/atlas.py")
+VERDICT_CODE = ("verdicts/__init__.py", "verdicts/stats.py", "figures/decide.py", "figures/report.py",
+                "figures/stats.py", "figures/data.py", "figures/atlas.py")
 
 
 def fingerprint(p: Plan) -> str:
