@@ -68,8 +68,11 @@ $(VENV)/.installed-cluster: pyproject.toml $(CONSTRAINTS) $(STAMP)
 	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[$(EXTRAS_ALL)]'
 	touch $@
 
+# tests/cluster/ starts two throwaway single-node SLURM clusters (slurm_cluster.py; as root, apt-get
+# installs slurm-wlm, munge, slurmdbd, mariadb-server when missing): -rs names a skip's reason,
+# --durations the time of each fault test and of the clusters' start
 test-cluster: $(VENV)/.installed-cluster
-	$(PY) -m pytest -q -m 'slow or not slow' tests/*/test_cluster*.py
+	$(PY) -m pytest -q -rs --durations=12 -m 'slow or not slow' tests/*/test_cluster*.py
 
 # The training stack (optional extra bapp[rl]: sb3-contrib's MaskablePPO, with torch; about 2.9 GB of
 # wheels from PyPI, 5.5 GB installed, 3.5 min on the 2-core machine) into the same venv, then the
