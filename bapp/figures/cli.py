@@ -244,7 +244,7 @@ def _main(argv=None) -> int:
             print(f"bapp-figures: error: {exc}", file=sys.stderr)
             return exc.code
 
-    from bapp.figures import report
+    from bapp.figures import context, report
 
     df = None
     if presets:
@@ -276,8 +276,8 @@ def _main(argv=None) -> int:
 
     extra = [line for f in chosen if f.section is not None and f.name in drawn for line in f.section(drawn[f.name], ctx)]
     if df is not None:
-        extra += report.failure_context(df)
-        extra += report.modulation_context(df)
+        extra += context.failure_context(df)
+        extra += context.modulation_context(df)
         from bapp.figures.decide import calibration_lines, _calibration
 
         extra += ["", "## How often these verdicts are wrong", ""] + calibration_lines(_calibration())
@@ -292,7 +292,7 @@ def _main(argv=None) -> int:
         claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None,
                                      df if "fig5_long" in only else None, margins=margins) if paper else []
         if paper:
-            extra = report.changes_section(claims, df) + extra
+            extra = context.changes_section(claims, df) + extra
         report.write_report(out / "REPORT.md", claims, extra, margins=margins)
         _log(f"wrote {out / 'REPORT.md'}")
     _log(f"all done in {time.time() - t0:.1f} s -> {out}")

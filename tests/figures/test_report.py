@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bapp.figures import fig4, report, stats
+from bapp.figures import context, fig4, report, stats
 from figures_helpers import fig3_frame as _fig3_frame, fig5_frame, make_rows, reference_gain
 
 BASE_RATES = {"random": 0.01, "std_itp": 0.02, "sig": 0.03, "tid": 0.06}
@@ -136,7 +136,7 @@ def test_stats_helpers():
 def test_failure_context_measures_the_failure_share():
     df = fig3_frame(trials=2, rounds=4)  # 2 lethalities x 2 trials x 4 rounds
     df["failed"] = df["round"] <= 3  # 3 of 4 deployments fail
-    text = "\n".join(report.failure_context(df))
+    text = "\n".join(context.failure_context(df))
     assert "| fig3 | BAPP-TID | 16 | 75.0% | 0.0% | 79.4% (γ = 0.1, T = 15) |" in text
 
 
@@ -182,11 +182,11 @@ def test_modulation_context_counts_decisive_deployments_per_configuration():
     df = pd.DataFrame(rows)
     decisive = (df["trial"] + df["round"]) % 4 == 0  # 5 of the 20 TID deployments
     df["alpha_decisive"] = np.where(df["planner"] == "tid", decisive, None)
-    lines = report.modulation_context(df)
+    lines = context.modulation_context(df)
     table = [line for line in lines if line.startswith("| `fig3`")]
     assert len(table) == 1 and "`tid`" in table[0]  # std_itp's null rows are not counted
     assert "| 20 | 4 | 25 % [" in table[0]
-    assert report.modulation_context(df.drop(columns="alpha_decisive")) == []
+    assert context.modulation_context(df.drop(columns="alpha_decisive")) == []
 
 
 def _long_frame(rates, rounds=60):
@@ -226,8 +226,8 @@ def test_the_changes_section_compares_each_verdict_with_model_version_1():
     df = fig3_frame(trials=25, rounds=100)  # the scale of model 1's verdicts
     claims = report.paper_claims(df, None, None)
     assert [c.key for c in claims] == ["tid_fastest", "sig_safest", "bapp_beats_baselines", "theory", "scaling", "budget"]
-    text = "\n".join(report.changes_section(claims, df))
-    prev = report.PREVIOUS_MODEL["verdicts"]
+    text = "\n".join(context.changes_section(claims, df))
+    prev = context.PREVIOUS_MODEL["verdicts"]
     measured = [c for c in claims if c.measured]
     assert [c.key for c in measured] == ["tid_fastest", "sig_safest", "bapp_beats_baselines"]
     for c in measured:
@@ -239,7 +239,7 @@ def test_the_changes_section_compares_each_verdict_with_model_version_1():
     walks = df[df.planner == "random"].copy()
     walks.loc[walks.index[::4], "path_len"] = 7
     df2 = pd.concat([df[df.planner != "random"], walks.assign(path_length=15)])
-    line = [l for l in report.changes_section(claims, df2) if "shorter than T" in l][0]
+    line = [l for l in context.changes_section(claims, df2) if "shorter than T" in l][0]
     assert f"{(walks.path_len < 15).mean():.1%} of {len(walks)}" in line
 
 
@@ -247,7 +247,7 @@ def test_a_claim_without_data_is_not_counted_as_a_changed_verdict():
     claims = report.paper_claims(fig3_frame(trials=6, rounds=10), None, None)  # no Fig. 4 grid, no Fig. 5 rows
     missing = [c for c in claims if not c.measured]
     assert {c.key for c in missing} == {"theory", "scaling", "budget"}
-    text = "\n".join(report.changes_section(claims, None))
+    text = "\n".join(context.changes_section(claims, None))
     for c in missing:
         assert [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0].endswith("| not measured (data missing) | n/a |")
 
@@ -257,15 +257,15 @@ def test_the_atlas_rows_stay_out_of_the_pooled_context_tables():
     df["alpha_decisive"] = df["planner"].isin(["sig", "tid"]).where(df["planner"].isin(["sig", "tid"]))
     atlas = df.assign(experiment="atlas", config_hash=df["config_hash"] + "a", malfunction=0.01)
     both = pd.concat([df, atlas], ignore_index=True)
-    assert report.failure_context(both) == report.failure_context(df)  # the atlas varies gamma: left out
-    assert report.modulation_context(df) and report.failure_context(df)
-    assert report.modulation_context(both) == report.modulation_context(df)  # it has its own per-cell table
+    assert context.failure_context(both) == context.failure_context(df)  # the atlas varies gamma: left out
+    assert context.modulation_context(df) and context.failure_context(df)
+    assert context.modulation_context(both) == context.modulation_context(df)  # it has its own per-cell table
 
 
 def test_verdicts_at_another_scale_are_not_compared_with_model_1():
     # fig3_frame: 6 trials of 10 rounds, where model 1's verdicts rest on 25 trials of 100 rounds
     claims = report.paper_claims(fig3_frame(trials=6, rounds=10), None, None)
-    text = "\n".join(report.changes_section(claims, None))
+    text = "\n".join(context.changes_section(claims, None))
     for c in (c for c in claims if c.measured):
         row = [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0]
         assert row.endswith("| n/a (not comparable: 6 trials, model 1 had 25) |")
