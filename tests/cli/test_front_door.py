@@ -47,7 +47,7 @@ def one_error_line(capsys, prog: str) -> str:
     (["-m", "--cfg", "job", "+experiment=fig3"], "--cfg job with -m (--multirun): --cfg job shows the config of "
                                                  "one job, not of a sweep; allowed: one of them"),
     # --help and --info with overrides: a traceback and a multi-line Hydra error
-    (["--help", "planner=astar"], "planner=astar: no such planner option; allowed: random, sig, std_itp, tid"),
+    (["--help", "planner=astar"], "planner=astar: no such planner option; allowed: learned, random, sig, std_itp, tid"),
     (["--info", "all", "lethality=2"], "lethality=2"),
     (["+lethality=0.7"], "+lethality=0.7: lethality already has a value; allowed: lethality=0.7 (without +) "
                          "to replace it"),
@@ -58,7 +58,7 @@ def one_error_line(capsys, prog: str) -> str:
     (["-m", "planner=random", "sig"], "sig: not a key=value override; allowed: key=value"),
     (["lethality=0.5)"], "lethality=0.5): cannot parse this override (extraneous input ')'); allowed: key=value"),
     # more first-hour slips
-    (["planner=astar"], "planner=astar: no such planner option; allowed: random, sig, std_itp, tid"),
+    (["planner=astar"], "planner=astar: no such planner option; allowed: learned, random, sig, std_itp, tid"),
     (["+experiment=fig9"], "experiment=fig9: no such experiment option; allowed: ablation, "),
     (["seed=abc"], "seed=abc: "),
     (["workers=-3"], "workers=-3: must be an integer >= 1"),
@@ -202,7 +202,7 @@ def test_bapp_animate_takes_bapp_runs_overrides(capsys, tmp_path):
 
 @pytest.mark.parametrize("args, line", [
     (["lethality=1.5"], "lethality=1.5: must be a probability in [0, 1]"),
-    (["planner=astar"], "planner=astar: no such planner option; allowed: random, sig, std_itp, tid"),
+    (["planner=astar"], "planner=astar: no such planner option; allowed: learned, random, sig, std_itp, tid"),
     (["lethalty=0.7"], "lethalty: unknown config key; did you mean lethality"),
     (["+lethality=0.7"], "+lethality=0.7: lethality already has a value; allowed: lethality=0.7 (without +)"),
 ])
