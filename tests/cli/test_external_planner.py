@@ -97,7 +97,7 @@ def test_the_walkthrough_installs_a_planner_chosen_by_name_with_its_shipped_defa
     assert store.read_manifest(root / "res", h)["config"]["planner"] == {"name": "greedy", "width": 4}
     p = _shell(run.replace("width=4", "width=0"), root, site, ["results_dir=res", *SMALL])
     assert p.returncode == 2 and p.stderr.strip() == "bapp-run: error: planner.width=0: must be an integer >= 1"
-    assert "-m +experiment=fig3 planner=random,std_itp,sig,tid,greedy" in sweep
+    assert "-m experiment=fig3 planner=random,std_itp,sig,tid,greedy" in sweep
     assert tree_digest(REPO / "bapp") == before
 
 

@@ -173,8 +173,9 @@ def test_bapp_figures_refuses_a_misspelt_override_even_with_no_run(capsys, tmp_p
 @pytest.mark.parametrize("args, line", [
     (["--bogus"], "unrecognized arguments: --bogus; see bapp-figures --help"),
     (["--only", "fig9"], "--only: unknown figure(s) fig9; allowed: "),
-    # checked first, as the first preset of the figures chosen (fig3) composes them
-    (["--no-run", "trials=-1"], "the runner refuses +experiment=fig3: trials=-1: must be an integer in [1, 1000000]"),
+    # checked first, as the first preset of the chosen figures composes them (fig3 here; the default list
+    # starts with it too, but tests that register more figures in this process may put another first)
+    (["--no-run", "--only", "fig3", "trials=-1"], "the runner refuses +experiment=fig3: trials=-1: must be an integer in [1, 1000000]"),
 ])
 def test_bapp_figures_bad_flags_are_one_line(args, line, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
