@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -30,6 +32,7 @@ def _numbers(obj):
             yield from _numbers(v)
 
 
+@pytest.mark.slow  # 47 s, the longest test of make test; CI runs it in make test-slow
 def test_every_bench_path_runs_tiny(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
     out = subprocess.run([sys.executable, "-m", "benchmarks.run", "--tiny", str(tmp_path / "bench")], cwd=tmp_path,
