@@ -168,3 +168,17 @@ def _hard_map(rng: np.random.Generator, case: int, n: int):
 def hard_map():
     """The hard-map generator of the series tests (tests/model/test_incremental.py, test_prune.py)."""
     return _hard_map
+
+
+def fake_trial_decisive(cfg, seed, trial, hazard_map=None):
+    """fake_trial_slow, except that the random planner maps nothing and loses every robot, and the
+    others map 70 % of the map at once: under fig3's claims every comparison with the random
+    planner is decided within 20 trials, while the other planners' (identical rows) stay open, so
+    a test can watch bapp-decide stop two configurations and go on with the other six."""
+    out = fake_trial_slow(cfg, seed, trial, hazard_map)
+    for i, rec in enumerate(out):
+        if cfg.planner.name == "random":
+            rec.update(entropy=1.0, failed=True, robots_lost=i + 1)
+        else:
+            rec["entropy"] *= 0.3
+    return out

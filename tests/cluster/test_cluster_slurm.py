@@ -102,8 +102,12 @@ def test_cancelled_jobs_end_the_sweep_in_one_line_each_and_the_rerun_computes_on
 
 
 def test_a_job_stopped_at_its_time_limit_is_named_with_the_resume_command(cluster, tmp_path):
-    args = [*FAKE, "planner=random", "trials=50"]
-    p = run(BAPP_RUN, ["-m", *args, *SLURM, "hydra.launcher.timeout_min=1", "results_dir=res"], cwd=tmp_path,
+    """100 trials of 1 s cannot finish in the 1-minute limit. SLURM's warning signal comes when
+    30 s are left (hydra.launcher.signal_delay_s=30; submitit's default of 120 s would send it at
+    once, before any trial is done, since slurmctld checks limits only every so often)."""
+    args = [*FAKE, "planner=random", "trials=100"]
+    limit = ["hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=30"]
+    p = run(BAPP_RUN, ["-m", *args, *SLURM, *limit, "results_dir=res"], cwd=tmp_path,
             cluster=cluster, timeout=240, BAPP_FAKE_SLEEP="1", BAPP_FAKE_COUNT=str(tmp_path / "count"))
     assert p.returncode == 1, p.stderr
     lines = slurm_lines(p.stderr)
@@ -111,7 +115,7 @@ def test_a_job_stopped_at_its_time_limit_is_named_with_the_resume_command(cluste
     assert "stopped at its time limit" in lines[0] and "resume with: cd " in lines[0]
     assert "or raise hydra.launcher.timeout_min" in lines[0]
     done = trials_of(tmp_path / "res", "random")
-    assert 0 < len(done) < 50
+    assert 0 < len(done) < 100
     # SLURM's warning signal stopped the trials cleanly: no trial was counted as failed
     logs = "".join(f.read_text() for f in (tmp_path / "outputs").rglob(".submitit/*/*_log.err"))
     assert "SLURM signalled this job" in logs and "failed:" not in logs
@@ -119,7 +123,7 @@ def test_a_job_stopped_at_its_time_limit_is_named_with_the_resume_command(cluste
     q = run(BAPP_RUN, ["-m", *args, *SLURM, "hydra.launcher.timeout_min=5", "results_dir=res"], cwd=tmp_path,
             cluster=cluster, BAPP_FAKE_SLEEP="0.2", BAPP_FAKE_COUNT=str(again))
     assert q.returncode == 0, q.stderr
-    assert sorted(int(t) for _, t in counted(again)) == [t for t in range(50) if t not in done]
+    assert sorted(int(t) for _, t in counted(again)) == [t for t in range(100) if t not in done]
     same_rows(local(args, tmp_path), tmp_path / "res")
 
 
@@ -174,18 +178,20 @@ def test_a_job_whose_node_fails_is_reported_in_one_line_and_resumes(cluster, tmp
 
 
 def test_two_sweeps_into_one_results_dir_at_once_store_each_trial_once(cluster, tmp_path):
-    common = [*FAKE, "trials=6"]
+    """Each job writes for about 12 s, longer than the jitter between the two sweeps' start-ups
+    (Hydra, submission, the job's imports: a few seconds on a busy 2-core machine)."""
+    common = [*FAKE, "trials=12"]
     a = start(BAPP_RUN, ["-m", *common, "planner=random", *SLURM, "results_dir=shared"], tmp_path, cluster,
-              BAPP_FAKE_SLEEP="0.5")
+              BAPP_FAKE_SLEEP="1")
     b = start(BAPP_RUN, ["-m", *common, "planner=tid", *SLURM, "results_dir=shared"], tmp_path, cluster,
-              BAPP_FAKE_SLEEP="0.5")
+              BAPP_FAKE_SLEEP="1")
     for p in (a, b):
         out, err = p.communicate(timeout=240)
         assert p.returncode == 0, err
     keys = keys_once(tmp_path / "shared")
     assert len({h for h, *_ in keys}) == 2 and set(keys.values()) == {1}
     index = results.read_manifest(tmp_path / "shared")  # written by both SLURM jobs under one lock
-    assert len(index) == 2 and all(e["trials_done"] == 6 for e in index.values())
+    assert len(index) == 2 and all(e["trials_done"] == 12 for e in index.values())
     # and the two really wrote at the same time: their write windows overlap
     spans = {}
     for f in results.part_files(tmp_path / "shared"):

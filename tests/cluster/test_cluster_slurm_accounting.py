@@ -1,6 +1,6 @@
 """bapp-run and bapp-decide through hydra/launcher=atlas_slurm on a single-node SLURM with
 accounting (slurmdbd + MariaDB, so sacct answers, as on most clusters): real fig3 trials give the
-rows and the verdicts of a local run, each look of bapp-decide submits only the configurations
+rows of a local run, bapp-decide (fig3's claims) its verdicts, each look of bapp-decide submits only the configurations
 still undecided, a look cut short by a cancelled job resumes at that look, and cancelled jobs end
 the sweep in one line each (sacct names their state)."""
 
@@ -21,7 +21,11 @@ pytestmark = pytest.mark.slurm
 
 #: fig3 at a small scale: 8 configurations (4 planners x 2 lethalities), short missions
 FIG3 = ["experiment=fig3", "rounds=10"]
-DECIDE = [*FIG3, "decide.first_trials=5", "decide.max_trials=10"]
+#: fig3's claims on rows of conftest's fake_trial_decisive (0.4 s a trial on SLURM): the first look (20
+#: trials) decides every comparison of the random planner, so the second look (40) runs only the
+#: other six configurations. Real fig3 trials decide no configuration's every comparison that early.
+DECIDE = ["experiment=fig3", "rounds=3", "runner.trial_fn=conftest:fake_trial_decisive", "runner.chunk_trials=1",
+          "decide.first_trials=20", "decide.max_trials=40"]
 
 
 @pytest.fixture(scope="module")
@@ -88,22 +92,23 @@ def _verdicts(path):
 
 
 def test_decide_on_slurm_resumes_a_cut_look_and_decides_as_the_local_run(cluster, tmp_path):
-    local = run(BAPP_DECIDE, [*DECIDE, "workers=2", "results_dir=ref", "decide.out=ref-out"], cwd=tmp_path)
+    local = run(BAPP_DECIDE, [*DECIDE, "workers=2", "results_dir=ref", "decide.out=ref-out"], cwd=tmp_path,
+                BAPP_FAKE_SLEEP="0")
     assert local.returncode == 0, local.stderr
     ref = _verdicts(tmp_path / "ref-out" / "verdicts.json")
-    assert ref["complete"] and ref["looks"] == [5, 10]
-    going_on = sorted(h for h, n in ref["trials_of"].items() if n == 10)
-    assert 0 < len(going_on) < 8  # the second look runs only the configurations still undecided
+    assert ref["complete"] and ref["looks"] == [20, 40]
+    going_on = sorted(h for h, n in ref["trials_of"].items() if n == 40)
+    assert len(going_on) == 6  # the second look runs only the configurations still undecided
 
     args = [*DECIDE, *SLURM, "results_dir=res", "decide.out=out"]
-    p = start(BAPP_DECIDE, args, tmp_path, cluster)
+    p = start(BAPP_DECIDE, args, tmp_path, cluster, BAPP_FAKE_SLEEP="0.4")
     err_lines: list[str] = []
     reader = threading.Thread(target=lambda: err_lines.extend(p.stderr), daemon=True)
     reader.start()
-    # cut the second look: cancel one of its jobs 2 s after it started
-    wait_for("the second look", lambda: any(_look(x) == 10 for x in err_lines), timeout=300)
+    # cut the second look: cancel one of its jobs 1 s after it started (its 20 trials take 8 s)
+    wait_for("the second look", lambda: any(_look(x) == 40 for x in err_lines), timeout=300)
     jid = wait_for("a job of the second look running", lambda: running_jobs(cluster), timeout=120)[0]
-    time.sleep(2)
+    time.sleep(1)
     cluster.run("scancel", jid)
     p.wait(timeout=300)
     reader.join(timeout=10)
@@ -112,15 +117,15 @@ def test_decide_on_slurm_resumes_a_cut_look_and_decides_as_the_local_run(cluster
     assert any(f"SLURM job {jid} " in x and "CANCELLED" in x for x in err_lines), err
     assert "the runner failed (exit 1)" in err
     runs = [x for x in err_lines if _look(x)]
-    assert _look(runs[0]) == 5 and len(runs) >= 2 and all(_look(x) == 10 for x in runs[1:]), runs
+    assert _look(runs[0]) == 20 and len(runs) >= 2 and all(_look(x) == 40 for x in runs[1:]), runs
 
     # the same command resumes at the second look: the first one finds its trials on disk
-    q = run(BAPP_DECIDE, args, cwd=tmp_path, cluster=cluster)
+    q = run(BAPP_DECIDE, args, cwd=tmp_path, cluster=cluster, BAPP_FAKE_SLEEP="0.2")
     assert q.returncode == 0, q.stderr
     again = [x for x in q.stderr.splitlines() if _look(x)]
-    assert again and all(_look(x) == 10 for x in again), q.stderr
+    assert again and all(_look(x) == 40 for x in again), q.stderr
     # each command of the second look (cut, then resumed) covers only configurations the first
-    # look left undecided (those the local run took to 10 trials), and together every one of them
+    # look left undecided (those the local run took to 40 trials), and together every one of them
     rows = results.load(tmp_path / "ref")
     look2 = [_hashes(x, rows) for x in runs[1:] + again]
     assert all(h <= set(going_on) for h in look2) and set().union(*look2) == set(going_on)
