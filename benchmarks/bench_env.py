@@ -5,6 +5,7 @@
 - one Gymnasium env, 10x10, T = 15 (the default config), on one core: moves per second, the
   belief updated once per path (the env's own work and Gymnasium's wrappers; the agent is the
   cheapest there is, the first allowed move);
+- where one move's time goes (:func:`step_parts`), and the floor the interface sets;
 - the same through ``gymnasium.make_vec`` with 2 processes (moves of both per second);
 - the PettingZoo team env, 15 robots on 20x20 (fig5a's largest team): agent-moves per second;
 - memory of one env: the resident set of a fresh process after importing bapp.env, what one
@@ -42,6 +43,48 @@ def single_env(steps: int, repeat: int = 3) -> float:
         if r:  # the first pass warms up (numba's cache, Python's)
             rates.append(steps / (time.perf_counter() - t))
     return statistics.median(rates)
+
+
+def _rate(env, steps: int) -> float:
+    obs, info = env.reset(seed=0)
+    t = time.perf_counter()
+    for _ in range(steps):
+        obs, rew, term, trunc, info = env.step(_first_allowed(info["action_mask"]))
+        if term:
+            obs, info = env.reset()
+    return steps / (time.perf_counter() - t)
+
+
+def step_parts(steps: int, repeat: int = 3) -> dict:
+    """Where a move's time goes (µs, medians of ``repeat`` passes): building the observation
+    (eleven new arrays, as Gymnasium's convention of an observation the caller may keep asks),
+    the info dict with its action mask, the simulator (the move, and once per path the outcome
+    and the belief update), and Gymnasium's wrappers around the env. The observation and the
+    info alone cap the rate of any simulator behind this interface: that cap is the floor."""
+    import gymnasium as gym
+
+    import bapp.env  # noqa: F401
+
+    env = gym.make("bapp/HazardMapping-v0", overrides=[])
+    u = env.unwrapped
+    _rate(env, 2000)  # warm up
+    parts = {"obs": [], "info": [], "bare": [], "wrapped": []}
+    for _ in range(repeat):
+        parts["wrapped"].append(1e6 / _rate(env, steps))
+        parts["bare"].append(1e6 / _rate(u, steps))
+        u.reset(seed=0)
+        for _ in range(5):  # mid-walk
+            u.step(_first_allowed(u._info()["action_mask"]))
+        for key, fn in (("obs", u._obs), ("info", u._info)):
+            t = time.perf_counter()
+            for _ in range(steps):
+                fn()
+            parts[key].append(1e6 * (time.perf_counter() - t) / steps)
+    m = {k: statistics.median(v) for k, v in parts.items()}
+    return {"observation_us": m["obs"], "info_us": m["info"],
+            "simulator_us": max(m["bare"] - m["obs"] - m["info"], 0.0),
+            "wrappers_us": max(m["wrapped"] - m["bare"], 0.0),
+            "interface_cap_moves_per_s": 1e6 / (m["obs"] + m["info"])}
 
 
 def vec_env(steps: int, n: int = 2) -> float:
@@ -111,13 +154,22 @@ def bench_env(tiny: bool = False) -> dict:
     return {"single_env_steps_per_s": single_env(2000 if tiny else 30000, repeat=1 if tiny else 3),
             "make_vec_2_async_steps_per_s": vec_env(500 if tiny else 10000),
             "team_15_robots_20x20_agent_steps_per_s": team_env(50 if tiny else 2000),
+            "single_env_move_parts": step_parts(1000 if tiny else 20000, repeat=1 if tiny else 3),
             "memory": memory()}
 
 
 def env_rows(e: dict) -> list:
     m = e["memory"]
+    parts = e.get("single_env_move_parts")
+    split = [] if not parts else [
+        ("env: one move's µs: observation / info and mask / simulator / Gymnasium's wrappers",
+         f"{parts['observation_us']:.1f} / {parts['info_us']:.1f} / {parts['simulator_us']:.1f} / "
+         f"{parts['wrappers_us']:.1f}", ""),
+        ("env: the floor: observation and info alone allow at most (moves/s)",
+         f"{parts['interface_cap_moves_per_s']:,.0f}", "")]
     return [
         ("env: one Gymnasium env, 10x10, T=15, 1 core (moves/s)", f"{e['single_env_steps_per_s']:,.0f}", ">= 50,000"),
+        *split,
         ("env: make_vec, 2 processes (moves/s, both)", f"{e['make_vec_2_async_steps_per_s']:,.0f}", ""),
         ("env: PettingZoo team, 15 robots, 20x20 (agent-moves/s)",
          f"{e['team_15_robots_20x20_agent_steps_per_s']:,.0f}", ">= 5,000"),

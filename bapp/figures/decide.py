@@ -43,6 +43,21 @@ CLAIM_SETS = {
     "fig5b": ("budget",),
     "atlas_fig5b": ("budget",),
 }
+#: a claim added to the fig3 claims when the sweep holds the planner that names it (not the paper's)
+EXTRA_CLAIMS = {"learned": "learned_beats"}
+
+
+def claims_of(experiment: str, jobs) -> tuple:
+    """The claims bapp-decide decides for ``experiment`` and its ``jobs``: the preset's own, and on
+    fig3's trials ``learned_beats`` when ``planner=learned`` is swept (e.g.
+    ``planner=random,std_itp,sig,tid,learned``)."""
+    own = CLAIM_SETS[experiment]
+    if own[0] in ("scaling", "budget"):
+        return own
+    planners = {j.resolved["planner"]["name"] for j in jobs}
+    return own + tuple(c for p, c in EXTRA_CLAIMS.items() if p in planners)
+
+
 #: the experiments whose cells vary a setting (one verdict per claim and cell)
 CELL_AXES = {
     "atlas": ("failure_model", "explorer_malfunction", "density", "prior", "lethality"),
@@ -176,7 +191,7 @@ def claim_cells(experiment: str, df, jobs, margins: dict) -> list[ClaimCell]:
 
     fns = {"tid_fastest": report.claim_tid_fastest, "sig_safest": report.claim_sig_safest,
            "bapp_beats_baselines": report.claim_bapp_beats_baselines, "scaling": report.claim_scaling,
-           "budget": report.claim_budget}
+           "budget": report.claim_budget, "learned_beats": report.claim_learned_beats}
     axes = CELL_AXES.get(experiment, ())
     fig3 = CLAIM_SETS[experiment][0] != "scaling" and CLAIM_SETS[experiment][0] != "budget"
     out = []
@@ -195,7 +210,7 @@ def claim_cells(experiment: str, df, jobs, margins: dict) -> list[ClaimCell]:
 
             def hash_of(key, label, hashes=hashes):
                 return hashes[label]
-        for claim in CLAIM_SETS[experiment]:
+        for claim in claims_of(experiment, jobs):
             fn = fns[claim]
             if fig3:
                 def evaluate(d, fn=fn, lams=lams, setting=setting):
@@ -533,7 +548,7 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
              "trials. The comparisons are sequential tests by betting on the paired differences in their "
              "known range (docs/verdicts.md), valid at every look and under a later, larger "
              "`decide.max_trials`. Margins δ (`report.margins`): " + margins_text(doc["margins"]) + ".", "",
-             "Guarantee: " + doc.get("guarantee", ""), "",
+             "Guarantee: " + doc.get("guarantee", "") + ".", "",
              ("" if doc.get("complete", True) else f"**In progress (or interrupted): {doc['looks_run']} of "
               f"{len(doc['looks'])} looks run; undecided comparisons may still be decided by the next looks.** ")
              + f"Looks run: {doc['looks_run']}; trials computed or reused: {doc['trials_total']} over "
@@ -562,6 +577,7 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
                       for e in doc["entries"])
         lines += ["", f"Decided cells after e-BH: {decided} of {len(doc['entries'])}. {doc['fdr_bound']}."]
     if len(doc["entries"]) <= 8:
+        lines += [""] + [f"- {verdict_sentence(e, titles.get(e['claim'], e['claim']), doc)}" for e in doc["entries"]]
         for e in doc["entries"]:
             lines += ["", f"### {titles.get(e['claim'], e['claim'])}: **{e['verdict']}**", ""]
             crow = []
@@ -576,6 +592,22 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
                                    "anytime p: better / worse / equivalent", "outcome"])
     lines += ["", "## How often these verdicts are wrong", ""] + calibration_lines(cal)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def verdict_sentence(entry: dict, title: str, doc: dict) -> str:
+    """One claim's decided verdict in one sentence: the verdict, the trials it rests on, the
+    margins of the metrics it compares, and the guarantee."""
+    from bapp.figures.report import METRICS
+
+    tr = sorted(set(entry["trials"].values()))
+    trials = str(tr[0]) if len(tr) == 1 else f"{tr[0]}–{tr[-1]}"
+    margins = {}
+    for c in entry["comparisons"]:
+        margins.setdefault(c["metric"], c["margin"])
+    deltas = ", ".join(f"δ = {_g(v)} on {METRICS.get(m, m)}" for m, v in margins.items())
+    cell = ", ".join(f"{k} = {v}" for k, v in entry["setting"].items())
+    return (f"{title}{f' ({cell})' if cell else ''}: **{entry['verdict']}** at {trials} paired trials per "
+            f"configuration, with {deltas}; {doc.get('guarantee', '')}.")
 
 
 def _g(x) -> str:

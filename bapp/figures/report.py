@@ -60,6 +60,7 @@ TITLES = {
     "scaling": "{large} robots reach 50 % entropy about {pct} % sooner than {small}",
     "scaling_long": "{large} robots reach 50 % entropy about {pct} % sooner than {small}, run up to {rounds} rounds",
     "budget": "{best} x {T} is best under the fixed energy budget n·T = {energy}",
+    "learned_beats": "The learned planner beats BAPP-TID, BAPP-SIG and Std-ITP on entropy AUC and on robots lost",
 }
 
 
@@ -403,6 +404,39 @@ def claim_bapp_beats_baselines(df, lethalities=(0.7, 0.9), experiment="fig3", ma
         f"{n} pairs ({len(BAPP)} planners x {len(BASELINES)} baselines x {len(lethalities)} λ) are "
         "beaten; " + RULE_TAIL,
         [""] + body,
+        ["fig3.png"],
+        cfgs,
+        reqs,
+    )
+
+
+#: the learned planner (bapp.env, planner=learned) and the planners its claim measures it against
+LEARNED, LEARNED_RIVALS = "learned", ("tid", "sig", "std_itp")
+
+
+def claim_learned_beats(df, lethalities=(0.7, 0.9), experiment="fig3", margins=None) -> Claim:
+    """Not a claim of the paper: does the shipped learned planner beat TID, SIG and Std-ITP on
+    both metrics at each lethality (``bapp-decide experiment=fig3 planner=random,std_itp,sig,tid,learned``)?"""
+    summ_by_lam, cfgs = _fig3(df, lethalities, experiment)
+    if any(LEARNED not in summ for summ in summ_by_lam.values()):
+        raise MissingDataError(f"no rows of planner={LEARNED} in experiment={experiment}; run them with "
+                               f"bapp-decide experiment={experiment} planner=random,std_itp,sig,tid,{LEARNED}")
+    dom = dominance(LEARNED, LEARNED_RIVALS, BEATS_METRICS)
+    reqs, body = [], []
+    for lam, summ in summ_by_lam.items():
+        reqs += dom.requirements(summ, margins, prefix=f"λ={lam:g}:")
+    decision = decide_claim(reqs)
+    per = len(dom.metrics) * len(dom.rivals)
+    for i, lam in enumerate(summ_by_lam):
+        body += [f"**λ = {lam:g}**", ""]
+        body += _table(dom.rows(reqs[i * per:(i + 1) * per], decision, _planner_label), DIFF_HEADER) + [""]
+    return _measured_claim(
+        TITLES["learned_beats"],
+        decision,
+        "not a claim of the paper: the policy of planner=learned (trained on held-out trials, seed 1000) "
+        "against each hand-made planner on the paper's trials; holds if it is better than each of them on "
+        "entropy AUC and on robots lost at both lethalities; " + RULE_TAIL,
+        body,
         ["fig3.png"],
         cfgs,
         reqs,

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from bapp import verdicts
 from bapp.figures import decide
 
 TINY = ["experiment=fig3", "rounds=3", "grid.rows=4", "grid.cols=4", "path_length=3", "trials=5",
@@ -173,9 +174,10 @@ def test_fig5a_with_too_few_rounds_stops_after_one_look_and_says_why(tmp_path, c
     doc = decide.decide_all(decide.plan(args), run=run)
     assert looks == [5]
     (e,) = doc["entries"]
-    assert e["verdict"] == "undecided" and [c["measurable"] for c in e["comparisons"]] == [False]
+    # no paired trial has the metric: the claim reads missing data (no verdict), and no more trials run
+    assert e["verdict"] == verdicts.MISSING and [c["measurable"] for c in e["comparisons"]] == [False]
     assert "not measurable" in capsys.readouterr().err
-    assert "undecided: not measurable" in (tmp_path / "out" / "REPORT.md").read_text()
+    assert "missing data: not measurable" in (tmp_path / "out" / "REPORT.md").read_text()
 
 
 def test_an_unwritable_report_folder_is_refused_before_any_trial(tmp_path, capsys):
@@ -255,3 +257,15 @@ def test_a_verdicts_file_of_the_old_engine_is_not_reused(tmp_path, capsys):
     assert decide.finished(decide.plan(args)) is None
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "older verdict engine" in err[0] and "not reused" in err[0]
+
+
+def test_the_learned_planner_in_a_fig3_sweep_adds_its_claim_and_only_there():
+    class Job:
+        def __init__(self, planner):
+            self.resolved = {"planner": {"name": planner}}
+
+    paper = [Job(p) for p in ("random", "std_itp", "sig", "tid")]
+    assert decide.claims_of("fig3", paper) == decide.CLAIM_SETS["fig3"]
+    assert decide.claims_of("fig3", [*paper, Job("learned")]) == (*decide.CLAIM_SETS["fig3"], "learned_beats")
+    assert decide.claims_of("atlas", [*paper, Job("learned")])[-1] == "learned_beats"
+    assert decide.claims_of("fig5a", [Job("learned")]) == ("scaling",)

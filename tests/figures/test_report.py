@@ -278,3 +278,18 @@ def test_paper_claims_take_the_configured_margins():
     tid = next(c for c in claims if c.key == "tid_fastest")
     assert "| ±0.5 (range ±1) |" in "\n".join(tid.body)
     assert all(c.comparisons[0].margin == 0.5 for c in [r for r in tid.requirements])
+
+
+def test_the_learned_planner_claim_holds_only_when_it_beats_each_hand_made_planner_on_both_metrics():
+    rates, losses = dict(BASE_RATES, learned=0.12), dict(BASE_LOSS, learned=0.05)
+    c = report.claim_learned_beats(fig3_frame(rates, losses))
+    assert c.verdict == report.HOLDS
+    keys = {x.key for r in c.requirements for x in r.comparisons}
+    assert keys == {f"λ={lam}:{m}:{b}-learned" for lam in ("0.7", "0.9") for m in ("auc_entropy", "robots_lost")
+                    for b in ("tid", "sig", "std_itp")}  # the random walk is not a rival of this claim
+    # faster than all, but it loses more robots than SIG: the claim does not hold
+    worse = report.claim_learned_beats(fig3_frame(rates, dict(losses, learned=0.6)))
+    assert worse.verdict == report.FAILS
+    # no rows of the learned planner: missing data, not a verdict
+    assert report.safe_claim(report.claim_learned_beats, fig3_frame(BASE_RATES, BASE_LOSS),
+                             title="t").verdict == report.verdicts.MISSING
