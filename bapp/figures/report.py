@@ -721,6 +721,8 @@ def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reprod
     ]
     lines += _table([[c.title, f"**{c.verdict}**", _trials_of(c)] for c in claims],
                     ["claim", "verdict", "paired trials per comparison"])
+    sentences = [verdict_sentence(c) for c in claims]
+    lines += [""] + [f"- {x}" for x in sentences if x]
     for i, c in enumerate(claims, 1):
         lines += ["", f"## {i}. {c.title}: **{c.verdict}**", "", f"Rule: {c.rule}", ""]
         lines += c.body
@@ -728,6 +730,20 @@ def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reprod
         lines += [""] + _configs_md(c.configs)
     lines += list(extra)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def verdict_sentence(c: Claim) -> str:
+    """A measured claim's verdict in one sentence: the verdict, its paired trials, the margins of
+    the metrics it compares and the guarantee ("" for a claim without paired comparisons)."""
+    comps = [x for r in c.requirements for x in r.comparisons]
+    if not comps:
+        return ""
+    margins = {}
+    for x in comps:
+        margins.setdefault(x.metric, x.margin)
+    deltas = ", ".join(f"δ = {_g(v)} on {METRICS.get(m, m)}" for m, v in margins.items())
+    return (f"{c.title}: **{c.verdict}** at {_trials_of(c)} paired trials per comparison, with {deltas}; "
+            f"{verdicts.GUARANTEE}.")
 
 
 def _trials_of(c: Claim) -> str:

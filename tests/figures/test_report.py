@@ -293,3 +293,13 @@ def test_the_learned_planner_claim_holds_only_when_it_beats_each_hand_made_plann
     # no rows of the learned planner: missing data, not a verdict
     assert report.safe_claim(report.claim_learned_beats, fig3_frame(BASE_RATES, BASE_LOSS),
                              title="t").verdict == report.verdicts.MISSING
+
+
+def test_the_report_states_each_verdict_with_its_trials_margins_and_guarantee_in_one_sentence():
+    c = report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS))
+    text = report.render([c])
+    (line,) = [x for x in text.splitlines() if x.startswith(f"- {c.title}: **")]
+    assert f"**{c.verdict}** at {TRIALS} paired trials per comparison" in line
+    assert "δ = 1 on robots lost" in line and line.endswith(report.verdicts.GUARANTEE + ".")
+    wide = report.render([report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS), margins={"robots_lost": 2.5})])
+    assert "δ = 2.5 on robots lost" in wide
