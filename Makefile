@@ -91,8 +91,12 @@ bench: $(STAMP)
 # comparisons are decided (at most decide.max_trials = 400 per configuration), resumable; a separate,
 # labelled report per preset in outputs/decide/<preset>/ (REPORT.md, verdicts.json). The paper
 # presets and `make figures` keep their 25 trials. DECIDE_ARGS passes overrides, e.g. workers=2.
+# Then fig3 once more with the learned planner added (outputs/decide/fig3-learned): its own claim
+# against TID, SIG and Std-ITP, on the same trials (the hand-made planners' rows are reused).
 decide: $(STAMP)
 	for p in fig3 fig5a fig5b atlas; do $(VENV)/bin/bapp-decide experiment=$$p $(DECIDE_ARGS) || exit $$?; done
+	$(VENV)/bin/bapp-decide experiment=fig3 planner=random,std_itp,sig,tid,learned \
+		decide.out=outputs/decide/fig3-learned $(DECIDE_ARGS)
 
 # The A/A calibration of the verdicts alone (also part of `make bench`): outputs/calibration/aa.json,
 # which the decided reports' section "How often these verdicts are wrong" reads.

@@ -60,7 +60,8 @@ def step_parts(steps: int, repeat: int = 3) -> dict:
     (eleven new arrays, as Gymnasium's convention of an observation the caller may keep asks),
     the info dict with its action mask, the simulator (the move, and once per path the outcome
     and the belief update), and Gymnasium's wrappers around the env. The observation and the
-    info alone cap the rate of any simulator behind this interface: that cap is the floor."""
+    info alone cap the rate of any simulator behind this interface; with the work per path
+    that the env shares with bapp-run (:func:`round_work_us_per_move`) they set its floor."""
     import gymnasium as gym
 
     import bapp.env  # noqa: F401
@@ -81,10 +82,46 @@ def step_parts(steps: int, repeat: int = 3) -> dict:
                 fn()
             parts[key].append(1e6 * (time.perf_counter() - t) / steps)
     m = {k: statistics.median(v) for k, v in parts.items()}
+    loop = round_work_us_per_move(u, steps, repeat)
     return {"observation_us": m["obs"], "info_us": m["info"],
             "simulator_us": max(m["bare"] - m["obs"] - m["info"], 0.0),
             "wrappers_us": max(m["wrapped"] - m["bare"], 0.0),
-            "interface_cap_moves_per_s": 1e6 / (m["obs"] + m["info"])}
+            "round_work_us": loop,
+            "interface_cap_moves_per_s": 1e6 / (m["obs"] + m["info"]),
+            "floor_moves_per_s": 1e6 / (m["obs"] + m["info"] + loop)}
+
+
+def round_work_us_per_move(u, steps: int, repeat: int = 3) -> float:
+    """The env's work per path, per move (µs): the round's start and its end (each robot's
+    outcome drawn, the belief updated, entropy and scores, the records), the part of
+    ``simulate``'s loop the env shares with bapp-run. Timed around the episode's ``begin`` and
+    ``finish`` during ``steps`` moves of the env ``u``."""
+    from bapp.env._mission import Episode
+
+    spent = [0.0]
+    originals = {name: getattr(Episode, name) for name in ("begin", "finish")}
+
+    def timed(fn):
+        def wrapper(self, *a, **kw):
+            t = time.perf_counter()
+            try:
+                return fn(self, *a, **kw)
+            finally:
+                spent[0] += time.perf_counter() - t
+        return wrapper
+
+    out = []
+    try:
+        for name, fn in originals.items():
+            setattr(Episode, name, timed(fn))
+        for _ in range(repeat):
+            spent[0] = 0.0
+            _rate(u, steps)
+            out.append(1e6 * spent[0] / steps)
+    finally:
+        for name, fn in originals.items():
+            setattr(Episode, name, fn)
+    return statistics.median(out)
 
 
 def vec_env(steps: int, n: int = 2) -> float:
@@ -165,6 +202,10 @@ def env_rows(e: dict) -> list:
         ("env: one move's µs: observation / info and mask / simulator / Gymnasium's wrappers",
          f"{parts['observation_us']:.1f} / {parts['info_us']:.1f} / {parts['simulator_us']:.1f} / "
          f"{parts['wrappers_us']:.1f}", ""),
+        ("env: of the simulator, the work per path shared with bapp-run (outcomes, belief update, scores), per move (µs)",
+         f"{parts['round_work_us']:.1f}", ""),
+        ("env: the floor: observation, info and that loop allow at most (moves/s)",
+         f"{parts['floor_moves_per_s']:,.0f}", "")] if "round_work_us" in parts else [
         ("env: the floor: observation and info alone allow at most (moves/s)",
          f"{parts['interface_cap_moves_per_s']:,.0f}", "")]
     return [

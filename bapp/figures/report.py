@@ -742,6 +742,8 @@ def verdict_sentence(c: Claim) -> str:
     for x in comps:
         margins.setdefault(x.metric, x.margin)
     deltas = ", ".join(f"δ = {_g(v)} on {METRICS.get(m, m)}" for m, v in margins.items())
+    if not any(x.n for x in comps):
+        return f"{c.title}: **{c.verdict}**; no paired trial measures its comparisons here ({deltas})."
     return (f"{c.title}: **{c.verdict}** at {_trials_of(c)} paired trials per comparison, with {deltas}; "
             f"{verdicts.GUARANTEE}.")
 

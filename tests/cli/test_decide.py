@@ -269,3 +269,13 @@ def test_the_learned_planner_in_a_fig3_sweep_adds_its_claim_and_only_there():
     assert decide.claims_of("fig3", [*paper, Job("learned")]) == (*decide.CLAIM_SETS["fig3"], "learned_beats")
     assert decide.claims_of("atlas", [*paper, Job("learned")])[-1] == "learned_beats"
     assert decide.claims_of("fig5a", [Job("learned")]) == ("scaling",)
+
+
+def test_the_report_of_a_sweep_with_the_learned_planner_says_so_in_its_title():
+    entry = {"claim": "learned_beats", "setting": {}, "trials": {"h": 5}, "comparisons": [], "verdict": "undecided",
+             "verdict_fixed": "undecided"}
+    doc = {"experiment": "fig3", "entries": [entry], "margins": {}, "guarantee": "g", "looks": [5], "looks_run": 1,
+           "trials_total": 5, "configurations": 1, "seconds": 1.0, "complete": True}
+    assert decide.render(doc, None).splitlines()[0] == "# Decided verdicts: fig3, with planner=learned"
+    doc["entries"] = [dict(entry, claim="tid_fastest")]
+    assert decide.render(doc, None).splitlines()[0] == "# Decided verdicts: fig3"

@@ -303,3 +303,13 @@ def test_the_report_states_each_verdict_with_its_trials_margins_and_guarantee_in
     assert "δ = 1 on robots lost" in line and line.endswith(report.verdicts.GUARANTEE + ".")
     wide = report.render([report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS), margins={"robots_lost": 2.5})])
     assert "δ = 2.5 on robots lost" in wide
+
+
+def test_a_claim_no_trial_measures_is_not_stated_as_resting_on_zero_trials():
+    import dataclasses
+
+    c = report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS))
+    c.requirements = [dataclasses.replace(r, comparisons=tuple(dataclasses.replace(x, n=0) for x in r.comparisons))
+                      for r in c.requirements]
+    line = report.verdict_sentence(c)
+    assert "no paired trial measures" in line and "at 0 paired trials" not in line
