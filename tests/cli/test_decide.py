@@ -20,7 +20,9 @@ TINY = ["experiment=fig3", "rounds=3", "grid.rows=4", "grid.cols=4", "path_lengt
     (["experiment=fig3", "report.margins.robots_lost=0"], "report.margins.robots_lost=0.0: must be a finite number > 0"),
     ([], "experiment: missing"),
     (["experiment=fig3", "planner=sig,tid"], "planner=sig,tid: the claims of experiment=fig3 compare planner random, sig"),
-    (["experiment=atlas", "planner=tid"], "(the preset's own; missing: random, sig, std_itp)"),
+    # one atlas cell (the 72-cell sweep takes 15 s to compose, and the check is the same)
+    (["experiment=atlas", "planner=tid", "world.failure_model=per_step", "robots.explorer_malfunction=0.1",
+      "world.density=0.2", "belief.prior=0.5"], "(the preset's own; missing: random, sig, std_itp)"),
     (["experiment=fig5a", "team.explorers=3,15"], "team.explorers=3,15: the claims of experiment=fig5a compare"),
     (["experiment=fig5b", "team.explorers=15"], "missing: 3, 5, 7)"),
 ])
