@@ -135,6 +135,7 @@ def test_a_raising_trial_exits_nonzero_and_keeps_the_others(tmp_path):
     assert list(tmp_path.glob("outputs/hydra/runs/*/*/failed-trials.log"))
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_sigkill_midway_then_resume_gives_exactly_the_uninterrupted_rows(tmp_path):
     args = ["+experiment=smoke", "trials=8", "workers=2", "runner.chunk_trials=1",
             f"runner.trial_fn={fake_spec(fake_trial_slow)}"]

@@ -66,6 +66,7 @@ def test_decide_runs_looks_writes_verdicts_and_a_second_run_computes_nothing(tmp
     assert "already decided" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_a_finished_report_is_recomputed_when_what_it_depends_on_changed(tmp_path, monkeypatch):
     args = [*TINY, f"results_dir={tmp_path / 'r'}", f"decide.out={tmp_path / 'out'}"]
     first = decide.decide_all(decide.plan(args))
@@ -211,6 +212,7 @@ def test_a_report_that_cannot_be_written_after_a_look_is_one_line_and_exit_1(tmp
     assert not any("Traceback" in line for line in err)
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_the_runner_in_process_writes_the_rows_bapp_run_writes(tmp_path, capsys):
     """Under the basic launcher the looks call bapp.run.runner.run here; through bapp-run -m (any
     other launcher) the same trials give the same rows and the same verdicts."""

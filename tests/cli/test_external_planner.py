@@ -114,6 +114,7 @@ hydra:
 """
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_a_preset_names_the_installed_planner(installed, tmp_path):
     _, site, _ = installed
     (tmp_path / "conf" / "experiment").mkdir(parents=True)

@@ -53,6 +53,7 @@ PARENT_OF_A_POOL = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_parent_of_a_pool_run_never_loads_the_planner(tmp_path):
     """The parent only hands trials to workers: it needs neither bapp.model.mission nor numba."""
     small = ", ".join(repr(a) for a in SMALL)

@@ -222,6 +222,7 @@ def test_ablation_draws_every_variant_and_reports_the_contrasts():
     assert "helps" not in row2.split("|")[4] and "no difference larger than" in row2.split("|")[4]
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_figures_are_byte_identical_when_drawn_twice(tmp_path):
     df = fig3_frame(trials=3, rounds=8)
     fig3.draw_fig3(df, tmp_path / "a" / "fig3.png")

@@ -133,7 +133,7 @@ def test_a_runner_failure_ends_bapp_figures_with_its_exit_code_in_one_line(tmp_p
     assert not (tmp_path / "f" / "REPORT.md").exists()  # nothing drawn from a sweep that did not run
 
 
-@pytest.mark.parametrize("sub", ["", "1"])
+@pytest.mark.parametrize("sub", ["", pytest.param("1", marks=pytest.mark.slow)])
 def test_failed_trials_end_bapp_figures_with_the_runners_exit_code_and_draw_nothing(tmp_path, capsys, monkeypatch, sub):
     """A trial that raises: exit 1 and one line, through either path (in this process under the
     basic launcher; through bapp-run -m under any other, which BAPP_SUBPROCESS=1 forces)."""
@@ -200,6 +200,7 @@ def test_each_preset_run_reports_its_wall_time_and_a_failed_one_does_not(tmp_pat
     assert "trials done in" not in capsys.readouterr().err
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_the_presets_run_in_process_give_the_rows_bapp_run_gives(tmp_path, monkeypatch):
     """bapp-figures runs a preset's jobs in its own process under the basic launcher; through
     bapp-run -m (any other launcher) the same trials give the same rows."""
@@ -236,6 +237,7 @@ def test_no_run_on_a_results_folder_that_does_not_exist_is_one_line(tmp_path, ca
     assert f"bapp-figures: error: --results '{tmp_path / 'nope'}' does not exist" in err
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_bapp_figures_composes_each_preset_once_and_reads_the_hashes_it_ran(tmp_path, monkeypatch):
     """A preset's jobs are composed to run them and again to know which config hashes to read
     (about 8 s of Hydra for the default presets): inside bapp-figures the second time reuses

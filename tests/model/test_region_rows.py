@@ -56,6 +56,7 @@ def test_region_rows_are_allowed_cells_and_their_start_cells(kind):
             assert np.array_equal(first[j, :counts[j]], search.start_cells(grid, want, base))
 
 
+@pytest.mark.slow  # in make test-slow (CI): keeps make test under 5 min on 2 cores
 def test_a_new_mask_clears_the_last_ones_cells_and_never_touches_a_held_one():
     rng = np.random.default_rng(5)
     grid = Grid(9, 11)

@@ -444,7 +444,7 @@ def _signal_mid_run(tmp_path, command: str, args: list, sig, launcher: str) -> t
     return proc.returncode, err
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("launcher", ["basic", "subprocess"])
 def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path, sig, code, launcher):
     """bapp-decide runs its looks through bapp-run; a signal to the group (Ctrl-C at a terminal)
@@ -461,7 +461,7 @@ def test_a_signal_to_bapp_decide_mid_look_stops_it_with_one_resume_line(tmp_path
         assert "bapp-run: interrupted; finished trials are kept" in err, err
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("launcher", ["basic", "subprocess"])
 def test_a_signal_to_bapp_figures_mid_run_stops_it_with_one_resume_line(tmp_path, sig, code, launcher):
     """bapp-figures asks the runner for a preset's trials (in its own process under the basic
