@@ -67,9 +67,14 @@ def random_episode(env, seed, trial=None, rng=None):
 def test_check_env_passes_without_warnings(overrides, masked):
     from gymnasium.utils.env_checker import check_env
 
+    env = make(overrides, masked=masked).unwrapped
+    # check_env steps one action of the space before it seeds the space; unseeded, that draw came
+    # from the OS, and with allow_stay it was "stay" at the start (masked: raises, by design) in
+    # about 1 run in 9. Seeded, every run checks the same actions.
+    env.action_space.seed(0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # any warning of the checker fails the test
-        check_env(make(overrides, masked=masked).unwrapped)
+        check_env(env)
 
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
