@@ -32,21 +32,14 @@ def single_env(steps: int, repeat: int = 3) -> float:
     import bapp.env  # noqa: F401
 
     env = gym.make("bapp/HazardMapping-v0", overrides=[])
-    rates = []
-    for r in range(repeat + 1):
-        obs, info = env.reset(seed=r)
-        t = time.perf_counter()
-        for _ in range(steps):
-            obs, rew, term, trunc, info = env.step(_first_allowed(info["action_mask"]))
-            if term:
-                obs, info = env.reset()
-        if r:  # the first pass warms up (numba's cache, Python's)
-            rates.append(steps / (time.perf_counter() - t))
-    return statistics.median(rates)
+    # the first pass warms up (numba's cache, Python's)
+    return statistics.median([_rate(env, steps, seed=r) for r in range(repeat + 1)][1:])
 
 
-def _rate(env, steps: int) -> float:
-    obs, info = env.reset(seed=0)
+def _rate(env, steps: int, seed: int = 0) -> float:
+    """Moves per second of ``env`` over ``steps`` moves from ``reset(seed=seed)``, the first
+    allowed move each time (episodes that end are reset)."""
+    obs, info = env.reset(seed=seed)
     t = time.perf_counter()
     for _ in range(steps):
         obs, rew, term, trunc, info = env.step(_first_allowed(info["action_mask"]))
@@ -197,17 +190,15 @@ def bench_env(tiny: bool = False) -> dict:
 
 def env_rows(e: dict) -> list:
     m = e["memory"]
-    parts = e.get("single_env_move_parts")
+    parts = e.get("single_env_move_parts")  # absent from a bench.json written before the split
     split = [] if not parts else [
         ("env: one move's µs: observation / info and mask / simulator / Gymnasium's wrappers",
          f"{parts['observation_us']:.1f} / {parts['info_us']:.1f} / {parts['simulator_us']:.1f} / "
          f"{parts['wrappers_us']:.1f}", ""),
         ("env: of the simulator, the work per path shared with bapp-run (outcomes, belief update, scores), per move (µs)",
          f"{parts['round_work_us']:.1f}", ""),
-        ("env: the floor: observation, info and that loop allow at most (moves/s)",
-         f"{parts['floor_moves_per_s']:,.0f}", "")] if "round_work_us" in parts else [
-        ("env: the floor: observation and info alone allow at most (moves/s)",
-         f"{parts['interface_cap_moves_per_s']:,.0f}", "")]
+        ("env: the floor: observation, info and that work allow at most (moves/s)",
+         f"{parts['floor_moves_per_s']:,.0f}", "")]
     return [
         ("env: one Gymnasium env, 10x10, T=15, 1 core (moves/s)", f"{e['single_env_steps_per_s']:,.0f}", ">= 50,000"),
         *split,

@@ -596,22 +596,16 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
 
 
 def verdict_sentence(entry: dict, title: str, doc: dict) -> str:
-    """One claim's decided verdict in one sentence: the verdict, the trials it rests on, the
-    margins of the metrics it compares, and the guarantee."""
-    from bapp.figures.report import METRICS
+    """One claim's decided verdict in one sentence (:func:`bapp.figures.report.claim_sentence`)."""
+    from bapp.figures.report import claim_sentence
 
     tr = sorted(set(entry["trials"].values()))
     trials = str(tr[0]) if len(tr) == 1 else f"{tr[0]}–{tr[-1]}"
-    margins = {}
-    for c in entry["comparisons"]:
-        margins.setdefault(c["metric"], c["margin"])
-    deltas = ", ".join(f"δ = {_g(v)} on {METRICS.get(m, m)}" for m, v in margins.items())
     cell = ", ".join(f"{k} = {v}" for k, v in entry["setting"].items())
-    if not any(c["n"] for c in entry["comparisons"]):
-        return (f"{title}{f' ({cell})' if cell else ''}: **{entry['verdict']}**; no paired trial measures its "
-                f"comparisons at the trials run ({deltas}).")
-    return (f"{title}{f' ({cell})' if cell else ''}: **{entry['verdict']}** at {trials} paired trials per "
-            f"configuration, with {deltas}; {doc.get('guarantee', '')}.")
+    return claim_sentence(f"{title} ({cell})" if cell else title, entry["verdict"],
+                          f"{trials} paired trials per configuration",
+                          [(c["metric"], c["margin"], c["n"]) for c in entry["comparisons"]],
+                          doc.get("guarantee", ""), where="at the trials run")
 
 
 def _g(x) -> str:

@@ -738,14 +738,20 @@ def verdict_sentence(c: Claim) -> str:
     comps = [x for r in c.requirements for x in r.comparisons]
     if not comps:
         return ""
+    return claim_sentence(c.title, c.verdict, f"{_trials_of(c)} paired trials per comparison",
+                          [(x.metric, x.margin, x.n) for x in comps], verdicts.GUARANTEE, where="here")
+
+
+def claim_sentence(title: str, verdict: str, trials: str, comparisons, guarantee: str, where: str) -> str:
+    """The one-sentence verdict of the report and of ``bapp-decide``: ``comparisons`` are
+    (metric, margin, paired trials); the first margin of each metric is the one named."""
     margins = {}
-    for x in comps:
-        margins.setdefault(x.metric, x.margin)
+    for metric, margin, _ in comparisons:
+        margins.setdefault(metric, margin)
     deltas = ", ".join(f"δ = {_g(v)} on {METRICS.get(m, m)}" for m, v in margins.items())
-    if not any(x.n for x in comps):
-        return f"{c.title}: **{c.verdict}**; no paired trial measures its comparisons here ({deltas})."
-    return (f"{c.title}: **{c.verdict}** at {_trials_of(c)} paired trials per comparison, with {deltas}; "
-            f"{verdicts.GUARANTEE}.")
+    if not any(n for _, _, n in comparisons):
+        return f"{title}: **{verdict}**; no paired trial measures its comparisons {where} ({deltas})."
+    return f"{title}: **{verdict}** at {trials}, with {deltas}; {guarantee}."
 
 
 def _trials_of(c: Claim) -> str:
