@@ -98,7 +98,7 @@ decide: $(STAMP)
 	$(VENV)/bin/bapp-decide experiment=fig3 planner=random,std_itp,sig,tid,learned \
 		decide.out=outputs/decide/fig3-learned $(DECIDE_ARGS)
 
-# The A/A calibration of the verdicts alone (also part of `make bench`): outputs/calibration/aa.json,
+# The calibration of the verdicts (also part of `make bench`): outputs/calibration/verdicts.json,
 # which the decided reports' section "How often these verdicts are wrong" reads.
 calibrate: $(STAMP)
 	$(PY) -m benchmarks.calibration

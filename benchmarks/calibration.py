@@ -301,15 +301,22 @@ def power(fig3: Path, reps: int = 2000, seed: int = 1) -> list[dict]:
     return out
 
 
+def noise_pool(fig3: Optional[Path], seed: int = 2) -> np.ndarray:
+    """The one-truth table's noise: Fig. 3's TID − Std-ITP entropy-AUC differences at lambda 0.7,
+    or 300 normal draws (sd 0.07) without rows; centred either way, because the pool's own mean
+    is the true mean of a resample from it (300 normal draws have a mean of about ±0.4 δ)."""
+    if fig3 is not None:
+        d = paired(fig3, "tid", "std_itp", 0.7, "auc_entropy")
+    else:
+        d = np.random.default_rng(seed).normal(0.0, 0.07, 300)
+    return d - d.mean()
+
+
 def one_truth(fig3: Optional[Path], reps: int = 2000, seed: int = 2) -> list[dict]:
     """Distribution of decided outcomes at true effects 0, 0.3, 0.7, 1.0, 1.5 delta (entropy AUC
     noise: Fig. 3's TID − Std-ITP at lambda 0.7 centred, or normal sd 0.07 without rows)."""
     margin = v.DEFAULT_MARGINS["auc_entropy"]
-    if fig3 is not None:
-        d = paired(fig3, "tid", "std_itp", 0.7, "auc_entropy")
-        noise = d - d.mean()
-    else:
-        noise = np.random.default_rng(seed).normal(0.0, 0.07, 300)
+    noise = noise_pool(fig3, seed)
     out = []
     for rule in ("bapp-decide 25-400", "extended 25-800"):
         looks = RULES[rule]

@@ -296,8 +296,9 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = (), marg
         "Across cells the decided verdicts of "
         + ", ".join(f"\"{TEAM_TITLES.get(k, report.TITLES[k])}\"" for k in FDR_CLAIMS)
         + f" are adjusted together by e-BH at q = {engine.FDR_Q:g}: each cell contributes the e-values of "
-        "its three statements (holds, does not hold, no difference larger than δ) to one family, and a "
-        "decided cell whose statement e-BH does not keep reads undecided. The figure shows the adjusted "
+        "its three statements (holds, does not hold, no difference larger than δ) to one family, "
+        "each counted only when it is the cell's own verdict (0 otherwise), and a decided cell whose "
+        "statement e-BH does not keep reads undecided. The figure shows the adjusted "
         "verdicts; the scaling claim's cells are unadjusted (its speed-up band is a bootstrap rule).",
     ]
     fdr = [c for c in verdicts if c.claim in FDR_CLAIMS and c.adjusted]

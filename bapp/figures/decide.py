@@ -58,6 +58,9 @@ def claims_of(experiment: str, jobs) -> tuple:
     return own + tuple(c for p, c in EXTRA_CLAIMS.items() if p in planners)
 
 
+#: the experiments whose cells' verdicts are controlled as one family by e-BH (atlas_fig5a's
+#: speed-up band is read on the rows, not by a test, so it has no e-value)
+FDR_EXPERIMENTS = ("atlas", "atlas_fig5b")
 #: the experiments whose cells vary a setting (one verdict per claim and cell)
 CELL_AXES = {
     "atlas": ("failure_model", "explorer_malfunction", "density", "prior", "lethality"),
@@ -175,6 +178,17 @@ class ClaimCell:
     # reached, such as rounds to 50 % entropy when no trial gets there): more trials of the same
     # settings are not run for them (they stay undecided, "not measurable")
     unmeasured: set = field(default_factory=set)
+    ebh: bool = False  # the cell is one of a family controlled by e-BH (FDR_EXPERIMENTS)
+    # across-cell control (the experiments of FDR_EXPERIMENTS): the e-values of the three
+    # statements on every trial so far, unfrozen (holds, does not hold, no difference)
+    running_e: tuple = (1.0, 1.0, 1.0)
+    kept: bool = False  # e-BH kept the cell's verdict at some look: the cell stops there
+    stop_e: Optional[tuple] = None  # running_e at that look (a stopping time: an e-value)
+
+    @property
+    def family_e(self) -> tuple:
+        """The cell's e-values in the across-cell family: frozen where it stopped, else the latest."""
+        return self.stop_e if self.kept else self.running_e
 
 
 def _labels(key: str) -> tuple[Optional[float], str, str]:
@@ -218,7 +232,7 @@ def claim_cells(experiment: str, df, jobs, margins: dict) -> list[ClaimCell]:
             else:
                 def evaluate(d, fn=fn, setting=setting):
                     return fn(_select(d, setting), experiment=experiment, margins=margins)
-            out.append(ClaimCell(claim, setting, evaluate, hash_of))
+            out.append(ClaimCell(claim, setting, evaluate, hash_of, ebh=experiment in FDR_EXPERIMENTS))
     return out
 
 
@@ -274,6 +288,35 @@ def update(cell: ClaimCell, claim) -> None:
     cell.requirements = reqs
     cell.decision = decision
     cell.last = claim
+    running = verdicts.decide(claim.requirements)  # every comparison on every trial so far
+    cell.running_e = (running.e_holds, running.e_fails, running.e_nodiff)
+
+
+def decided(cell: ClaimCell) -> bool:
+    from bapp import verdicts
+
+    return cell.decision is not None and verdicts.verdict_word(cell.decision.verdict) in (
+        verdicts.HOLDS, verdicts.FAILS, verdicts.NO_DIFFERENCE)
+
+
+def across_cells(cells: list[ClaimCell]):
+    """e-BH over the cells' family e-values (:func:`bapp.verdicts.ebh_verdicts`)."""
+    from bapp import verdicts
+
+    return verdicts.ebh_verdicts([c.decision for c in cells], e=[c.family_e for c in cells])
+
+
+def keep(cells: list[ClaimCell]) -> int:
+    """Stop the decided cells whose verdict e-BH keeps at this look (their e-values freeze here);
+    the number newly kept. A decided cell that e-BH does not keep yet runs on: its tests' wealth
+    keeps growing when its verdict is right, and the wealth at the look where it is kept, or at
+    the last look, is still an e-value (a stopping time of the trials of every cell)."""
+    r = across_cells(cells)
+    new = 0
+    for c, v in zip(cells, r.verdicts):
+        if not c.kept and decided(c) and v == c.decision.verdict:
+            c.kept, c.stop_e, new = True, c.running_e, new + 1
+    return new
 
 
 def needed(cells: list[ClaimCell]) -> set[str]:
@@ -282,9 +325,11 @@ def needed(cells: list[ClaimCell]) -> set[str]:
     that at a far larger cost)."""
     out = set()
     for cell in cells:
+        # a decided cell that e-BH has not kept yet needs all of its comparisons' trials
+        runs_on = cell.ebh and decided(cell) and not cell.kept
         for r in cell.requirements:
             for c in r.comparisons:
-                if c.key not in cell.decided and c.key not in cell.unmeasured:
+                if (runs_on or c.key not in cell.decided) and c.key not in cell.unmeasured:
                     _, b, a = _labels(c.key)
                     out |= {cell.hash_of(c.key, b), cell.hash_of(c.key, a)}
     return out
@@ -452,10 +497,13 @@ def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) ->
                 cell.fixed = claim
             update(cell, claim)
         looks_done = k + 1
+        kept = keep(cells) if p.experiment in FDR_EXPERIMENTS else 0
         left, total, unmeasured = undecided_count(cells)
         active = needed(cells)
         log(f"look {k + 1}/{len(p.schedule.looks)} at {n} trials: {left} of {total} comparisons still undecided"
-            + (f" ({unmeasured} not measurable: no paired trial has the metric)" if unmeasured else "") + "; "
+            + (f" ({unmeasured} not measurable: no paired trial has the metric)" if unmeasured else "")
+            + (f"; {sum(c.kept for c in cells)} of {len(cells)} cells kept by e-BH (+{kept})"
+               if p.experiment in FDR_EXPERIMENTS else "") + "; "
             f"{len(active)} of {len(jobs)} configurations continue ({time.time() - t0:.0f} s)")
         done = not active or k + 1 == len(p.schedule.looks)
         doc = document(p, cells, n_of, looks_done, time.time() - t0, complete=done)
@@ -473,8 +521,8 @@ def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -
     from bapp import verdicts
 
     fdr = None
-    if p.experiment in CELL_AXES and p.experiment != "atlas_fig5a":
-        fdr = verdicts.ebh_verdicts([c.decision for c in cells])
+    if p.experiment in FDR_EXPERIMENTS:
+        fdr = across_cells(cells)
     entries = []
     for i, c in enumerate(cells):
         hashes = sorted({c.hash_of(x.key, lab) for r in c.requirements for x in r.comparisons

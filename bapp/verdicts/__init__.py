@@ -71,9 +71,17 @@ Each test's wealth, frozen when its comparison is decided (a stopping time), is 
 requirements' (an ``any`` requirement: the mean of its comparisons'), for "does not hold" the
 mean of its comparisons' ``worse`` e-values, for "no difference" the smallest of its
 comparisons' equivalence e-values (each the smaller of the two sides). :func:`ebh_verdicts`
-runs e-BH (Wang and Ramdas 2022) over all three statements of every cell as one family: the
-expected share of wrong verdicts among those kept is at most ``q``, whatever the dependence
-between cells (shared seeds, shared comparisons).
+runs e-BH (Wang and Ramdas 2022) over all three statements of every cell as one family, each
+statement's e-value counted only when it is its cell's verdict (:func:`verdict_e`): the expected
+share of wrong verdicts among those kept is at most ``q``, whatever the dependence between cells
+(shared seeds, shared comparisons).
+
+A test's wealth is an e-value at *any* stopping time of the trials, not only where its own
+comparison was decided. ``bapp-decide`` uses that on the atlas: a cell decided alone but not yet
+kept by e-BH runs on (its wealth keeps growing when its verdict is right) and stops at the look
+where e-BH keeps it, its e-values frozen there. With ``3 C`` statements and ``k`` kept, e-BH needs
+``e >= 3 C / (q k)``, at least 60 when every cell is decided; a cell stopped at its own level
+(wealth 40) could not reach that.
 """
 
 from __future__ import annotations
@@ -562,7 +570,8 @@ class FdrResult:
     @property
     def bound_text(self) -> str:
         return (f"e-BH at q = {self.q:g} over one family of {self.statements} statements (holds, does not hold, "
-                f"no difference larger than δ, for each of {self.statements // 3} cells): the expected share of "
+                f"no difference larger than δ, for each of {self.statements // 3} cells; a statement's e-value counts "
+                "only when it is its cell's verdict): the expected share of "
                 f"wrong verdicts among the {self.decided} kept is at most {self.q:g}, whatever the dependence "
                 "between cells")
 
@@ -582,17 +591,33 @@ def ebh(e: Sequence[float], q: float = FDR_Q) -> np.ndarray:
     return out
 
 
-def ebh_verdicts(decisions: Sequence[Decision], q: float = FDR_Q) -> FdrResult:
-    """e-BH across cells: every cell contributes its three statements' e-values to one family;
+def verdict_e(d: Decision, e: Optional[Sequence[float]] = None) -> tuple:
+    """The cell's contribution to the across-cell family: the e-values of its three statements
+    (holds, does not hold, no difference larger than δ; ``e`` if given, else the decision's own),
+    each multiplied by 1 when the statement is the cell's verdict and 0 otherwise.
+
+    ``e * 1{statement is the verdict}`` is at most ``e``, so it is still an e-value, and e-BH on
+    these keeps a set of verdicts that is self-consistent on its own. Keeping e-BH's rejections
+    and then dropping those that are not a cell's verdict would not be: the dropped rejections
+    would have lowered the threshold for the rest."""
+    h, f, nd = (d.e_holds, d.e_fails, d.e_nodiff) if e is None else e
+    w = verdict_word(d.verdict)
+    return (float(h) if w == HOLDS else 0.0, float(f) if w == FAILS else 0.0,
+            float(nd) if w == NO_DIFFERENCE else 0.0)
+
+
+def ebh_verdicts(decisions: Sequence[Decision], q: float = FDR_Q,
+                 e: Optional[Sequence[Sequence[float]]] = None) -> FdrResult:
+    """e-BH across cells: every cell contributes three statements to one family, with the
+    e-values of :func:`verdict_e` (``e[i]``: cell i's three e-values, if not its decision's own);
     a decided cell keeps its verdict if e-BH keeps the statement of that verdict."""
     if not decisions:
         return FdrResult([], 0, 0, q)
-    e = np.array([[d.e_holds, d.e_fails, d.e_nodiff] for d in decisions]).ravel()
-    kept = ebh(e, q).reshape(-1, 3)
+    vals = np.array([verdict_e(d, None if e is None else e[i]) for i, d in enumerate(decisions)]).ravel()
+    kept = ebh(vals, q).reshape(-1, 3)
     out = []
-    for d, (h, f, nd) in zip(decisions, kept):
-        w = verdict_word(d.verdict)
-        keep = (w == HOLDS and h) or (w == FAILS and f) or (w == NO_DIFFERENCE and nd) or w == MISSING
+    for d, row in zip(decisions, kept):
+        keep = bool(row.any()) or verdict_word(d.verdict) == MISSING
         out.append(d.verdict if keep else UNDECIDED_CLAIM)
     decided = sum(verdict_word(v) in (HOLDS, FAILS, NO_DIFFERENCE) for v in out)
     return FdrResult(out, decided, 3 * len(decisions), q)

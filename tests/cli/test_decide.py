@@ -283,3 +283,35 @@ def test_the_report_of_a_sweep_with_the_learned_planner_says_so_in_its_title():
     assert decide.render(doc, None).splitlines()[0] == "# Decided verdicts: fig3, with planner=learned"
     doc["entries"] = [dict(entry, claim="tid_fastest")]
     assert decide.render(doc, None).splitlines()[0] == "# Decided verdicts: fig3"
+
+
+def test_a_decided_atlas_cell_runs_on_until_e_bh_keeps_it_and_then_stops():
+    """e-BH across 3 cells (9 statements) keeps 3 verdicts only at e >= 9 / (0.05 * 3) = 60. A cell
+    decided alone at e = 41 (11 trials) is not kept yet, so its configurations keep running; at
+    13 trials its wealth is 86, e-BH keeps all three, and they stop with that e-value frozen."""
+    from bapp import verdicts as v
+
+    cells = [decide.ClaimCell("tid_fastest", {"prior": i}, None, lambda key, label, i=i: f"{label}{i}", ebh=True)
+             for i in range(3)]
+
+    def look(n, x=0.5):
+        for cell in cells:
+            c = v.compare([x] * n, 0.1, key="λ=0.9:auc_entropy:sig-tid", bound=1.0)
+
+            class C:
+                requirements = [v.Requirement(c.key, (c,))]
+
+            decide.update(cell, C)
+        return decide.keep(cells)
+
+    assert look(11) == 0
+    assert all(decide.decided(c) and not c.kept for c in cells)
+    assert cells[0].running_e[0] == pytest.approx(41.08, abs=0.01)
+    assert decide.needed(cells) == {f"{p}{i}" for i in range(3) for p in ("sig", "tid")}
+    assert decide.across_cells(cells).decided == 0
+    assert look(13) == 3
+    assert decide.needed(cells) == set() and decide.across_cells(cells).decided == 3
+    frozen = cells[0].family_e
+    assert frozen[0] == pytest.approx(86.38, abs=0.01) and frozen[1:] == (cells[0].running_e[1:])
+    look(13, x=0.0)  # later rows of these configurations (run for another claim) move nothing
+    assert cells[0].family_e == frozen and decide.across_cells(cells).decided == 3

@@ -52,3 +52,14 @@ def test_no_holm_fails_and_holm_passes():
     res = cal.score([CLAIM], REPS, rules=DECIDE, mutation="no Holm")
     assert (CLAIM.name, "false does not hold") in _failed(res)
 
+
+
+def test_the_one_truth_table_resamples_a_pool_whose_mean_is_its_label():
+    # "effect 0" must be a true mean of 0: 300 raw normal draws have a mean of -0.37 δ at this
+    # seed, which read as 8.4 % false "worse" at 800 trials
+    import numpy as np
+
+    pool = cal.noise_pool(None)
+    assert pool.size == 300 and abs(pool.mean()) < 1e-15 and 0.05 < pool.std() < 0.09
+    raw = np.random.default_rng(2).normal(0.0, 0.07, 300)
+    assert np.allclose(pool, raw - raw.mean())

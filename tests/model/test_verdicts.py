@@ -237,3 +237,18 @@ def test_config_margins_are_the_engine_defaults():
 
     conf = yaml.safe_load((Path(__file__).parents[2] / "conf" / "config.yaml").read_text())
     assert conf["report"]["margins"] == v.DEFAULT_MARGINS == asdict(MarginsConfig())
+
+
+def test_ebh_across_cells_counts_a_statement_only_as_its_cells_verdict():
+    """A large e-value of a statement that is not its cell's verdict must not lower the threshold
+    of the others: e-BH then keeps a set that is not self-consistent. Two cells, six statements:
+    cell 2 (holds, e = 61) passes 6 / (0.05 * 2) = 60 only if cell 1's e = 1e9 counts, but cell 1's
+    verdict is undecided, so alone cell 2 needs 6 / 0.05 = 120."""
+    undecided = v.Decision(v.UNDECIDED_CLAIM, 1.0, 1.0, 1.0, e_holds=1e9)
+    holds = v.Decision(v.HOLDS, 1 / 61, 1.0, 1.0, e_holds=61.0)
+    assert v.verdict_e(undecided) == (0.0, 0.0, 0.0) and v.verdict_e(holds) == (61.0, 0.0, 0.0)
+    r = v.ebh_verdicts([undecided, holds])
+    assert r.verdicts == [v.UNDECIDED_CLAIM, v.UNDECIDED_CLAIM] and r.decided == 0
+    assert v.ebh_verdicts([undecided, v.Decision(v.HOLDS, 0.0, 1.0, 1.0, e_holds=120.0)]).decided == 1
+    # e given explicitly (bapp-decide's running e-values) replaces the decision's own
+    assert v.ebh_verdicts([holds], e=[(20.0, 0.0, 0.0)]).decided == 0
