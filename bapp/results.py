@@ -278,8 +278,8 @@ def _plain_values(values) -> list:
 
 def load_hints(reports: Sequence[Any], df: "pd.DataFrame") -> list[str]:
     """The ``load with:`` lines printed after a run: one call per results folder that reads
-    back exactly the planners and lethalities of these runs, and runs as pasted (the filters
-    are those of :func:`load`)."""
+    back exactly the planners and lethalities of these runs, and runs as pasted into a fresh
+    Python (the import included; the filters are those of :func:`load`)."""
     lines = []
     for folder in dict.fromkeys(str(r.results_dir) for r in reports):
         hashes = [r.config_hash for r in reports if str(r.results_dir) == folder]
@@ -289,7 +289,7 @@ def load_hints(reports: Sequence[Any], df: "pd.DataFrame") -> list[str]:
             if key in rows.columns and len(rows):
                 vals = _plain_values(rows[key])
                 args.append(f"{key}={vals[0]!r}" if len(vals) == 1 else f"{key}={vals!r}")
-        lines.append(f"load with: bapp.results.load({', '.join(args)})")
+        lines.append(f"load with: from bapp.results import load; df = load({', '.join(args)})")
     return lines
 
 

@@ -129,10 +129,10 @@ hydra:
         bapp-run                                    the default: sig, lethality 0.9, 10x10
         bapp-run planner=tid lethality=0.7 trials=10
         bapp-run -m planner=random,std_itp,sig,tid lethality=0.7,0.9
-        bapp-run -m +experiment=fig3                a paper figure's sweep (fig3, fig5a, fig5b, smoke)
-        bapp-run --cfg job +experiment=fig5b        print the composed config, run nothing
+        bapp-run -m experiment=fig3                 a paper figure's sweep (fig3, fig5a, fig5b, smoke)
+        bapp-run --cfg job experiment=fig5b         print the composed config, run nothing
     footer: |
-      ${bapp_unavailable_planners:}Read results in Python with bapp.results.load('outputs/results') (the default results_dir), filtered
-      if you like: bapp.results.load('outputs/results', planner='sig', lethality=0.9); each run prints its own.
+      ${bapp_unavailable_planners:}Read results in Python: from bapp.results import load; df = load('outputs/results') (the default
+      results_dir), filtered if you like: df = load('outputs/results', planner='sig', lethality=0.9); each run prints its own.
       Use --hydra-help to view Hydra specific help.
 

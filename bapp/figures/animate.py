@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     from bapp.run.sweep import Refused
 
     ap = OneLineArgumentParser(prog="bapp-animate", description=__doc__.split("\n\n")[0],
-                               epilog="The overrides are bapp-run's (planner=tid, team=radial, +experiment=fig3, "
+                               epilog="The overrides are bapp-run's (planner=tid, team=radial, experiment=fig3, "
                                "grid.rows=12, ...); without any, the mission of Fig. 1 (BAPP-TID, 7 robots, "
                                "mobile base, 20x20).")
     ap.add_argument("--out", default="outputs/figures/animation.gif", help="GIF path (MP4 next to it if ffmpeg exists)")

@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from bapp import verdicts as engine
-from bapp.figures import report, style
+from bapp.figures import report, report_md, style
 from bapp.figures.data import MissingDataError, per_trial, require_columns, select_cell
 from bapp.figures.registry import Context, register_figure
 from bapp.figures.stats import paired_difference
@@ -133,7 +133,7 @@ def fig3_verdicts(df: pd.DataFrame, experiment: str = "atlas", margins: Optional
             summ[p] = per_trial(select_cell(cell, WHAT, planner=p), WHAT).set_index("trial")
         hashes = sorted(map(str, pd.unique(cell["config_hash"])))
         for key, (fn, metric, unit) in FIG3_CLAIMS.items():
-            claim = report.safe_claim(fn, cell, lethalities=(lam,), experiment=experiment, title=report.TITLES[key],
+            claim = report_md.safe_claim(fn, cell, lethalities=(lam,), experiment=experiment, title=report.TITLES[key],
                                       margins=margins)
             res, n = _resolution(summ, key, metric)
             out.append(CellVerdict(key, setting, claim.verdict, res, unit, n, hashes, claim.decision))
@@ -154,7 +154,7 @@ def team_verdicts(df: pd.DataFrame, experiments=("atlas_fig5a", "atlas_fig5b"),
         for values, cell in sub.groupby(list(TEAM_AXES), sort=True):
             setting = dict(zip(TEAM_AXES, values))
             summ = {int(n): per_trial(g, WHAT).set_index("trial") for n, g in cell.groupby("n_robots")}
-            claim = report.safe_claim(fn, cell, experiment=experiment, title=report.TITLES[key], margins=margins)
+            claim = report_md.safe_claim(fn, cell, experiment=experiment, title=report.TITLES[key], margins=margins)
             res, n = _resolution(summ, key, metric)
             out.append(CellVerdict(key, setting, claim.verdict, res, unit, n,
                                    sorted(map(str, pd.unique(cell["config_hash"]))), claim.decision))
@@ -194,7 +194,7 @@ def adjust(cells: list[CellVerdict], q: float = engine.FDR_Q) -> engine.FdrResul
 def atlas_verdicts(df: pd.DataFrame, margins: Optional[dict] = None) -> list[CellVerdict]:
     if df is None or df.empty:
         raise MissingDataError(f"{WHAT}: no rows; run `make atlas`")
-    margins = report.conf_margins() if margins is None else margins
+    margins = report_md.conf_margins() if margins is None else margins
     cells = fig3_verdicts(df, margins=margins) + team_verdicts(df, margins=margins)
     adjust(cells)
     return cells
@@ -292,7 +292,7 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = (), marg
         "paper leaves open. Each cell's verdict is the claim's own rule (above), applied to that cell's "
         "rows alone (docs/model.md §13: holds / does not hold / no difference larger than δ / undecided). "
         "*Resolution* is the largest half-width of the 95 % paired intervals behind the cell's verdict. "
-        f"Margins δ: {report.margins_text(margins)}. "
+        f"Margins δ: {report_md.margins_text(margins)}. "
         "Across cells the decided verdicts of "
         + ", ".join(f"\"{TEAM_TITLES.get(k, report.TITLES[k])}\"" for k in FDR_CLAIMS)
         + f" are adjusted together by e-BH at q = {engine.FDR_Q:g}: each cell contributes the e-values of "

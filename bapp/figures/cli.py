@@ -12,7 +12,7 @@ Only the rows of the config hashes the current code and presets compute are read
 rows of an older version or of the quick scale never leak into a figure (``--all-rows``
 reads everything).
 
-Data are produced by the runner (``python -m bapp.cli -m +experiment=<preset> ...``), which
+Data are produced by the runner (``python -m bapp.cli -m experiment=<preset> ...``), which
 computes only the trials not yet in the results directory; the figures are then drawn from
 the Parquet rows alone (Fig. 4 is pure theory; Fig. 1 and the animation record one mission).
 """
@@ -137,7 +137,7 @@ def check_overrides(extra: list[str], preset: str | None, results_dir, quick: bo
     try:
         compose_jobs(argv, every=True, check_dirs=False)
     except Refused as exc:
-        return f"the runner refuses +experiment={preset}: {exc}" if preset else str(exc)
+        return f"experiment={preset}: {exc}" if preset else str(exc)
     return None
 
 
@@ -214,7 +214,7 @@ def _main(argv=None) -> int:
         print(f"bapp-figures: error: {problem}", file=sys.stderr)
         return 2
     try:  # report.margins of conf/, with report.margins.<metric>=<value> among the overrides on top
-        from bapp.figures.report import conf_margins
+        from bapp.figures.report_md import conf_margins
 
         margins = conf_margins({o.split("=", 1)[0][len("report.margins."):]: _number(o.split("=", 1)[1])
                                 for o in args.overrides if o.startswith("report.margins.") and "=" in o})
@@ -244,7 +244,7 @@ def _main(argv=None) -> int:
             print(f"bapp-figures: error: {exc}", file=sys.stderr)
             return exc.code
 
-    from bapp.figures import context, report
+    from bapp.figures import context, report, report_md
 
     df = None
     if presets:
@@ -289,11 +289,11 @@ def _main(argv=None) -> int:
     if df is not None or grid is not None:
         # only on-demand figures chosen (the atlas): their sections, not the paper claims as missing data
         paper = any(n in only for n in ("fig3", "fig4", "fig5", "fig5_long"))
-        claims = report.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None,
+        claims = report_md.paper_claims(df if "fig3" in only else None, grid, df if "fig5" in only else None,
                                      df if "fig5_long" in only else None, margins=margins) if paper else []
         if paper:
             extra = context.changes_section(claims, df) + extra
-        report.write_report(out / "REPORT.md", claims, extra, margins=margins)
+        report_md.write_report(out / "REPORT.md", claims, extra, margins=margins)
         _log(f"wrote {out / 'REPORT.md'}")
     _log(f"all done in {time.time() - t0:.1f} s -> {out}")
     return 1 if failures else 0

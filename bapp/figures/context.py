@@ -18,7 +18,9 @@ from typing import Optional
 import pandas as pd
 
 from bapp.figures import style
-from bapp.figures.report import BOOTSTRAP_RESAMPLES, FAILS, HOLDS, INCONCLUSIVE, Claim, _fmt_value, _table
+from bapp.figures.report import FAILS, HOLDS, INCONCLUSIVE, Claim, _table
+from bapp.figures.report_md import _fmt_value
+from bapp.figures.stats import BOOTSTRAP_RESAMPLES
 
 #: experiments whose cells vary gamma (and the failure model): one line per experiment would pool them
 VARIED_GAMMA = ("sensitivity", "atlas", "atlas_fig5a", "atlas_fig5b")
@@ -171,8 +173,7 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
              " ".join(MODEL_CHANGES[v] for v in sorted(MODEL_CHANGES)
                       if PREVIOUS_MODEL["model_version"] < v <= MODEL_VERSION)
              + " The verdicts of version "
-             f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported (commit "
-             f"{PREVIOUS_MODEL['commit']}, 25 trials), given by the sign rule of that time (each comparison on "
+             f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported at 25 trials, given by the sign rule of that time (each comparison on "
              "its own at 95 %, no adjustment); its \"inconclusive\" reads \"undecided\" here. Today's verdicts "
              "follow docs/model.md §13, so a change in this table may come from the rule as well as from the model.", ""]
     lines += _table(rows, ["claim", f"model {PREVIOUS_MODEL['model_version']}", f"model {MODEL_VERSION} (this report)",

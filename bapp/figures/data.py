@@ -3,7 +3,7 @@
 The figures draw only from the Parquet rows written by the runner (one row per robot
 deployment, docs/model.md §9), never from the simulation's objects; when a cell is missing they ask the runner
 for it (:func:`run_experiment`: the runner in this process under Hydra's basic launcher, else
-``bapp-run -m +experiment=...``), which only computes the trials that are not on disk yet.
+``bapp-run -m experiment=...``), which only computes the trials that are not on disk yet.
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ def companions(results_dir, jobs: dict, registered=None) -> tuple[dict, list[str
     (config hash -> job info with ``planner`` and ``trials``, :func:`bapp.run.sweep.expected_hashes`):
     those of another registered planner whose config equals an expected one's in every key
     but the planner and the run keys (:data:`RUN_ONLY_KEYS`), such as a plug-in planner run with
-    ``bapp-run -m +experiment=fig3 planner=...,greedy``. Returns ({hash: job info of the cell
+    ``bapp-run -m experiment=fig3 planner=...,greedy``. Returns ({hash: job info of the cell
     it joins, with its own planner}, notes); a planner with several such configurations in one
     cell is left out, with a note naming them.
     """
@@ -349,7 +349,7 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
         if here:
             check_storage(sweep.jobs)
     except Refused as exc:
-        raise RunnerFailed(2, f"the runner refuses +experiment={experiment}: {exc}") from None
+        raise RunnerFailed(2, f"experiment={experiment}: {exc}") from None
     t0 = time.perf_counter()
     if here:
         def log(msg):
@@ -361,7 +361,7 @@ def run_experiment(experiment: str, results_dir, overrides: Sequence[str] = (), 
     if code != 0:
         raise RunnerFailed(code, f"the runner failed (exit {code}) on: {' '.join(argv)}")
     # each preset's wall time, so that a slow `make figures` says which preset it spent it on
-    print(f"[bapp-figures] +experiment={experiment}: trials done in {time.perf_counter() - t0:.1f} s",
+    print(f"[bapp-figures] experiment={experiment}: trials done in {time.perf_counter() - t0:.1f} s",
           file=sys.stderr, flush=True)
 
 

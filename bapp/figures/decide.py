@@ -411,8 +411,8 @@ def load_rows(results_dir, jobs, n_of: dict, experiment: str, cache: dict | None
 FORMAT = 2
 #: the modules whose code turns rows into verdicts (paths under the package): a finished report
 #: is reused only when none of them changed since it was written (see :func:`fingerprint`)
-VERDICT_CODE = ("verdicts/__init__.py", "verdicts/stats.py", "figures/decide.py", "figures/report.py", "figures/stats.py",
-                "figures/data.py", "figures/atlas.py")
+VERDICT_CODE = ("verdicts/__init__.py", "verdicts/stats.py", "figures/decide.py", "figures/report.py",
+                "figures/report_md.py", "figures/stats.py", "figures/data.py", "figures/atlas.py")
 
 
 def fingerprint(p: Plan) -> str:
@@ -585,7 +585,8 @@ def write(p: Plan, doc: dict, cells, quiet: bool = False) -> None:
 
 def render(doc: dict, calibration: Optional[dict] = None) -> str:
     """The decided report of one experiment."""
-    from bapp.figures.report import TITLES, _table, margins_text
+    from bapp.figures.report import TITLES, _table
+    from bapp.figures.report_md import margins_text
     from bapp.figures.atlas import TEAM_TITLES
 
     titles = {k: TEAM_TITLES.get(k, TITLES[k]) for k in TITLES if "{" not in TITLES[k] or k in TEAM_TITLES}
@@ -644,8 +645,8 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
 
 
 def verdict_sentence(entry: dict, title: str, doc: dict) -> str:
-    """One claim's decided verdict in one sentence (:func:`bapp.figures.report.claim_sentence`)."""
-    from bapp.figures.report import claim_sentence
+    """One claim's decided verdict in one sentence (:func:`bapp.figures.report_md.claim_sentence`)."""
+    from bapp.figures.report_md import claim_sentence
 
     tr = sorted(set(entry["trials"].values()))
     trials = str(tr[0]) if len(tr) == 1 else f"{tr[0]}–{tr[-1]}"

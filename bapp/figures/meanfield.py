@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from bapp.figures import report, style
+from bapp.figures import report, report_md, style
 from bapp.figures.data import MissingDataError, cell_config, curve_matrix, require_columns, select_cell
 from bapp.figures.registry import Context, register_figure
 from bapp.figures.stats import paired_difference, t_interval
@@ -267,7 +267,7 @@ def report_section(data: Meanfield) -> list[str]:
     lines += report._table(rows, ["planner", "λ", "mission planned on", "peak of the mean curve",
                                   "final [95 % t CI]", "per-trial max [95 % t CI]", "noise floor",
                                   "final gap"]) + [""]
-    lines += ["![meanfield.png](meanfield.png)", ""] + report._configs_md(data.configs)
+    lines += ["![meanfield.png](meanfield.png)", ""] + report_md._configs_md(data.configs)
     return lines
 
 

@@ -10,7 +10,7 @@ on that the rows do not carry (:data:`bapp.figures.data.CONFIG_COLUMNS`, filled 
 manifests); ``section`` turns what ``draw`` returned into lines of REPORT.md; ``on_demand``
 figures (the claims atlas: long presets) are drawn only when ``--only`` names them. ``bapp-figures``
 draws the registered figures in the order they registered, and the report's claims read
-the results of the figures they name (see :func:`bapp.figures.report.paper_claims`).
+the results of the figures they name (see :func:`bapp.figures.report_md.paper_claims`).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bapp.figures import report, style
+from bapp.figures import report, report_md, style
 from bapp.figures.data import MissingDataError, cell_config, curve_matrix, per_trial, select_cell
 from bapp.figures.registry import Context, register_figure
 from bapp.figures.stats import paired_difference
@@ -94,8 +94,8 @@ def compare(df: pd.DataFrame) -> dict:
     lams = tuple(sorted(float(x) for x in pd.unique(tuned["lethality"])))
     verdicts = []
     for key, fn in CLAIMS:
-        paper = report.safe_claim(fn, base, lethalities=lams, experiment=BASE, title=report.TITLES[key])
-        new = report.safe_claim(fn, combined, lethalities=lams, experiment=BASE, title=report.TITLES[key])
+        paper = report_md.safe_claim(fn, base, lethalities=lams, experiment=BASE, title=report.TITLES[key])
+        new = report_md.safe_claim(fn, combined, lethalities=lams, experiment=BASE, title=report.TITLES[key])
         verdicts.append((report.TITLES[key], paper.verdict, new.verdict))
     effects, configs = [], []
     for p in sorted(pd.unique(tuned["planner"]), key=lambda x: style.PLANNERS.index(x) if x in style.PLANNERS else 99):
@@ -183,7 +183,7 @@ def report_section(result: dict) -> list[str]:
     lines += ["Effect of tuning (tuned − paper constants, per trial, 95 % bootstrap CI; resolution: "
               "half-width / MDE₈₀; negative = tuned lower = better):", ""]
     lines += report._table(rows, ["planner", "λ", "tuned constants", "entropy AUC", "robots lost"])
-    lines += ["", "![tuned.png](tuned.png)", ""] + report._configs_md(result["configs"])
+    lines += ["", "![tuned.png](tuned.png)", ""] + report_md._configs_md(result["configs"])
     return lines
 
 

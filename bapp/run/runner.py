@@ -163,7 +163,7 @@ def plan_threads(threads: Optional[int], workers: int, cpus: Optional[int] = Non
     """Threads planning the robots of a trial next to ``workers`` trial processes: ``threads``,
     or 1 by default; never more than the CPUs allow beside the workers (workers x threads <=
     CPUs). The default is 1 even for a lone trial: on the 2-core reference machine a second
-    thread did not shorten a round (README "Large maps": the plans' kernels are short and the
+    thread did not shorten a round (docs/performance.md, "Large maps": the plans' kernels are short and the
     Python around them holds the GIL). The bound is checked with the others, before anything
     is written, by :func:`bapp.run.resources.check` (here again for direct callers)."""
     cpus = default_workers() if cpus is None else cpus

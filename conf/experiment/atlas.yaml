@@ -10,11 +10,10 @@
 # default (the paper's count; trials=100 raises it for a cluster run). A separate, labelled
 # configuration (experiment=atlas): the paper presets keep their own settings.
 # Full length: fig3's 100 rounds, 25 trials. `make atlas` (with the team parts at 25 trials)
-# took 19 min 23 s on 2 cores at e47715f (README "The claims atlas"); before issue 22's faster
-# kernels it was cut to 20 rounds to fit 30 min, and rounds=20 still gives that shorter atlas
-# (the first fifth of each fig3 mission), e.g. for `bapp-decide`.
-# A cluster: one job per configuration; pass hydra.launcher.timeout_min=30 (README).
-# Run it with `make atlas` (resumable), or `bapp-run -m +experiment=atlas`.
+# takes about 20 min on 2 cores (docs/atlas.md); rounds=20 gives a shorter atlas (the first
+# fifth of each fig3 mission, other config hashes), e.g. for `bapp-decide`.
+# A cluster: one job per configuration; pass hydra.launcher.timeout_min=30 (docs/clusters.md).
+# Run it with `make atlas` (resumable), or `bapp-run -m experiment=atlas`.
 defaults:
   - override /team: single
 

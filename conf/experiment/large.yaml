@@ -2,7 +2,7 @@
 # A site-scale mission: 1 m cells over a square kilometre, a swarm of 500 disposable
 # BAPP-TID explorers in radial sectors around a relocating base, lambda = 0.9, T = 15.
 # Run it with `bapp-run +experiment=large`. On the 2-core reference machine a trial of 40 rounds
-# takes 12-15 s on one core (about 0.3 s a round; README "Large maps"), a worker peaks near
+# takes 12-15 s on one core (about 0.3 s a round; docs/performance.md, "Large maps"), a worker peaks near
 # 330 MB, so the 2 trials below run side by side on the two cores in well under a minute.
 defaults:
   - override /planner: tid

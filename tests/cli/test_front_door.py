@@ -124,17 +124,23 @@ def test_the_load_hint_after_a_run_runs_as_printed_and_reads_the_runs_rows(tmp_p
         text = bapp.results.format_reports(some)
         hints = [line for line in text.splitlines() if line.startswith("load with: ")]
         assert len(hints) == 1 and "..." not in hints[0]
-        call = hints[0][len("load with: "):]
-        df = eval(call, {"bapp": bapp})  # pasted as printed
-        assert set(df["config_hash"]) == {r.config_hash for r in some}  # the runs' rows, not the other's
-    assert call == f"bapp.results.load({str(tmp_path / 'res')!r}, planner=['sig', 'tid'], lethality=[0.7, 0.9])"
+        code = hints[0][len("load with: "):]
+        scope: dict = {}
+        exec(code, scope)  # pasted as printed, into an empty namespace
+        assert set(scope["df"]["config_hash"]) == {r.config_hash for r in some}  # the runs' rows, not the other's
+    assert code == ("from bapp.results import load; "
+                    f"df = load({str(tmp_path / 'res')!r}, planner=['sig', 'tid'], lethality=[0.7, 0.9])")
+    # and in a fresh interpreter, as a user pastes it after `python -c`
+    proc = subprocess.run([sys.executable, "-c", code + "; print(len(df))"], capture_output=True, text=True)
+    assert proc.returncode == 0 and int(proc.stdout) == len(scope["df"]) > 0, proc.stderr
 
 
 def test_the_load_hint_of_bapp_run_help_runs_as_printed(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert bapp_run(["--help"]) == 0
     out = capsys.readouterr().out
-    calls = re.findall(r"bapp\.results\.load\([^)]*\)", out)
+    assert "from bapp.results import load;" in out
+    calls = re.findall(r"\bload\([^)]*\)", out)
     assert calls and all("..." not in c for c in calls), calls
     for c in calls:  # each is a valid call with literal arguments only
         node = ast.parse(c, mode="eval").body
@@ -175,7 +181,7 @@ def test_bapp_figures_refuses_a_misspelt_override_even_with_no_run(capsys, tmp_p
     (["--only", "fig9"], "--only: unknown figure(s) fig9; allowed: "),
     # checked first, as the first preset of the chosen figures composes them (fig3 here; the default list
     # starts with it too, but tests that register more figures in this process may put another first)
-    (["--no-run", "--only", "fig3", "trials=-1"], "the runner refuses +experiment=fig3: trials=-1: must be an integer in [1, 1000000]"),
+    (["--no-run", "--only", "fig3", "trials=-1"], "experiment=fig3: trials=-1: must be an integer in [1, 1000000]"),
 ])
 def test_bapp_figures_bad_flags_are_one_line(args, line, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -128,7 +128,7 @@ def test_a_runner_failure_ends_bapp_figures_with_its_exit_code_in_one_line(tmp_p
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err
     # refused before any trial, in one line that names the key, the value and what is allowed
-    assert ("bapp-figures: error: the runner refuses +experiment=fig3: planner.beam_width=-1: unknown key for "
+    assert ("bapp-figures: error: experiment=fig3: planner.beam_width=-1: unknown key for "
             "planner random; allowed: name") in err.splitlines()
     assert not (tmp_path / "f" / "REPORT.md").exists()  # nothing drawn from a sweep that did not run
 
@@ -170,7 +170,7 @@ def test_rows_of_another_model_version_refuse_the_whole_preset_before_any_job(tm
     assert cli.main([*args, "trials=3"]) == 2
     err = capsys.readouterr().err
     line = [x for x in err.splitlines() if x.startswith("bapp-figures: error:")]
-    assert len(line) == 1 and "the runner refuses +experiment=fig3:" in line[0] and "model version" in line[0], err
+    assert len(line) == 1 and "experiment=fig3:" in line[0] and "model version" in line[0], err
     assert sorted(p.name for p in (tmp_path / "r").rglob("part-*.parquet")) == before
     assert set(results.load(tmp_path / "r")["trial"]) == {0, 1}
 
@@ -191,7 +191,7 @@ def test_each_preset_run_reports_its_wall_time_and_a_failed_one_does_not(tmp_pat
     run_experiment("fig3", tmp_path / "r", over, quiet=True)
     wall = time.perf_counter() - t
     lines = [x for x in capsys.readouterr().err.splitlines() if "trials done in" in x]
-    assert len(lines) == 1 and lines[0].startswith("[bapp-figures] +experiment=fig3: trials done in "), lines
+    assert len(lines) == 1 and lines[0].startswith("[bapp-figures] experiment=fig3: trials done in "), lines
     assert 0.0 <= float(lines[0].rsplit(" in ", 1)[1].removesuffix(" s")) <= wall + 0.05
     for mod in (runner, provenance):
         monkeypatch.setattr(mod, "MODEL_VERSION", bapp.MODEL_VERSION + 1)

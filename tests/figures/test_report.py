@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bapp.figures import context, fig4, report, stats
+from bapp.figures import context, fig4, report, report_md, stats
 from figures_helpers import fig3_frame as _fig3_frame, fig5_frame, make_rows, reference_gain
 
 BASE_RATES = {"random": 0.01, "std_itp": 0.02, "sig": 0.03, "tid": 0.06}
@@ -112,13 +112,13 @@ def test_theory_claim_from_the_grid():
 def test_report_renders_every_claim_and_missing_data(tmp_path):
     g = fig4.theory_grid(gain=reference_gain, curve_points=9, map_points=5, map_alphas=4, box_points=2)
     df = fig3_frame(trials=3, rounds=10)
-    claims = report.paper_claims(df, g, df)
-    text = report.write_report(tmp_path / "REPORT.md", claims)
+    claims = report_md.paper_claims(df, g, df)
+    text = report_md.write_report(tmp_path / "REPORT.md", claims)
     assert text == (tmp_path / "REPORT.md").read_text()
     assert text.count("## ") >= 7
     assert "![fig3.png](fig3.png)" in text and "config_hash" in text
     assert "not measured" in text and "fig5a" in text  # the Fig. 5 claims name the missing cell
-    again = report.render(report.paper_claims(df, g, df))
+    again = report_md.render(report_md.paper_claims(df, g, df))
     assert again == text  # fixed bootstrap seed: the same report twice
 
 
@@ -199,10 +199,10 @@ def _long_frame(rates, rounds=60):
 
 def test_scaling_claim_on_the_long_run_is_listed_only_with_its_rows():
     df5 = fig5_frame()
-    titles = [c.title for c in report.paper_claims(None, None, df5)]
+    titles = [c.title for c in report_md.paper_claims(None, None, df5)]
     assert not any("rounds" in t for t in titles)
     long = _long_frame({3: 0.004, 5: 0.01, 7: 0.02, 15: 0.05})  # n = 3 ends at about exp(-0.24)
-    claims = report.paper_claims(None, None, df5, long)
+    claims = report_md.paper_claims(None, None, df5, long)
     c = next(c for c in claims if c.title.endswith("run up to 60 rounds"))
     assert c.title == "15 robots reach 50 % entropy about 68 % sooner than 3, run up to 60 rounds"
     text = "\n".join(c.body)
@@ -224,7 +224,7 @@ def test_the_changes_section_compares_each_verdict_with_model_version_1():
     import pandas as pd
 
     df = fig3_frame(trials=25, rounds=100)  # the scale of model 1's verdicts
-    claims = report.paper_claims(df, None, None)
+    claims = report_md.paper_claims(df, None, None)
     assert [c.key for c in claims] == ["tid_fastest", "sig_safest", "bapp_beats_baselines", "theory", "scaling", "budget"]
     text = "\n".join(context.changes_section(claims, df))
     prev = context.PREVIOUS_MODEL["verdicts"]
@@ -244,7 +244,7 @@ def test_the_changes_section_compares_each_verdict_with_model_version_1():
 
 
 def test_a_claim_without_data_is_not_counted_as_a_changed_verdict():
-    claims = report.paper_claims(fig3_frame(trials=6, rounds=10), None, None)  # no Fig. 4 grid, no Fig. 5 rows
+    claims = report_md.paper_claims(fig3_frame(trials=6, rounds=10), None, None)  # no Fig. 4 grid, no Fig. 5 rows
     missing = [c for c in claims if not c.measured]
     assert {c.key for c in missing} == {"theory", "scaling", "budget"}
     text = "\n".join(context.changes_section(claims, None))
@@ -264,7 +264,7 @@ def test_the_atlas_rows_stay_out_of_the_pooled_context_tables():
 
 def test_verdicts_at_another_scale_are_not_compared_with_model_1():
     # fig3_frame: 6 trials of 10 rounds, where model 1's verdicts rest on 25 trials of 100 rounds
-    claims = report.paper_claims(fig3_frame(trials=6, rounds=10), None, None)
+    claims = report_md.paper_claims(fig3_frame(trials=6, rounds=10), None, None)
     text = "\n".join(context.changes_section(claims, None))
     for c in (c for c in claims if c.measured):
         row = [l for l in text.splitlines() if l.startswith(f"| {c.title} |")][0]
@@ -274,7 +274,7 @@ def test_verdicts_at_another_scale_are_not_compared_with_model_1():
 
 def test_paper_claims_take_the_configured_margins():
     df = fig3_frame(BASE_RATES, BASE_LOSS)
-    claims = report.paper_claims(df, None, None, margins={"auc_entropy": 0.5})
+    claims = report_md.paper_claims(df, None, None, margins={"auc_entropy": 0.5})
     tid = next(c for c in claims if c.key == "tid_fastest")
     assert "| ±0.5 (range ±1) |" in "\n".join(tid.body)
     assert all(c.comparisons[0].margin == 0.5 for c in [r for r in tid.requirements])
@@ -291,17 +291,17 @@ def test_the_learned_planner_claim_holds_only_when_it_beats_each_hand_made_plann
     worse = report.claim_learned_beats(fig3_frame(rates, dict(losses, learned=0.6)))
     assert worse.verdict == report.FAILS
     # no rows of the learned planner: missing data, not a verdict
-    assert report.safe_claim(report.claim_learned_beats, fig3_frame(BASE_RATES, BASE_LOSS),
+    assert report_md.safe_claim(report.claim_learned_beats, fig3_frame(BASE_RATES, BASE_LOSS),
                              title="t").verdict == report.verdicts.MISSING
 
 
 def test_the_report_states_each_verdict_with_its_trials_margins_and_guarantee_in_one_sentence():
     c = report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS))
-    text = report.render([c])
+    text = report_md.render([c])
     (line,) = [x for x in text.splitlines() if x.startswith(f"- {c.title}: **")]
     assert f"**{c.verdict}** at {TRIALS} paired trials per comparison" in line
     assert "δ = 1 on robots lost" in line and line.endswith(report.verdicts.GUARANTEE + ".")
-    wide = report.render([report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS), margins={"robots_lost": 2.5})])
+    wide = report_md.render([report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS), margins={"robots_lost": 2.5})])
     assert "δ = 2.5 on robots lost" in wide
 
 
@@ -311,5 +311,5 @@ def test_a_claim_no_trial_measures_is_not_stated_as_resting_on_zero_trials():
     c = report.claim_sig_safest(fig3_frame(BASE_RATES, BASE_LOSS))
     c.requirements = [dataclasses.replace(r, comparisons=tuple(dataclasses.replace(x, n=0) for x in r.comparisons))
                       for r in c.requirements]
-    line = report.verdict_sentence(c)
+    line = report_md.verdict_sentence(c)
     assert "no paired trial measures" in line and "at 0 paired trials" not in line

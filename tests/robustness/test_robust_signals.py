@@ -174,8 +174,10 @@ def test_ctrl_c_hammered_still_saves_the_finished_trials_without_a_traceback(tmp
                             preexec_fn=_as_from_a_terminal)
     try:
         # a few trials done, none written yet (on a loaded machine a fixed sleep was not enough)
-        assert _wait_for(lambda: len(list(marks.iterdir())) >= 5, 120)
-        time.sleep(0.3)  # their results reach the parent
+        assert _wait_for(lambda: len(list(marks.iterdir())) >= 10, 120)
+        # their results reach the parent: 0.3 s was too short once, under make test's xdist with
+        # other work on the 2 cores (0 trials saved); the run has 200, so 1 s cannot reach its end
+        time.sleep(1.0)
         for _ in range(4):
             os.killpg(proc.pid, signal.SIGINT)
             time.sleep(0.001)

@@ -3,9 +3,9 @@
 #   bapp-figures --only atlas hydra/launcher=atlas_slurm hydra.launcher.partition=cpu \
 #       results_dir=/shared/bapp/results trials=100
 # runs the three atlas presets on SLURM, one job per configuration, then draws the atlas. The
-# slowest atlas job (a fig5b team of 3 x 35 at 100 trials) took about 12 min on 4 CPUs before
-# issue 22's faster kernels; a fig3-part job (TID, 100 trials of 100 rounds) about 200 s on one
-# CPU (README "The claims atlas"), so 30 min leaves room; raise it with hydra.launcher.timeout_min.
+# slowest atlas job (a fig5b team of 3 x 35 at 100 trials) takes under 12 min on 4 CPUs, and a
+# fig3-part job (TID, 100 trials of 100 rounds) about 200 s on one CPU (docs/clusters.md sizes
+# them from make bench), so 30 min leaves room; raise it with hydra.launcher.timeout_min.
 defaults:
   - submitit_slurm
   - _self_
