@@ -45,9 +45,11 @@ FORMAT = 2
 NOMINAL = {"better": v.ALPHA / 2, "worse": v.ALPHA / 2, "within δ": v.ALPHA, "holds": v.ALPHA / 2,
            "does not hold": v.ALPHA / 2}
 RULES = {"fixed 25": (25,), "bapp-decide 25-400": v.default_looks(400), "extended 25-800": v.default_looks(800)}
-FIG3_ARGS = ["experiment=fig3", "trials=300"]
+#: the trials of each configuration whose paired differences make bapp's own null pools
+POOL_TRIALS = 300
+FIG3_ARGS = ["experiment=fig3", f"trials={POOL_TRIALS}"]
 ATLAS_ARGS = ["experiment=atlas", "world.failure_model=per_path", "robots.explorer_malfunction=0.03",
-              "world.density=0.3", "belief.prior=density", "lethality=0.9", "trials=300"]
+              "world.density=0.3", "belief.prior=density", "lethality=0.9", f"trials={POOL_TRIALS}"]
 
 
 # ---------------------------------------------------------------------- how many repetitions
@@ -125,6 +127,7 @@ def _per_trial(results_dir: Path, planner: str, lam: float):
     from bapp.figures.data import load, per_trial
 
     df = load(results_dir, planner=planner, lethality=lam)
+    df = df[df["trial"] < POOL_TRIALS] if not df.empty else df  # a folder may hold more (bapp-decide's)
     if df.empty:
         raise FileNotFoundError(f"{results_dir}: no rows of planner={planner} lethality={lam}")
     return per_trial(df, "calibration").set_index("trial").sort_index()
