@@ -13,14 +13,15 @@ Families (each with its metric's margin delta and the bound R of its differences
   and its mirror at -delta;
 - claims of three comparisons under the global null (SIG against each rival on robots lost,
   resampled jointly by trial; three independent two-point nulls): false "holds" and false
-  "does not hold" (Holm).
+  "does not hold" (Holm); a claim of five advantages each exactly at delta: false "no
+  difference larger than delta" (Bonferroni over the advantages).
 
 Rules: the report's fixed 25 trials, bapp-decide's looks (25 ... 400) and an extended run
 (25 ... 800: a run finished at 400 and continued). A row passes when its count of false verdicts
 is at most the pass threshold, set with scipy.stats.binom so that a true rate of 1.5 x nominal
 fails with probability >= 0.95 and a rate at nominal passes with probability >= 0.95. Mutations
-(twice alpha, t-tests at every look without correction, no Holm, the plain t-test at 25 trials)
-must fail (tests/model/test_calibration.py).
+(twice alpha, t-tests at every look without correction, no Holm, no Bonferroni over a claim's
+advantages, the plain t-test at 25 trials) must fail (tests/model/test_calibration.py).
 
     python -m benchmarks.calibration            # -> outputs/calibration/verdicts.json and the table
     python -m benchmarks.calibration --synthetic-only
@@ -43,7 +44,7 @@ from bapp import verdicts as v
 
 FORMAT = 2
 NOMINAL = {"better": v.ALPHA / 2, "worse": v.ALPHA / 2, "within δ": v.ALPHA, "holds": v.ALPHA / 2,
-           "does not hold": v.ALPHA / 2}
+           "does not hold": v.ALPHA / 2, "no difference": v.ALPHA}
 RULES = {"fixed 25": (25,), "bapp-decide 25-400": v.default_looks(400), "extended 25-800": v.default_looks(800)}
 #: the trials of each configuration whose paired differences make bapp's own null pools
 POOL_TRIALS = 300
@@ -84,7 +85,7 @@ class Family:
     draw: Callable  # (rng, reps, n) -> (reps, n) differences; or (reps, k, n) for a claim family
     bound: float
     margin: float
-    truth: str  # "0", "+delta", "-delta" (comparisons) or "claim0" (claims of k comparisons)
+    truth: str  # "0", "+delta", "-delta" (comparisons) or "claim0" / "claim_delta" (claims of k comparisons, each at 0 / at δ)
     source: str = "synthetic"
 
 
@@ -120,6 +121,10 @@ def synthetic_families() -> list[Family]:
         Family("robots lost 0 (0.8) / -5 (0.2), mean = -δ", _two_point(0.0, -5.0, 0.2), 5.0, 1.0, "-delta"),
         Family("claim of 3: two-point ±1 nulls", lambda rng, reps, n: np.where(
             rng.random((reps, 3, n)) < 0.5, 1.0, -1.0), 1.0, 0.05, "claim0"),
+        # every advantage exactly at the margin: "no difference larger than δ" (one advantage
+        # within δ) is false for each requirement
+        Family("claim of 5: each advantage at δ (0.05 ± 0.3)", lambda rng, reps, n: 0.05 + np.where(
+            rng.random((reps, 5, n)) < 0.5, 0.3, -0.3), 1.0, 0.05, "claim_delta"),
     ]
 
 
@@ -207,7 +212,7 @@ def ttest_outcomes(x, margin, bound, looks, alpha=v.ALPHA):
     return out[np.arange(x.shape[0]), s], np.asarray(looks)[s]
 
 
-def claim_verdicts(x3, margin, bound, looks, alpha=v.ALPHA, holm=True, rule="engine"):
+def claim_verdicts(x3, margin, bound, looks, alpha=v.ALPHA, holm=True, rule="engine", bonferroni=True):
     """Verdicts of claims "A better than each of 3 rivals" (x3: reps x 3 x n): each comparison
     stops at its own first decided look; the claim is read when all have stopped (or at the
     last look), with the engine's claim rule (``holm=False``: the mutation)."""
@@ -231,7 +236,8 @@ def claim_verdicts(x3, margin, bound, looks, alpha=v.ALPHA, holm=True, rule="eng
                                       float(p["more"][i]), float(p["more_worse"][i]), float(p["below"][i]),
                                       float(p["above"][i]), (np.nan, np.nan),
                                       tuple(float(e[t][i]) for t in ("better", "worse", "below", "above"))))
-        verdicts.append(v.decide([v.Requirement(c.key, (c,)) for c in comps], alpha, holm=holm).verdict)
+        verdicts.append(v.decide([v.Requirement(c.key, (c,)) for c in comps], alpha, holm=holm,
+                                 bonferroni=bonferroni).verdict)
     return np.array(verdicts), np.max(np.stack(stops), 0)
 
 
@@ -246,6 +252,8 @@ def false_counts(fam: Family, outcomes: np.ndarray) -> dict:
         wrong_side = np.char.startswith(outcomes.astype(str), v.WORSE if fam.truth == "+delta" else v.BETTER)
         return {"within δ": int(within.sum()), ("worse" if fam.truth == "+delta" else "better"): int(wrong_side.sum())}
     word = np.array([v.verdict_word(o) for o in outcomes])
+    if fam.truth == "claim_delta":
+        return {"no difference": int((word == v.NO_DIFFERENCE).sum())}
     return {"holds": int((word == v.HOLDS).sum()), "does not hold": int((word == v.FAILS).sum())}
 
 
@@ -253,7 +261,7 @@ def score(families: list[Family], reps: int, seed: int = 0, rules: dict = RULES,
           mutation: Optional[str] = None, log: Callable = lambda s: None) -> dict:
     """Every family under every rule: rows with count, rate, Clopper-Pearson interval, threshold,
     pass, and the mean trials at the stop. ``mutation``: "alpha x2", "t-test at every look",
-    "no Holm" (the rule made wrong on purpose; the calibration must then fail)."""
+    "no Holm", "no Bonferroni" (the rule made wrong on purpose; the calibration must then fail)."""
     rows = []
     t0 = time.time()
     a = alpha * 2 if mutation == "alpha x2" else alpha
@@ -261,9 +269,10 @@ def score(families: list[Family], reps: int, seed: int = 0, rules: dict = RULES,
         nmax = max(max(lk) for lk in rules.values())
         x = fam.draw(np.random.default_rng([seed, fi]), reps, nmax)
         for rule, looks in rules.items():
-            if fam.truth == "claim0":
+            if fam.truth in ("claim0", "claim_delta"):
                 out, stop = claim_verdicts(x, fam.margin, fam.bound, looks, a, holm=mutation != "no Holm",
-                                           rule="ttest" if mutation == "t-test at every look" else "engine")
+                                           rule="ttest" if mutation == "t-test at every look" else "engine",
+                                           bonferroni=mutation != "no Bonferroni")
             elif mutation == "t-test at every look":
                 out, stop = ttest_outcomes(x, fam.margin, fam.bound, looks, a)
             else:

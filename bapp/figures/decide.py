@@ -184,6 +184,7 @@ class ClaimCell:
     running_e: tuple = (1.0, 1.0, 1.0)
     kept: bool = False  # e-BH kept the cell's verdict at some look: the cell stops there
     stop_e: Optional[tuple] = None  # running_e at that look (a stopping time: an e-value)
+    settled_late: Optional[object] = None  # the decision the running tests reached for a stuck claim
 
     @property
     def family_e(self) -> tuple:
@@ -286,10 +287,30 @@ def update(cell: ClaimCell, claim) -> None:
             if c.key not in cell.decided and c.n > 0 and decision.settled.get(c.key) != verdicts.UNDECIDED:
                 cell.decided[c.key] = decision.settled[c.key]
     cell.requirements = reqs
+    running = verdicts.decide(claim.requirements)  # every comparison on every trial so far
+    if verdicts.verdict_word(decision.verdict) == verdicts.UNDECIDED_CLAIM:
+        # every anytime p-value only falls as trials come, so the running ones may decide the
+        # claim where the frozen ones could not (a stuck claim's comparisons run on, see
+        # needed); the first verdict found this way is kept
+        if cell.settled_late is None and verdicts.verdict_word(running.verdict) in (
+                verdicts.HOLDS, verdicts.FAILS, verdicts.NO_DIFFERENCE):
+            cell.settled_late = running
+        decision = cell.settled_late or decision
     cell.decision = decision
     cell.last = claim
-    running = verdicts.decide(claim.requirements)  # every comparison on every trial so far
     cell.running_e = (running.e_holds, running.e_fails, running.e_nodiff)
+
+
+def stuck(cell: ClaimCell) -> bool:
+    """The claim is undecided although every comparison it needs that a trial measures is
+    decided: only its comparisons' tests read on more trials (not their frozen outcomes) can
+    decide it, e.g. one "equivalent within δ" advantage among "better" ones, whose Bonferroni
+    over the claim's advantages asks for a smaller p-value than the comparison's own."""
+    from bapp import verdicts
+
+    keys = [c.key for r in cell.requirements for c in r.comparisons]
+    return (cell.decision is not None and verdicts.verdict_word(cell.decision.verdict) == verdicts.UNDECIDED_CLAIM
+            and all(k in cell.decided or k in cell.unmeasured for k in keys))
 
 
 def decided(cell: ClaimCell) -> bool:
@@ -323,13 +344,17 @@ def needed(cells: list[ClaimCell]) -> set[str]:
     """Config hashes an undecided comparison needs (one that some paired trial measures: with none
     at this look, the metric is out of reach of these settings, and more trials would only repeat
     that at a far larger cost)."""
+    from bapp import verdicts
+
     out = set()
     for cell in cells:
         # a decided cell that e-BH has not kept yet needs all of its comparisons' trials
         runs_on = cell.ebh and decided(cell) and not cell.kept
+        # a stuck claim (see stuck) needs those of its comparisons within δ
+        blocked = {k for k, o in cell.decided.items() if verdicts.within(o)} if stuck(cell) else set()
         for r in cell.requirements:
             for c in r.comparisons:
-                if (runs_on or c.key not in cell.decided) and c.key not in cell.unmeasured:
+                if (runs_on or c.key not in cell.decided or c.key in blocked) and c.key not in cell.unmeasured:
                     _, b, a = _labels(c.key)
                     out |= {cell.hash_of(c.key, b), cell.hash_of(c.key, a)}
     return out
@@ -503,7 +528,9 @@ def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) ->
         log(f"look {k + 1}/{len(p.schedule.looks)} at {n} trials: {left} of {total} comparisons still undecided"
             + (f" ({unmeasured} not measurable: no paired trial has the metric)" if unmeasured else "")
             + (f"; {sum(c.kept for c in cells)} of {len(cells)} cells kept by e-BH (+{kept})"
-               if p.experiment in FDR_EXPERIMENTS else "") + "; "
+               if p.experiment in FDR_EXPERIMENTS else "")
+            + (f"; {n_stuck} undecided claim(s) with every comparison decided run on"
+               if (n_stuck := sum(stuck(c) for c in cells)) else "") + "; "
             f"{len(active)} of {len(jobs)} configurations continue ({time.time() - t0:.0f} s)")
         done = not active or k + 1 == len(p.schedule.looks)
         doc = document(p, cells, n_of, looks_done, time.time() - t0, complete=done)
@@ -558,7 +585,7 @@ def document(p: Plan, cells, n_of, looks_done, seconds, complete: bool = True) -
 def _scaling_verdict(c: ClaimCell) -> str:
     from bapp import verdicts
 
-    if c.decision.verdict in (verdicts.FAILS, verdicts.NO_DIFFERENCE, verdicts.MISSING):
+    if verdicts.verdict_word(c.decision.verdict) in (verdicts.FAILS, verdicts.NO_DIFFERENCE, verdicts.MISSING):
         return c.decision.verdict
     v = c.last.verdict
     return v if v in (verdicts.HOLDS, verdicts.FAILS) else verdicts.UNDECIDED_CLAIM

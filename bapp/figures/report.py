@@ -442,7 +442,9 @@ def claim_learned_beats(df, lethalities=(0.7, 0.9), experiment="fig3", margins=N
 
 #: the part of every measured claim's rule that the engine (bapp.verdicts) fixes
 RULE_TAIL = ("does not hold if any comparison is worse after Holm over the claim's comparisons; "
-             "no difference larger than δ if every comparison it needs is within δ and none is worse; "
+             "no difference larger than δ if, with none worse, one advantage it needs is within δ on every "
+             "metric it is judged on (Bonferroni over the claim's advantages; \"in one of the advantages it "
+             "needs\" unless every comparison is within δ); "
              "undecided otherwise; missing data if a comparison has no paired trial.")
 
 
@@ -591,8 +593,8 @@ def claim_scaling(df, experiment="fig5a", small=3, large=15, sizes=(3, 5, 7, 15)
         verdict = INCONCLUSIVE
     if decision.verdict == FAILS:  # the large team is slower
         verdict = FAILS
-    elif decision.verdict == NO_DIFFERENCE and verdict != FAILS:
-        verdict = NO_DIFFERENCE
+    elif verdicts.verdict_word(decision.verdict) == NO_DIFFERENCE and verdict != FAILS:
+        verdict = decision.verdict
     return Claim(
         TITLES[title].format(large=large, small=small, pct=round(100 * SPEEDUP_PAPER), rounds=rounds),
         verdict,

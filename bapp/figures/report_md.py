@@ -95,8 +95,10 @@ def render(claims: list[Claim], extra: list[str] = (), title: str = "bapp reprod
         "rounds run (a restricted mean time to the event). "
         "A claim **holds** when every comparison it needs is better (intersection-union test, no "
         "adjustment needed), **does not hold** when one is worse after Holm's adjustment over the claim's "
-        "comparisons, reads **no difference larger than δ** (the claim as stated is refuted) when every "
-        "comparison is within δ, **missing data** when a comparison has no paired trial, and is "
+        "comparisons, reads **no difference larger than δ** (the claim as stated is refuted at the margin) "
+        "when one advantage it needs is within δ on every metric it is judged on (Bonferroni over the "
+        "claim's advantages; the wording adds \"in one of the advantages it needs\" unless every comparison "
+        "is within δ), **missing data** when a comparison has no paired trial, and is "
         "**undecided** otherwise. Guarantee: " + verdicts.GUARANTEE + " (measured by `make calibrate`). "
         f"Ratios (the Fig. 5a speed-up) carry a 95 % percentile bootstrap interval ({BOOTSTRAP_RESAMPLES} "
         f"resamples, `numpy.random.default_rng({BOOTSTRAP_SEED})`).",

@@ -56,8 +56,11 @@ requirement of mode ``any`` is met by being better on at least one of its compar
   requirement of m comparisons: its smallest ``p_better`` times m);
 - **does not hold**: Holm over all the claim's comparisons' ``p_worse`` rejects one at
   ``alpha / 2``;
-- **no difference larger than δ**: every comparison of the claim is within delta
-  (intersection-union at ``alpha``);
+- **no difference larger than δ**: some requirement is within delta on every comparison it is
+  judged on (intersection-union within the requirement, Bonferroni over the k requirements:
+  ``k * min_r max_c p_equiv <= alpha``), so an advantage the claim needs is smaller than delta
+  and the claim as stated is refuted at the margin; the wording adds ", in one of the
+  advantages it needs" unless every comparison of the claim is within delta;
 - **missing data**: a comparison of the claim has no paired trial at all;
 - **undecided** otherwise.
 
@@ -69,8 +72,9 @@ Across cells
 Each test's wealth, frozen when its comparison is decided (a stopping time), is an e-value
 (``E[K_tau] <= 1`` under its null). A claim's e-value for "holds" is the smallest of its
 requirements' (an ``any`` requirement: the mean of its comparisons'), for "does not hold" the
-mean of its comparisons' ``worse`` e-values, for "no difference" the smallest of its
-comparisons' equivalence e-values (each the smaller of the two sides). :func:`ebh_verdicts`
+mean of its comparisons' ``worse`` e-values, for "no difference" the mean over its
+requirements of each one's smallest equivalence e-value (each the smaller of the two sides).
+:func:`ebh_verdicts`
 runs e-BH (Wang and Ramdas 2022) over all three statements of every cell as one family, each
 statement's e-value counted only when it is its cell's verdict (:func:`verdict_e`): the expected
 share of wrong verdicts among those kept is at most ``q``, whatever the dependence between cells
@@ -107,6 +111,8 @@ MORE, LESS = " by more than δ", " by less than δ"
 OUTCOMES = (BETTER + MORE, BETTER + LESS, BETTER, WORSE + MORE, WORSE + LESS, WORSE, EQUIVALENT, UNDECIDED)
 HOLDS, FAILS, NO_DIFFERENCE, UNDECIDED_CLAIM = "holds", "does not hold", "no difference larger than δ", "undecided"
 MISSING = "missing data"
+#: the finer wording of NO_DIFFERENCE when one requirement is within delta but not every comparison
+SHORT = ", in one of the advantages it needs"
 VERDICTS = (HOLDS, FAILS, NO_DIFFERENCE, UNDECIDED_CLAIM, MISSING)
 
 #: practical margins delta per metric, and why (the config's report.margins repeats them and is
@@ -509,9 +515,11 @@ def _req_e(r: Requirement) -> float:
     return float(np.mean(es)) if r.mode == "any" else float(min(es))
 
 
-def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool = True) -> Decision:
+def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool = True,
+           bonferroni: bool = True) -> Decision:
     """The claim's verdict from its requirements (see the module docstring). ``holm=False``
-    drops the adjustment of "does not hold" (a mutation for the calibration, never the rule)."""
+    drops the adjustment of "does not hold", ``bonferroni=False`` that of "no difference" over
+    the requirements (mutations for the calibration, never the rule)."""
     comps = [c for r in requirements for c in r.comparisons]
     if not comps:
         return Decision(MISSING, 1.0, 1.0, 1.0, {}, alpha)
@@ -520,7 +528,11 @@ def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool
     adj_w = {c.key: float(w) for c, w in zip(comps, worse)}
     p_fails = float(worse.min())
     p_holds = max(_req_better(r) for r in requirements)
-    p_nodiff = max(c.p_equiv for c in comps)
+    p_every = max(c.p_equiv for c in comps)  # every comparison within delta (intersection-union)
+    # some requirement within delta on every comparison it is judged on (Bonferroni over the k
+    # requirements: the requirement is chosen from the data)
+    k = len(requirements) if bonferroni else 1
+    p_nodiff = min(1.0, k * min(max(c.p_equiv for c in r.comparisons) for r in requirements))
     settled = {}
     for r in requirements:
         m = len(r.comparisons) if r.mode == "any" else 1
@@ -539,15 +551,18 @@ def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool
                 settled[c.key] = UNDECIDED
     e_holds = min(_req_e(r) for r in requirements)
     e_fails = float(np.mean([c.e_worse for c in comps]))
-    e_nodiff = float(min(c.e_equiv for c in comps))
+    # under "no requirement is within delta" each requirement has a comparison whose equivalence
+    # null holds; the smallest of a requirement's e-values is at most that one's, and the mean
+    # of such values over the requirements is an e-value
+    e_nodiff = float(np.mean([min(c.e_equiv for c in r.comparisons) for r in requirements]))
     if any(c.n == 0 for c in comps):
         verdict = MISSING
     elif p_fails <= alpha / 2:
         verdict = FAILS
     elif p_holds <= alpha / 2:
-        verdict = HOLDS + (", by less than δ" if p_nodiff <= alpha else "")
+        verdict = HOLDS + (", by less than δ" if p_every <= alpha else "")
     elif p_nodiff <= alpha:
-        verdict = NO_DIFFERENCE
+        verdict = NO_DIFFERENCE + ("" if p_every <= alpha else SHORT)
     else:
         verdict = UNDECIDED_CLAIM
     return Decision(verdict, p_holds, p_fails, p_nodiff, settled, alpha, e_holds, e_fails, e_nodiff)
@@ -555,8 +570,10 @@ def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool
 
 def verdict_word(verdict: str) -> str:
     """The verdict's kind: holds, does not hold, no difference larger than δ, undecided or
-    missing data (a finer wording such as "holds, by less than δ" keeps its first word)."""
-    return HOLDS if verdict.startswith(HOLDS) else verdict
+    missing data (a finer wording such as "holds, by less than δ" keeps its first words)."""
+    if verdict.startswith(HOLDS):
+        return HOLDS
+    return NO_DIFFERENCE if verdict.startswith(NO_DIFFERENCE) else verdict
 
 
 # ---------------------------------------------------------------------- across cells

@@ -315,3 +315,33 @@ def test_a_decided_atlas_cell_runs_on_until_e_bh_keeps_it_and_then_stops():
     assert frozen[0] == pytest.approx(86.38, abs=0.01) and frozen[1:] == (cells[0].running_e[1:])
     look(13, x=0.0)  # later rows of these configurations (run for another claim) move nothing
     assert cells[0].family_e == frozen and decide.across_cells(cells).decided == 3
+
+
+def test_a_claim_stuck_with_every_comparison_decided_runs_its_within_margin_comparisons_on():
+    """TID better than two rivals and equivalent to the third: at 34 trials the tie is decided on
+    its own (p 0.043 <= 0.05) but the claim needs 3 x p <= 0.05. Only the tie's configurations run
+    on; at 50 trials (p 0.0094) the claim reads no difference in one of its advantages, and that
+    verdict stays although the later rows are not even decisive."""
+    from bapp import verdicts as v
+
+    cell = decide.ClaimCell("tid_fastest", {}, None, lambda key, label: label)
+
+    def look(n, tie):
+        comps = [v.compare([0.5] * n, 0.1, key="λ=0.9:auc_entropy:random-tid", bound=1.0),
+                 v.compare([0.5] * n, 0.1, key="λ=0.9:auc_entropy:std_itp-tid", bound=1.0),
+                 v.compare(tie, 0.1, key="λ=0.9:auc_entropy:sig-tid", bound=1.0)]
+
+        class C:
+            requirements = [v.Requirement(c.key, (c,)) for c in comps]
+
+        decide.update(cell, C)
+
+    look(34, [0.0] * 34)
+    assert set(cell.decided.values()) == {v.BETTER + v.MORE, v.EQUIVALENT}
+    assert cell.decision.verdict == v.UNDECIDED_CLAIM and decide.stuck(cell)
+    assert decide.needed([cell]) == {"sig", "tid"}
+    look(50, [0.0] * 50)
+    assert cell.decision.verdict == v.NO_DIFFERENCE + v.SHORT and not decide.stuck(cell)
+    assert decide.needed([cell]) == set()
+    look(60, [0.0] * 50 + [0.9] * 10)
+    assert cell.decision.verdict == v.NO_DIFFERENCE + v.SHORT

@@ -46,7 +46,8 @@ def test_tid_tied_with_sig_reads_no_difference_larger_than_the_margin():
     # every TID-vs-SIG difference is 0: equivalent within δ, so "TID fastest" is refuted as stated
     # (a margin of 0.2: zero differences show "within 0.01" only after some 330 trials)
     c = report.claim_tid_fastest(_tid_copies_sig(), margins={"auc_entropy": 0.2})
-    assert c.verdict == report.UNDECIDED  # better than two rivals, the same as the third
+    # better than two rivals, the same as the third: the advantage over SIG is within δ
+    assert c.verdict == report.NO_DIFFERENCE + ", in one of the advantages it needs"
     assert c.decision.settled["λ=0.9:auc_entropy:sig-tid"] == "equivalent within δ"
     assert c.decision.settled["λ=0.9:auc_entropy:random-tid"].startswith("better")
 

@@ -9,6 +9,7 @@ from benchmarks import calibration as cal
 FAMS = {f.name: f for f in cal.synthetic_families()}
 DISCRETE, GAMMA = FAMS["discrete -1 (0.8) / +4 (0.2)"], FAMS["shifted gamma (skew 2)"]
 MARGIN, CLAIM = FAMS["robots lost 0 (0.8) / 5 (0.2), mean = δ = 1"], FAMS["claim of 3: two-point ±1 nulls"]
+AT_DELTA = FAMS["claim of 5: each advantage at δ (0.05 ± 0.3)"]
 DECIDE = {"bapp-decide 25-400": cal.RULES["bapp-decide 25-400"]}
 REPS = cal.design(0.025)[0]
 
@@ -63,3 +64,11 @@ def test_the_one_truth_table_resamples_a_pool_whose_mean_is_its_label():
     assert pool.size == 300 and abs(pool.mean()) < 1e-15 and 0.05 < pool.std() < 0.09
     raw = np.random.default_rng(2).normal(0.0, 0.07, 300)
     assert np.allclose(pool, raw - raw.mean())
+
+
+def test_no_bonferroni_over_the_advantages_fails_and_the_rule_passes():
+    # every advantage at exactly δ: "no difference larger than δ in one of them" is false; read
+    # without the factor of 5 it is found about 10 % of the time (nominal 5 %)
+    assert cal.score([AT_DELTA], REPS, rules=DECIDE)["passed"]
+    res = cal.score([AT_DELTA], REPS, rules=DECIDE, mutation="no Bonferroni")
+    assert (AT_DELTA.name, "false no difference") in _failed(res)

@@ -163,8 +163,10 @@ def test_claim_rules():
     assert _claim(good[:2] + [rng.normal(-0.3, 0.1, 200)]).verdict == v.FAILS
     same = [rng.normal(0.0, 0.02, 600) for _ in range(3)]
     assert _claim(same).verdict == v.NO_DIFFERENCE
-    # better than two rivals, the same as the third: neither holds nor refuted as a whole
-    assert _claim(good[:2] + [same[0]]).verdict == v.UNDECIDED_CLAIM
+    # better than two rivals, the same as the third: one advantage the claim needs is within δ,
+    # so the claim as stated is refuted at the margin (Bonferroni over its 3 requirements)
+    assert _claim(good[:2] + [same[0]]).verdict == v.NO_DIFFERENCE + v.SHORT
+    assert v.verdict_word(v.NO_DIFFERENCE + v.SHORT) == v.NO_DIFFERENCE
     assert _claim(good[:2] + [rng.normal(0.0, 0.3, 20)]).verdict == v.UNDECIDED_CLAIM
     assert _claim([good[0], rng.normal(0.0, 0.3, 20)], mode="any").verdict == v.HOLDS
     # a comparison with no paired trial: missing data, not undecided
@@ -252,3 +254,30 @@ def test_ebh_across_cells_counts_a_statement_only_as_its_cells_verdict():
     assert v.ebh_verdicts([undecided, v.Decision(v.HOLDS, 0.0, 1.0, 1.0, e_holds=120.0)]).decided == 1
     # e given explicitly (bapp-decide's running e-values) replaces the decision's own
     assert v.ebh_verdicts([holds], e=[(20.0, 0.0, 0.0)]).decided == 0
+
+
+def _comp(key, p_equiv, e_equiv=1.0):
+    return v.Comparison(key, "auc_entropy", 100, 0.0, 0.1, 0.01, 0.5, 0.5, p_equiv, p_below=p_equiv,
+                        p_above=p_equiv, e=(1.0, 1.0, e_equiv, e_equiv))
+
+
+def test_no_difference_in_one_requirement_is_bonferroni_over_the_requirements():
+    """The requirement within δ is picked from the data, so its p-value is multiplied by the
+    number of requirements k: with k = 4, p = 0.02 is not enough (0.08 > 0.05), 0.01 is."""
+    far = [v.Requirement(f"r{i}", (_comp(f"c{i}", 0.9),)) for i in range(3)]
+    assert v.decide([v.Requirement("t", (_comp("t", 0.02),)), *far]).verdict == v.UNDECIDED_CLAIM
+    d = v.decide([v.Requirement("t", (_comp("t", 0.0125),)), *far])
+    assert d.verdict == v.NO_DIFFERENCE + v.SHORT and d.p_nodiff == pytest.approx(0.05)
+    # an "any" requirement is within δ only if all of its comparisons are (intersection-union)
+    mixed = v.Requirement("m", (_comp("m1", 0.001), _comp("m2", 0.9)), mode="any")
+    assert v.decide([mixed, *far]).verdict == v.UNDECIDED_CLAIM
+    # every comparison within δ: the plain wording
+    assert v.decide([v.Requirement(f"a{i}", (_comp(f"a{i}", 0.001),)) for i in range(4)]).verdict == v.NO_DIFFERENCE
+
+
+def test_the_no_difference_e_value_is_the_mean_of_each_requirements_smallest():
+    # under "no requirement within δ" each requirement has one true null; the smallest e of a
+    # requirement is at most that one's, and a mean of e-values is an e-value
+    reqs = [v.Requirement("a", (_comp("a1", 0.5, 30.0), _comp("a2", 0.5, 10.0)), mode="any"),
+            v.Requirement("b", (_comp("b", 0.5, 50.0),))]
+    assert v.decide(reqs).e_nodiff == pytest.approx((10.0 + 50.0) / 2)
