@@ -12,8 +12,10 @@ preset's trials (or ``decide.first_trials``), doubling up to ``decide.max_trials
 look it recomputes every claim's comparisons with the engine's anytime-valid tests (tests by
 betting, :mod:`bapp.verdicts`: their error rates hold at any look and under a later, larger
 ``decide.max_trials``), freezes those that are decided, and runs the next look only for the
-configurations an undecided comparison needs. It stops when none is undecided or at the last
-look, and writes ``REPORT.md`` and ``verdicts.json`` to ``decide.out`` (default
+configurations an undecided comparison needs, plus two kinds of decided ones: those of an
+undecided claim whose comparisons are all decided (its within-δ ones run on), and, on the atlas,
+those of a decided cell whose verdict the across-cell control (e-BH) does not keep yet. It stops
+when nothing needs more trials or at the last look, and writes ``REPORT.md`` and ``verdicts.json`` to ``decide.out`` (default
 ``outputs/decide/<experiment>``). Run again, it finds every trial on disk and computes nothing.
 
 A comparison that no paired trial measures at a look (a level no trial reached) runs no more
