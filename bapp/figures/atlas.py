@@ -5,7 +5,7 @@ The atlas repeats the Fig. 3 comparison over the readings the paper leaves open 
 explorer gamma, hazard density, prior, at both lambda) and the Fig. 5 team experiments over
 failure model x gamma. Every cell gets the verdict of the report's own claim function
 (:mod:`bapp.figures.report`), called on that cell's rows alone, so the atlas and REPORT.md
-apply one rule (docs/model.md §13). Across cells the decided verdicts are adjusted by Benjamini-Hochberg
+apply one rule (docs/model.md §13). Across cells the decided verdicts are adjusted by e-BH
 (:func:`adjust`, q = 0.05); the figure shows the adjusted verdicts. Next to the verdict each
 cell shows its **resolution**: the largest half-width of the 95 % paired intervals behind the
 claim (in the claim's metric), so a cell that is undecided because 25 trials cannot see a
@@ -52,7 +52,7 @@ TEAM_TITLES = {"scaling": "15 robots reach 50 % entropy about 68 % sooner than 3
                "budget": "15 x 7 is best under the fixed energy budget n·T = 105"}
 VERDICT_COLORS = {report.HOLDS: "#4daf4a", report.FAILS: "#e41a1c", report.NO_DIFFERENCE: "#377eb8",
                   report.INCONCLUSIVE: "#d9d9d9", engine.MISSING: "#ffffff"}
-#: the claims whose cells are adjusted together (Benjamini-Hochberg): those the engine decides
+#: the claims whose cells are adjusted together (e-BH): those the engine decides
 #: from paired comparisons alone; the scaling claim's speed-up band is a bootstrap rule of its own
 FDR_CLAIMS = ("tid_fastest", "sig_safest", "bapp_beats_baselines", "budget")
 
@@ -69,7 +69,7 @@ class CellVerdict:
     trials: int  # fewest paired trials behind a comparison
     hashes: list = field(default_factory=list)
     decision: object = None  # the engine's Decision (bapp.verdicts)
-    adjusted: str = ""  # the verdict after Benjamini-Hochberg across the atlas's cells ("" = not adjusted)
+    adjusted: str = ""  # the verdict after e-BH across the atlas's cells ("" = not adjusted)
 
     @property
     def shown(self) -> str:
@@ -320,7 +320,7 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = (), marg
                   f"{counts[report.HOLDS]} of {len(cells)} cells hold, {counts[report.FAILS]} do not hold, "
                   f"{counts[report.NO_DIFFERENCE]} show no difference larger than δ, "
                   f"{counts[report.INCONCLUSIVE]} are undecided"
-                  + (" (after Benjamini-Hochberg)" if k in FDR_CLAIMS else " (unadjusted)")
+                  + (" (after e-BH across cells)" if k in FDR_CLAIMS else " (unadjusted)")
                   + "; resolution (" + cells[0].metric + ") "
                   + (f"median ±{np.median(res):.3g}, range ±{res.min():.3g} to ±{res.max():.3g}" if res.size else "n/a")
                   + f"; fewest paired trials in a comparison: {min(c.trials for c in cells)}.", ""]
