@@ -213,7 +213,7 @@ def ttest_outcomes(x, margin, bound, looks, alpha=v.ALPHA):
 
 
 def claim_verdicts(x3, margin, bound, looks, alpha=v.ALPHA, holm=True, rule="engine", bonferroni=True):
-    """Verdicts of claims "A better than each of 3 rivals" (x3: reps x 3 x n): each comparison
+    """Verdicts of claims "A better than each of k rivals" (x3: reps x k x n): each comparison
     stops at its own first decided look; the claim is read when all have stopped (or at the
     last look), with the engine's claim rule (``holm=False``: the mutation)."""
     reps, k, n = x3.shape

@@ -303,8 +303,8 @@ def report_section(verdicts: list[CellVerdict], decisive: list[tuple] = (), marg
     ]
     fdr = [c for c in verdicts if c.claim in FDR_CLAIMS and c.adjusted]
     if fdr:
-        decided = sum(engine.verdict_word(c.adjusted) in (report.HOLDS, report.FAILS, report.NO_DIFFERENCE) for c in fdr)
-        raw = sum(engine.verdict_word(c.verdict) in (report.HOLDS, report.FAILS, report.NO_DIFFERENCE) for c in fdr)
+        decided = sum(engine.is_decided(c.adjusted) for c in fdr)
+        raw = sum(engine.is_decided(c.verdict) for c in fdr)
         lines += ["", f"Decided cells: {raw} of {len(fdr)} before the adjustment, {decided} after. Bound: the "
                   f"expected share of wrong verdicts among the {decided} kept is at most {engine.FDR_Q:g} "
                   f"(e-BH over {3 * len(fdr)} statements), whatever the dependence between cells (they share "

@@ -294,8 +294,7 @@ def update(cell: ClaimCell, claim) -> None:
         # every anytime p-value only falls as trials come, so the running ones may decide the
         # claim where the frozen ones could not (a stuck claim's comparisons run on, see
         # needed); the first verdict found this way is kept
-        if cell.settled_late is None and verdicts.verdict_word(running.verdict) in (
-                verdicts.HOLDS, verdicts.FAILS, verdicts.NO_DIFFERENCE):
+        if cell.settled_late is None and verdicts.is_decided(running.verdict):
             cell.settled_late = running
         decision = cell.settled_late or decision
     cell.decision = decision
@@ -304,22 +303,21 @@ def update(cell: ClaimCell, claim) -> None:
 
 
 def stuck(cell: ClaimCell) -> bool:
-    """The claim is undecided although every comparison it needs that a trial measures is
-    decided: only its comparisons' tests read on more trials (not their frozen outcomes) can
+    """The claim is undecided although every comparison it needs is decided (a comparison no
+    trial measures makes the claim read missing data instead): only its comparisons' tests read on more trials (not their frozen outcomes) can
     decide it, e.g. one "equivalent within δ" advantage among "better" ones, whose Bonferroni
     over the claim's advantages asks for a smaller p-value than the comparison's own."""
     from bapp import verdicts
 
     keys = [c.key for r in cell.requirements for c in r.comparisons]
     return (cell.decision is not None and verdicts.verdict_word(cell.decision.verdict) == verdicts.UNDECIDED_CLAIM
-            and all(k in cell.decided or k in cell.unmeasured for k in keys))
+            and all(k in cell.decided for k in keys))
 
 
 def decided(cell: ClaimCell) -> bool:
     from bapp import verdicts
 
-    return cell.decision is not None and verdicts.verdict_word(cell.decision.verdict) in (
-        verdicts.HOLDS, verdicts.FAILS, verdicts.NO_DIFFERENCE)
+    return cell.decision is not None and verdicts.is_decided(cell.decision.verdict)
 
 
 def across_cells(cells: list[ClaimCell]):
@@ -614,6 +612,7 @@ def write(p: Plan, doc: dict, cells, quiet: bool = False) -> None:
 
 def render(doc: dict, calibration: Optional[dict] = None) -> str:
     """The decided report of one experiment."""
+    from bapp import verdicts
     from bapp.figures.report import TITLES, _table
     from bapp.figures.report_md import margins_text
     from bapp.figures.atlas import TEAM_TITLES
@@ -652,8 +651,7 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
                   + (", …" if len(set(blind)) > 6 else "") + ") had no paired trial with the metric at the "
                   "trials run, so no further trials were run for them; they read missing data."]
     if adj:
-        decided = sum(str(e["verdict_adjusted"]).startswith(("holds", "does not hold", "no difference"))
-                      for e in doc["entries"])
+        decided = sum(verdicts.is_decided(str(e["verdict_adjusted"])) for e in doc["entries"])
         lines += ["", f"Decided cells after e-BH: {decided} of {len(doc['entries'])}. {doc['fdr_bound']}."]
     if len(doc["entries"]) <= 8:
         lines += [""] + [f"- {verdict_sentence(e, titles.get(e['claim'], e['claim']), doc)}" for e in doc["entries"]]

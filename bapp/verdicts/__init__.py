@@ -74,11 +74,10 @@ Each test's wealth, frozen when its comparison is decided (a stopping time), is 
 requirements' (an ``any`` requirement: the mean of its comparisons'), for "does not hold" the
 mean of its comparisons' ``worse`` e-values, for "no difference" the mean over its
 requirements of each one's smallest equivalence e-value (each the smaller of the two sides).
-:func:`ebh_verdicts`
-runs e-BH (Wang and Ramdas 2022) over all three statements of every cell as one family, each
-statement's e-value counted only when it is its cell's verdict (:func:`verdict_e`): the expected
-share of wrong verdicts among those kept is at most ``q``, whatever the dependence between cells
-(shared seeds, shared comparisons).
+:func:`ebh_verdicts` runs e-BH (Wang and Ramdas 2022) over all three statements of every cell
+as one family, each statement's e-value counted only when it is its cell's verdict
+(:func:`verdict_e`): the expected share of wrong verdicts among those kept is at most ``q``,
+whatever the dependence between cells (shared seeds, shared comparisons).
 
 A test's wealth is an e-value at *any* stopping time of the trials, not only where its own
 comparison was decided. ``bapp-decide`` uses that on the atlas: a cell decided alone but not yet
@@ -568,6 +567,12 @@ def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool
     return Decision(verdict, p_holds, p_fails, p_nodiff, settled, alpha, e_holds, e_fails, e_nodiff)
 
 
+def is_decided(verdict: str) -> bool:
+    """The claim verdict is one of holds, does not hold, no difference larger than δ (in any
+    finer wording); not undecided or missing data."""
+    return verdict_word(verdict) in (HOLDS, FAILS, NO_DIFFERENCE)
+
+
 def verdict_word(verdict: str) -> str:
     """The verdict's kind: holds, does not hold, no difference larger than δ, undecided or
     missing data (a finer wording such as "holds, by less than δ" keeps its first words)."""
@@ -636,7 +641,7 @@ def ebh_verdicts(decisions: Sequence[Decision], q: float = FDR_Q,
     for d, row in zip(decisions, kept):
         keep = bool(row.any()) or verdict_word(d.verdict) == MISSING
         out.append(d.verdict if keep else UNDECIDED_CLAIM)
-    decided = sum(verdict_word(v) in (HOLDS, FAILS, NO_DIFFERENCE) for v in out)
+    decided = sum(map(is_decided, out))
     return FdrResult(out, decided, 3 * len(decisions), q)
 
 
