@@ -181,7 +181,7 @@ def bapp_families(fig3: Path, atlas: Optional[Path]) -> list[Family]:
 # ---------------------------------------------------------------------- rules (and mutations)
 def engine_outcomes(x, margin, bound, looks, alpha=v.ALPHA):
     """(outcome at the stop, trials at the stop) per row of ``x`` under the engine's rule."""
-    p = v.p_paths(x, margin, bound)
+    p = v.p_paths(x, margin, bound, alpha=alpha)
     idx = np.asarray(looks) - 1
     out = v.read_outcome({k: a[:, idx] for k, a in p.items()}, alpha)
     s = v.stop_index(out)
@@ -222,7 +222,7 @@ def claim_verdicts(x3, margin, bound, looks, alpha=v.ALPHA, holm=True, rule="eng
     rows = np.arange(reps)
     ps, es = [], []
     for j in range(k):
-        lw = {t: v.log_wealth(x3[:, j], s * margin, bound, side) for t, (s, side) in v.TESTS.items()}
+        lw = v.statement_wealth(x3[:, j], margin, bound, alpha)
         at = stops[j] - 1
         ps.append({t: v._pmax(a)[rows, at] for t, a in lw.items()})
         es.append({t: np.exp(a[rows, at]) for t, a in lw.items()})
@@ -372,6 +372,9 @@ def bench_calibration(out="outputs/calibration", reps: Optional[int] = None, syn
                             Path(atlas_dir or out / "atlas-cell-300").name)
         fams = bapp_families(fig3, atlas) + fams
     res = score(fams, reps, log=log)
+    from bapp.figures.decide import engine_id
+
+    res["engine"] = engine_id()  # the engine measured: the reports show this table beside its verdicts only
     res["design"] = {"reps": reps, "threshold_2.5%": threshold(reps, 0.025), "threshold_5%": threshold(reps, 0.05)}
     if fig3 is not None:
         res["power"] = power(fig3)

@@ -172,13 +172,14 @@ def hard_map():
 
 def fake_trial_decisive(cfg, seed, trial, hazard_map=None):
     """fake_trial_slow, except that the random planner maps nothing and loses every robot, and the
-    others map 70 % of the map at once: under fig3's claims every comparison with the random
-    planner is decided within 20 trials, while the other planners' (identical rows) stay open, so
-    a test can watch bapp-decide stop two configurations and go on with the other six."""
+    others map 70 % of the map at once and lose none: under fig3's claims every comparison with
+    the random planner is decided within 20 trials (constant differences, the largest the range
+    allows for robots lost), while the other planners' (identical rows) stay open, so a test can
+    watch bapp-decide stop two configurations and go on with the other six."""
     out = fake_trial_slow(cfg, seed, trial, hazard_map)
     for i, rec in enumerate(out):
         if cfg.planner.name == "random":
             rec.update(entropy=1.0, failed=True, robots_lost=i + 1)
         else:
-            rec["entropy"] *= 0.3
+            rec.update(entropy=rec["entropy"] * 0.3, failed=False, robots_lost=0)
     return out

@@ -174,8 +174,9 @@ def changes_section(claims: list[Claim], df: Optional[pd.DataFrame]) -> list[str
                       if PREVIOUS_MODEL["model_version"] < v <= MODEL_VERSION)
              + " The verdicts of version "
              f"{PREVIOUS_MODEL['model_version']} are those its `make figures` reported at 25 trials, given by "
-             "the sign rule of that time (each comparison on its own at 95 %, no adjustment); its \"inconclusive\" reads \"undecided\" here. Today's verdicts "
-             "follow docs/model.md §13, so a change in this table may come from the rule as well as from the model.", ""]
+             "the sign rule of that time (each comparison on its own at 95 %, no adjustment); its "
+             "\"inconclusive\" reads \"undecided\" here. Today's verdicts follow docs/model.md §13, so a "
+             "change in this table may come from the rule as well as from the model.", ""]
     lines += _table(rows, ["claim", f"model {PREVIOUS_MODEL['model_version']}", f"model {MODEL_VERSION} (this report)",
                            "changed"])
     lines += ["", "No verdict changed." if not moved else f"{len(moved)} verdict(s) changed.", ""]

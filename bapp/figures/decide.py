@@ -15,8 +15,8 @@ betting, :mod:`bapp.verdicts`: their error rates hold at any look and under a la
 configurations an undecided comparison needs, plus two kinds of decided ones: those of an
 undecided claim whose comparisons are all decided (its within-δ ones run on), and, on the atlas,
 those of a decided cell whose verdict the across-cell control (e-BH) does not keep yet. It stops
-when nothing needs more trials or at the last look, and writes ``REPORT.md`` and ``verdicts.json`` to ``decide.out`` (default
-``outputs/decide/<experiment>``). Run again, it finds every trial on disk and computes nothing.
+when nothing needs more trials or at the last look, and writes ``REPORT.md`` and
+``verdicts.json`` to ``decide.out`` (default ``outputs/decide/<experiment>``). Run again, it finds every trial on disk and computes nothing.
 
 A comparison that no paired trial measures at a look (a level no trial reached) runs no more
 trials; it stays undecided, marked not measurable.
@@ -304,9 +304,10 @@ def update(cell: ClaimCell, claim) -> None:
 
 def stuck(cell: ClaimCell) -> bool:
     """The claim is undecided although every comparison it needs is decided (a comparison no
-    trial measures makes the claim read missing data instead): only its comparisons' tests read on more trials (not their frozen outcomes) can
-    decide it, e.g. one "equivalent within δ" advantage among "better" ones, whose Bonferroni
-    over the claim's advantages asks for a smaller p-value than the comparison's own."""
+    trial measures makes the claim read missing data instead): only its comparisons' tests,
+    read on more trials (not their frozen outcomes), can decide it. For example one "equivalent
+    within δ" advantage among "better" ones, whose Bonferroni over the claim's advantages asks
+    for a smaller p-value than the comparison's own."""
     from bapp import verdicts
 
     keys = [c.key for r in cell.requirements for c in r.comparisons]
@@ -432,12 +433,28 @@ def load_rows(results_dir, jobs, n_of: dict, experiment: str, cache: dict | None
 
 # ---------------------------------------------------------------------- the command
 #: the on-disk format of verdicts.json: 2 = anytime-valid tests by betting (1: t-tests with alpha
-#: spending, whose files are not reused)
+#: spending, whose files are not reused). A change of the engine's code within a format is caught
+#: by :func:`fingerprint` (finished reports) and :func:`engine_id` (the calibration shown)
 FORMAT = 2
 #: the modules whose code turns rows into verdicts (paths under the package): a finished report
 #: is reused only when none of them changed since it was written (see :func:`fingerprint`)
-VERDICT_CODE = ("verdicts/__init__.py", "verdicts/stats.py", "figures/decide.py", "figures/report.py",
-                "figures/report_md.py", "figures/stats.py", "figures/data.py", "figures/atlas.py")
+#: the verdict engine's own modules (see :func:`engine_id`)
+ENGINE_CODE = ("verdicts/__init__.py", "verdicts/stats.py")
+VERDICT_CODE = ENGINE_CODE + ("figures/decide.py", "figures/report.py", "figures/report_md.py",
+                              "figures/stats.py", "figures/data.py", "figures/atlas.py")
+
+
+def _code_hash(rels):
+    """A sha256 over the source of the package files ``rels`` (paths under ``bapp/``)."""
+    import hashlib
+
+    import bapp
+
+    root = Path(bapp.__file__).parent
+    h = hashlib.sha256()
+    for rel in rels:
+        h.update(rel.encode() + b"\0" + (root / rel).read_bytes())
+    return h
 
 
 def fingerprint(p: Plan) -> str:
@@ -446,14 +463,7 @@ def fingerprint(p: Plan) -> str:
     and the code of :data:`VERDICT_CODE`. Trials 0..n-1 of a configuration are the same rows
     whenever they are computed, so with this unchanged and the trials on disk the looks would
     decide the same again."""
-    import hashlib
-
-    import bapp
-
-    h = hashlib.sha256()
-    root = Path(bapp.__file__).parent
-    for rel in VERDICT_CODE:
-        h.update(rel.encode() + b"\0" + (root / rel).read_bytes())
+    h = _code_hash(VERDICT_CODE)
     h.update(json.dumps({"experiment": p.experiment, "configs": sorted(j.config_hash for j in p.jobs),
                          "looks": list(p.schedule.looks), "format": FORMAT,
                          "margins": {k: float(v) for k, v in p.margins.items()}},
@@ -691,6 +701,12 @@ def _g(x) -> str:
 CALIBRATION_FILE = Path("outputs/calibration/verdicts.json")
 
 
+def engine_id() -> str:
+    """A short hash of the verdict engine's code (bapp.verdicts): a calibration measured one
+    engine, and is shown beside the verdicts of that engine only."""
+    return _code_hash(ENGINE_CODE).hexdigest()[:16]
+
+
 def _calibration() -> Optional[dict]:
     try:
         doc = json.loads(CALIBRATION_FILE.read_text())
@@ -700,6 +716,9 @@ def _calibration() -> Optional[dict]:
 
 
 def calibration_lines(cal: Optional[dict]) -> list[str]:
+    if cal and cal.get("engine") != engine_id():
+        return [f"Not shown: {CALIBRATION_FILE} measured another version of the verdict engine (bapp.verdicts); "
+                "`make calibrate` measures this one and rewrites it."]
     if not cal:
         return ["Not measured here: `make calibrate` (benchmarks/calibration.py) measures the false-verdict "
                 "rates on null families built from bapp's own paired differences and synthetic ones, and writes "

@@ -19,10 +19,14 @@ from trials ``1..i-1`` only, so her wealth is ``K_n = prod_i (1 + lam_i (x_i - m
 nonnegative supermartingale, so by Ville's inequality ``P(sup_n K_n >= 1/a) <= a``: the
 probability that the wealth *ever* reaches ``1/a`` is at most ``a``, whatever the distribution
 of the differences in ``[-R, R]`` (skewed, tied, discrete, constant), at any trial count and
-however many looks. The stakes follow the approximate growth-rate-optimal plug-in rule
-(aGRAPA of the paper) on running, shrunk estimates of the mean and the variance, so the test
-adapts to the variance of the data rather than to the width of their range, within the cap
-``c / (m + R)``. The anytime-valid p-value of the statement is ``1 / max_{n' <= n} K_n'``.
+however many looks. The stakes are their *predictable plug-in*, tuned to a horizon of
+:data:`HORIZON` trials: ``lam_i = sqrt(2 log(1 / level) / (v_i H))`` on a running, shrunk
+estimate ``v_i`` of the variance, within the cap ``c / (m + R)``. That is the stake whose
+wealth grows fastest at trial ``H`` for an effect just large enough to be found there, so the
+test adapts to the spread of the data rather than to the width of their range. ``H`` is a
+constant, not the run's last look: the stakes never depend on ``decide.max_trials``, so a run
+extended later is read by the same test (any predictable stakes keep Ville's bound; the choice
+only moves power). The anytime-valid p-value of the statement is ``1 / max_{n' <= n} K_n'``.
 
 The statements and their levels (``alpha`` = 0.05):
 
@@ -90,6 +94,7 @@ where e-BH keeps it, its e-values frozen there. With ``3 C`` statements and ``k`
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
@@ -104,6 +109,11 @@ CAP = 0.9
 #: weight (in trials) of the prior guesses of the running mean (the null value) and the running
 #: variance (a quarter of the squared half-range, the largest a variable in the range can have)
 PRIOR_WEIGHT = 0.05
+#: the horizon H (trials) the stakes are tuned to: bapp-decide's default last look
+#: (``decide.max_trials``). A constant, so that extending a run never changes a stake already
+#: made; measured, H from 400 to 800 decides about as much at 400 and at 800 trials, and both
+#: decide more than the growth-rate plug-in (aGRAPA) bapp used before (docs/verdicts.md)
+HORIZON = 400
 
 BETTER, WORSE, EQUIVALENT, UNDECIDED = "better", "worse", "equivalent within δ", "undecided"
 MORE, LESS = " by more than δ", " by less than δ"
@@ -185,19 +195,24 @@ def check_margins(margins: dict) -> dict:
 
 
 # ---------------------------------------------------------------------- the betting tests
-def log_wealth(x, m: float, bound: float, side: int, cap: float = CAP) -> np.ndarray:
+def log_wealth(x, m: float, bound: float, side: int, cap: float = CAP, level: float = ALPHA / 2) -> np.ndarray:
     """Log-wealth paths of the betting test against ``mu <= m`` (``side`` = +1) or ``mu >= m``
     (``side`` = -1) on differences ``x`` in ``[-bound, bound]`` (last axis: trials in order;
     leading axes: independent series, computed at once).
 
-    The stake before trial i uses trials before i only (predictable): aGRAPA,
-    ``lam_i = g / (v + g^2)`` with ``g`` the running mean minus ``m`` on the betting side and
-    ``v`` the running variance, both shrunk towards a prior of weight :data:`PRIOR_WEIGHT`,
-    clipped to ``[0, cap / (m + bound)]`` (side +1) or ``[0, cap / (bound - m)]`` (side -1).
-    Values outside the bound are refused."""
+    The stake before trial i uses trials before i only (predictable): on the unit scale,
+    ``lam_i = sqrt(2 log(1 / level) / (v_i H))`` with ``v_i`` the running variance of the
+    trials before i about their running mean, both shrunk towards a prior of weight
+    :data:`PRIOR_WEIGHT`, ``H`` = :data:`HORIZON`, clipped to ``cap / m`` on that scale
+    (``cap / (m + bound)`` on the differences' own scale, side +1; ``cap / (bound - m)``, side
+    -1). ``level`` is the level the test is read at; it tunes the stakes only, and the wealth
+    is a test supermartingale under the null at every level. Values outside the bound are
+    refused."""
     x = np.asarray(x, dtype=float)
     if not (bound > 0 and math.isfinite(bound)):
         raise ValueError(f"bound={bound!r}: must be a finite number > 0")
+    if not (0 < level < 1):
+        raise ValueError(f"level={level!r}: must be in (0, 1)")
     if x.size and (np.nanmax(np.abs(x)) > bound * (1 + 1e-12)):
         raise ValueError(f"paired differences outside [-{bound:g}, {bound:g}] (largest {np.nanmax(np.abs(x)):g}): "
                          "the bound must hold for every difference")
@@ -216,8 +231,7 @@ def log_wealth(x, m: float, bound: float, side: int, cap: float = CAP) -> np.nda
     # the variance of trial i's deviation from the mean predicted before it
     dev = (y - mu) ** 2
     var = (w * 0.25 + np.concatenate([zero, np.cumsum(dev, -1)[..., :-1]], -1)) / (w + k)
-    g = mu - mm
-    lam = np.clip(g / (var + g * g), 0.0, cap / mm)
+    lam = np.minimum(np.sqrt(2.0 * math.log(1.0 / level) / (var * HORIZON)), cap / mm)  # var > 0: its prior
     return np.cumsum(np.log1p(lam * (y - mm)), -1)
 
 
@@ -229,11 +243,20 @@ def _pmax(lw: np.ndarray) -> np.ndarray:
 #: the six statements: name -> (null value as a multiple of delta: 0, +1, -1; side)
 TESTS = {"better": (0, +1), "worse": (0, -1), "more": (+1, +1), "more_worse": (-1, -1),
          "below": (+1, -1), "above": (-1, +1)}
+#: the level of each statement as a share of alpha (see read_outcome): the signs at alpha / 2,
+#: the two sides of "within delta" at alpha each
+SHARE = {"better": 0.5, "worse": 0.5, "more": 0.5, "more_worse": 0.5, "below": 1.0, "above": 1.0}
 
 
-def p_paths(x, margin: float, bound: float, cap: float = CAP) -> dict:
+def statement_wealth(x, margin: float, bound: float, alpha: float = ALPHA, cap: float = CAP) -> dict:
+    """{statement: log-wealth path} of the six tests (:data:`TESTS`) on ``x``, each with its
+    stakes tuned to its level (:data:`SHARE` of ``alpha``)."""
+    return {k: log_wealth(x, s * margin, bound, side, cap, SHARE[k] * alpha) for k, (s, side) in TESTS.items()}
+
+
+def p_paths(x, margin: float, bound: float, cap: float = CAP, alpha: float = ALPHA) -> dict:
     """{statement: anytime p-value path} of the six tests (:data:`TESTS`) on ``x``."""
-    return {k: _pmax(log_wealth(x, s * margin, bound, side, cap)) for k, (s, side) in TESTS.items()}
+    return {k: _pmax(lw) for k, lw in statement_wealth(x, margin, bound, alpha, cap).items()}
 
 
 def read_outcome(p: dict, alpha: float = ALPHA):
@@ -317,7 +340,7 @@ def confidence_sequence(x, bound: float, alpha: float = ALPHA, cap: float = CAP,
     thr = math.log(2 / alpha)
 
     def rejected(m, side):
-        return float(np.max(log_wealth(x, m, bound, side, cap))) >= thr
+        return float(np.max(log_wealth(x, m, bound, side, cap, alpha / 2))) >= thr
 
     centre = float(np.clip(x.mean(), -bound, bound))
     ends = []
@@ -336,19 +359,39 @@ def confidence_sequence(x, bound: float, alpha: float = ALPHA, cap: float = CAP,
     return (ends[0], ends[1])
 
 
+def check_margin(margin) -> float:
+    """``margin`` as a float, finite and > 0; ValueError naming it otherwise."""
+    if isinstance(margin, bool) or not isinstance(margin, numbers.Real) or not (0 < margin < math.inf):
+        raise ValueError(f"margin={margin!r}: must be a finite number > 0")
+    return float(margin)
+
+
+def check_alpha(alpha) -> float:
+    """``alpha`` as a float in (0, 1); ValueError naming it otherwise."""
+    if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real) or not (0 < alpha < 1):
+        raise ValueError(f"alpha={alpha!r}: must be a number in (0, 1)")
+    return float(alpha)
+
+
+def _look(k) -> int:
+    if isinstance(k, bool) or not isinstance(k, numbers.Integral):
+        raise ValueError(f"looks: {k!r} is not an integer; looks are increasing trial counts >= 1")
+    return int(k)
+
+
 def compare(diff, margin: float, key: str = "", metric: str = "", alpha: float = ALPHA, *,
             bound: float, with_cs: bool = True) -> Comparison:
     """The comparison of the paired differences ``diff`` (trial order; positive = in A's
     favour; NaN pairs dropped) with practical margin ``margin`` > 0 and bound ``bound``
     (every difference in ``[-bound, bound]``)."""
+    check_alpha(alpha)
+    check_margin(margin)
     d = np.asarray(diff, dtype=float)
     d = d[np.isfinite(d)]
     n = int(d.size)
-    if not (margin > 0 and math.isfinite(margin)):
-        raise ValueError(f"margin={margin!r}: must be a finite number > 0")
     if n == 0:
         return Comparison(key, metric, 0, math.nan, math.nan, margin, 1.0, 1.0, 1.0, alpha, bound)
-    lw = {k: log_wealth(d, s * margin, bound, side) for k, (s, side) in TESTS.items()}
+    lw = statement_wealth(d, margin, bound, alpha)
     p = {k: float(_pmax(v)[-1]) for k, v in lw.items()}
     e = tuple(float(np.exp(lw[k][-1])) for k in ("better", "worse", "below", "above"))
     sd = float(d.std(ddof=1)) if n > 1 else math.nan
@@ -440,16 +483,20 @@ def replay(diffs, *, margin: float, looks: Optional[Sequence[int]] = None, alpha
     >>> replay(d, margin=0.01, bound=1.0)[-1][1].startswith("better")
     True
     """
+    check_alpha(alpha)
+    check_margin(margin)
     d = np.asarray(diffs, dtype=float)
     d = d[np.isfinite(d)]
     if looks is None:
         looks = default_looks(d.size)
-    looks = [int(k) for k in looks if 1 <= int(k) <= d.size]
+    else:
+        Schedule(tuple(_look(k) for k in looks))  # increasing positive integers, else ValueError
+    looks = [int(k) for k in looks if int(k) <= d.size]
     if not looks:
         return []
     if bound is None:
         bound = float(np.max(np.abs(d))) or 1.0
-    p = p_paths(d, margin, bound)
+    p = p_paths(d, margin, bound, alpha=alpha)
     idx = np.asarray(looks) - 1
     out = read_outcome({k: v[idx] for k, v in p.items()}, alpha)
     out = np.atleast_1d(out)

@@ -155,12 +155,15 @@ def test_groups_cover_exactly_the_active_configurations():
 
 
 def test_the_report_states_how_often_the_verdicts_are_wrong():
-    cal = {"format": decide.FORMAT, "reps": 2130, "passed": True, "rows": [
+    cal = {"format": decide.FORMAT, "engine": decide.engine_id(), "reps": 2130, "passed": True, "rows": [
         {"family": "discrete", "rule": "fixed 25", "error": "false worse", "count": 28, "reps": 2130,
          "rate": 28 / 2130, "low": 0.0088, "high": 0.0189, "nominal": 0.025, "passed": True}]}
     lines = "\n".join(decide.calibration_lines(cal))
     assert "| discrete | fixed 25 | false worse | 28 of 2130 | 1.31 % [0.88, 1.89] | 2.5 % | pass |" in lines
     assert "make calibrate" in "\n".join(decide.calibration_lines(None))
+    # a table measured on another version of the engine is not shown beside these verdicts
+    stale = "\n".join(decide.calibration_lines(dict(cal, engine="0" * 16)))
+    assert "another version of the verdict engine" in stale and "28 of 2130" not in stale
 
 
 @pytest.mark.slow
@@ -287,8 +290,8 @@ def test_the_report_of_a_sweep_with_the_learned_planner_says_so_in_its_title():
 
 def test_a_decided_atlas_cell_runs_on_until_e_bh_keeps_it_and_then_stops():
     """e-BH across 3 cells (9 statements) keeps 3 verdicts only at e >= 9 / (0.05 * 3) = 60. A cell
-    decided alone at e = 41 (11 trials) is not kept yet, so its configurations keep running; at
-    13 trials its wealth is 86, e-BH keeps all three, and they stop with that e-value frozen."""
+    decided alone at e = 52 (15 trials) is not kept yet, so its configurations keep running; at
+    16 trials its wealth is 76, e-BH keeps all three, and they stop with that e-value frozen."""
     from bapp import verdicts as v
 
     cells = [decide.ClaimCell("tid_fastest", {"prior": i}, None, lambda key, label, i=i: f"{label}{i}", ebh=True)
@@ -304,23 +307,23 @@ def test_a_decided_atlas_cell_runs_on_until_e_bh_keeps_it_and_then_stops():
             decide.update(cell, C)
         return decide.keep(cells)
 
-    assert look(11) == 0
+    assert look(15) == 0
     assert all(decide.decided(c) and not c.kept for c in cells)
-    assert cells[0].running_e[0] == pytest.approx(41.08, abs=0.01)
+    assert cells[0].running_e[0] == pytest.approx(52.16, abs=0.01)
     assert decide.needed(cells) == {f"{p}{i}" for i in range(3) for p in ("sig", "tid")}
     assert decide.across_cells(cells).decided == 0
-    assert look(13) == 3
+    assert look(16) == 3
     assert decide.needed(cells) == set() and decide.across_cells(cells).decided == 3
     frozen = cells[0].family_e
-    assert frozen[0] == pytest.approx(86.38, abs=0.01) and frozen[1:] == (cells[0].running_e[1:])
-    look(13, x=0.0)  # later rows of these configurations (run for another claim) move nothing
+    assert frozen[0] == pytest.approx(75.63, abs=0.01) and frozen[1:] == (cells[0].running_e[1:])
+    look(16, x=0.0)  # later rows of these configurations (run for another claim) move nothing
     assert cells[0].family_e == frozen and decide.across_cells(cells).decided == 3
 
 
 def test_a_claim_stuck_with_every_comparison_decided_runs_its_within_margin_comparisons_on():
     """TID better than two rivals and equivalent to the third: at 34 trials the tie is decided on
-    its own (p 0.043 <= 0.05) but the claim needs 3 x p <= 0.05. Only the tie's configurations run
-    on; at 50 trials (p 0.0094) the claim reads no difference in one of its advantages, and that
+    its own (p 0.046 <= 0.05) but the claim needs 3 x p <= 0.05. Only the tie's configurations run
+    on; at 50 trials (p 0.010) the claim reads no difference in one of its advantages, and that
     verdict stays although the later rows are not even decisive."""
     from bapp import verdicts as v
 

@@ -33,8 +33,11 @@ def test_the_engine_passes_the_families_the_mutations_fail():
 
 
 def test_alpha_doubled_fails():
-    res = cal.score([DISCRETE, MARGIN], REPS, rules=DECIDE, mutation="alpha x2")
-    assert (DISCRETE.name, "false worse") in _failed(res) and (MARGIN.name, "false within δ") in _failed(res)
+    # the skewed discrete null is where Ville's bound is tight enough for twice alpha to show
+    # (about 3.2 % false worse); at the margin the test is conservative (2.0-2.4 % false
+    # within delta of 5 %), so twice alpha stays under nominal there and is not asserted
+    res = cal.score([DISCRETE], REPS, rules=DECIDE, mutation="alpha x2")
+    assert not res["passed"] and (DISCRETE.name, "false worse") in _failed(res)
 
 
 def test_no_anytime_correction_fails():
@@ -68,7 +71,7 @@ def test_the_one_truth_table_resamples_a_pool_whose_mean_is_its_label():
 
 def test_no_bonferroni_over_the_advantages_fails_and_the_rule_passes():
     # every advantage at exactly δ: "no difference larger than δ in one of them" is false; read
-    # without the factor of 5 it is found about 10 % of the time (nominal 5 %)
+    # without the factor of 5 it is found more often than the 5 % nominal allows
     assert cal.score([AT_DELTA], REPS, rules=DECIDE)["passed"]
     res = cal.score([AT_DELTA], REPS, rules=DECIDE, mutation="no Bonferroni")
     assert (AT_DELTA.name, "false no difference") in _failed(res)

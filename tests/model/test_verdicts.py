@@ -13,8 +13,9 @@ import pytest
 from bapp import verdicts as v
 
 
-def _loop_wealth(x, m, bound, side, cap=v.CAP, w=v.PRIOR_WEIGHT):
-    """The aGRAPA betting wealth written as the paper states it, one trial at a time."""
+def _loop_wealth(x, m, bound, side, cap=v.CAP, w=v.PRIOR_WEIGHT, level=v.ALPHA / 2, horizon=v.HORIZON):
+    """The betting wealth with the predictable plug-in stake tuned to a horizon (Waudby-Smith
+    and Ramdas 2023), one trial at a time."""
     y = [(xi + bound) / (2 * bound) for xi in x]
     mm = (m + bound) / (2 * bound)
     if side < 0:
@@ -23,8 +24,7 @@ def _loop_wealth(x, m, bound, side, cap=v.CAP, w=v.PRIOR_WEIGHT):
     for i, yi in enumerate(y):
         mu = (w * mm + s) / (w + i)
         var = (w * 0.25 + sd) / (w + i)
-        g = mu - mm
-        lam = min(max(g / (var + g * g), 0.0), cap / mm)
+        lam = min(math.sqrt(2 * math.log(1 / level) / (var * horizon)), cap / mm)
         logk += math.log1p(lam * (yi - mm))
         out.append(logk)
         s += yi
@@ -36,9 +36,10 @@ def test_the_vectorised_wealth_is_the_loop():
     rng = np.random.default_rng(0)
     for bound, m, side in ((1.0, 0.0, 1), (1.0, 0.01, -1), (4.0, -1.0, 1), (100.0, 3.0, -1)):
         x = np.clip(rng.normal(m / 2, bound / 5, (3, 60)), -bound, bound)
-        got = v.log_wealth(x, m, bound, side)
-        for row, g in zip(x, got):
-            assert g == pytest.approx(_loop_wealth(row, m, bound, side), abs=1e-10)
+        for level in (v.ALPHA / 2, v.ALPHA):
+            got = v.log_wealth(x, m, bound, side, level=level)
+            for row, g in zip(x, got):
+                assert g == pytest.approx(_loop_wealth(row, m, bound, side, level=level), abs=1e-10)
 
 
 def test_stakes_are_predictable_and_keep_the_wealth_positive():
@@ -281,3 +282,28 @@ def test_the_no_difference_e_value_is_the_mean_of_each_requirements_smallest():
     reqs = [v.Requirement("a", (_comp("a1", 0.5, 30.0), _comp("a2", 0.5, 10.0)), mode="any"),
             v.Requirement("b", (_comp("b", 0.5, 50.0),))]
     assert v.decide(reqs).e_nodiff == pytest.approx((10.0 + 50.0) / 2)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"margin": 0}, r"margin=0: must be a finite number > 0"),
+    ({"margin": float("nan")}, r"margin=nan"),
+    ({"margin": "a"}, r"margin='a'"),
+    ({"margin": 0.1, "alpha": 0}, r"alpha=0: must be a number in \(0, 1\)"),
+    ({"margin": 0.1, "alpha": "x"}, r"alpha='x'"),
+    ({"margin": 0.1, "looks": (10, 5)}, r"looks=\(10, 5\): must be increasing positive integers"),
+    ({"margin": 0.1, "looks": (0, 5)}, r"looks=\(0, 5\)"),
+    ({"margin": 0.1, "looks": (2.5,)}, r"looks: 2.5 is not an integer"),
+])
+def test_replay_refuses_bad_arguments_with_the_name_and_value(kw, match):
+    # a margin of 0 used to read "undecided" for ever, and looks out of order were read as given
+    with pytest.raises(ValueError, match=match):
+        v.replay(np.zeros(30), bound=1.0, **kw)
+
+
+def test_the_stakes_never_depend_on_the_run_length_so_an_extension_rereads_the_same_wealth():
+    # the horizon is a constant: the first 400 trials' wealth is the same whether the run stops
+    # there or is extended to 1,600, so a verdict read at 400 is read the same way afterwards
+    x = np.random.default_rng(3).normal(0.005, 0.07, 1600).clip(-1, 1)
+    short, long_ = v.log_wealth(x[:400], 0.0, 1.0, 1), v.log_wealth(x, 0.0, 1.0, 1)
+    assert np.array_equal(short, long_[:400])
+    assert v.replay(x[:800], margin=0.01, bound=1.0) == v.replay(x, margin=0.01, bound=1.0)[:6]
