@@ -143,6 +143,8 @@ def test_twenty_cell_component_equals_brute_force_bayes():
 
 
 # ---------------------------------------------------------------------------- gibbs
+# a chain may stop at max_samples short of R-hat's threshold; what is asserted is its error
+@pytest.mark.filterwarnings("ignore::bapp.joint.ConvergenceWarning")
 @pytest.mark.parametrize("seed", range(8))
 def test_gibbs_agrees_with_enumeration(seed):
     prior, lam, obs = random_case(100 + seed, n_obs=6)

@@ -57,7 +57,8 @@ def test_a_run_on_a_map_file_uses_that_map(tmp_path, monkeypatch, capsys):
     truth[5, :] = 1
     np.savetxt(tmp_path / "map.csv", truth, fmt="%d", delimiter=",")
     assert main(args) == 0
-    assert results.load(tmp_path / "r")["config_hash"].nunique() == 2
+    with pytest.warns(results.MixedConfigWarning, match="come from 2 configurations"):
+        assert results.load(tmp_path / "r")["config_hash"].nunique() == 2
     # a map of the wrong shape is refused before any trial, in one line
     capsys.readouterr()
     assert main([*args, "grid.rows=5"]) == 2

@@ -49,6 +49,7 @@ def _payload(cfg: MissionConfig, threads: int = 1) -> tuple:
 
 
 # ---------------------------------------------------------------------- in process, real kernels
+@pytest.mark.filterwarnings("ignore::bapp.joint.ConvergenceWarning")  # the joint trial's chains, cut short
 @pytest.mark.parametrize("model, threads", [("mean_field", 1), ("joint", 1), ("mean_field", 2)],
                          ids=["mean_field", "joint", "threads2"])
 def test_a_signal_inside_a_kernel_is_an_interrupt_not_a_failed_trial(model, threads):

@@ -73,7 +73,8 @@ def test_a_damaged_config_manifest_is_named_and_rebuilt(tmp_path):
         m = store.read_manifest(tmp_path, hashes[0])  # what the figures read
     assert m["mission"] == good["mission"] and m["config_hash"] == hashes[0]
     assert m["model_version"] == bapp.MODEL_VERSION
-    assert {h for h, _ in results.iter_configs(tmp_path)} == set(hashes)
+    with pytest.warns(ForeignFileWarning, match=f"{hashes[0]}/manifest.json: damaged"):
+        assert {h for h, _ in results.iter_configs(tmp_path)} == set(hashes)  # still damaged on disk
     with pytest.warns(ForeignFileWarning, match=f"{hashes[0]}/manifest.json: damaged"):
         _run(tmp_path, 0.9, trials=3)  # another config's run repairs it on disk
     with warnings.catch_warnings():
