@@ -16,7 +16,8 @@ configurations an undecided comparison needs, plus two kinds of decided ones: th
 undecided claim whose comparisons are all decided (its within-δ ones run on), and, on the atlas,
 those of a decided cell whose verdict the across-cell control (e-BH) does not keep yet. It stops
 when nothing needs more trials or at the last look, and writes ``REPORT.md`` and
-``verdicts.json`` to ``decide.out`` (default ``outputs/decide/<experiment>``). Run again, it finds every trial on disk and computes nothing.
+``verdicts.json`` to ``decide.out`` (default ``outputs/decide/<experiment>``). Run again, it
+finds every trial on disk and computes nothing.
 
 A comparison that no paired trial measures at a look (a level no trial reached) runs no more
 trials; it stays undecided, marked not measurable.
@@ -436,10 +437,10 @@ def load_rows(results_dir, jobs, n_of: dict, experiment: str, cache: dict | None
 #: spending, whose files are not reused). A change of the engine's code within a format is caught
 #: by :func:`fingerprint` (finished reports) and :func:`engine_id` (the calibration shown)
 FORMAT = 2
-#: the modules whose code turns rows into verdicts (paths under the package): a finished report
-#: is reused only when none of them changed since it was written (see :func:`fingerprint`)
-#: the verdict engine's own modules (see :func:`engine_id`)
+#: the verdict engine's own modules (paths under the package; see :func:`engine_id`)
 ENGINE_CODE = ("verdicts/__init__.py", "verdicts/stats.py")
+#: the modules whose code turns rows into verdicts: a finished report is reused only when none
+#: of them changed since it was written (see :func:`fingerprint`)
 VERDICT_CODE = ENGINE_CODE + ("figures/decide.py", "figures/report.py", "figures/report_md.py",
                               "figures/stats.py", "figures/data.py", "figures/atlas.py")
 
