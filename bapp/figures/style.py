@@ -85,8 +85,14 @@ def band(ax, x, matrix, *, color, label, alpha=0.2, **kw):
 
 
 def new_figure(nrows: int, ncols: int, size: tuple[float, float], **kw):
+    """A figure and its ``nrows x ncols`` axes, outside pyplot's list of open figures: a figure
+    whose drawing stops on an error (a missing cell, say) is freed with its last reference
+    instead of staying open in the process."""
+    from matplotlib.figure import Figure
+
     with plt.rc_context(RC):
-        fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False, **kw)
+        fig = Figure(figsize=size)
+        axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
 
