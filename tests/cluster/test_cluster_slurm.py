@@ -102,20 +102,22 @@ def test_cancelled_jobs_end_the_sweep_in_one_line_each_and_the_rerun_computes_on
 
 
 def test_a_job_stopped_at_its_time_limit_is_named_with_the_resume_command(cluster, tmp_path):
-    """100 trials of 1 s cannot finish in the 1-minute limit. SLURM's warning signal comes when
-    30 s are left (hydra.launcher.signal_delay_s=30; submitit's default of 120 s would send it at
-    once, before any trial is done, since slurmctld checks limits only every so often)."""
-    args = [*FAKE, "planner=random", "trials=100"]
-    limit = ["hydra.launcher.timeout_min=1", "hydra.launcher.signal_delay_s=30"]
+    """200 trials of 1 s cannot finish in a 3-minute limit. slurmctld sends the warning signal at
+    its first periodic check (every 30 s) once the time left is at most signal_delay_s plus that
+    30 s period (sbatch's manual: the signal may come up to 60 s early), so with 60 s asked for it
+    comes 90 to 120 s into the job: many trials are done, and many are not. (A 1-minute limit
+    with 30 s asked for let the signal come at the job's first check, before any trial ended.)"""
+    args = [*FAKE, "planner=random", "trials=200"]
+    limit = ["hydra.launcher.timeout_min=3", "hydra.launcher.signal_delay_s=60"]
     p = run(BAPP_RUN, ["-m", *args, *SLURM, *limit, "results_dir=res"], cwd=tmp_path,
-            cluster=cluster, timeout=240, BAPP_FAKE_SLEEP="1", BAPP_FAKE_COUNT=str(tmp_path / "count"))
+            cluster=cluster, timeout=360, BAPP_FAKE_SLEEP="1", BAPP_FAKE_COUNT=str(tmp_path / "count"))
     assert p.returncode == 1, p.stderr
     lines = slurm_lines(p.stderr)
     assert len(lines) == 1, p.stderr
     assert "stopped at its time limit" in lines[0] and "resume with: cd " in lines[0]
     assert "or raise hydra.launcher.timeout_min" in lines[0]
     done = trials_of(tmp_path / "res", "random")
-    assert 0 < len(done) < 100
+    assert 30 < len(done) < 170
     # SLURM's warning signal stopped the trials cleanly: no trial was counted as failed
     logs = "".join(f.read_text() for f in (tmp_path / "outputs").rglob(".submitit/*/*_log.err"))
     assert "SLURM signalled this job" in logs and "failed:" not in logs
@@ -123,7 +125,7 @@ def test_a_job_stopped_at_its_time_limit_is_named_with_the_resume_command(cluste
     q = run(BAPP_RUN, ["-m", *args, *SLURM, "hydra.launcher.timeout_min=5", "results_dir=res"], cwd=tmp_path,
             cluster=cluster, BAPP_FAKE_SLEEP="0.2", BAPP_FAKE_COUNT=str(again))
     assert q.returncode == 0, q.stderr
-    assert sorted(int(t) for _, t in counted(again)) == [t for t in range(100) if t not in done]
+    assert sorted(int(t) for _, t in counted(again)) == [t for t in range(200) if t not in done]
     same_rows(local(args, tmp_path), tmp_path / "res")
 
 
