@@ -35,7 +35,8 @@ def test_a_three_candidate_study_minimises_the_stored_objective(tmp_path):
     # three candidates, three configs stored, each with its two trials on the tuning seed
     index = store.read_manifest(res)
     assert len(index) == 3
-    df = results.load(res)
+    with pytest.warns(results.MixedConfigWarning, match="come from 3 configurations"):  # one per candidate
+        df = results.load(res)
     assert set(df["seed"]) == {1000} and df.groupby("config_hash")["trial"].nunique().tolist() == [2, 2, 2]
     # the study's best value is the smallest of the three stored objectives
     values = [results.tune_objective(g, "weighted", 1.0) for _, g in df.groupby("config_hash")]
