@@ -20,13 +20,14 @@ nonnegative supermartingale, so by Ville's inequality ``P(sup_n K_n >= 1/a) <= a
 probability that the wealth *ever* reaches ``1/a`` is at most ``a``, whatever the distribution
 of the differences in ``[-R, R]`` (skewed, tied, discrete, constant), at any trial count and
 however many looks. The stakes are their *predictable plug-in*, tuned to a horizon of
-:data:`HORIZON` trials: ``lam_i = sqrt(2 log(1 / level) / (v_i H))`` on a running, shrunk
-estimate ``v_i`` of the variance, within the cap ``c / (m + R)``. That is the stake whose
-wealth grows fastest at trial ``H`` for an effect just large enough to be found there, so the
-test adapts to the spread of the data rather than to the width of their range. ``H`` is a
-constant, not the run's last look: the stakes never depend on ``decide.max_trials``, so a run
-extended later is read by the same test (any predictable stakes keep Ville's bound; the choice
-only moves power). The anytime-valid p-value of the statement is ``1 / max_{n' <= n} K_n'``.
+``H_i = max(HORIZON, i)`` trials (:data:`HORIZON` = 400): ``lam_i = sqrt(2 log(1 / level) /
+(v_i H_i))`` on a running, shrunk estimate ``v_i`` of the variance, within the cap
+``c / (m + R)``. That is the stake whose wealth grows fastest at trial ``H`` for an effect just
+large enough to be found there, so the test adapts to the spread of the data rather than to the
+width of their range; past trial 400 the stakes shrink as the trials grow, so that a smaller
+effect, found only on a longer run, still makes the wealth grow. ``H_i`` depends on the trial's
+index only, never on the run's last look (``decide.max_trials``), so a run extended later is
+read by the same test (any predictable stakes keep Ville's bound; the choice only moves power). The anytime-valid p-value of the statement is ``1 / max_{n' <= n} K_n'``.
 
 The statements and their levels (``alpha`` = 0.05):
 
@@ -109,10 +110,12 @@ CAP = 0.9
 #: weight (in trials) of the prior guesses of the running mean (the null value) and the running
 #: variance (a quarter of the squared half-range, the largest a variable in the range can have)
 PRIOR_WEIGHT = 0.05
-#: the horizon H (trials) the stakes are tuned to: bapp-decide's default last look
-#: (``decide.max_trials``). A constant, so that extending a run never changes a stake already
-#: made; measured, H from 400 to 800 decides about as much at 400 and at 800 trials, and both
-#: decide more than the growth-rate plug-in (aGRAPA) bapp used before (docs/verdicts.md)
+#: the shortest horizon H (trials) the stakes are tuned to: bapp-decide's default last look
+#: (``decide.max_trials``). The stake before trial i is tuned to ``max(HORIZON, i)``: the same
+#: up to trial 400, then the stake for an effect just large enough to be found at the trials
+#: seen so far, so that a lead far below its noise still makes the wealth grow on a long run
+#: (a stake tuned to 400 over-bets it and the wealth stalls). It depends on i only, never on
+#: ``decide.max_trials``, so extending a run never changes a stake already made (docs/verdicts.md)
 HORIZON = 400
 
 BETTER, WORSE, EQUIVALENT, UNDECIDED = "better", "worse", "equivalent within δ", "undecided"
@@ -203,7 +206,7 @@ def log_wealth(x, m: float, bound: float, side: int, cap: float = CAP, level: fl
     The stake before trial i uses trials before i only (predictable): on the unit scale,
     ``lam_i = sqrt(2 log(1 / level) / (v_i H))`` with ``v_i`` the running variance of the
     trials before i about their running mean, both shrunk towards a prior of weight
-    :data:`PRIOR_WEIGHT`, ``H`` = :data:`HORIZON`, clipped to ``cap / m`` on that scale
+    :data:`PRIOR_WEIGHT`, ``H = max(HORIZON, i)`` (:data:`HORIZON`), clipped to ``cap / m`` on that scale
     (``cap / (m + bound)`` on the differences' own scale, side +1; ``cap / (bound - m)``, side
     -1). ``level`` is the level the test is read at; it tunes the stakes only, and the wealth
     is a test supermartingale under the null at every level. Values outside the bound are
@@ -231,7 +234,8 @@ def log_wealth(x, m: float, bound: float, side: int, cap: float = CAP, level: fl
     # the variance of trial i's deviation from the mean predicted before it
     dev = (y - mu) ** 2
     var = (w * 0.25 + np.concatenate([zero, np.cumsum(dev, -1)[..., :-1]], -1)) / (w + k)
-    lam = np.minimum(np.sqrt(2.0 * math.log(1.0 / level) / (var * HORIZON)), cap / mm)  # var > 0: its prior
+    horizon = np.maximum(float(HORIZON), k + 1.0)  # trial i = k + 1
+    lam = np.minimum(np.sqrt(2.0 * math.log(1.0 / level) / (var * horizon)), cap / mm)  # var > 0: its prior
     return np.cumsum(np.log1p(lam * (y - mm)), -1)
 
 
