@@ -87,7 +87,7 @@ test-rl: $(VENV)/.installed-rl
 bench: $(STAMP)
 	$(PY) -m benchmarks.run
 
-# Decided verdicts (issue 19): bapp-decide runs each preset's trials in looks until every claim's
+# Decided verdicts: bapp-decide runs each preset's trials in looks until every claim's
 # comparisons are decided (at most decide.max_trials = 400 per configuration), resumable; a separate,
 # labelled report per preset in outputs/decide/<preset>/ (REPORT.md, verdicts.json). The paper
 # presets and `make figures` keep their 25 trials. DECIDE_ARGS passes overrides, e.g. workers=2.
@@ -111,7 +111,7 @@ figures: $(STAMP)
 figures-quick: $(STAMP)
 	$(VENV)/bin/bapp-figures --quick --out outputs/figures-quick --results outputs/figures-quick/results
 
-# The claims atlas (issue 13; not part of `make figures`): runs the missing trials of the presets
+# The claims atlas (not part of `make figures`): runs the missing trials of the presets
 # atlas, atlas_fig5a and atlas_fig5b (resumable), then draws outputs/atlas/atlas.png/.pdf and the
 # "Where the claims hold" section in outputs/atlas/REPORT.md (and, from then on, in the REPORT.md of
 # make figures, which includes an on-demand figure once its trials are on disk). At full length
@@ -120,7 +120,7 @@ figures-quick: $(STAMP)
 atlas: $(STAMP)
 	$(VENV)/bin/bapp-figures --only atlas --out outputs/atlas --results outputs/results $(ATLAS_ARGS)
 
-# The tuning studies (issue 13; optional extra bapp[tune]): one Optuna study per planner (SIG, TID) and
+# The tuning studies (optional extra bapp[tune]): one Optuna study per planner (SIG, TID) and
 # lambda (0.7, 0.9) on the tuning seed of the presets tune_sig / tune_tid, then conf/tuned/*.yaml from
 # their best constants. `make figures` scores those on the held-out fig3 trials (preset fig3_tuned).
 # About 11 min on 2 cores. The studies' folders are outputs/tune/<planner>-<lambda>.

@@ -202,7 +202,7 @@ def bench_first_call(labels=("cold", "warm")):
 def fig3_tid_trial(trials=3, rounds=100) -> dict:
     """Seconds of one fig3 TID trial in this process (10x10, T = 15, one explorer, beam 64,
     7 alphas, 100 deployments), wall and CPU, median of ``trials`` trials after a warm-up
-    trial, at both fig3 lethalities (issue 22's target: <= 0.3 s)."""
+    trial, at both fig3 lethalities (target: <= 0.3 s)."""
     from bapp.model.mission import simulate
 
     out = {}
@@ -318,7 +318,7 @@ def _extension_kernels():
 
 
 def bench_extensions(n=200_000, repeat=5, n_parents=20_000) -> dict:
-    """Candidate extensions scored per second on one core (issue 22), in this run:
+    """Candidate extensions scored per second on one core, in this run:
 
     * whole T = 15 paths through score_flat (what the issue's "now" counts);
     * the reference beam's per-candidate work: a parent's path plus one cell, closed form over it;
@@ -454,7 +454,7 @@ def fig3_both(trials=3, rounds=100, pairs=2) -> dict:
 
 
 def bench_targets(tiny=False) -> dict:
-    """The lines of issue 22's targets table that belong to the beam and the planners, in one run,
+    """The lines of the speed-targets table that belong to the beam and the planners, in one run,
     each beside the reference full-path kernel (search.INCREMENTAL off) of the same run."""
     plans = plans_both(repeat=2 if tiny else 40, pairs=1 if tiny else 3)
     return {"extensions": bench_extensions(n=2000 if tiny else 200_000, repeat=1 if tiny else 7,
@@ -815,7 +815,7 @@ def main(argv=None) -> int:
 
         rows += env_rows(results["env"])
     print_rows(rows)
-    print("\nspeed targets (issue 22), measured in this run:")
+    print("\nspeed targets, measured in this run:")
     print_rows(target_rows(results["targets"]) + [mission_ratio_row(results["mission_ratio"])]
                + threads_rows(results["scaling"]))
     out.mkdir(parents=True, exist_ok=True)

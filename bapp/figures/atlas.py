@@ -1,5 +1,5 @@
 """The claims atlas: where each of the paper's claims holds (presets ``atlas``, ``atlas_fig5a``,
-``atlas_fig5b``; issue 13).
+``atlas_fig5b``).
 
 The atlas repeats the Fig. 3 comparison over the readings the paper leaves open (failure model,
 explorer gamma, hazard density, prior, at both lambda) and the Fig. 5 team experiments over

@@ -131,7 +131,7 @@ MODEL_CHANGES = {
        "chains, diagnosed by split R-hat (columns `joint_rhat`, `joint_converged`): the rows of "
        "`belief.model=joint` and the `*_joint` columns change (docs/model.md).",
 }
-#: what model version 1 measured of the two readings the fixes replaced (issue 13)
+#: what model version 1 measured of the two readings the fixes replaced
 PREVIOUS_READINGS = {"short_walks": 0.05, "base_on_edge_n15": 0.22}
 
 

@@ -1,4 +1,4 @@
-"""What the mean-field belief loses (issue 12, docs/model.md §11-12, preset ``meanfield``).
+"""What the mean-field belief loses (docs/model.md §11-12, preset ``meanfield``).
 
 Std-ITP and BAPP-TID fly the Fig. 3 setting twice: planning on the mean-field belief of
 docs/model.md §2 (``belief.model=mean_field``) and on the marginals of the exact joint posterior

@@ -1,4 +1,4 @@
-"""Tuned constants, judged on held-out trials (preset ``fig3_tuned``; issue 13).
+"""Tuned constants, judged on held-out trials (preset ``fig3_tuned``).
 
 The Optuna studies ``tune_sig`` and ``tune_tid`` search SIG's alpha bounds and TID's trigger
 constants in the Fig. 3 setting, on the tuning seed of their presets. The best constants of

@@ -78,7 +78,7 @@ def test_every_bench_path_runs_tiny(tmp_path):
     assert "mission through bapp-run" in out.stdout
     assert all(math.isfinite(x) for x in _numbers(res))
     # the table names the targets
-    assert "speed targets (issue 22)" in out.stdout and "TID plan, 10x10, beam 64, 7 alphas" in out.stdout
+    assert "speed targets, measured in this run" in out.stdout and "TID plan, 10x10, beam 64, 7 alphas" in out.stdout
     assert "inside the TID plan's beam" in out.stdout
     assert not (tmp_path / "outputs").exists()  # a tiny run writes only where it was told
 
