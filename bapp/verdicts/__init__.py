@@ -27,7 +27,8 @@ large enough to be found there, so the test adapts to the spread of the data rat
 width of their range; past trial 400 the stakes shrink as the trials grow, so that a smaller
 effect, found only on a longer run, still makes the wealth grow. ``H_i`` depends on the trial's
 index only, never on the run's last look (``decide.max_trials``), so a run extended later is
-read by the same test (any predictable stakes keep Ville's bound; the choice only moves power). The anytime-valid p-value of the statement is ``1 / max_{n' <= n} K_n'``.
+read by the same test (any predictable stakes keep Ville's bound; the choice only moves power).
+The anytime-valid p-value of the statement is ``1 / max_{n' <= n} K_n'``.
 
 The statements and their levels (``alpha`` = 0.05):
 
@@ -206,8 +207,8 @@ def log_wealth(x, m: float, bound: float, side: int, cap: float = CAP, level: fl
     The stake before trial i uses trials before i only (predictable): on the unit scale,
     ``lam_i = sqrt(2 log(1 / level) / (v_i H))`` with ``v_i`` the running variance of the
     trials before i about their running mean, both shrunk towards a prior of weight
-    :data:`PRIOR_WEIGHT`, ``H = max(HORIZON, i)`` (:data:`HORIZON`), clipped to ``cap / m`` on that scale
-    (``cap / (m + bound)`` on the differences' own scale, side +1; ``cap / (bound - m)``, side
+    :data:`PRIOR_WEIGHT`, ``H = max(HORIZON, i)`` (:data:`HORIZON`), clipped to ``cap / m`` on
+    that scale (``cap / (m + bound)`` on the differences' own scale, side +1; ``cap / (bound - m)``, side
     -1). ``level`` is the level the test is read at; it tunes the stakes only, and the wealth
     is a test supermartingale under the null at every level. Values outside the bound are
     refused."""

@@ -13,9 +13,11 @@ import pytest
 from bapp import verdicts as v
 
 
-def _loop_wealth(x, m, bound, side, cap=v.CAP, w=v.PRIOR_WEIGHT, level=v.ALPHA / 2, horizon=v.HORIZON):
+def _loop_wealth(x, m, bound, side, cap=v.CAP, w=v.PRIOR_WEIGHT, level=v.ALPHA / 2, horizon=v.HORIZON,
+                 follow=True):
     """The betting wealth with the predictable plug-in stake tuned to a horizon (Waudby-Smith
-    and Ramdas 2023) of max(horizon, i) before trial i (counted from 1), one trial at a time."""
+    and Ramdas 2023) of max(horizon, i) before trial i (counted from 1), or of ``horizon`` at
+    every trial when not ``follow``, one trial at a time."""
     y = [(xi + bound) / (2 * bound) for xi in x]
     mm = (m + bound) / (2 * bound)
     if side < 0:
@@ -24,7 +26,7 @@ def _loop_wealth(x, m, bound, side, cap=v.CAP, w=v.PRIOR_WEIGHT, level=v.ALPHA /
     for i, yi in enumerate(y):
         mu = (w * mm + s) / (w + i)
         var = (w * 0.25 + sd) / (w + i)
-        lam = min(math.sqrt(2 * math.log(1 / level) / (var * max(horizon, i + 1))), cap / mm)
+        lam = min(math.sqrt(2 * math.log(1 / level) / (var * (max(horizon, i + 1) if follow else horizon))), cap / mm)
         logk += math.log1p(lam * (yi - mm))
         out.append(logk)
         s += yi
@@ -49,11 +51,7 @@ def test_past_the_horizon_the_stakes_follow_the_trials_seen():
     x = np.clip(rng.normal(0.01, 0.15, 1200), -1.0, 1.0)
     got = v.log_wealth(x, 0.0, 1.0, 1)
     assert got == pytest.approx(_loop_wealth(x, 0.0, 1.0, 1), abs=1e-9)
-    y = (x + 1) / 2
-    k = np.arange(len(x))
-    mu = (v.PRIOR_WEIGHT * 0.5 + np.r_[0, np.cumsum(y)[:-1]]) / (v.PRIOR_WEIGHT + k)
-    var = (v.PRIOR_WEIGHT * 0.25 + np.r_[0, np.cumsum((y - mu) ** 2)[:-1]]) / (v.PRIOR_WEIGHT + k)
-    fixed = np.cumsum(np.log1p(np.minimum(np.sqrt(2 * math.log(40) / (var * v.HORIZON)), v.CAP / 0.5) * (y - 0.5)))
+    fixed = _loop_wealth(x, 0.0, 1.0, 1, follow=False)
     assert got[:v.HORIZON] == pytest.approx(fixed[:v.HORIZON], abs=1e-12)
     assert abs(got[-1] - fixed[-1]) > 1e-3
 
