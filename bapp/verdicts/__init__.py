@@ -83,14 +83,18 @@ requirements of each one's smallest equivalence e-value (each the smaller of the
 :func:`ebh_verdicts` runs e-BH (Wang and Ramdas 2022) over all three statements of every cell
 as one family, each statement's e-value counted only when it is its cell's verdict
 (:func:`verdict_e`): the expected share of wrong verdicts among those kept is at most ``q``,
-whatever the dependence between cells (shared seeds, shared comparisons).
+whatever the dependence between cells (shared seeds, shared comparisons). e-BH's threshold
+counts the statements that can be false at once, not all of them: for a claim whose
+requirements each have one comparison or mode ``any`` (every claim bapp states), one of its three
+statements is true whatever the truth (:func:`true_nulls`), so ``C`` cells add at most ``2 C``
+false statements to the ``3 C``.
 
 A test's wealth is an e-value at *any* stopping time of the trials, not only where its own
 comparison was decided. ``bapp-decide`` uses that on the atlas: a cell decided alone but not yet
 kept by e-BH runs on (its wealth keeps growing when its verdict is right) and stops at the look
-where e-BH keeps it, its e-values frozen there. With ``3 C`` statements and ``k`` kept, e-BH needs
-``e >= 3 C / (q k)``, at least 60 when every cell is decided; a cell stopped at its own level
-(wealth 40) could not reach that.
+where e-BH keeps it, its e-values frozen there. With ``C`` cells and ``k`` kept, e-BH needs
+``e >= 2 C / (q k)``: 40 when every cell is decided, a comparison's own level (1 / 0.025), and
+more when fewer are.
 """
 
 from __future__ import annotations
@@ -534,6 +538,9 @@ class Decision:
     e_holds: float = 1.0  # e-values of the three statements (for e-BH across cells)
     e_fails: float = 1.0
     e_nodiff: float = 1.0
+    #: the most of the three statements whose nulls can be true together, whatever the truth:
+    #: 2 when every requirement has one comparison or mode ``any`` (see :func:`true_nulls`), else 3
+    nulls: int = 3
 
     @property
     def undecided(self) -> list:
@@ -564,6 +571,24 @@ def _req_better(r: Requirement) -> float:
 def _req_e(r: Requirement) -> float:
     es = [c.e_better for c in r.comparisons]
     return float(np.mean(es)) if r.mode == "any" else float(min(es))
+
+
+def true_nulls(requirements: Sequence[Requirement]) -> int:
+    """The most of a claim's three statements (holds, does not hold, no difference larger than δ)
+    whose nulls can be true at once, over every possible truth: 2 when each requirement has one
+    comparison or mode ``any``, else 3.
+
+    The nulls, for true mean advantages ``mu_c`` and margins ``delta_c > 0``: *holds* is false,
+    i.e. some requirement is not met (mode ``all``: some ``mu_c <= 0``; ``any``: every
+    ``mu_c <= 0``); *does not hold* is false, i.e. every ``mu_c >= 0``; *no difference* is false,
+    i.e. every requirement has a comparison with ``|mu_c| >= delta_c``. If the first two are true,
+    the requirement that is not met has ``mu_c = 0`` on its one comparison (or on all of them, for
+    ``any``), so it is within δ on every comparison it is judged on and the third null is false.
+    A requirement of mode ``all`` with two comparisons breaks this: ``mu = (0, 2 delta)`` makes
+    all three nulls true."""
+    if not requirements:
+        return 3
+    return 2 if all(len(r.comparisons) == 1 or r.mode == "any" for r in requirements) else 3
 
 
 def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool = True,
@@ -616,7 +641,8 @@ def decide(requirements: Sequence[Requirement], alpha: float = ALPHA, holm: bool
         verdict = NO_DIFFERENCE + ("" if p_every <= alpha else SHORT)
     else:
         verdict = UNDECIDED_CLAIM
-    return Decision(verdict, p_holds, p_fails, p_nodiff, settled, alpha, e_holds, e_fails, e_nodiff)
+    return Decision(verdict, p_holds, p_fails, p_nodiff, settled, alpha, e_holds, e_fails, e_nodiff,
+                    true_nulls(requirements))
 
 
 def is_decided(verdict: str) -> bool:
@@ -640,25 +666,41 @@ class FdrResult:
     decided: int  # decided cells after the adjustment
     statements: int  # the family's size: three statements per cell
     q: float = FDR_Q
+    nulls: Optional[int] = None  # the most statements whose nulls can be true at once (None: all)
 
     @property
     def bound_text(self) -> str:
+        nulls = self.statements if self.nulls is None else self.nulls
+        safe = self.statements - nulls  # cells one of whose three statements is always true
+        which = "each cell's" if 3 * safe == self.statements else f"{safe} of the cells'"
+        most = "" if safe <= 0 else (
+            f"; whatever the truth, one of {which} three statements is true, so at most {nulls} of the "
+            f"{self.statements} can be false at once, and e-BH's threshold counts {nulls}")
         return (f"e-BH at q = {self.q:g} over one family of {self.statements} statements (holds, does not hold, "
-                f"no difference larger than δ, for each of {self.statements // 3} cells; a statement's e-value counts "
-                "only when it is its cell's verdict): the expected share of "
+                f"no difference larger than δ, for each of {self.statements // 3} cells; a statement's "
+                f"e-value counts only when it is its cell's verdict{most}): the expected share of "
                 f"wrong verdicts among the {self.decided} kept is at most {self.q:g}, whatever the dependence "
                 "between cells")
 
 
-def ebh(e: Sequence[float], q: float = FDR_Q) -> np.ndarray:
+def ebh(e: Sequence[float], q: float = FDR_Q, nulls: Optional[float] = None) -> np.ndarray:
     """e-BH (Wang and Ramdas 2022): reject the k hypotheses with the largest e-values, k the
-    largest with ``e_(k) >= m / (q k)``. FDR <= q under any dependence between the e-values."""
+    largest with ``e_(k) >= m0 / (q k)``, where ``m0`` (``nulls``, default the number ``m`` of
+    hypotheses) is an upper bound on how many of them can have a true null at once. FDR <= q
+    under any dependence between the e-values.
+
+    Why ``m0`` may replace ``m``: with R = k rejections, a rejected true null j has
+    ``e_j >= m0 / (q R)``, so ``1{j rejected} / R <= q e_j / m0``; summing over the true nulls and
+    taking expectations (``E[e_j] <= 1``), FDR <= q (number of true nulls) / m0 <= q."""
     e = np.asarray(e, dtype=float)
     m = e.size
     if m == 0:
         return np.zeros(0, bool)
+    m0 = float(m) if nulls is None else float(nulls)
+    if not (0 < m0 <= m):
+        raise ValueError(f"nulls={nulls!r}: must be in (0, {m}], the number of hypotheses")
     order = np.argsort(-e, kind="stable")
-    ok = e[order] >= m / (q * np.arange(1, m + 1))
+    ok = e[order] >= m0 / (q * np.arange(1, m + 1))
     k = int(np.max(np.nonzero(ok)[0]) + 1) if ok.any() else 0
     out = np.zeros(m, bool)
     out[order[:k]] = True
@@ -684,17 +726,20 @@ def ebh_verdicts(decisions: Sequence[Decision], q: float = FDR_Q,
                  e: Optional[Sequence[Sequence[float]]] = None) -> FdrResult:
     """e-BH across cells: every cell contributes three statements to one family, with the
     e-values of :func:`verdict_e` (``e[i]``: cell i's three e-values, if not its decision's own);
-    a decided cell keeps its verdict if e-BH keeps the statement of that verdict."""
+    a decided cell keeps its verdict if e-BH keeps the statement of that verdict. The threshold
+    counts each cell's :attr:`Decision.nulls` (2 for bapp's claims, see :func:`true_nulls`), the
+    most of its statements that can be wrong at once, not all three."""
     if not decisions:
         return FdrResult([], 0, 0, q)
     vals = np.array([verdict_e(d, None if e is None else e[i]) for i, d in enumerate(decisions)]).ravel()
-    kept = ebh(vals, q).reshape(-1, 3)
+    nulls = int(sum(min(3, max(2, int(d.nulls))) for d in decisions))
+    kept = ebh(vals, q, nulls).reshape(-1, 3)
     out = []
     for d, row in zip(decisions, kept):
         keep = bool(row.any()) or verdict_word(d.verdict) == MISSING
         out.append(d.verdict if keep else UNDECIDED_CLAIM)
     decided = sum(map(is_decided, out))
-    return FdrResult(out, decided, 3 * len(decisions), q)
+    return FdrResult(out, decided, 3 * len(decisions), q, nulls)
 
 
 # ---------------------------------------------------------------------- calibration helpers

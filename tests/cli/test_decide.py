@@ -289,17 +289,19 @@ def test_the_report_of_a_sweep_with_the_learned_planner_says_so_in_its_title():
 
 
 def test_a_decided_atlas_cell_runs_on_until_e_bh_keeps_it_and_then_stops():
-    """e-BH across 3 cells (9 statements) keeps 3 verdicts only at e >= 9 / (0.05 * 3) = 60. A cell
-    decided alone at e = 52 (15 trials) is not kept yet, so its configurations keep running; at
-    16 trials its wealth is 76, e-BH keeps all three, and they stop with that e-value frozen."""
+    """e-BH across 4 cells (12 statements, at most 8 of them false) keeps 3 verdicts only at
+    e >= 8 / (0.05 * 3) = 53.3. Three cells decided alone at e = 52 (15 trials) are not kept yet
+    (the fourth, on noise, is undecided), so their configurations keep running; at 16 trials their
+    wealth is 76, e-BH keeps all three, and they stop with that e-value frozen."""
     from bapp import verdicts as v
 
     cells = [decide.ClaimCell("tid_fastest", {"prior": i}, None, lambda key, label, i=i: f"{label}{i}", ebh=True)
-             for i in range(3)]
+             for i in range(4)]
 
     def look(n, x=0.5):
-        for cell in cells:
-            c = v.compare([x] * n, 0.1, key="λ=0.9:auc_entropy:sig-tid", bound=1.0)
+        for i, cell in enumerate(cells):
+            d = [x] * n if i < 3 else [0.5, -0.5] * (n // 2) + [0.5] * (n % 2)
+            c = v.compare(d, 0.1, key="λ=0.9:auc_entropy:sig-tid", bound=1.0)
 
             class C:
                 requirements = [v.Requirement(c.key, (c,))]
@@ -308,12 +310,12 @@ def test_a_decided_atlas_cell_runs_on_until_e_bh_keeps_it_and_then_stops():
         return decide.keep(cells)
 
     assert look(15) == 0
-    assert all(decide.decided(c) and not c.kept for c in cells)
+    assert all(decide.decided(c) and not c.kept for c in cells[:3]) and not decide.decided(cells[3])
     assert cells[0].running_e[0] == pytest.approx(52.16, abs=0.01)
-    assert decide.needed(cells) == {f"{p}{i}" for i in range(3) for p in ("sig", "tid")}
+    assert decide.needed(cells) == {f"{p}{i}" for i in range(4) for p in ("sig", "tid")}
     assert decide.across_cells(cells).decided == 0
     assert look(16) == 3
-    assert decide.needed(cells) == set() and decide.across_cells(cells).decided == 3
+    assert decide.needed(cells) == {"sig3", "tid3"} and decide.across_cells(cells).decided == 3
     frozen = cells[0].family_e
     assert frozen[0] == pytest.approx(75.63, abs=0.01) and frozen[1:] == (cells[0].running_e[1:])
     look(16, x=0.0)  # later rows of these configurations (run for another claim) move nothing

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -321,3 +322,60 @@ def test_the_stakes_never_depend_on_the_run_length_so_an_extension_rereads_the_s
     short, long_ = v.log_wealth(x[:400], 0.0, 1.0, 1), v.log_wealth(x, 0.0, 1.0, 1)
     assert np.array_equal(short, long_[:400])
     assert v.replay(x[:800], margin=0.01, bound=1.0) == v.replay(x, margin=0.01, bound=1.0)[:6]
+
+
+def _nulls_true(shape, mu, delta):
+    """The three statements' nulls for truth ``mu`` (one value per comparison, in the order of
+    ``shape``: a list of (mode, number of comparisons) requirements), read off their definitions."""
+    it = iter(mu)
+    reqs = [(mode, [next(it) for _ in range(n)]) for mode, n in shape]
+    met = [all(m > 0 for m in ms) if mode == "all" else any(m > 0 for m in ms) for mode, ms in reqs]
+    holds_false = not all(met)
+    fails_false = all(m >= 0 for m in mu)
+    nodiff_false = all(any(abs(m) >= delta for m in ms) for _, ms in reqs)
+    return holds_false, fails_false, nodiff_false
+
+
+@pytest.mark.parametrize("shape", [
+    [("all", 1)],
+    [("all", 1), ("all", 1), ("all", 1)],  # a dominance claim (one comparison per requirement)
+    [("any", 2), ("any", 2)],  # "beats the baselines": better on one of two metrics
+    [("all", 1), ("any", 3)],
+    [("all", 2)],  # needs two advantages at once: the argument breaks
+    [("all", 1), ("all", 3)],
+])
+def test_how_many_statements_can_be_false_at_once_matches_brute_force(shape):
+    """true_nulls says 2 exactly when no truth makes all three of a claim's statements false; over
+    a grid of truths around 0 and ±delta (every comparison's value among 7), the brute force agrees."""
+    delta, grid = 0.01, (-0.02, -0.01, -0.005, 0.0, 0.005, 0.01, 0.02)
+    n = sum(k for _, k in shape)
+    all_three = any(all(_nulls_true(shape, mu, delta)) for mu in itertools.product(grid, repeat=n))
+    reqs = [v.Requirement(f"r{i}", tuple(_comp(f"r{i}c{j}", 0.5) for j in range(k)), mode)
+            for i, (mode, k) in enumerate(shape)]
+    assert v.true_nulls(reqs) == (3 if all_three else 2)
+    assert v.decide(reqs).nulls == v.true_nulls(reqs)
+
+
+def test_ebh_counts_the_nulls_that_can_be_true_at_once():
+    """e-BH with an upper bound m0 on the true nulls: the threshold is m0 / (q k), not m / (q k)."""
+    e = np.full(36, 0.0)
+    e[:12] = 40.0  # 12 cells decided at a comparison's own level, 36 statements, at most 24 false
+    assert v.ebh(e, 0.05, nulls=24).sum() == 12  # 24 / (0.05 * 12) = 40
+    assert not v.ebh(e, 0.05).any()  # 36 / (0.05 * 12) = 60
+    assert not v.ebh(e - 1e-9, 0.05, nulls=24).any()
+    for bad in (0, -1, 37):
+        with pytest.raises(ValueError, match=rf"nulls={bad}: must be in \(0, 36\]"):
+            v.ebh(e, 0.05, nulls=bad)
+
+
+def test_ebh_across_cells_threshold_is_two_statements_per_bapp_claim():
+    rng = np.random.default_rng(11)
+    cells = [_claim([rng.normal(0.3, 0.1, 200)]) for _ in range(12)]
+    assert all(d.nulls == 2 for d in cells)
+    at_40 = [replace(d, e_holds=40.0) for d in cells]
+    r = v.ebh_verdicts(at_40)
+    assert r.decided == 12 and r.statements == 36 and r.nulls == 24
+    assert "at most 24 of the 36 can be false at once" in r.bound_text
+    # the same e-values in cells whose claim needs two advantages at once: all three count
+    r3 = v.ebh_verdicts([replace(d, nulls=3) for d in at_40])
+    assert r3.decided == 0 and r3.nulls == 36 and "can be false at once" not in r3.bound_text
