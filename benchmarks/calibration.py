@@ -16,6 +16,13 @@ Families (each with its metric's margin delta and the bound R of its differences
   "does not hold" (Holm); a claim of five advantages each exactly at delta: false "no
   difference larger than delta" (Bonferroni over the advantages).
 
+Across cells: e-BH as bapp-decide runs it on the atlas (a decided cell runs on until e-BH keeps
+its verdict), on families of 24 cells of the claim "A better than B on entropy AUC" whose truths
+are known (every cell at 0; a mix of 0, +-delta and +-2 delta): the false discovery rate among
+the verdicts kept, against q. e-BH's bound is a theorem; this shows the procedure as run keeps
+it, and how many cells it keeps. It is not a mutation check: e-BH is conservative enough that a
+rule made wrong by a factor of two would still pass here.
+
 Rules: the report's fixed 25 trials, bapp-decide's looks (25 ... 400) and an extended run
 (25 ... 800: a run finished at 400 and continued). A row passes when its count of false verdicts
 is at most the pass threshold, set with scipy.stats.binom so that a true rate of 1.5 x nominal
@@ -341,6 +348,64 @@ def one_truth(fig3: Optional[Path], reps: int = 2000, seed: int = 2) -> list[dic
     return out
 
 
+# ---------------------------------------------------------------------- across cells (e-BH)
+#: the truths of the across-cell families, in margins delta of entropy AUC: one cell per value.
+#: At 0 "holds" and "does not hold" are false; at +delta "does not hold" and "no difference";
+#: at -delta "holds" and "no difference"; at +-2 delta one side and "no difference"
+FDR_FAMILIES = {"every cell at 0": (0.0,) * 24,
+                "mixed: 0, +-delta, +-2 delta": (0.0,) * 8 + (1.0, -1.0) * 4 + (2.0, -2.0) * 4}
+
+
+def _wrong(verdict: str, mu: float, margin: float) -> bool:
+    """Is a decided claim verdict false for "A better than B" at true mean advantage ``mu``?"""
+    w = v.verdict_word(verdict)
+    if w == v.HOLDS:
+        return mu <= 0
+    if w == v.FAILS:
+        return mu >= 0
+    return w == v.NO_DIFFERENCE and abs(mu) >= margin
+
+
+def across_cells(fig3: Optional[Path], reps: int = 200, seed: int = 3, looks: tuple = RULES["bapp-decide 25-400"],
+                 q: float = v.FDR_Q) -> list[dict]:
+    """The false discovery rate of e-BH across cells as bapp-decide runs it on the atlas: each
+    cell is the claim "A better than B on entropy AUC" on resampled AUC noise (:func:`noise_pool`)
+    shifted to its truth, read at every look; a decided cell runs on until e-BH keeps it
+    (:func:`bapp.figures.decide.keep`), and the verdicts kept at the last look are scored. Cells
+    of one family share their trial draws' indices (one draw of the pool per trial and cell)."""
+    from types import SimpleNamespace
+
+    from bapp.figures import decide as D
+
+    margin = v.DEFAULT_MARGINS["auc_entropy"]
+    noise = noise_pool(fig3, seed)
+    out = []
+    for fi, (name, truths) in enumerate(FDR_FAMILIES.items()):
+        rng = np.random.default_rng([seed, fi])
+        mus = np.asarray(truths) * margin
+        fdp, kept_share = np.empty(reps), np.empty(reps)
+        for r in range(reps):
+            x = noise[rng.integers(0, noise.size, (mus.size, looks[-1]))] + mus[:, None]
+            cells = [D.ClaimCell("a_beats_b", {"cell": j}, None, None, ebh=True) for j in range(mus.size)]
+            for n in looks:
+                for j, cell in enumerate(cells):
+                    if cell.kept:
+                        continue
+                    c = v.compare(x[j, :n], margin, key="auc_entropy:b-a", bound=1.0, with_cs=False)
+                    D.update(cell, SimpleNamespace(requirements=[v.Requirement(c.key, (c,))]))
+                D.keep(cells)
+            res = D.across_cells(cells)
+            shown = [(vd, mu) for vd, mu in zip(res.verdicts, mus) if v.is_decided(vd)]
+            fdp[r] = sum(_wrong(vd, mu, margin) for vd, mu in shown) / max(1, len(shown))
+            kept_share[r] = len(shown) / mus.size
+        fdr, se = float(fdp.mean()), float(fdp.std(ddof=1) / np.sqrt(reps))
+        out.append({"family": name, "cells": int(mus.size), "reps": reps, "q": q, "fdr": fdr, "se": se,
+                    "high": fdr + 2.58 * se, "kept_share": float(kept_share.mean()),
+                    # at or below q within Monte Carlo error: not above it at 99.5 % one-sided
+                    "passed": bool(fdr - 2.58 * se <= q)})
+    return out
+
+
 # ---------------------------------------------------------------------- output
 def table(res: dict) -> list[str]:
     lines = [f"{'family':<58} {'rule':<19} {'false verdict':<19} {'count':>11} {'rate [95 % CI]':>22} "
@@ -379,6 +444,8 @@ def bench_calibration(out="outputs/calibration", reps: Optional[int] = None, syn
     if fig3 is not None:
         res["power"] = power(fig3)
     res["one_truth"] = one_truth(fig3)
+    res["across_cells"] = across_cells(fig3)
+    res["passed"] = res["passed"] and all(r["passed"] for r in res["across_cells"])
     out.mkdir(parents=True, exist_ok=True)
     (out / "verdicts.json").write_text(json.dumps(res, indent=2) + "\n")
     return res
@@ -408,6 +475,10 @@ def main(argv=None) -> int:
         print(f"one truth ({t['rule']}), effect {t['effect']:g} δ: " + ", ".join(
             f"{k} {100 * c / t['reps']:.1f} %" for k, c in sorted(t["outcomes"].items(), key=lambda kv: -kv[1]))
             + f"; mean trials {t['mean_trials']:.0f}")
+    for f in res["across_cells"]:
+        print(f"across cells (e-BH, q = {f['q']:g}), {f['cells']} cells, {f['family']}: false discovery rate "
+              f"{100 * f['fdr']:.2f} % (+- {100 * f['se']:.2f}), {100 * f['kept_share']:.0f} % of cells kept; "
+              + ("pass" if f["passed"] else "FAIL"))
     print(f"overall: {'pass' if res['passed'] else 'FAIL'}; written {Path(a.out) / 'verdicts.json'} "
           f"({res['seconds']:.0f} s of scoring)")
     return 0 if res["passed"] else 1

@@ -732,7 +732,13 @@ def calibration_lines(cal: Optional[dict]) -> list[str]:
     rows = [[r["family"], r["rule"], r["error"], f"{r['count']} of {r['reps']}",
              f"{100 * r['rate']:.2f} % [{100 * r['low']:.2f}, {100 * r['high']:.2f}]",
              f"{100 * r['nominal']:.1f} %", "pass" if r["passed"] else "FAIL"] for r in cal["rows"]]
-    return lines + _table(rows, ["family", "rule", "false verdict", "count", "rate [95 % CI]", "nominal", ""])
+    lines += _table(rows, ["family", "rule", "false verdict", "count", "rate [95 % CI]", "nominal", ""])
+    for f in cal.get("across_cells", []):
+        lines += ["", f"Across cells, as `bapp-decide` runs the atlas (a decided cell runs on until e-BH keeps it), "
+                  f"{f['cells']} cells, {f['family']}, {f['reps']} runs: a false discovery rate of "
+                  f"{100 * f['fdr']:.2f} % (± {100 * f['se']:.2f}) against q = {100 * f['q']:g} %, with "
+                  f"{100 * f['kept_share']:.0f} % of cells kept: **{'pass' if f['passed'] else 'FAIL'}**."]
+    return lines
 
 
 def main(argv=None) -> int:

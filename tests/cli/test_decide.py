@@ -161,6 +161,10 @@ def test_the_report_states_how_often_the_verdicts_are_wrong():
     lines = "\n".join(decide.calibration_lines(cal))
     assert "| discrete | fixed 25 | false worse | 28 of 2130 | 1.31 % [0.88, 1.89] | 2.5 % | pass |" in lines
     assert "make calibrate" in "\n".join(decide.calibration_lines(None))
+    fdr = {"family": "every cell at 0", "cells": 24, "reps": 200, "q": 0.05, "fdr": 0.001, "se": 0.0007,
+           "kept_share": 0.02, "passed": True}
+    text = "\n".join(decide.calibration_lines(dict(cal, across_cells=[fdr])))
+    assert "24 cells, every cell at 0, 200 runs: a false discovery rate of 0.10 % (± 0.07) against q = 5 %" in text
     # a table measured on another version of the engine is not shown beside these verdicts
     stale = "\n".join(decide.calibration_lines(dict(cal, engine="0" * 16)))
     assert "another version of the verdict engine" in stale and "28 of 2130" not in stale

@@ -75,3 +75,19 @@ def test_no_bonferroni_over_the_advantages_fails_and_the_rule_passes():
     assert cal.score([AT_DELTA], REPS, rules=DECIDE)["passed"]
     res = cal.score([AT_DELTA], REPS, rules=DECIDE, mutation="no Bonferroni")
     assert (AT_DELTA.name, "false no difference") in _failed(res)
+
+
+def test_a_kept_verdict_is_scored_false_exactly_where_its_statement_is():
+    m = 0.01
+    assert cal._wrong("holds", 0.0, m) and not cal._wrong("holds, by less than δ", 0.005, m)
+    assert cal._wrong("does not hold", 0.0, m) and not cal._wrong("does not hold", -0.001, m)
+    assert cal._wrong("no difference larger than δ", -0.01, m) and not cal._wrong("no difference larger than δ", 0.0099, m)
+    assert not cal._wrong("undecided", 0.0, m)
+
+
+def test_across_cells_runs_e_bh_as_bapp_decide_does_and_keeps_found_cells():
+    out = {f["family"]: f for f in cal.across_cells(None, reps=3)}
+    mixed = out["mixed: 0, +-delta, +-2 delta"]
+    # the cells at +-2 delta (a third of the family) are found within 400 trials at sd 0.07
+    assert mixed["kept_share"] > 0.2 and mixed["cells"] == 24
+    assert all(0.0 <= f["fdr"] <= f["q"] and f["passed"] for f in out.values())
