@@ -732,7 +732,7 @@ def ebh_verdicts(decisions: Sequence[Decision], q: float = FDR_Q,
     if not decisions:
         return FdrResult([], 0, 0, q)
     vals = np.array([verdict_e(d, None if e is None else e[i]) for i, d in enumerate(decisions)]).ravel()
-    nulls = int(sum(min(3, max(2, int(d.nulls))) for d in decisions))
+    nulls = sum(d.nulls for d in decisions)  # ebh refuses a total outside (0, 3 C]
     kept = ebh(vals, q, nulls).reshape(-1, 3)
     out = []
     for d, row in zip(decisions, kept):
