@@ -542,7 +542,10 @@ def decide_all(p: Plan, run: Optional[Callable] = None, log: Callable = _log) ->
                if p.experiment in FDR_EXPERIMENTS else "")
             + (f"; {n_stuck} undecided claim(s) with every comparison decided run on"
                if (n_stuck := sum(stuck(c) for c in cells)) else "") + "; "
-            f"{len(active)} of {len(jobs)} configurations continue ({time.time() - t0:.0f} s)")
+            + (f"{len(active)} of {len(jobs)} configurations continue" if k + 1 < len(p.schedule.looks) or not active
+               else f"the last look: {len(active)} of {len(jobs)} configurations would go on "
+                    f"with a larger decide.max_trials, which extends this run")
+            + f" ({time.time() - t0:.0f} s)")
         done = not active or k + 1 == len(p.schedule.looks)
         doc = document(p, cells, n_of, looks_done, time.time() - t0, complete=done)
         write(p, doc, cells, quiet=not done)  # after every look: an interrupted run still says where it got
