@@ -652,7 +652,7 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
     head += ["trials per configuration"]
     rows = []
     for e in doc["entries"]:
-        cell = ", ".join(f"{k} = {v}" for k, v in e["setting"].items()) or "paper setting"
+        cell = setting_text(e["setting"], doc["experiment"]) or "paper setting"
         tr = sorted(set(e["trials"].values()))
         row = [titles.get(e["claim"], e["claim"]), cell, e["verdict_fixed"], f"**{e['verdict']}**"]
         row += [str(e["verdict_adjusted"])] if adj else []
@@ -685,13 +685,21 @@ def render(doc: dict, calibration: Optional[dict] = None) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+def setting_text(setting: dict, experiment: str) -> str:
+    """A cell's setting as the report writes it: the experiment's cell axes in their own order
+    (verdicts.json stores the setting with sorted keys), any other key after them."""
+    axes = CELL_AXES.get(experiment, ())
+    keys = [k for k in axes if k in setting] + sorted(k for k in setting if k not in axes)
+    return ", ".join(f"{k} = {setting[k]}" for k in keys)
+
+
 def verdict_sentence(entry: dict, title: str, doc: dict) -> str:
     """One claim's decided verdict in one sentence (:func:`bapp.figures.report_md.claim_sentence`)."""
     from bapp.figures.report_md import claim_sentence
 
     tr = sorted(set(entry["trials"].values()))
     trials = str(tr[0]) if len(tr) == 1 else f"{tr[0]}–{tr[-1]}"
-    cell = ", ".join(f"{k} = {v}" for k, v in entry["setting"].items())
+    cell = setting_text(entry["setting"], doc["experiment"])
     return claim_sentence(f"{title} ({cell})" if cell else title, entry["verdict"],
                           f"{trials} paired trials per configuration",
                           [(c["metric"], c["margin"], c["n"]) for c in entry["comparisons"]],

@@ -357,3 +357,13 @@ def test_a_claim_stuck_with_every_comparison_decided_runs_its_within_margin_comp
     assert decide.needed([cell]) == set()
     look(60, [0.0] * 50 + [0.9] * 10)
     assert cell.decision.verdict == v.NO_DIFFERENCE + v.SHORT
+
+
+def test_a_cells_setting_reads_in_the_atlas_axes_order_whatever_the_stored_order():
+    # verdicts.json stores settings with sorted keys; a report rewritten from it keeps the axes' order
+    stored = {"density": 0.2, "explorer_malfunction": 0.03, "failure_model": "per_step", "lethality": 0.7,
+              "prior": "0.5"}
+    assert decide.setting_text(stored, "atlas") == ("failure_model = per_step, explorer_malfunction = 0.03, "
+                                                    "density = 0.2, prior = 0.5, lethality = 0.7")
+    assert decide.setting_text({"lethality": 0.9, "b": 1}, "atlas") == "lethality = 0.9, b = 1"
+    assert decide.setting_text({}, "fig3") == ""
