@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import math
 import sys
+import tempfile
+from pathlib import Path
 from typing import Sequence
 
 from scipy.stats import norm
@@ -29,6 +31,7 @@ from scipy.stats import norm
 from bapp import verdicts
 
 POWER = 0.8
+USAGE = "usage: python -m benchmarks.atlas_reach RESULTS_DIR TRIALS [OVERRIDE ...]"
 
 
 def fixed_trials(gap: float, sd: float, level: float, power: float = POWER) -> float:
@@ -67,7 +70,7 @@ def main(argv=None) -> int:
 
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) < 2 or not argv[1].isdigit() or int(argv[1]) < 1:
-        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
+        print(USAGE, file=sys.stderr)
         return 2
     results_dir, n = argv[0], int(argv[1])
     overrides = list(argv[2:])
@@ -75,7 +78,7 @@ def main(argv=None) -> int:
         overrides.insert(0, "experiment=atlas")
     try:
         p = decide.plan([*overrides, f"results_dir={results_dir}", f"decide.max_trials={n}",
-                         "decide.out=/tmp/bapp-atlas-reach"])
+                         f"decide.out={Path(tempfile.gettempdir()) / 'bapp-atlas-reach'}"])
     except decide.BadInput as exc:
         print(f"bapp: {exc}", file=sys.stderr)
         return 2
@@ -98,7 +101,7 @@ def main(argv=None) -> int:
         decided += verdicts.is_decided(verdict)
         which, need = cheapest(reqs)
         needed.append(need)
-        where = ", ".join(f"{k}={v}" for k, v in cell.setting.items())
+        where = decide.setting_text(cell.setting, p.experiment)
         print(f"{cell.claim:22s} {where:88s} {verdict[:30]:30s} {which[:28]:28s} {need:8.0f}")
     print(f"\n{len(needed)} claim-cells; bapp decides {decided} on their own at {n} trials (before e-BH)")
     for b in budgets:

@@ -47,7 +47,7 @@ def test_decide_runs_looks_writes_verdicts_and_a_second_run_computes_nothing(tmp
     assert "look 1/2 at 5 trials:" in err and "comparisons still undecided" in err
     # the last look does not promise a next one: it says what a larger decide.max_trials would run
     last = next(line for line in err.splitlines() if "look 2/2" in line)
-    assert ("the last look:" in last and "larger decide.max_trials" in last) or " 0 of 4 configurations continue" in last, last
+    assert "the last look: 4 of 4 configurations would go on with a larger decide.max_trials" in last, last
     on_disk = json.loads((tmp_path / "out" / "verdicts.json").read_text())
     assert on_disk == json.loads(json.dumps(doc))
     assert {e["claim"] for e in doc["entries"]} == set(decide.CLAIM_SETS["fig3"])
